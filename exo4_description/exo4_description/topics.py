@@ -1,0 +1,65 @@
+"""The exo4 topic and service contract: one place for names, types and meanings.
+
+Names are relative, so every node runs in the robot's namespace (default
+`/exo4`, set with `--ros-args -r __ns:=/<robot>`) and two rigs can share a
+network.  `/diagnostics` and `/clock` are absolute, as ROS tools expect.
+No rclpy import here: the cores and the runner may use the names too.
+
+Loop topics (all stamped; in lockstep the stamp is the plant's tick time):
+
+  hw/joint_raw       sensor_msgs/JointState   plant|rig -> drive_io
+                     position = encoder counts (float64), effort = torque-sensor V
+  hw/support_raw     sensor_msgs/JointState   plant|rig -> support_sensing
+                     names ua_x..la_z, effort = force-sensor V (frames of the supports)
+  hw/drive_command   sensor_msgs/JointState   drive_io -> plant|rig
+                     effort = i_r in V after supervision; stamp = the sensor stamp it answers
+  hw/drive_enable    std_msgs/Bool            drive_io -> plant|rig (latched)
+  joint_states       sensor_msgs/JointState   drive_io -> planner, current_loop
+                     position = q (rad, D-H, eq. 1), velocity = dq (rad/s), effort = tau_L (Nm)
+  upper_arm_support/force  geometry_msgs/WrenchStamped  support_sensing -> planner
+  lower_arm_support/force  geometry_msgs/WrenchStamped  support_sensing -> planner
+                     force = f^e_h on the human, N, in the support frame; torque = 0
+  joint_reference    trajectory_msgs/JointTrajectory   planner -> current_loop
+                     one point: positions q_r, velocities dq_r, accelerations ddq_r
+  human_position_estimate  geometry_msgs/PointStamped  planner; x_hat_h_la in base
+  current_command    sensor_msgs/JointState   current_loop -> drive_io
+                     effort = i_r in V; stamp = the joint_states stamp it answers
+  trial/human_position     geometry_msgs/PointStamped  plant; true x_h_la (sim only)
+  /clock             rosgraph_msgs/Clock      plant in lockstep
+  /diagnostics       diagnostic_msgs/DiagnosticArray   every node
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "JOINT_RAW", "SUPPORT_RAW", "DRIVE_COMMAND", "DRIVE_ENABLE", "JOINT_STATES",
+    "UPPER_ARM_FORCE", "LOWER_ARM_FORCE", "JOINT_REFERENCE", "HUMAN_POSITION_ESTIMATE",
+    "CURRENT_COMMAND", "TRUE_HUMAN_POSITION", "EMERGENCY_STOP", "PROTECTIVE_STOP",
+    "CLOCK", "DIAGNOSTICS", "SUPPORT_CHANNELS", "DEFAULT_NAMESPACE", "LOOP_TOPICS",
+]
+
+DEFAULT_NAMESPACE = "/exo4"
+
+JOINT_RAW = "hw/joint_raw"
+SUPPORT_RAW = "hw/support_raw"
+DRIVE_COMMAND = "hw/drive_command"
+DRIVE_ENABLE = "hw/drive_enable"
+JOINT_STATES = "joint_states"
+UPPER_ARM_FORCE = "upper_arm_support/force"
+LOWER_ARM_FORCE = "lower_arm_support/force"
+JOINT_REFERENCE = "joint_reference"
+HUMAN_POSITION_ESTIMATE = "human_position_estimate"
+CURRENT_COMMAND = "current_command"
+TRUE_HUMAN_POSITION = "trial/human_position"
+EMERGENCY_STOP = "emergency_stop"      # std_msgs/Bool, True = stop now
+PROTECTIVE_STOP = "protective_stop"    # std_msgs/String, a named trip, any node -> drive_io
+CLOCK = "/clock"
+DIAGNOSTICS = "/diagnostics"
+
+# Channel order of hw/support_raw: upper arm x, y, z then lower arm x, y, z.
+SUPPORT_CHANNELS = ("ua_x", "ua_y", "ua_z", "la_x", "la_y", "la_z")
+
+# What the trial recorder records by default.
+LOOP_TOPICS = (JOINT_RAW, SUPPORT_RAW, DRIVE_COMMAND, JOINT_STATES, UPPER_ARM_FORCE,
+               LOWER_ARM_FORCE, JOINT_REFERENCE, HUMAN_POSITION_ESTIMATE, CURRENT_COMMAND,
+               TRUE_HUMAN_POSITION, DIAGNOSTICS)
