@@ -1,0 +1,368 @@
+"""A node's parameters from one table: declaration, validation, frozen snapshots.
+
+A node lists its parameters once, as `ParamSpec`s (name, default, description with the
+unit, bounds, read-only, array length), and hands them to `ParameterSet` with a `build`
+function that turns the values into the node's frozen parameters object:
+
+    SPECS = (ParamSpec("watchdog_periods", 5, "control periods without a fresh command "
+                       "before the drives stop [1]", bounds=(1, 1000)), ...)
+    self._params = ParameterSet(self, SPECS, build=DriveIoParams.from_values,
+                                check=cross_rules, on_change=self._swap)
+    self._params.value          # the current DriveIoParams (frozen)
+
+What it guarantees (CONVENTIONS.md, Nodes):
+
+- every parameter is declared with a ParameterDescriptor: description, type,
+  `floating_point_range` / `integer_range` from `bounds`, `read_only`;
+- a change is refused, with a reason that names the parameter and the rule, when the
+  type is wrong, an array has the wrong length, a value is NaN/inf, out of `bounds`, not
+  one of `choices`, when the node's `check(values)` returns a reason, or when `build`
+  raises an Exo4Error (so `__post_init__` checks of the frozen object also count);
+- the old value is kept on refusal; on success `on_change(old, new)` receives a new
+  frozen object (the old one is never mutated);
+- names the set does not own (use_sim_time, another set's) are never refused;
+- an integer written to a double parameter (`ros2 param set ... cutoff 100`) is taken as
+  the double it obviously means;
+- start-up overrides (`-p name:=value`, parameter_overrides) pass the same checks;
+  a bad one makes the constructor raise ConfigError, which `spin.run` reports.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, Generic, TypeVar
+
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from ..errors import ConfigError, Exo4Error
+
+__all__ = ["ParamValue", "ParamSpec", "ParameterSet", "format_help", "defaults"]
+
+ParamValue = bool | int | float | str | tuple[Any, ...]
+T = TypeVar("T")
+
+_SCALAR_KINDS: dict[type, Parameter.Type] = {
+    bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
+    float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING,
+}
+_ARRAY_KINDS: dict[type, Parameter.Type] = {
+    bool: Parameter.Type.BOOL_ARRAY, int: Parameter.Type.INTEGER_ARRAY,
+    float: Parameter.Type.DOUBLE_ARRAY, str: Parameter.Type.STRING_ARRAY,
+}
+_ELEMENT: dict[Parameter.Type, type] = {
+    **{kind: t for t, kind in _SCALAR_KINDS.items()},
+    **{kind: t for t, kind in _ARRAY_KINDS.items()},
+}
+_NUMERIC = (Parameter.Type.INTEGER, Parameter.Type.DOUBLE,
+            Parameter.Type.INTEGER_ARRAY, Parameter.Type.DOUBLE_ARRAY)
+
+
+def _kind_of(value: ParamValue) -> Parameter.Type:
+    if isinstance(value, tuple):
+        if not value:
+            raise ConfigError("ParamSpec: an array default must not be empty (its element "
+                              "type could not be declared)")
+        kinds = {type(v) for v in value}
+        if kinds == {int, float}:
+            kinds = {float}
+        if len(kinds) != 1 or next(iter(kinds)) not in _ARRAY_KINDS:
+            raise ConfigError(f"ParamSpec: array default of one type of bool/int/float/str "
+                              f"expected, got {value!r}")
+        return _ARRAY_KINDS[next(iter(kinds))]
+    if type(value) not in _SCALAR_KINDS:
+        raise ConfigError(f"ParamSpec: default of type bool/int/float/str/tuple expected, "
+                          f"got {value!r}")
+    return _SCALAR_KINDS[type(value)]
+
+
+def _normalise(value: Any, kind: Parameter.Type) -> ParamValue:
+    """A parameter value as the plain Python value of `kind` (tuples for arrays)."""
+    element = _ELEMENT[kind]
+    if kind in _ARRAY_KINDS.values():
+        return tuple(element(v) for v in value)
+    return element(value)  # type: ignore[no-any-return]
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter of a node: what `declare_parameter` and the checks need.
+
+    `description` should end with the unit in brackets, e.g. "[rad/s]".  `bounds` is an
+    inclusive (low, high) range, element-wise for arrays; `length` the exact array length
+    (default: the default's length); `choices` the allowed strings.
+    """
+
+    name: str
+    default: ParamValue
+    description: str
+    bounds: tuple[float, float] | None = None
+    read_only: bool = False
+    length: int | None = None
+    choices: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if not self.name or " " in self.name:
+            raise ConfigError(f"ParamSpec: invalid parameter name {self.name!r}")
+        if isinstance(self.default, list):
+            object.__setattr__(self, "default", tuple(self.default))
+        kind = _kind_of(self.default)
+        object.__setattr__(self, "default", _normalise(self.default, kind))
+        if kind in _ARRAY_KINDS.values() and self.length is None:
+            object.__setattr__(self, "length", len(self.default))  # type: ignore[arg-type]
+        if self.bounds is not None:
+            low, high = self.bounds
+            if kind not in _NUMERIC or not low <= high:
+                raise ConfigError(f"ParamSpec {self.name}: bounds need a numeric parameter "
+                                  f"and low <= high, got {self.bounds}")
+        if self.choices is not None and kind != Parameter.Type.STRING:
+            raise ConfigError(f"ParamSpec {self.name}: choices need a string parameter")
+        reason = self.check(self.default)
+        if reason is not None:
+            raise ConfigError(f"ParamSpec {self.name}: the default is invalid: {reason}")
+
+    @property
+    def kind(self) -> Parameter.Type:
+        """The rclpy parameter type, inferred from the default."""
+        return _kind_of(self.default)
+
+    def descriptor(self) -> ParameterDescriptor:
+        """The ParameterDescriptor declared with the parameter."""
+        desc = ParameterDescriptor(name=self.name, type=self.kind.value,
+                                   description=self.description, read_only=self.read_only)
+        extra = []
+        if self.length is not None:
+            extra.append(f"exactly {self.length} values")
+        if self.choices is not None:
+            extra.append("one of " + ", ".join(self.choices))
+        if self.bounds is not None and self.kind in (Parameter.Type.INTEGER_ARRAY,
+                                                      Parameter.Type.DOUBLE_ARRAY):
+            extra.append(f"each in [{self.bounds[0]}, {self.bounds[1]}]")
+        if extra:
+            desc.additional_constraints = "; ".join(extra)
+        if self.bounds is not None and self.kind == Parameter.Type.DOUBLE:
+            desc.floating_point_range = [FloatingPointRange(
+                from_value=float(self.bounds[0]), to_value=float(self.bounds[1]), step=0.0)]
+        elif self.bounds is not None and self.kind == Parameter.Type.INTEGER:
+            low, high = self.bounds
+            desc.integer_range = [IntegerRange(
+                from_value=int(math.ceil(low)) if math.isfinite(low) else -2**63,
+                to_value=int(math.floor(high)) if math.isfinite(high) else 2**63 - 1,
+                step=1)]
+        return desc
+
+    def check(self, value: Any) -> str | None:
+        """Why `value` is not acceptable for this parameter, or None when it is."""
+        kind = _kind_of(self.default)
+        is_array = kind in _ARRAY_KINDS.values()
+        items = list(value) if is_array and not isinstance(value, str | bytes) else [value]
+        if is_array and isinstance(value, str | bytes):
+            return f"{self.name}: expected an array, got {value!r}"
+        if is_array and self.length is not None and len(items) != self.length:
+            return f"{self.name}: expected exactly {self.length} values, got {len(items)}"
+        for item in items:
+            if kind in (Parameter.Type.DOUBLE, Parameter.Type.DOUBLE_ARRAY):
+                if isinstance(item, bool) or not isinstance(item, int | float):
+                    return f"{self.name}: expected a number, got {item!r}"
+                if not math.isfinite(item):
+                    return f"{self.name}: expected finite values, got {item!r}"
+            if self.bounds is not None and not self.bounds[0] <= item <= self.bounds[1]:
+                return (f"{self.name}: {item!r} is outside the allowed range "
+                        f"[{self.bounds[0]}, {self.bounds[1]}]")
+        if self.choices is not None and value not in self.choices:
+            return f"{self.name}: expected one of {list(self.choices)}, got {value!r}"
+        return None
+
+
+def defaults(specs: Sequence[ParamSpec]) -> dict[str, ParamValue]:
+    """{name: default} of a table (what a `ros__parameters` block should hold)."""
+    return {s.name: s.default for s in specs}
+
+
+def _rclpy_reason(exc: Exception) -> str:
+    return " ".join(str(a) for a in exc.args) or type(exc).__name__
+
+
+class ParameterSet(Generic[T]):
+    """Declares `specs` on `node`, validates every change, and holds the frozen snapshot.
+
+    `build(values)` makes the node's frozen parameters object from {name: value} (arrays
+    as tuples); it may raise an Exo4Error, which refuses the change.  `check(values)`
+    returns a reason string for a cross-field rule that fails, else None.
+    `on_change(old, new)` runs after a successful change (in the executor's thread).
+    """
+
+    def __init__(self, node: Node, specs: Sequence[ParamSpec], *,
+                 build: Callable[[Mapping[str, ParamValue]], T],
+                 check: Callable[[Mapping[str, ParamValue]], str | None] | None = None,
+                 on_change: Callable[[T, T], None] | None = None) -> None:
+        names = [s.name for s in specs]
+        if len(set(names)) != len(names):
+            raise ConfigError(f"{node.get_name()}: duplicate parameter names in {names}")
+        self._node = node
+        self._specs = {s.name: s for s in specs}
+        self._build = build
+        self._check = check
+        self._on_change = on_change
+        raw: dict[str, ParamValue] = {}
+        for spec in specs:
+            try:
+                param = node.declare_parameter(spec.name, spec.default, spec.descriptor())
+            except InvalidParameterTypeException as exc:
+                raise ConfigError(f"{node.get_name()}: parameter {spec.name} must be of type "
+                                  f"{spec.kind.name.lower()} (write 1.0, not 1, for a "
+                                  f"double): {_rclpy_reason(exc)}") from exc
+            except (InvalidParameterValueException, ParameterException) as exc:
+                raise ConfigError(f"{node.get_name()}: parameter {spec.name} refused: "
+                                  f"{_rclpy_reason(exc)}") from exc
+            raw[spec.name] = _normalise(param.value, spec.kind)
+        reason = self._validate(raw)
+        if reason is not None:
+            raise ConfigError(f"{node.get_name()}: invalid parameters: {reason}")
+        self._raw = raw
+        self._value = build(MappingProxyType(dict(raw)))
+        _install_coercion(node, self)
+        node.add_on_set_parameters_callback(self._on_set)
+        node.add_post_set_parameters_callback(self._post_set)
+
+    @property
+    def value(self) -> T:
+        """The current frozen parameters object."""
+        return self._value
+
+    @property
+    def values(self) -> Mapping[str, ParamValue]:
+        """The current raw values, read-only."""
+        return MappingProxyType(dict(self._raw))
+
+    @property
+    def specs(self) -> tuple[ParamSpec, ...]:
+        return tuple(self._specs.values())
+
+    def _validate(self, values: Mapping[str, ParamValue]) -> str | None:
+        for name, value in values.items():
+            reason = self._specs[name].check(value)
+            if reason is not None:
+                return reason
+        if self._check is not None:
+            reason = self._check(MappingProxyType(dict(values)))
+            if reason is not None:
+                return reason
+        try:
+            self._build(MappingProxyType(dict(values)))
+        except Exo4Error as exc:
+            return str(exc)
+        return None
+
+    def spec_of(self, name: str) -> ParamSpec | None:
+        """The spec of `name` if this set owns it."""
+        return self._specs.get(name)
+
+    def _proposal(self, params: list[Parameter]) -> dict[str, ParamValue] | str:
+        proposal = dict(self._raw)
+        for p in params:
+            spec = self._specs.get(p.name)
+            if spec is None:
+                continue
+            if p.type_ != spec.kind:
+                return (f"{p.name}: expected type {spec.kind.name.lower()}, "
+                        f"got {p.type_.name.lower()}")
+            proposal[p.name] = _normalise(p.value, spec.kind)
+        return proposal
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        if not any(p.name in self._specs for p in params):
+            return SetParametersResult(successful=True)
+        proposal = self._proposal(params)
+        reason = proposal if isinstance(proposal, str) else self._validate(proposal)
+        if reason is not None:
+            return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _post_set(self, params: list[Parameter]) -> None:
+        if not any(p.name in self._specs for p in params):
+            return
+        proposal = self._proposal(params)
+        if isinstance(proposal, str):  # cannot happen: _on_set refused it
+            return
+        old = self._value
+        new = self._build(MappingProxyType(dict(proposal)))
+        self._raw = proposal
+        self._value = new
+        if self._on_change is not None:
+            self._on_change(old, new)
+
+
+# One pre-set hook per node: rclpy concatenates what every pre-set callback returns, so
+# two sets each returning the whole list would duplicate it, and returning only their own
+# names would drop (and so refuse) parameters they do not own.
+_SETS_ATTR = "_exo4_parameter_sets"
+
+
+def _install_coercion(node: Node, pset: ParameterSet[Any]) -> None:
+    sets: list[ParameterSet[Any]] | None = getattr(node, _SETS_ATTR, None)
+    if sets is not None:
+        sets.append(pset)
+        return
+    sets = [pset]
+    setattr(node, _SETS_ATTR, sets)
+
+    def coerce(params: list[Parameter]) -> list[Parameter]:
+        # Why: `ros2 param set node cutoff 100` sends an INTEGER; the user means 100.0.
+        out = []
+        for p in params:
+            spec = next((s for s in (q.spec_of(p.name) for q in sets) if s is not None), None)
+            if spec is not None and spec.kind == Parameter.Type.DOUBLE \
+                    and p.type_ == Parameter.Type.INTEGER:
+                p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            elif spec is not None and spec.kind == Parameter.Type.DOUBLE_ARRAY \
+                    and p.type_ == Parameter.Type.INTEGER_ARRAY:
+                p = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in p.value])
+            out.append(p)
+        return out
+
+    node.add_pre_set_parameters_callback(coerce)
+
+
+def _format_value(value: ParamValue) -> str:
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_format_value(v) for v in value) + "]"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value)
+
+
+def format_help(name: str, description: str, specs: Sequence[ParamSpec]) -> str:
+    """The text of `<executable> --help`: description, usage and the parameter table."""
+    lines = [f"{name}: " + (description.strip().splitlines() or [""])[0], ""]
+    body = description.strip().splitlines()[1:]
+    if body:
+        lines += [line.rstrip() for line in body] + [""]
+    lines += [f"usage: {name} [--help] [--ros-args -r __ns:=/exo4 -p name:=value ...]", ""]
+    if specs:
+        lines.append("parameters:")
+        for s in specs:
+            flags = [s.kind.name.lower(), f"default {_format_value(s.default)}"]
+            if s.bounds is not None:
+                flags.append(f"range [{s.bounds[0]}, {s.bounds[1]}]")
+            if s.choices is not None:
+                flags.append("one of " + "|".join(s.choices))
+            if s.read_only:
+                flags.append("read-only")
+            lines.append(f"  {s.name} ({', '.join(flags)})")
+            lines.append(f"      {s.description}")
+    return "\n".join(lines)

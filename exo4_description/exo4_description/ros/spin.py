@@ -1,0 +1,148 @@
+"""The one executor wrapper every exo4 node and test uses, and the Jazzy `main()` pattern.
+
+Why a wrapper: with rclpy 7.1.6 from the PyPI wheels (Fast DDS), measured on the rig PC,
+
+- `MultiThreadedExecutor` collapses to a few callbacks per second, so it is never used;
+- `rclpy.experimental.EventsExecutor` is the fastest (round trip ~0.44 ms at 1 kHz), but
+  its `spin()`, and `spin_once()` / `spin_until_future_complete()` *without* a timeout,
+  busy-loop at 100 % CPU, never run a callback and ignore SIGINT.  With a finite timeout
+  it works, SIGINT raises KeyboardInterrupt and SIGTERM ExternalShutdownException.
+
+So `spin()` loops `spin_once(timeout_sec=SPIN_TIMEOUT)` while the context is ok, and
+`run()` is the `main()` of every node:
+
+    def main(args: list[str] | None = None) -> int:
+        return run(DriveIo, args, name="drive_io", description=__doc__, parameters=SPECS)
+
+It prints `--help` (description and parameter table) and exits 0 *before* `rclpy.init`,
+so an installed executable can always be probed without a ROS graph.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Sequence
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
+
+from ..errors import Exo4Error
+from .params import ParamSpec, format_help
+
+__all__ = ["SPIN_TIMEOUT", "make_executor", "spin", "spin_until", "run", "help_requested"]
+
+# s. Bounds how long a SIGINT/SIGTERM or a context shutdown waits to be noticed; a
+# callback that is ready runs at once, so this does not limit the loop rate.
+SPIN_TIMEOUT = 0.1
+
+ParamSource = Sequence[ParamSpec] | Callable[[], Sequence[ParamSpec]]
+
+
+def make_executor(*, context: Context | None = None) -> Executor:
+    """A new EventsExecutor on `context` (the default context if None).
+
+    Use it only through `spin()` / `spin_until()` or `spin_once` with a finite timeout.
+    """
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor(context=context)
+
+
+def _executor_for(target: Node | Executor) -> tuple[Executor, Context, bool]:
+    if isinstance(target, Node):
+        executor = make_executor(context=target.context)
+        executor.add_node(target)
+        return executor, target.context, True
+    context = getattr(target, "context", None)
+    if context is None:
+        raise Exo4Error("spin: the executor has no context; pass a Node or an EventsExecutor")
+    return target, context, False
+
+
+def spin(target: Node | Executor, *, timeout_sec: float = SPIN_TIMEOUT) -> None:
+    """Run callbacks until the target's context shuts down.
+
+    `target` is a node (an EventsExecutor is made for it and shut down afterwards) or an
+    executor that already holds the nodes.  SIGINT surfaces as KeyboardInterrupt and
+    SIGTERM either as ExternalShutdownException or as a normal return once the context
+    is shut down; `run()` treats all three as a clean exit.
+    """
+    if not timeout_sec > 0:
+        raise Exo4Error(f"spin: timeout_sec must be > 0 (EventsExecutor busy-loops "
+                        f"without one), got {timeout_sec}")
+    executor, context, owned = _executor_for(target)
+    try:
+        while context.ok():
+            executor.spin_once(timeout_sec=timeout_sec)
+    finally:
+        if owned:
+            executor.shutdown()
+
+
+def spin_until(executor: Executor, predicate: Callable[[], bool], *, timeout: float,
+               max_callbacks: int = 1_000_000, step: float = 0.01) -> bool:
+    """Spin until `predicate()` is true; False when `timeout` (s) or the count bound is hit.
+
+    Bounded in both wall time and number of `spin_once` calls, as tests require.
+    """
+    deadline = time.monotonic() + timeout
+    for _ in range(max_callbacks):
+        if predicate():
+            return True
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            break
+        executor.spin_once(timeout_sec=min(step, remaining))
+    return bool(predicate())
+
+
+def help_requested(args: Sequence[str] | None) -> tuple[bool, list[str]]:
+    """(whether -h/--help was given, the other non-ROS arguments) of a command line.
+
+    With `args` None the process's `sys.argv` is used and its program name dropped.
+    """
+    argv = list(sys.argv if args is None else args)
+    user = remove_ros_args(argv)
+    if args is None or (user and user[0] == argv[0] and not user[0].startswith("-")):
+        user = user[1:]
+    wants = any(a in ("-h", "--help") for a in user)
+    return wants, [a for a in user if a not in ("-h", "--help")]
+
+
+def run(node_factory: Callable[[], Node], args: Sequence[str] | None = None, *,
+        name: str, description: str, parameters: ParamSource = ()) -> int:
+    """The `main()` of every exo4 node (the Jazzy pattern of CONVENTIONS.md); exit status.
+
+    --help prints `description` and the parameter table and returns 0 before rclpy.init.
+    Unknown non-ROS arguments return 2.  A node that cannot start because of its own
+    configuration (an Exo4Error, e.g. a refused parameter override) returns 1 with the
+    reason on stderr.  SIGINT and SIGTERM return 0 after destroying the node.
+    """
+    wants_help, extra = help_requested(args)
+    if wants_help:
+        specs = parameters() if callable(parameters) else parameters
+        print(format_help(name, description, specs))
+        return 0
+    if extra:
+        print(f"{name}: unknown arguments {extra}; parameters go after --ros-args -p "
+              f"name:=value (see {name} --help)", file=sys.stderr)
+        return 2
+    rclpy.init(args=None if args is None else list(args))
+    node: Node | None = None
+    status = 0
+    try:
+        node = node_factory()
+        spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exo4Error as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        status = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
