@@ -85,6 +85,12 @@ class JointParams:
     soft_wall: float       # rad
 
     def __post_init__(self) -> None:
+        if len(self.name) != N_JOINTS or len(set(self.name)) != N_JOINTS:
+            raise ConfigError(f"joints.name: expected {N_JOINTS} distinct names, got {self.name}")
+        for key in ("q_min", "q_max", "tau_rated", "gear_ratio", "encoder_lines", "dq_max"):
+            if np.shape(getattr(self, key)) != (N_JOINTS,):
+                raise ConfigError(f"joints.{key}: expected shape ({N_JOINTS},), "
+                                  f"got {np.shape(getattr(self, key))}")
         if np.any(self.q_min >= self.q_max):
             raise ConfigError("joints: every range needs q_min < q_max")
 
@@ -204,7 +210,8 @@ class CurrentLoopDefaults:
 
     def __post_init__(self) -> None:
         if self.mode not in ("dob_dltc", "sltc", "none"):
-            raise ConfigError(f"current_loop.mode: expected dob_dltc, sltc or none, got {self.mode!r}")
+            raise ConfigError("current_loop.mode: expected dob_dltc, sltc or none, "
+                              f"got {self.mode!r}")
 
 
 @dataclass(frozen=True)
@@ -231,6 +238,16 @@ class RigConfig:
             raise ConfigError(f"control.t_s: expected 0 < t_s < 0.1 s, got {self.t_s}")
         if len(self.drives) != N_JOINTS:
             raise ConfigError(f"drives: expected {N_JOINTS}, got {len(self.drives)}")
+        if np.shape(self.q_0) != (N_JOINTS,) or np.shape(self.gravity) != (3,):
+            raise ConfigError(f"q_0 / gravity: expected shapes ({N_JOINTS},) and (3,), "
+                              f"got {np.shape(self.q_0)} and {np.shape(self.gravity)}")
+        frames = [row.frame for row in self.dh]
+        if len(set(frames)) != len(frames):
+            raise ConfigError(f"dh: frame names must be unique, got {frames}")
+        link_frames = [link.frame for link in self.links]
+        if len(set(link_frames)) != len(link_frames) or not set(link_frames) <= set(frames):
+            raise ConfigError(f"links: each frame must be a distinct dh frame, got {link_frames}"
+                              f" (dh frames: {frames})")
 
 
 def default_rig_path() -> Path:
@@ -238,84 +255,159 @@ def default_rig_path() -> Path:
     return share_file("config", "rig.yaml")
 
 
-def _get(tree: dict[str, Any], key: str, where: str) -> Any:
-    if not isinstance(tree, dict) or key not in tree:
-        raise ConfigError(f"{where}: missing key {key!r}")
-    return tree[key]
+class _Node:
+    """A YAML mapping that knows its dotted path, so every error names the key."""
+
+    def __init__(self, tree: Any, where: str) -> None:
+        if not isinstance(tree, dict):
+            raise ConfigError(f"{where}: expected a mapping, got {type(tree).__name__}")
+        self.tree: dict[str, Any] = tree
+        self.where = where
+
+    def path(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def get(self, key: str) -> Any:
+        if key not in self.tree:
+            raise ConfigError(f"{self.where or 'rig'}: missing key {key!r}")
+        return self.tree[key]
+
+    def node(self, key: str) -> _Node:
+        return _Node(self.get(key), self.path(key))
+
+    def nodes(self, key: str) -> list[_Node]:
+        items = self.get(key)
+        if not isinstance(items, list) or not items:
+            raise ConfigError(f"{self.path(key)}: expected a non-empty list")
+        return [_Node(item, f"{self.path(key)}[{i}]") for i, item in enumerate(items)]
+
+    def number(self, key: str) -> float:
+        value = self.get(key)
+        if isinstance(value, str):
+            # PyYAML (YAML 1.1) reads `1.0e5` (no exponent sign) as a string, not a float.
+            try:
+                value = float(value)
+            except ValueError:
+                raise ConfigError(f"{self.path(key)}: expected a number, got {value!r}") from None
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{self.path(key)}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{self.path(key)}: expected a finite number, got {value!r}")
+        return float(value)
+
+    def integer(self, key: str) -> int:
+        value = self.get(key)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{self.path(key)}: expected an integer, got {value!r}")
+        return value
+
+    def text(self, key: str) -> str:
+        value = self.get(key)
+        if not isinstance(value, str) or not value:
+            raise ConfigError(f"{self.path(key)}: expected a non-empty string, got {value!r}")
+        return value
+
+    def array(self, key: str, shape: tuple[int, ...]) -> Vec:
+        return frozen_array(self.get(key), shape, self.path(key))
+
+    def positive(self, key: str, n: int, *, allow_zero: bool = False) -> Vec:
+        return positive_vector(self.get(key), n, self.path(key), allow_zero=allow_zero)
+
+    def only(self, keys: set[str]) -> None:
+        """Reject unknown keys: a misspelt key would otherwise be silently ignored."""
+        unknown = sorted(set(self.tree) - keys)
+        if unknown:
+            raise ConfigError(f"{self.where or 'rig'}: unknown key(s) {unknown}")
 
 
-def _parse(raw: dict[str, Any], source: str) -> RigConfig:
-    if _get(raw, "schema_version", "rig") != 1:
-        raise ConfigError(f"{source}: unsupported schema_version {raw.get('schema_version')}")
-    dh = tuple(DHRow(frame=str(r["frame"]), parent=str(r["parent"]), joint=int(r["joint"]),
-                     a=float(r["a"]), d=float(r["d"]), alpha=float(r["alpha"]))
-               for r in _get(raw, "dh", "rig"))
+_DRIVE_KEYS = tuple(f for f in DriveParams.__dataclass_fields__ if f != "eta")
+
+
+def _parse(raw: Any, source: str) -> RigConfig:
+    root = _Node(raw, "")
+    version = root.get("schema_version")
+    if version != 1:
+        raise ConfigError(f"schema_version: unsupported value {version!r}, expected 1")
+    dh = tuple(DHRow(frame=r.text("frame"), parent=r.text("parent"), joint=r.integer("joint"),
+                     a=r.number("a"), d=r.number("d"), alpha=r.number("alpha"))
+               for r in root.nodes("dh"))
     links = []
-    for entry in _get(raw, "links", "rig"):
-        i = entry["inertia"]
-        tensor = [[i["xx"], i["xy"], i["xz"]], [i["xy"], i["yy"], i["yz"]],
-                  [i["xz"], i["yz"], i["zz"]]]
-        links.append(LinkInertia(frame=str(entry["frame"]), mass=float(entry["mass"]),
-                                 com=frozen_array(entry["com"], (3,), "links.com"),
-                                 inertia=frozen_array(tensor, (3, 3), "links.inertia")))
-    j = _get(raw, "joints", "rig")
-    rng = np.radians(frozen_array(j["range_deg"], (N_JOINTS, 2), "joints.range_deg"))
+    for entry in root.nodes("links"):
+        i = entry.node("inertia")
+        xx, xy, xz, yy, yz, zz = (i.number(k) for k in ("xx", "xy", "xz", "yy", "yz", "zz"))
+        tensor = [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]
+        links.append(LinkInertia(frame=entry.text("frame"), mass=entry.number("mass"),
+                                 com=entry.array("com", (3,)),
+                                 inertia=frozen_array(tensor, (3, 3), i.where)))
+    j = root.node("joints")
+    rng = np.radians(j.array("range_deg", (N_JOINTS, 2)))
+    names = j.get("name")
+    if not isinstance(names, list) or len(names) != N_JOINTS:
+        raise ConfigError(f"joints.name: expected {N_JOINTS} names, got {names!r}")
+    quadrature = j.integer("encoder_quadrature")
+    if quadrature not in (1, 2, 4):
+        raise ConfigError(f"joints.encoder_quadrature: expected 1, 2 or 4, got {quadrature}")
     joints = JointParams(
-        name=tuple(str(n) for n in j["name"]),
-        q_min=frozen_array(rng[:, 0], (N_JOINTS,), "q_min"),
-        q_max=frozen_array(rng[:, 1], (N_JOINTS,), "q_max"),
-        tau_rated=positive_vector(j["tau_rated"], N_JOINTS, "joints.tau_rated"),
-        gear_ratio=positive_vector(j["gear_ratio"], N_JOINTS, "joints.gear_ratio"),
-        encoder_lines=positive_vector(j["encoder_lines"], N_JOINTS, "joints.encoder_lines"),
-        encoder_quadrature=int(j["encoder_quadrature"]),
-        dq_max=positive_vector(j["dq_max"], N_JOINTS, "joints.dq_max"),
-        soft_wall=math.radians(float(j["soft_wall_deg"])),
+        name=tuple(str(n) for n in names),
+        q_min=frozen_array(rng[:, 0], (N_JOINTS,), "joints.range_deg[:, 0]"),
+        q_max=frozen_array(rng[:, 1], (N_JOINTS,), "joints.range_deg[:, 1]"),
+        tau_rated=j.positive("tau_rated", N_JOINTS),
+        gear_ratio=j.positive("gear_ratio", N_JOINTS),
+        encoder_lines=j.positive("encoder_lines", N_JOINTS),
+        encoder_quadrature=quadrature,
+        dq_max=j.positive("dq_max", N_JOINTS),
+        soft_wall=math.radians(j.number("soft_wall_deg")),
     )
-    types = _get(raw, "drive_types", "rig")
+    types = root.node("drive_types")
+    drive_of_joint = root.get("drive_of_joint")
+    if not isinstance(drive_of_joint, list) or len(drive_of_joint) != N_JOINTS:
+        raise ConfigError(f"drive_of_joint: expected {N_JOINTS} drive type names, "
+                          f"got {drive_of_joint!r}")
     drives = []
-    for idx, type_name in enumerate(_get(raw, "drive_of_joint", "rig")):
-        spec = {k: float(v) for k, v in _get(types, type_name, "drive_types").items()}
-        drives.append(DriveParams(eta=float(joints.gear_ratio[idx]), **spec))
-    ts = _get(raw, "torque_sensors", "rig")
+    for idx, type_name in enumerate(drive_of_joint):
+        spec = types.node(str(type_name))
+        spec.only(set(_DRIVE_KEYS))
+        drives.append(DriveParams(eta=float(joints.gear_ratio[idx]),
+                                  **{k: spec.number(k) for k in _DRIVE_KEYS}))
+    ts = root.node("torque_sensors")
     torque = TorqueSensorParams(
-        gain=positive_vector(ts["gain"], N_JOINTS, "torque_sensors.gain"),
-        offset=frozen_array(ts["offset"], (N_JOINTS,), "torque_sensors.offset"),
-        noise_std=positive_vector(ts["noise_std"], N_JOINTS, "torque_sensors.noise_std",
-                                  allow_zero=True))
+        gain=ts.positive("gain", N_JOINTS),
+        offset=ts.array("offset", (N_JOINTS,)),
+        noise_std=ts.positive("noise_std", N_JOINTS, allow_zero=True))
 
     def support(key: str) -> SupportParams:
-        s = _get(_get(raw, "supports", "rig"), key, "supports")
+        s = root.node("supports").node(key)
         return SupportParams(
-            frame=str(s["frame"]), k_s=positive_vector(s["k_s"], 3, f"{key}.k_s"),
-            travel=float(s["travel"]), k_stop=float(s["k_stop"]),
-            force_gain=positive_vector(s["force_gain"], 3, f"{key}.force_gain"),
-            force_offset=frozen_array(s["force_offset"], (3,), f"{key}.force_offset"),
-            force_limit=float(s["force_limit"]),
-            noise_std=positive_vector(s["noise_std"], 3, f"{key}.noise_std", allow_zero=True))
+            frame=s.text("frame"), k_s=s.positive("k_s", 3),
+            travel=s.number("travel"), k_stop=s.number("k_stop"),
+            force_gain=s.positive("force_gain", 3),
+            force_offset=s.array("force_offset", (3,)),
+            force_limit=s.number("force_limit"),
+            noise_std=s.positive("noise_std", 3, allow_zero=True))
 
-    p = _get(raw, "planner", "rig")
+    p = root.node("planner")
     planner = PlannerDefaults(
-        m_vd=positive_vector(p["m_vd"], 3, "planner.m_vd"),
-        b_vd_per_m_vd=float(p["b_vd_per_m_vd"]),
-        k_vd=positive_vector(p["k_vd"], 3, "planner.k_vd", allow_zero=True),
-        k_hat_s_la=positive_vector(p["k_hat_s_la"], 3, "planner.k_hat_s_la"),
-        k_f=positive_vector(p["k_f"], 3, "planner.k_f", allow_zero=True),
-        f_hd_ua=frozen_array(p["f_hd_ua"], (3,), "planner.f_hd_ua"),
-        m_xi=positive_vector(p["m_xi"], N_JOINTS, "planner.m_xi"),
-        b_xi=positive_vector(p["b_xi"], N_JOINTS, "planner.b_xi", allow_zero=True),
-        human_acc_cutoff=float(p["human_acc_cutoff"]),
-        jacobian_damping=float(p["jacobian_damping"]))
-    c = _get(raw, "current_loop", "rig")
+        m_vd=p.positive("m_vd", 3),
+        b_vd_per_m_vd=p.number("b_vd_per_m_vd"),
+        k_vd=p.positive("k_vd", 3, allow_zero=True),
+        k_hat_s_la=p.positive("k_hat_s_la", 3),
+        k_f=p.positive("k_f", 3, allow_zero=True),
+        f_hd_ua=p.array("f_hd_ua", (3,)),
+        m_xi=p.positive("m_xi", N_JOINTS),
+        b_xi=p.positive("b_xi", N_JOINTS, allow_zero=True),
+        human_acc_cutoff=p.number("human_acc_cutoff"),
+        jacobian_damping=p.number("jacobian_damping"))
+    c = root.node("current_loop")
     current = CurrentLoopDefaults(
-        mode=str(c["mode"]), omega_c=float(c["omega_c"]),
-        omega_oc_per_omega_n=float(c["omega_oc_per_omega_n"]),
-        position_bandwidth=float(c["position_bandwidth"]),
-        position_phase_margin_deg=float(c["position_phase_margin_deg"]))
+        mode=c.text("mode"), omega_c=c.number("omega_c"),
+        omega_oc_per_omega_n=c.number("omega_oc_per_omega_n"),
+        position_bandwidth=c.number("position_bandwidth"),
+        position_phase_margin_deg=c.number("position_phase_margin_deg"))
     return RigConfig(
-        t_s=float(_get(_get(raw, "control", "rig"), "t_s", "control")),
-        gravity=frozen_array(_get(raw, "gravity", "rig"), (3,), "gravity"),
-        dh=dh, beta=float(_get(raw, "beta", "rig")),
-        q_0=frozen_array(_get(raw, "q_0", "rig"), (N_JOINTS,), "q_0"),
+        t_s=root.node("control").number("t_s"),
+        gravity=root.array("gravity", (3,)),
+        dh=dh, beta=root.number("beta"),
+        q_0=root.array("q_0", (N_JOINTS,)),
         links=tuple(links), joints=joints, drives=tuple(drives), torque_sensors=torque,
         upper_arm=support("upper_arm"), lower_arm=support("lower_arm"),
         planner=planner, current_loop=current, source=source)
@@ -332,9 +424,9 @@ def _load_cached(path: str) -> RigConfig:
         raise ConfigError(f"rig configuration {path} is not valid YAML: {exc}") from exc
     try:
         return _parse(raw, path)
+    except ConfigError as exc:
+        raise ConfigError(f"rig configuration {path}: {exc}") from exc
     except (KeyError, TypeError, ValueError) as exc:
-        if isinstance(exc, ConfigError):
-            raise
         raise ConfigError(f"rig configuration {path}: malformed entry ({exc!r})") from exc
 
 
@@ -343,4 +435,5 @@ def load_rig(path: str | Path | None = None) -> RigConfig:
 
     Raises ConfigError with the offending key when the file is missing or wrong.
     """
-    return _load_cached(str(Path(path) if path is not None else default_rig_path()))
+    # Resolved, so the cache cannot confuse two relative paths from different directories.
+    return _load_cached(str(Path(path).resolve() if path is not None else default_rig_path()))

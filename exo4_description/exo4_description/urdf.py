@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from .config import RigConfig, load_rig
+from .errors import ConfigError
 
 __all__ = ["build_urdf", "main", "BASE_FRAME", "UPPER_ARM_FRAME", "LOWER_ARM_FRAME"]
 
@@ -34,8 +35,37 @@ def _origin(xyz: tuple[float, float, float], rpy: tuple[float, float, float]) ->
             f'rpy="{" ".join(_f(v) for v in rpy)}"/>')
 
 
+UPPER_ARM_PARENT = "sigma_2p"   # Sigma'_2, row 3 of Table A1
+
+
+def _check_tree(rig: RigConfig) -> None:
+    """The dh rows must form the tree this module turns into joints (ConfigError if not)."""
+    known = {BASE_FRAME}
+    parent_of_joint: dict[int, str] = {}
+    for row in rig.dh:
+        if row.parent not in known:
+            raise ConfigError(f"dh row {row.frame}: parent {row.parent!r} is neither "
+                              f"{BASE_FRAME!r} nor the frame of an earlier row")
+        # One revolute joint per q_i: every row that q_i turns must start from the same frame.
+        first = parent_of_joint.setdefault(row.joint, row.parent)
+        if first != row.parent:
+            raise ConfigError(f"dh row {row.frame}: joint q{row.joint + 1} already turns rows "
+                              f"from {first!r}, not from {row.parent!r}")
+        known.add(row.frame)
+    missing = sorted(set(range(len(rig.joints.name))) - set(parent_of_joint))
+    if missing:
+        raise ConfigError(f"dh: no row is turned by joint(s) {[f'q{i + 1}' for i in missing]}")
+    for frame in (UPPER_ARM_PARENT, LOWER_ARM_FRAME):
+        if frame not in known:
+            raise ConfigError(f"dh: frame {frame!r} is required, got {sorted(known)}")
+
+
 def build_urdf(rig: RigConfig) -> str:
-    """The URDF text of the rig, with joints q1..q4 in D-H angles (eq. 1)."""
+    """The URDF text of the rig, with joints q1..q4 in D-H angles (eq. 1).
+
+    Raises ConfigError when the dh rows do not form a tree rooted at `base`.
+    """
+    _check_tree(rig)
     inertial = {link.frame: link for link in rig.links}
     body_of_joint: dict[int, str] = {}
     out = ['<?xml version="1.0"?>',
@@ -80,7 +110,7 @@ def build_urdf(rig: RigConfig) -> str:
         fixed(body_of_joint[j], row.frame, (row.a, 0.0, row.d), (row.alpha, 0.0, 0.0))
         link(row.frame)
     # Sigma_ua is Sigma'_2 rotated by beta about Y'_2 (Table A1 footnote).
-    fixed("sigma_2p", UPPER_ARM_FRAME, (0.0, 0.0, 0.0), (0.0, rig.beta, 0.0))
+    fixed(UPPER_ARM_PARENT, UPPER_ARM_FRAME, (0.0, 0.0, 0.0), (0.0, rig.beta, 0.0))
     link(UPPER_ARM_FRAME)
     out.append("</robot>")
     return "\n".join(out) + "\n"

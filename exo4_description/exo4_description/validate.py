@@ -14,7 +14,10 @@ __all__ = ["as_vector", "frozen_array", "positive_vector"]
 
 def as_vector(value: ArrayLike, n: int, name: str) -> NDArray[np.float64]:
     """Return `value` as a finite float64 vector of length `n`, or raise InputError."""
-    arr = np.asarray(value, dtype=np.float64)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected numbers of shape ({n},), got {value!r}") from exc
     if arr.shape != (n,):
         raise InputError(f"{name}: expected shape ({n},), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
