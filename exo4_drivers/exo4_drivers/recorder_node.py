@@ -1,0 +1,679 @@
+"""trial_recorder: records a trial's topics, parameter snapshots and metadata into a bag.
+
+What it writes (a rosbag2 directory, sqlite3, version 9, see exo4_drivers.bagio):
+
+- every topic of `topics` (default: topics.LOOP_TOPICS, relative to the namespace) with
+  its real message type, from the serialized messages as received (raw subscriptions:
+  no deserialising);  the contract's types are known, so those subscriptions exist from
+  the first moment; any other topic is subscribed once the graph shows its type;
+- `trial/metadata` (std_msgs/String, JSON): stiffness, impedance, compensator, trial
+  type, seed and software version, from the parameters and/or `trial_metadata` (a JSON
+  object), plus the recorder's own settings;
+- `trial/parameters` (std_msgs/String, JSON): every node's parameters in the namespace,
+  via the standard list_parameters/get_parameters services, `snapshot_delay` s after the
+  start and again at the stop (each bounded by `snapshot_timeout`);
+- the last of each JSON copied into metadata.yaml's custom_data (`exo4.trial`,
+  `exo4.parameters`).
+
+It never overwrites: an existing `output` is refused (exit status 1) unless `numbered`
+picks output_1, output_2...  On SIGINT or SIGTERM it takes what is still queued, takes
+the stop snapshot, commits and writes metadata.yaml (a second signal skips the drain and
+the snapshot).  A SIGKILL loses only what came after the last commit (every
+`flush_period` s or `flush_messages` messages); recover a killed bag with
+
+    trial_recorder --reindex BAG
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.metadata
+import json
+import math
+import signal
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import rclpy
+from exo4_description.errors import ConfigError, Exo4Error
+from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
+from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, format_help
+from exo4_description.ros.qos import (
+    CLOCK_QOS,
+    DIAGNOSTICS_QOS,
+    LATCHED_QOS,
+    LOOP_QOS,
+    STOP_EVENT_QOS,
+)
+from exo4_description.ros.spin import SPIN_TIMEOUT, help_requested, make_executor
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.client import Client
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import Executor
+from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+from rosbags.interfaces import Qos
+
+from exo4_description import topics as contract
+from exo4_drivers import bagio
+
+__all__ = ["NODE_NAME", "CONTRACT_TYPES", "SPECS", "RecorderParams", "TrialRecorder",
+           "ParameterSnapshot", "main"]
+
+NODE_NAME = "trial_recorder"
+
+# The topic contract's types (exo4_description.topics), so that those subscriptions
+# exist before any publisher does and the first samples are not missed.
+CONTRACT_TYPES: Mapping[str, str] = {
+    contract.JOINT_RAW: "sensor_msgs/msg/JointState",
+    contract.SUPPORT_RAW: "sensor_msgs/msg/JointState",
+    contract.DRIVE_COMMAND: "sensor_msgs/msg/JointState",
+    contract.DRIVE_ENABLE: "std_msgs/msg/Bool",
+    contract.JOINT_STATES: "sensor_msgs/msg/JointState",
+    contract.UPPER_ARM_FORCE: "geometry_msgs/msg/WrenchStamped",
+    contract.LOWER_ARM_FORCE: "geometry_msgs/msg/WrenchStamped",
+    contract.JOINT_REFERENCE: "trajectory_msgs/msg/JointTrajectory",
+    contract.HUMAN_POSITION_ESTIMATE: "geometry_msgs/msg/PointStamped",
+    contract.CURRENT_COMMAND: "sensor_msgs/msg/JointState",
+    contract.TRUE_HUMAN_POSITION: "geometry_msgs/msg/PointStamped",
+    contract.EMERGENCY_STOP: "std_msgs/msg/Bool",
+    contract.PROTECTIVE_STOP: "std_msgs/msg/String",
+    contract.CLOCK: "rosgraph_msgs/msg/Clock",
+    contract.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+}
+
+# The publishers' QoS of the contract (exo4_description.ros.qos); the default is LOOP_QOS.
+_CONTRACT_QOS: Mapping[str, QoSProfile] = {
+    contract.DRIVE_ENABLE: LATCHED_QOS, contract.EMERGENCY_STOP: LATCHED_QOS,
+    contract.PROTECTIVE_STOP: STOP_EVENT_QOS, contract.CLOCK: CLOCK_QOS,
+    contract.DIAGNOSTICS: DIAGNOSTICS_QOS,
+}
+
+SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("output", "", "bag directory to create; empty: trial_<UTC date-time> in the "
+              "working directory [path]", read_only=True),
+    ParamSpec("numbered", False, "when `output` exists, record into output_1, output_2, ... "
+              "instead of refusing [bool]", read_only=True),
+    ParamSpec("queue_depth", 1000, "subscription queue per topic: 1 s of a 1 kHz topic "
+              "while the recorder is busy committing [messages]", bounds=(10, 100_000),
+              read_only=True),
+    ParamSpec("flush_period", 0.25, "commit period; a SIGKILL loses at most this much data "
+              "[s]", bounds=(0.01, 10.0), read_only=True),
+    ParamSpec("flush_messages", 2500, "commit after this many messages at the latest; "
+              "the SIGKILL loss bound in messages [messages]", bounds=(1, 1_000_000),
+              read_only=True),
+    ParamSpec("snapshot_delay", 1.0, "delay from the start to the first parameter snapshot "
+              "(lets the trial's nodes come up) [s]", bounds=(0.0, 600.0), read_only=True),
+    ParamSpec("snapshot_timeout", 2.0, "time limit of one parameter snapshot; nodes that "
+              "have not answered by then are listed as unreachable [s]",
+              bounds=(0.1, 60.0), read_only=True),
+    ParamSpec("drain_timeout", 0.5, "at the stop, at most this long taking messages still "
+              "queued (ends earlier after 0.1 s without any) [s]", bounds=(0.0, 10.0),
+              read_only=True),
+    ParamSpec("discovery_period", 0.5, "how often topics of unknown type are looked up in "
+              "the graph [s]", bounds=(0.05, 10.0), read_only=True),
+    ParamSpec("stiffness", 0.0, "trial metadata: support stiffness k_s_la_i; 0 = not given "
+              "[N/m]", bounds=(0.0, 1.0e6), read_only=True),
+    ParamSpec("impedance", 0.0, "trial metadata: desired mass m_vd_i of the impedance; "
+              "0 = not given [kg]", bounds=(0.0, 1.0e3), read_only=True),
+    ParamSpec("compensator", "", "trial metadata: dob_dltc, sltc or none; empty = not "
+              "given [-]", read_only=True),
+    ParamSpec("trial_type", "", "trial metadata: e.g. kuka_circle, step; empty = not given "
+              "[-]", read_only=True),
+    ParamSpec("seed", -1, "trial metadata: the trial's random seed; -1 = not given [-]",
+              bounds=(-1, 2 ** 31 - 1), read_only=True),
+    ParamSpec("software_version", "", "trial metadata: software version; empty = the "
+              "installed exo4 package versions [-]", read_only=True),
+    ParamSpec("trial_metadata", "", "trial metadata as a JSON object (any further keys); a "
+              "key also given as a parameter must agree with it [JSON]", read_only=True),
+)
+
+# Parameters that are trial metadata, with the value meaning "not given".
+_META_UNSET: Mapping[str, ParamValue] = {
+    "stiffness": 0.0, "impedance": 0.0, "compensator": "", "trial_type": "", "seed": -1,
+    "software_version": "",
+}
+
+
+@dataclass(frozen=True)
+class RecorderParams:
+    """The recorder's parameters (all read-only: they shape the bag)."""
+
+    output: str
+    numbered: bool
+    queue_depth: int
+    flush: bagio.FlushPolicy
+    snapshot_delay: float      # s
+    snapshot_timeout: float    # s
+    drain_timeout: float       # s
+    discovery_period: float    # s
+    metadata: Mapping[str, Any]
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, ParamValue]) -> RecorderParams:
+        """Build from the ParameterSet values; ConfigError on inconsistent metadata."""
+        v: Mapping[str, Any] = values   # ParameterSet has checked each type
+        try:
+            flush = bagio.FlushPolicy(period=float(v["flush_period"]),
+                                      max_messages=int(v["flush_messages"]))
+        except bagio.BagError as exc:
+            raise ConfigError(str(exc)) from exc
+        return cls(output=str(v["output"]), numbered=bool(v["numbered"]),
+                   queue_depth=int(v["queue_depth"]), flush=flush,
+                   snapshot_delay=float(v["snapshot_delay"]),
+                   snapshot_timeout=float(v["snapshot_timeout"]),
+                   drain_timeout=float(v["drain_timeout"]),
+                   discovery_period=float(v["discovery_period"]),
+                   metadata=trial_metadata(values))
+
+
+def trial_metadata(values: Mapping[str, ParamValue]) -> dict[str, Any]:
+    """The trial metadata: `trial_metadata` JSON merged with the metadata parameters.
+
+    A parameter left at its "not given" value adds nothing; one that is given must agree
+    with the same key in the JSON (ConfigError otherwise).  `software_version` defaults
+    to the installed exo4 package versions.
+    """
+    text = str(values.get("trial_metadata", ""))
+    meta: dict[str, Any] = {}
+    if text.strip():
+        try:
+            parsed = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ConfigError(f"trial_metadata: not valid JSON ({exc}); expected an object "
+                              f"such as '{{\"trial_type\": \"kuka_circle\"}}'") from exc
+        if not isinstance(parsed, dict):
+            raise ConfigError(f"trial_metadata: expected a JSON object, got {text!r}")
+        meta.update(parsed)
+    for key, unset in _META_UNSET.items():
+        value = values.get(key, unset)
+        if value == unset:
+            continue
+        if key in meta and meta[key] != value:
+            raise ConfigError(f"trial metadata {key!r}: the parameter says {value!r} but "
+                              f"trial_metadata says {meta[key]!r}; give it once")
+        meta[key] = value
+    if "software_version" not in meta:
+        meta["software_version"] = _software_version()
+    return meta
+
+
+def _software_version() -> str:
+    """`exo4_description 0.1.0, exo4_drivers 0.1.0, ...` of what is installed."""
+    found = []
+    for pkg in ("exo4_description", "exo4_control", "exo4_drivers", "exo4_sim"):
+        try:
+            found.append(f"{pkg} {importlib.metadata.version(pkg)}")
+        except importlib.metadata.PackageNotFoundError:
+            continue
+    return ", ".join(found) or "unknown"
+
+
+def _to_bag_qos(profile: QoSProfile) -> Qos:
+    """The rosbags record of an rclpy profile (stored as the topic's offered QoS)."""
+    return bagio.qos(reliable=profile.reliability == ReliabilityPolicy.RELIABLE,
+                     depth=int(profile.depth),
+                     transient_local=profile.durability == DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def _subscription_qos(offered: QoSProfile, depth: int) -> QoSProfile:
+    """Matches a publisher offering `offered`, with a deep keep-last queue."""
+    return QoSProfile(reliability=offered.reliability, durability=offered.durability,
+                      history=HistoryPolicy.KEEP_LAST, depth=depth)
+
+
+def _message_class(msgtype: str) -> Any:
+    """The rclpy message class of `pkg/msg/Type` (ConfigError if it is not installed)."""
+    try:
+        pkg, kind, name = msgtype.split("/")
+        return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+    except (ValueError, ImportError, AttributeError) as exc:
+        raise ConfigError(f"message type {msgtype!r} is not installed for Python") from exc
+
+
+def _jsonable(value: Any) -> Any:
+    """A parameter value as plain JSON (arrays as lists, bytes as ints)."""
+    if isinstance(value, bytes | bytearray):
+        return list(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, list | tuple) or hasattr(value, "tolist"):
+        seq = value.tolist() if hasattr(value, "tolist") else value
+        return [_jsonable(v) for v in seq]
+    return value
+
+
+class ParameterSnapshot:
+    """Every node's parameters in a namespace, fetched asynchronously with a deadline.
+
+    `poll()` (from a timer, or from the stop loop) calls the services once they are
+    discovered; `done` once every node answered or the deadline passed.
+    """
+
+    def __init__(self, node: Node, *, when: str, namespace: str, timeout: float) -> None:
+        self._node = node
+        self.when = when
+        self.stamp_ns = node.get_clock().now().nanoseconds
+        self._deadline = time.monotonic() + timeout
+        self._clients: dict[str, tuple[Client, Client]] = {}
+        self._pending: dict[str, Future] = {}
+        self._state: dict[str, str] = {}        # node -> waiting | listing | getting | ok
+        self._names: dict[str, list[str]] = {}
+        self.nodes: dict[str, dict[str, Any]] = {}
+        own = node.get_fully_qualified_name()
+        for name, ns in node.get_node_names_and_namespaces():
+            full = (ns.rstrip("/") + "/" + name) if ns != "/" else "/" + name
+            inside = ns == namespace or ns.startswith(namespace.rstrip("/") + "/")
+            if not inside or name.startswith("_") or full in self._clients:
+                continue
+            if full == own:
+                own_params: Mapping[str, Any] = node.get_parameters_by_prefix("")
+                self.nodes[full] = {key: _jsonable(param.value)
+                                    for key, param in sorted(own_params.items())}
+                continue
+            self._clients[full] = (
+                node.create_client(ListParameters, f"{full}/list_parameters"),
+                node.create_client(GetParameters, f"{full}/get_parameters"))
+            self._state[full] = "waiting"
+
+    @property
+    def done(self) -> bool:
+        """Every node answered, or the deadline passed."""
+        return all(s == "ok" for s in self._state.values()) or \
+            time.monotonic() >= self._deadline
+
+    def poll(self) -> None:
+        """Advance each node's query (non-blocking)."""
+        if time.monotonic() >= self._deadline:
+            return
+        for full, (lister, getter) in self._clients.items():
+            state = self._state[full]
+            if state == "waiting" and lister.service_is_ready():
+                self._pending[full] = lister.call_async(ListParameters.Request(depth=0))
+                self._state[full] = "listing"
+            elif state == "listing" and self._pending[full].done():
+                result = self._pending[full].result()
+                names = list(result.result.names) if result is not None else []
+                self._names[full] = names
+                if not names:
+                    self.nodes[full] = {}
+                    self._state[full] = "ok"
+                elif getter.service_is_ready():
+                    self._pending[full] = getter.call_async(GetParameters.Request(names=names))
+                    self._state[full] = "getting"
+            elif state == "getting" and self._pending[full].done():
+                reply = self._pending[full].result()
+                values = list(reply.values) if reply is not None else []
+                self.nodes[full] = {
+                    n: _jsonable(parameter_value_to_python(v))
+                    for n, v in zip(self._names[full], values, strict=False)
+                    if v.type != ParameterType.PARAMETER_NOT_SET}
+                self._state[full] = "ok"
+
+    def result(self) -> dict[str, Any]:
+        """The snapshot as JSON-ready data."""
+        return {"when": self.when, "stamp_ns": self.stamp_ns,
+                "nodes": {k: self.nodes[k] for k in sorted(self.nodes)},
+                "unreachable": sorted(k for k, s in self._state.items() if s != "ok")}
+
+    def destroy(self) -> None:
+        """Drop the service clients."""
+        for lister, getter in self._clients.values():
+            self._node.destroy_client(lister)
+            self._node.destroy_client(getter)
+        self._clients.clear()
+
+
+class TrialRecorder(Node):
+    """The trial recorder node (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self._params = ParameterSet(self, SPECS, build=RecorderParams.from_values)
+        p = self._params.value
+        # Declared here, not in SPECS: ParamSpec arrays have a fixed length.
+        self.declare_parameter(
+            "topics", list(contract.LOOP_TOPICS), ParameterDescriptor(
+                type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+                description="topics to record, relative to the namespace (or absolute) "
+                            "[names]"))
+        topic_names: Any = self.get_parameter("topics").value
+        requested = [str(t) for t in topic_names]
+        if not requested:
+            raise ConfigError(f"{NODE_NAME}: `topics` is empty; nothing to record")
+        self._namespace = self.get_namespace()
+        try:
+            resolved = [(t, self.resolve_topic_name(t)) for t in requested]
+        except Exception as exc:  # rclpy raises its own InvalidTopicNameException
+            raise ConfigError(f"{NODE_NAME}: invalid topic name in {requested}: {exc}") \
+                from exc
+
+        path = self._output_path(p)
+        self._bag = bagio.TrialBagWriter(path, flush=p.flush)
+        self._bag.open()
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._handles: dict[str, int] = {}           # absolute topic -> bag handle
+        self._relative: dict[str, str] = {}          # absolute topic -> as requested
+        self._received: list[int] = []               # per handle, DDS messages written
+        self._write_errors = 0
+        self._unknown: dict[str, str] = {}           # absolute -> as requested, type unknown
+        self._subs: list[Any] = []
+        self._meta_handle = self._bag.add_topic(self.resolve_topic_name(bagio.METADATA_TOPIC),
+                                                bagio.STRING_TYPE, offered_qos=(
+                                                    _to_bag_qos(LATCHED_QOS),))
+        self._param_handle = self._bag.add_topic(
+            self.resolve_topic_name(bagio.PARAMETERS_TOPIC), bagio.STRING_TYPE,
+            offered_qos=(_to_bag_qos(LATCHED_QOS),))
+        for rel, absolute in resolved:
+            if absolute in self._relative:
+                raise ConfigError(f"{NODE_NAME}: topic {absolute} is listed twice in `topics`")
+            self._relative[absolute] = rel
+            key = self._contract_key(absolute)
+            if key is None:
+                self._unknown[absolute] = rel
+                continue
+            self._subscribe(absolute, CONTRACT_TYPES[key], _CONTRACT_QOS.get(key, LOOP_QOS),
+                            p.queue_depth)
+
+        self._metadata = dict(p.metadata)
+        self._metadata["recorder"] = {
+            "bag": str(path.resolve()), "namespace": self._namespace,
+            "topics": [self._relative[a] for a in self._relative],
+            "started_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+            "flush_period_s": p.flush.period, "flush_messages": p.flush.max_messages,
+            "sigkill_loss_bound": p.flush.describe(), "queue_depth": p.queue_depth,
+        }
+        self._bag.write_json(self._meta_handle, self.get_clock().now().nanoseconds,
+                             self._metadata)
+
+        self._snapshot: ParameterSnapshot | None = None
+        self._snapshots_written = 0
+        self._start_snapshot_due = time.monotonic() + p.snapshot_delay
+        self._start_snapshot_taken = False
+        self._flush_timer = self.create_timer(p.flush.period, self._flush, clock=self._steady)
+        self._poll_timer = self.create_timer(0.05, self._poll_snapshot, clock=self._steady)
+        self._discovery_timer = self.create_timer(p.discovery_period, self._discover,
+                                                  clock=self._steady)
+        self._diagnostics = DiagnosticsPublisher(self, self._health)
+        self._closed = False
+        self.get_logger().info(
+            f"recording {len(self._handles)} topics to {path} "
+            f"({len(self._unknown)} waiting for their type); {p.flush.describe()}")
+
+    # -- set-up -------------------------------------------------------------------
+
+    @staticmethod
+    def _output_path(p: RecorderParams) -> Path:
+        if p.output:
+            try:
+                return bagio.fresh_bag_path(p.output, numbered=p.numbered)
+            except bagio.BagError as exc:
+                raise ConfigError(f"{NODE_NAME}: {exc}") from exc
+        stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+        return bagio.fresh_bag_path(Path.cwd() / f"trial_{stamp}", numbered=True)
+
+    def _contract_key(self, absolute: str) -> str | None:
+        """The topic contract's name of a resolved topic (relative, or absolute for
+        /clock and /diagnostics), or None if the contract does not know it."""
+        prefix = self._namespace.rstrip("/") + "/"
+        rel = absolute[len(prefix):] if absolute.startswith(prefix) else absolute
+        for key in (rel, absolute):
+            if key in CONTRACT_TYPES:
+                return key
+        return None
+
+    def _subscribe(self, absolute: str, msgtype: str, offered: QoSProfile, depth: int) -> None:
+        msg_class = _message_class(msgtype)
+        handle = self._bag.add_topic(absolute, msgtype, offered_qos=(_to_bag_qos(offered),))
+        self._handles[absolute] = handle
+        while len(self._received) <= handle:
+            self._received.append(0)
+        self._subs.append(self.create_subscription(
+            msg_class, absolute, self._writer_for(handle), _subscription_qos(offered, depth),
+            raw=True))
+
+    def _writer_for(self, handle: int) -> Callable[[bytes], None]:
+        clock, bag, received = self.get_clock(), self._bag, self._received
+
+        def on_message(data: bytes) -> None:
+            try:
+                bag.write(handle, clock.now().nanoseconds, data)
+            except Exception as exc:  # a full disk must not kill the other topics
+                self._write_errors += 1
+                self.get_logger().error(f"bag write failed: {exc}", throttle_duration_sec=5.0)
+                return
+            received[handle] += 1
+
+        return on_message
+
+    # -- timers ---------------------------------------------------------------------
+
+    def _flush(self) -> None:
+        if self._closed:
+            return
+        try:
+            self._bag.flush()
+        except Exception as exc:
+            self._write_errors += 1
+            self.get_logger().error(f"bag commit failed: {exc}", throttle_duration_sec=5.0)
+
+    def _discover(self) -> None:
+        if not self._unknown or self._closed:
+            return
+        graph = dict(self.get_topic_names_and_types())
+        for absolute in list(self._unknown):
+            types = graph.get(absolute)
+            if not types:
+                continue
+            msgtype = types[0]
+            infos = self.get_publishers_info_by_topic(absolute)
+            offered = infos[0].qos_profile if infos else LOOP_QOS
+            try:
+                self._subscribe(absolute, msgtype, offered, self._params.value.queue_depth)
+            except (ConfigError, bagio.BagError) as exc:
+                self.get_logger().error(f"cannot record {absolute}: {exc}")
+            else:
+                self.get_logger().info(f"recording {absolute} ({msgtype})")
+            del self._unknown[absolute]
+
+    def _poll_snapshot(self) -> None:
+        if self._closed:
+            return
+        if self._snapshot is None:
+            if not self._start_snapshot_taken and time.monotonic() >= self._start_snapshot_due:
+                self._start_snapshot_taken = True
+                self._snapshot = ParameterSnapshot(
+                    self, when="start", namespace=self._namespace,
+                    timeout=self._params.value.snapshot_timeout)
+            return
+        self._snapshot.poll()
+        if self._snapshot.done:
+            self._write_snapshot(self._snapshot)
+            self._snapshot = None
+
+    def _write_snapshot(self, snap: ParameterSnapshot) -> None:
+        data = snap.result()
+        snap.destroy()
+        self._bag.write_json(self._param_handle, snap.stamp_ns, data)
+        self._snapshots_written += 1
+        if data["unreachable"]:
+            self.get_logger().warning(f"parameter snapshot ({snap.when}): no answer from "
+                                      f"{data['unreachable']}")
+
+    # -- diagnostics ------------------------------------------------------------------
+
+    def counts(self) -> dict[str, int]:
+        """Messages received and written per recorded topic (as requested, e.g. relative)."""
+        return {self._relative[a]: self._received[h] for a, h in self._handles.items()}
+
+    def committed_counts(self) -> dict[str, int]:
+        """Messages per recorded topic that are committed (would survive a SIGKILL)."""
+        committed = self._bag.committed_counts()
+        return {self._relative[a]: committed[a] for a in self._handles}
+
+    @property
+    def bag_path(self) -> Path:
+        """The bag being written."""
+        return self._bag.path
+
+    def _health(self) -> Health:
+        values: dict[str, Any] = {"bag": str(self._bag.path),
+                                  "received": sum(self._received),
+                                  "on disk": sum(self.committed_counts().values()),
+                                  "pending": self._bag.pending,
+                                  "write errors": self._write_errors,
+                                  "parameter snapshots": self._snapshots_written}
+        if self._unknown:
+            values["waiting for type"] = sorted(self._unknown.values())
+        for rel, n in self.counts().items():
+            values[f"count {rel}"] = n
+        for rel, n in self.committed_counts().items():
+            values[f"on disk {rel}"] = n
+        if self._write_errors:
+            return Health(Level.ERROR, f"{self._write_errors} bag write errors", values)
+        if self._unknown:
+            return Health(Level.WARN, f"{len(self._unknown)} topics not yet seen (type "
+                                      f"unknown)", values)
+        return Health(Level.OK, f"recording {len(self._handles)} topics", values)
+
+    # -- stop ---------------------------------------------------------------------------
+
+    def finish(self, executor: Executor, *, hurry: Callable[[], bool] = lambda: False) -> Path:
+        """The orderly stop: drain the queues, take the stop snapshot, close the bag.
+
+        Spins `executor` (which holds this node) for at most drain_timeout +
+        snapshot_timeout s; `hurry()` true skips what is left of both.
+        """
+        if self._closed:
+            return self._bag.path
+        p = self._params.value
+        for timer in (self._discovery_timer, self._poll_timer):
+            self.destroy_timer(timer)
+        # Drain: take what DDS still holds, until 0.1 s pass without a new message.
+        deadline = time.monotonic() + p.drain_timeout
+        last_total, quiet_since = sum(self._received), time.monotonic()
+        while time.monotonic() < deadline and not hurry():
+            executor.spin_once(timeout_sec=0.02)
+            total = sum(self._received)
+            if total != last_total:
+                last_total, quiet_since = total, time.monotonic()
+            elif time.monotonic() - quiet_since >= 0.1:
+                break
+        if self._snapshot is not None:       # an unfinished start snapshot
+            self._snapshot.destroy()
+            self._snapshot = None
+        if not hurry() and self.context.ok():
+            snap = ParameterSnapshot(self, when="stop", namespace=self._namespace,
+                                     timeout=p.snapshot_timeout)
+            while not snap.done and not hurry():
+                snap.poll()
+                executor.spin_once(timeout_sec=0.02)
+            self._write_snapshot(snap)
+        return self._close()
+
+    def _close(self) -> Path:
+        self._closed = True
+        path = self._bag.close()
+        counts = ", ".join(f"{k}={v}" for k, v in self.counts().items())
+        self.get_logger().info(f"closed {path}: {sum(self._received)} messages "
+                               f"({counts}); {self._snapshots_written} parameter snapshots")
+        return path
+
+    def destroy_node(self) -> None:
+        """Closes the bag first if `finish` did not run (data received so far is kept)."""
+        if not getattr(self, "_closed", True):
+            try:
+                self._close()
+            except Exception as exc:
+                self.get_logger().error(f"closing the bag failed: {exc}")
+        super().destroy_node()
+
+
+class _StopSignals:
+    """SIGINT/SIGTERM handlers that only count: the context must stay up for the stop
+    snapshot (rclpy's own handlers would shut it down at once)."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> _StopSignals:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        self.count += 1
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def _parse_cli(extra: Sequence[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog=NODE_NAME, add_help=False)
+    parser.add_argument("--reindex", metavar="BAG", type=Path)
+    return parser.parse_args(list(extra))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the recorder (exit status 0 after SIGINT/SIGTERM, 1 on a refused start), or
+    `--reindex BAG` to recover a killed bag without ROS."""
+    wants_help, extra = help_requested(args)
+    if wants_help:
+        print(format_help(NODE_NAME, __doc__ or "", SPECS))
+        print("  topics (string[], default topics.LOOP_TOPICS, read-only)\n"
+              "      topics to record, relative to the namespace (or absolute)\n\n"
+              f"usage: {NODE_NAME} --reindex BAG   (recover a killed bag: metadata.yaml)")
+        return 0
+    try:
+        cli = _parse_cli(extra)
+    except SystemExit:
+        print(f"{NODE_NAME}: unknown arguments {list(extra)}; see {NODE_NAME} --help",
+              file=sys.stderr)
+        return 2
+    if cli.reindex is not None:
+        try:
+            meta = bagio.reindex_bag(cli.reindex)
+        except bagio.BagError as exc:
+            print(f"{NODE_NAME}: {exc}", file=sys.stderr)
+            return 1
+        print(f"{NODE_NAME}: recovered {cli.reindex}: wrote {meta}")
+        return 0
+
+    ros_args = None if args is None else list(args)
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
+    node: TrialRecorder | None = None
+    status = 0
+    with _StopSignals() as stop:
+        try:
+            node = TrialRecorder()
+            executor = make_executor(context=node.context)
+            executor.add_node(node)
+            while stop.count == 0 and node.context.ok():
+                executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+            node.finish(executor, hurry=lambda: stop.count > 1)
+            executor.shutdown()
+        except Exo4Error as exc:
+            print(f"{NODE_NAME}: {exc}", file=sys.stderr)
+            status = 1
+        finally:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
