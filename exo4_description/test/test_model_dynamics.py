@@ -189,3 +189,20 @@ def test_gravity_torque_is_linear_in_gravity(scale: float) -> None:
     np.testing.assert_allclose(scaled.gravity_torque(q),
                                scale * model_with((0.0, -G, -G)).gravity_torque(q),
                                rtol=1e-12, atol=1e-12)
+
+
+def test_table_a2_reading_is_the_only_physical_one() -> None:
+    """Why Table A2 is read about the CoG with the printed entries as tensor entries:
+    as printed, every tensor is positive definite and meets the triangle inequality; with
+    the off-diagonal signs flipped link 4 breaks it; read about the frame origin, moving
+    the tensors to the CoG leaves none of them positive definite (README, Table A2)."""
+    flip = np.array([[1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]])
+    for frame, (mass, com, _) in TABLE_A2.items():
+        I = inertia_tensor(frame)
+        eig = np.linalg.eigvalsh(I)
+        assert eig[0] > 0 and eig[0] + eig[1] > eig[2], frame
+        c = np.array(com)
+        about_origin_moved_to_cog = I - mass * (c @ c * np.eye(3) - np.outer(c, c))
+        assert np.linalg.eigvalsh(about_origin_moved_to_cog)[0] < 0, frame
+    eig4 = np.linalg.eigvalsh(inertia_tensor("sigma_la") * flip)
+    assert eig4[0] + eig4[1] < eig4[2]
