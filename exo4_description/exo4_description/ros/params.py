@@ -104,7 +104,8 @@ class ParamSpec:
 
     `description` should end with the unit in brackets, e.g. "[rad/s]".  `bounds` is an
     inclusive (low, high) range, element-wise for arrays; `length` the exact array length
-    (default: the default's length); `choices` the allowed strings.
+    (default: the default's length, unless `any_length`); `choices` the allowed strings
+    (of a string or, element-wise, of a string array).
     """
 
     name: str
@@ -114,6 +115,7 @@ class ParamSpec:
     read_only: bool = False
     length: int | None = None
     choices: tuple[str, ...] | None = None
+    any_length: bool = False
 
     def __post_init__(self) -> None:
         if not self.name or " " in self.name:
@@ -122,14 +124,15 @@ class ParamSpec:
             object.__setattr__(self, "default", tuple(self.default))
         kind = _kind_of(self.default)
         object.__setattr__(self, "default", _normalise(self.default, kind))
-        if kind in _ARRAY_KINDS.values() and self.length is None:
+        if kind in _ARRAY_KINDS.values() and self.length is None and not self.any_length:
             object.__setattr__(self, "length", len(self.default))  # type: ignore[arg-type]
         if self.bounds is not None:
             low, high = self.bounds
             if kind not in _NUMERIC or not low <= high:
                 raise ConfigError(f"ParamSpec {self.name}: bounds need a numeric parameter "
                                   f"and low <= high, got {self.bounds}")
-        if self.choices is not None and kind != Parameter.Type.STRING:
+        if self.choices is not None and kind not in (Parameter.Type.STRING,
+                                                     Parameter.Type.STRING_ARRAY):
             raise ConfigError(f"ParamSpec {self.name}: choices need a string parameter")
         reason = self.check(self.default)
         if reason is not None:
@@ -183,8 +186,8 @@ class ParamSpec:
             if self.bounds is not None and not self.bounds[0] <= item <= self.bounds[1]:
                 return (f"{self.name}: {item!r} is outside the allowed range "
                         f"[{self.bounds[0]}, {self.bounds[1]}]")
-        if self.choices is not None and value not in self.choices:
-            return f"{self.name}: expected one of {list(self.choices)}, got {value!r}"
+            if self.choices is not None and item not in self.choices:
+                return f"{self.name}: expected one of {list(self.choices)}, got {item!r}"
         return None
 
 

@@ -1,0 +1,120 @@
+"""The hardware backend interface of drive_io: where raw joint samples come from and
+where the supervised i_r goes.  No rclpy here; a backend that needs ROS gets its node
+from its own constructor (see exo4_drivers.topic_backend).
+
+A backend for the real rig (Humusoft MF634 cards read by a real-time thread, a CANopen
+master, ...) implements `HardwareBackend` and is added to `drive_io_node.BACKENDS`; the
+node, the supervisor and every topic stay as they are.  Contract:
+
+- `start(on_sample)`: begin acquisition.  Call `on_sample()` in the executor's thread
+  (e.g. from a timer or a guard condition) whenever a new sample can be `read()`.
+- `read()`: the newest unread `RawJointSample` (encoder counts, torque-sensor volts,
+  stamp), or None.  Counts are the encoders' counts as float64 (eq. 1: counts ->
+  q_m -> q), volts the conditioned torque-sensor outputs.
+- `write(i_r, stamp_ns)`: set the four drives' current references (V, already
+  saturated at +/-v_c_max by the supervisor) for the sample stamped `stamp_ns`.
+- `enable()` / `disable()`: the drives' enable line(s).  `disable()` must leave the
+  drives unable to produce torque (ESCON: Enable input low) whatever `write` does.
+- `estop_active()`: the state of a hardware emergency-stop line (True = pressed).  It is
+  polled on every sample; the hardware e-stop must *also* cut the drives' power or enable
+  in hardware - this input only lets the software latch and report it (README).
+- `close()`: release the hardware; leave the drives disabled.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from exo4_description.config import N_JOINTS
+
+from .errors import BackendError, SampleError
+
+__all__ = ["RawJointSample", "HardwareBackend", "DaqBackend"]
+
+Vec = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RawJointSample:
+    """One raw joint sample: counts (4,), torque-sensor volts (4,) V, stamp in ns."""
+
+    counts: Vec
+    volts: Vec
+    stamp_ns: int
+
+    def __post_init__(self) -> None:
+        if self.counts.shape != (N_JOINTS,) or self.volts.shape != (N_JOINTS,):
+            raise SampleError(f"raw joint sample: expected counts and volts of shape "
+                              f"({N_JOINTS},), got {self.counts.shape} and {self.volts.shape}")
+
+
+class HardwareBackend(ABC):
+    """See the module docstring for the contract."""
+
+    name: str = "abstract"
+
+    @abstractmethod
+    def start(self, on_sample: Callable[[], None]) -> None:
+        """Begin acquisition; call on_sample() whenever read() has a new sample."""
+
+    @abstractmethod
+    def read(self) -> RawJointSample | None:
+        """The newest unread sample, or None."""
+
+    @abstractmethod
+    def write(self, i_r: Vec, stamp_ns: int) -> None:
+        """Write the supervised current references (4,) V for the sample `stamp_ns`."""
+
+    @abstractmethod
+    def enable(self) -> None:
+        """Drive enable line(s) on."""
+
+    @abstractmethod
+    def disable(self) -> None:
+        """Drive enable line(s) off (no torque whatever write() does)."""
+
+    @abstractmethod
+    def estop_active(self) -> bool:
+        """True while the hardware emergency stop is pressed."""
+
+    def close(self) -> None:
+        """Release the hardware; the default just disables the drives."""
+        self.disable()
+
+
+class DaqBackend(HardwareBackend):
+    """Placeholder for the rig's data-acquisition backend: not implemented.
+
+    It refuses to start so that a rig launch never runs on a silent stub; implement the
+    contract above for the installed I/O (see exo4_drivers/README.md).
+    """
+
+    name = "daq"
+
+    def __init__(self) -> None:
+        raise BackendError("backend 'daq' is a placeholder: no data-acquisition backend is "
+                           "implemented yet; implement exo4_drivers.backend.HardwareBackend "
+                           "for the rig's I/O cards (README, 'Hardware backend')")
+
+    def start(self, on_sample: Callable[[], None]) -> None:  # pragma: no cover
+        raise BackendError("not implemented")
+
+    def read(self) -> RawJointSample | None:  # pragma: no cover
+        raise BackendError("not implemented")
+
+    def write(self, i_r: Vec, stamp_ns: int) -> None:  # pragma: no cover
+        raise BackendError("not implemented")
+
+    def enable(self) -> None:  # pragma: no cover
+        raise BackendError("not implemented")
+
+    def disable(self) -> None:  # pragma: no cover
+        raise BackendError("not implemented")
+
+    def estop_active(self) -> bool:  # pragma: no cover
+        raise BackendError("not implemented")

@@ -1,0 +1,431 @@
+"""drive_io: encoders, joint torque sensors and the drive supervisor of the four CCDC drives.
+
+On every raw joint sample (hw/joint_raw from the simulated rig, or the hardware backend)
+it publishes joint_states at once: q (rad, D-H, eq. 1), dq (rad/s, filtered difference),
+tau_L (Nm), stamped with the raw sample's stamp.  On every current_command (effort = i_r
+in V, stamped with the joint_states stamp it answers) it runs the supervisor (non-finite
+check, saturation at +/-v_c_max, watchdog) and writes hw/drive_command with that stamp.
+While disabled or stopped it answers every raw sample at once with zero i_r, so a
+lockstep plant keeps stepping.  Each raw sample is answered at most once.
+
+Stops are latched until ~/enable (std_srvs/Trigger), which re-arms only if the cause is
+gone.  Inputs that stop: emergency_stop (std_msgs/Bool, latched, True = stop),
+~/emergency_stop (Trigger), protective_stop (std_msgs/String "name: value ..." from
+any node), the backend's hardware e-stop line, and the sample checks (non-finite
+sensors, joint range, velocity, torque).  ~/disable disables without a trip.
+
+Watchdog: counted in raw samples (a sample more than watchdog_periods after the one the
+last accepted command answered trips it), so it means the same in lockstep (sim time)
+and free-running (t_s), and a paused simulation does not trip it.  A wall-clock
+backstop (command_timeout, steady clock, 50 Hz check, not in the 1 kHz path) trips it
+when a sample has waited that long for its command - in lockstep a dead controller
+stops the plant, so no further samples would come to count.  sample_timeout (off by
+default; set it on the rig) trips sensor_stale when no raw sample comes at all.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from functools import partial
+
+import numpy as np
+from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
+from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
+from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS, STOP_EVENT_QOS
+from exo4_description.ros.spin import run
+from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
+from numpy.typing import NDArray
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, String
+from std_srvs.srv import Trigger
+
+from exo4_description import topics
+from exo4_description.config import N_JOINTS, RigConfig, load_rig
+
+from .backend import DaqBackend, HardwareBackend
+from .encoders import EncoderParams, JointEncoders
+from .supervisor import SAMPLE_CHECKS, DriveState, Supervisor, SupervisorParams
+from .topic_backend import TopicBackend
+from .torque_sensing import TorqueCalibration, tau_from_volts
+from .trips import SENSOR_STALE, WATCHDOG, Trip, parse_protective_stop
+
+__all__ = ["NODE_NAME", "BACKENDS", "DriveIoParams", "DriveIo", "parameter_specs", "main"]
+
+NODE_NAME = "drive_io"
+Vec = NDArray[np.float64]
+
+# Backends by the `backend` parameter.  A real one takes the node (for timers/logging).
+BACKENDS: dict[str, Callable[[Node, tuple[str, ...]], HardwareBackend]] = {
+    "topic": lambda node, names: TopicBackend(node, joint_names=names),
+    "daq": lambda node, names: DaqBackend(),
+}
+
+_RING = 1024            # recent sample stamps kept to match commands (> max watchdog_periods)
+_BACKSTOP_PERIOD = 0.02  # s, steady clock: the wall-clock checks, outside the 1 kHz path
+_NAN = np.full(N_JOINTS, np.nan)
+_NAN.setflags(write=False)
+_ZERO = np.zeros(N_JOINTS)
+_ZERO.setflags(write=False)
+
+
+def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
+    """drive_io's parameters; defaults from rig.yaml where it has them."""
+    rig = rig if rig is not None else load_rig()
+    v_c_max = tuple(float(d.v_c_max) for d in rig.drives)
+    return (
+        ParamSpec("t_s", rig.t_s, "control sampling time, rig.yaml control.t_s [s]",
+                  bounds=(1e-5, 0.1), read_only=True),
+        ParamSpec("backend", "topic", "hardware backend: 'topic' = the simulated rig over "
+                  "hw/joint_raw, hw/drive_command, hw/drive_enable; 'daq' = the rig's I/O "
+                  "(placeholder, refuses to start)", choices=tuple(BACKENDS), read_only=True),
+        ParamSpec("auto_enable", True, "enable the drives at start-up (the watchdog arms on "
+                  "the first command); false on the rig, where ~/enable is called "
+                  "[bool]", read_only=True),
+        ParamSpec("watchdog_periods", 5, "a raw sample more than this many periods after "
+                  "the one the last accepted command answered stops the drives "
+                  "[control periods]", bounds=(1, _RING // 2)),
+        ParamSpec("command_timeout", 0.5, "wall-clock backstop: a sample waiting this long "
+                  "for its command trips the watchdog (lockstep with a dead controller); "
+                  "0 = off [s]", bounds=(0.0, 10.0)),
+        ParamSpec("sample_timeout", 0.0, "no raw sample for this long while enabled trips "
+                  "sensor_stale (steady clock); 0 = off, the default, because a paused "
+                  "simulation stops the samples too [s]", bounds=(0.0, 10.0)),
+        ParamSpec("velocity_cutoff", 314.16, "cut-off of the first-order low-pass on the "
+                  "dq difference estimate; 0 = unfiltered. ASSUMPTION: 50 Hz [rad/s]",
+                  bounds=(0.0, 1.0e5)),
+        ParamSpec("v_c_max", v_c_max, "|i_r| saturation per joint, the drives' analog "
+                  "input range (Sec. 7) [V]", bounds=(1e-3, max(v_c_max))),
+        ParamSpec("checks", tuple(SAMPLE_CHECKS), "enabled sample checks (trip names)",
+                  choices=tuple(SAMPLE_CHECKS), any_length=True),
+        ParamSpec("range_margin", 0.0, "joint_range trips this far outside the Table C4 "
+                  "range [rad]", bounds=(0.0, 0.5)),
+        ParamSpec("dq_trip", tuple(float(v) for v in rig.joints.dq_max), "joint_velocity "
+                  "trips above |dq| (rig.yaml joints.dq_max) [rad/s]", bounds=(1e-3, 100.0)),
+        ParamSpec("tau_trip", tuple(float(v) for v in rig.joints.tau_rated), "joint_torque "
+                  "trips above |tau_L| (Table C4 rated torque) [Nm]", bounds=(1e-3, 1000.0)),
+        ParamSpec("protective_hold_periods", 100, "a protective stop blocks re-enable for "
+                  "this many periods (its sender repeats it while the cause lasts) "
+                  "[control periods]", bounds=(0, 1_000_000)),
+        ParamSpec("torque_gain", tuple(float(v) for v in rig.torque_sensors.gain),
+                  "torque sensor gain, tau_L = gain (v - offset) [Nm/V]",
+                  bounds=(1e-6, 1.0e4), read_only=True),
+        ParamSpec("torque_offset", tuple(float(v) for v in rig.torque_sensors.offset),
+                  "torque sensor output at zero torque [V]", bounds=(-10.0, 10.0),
+                  read_only=True),
+        ParamSpec("diagnostics_period", 0.5, "period of /diagnostics [s]",
+                  bounds=(0.05, 10.0), read_only=True),
+    )
+
+
+@dataclass(frozen=True)
+class DriveIoParams:
+    """drive_io's parameters as frozen objects for the cores."""
+
+    t_s: float
+    backend: str
+    auto_enable: bool
+    command_timeout: float
+    sample_timeout: float
+    diagnostics_period: float
+    encoders: EncoderParams
+    torque: TorqueCalibration
+    supervisor: SupervisorParams
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, ParamValue], *, rig: RigConfig) -> DriveIoParams:
+        def arr(name: str) -> Vec:
+            return np.asarray(values[name], dtype=np.float64)
+        return cls(
+            t_s=float(values["t_s"]),  # type: ignore[arg-type]
+            backend=str(values["backend"]), auto_enable=bool(values["auto_enable"]),
+            command_timeout=float(values["command_timeout"]),  # type: ignore[arg-type]
+            sample_timeout=float(values["sample_timeout"]),  # type: ignore[arg-type]
+            diagnostics_period=float(values["diagnostics_period"]),  # type: ignore[arg-type]
+            encoders=EncoderParams.from_rig(
+                rig, velocity_cutoff=float(values["velocity_cutoff"])),  # type: ignore[arg-type]
+            torque=TorqueCalibration(gain=arr("torque_gain"), offset=arr("torque_offset")),
+            supervisor=SupervisorParams.from_rig(
+                rig, watchdog_periods=int(values["watchdog_periods"]),  # type: ignore[arg-type]
+                range_margin=float(values["range_margin"]),  # type: ignore[arg-type]
+                dq_trip=arr("dq_trip"), tau_trip=arr("tau_trip"), v_c_max=arr("v_c_max"),
+                checks=tuple(values["checks"]),  # type: ignore[arg-type]
+                protective_hold_periods=int(values["protective_hold_periods"])))  # type: ignore[arg-type]
+
+
+def cross_rules(values: Mapping[str, ParamValue]) -> str | None:
+    """Cross-field rules of drive_io's parameters (a reason, or None)."""
+    window = int(values["watchdog_periods"]) * float(values["t_s"])  # type: ignore[arg-type]
+    for key in ("command_timeout", "sample_timeout"):
+        timeout = float(values[key])  # type: ignore[arg-type]
+        if timeout != 0.0 and timeout <= window:
+            return (f"{key} = {timeout:g} s must be 0 (off) or longer than the sample "
+                    f"watchdog, watchdog_periods * t_s = {window:g} s, which acts first")
+    return None
+
+
+class DriveIo(Node):
+    """The drive_io node (see the module docstring)."""
+
+    def __init__(self, *, rig: RigConfig | None = None, backend: HardwareBackend | None = None,
+                 **node_kwargs: object) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)  # type: ignore[arg-type]
+        self._rig = rig if rig is not None else load_rig()
+        self._names = tuple(self._rig.joints.name)
+        self._pset = ParameterSet(self, parameter_specs(self._rig),
+                                  build=partial(DriveIoParams.from_values, rig=self._rig),
+                                  check=cross_rules, on_change=self._swap_params)
+        p = self._p = self._pset.value
+        self._encoders = JointEncoders(p.encoders)
+        self._sup = Supervisor(p.supervisor, enabled=p.auto_enable)
+        self._ring = [-1] * _RING          # stamp (ns) of sample k at k % _RING
+        self._k = -1
+        self._last_ns: int | None = None
+        self._answered_k = -1              # newest sample answered on hw/drive_command
+        self._arrival = 0.0                # monotonic time the newest sample arrived
+        self._first_sample_seen = False
+        self._backend_estop = False
+        self.bad_stamps = 0
+        self.bad_commands = 0
+        self.late_commands = 0
+        self.ignored_commands = 0
+        self.non_finite_samples = 0
+        # Pre-built output: the 1 kHz path only fills numbers and the stamp.
+        self._js = JointState()
+        self._js.name = list(self._names)
+        self._js.position = [0.0] * N_JOINTS
+        self._js.velocity = [0.0] * N_JOINTS
+        self._js.effort = [0.0] * N_JOINTS
+        self._js_pub = self.create_publisher(JointState, topics.JOINT_STATES, LOOP_QOS)
+        self.create_subscription(JointState, topics.CURRENT_COMMAND, self._on_command, LOOP_QOS)
+        self.create_subscription(Bool, topics.EMERGENCY_STOP, self._on_estop, LATCHED_QOS)
+        self.create_subscription(String, topics.PROTECTIVE_STOP, self._on_protective,
+                                 STOP_EVENT_QOS)
+        self.create_service(Trigger, "~/enable", self._srv_enable)
+        self.create_service(Trigger, "~/disable", self._srv_disable)
+        self.create_service(Trigger, "~/emergency_stop", self._srv_estop)
+        self._backend = backend if backend is not None else \
+            BACKENDS[p.backend](self, self._names)
+        self._backend.start(self._on_sample)
+        if self._sup.enabled:
+            self._backend.enable()
+        else:
+            self._backend.disable()
+        self.create_timer(_BACKSTOP_PERIOD, self._backstop,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._diag = DiagnosticsPublisher(self, self._health, period=p.diagnostics_period)
+        self.get_logger().info(
+            f"drive_io up: backend {self._backend.name}, state {self._sup.state.value}, "
+            f"watchdog {p.supervisor.watchdog_periods} periods, t_s {p.t_s:g} s")
+
+    # --- parameters ----------------------------------------------------------------
+    @property
+    def params(self) -> DriveIoParams:
+        return self._p
+
+    @property
+    def supervisor(self) -> Supervisor:
+        return self._sup
+
+    def _swap_params(self, old: DriveIoParams, new: DriveIoParams) -> None:
+        self._p = new
+        self._encoders.params = new.encoders
+        self._sup.params = new.supervisor
+
+    # --- the 1 kHz path ------------------------------------------------------------
+    def _on_sample(self) -> None:
+        sample = self._backend.read()
+        if sample is None:
+            return
+        ns = sample.stamp_ns
+        dt = None if self._last_ns is None else (ns - self._last_ns) * 1e-9
+        if dt is not None and dt <= 0:
+            self.bad_stamps += 1          # repeated or out-of-order: not a new sample
+            return
+        k = self._k = self._k + 1
+        self._last_ns = ns
+        self._ring[k % _RING] = ns
+        self._arrival = time.monotonic()
+        self._first_sample_seen = True
+        finite = bool(np.isfinite(sample.counts).all() and np.isfinite(sample.volts).all())
+        if finite:
+            q, dq = self._encoders.update(sample.counts, dt)
+            tau_L = tau_from_volts(sample.volts, self._p.torque)
+        else:
+            self.non_finite_samples += 1
+            self._encoders.reset()
+            q = dq = tau_L = _NAN
+        trip = self._sup.on_sample(k, q, dq, tau_L)
+        estop = self._backend.estop_active()
+        if estop != self._backend_estop:
+            self._backend_estop = estop
+            if self._sup.emergency_stop("backend", estop):
+                trip = self._sup.trip
+        if finite:
+            js = self._js
+            set_stamp_ns(js.header.stamp, ns)
+            js.position = q.tolist()
+            js.velocity = dq.tolist()
+            js.effort = tau_L.tolist()
+            self._js_pub.publish(js)
+        if trip is not None:
+            self._stopped(trip)
+        elif not self._sup.enabled:
+            self._answer_zero()
+
+    def _on_command(self, msg: JointState) -> None:
+        if len(msg.effort) != N_JOINTS or (msg.name and list(msg.name) != list(self._names)):
+            self.bad_commands += 1
+            return
+        if not self._sup.enabled:
+            self.ignored_commands += 1    # stopped: every sample was answered with zero
+            return
+        ns = to_nanoseconds(msg.header.stamp)
+        age = None
+        window = min(self._p.supervisor.watchdog_periods, self._k + 1)
+        for a in range(window):
+            if self._ring[(self._k - a) % _RING] == ns:
+                age = a
+                break
+        if age is not None and self._k - age <= self._answered_k:
+            self.late_commands += 1       # that sample has been answered already
+            return
+        was_enabled = self._sup.enabled
+        out = self._sup.on_command(np.array(msg.effort, dtype=np.float64), age)
+        if out is None or age is None:
+            return
+        self._backend.write(out, ns)
+        self._answered_k = self._k - age
+        if was_enabled and self._sup.state is DriveState.TRIPPED and self._sup.trip:
+            self._stopped(self._sup.trip)
+
+    # --- stops and enable ----------------------------------------------------------
+    def _answer_zero(self) -> None:
+        if self._k > self._answered_k:
+            self._backend.write(_ZERO, self._ring[self._k % _RING])
+            self._answered_k = self._k
+
+    def _stopped(self, trip: Trip) -> None:
+        self._backend.disable()
+        self._answer_zero()
+        self.get_logger().error(f"drives stopped: {trip.describe()} (sample {trip.sample}); "
+                                f"call ~/enable to re-arm once the cause is gone")
+
+    def _trip(self, trip: Trip) -> None:
+        if self._sup.trip_now(trip):
+            self._stopped(self._sup.trip or trip)
+
+    def _on_estop(self, msg: Bool) -> None:
+        if self._sup.emergency_stop("topic", bool(msg.data)):
+            self._stopped(self._sup.trip)  # type: ignore[arg-type]
+
+    def _on_protective(self, msg: String) -> None:
+        name, rest = parse_protective_stop(msg.data)
+        try:
+            value = float(rest.split()[0]) if rest else math.nan
+        except ValueError:
+            value = math.nan
+        if self._sup.protective_stop(name, value, detail=msg.data):
+            self._stopped(self._sup.trip)  # type: ignore[arg-type]
+
+    def _srv_enable(self, request: Trigger.Request, response: Trigger.Response
+                    ) -> Trigger.Response:
+        was = self._sup.enabled
+        ok, reason = self._sup.enable()
+        if ok and not was:
+            self._backend.enable()
+            self.get_logger().info(f"~/enable: {reason}")
+        response.success = ok
+        response.message = reason
+        return response
+
+    def _srv_disable(self, request: Trigger.Request, response: Trigger.Response
+                     ) -> Trigger.Response:
+        self._sup.disable()
+        self._backend.disable()
+        self._answer_zero()
+        response.success = True
+        response.message = f"state {self._sup.state.value}"
+        return response
+
+    def _srv_estop(self, request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        if self._sup.emergency_stop("service", True, hold=False):
+            self._stopped(self._sup.trip)  # type: ignore[arg-type]
+        response.success = True
+        response.message = f"emergency stop latched; state {self._sup.state.value}"
+        return response
+
+    def _backstop(self) -> None:
+        p = self._p
+        now = time.monotonic()
+        if (p.command_timeout > 0 and self._sup.running and self._k > self._answered_k
+                and now - self._arrival > p.command_timeout):
+            self._trip(Trip(WATCHDOG, now - self._arrival, "s",
+                            detail=f"wall clock: sample {self._k} waited more than "
+                                   f"{p.command_timeout:g} s for its command"))
+        if (p.sample_timeout > 0 and self._sup.enabled and self._first_sample_seen
+                and now - self._arrival > p.sample_timeout):
+            self._trip(Trip(SENSOR_STALE, now - self._arrival, "s",
+                            detail=f"no raw sample for more than {p.sample_timeout:g} s"))
+
+    # --- diagnostics ---------------------------------------------------------------
+    def _health(self) -> Health:
+        sup = self._sup
+        duty = sup.take_window_saturation_duty()
+        state = sup.state
+        if state is DriveState.TRIPPED:
+            level, message = Level.ERROR, f"stopped: {sup.trip.describe() if sup.trip else '?'}"
+        elif state is DriveState.DISABLED:
+            level, message = Level.WARN, "drives disabled (call ~/enable)"
+        elif state is DriveState.WAITING:
+            level, message = Level.OK, "enabled, waiting for the first current_command"
+        elif duty.any():
+            level, message = Level.WARN, "running, i_r saturated at v_c_max"
+        else:
+            level, message = Level.OK, "running"
+        backend_bad = getattr(self._backend, "bad_samples", 0)
+        return Health(level, message, {
+            "state": state.value,
+            "trip": sup.trip.describe() if sup.trip else "",
+            "cause_now": sup.cause.describe() if sup.cause else "",
+            "trip_count": sup.trip_count,
+            "samples": self._k + 1,
+            "commands": sup.commands,
+            "stale_commands": sup.stale_commands,
+            "late_commands": self.late_commands,
+            "ignored_commands": self.ignored_commands,
+            "bad_commands": self.bad_commands,
+            "non_finite_commands": sup.non_finite_commands,
+            "bad_samples": backend_bad,
+            "bad_stamps": self.bad_stamps,
+            "non_finite_samples": self.non_finite_samples,
+            "saturation_duty": duty,
+            "saturation_duty_total": sup.saturation_duty(),
+            "watchdog_periods": self._p.supervisor.watchdog_periods,
+            "backend": self._backend.name,
+        })
+
+    def destroy_node(self) -> None:
+        # Leave the drives disabled whatever ended the node.
+        try:
+            self._backend.disable()
+            self._backend.close()
+        except Exception as exc:  # noqa: BLE001 - shutting down: report, do not mask
+            print(f"drive_io: backend close failed: {exc}", file=sys.stderr)
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of the `drive_io` executable."""
+    return run(lambda: DriveIo(), args, name=NODE_NAME, description=__doc__ or "",
+               parameters=parameter_specs)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,162 @@
+"""The support force sensors: three independent axes per support, f = gain (v - offset).
+
+Each compliant arm support (Fig. 14) senses every component of f^e_h on the human in its
+own frame (Sigma_ua, Sigma_la) with its own sensor, so no decoupling matrix is needed
+(Sec. 3): the conversion is per axis.  Gains and offsets are per support and axis.
+
+- `tare()` sets the offsets to the mean of the last `tare_window` raw readings (so the
+  force reads zero now); with the arm unloaded this removes the sensor bias.
+- an optional first-order low-pass (cut-off `cutoff` rad/s, 0 = off) on the published
+  force; the limit check uses the unfiltered force so a filter does not delay a stop.
+- the protective-stop limit on |f| (ISO/TS 15066 quasi-static: 150 N upper arm, 160 N
+  lower arm, rig.yaml) trips after `limit_samples` consecutive samples above it.
+  ASSUMPTION: 3 samples (3 ms) by default, to ride through a single-sample electrical
+  glitch; far below any human reaction time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from exo4_description.validate import as_vector, frozen_array
+from numpy.typing import ArrayLike, NDArray
+
+from exo4_description.config import SupportParams
+
+from .errors import DriversConfigError, SampleError
+from .lowpass import FirstOrderLowPass
+from .trips import Trip
+
+__all__ = ["ForceCalibration", "ForceSensorParams", "SupportForceSensor", "force_from_volts",
+           "volts_from_force"]
+
+Vec = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ForceCalibration:
+    """gain (3,) N/V and offset (3,) V of one support's x, y, z sensors."""
+
+    gain: Vec
+    offset: Vec
+
+    def __post_init__(self) -> None:
+        gain = frozen_array(self.gain, (3,), "force gain")
+        if np.any(gain <= 0):
+            raise DriversConfigError(f"force gain: every value must be > 0 N/V, got "
+                                     f"{gain.tolist()}")
+        object.__setattr__(self, "gain", gain)
+        object.__setattr__(self, "offset", frozen_array(self.offset, (3,), "force offset"))
+
+    @classmethod
+    def from_support(cls, support: SupportParams) -> ForceCalibration:
+        return cls(gain=support.force_gain, offset=support.force_offset)
+
+
+@dataclass(frozen=True)
+class ForceSensorParams:
+    """One support's sensing: calibration, |f| limit, filter, tare window."""
+
+    name: str                       # trip name, e.g. "upper_arm_force"
+    calibration: ForceCalibration
+    limit: float                    # N on |f|
+    limit_samples: int = 3          # consecutive samples above the limit before a trip
+    cutoff: float = 0.0             # rad/s low-pass on the output, 0 = off
+    tare_window: int = 100          # samples averaged by tare()
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.limit) and self.limit > 0):
+            raise DriversConfigError(f"{self.name}: force limit must be > 0 N, got {self.limit}")
+        if not (isinstance(self.limit_samples, int) and self.limit_samples >= 1):
+            raise DriversConfigError(f"{self.name}: limit_samples must be an integer >= 1, "
+                                     f"got {self.limit_samples!r}")
+        if not (math.isfinite(self.cutoff) and self.cutoff >= 0):
+            raise DriversConfigError(f"{self.name}: cutoff must be >= 0 rad/s, got "
+                                     f"{self.cutoff}")
+        if not (isinstance(self.tare_window, int) and self.tare_window >= 1):
+            raise DriversConfigError(f"{self.name}: tare_window must be an integer >= 1, "
+                                     f"got {self.tare_window!r}")
+
+
+def force_from_volts(v: ArrayLike, cal: ForceCalibration) -> Vec:
+    """f (3,) N in the support frame = gain (v - offset)."""
+    return cal.gain * (as_vector(v, 3, "force sensor volts") - cal.offset)
+
+
+def volts_from_force(f: ArrayLike, cal: ForceCalibration) -> Vec:
+    """The sensor model this inverts: v = f / gain + offset (V)."""
+    return as_vector(f, 3, "force") / cal.gain + cal.offset
+
+
+class SupportForceSensor:
+    """One support's three force sensors, with tare, filter and the |f| limit."""
+
+    def __init__(self, params: ForceSensorParams) -> None:
+        self._params = params
+        self._filter = FirstOrderLowPass(params.cutoff, 3)
+        self._window = np.zeros((params.tare_window, 3))
+        self._filled = 0
+        self._next = 0
+        self._over = 0
+        self.f_raw = np.zeros(3)        # (3,) N, unfiltered, latest sample
+        self.peak = 0.0                 # N, largest |f| since start
+
+    @property
+    def params(self) -> ForceSensorParams:
+        return self._params
+
+    @params.setter
+    def params(self, value: ForceSensorParams) -> None:
+        if value.tare_window != self._params.tare_window:
+            self._window = np.zeros((value.tare_window, 3))
+            self._filled = 0
+            self._next = 0
+        self._filter.omega = value.cutoff
+        self._params = value
+
+    @property
+    def over_limit_samples(self) -> int:
+        """Consecutive samples with |f| above the limit, up to now."""
+        return self._over
+
+    def update(self, v: ArrayLike, dt: float | None) -> Vec:
+        """One raw sample v (3,) V taken `dt` s after the previous one; f (3,) N (filtered).
+
+        Raises SampleError on non-finite volts (the state is unchanged then).
+        """
+        volts = np.asarray(v, dtype=np.float64)
+        if volts.shape != (3,) or not np.all(np.isfinite(volts)):
+            raise SampleError(f"{self._params.name}: expected 3 finite volts, got "
+                              f"{volts.tolist()}")
+        self._window[self._next] = volts
+        self._next = (self._next + 1) % self._window.shape[0]
+        self._filled = min(self._filled + 1, self._window.shape[0])
+        f = force_from_volts(volts, self._params.calibration)
+        self.f_raw = f
+        magnitude = float(np.linalg.norm(f))
+        self.peak = max(self.peak, magnitude)
+        self._over = self._over + 1 if magnitude > self._params.limit else 0
+        if dt is None:
+            self._filter.reset()
+            return self._filter.update(f, 1.0)
+        return self._filter.update(f, dt)
+
+    def limit_trip(self, sample: int = -1) -> Trip | None:
+        """The protective-stop trip while |f| has been above the limit long enough."""
+        p = self._params
+        if self._over < p.limit_samples:
+            return None
+        return Trip(p.name, float(np.linalg.norm(self.f_raw)), "N", sample=sample,
+                    detail=f"limit {p.limit:g} N for {self._over} samples")
+
+    def tare(self) -> ForceCalibration:
+        """The calibration with offsets = mean of the last tare_window volts (not applied).
+
+        Raises SampleError before the first sample.
+        """
+        if self._filled == 0:
+            raise SampleError(f"{self._params.name}: cannot tare before the first sample")
+        offset = self._window[: self._filled].mean(axis=0)
+        return ForceCalibration(gain=self._params.calibration.gain, offset=offset)

@@ -1,0 +1,366 @@
+"""The drive supervisor: the last line between the control law and the motors.
+
+Every i_r (V, the current reference of the CCDC drives, Sec. 4.3 / Fig. 6) passes here:
+
+1. a non-finite i_r trips `non_finite_command` and writes zeros;
+2. |i_r| is saturated at v_c_max (10 V, the converters' analog input range, Sec. 7) and
+   the saturation duty (the fraction of commands clipped, per joint) is counted;
+3. a command watchdog: once armed by the first accepted command after an enable, a raw
+   sample that arrives more than `watchdog_periods` periods after the sample the last
+   accepted command answered trips `watchdog` - zero commands, drives disabled.
+
+Every raw sample runs the sample checks (`SAMPLE_CHECKS`, each one a named function;
+issue 6 adds soft walls, frozen-sensor and further checks the same way): non-finite
+q/dq/tau_L, joint range (Table C4, plus a margin), joint velocity and joint torque.
+An emergency stop (topic, service or the backend's hardware line) and protective stops
+from other nodes (named trips, e.g. a support force over its ISO/TS 15066 limit) trip too.
+
+A trip is latched: the drives stay disabled and every command is zero until `enable()`,
+which re-arms only if the cause is gone (no e-stop input held, the latest sample passes
+every enabled check, no protective stop within `protective_hold_periods`).
+
+The watchdog counts raw samples, not seconds: in lockstep the samples come in sim time
+and in free-running at t_s, so N periods mean the same in both, and a paused simulation
+does not trip it.  (The drive node adds a wall-clock backstop for a sample that waits
+for its command, which is what a dead controller looks like in lockstep.)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+from exo4_description.validate import frozen_array
+from numpy.typing import ArrayLike, NDArray
+
+from exo4_description.config import N_JOINTS, RigConfig
+
+from .errors import DriversConfigError
+from .trips import (
+    EMERGENCY_STOP,
+    JOINT_RANGE,
+    JOINT_TORQUE,
+    JOINT_VELOCITY,
+    NON_FINITE_COMMAND,
+    NON_FINITE_SENSOR,
+    WATCHDOG,
+    Trip,
+)
+
+__all__ = ["DriveState", "SupervisorParams", "Supervisor", "SampleCheck", "SAMPLE_CHECKS",
+           "saturate"]
+
+Vec = NDArray[np.float64]
+_ZERO = np.zeros(N_JOINTS)
+_ZERO.setflags(write=False)
+
+
+class DriveState(StrEnum):
+    """DISABLED: not enabled (start-up or on request); WAITING: enabled, no command yet,
+    watchdog not armed; RUNNING: commands pass; TRIPPED: latched stop."""
+
+    DISABLED = "disabled"
+    WAITING = "waiting"
+    RUNNING = "running"
+    TRIPPED = "tripped"
+
+
+@dataclass(frozen=True)
+class SupervisorParams:
+    """Limits of the supervisor.  Arrays are per joint q1..q4."""
+
+    v_c_max: Vec                 # (4,) V, |i_r| saturation
+    watchdog_periods: int        # N >= 1 control periods
+    q_min: Vec                   # (4,) rad, D-H range (Table C4)
+    q_max: Vec                   # (4,) rad
+    range_margin: float          # rad beyond the range before joint_range trips
+    dq_trip: Vec                 # (4,) rad/s, joint_velocity trips above
+    tau_trip: Vec                # (4,) Nm, joint_torque trips above
+    checks: frozenset[str]       # enabled sample checks (names in SAMPLE_CHECKS)
+    protective_hold_periods: int  # periods a protective stop blocks re-enable
+
+    def __post_init__(self) -> None:
+        for key in ("v_c_max", "q_min", "q_max", "dq_trip", "tau_trip"):
+            arr = frozen_array(getattr(self, key), (N_JOINTS,), key)
+            object.__setattr__(self, key, arr)
+        for key in ("v_c_max", "dq_trip", "tau_trip"):
+            if np.any(getattr(self, key) <= 0):
+                raise DriversConfigError(f"{key}: every value must be > 0, got "
+                                         f"{getattr(self, key).tolist()}")
+        if np.any(self.q_min >= self.q_max):
+            raise DriversConfigError("q_min must be < q_max on every joint")
+        if not (isinstance(self.watchdog_periods, int) and self.watchdog_periods >= 1):
+            raise DriversConfigError(f"watchdog_periods: expected an integer >= 1, got "
+                                     f"{self.watchdog_periods!r}")
+        if not (isinstance(self.protective_hold_periods, int)
+                and self.protective_hold_periods >= 0):
+            raise DriversConfigError(f"protective_hold_periods: expected an integer >= 0, got "
+                                     f"{self.protective_hold_periods!r}")
+        if not (math.isfinite(self.range_margin) and self.range_margin >= 0):
+            raise DriversConfigError(f"range_margin: expected a finite value >= 0 rad, got "
+                                     f"{self.range_margin}")
+        checks = frozenset(self.checks)
+        unknown = checks - set(SAMPLE_CHECKS)
+        if unknown:
+            raise DriversConfigError(f"checks: unknown {sorted(unknown)}; known are "
+                                     f"{list(SAMPLE_CHECKS)}")
+        object.__setattr__(self, "checks", checks)
+
+    @classmethod
+    def from_rig(cls, rig: RigConfig, *, watchdog_periods: int = 5, range_margin: float = 0.0,
+                 dq_trip: ArrayLike | None = None, tau_trip: ArrayLike | None = None,
+                 v_c_max: ArrayLike | None = None, checks: Iterable[str] | None = None,
+                 protective_hold_periods: int = 100) -> SupervisorParams:
+        """Defaults from rig.yaml: v_c_max of each joint's drive, the Table C4 range,
+        joints.dq_max and tau_rated as the trip levels."""
+        return cls(
+            v_c_max=np.array([d.v_c_max for d in rig.drives]) if v_c_max is None
+            else np.asarray(v_c_max, dtype=np.float64),
+            watchdog_periods=watchdog_periods, q_min=rig.joints.q_min, q_max=rig.joints.q_max,
+            range_margin=range_margin,
+            dq_trip=rig.joints.dq_max if dq_trip is None else np.asarray(dq_trip, float),
+            tau_trip=rig.joints.tau_rated if tau_trip is None else np.asarray(tau_trip, float),
+            checks=frozenset(SAMPLE_CHECKS if checks is None else checks),
+            protective_hold_periods=protective_hold_periods)
+
+
+SampleCheck = Callable[[SupervisorParams, Vec, Vec, Vec], Trip | None]
+
+
+def _first(mask: NDArray[np.bool_]) -> int:
+    return int(np.argmax(mask))
+
+
+def _check_finite(p: SupervisorParams, q: Vec, dq: Vec, tau_L: Vec) -> Trip | None:
+    for label, arr, unit in (("q", q, "rad"), ("dq", dq, "rad/s"), ("tau_L", tau_L, "Nm")):
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            j = _first(bad)
+            return Trip(NON_FINITE_SENSOR, float(arr[j]), unit, j, detail=label)
+    return None
+
+
+def _check_range(p: SupervisorParams, q: Vec, dq: Vec, tau_L: Vec) -> Trip | None:
+    bad = (q < p.q_min - p.range_margin) | (q > p.q_max + p.range_margin)
+    if bad.any():
+        j = _first(bad)
+        return Trip(JOINT_RANGE, float(q[j]), "rad", j,
+                    detail=f"range [{p.q_min[j]:.4f}, {p.q_max[j]:.4f}] rad "
+                           f"+/- {p.range_margin:g}")
+    return None
+
+
+def _check_velocity(p: SupervisorParams, q: Vec, dq: Vec, tau_L: Vec) -> Trip | None:
+    bad = np.abs(dq) > p.dq_trip
+    if bad.any():
+        j = _first(bad)
+        return Trip(JOINT_VELOCITY, float(dq[j]), "rad/s", j, detail=f"limit {p.dq_trip[j]:g}")
+    return None
+
+
+def _check_torque(p: SupervisorParams, q: Vec, dq: Vec, tau_L: Vec) -> Trip | None:
+    bad = np.abs(tau_L) > p.tau_trip
+    if bad.any():
+        j = _first(bad)
+        return Trip(JOINT_TORQUE, float(tau_L[j]), "Nm", j, detail=f"limit {p.tau_trip[j]:g}")
+    return None
+
+
+# Order matters: the first failing check names the trip (non-finite before range, ...).
+SAMPLE_CHECKS: Mapping[str, SampleCheck] = {
+    NON_FINITE_SENSOR: _check_finite,
+    JOINT_RANGE: _check_range,
+    JOINT_VELOCITY: _check_velocity,
+    JOINT_TORQUE: _check_torque,
+}
+
+
+def saturate(i_r: Vec, v_c_max: Vec) -> tuple[Vec, NDArray[np.bool_]]:
+    """(clip(i_r, -v_c_max, v_c_max), which joints were clipped)."""
+    return np.clip(i_r, -v_c_max, v_c_max), np.abs(i_r) > v_c_max
+
+
+class Supervisor:
+    """State machine of the drive supervisor (see the module docstring).
+
+    Call `on_sample(k, q, dq, tau_L)` for every raw sample k (consecutive integers) and
+    `on_command(i_r, age)` for every command, where `age` is how many samples older than
+    the latest one the sample it answers is (0 = the latest; None = unknown).
+    """
+
+    def __init__(self, params: SupervisorParams, *, enabled: bool = False) -> None:
+        self._params = params
+        self._state = DriveState.WAITING if enabled else DriveState.DISABLED
+        self._trip: Trip | None = None
+        self._trip_count = 0
+        self._k = -1                       # index of the latest raw sample
+        self._k_fresh = -1                 # sample answered by the last accepted command
+        self._cause: Trip | None = None    # the latest sample's failing check, if any
+        self._estop_inputs: dict[str, bool] = {}
+        self._k_protective: int | None = None
+        self.commands = 0                  # accepted (fresh) commands since start
+        self.stale_commands = 0            # refused: too old or answering an unknown sample
+        self.non_finite_commands = 0
+        self._sat_total = np.zeros(N_JOINTS, dtype=np.int64)
+        self._n_total = 0
+        self._sat_window = np.zeros(N_JOINTS, dtype=np.int64)
+        self._n_window = 0
+
+    # --- state ---------------------------------------------------------------------
+    @property
+    def params(self) -> SupervisorParams:
+        return self._params
+
+    @params.setter
+    def params(self, value: SupervisorParams) -> None:
+        self._params = value
+
+    @property
+    def state(self) -> DriveState:
+        return self._state
+
+    @property
+    def running(self) -> bool:
+        """True when commands pass to the drives."""
+        return self._state is DriveState.RUNNING
+
+    @property
+    def enabled(self) -> bool:
+        """True in WAITING and RUNNING (the drive-enable line is on)."""
+        return self._state in (DriveState.WAITING, DriveState.RUNNING)
+
+    @property
+    def trip(self) -> Trip | None:
+        """The latched trip (the first cause since the last enable), or None."""
+        return self._trip
+
+    @property
+    def trip_count(self) -> int:
+        return self._trip_count
+
+    @property
+    def cause(self) -> Trip | None:
+        """The latest sample's failing check (present even while disabled)."""
+        return self._cause
+
+    @property
+    def sample_index(self) -> int:
+        return self._k
+
+    def saturation_duty(self) -> Vec:
+        """(4,) fraction of accepted commands clipped at v_c_max, since the start."""
+        return self._sat_total / self._n_total if self._n_total else np.zeros(N_JOINTS)
+
+    def take_window_saturation_duty(self) -> Vec:
+        """(4,) the same since the previous call (e.g. per diagnostics period); resets."""
+        duty = self._sat_window / self._n_window if self._n_window else np.zeros(N_JOINTS)
+        self._sat_window[:] = 0
+        self._n_window = 0
+        return duty
+
+    # --- events --------------------------------------------------------------------
+    def trip_now(self, trip: Trip) -> bool:
+        """Latch `trip` (first cause wins); True if it stopped running/waiting drives."""
+        self._trip_count += 1
+        if self._state is DriveState.TRIPPED:
+            return False
+        was_enabled = self.enabled
+        if trip.sample < 0:
+            trip = Trip(trip.name, trip.value, trip.unit, trip.index, self._k, trip.detail)
+        self._trip = trip
+        self._state = DriveState.TRIPPED
+        return was_enabled
+
+    def on_sample(self, k: int, q: Vec, dq: Vec, tau_L: Vec) -> Trip | None:
+        """Run the sample checks and the watchdog for raw sample `k`; the new trip if any."""
+        self._k = k
+        p = self._params
+        cause = None
+        for name, check in SAMPLE_CHECKS.items():
+            if name in p.checks:
+                cause = check(p, q, dq, tau_L)
+                if cause is not None:
+                    break
+        self._cause = cause
+        if not self.enabled:
+            return None
+        if cause is not None:
+            self.trip_now(cause)
+            return self._trip
+        if self._state is DriveState.RUNNING and k - self._k_fresh > p.watchdog_periods:
+            self.trip_now(Trip(WATCHDOG, float(k - self._k_fresh), "periods",
+                               detail=f"no fresh command for more than {p.watchdog_periods}"))
+            return self._trip
+        return None
+
+    def on_command(self, i_r: Vec, age: int | None) -> Vec | None:
+        """The i_r (4,) V to write for a command answering the sample `age` periods back.
+
+        None: the command is stale (older than the watchdog window, or answering an
+        unknown sample) and must not be written.  Zeros unless running.
+        """
+        p = self._params
+        if age is None or age < 0 or age >= p.watchdog_periods:
+            self.stale_commands += 1
+            return None
+        finite = np.isfinite(i_r)
+        if not finite.all():
+            self.non_finite_commands += 1
+            j = _first(~finite)
+            if self.enabled:
+                self.trip_now(Trip(NON_FINITE_COMMAND, float(i_r[j]), "V", j))
+            return _ZERO
+        if not self.enabled:
+            return _ZERO
+        self._state = DriveState.RUNNING
+        self._k_fresh = self._k - age
+        self.commands += 1
+        out, clipped = saturate(i_r, p.v_c_max)
+        self._sat_total += clipped
+        self._sat_window += clipped
+        self._n_total += 1
+        self._n_window += 1
+        return out
+
+    def emergency_stop(self, source: str, active: bool = True, *, hold: bool = True) -> bool:
+        """An e-stop from `source` ("topic", "service", "backend"); True if it tripped now.
+
+        With hold=True the input stays active until called with active=False (a line or a
+        latched topic); a momentary one (a service call) uses hold=False.
+        """
+        if hold:
+            self._estop_inputs[source] = active
+        if active:
+            return self.trip_now(Trip(EMERGENCY_STOP, 1.0, "", detail=source))
+        return False
+
+    def protective_stop(self, name: str, value: float, *, detail: str = "") -> bool:
+        """A named trip from another node; blocks re-enable for protective_hold_periods."""
+        self._k_protective = self._k
+        return self.trip_now(Trip(name, value, "", detail=detail or "protective_stop"))
+
+    def enable(self) -> tuple[bool, str]:
+        """Re-enable after a stop if its cause is gone: (done, reason)."""
+        held = [s for s, on in self._estop_inputs.items() if on]
+        if held:
+            return False, f"emergency stop still active ({', '.join(sorted(held))})"
+        if self._cause is not None:
+            return False, f"cause still present: {self._cause.describe()}"
+        hold = self._params.protective_hold_periods
+        if self._k_protective is not None and self._k - self._k_protective < hold:
+            return False, (f"a protective stop arrived {self._k - self._k_protective} periods "
+                           f"ago (< {hold}); its cause may still be present")
+        if self.enabled:
+            return True, f"already {self._state.value}"
+        cleared = self._trip
+        self._trip = None
+        self._state = DriveState.WAITING
+        return True, "enabled" + (f", cleared {cleared.describe()}" if cleared else "")
+
+    def disable(self) -> None:
+        """Disable on request (not a trip; `enable()` re-enables)."""
+        if self._state is not DriveState.TRIPPED:
+            self._state = DriveState.DISABLED

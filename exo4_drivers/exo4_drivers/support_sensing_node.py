@@ -1,0 +1,277 @@
+"""support_sensing: the two compliant arm supports' force sensors (Fig. 14, eq. 19).
+
+On every hw/support_raw sample (sensor_msgs/JointState, names ua_x..la_z, effort = V)
+it publishes upper_arm_support/force and lower_arm_support/force at once
+(geometry_msgs/WrenchStamped, frame_id upper_arm_support / lower_arm_support, force =
+f^e_h on the human in N, torque = 0, the raw sample's stamp): f = gain (v - offset) per
+axis, optionally low-passed (filter_cutoff).
+
+~/tare_upper_arm and ~/tare_lower_arm (std_srvs/Trigger) set that support's offsets to
+the mean of the last tare_window raw readings (do it with the arm out of the supports);
+the new offsets become the <support>.force_offset parameters.
+
+When |f| (unfiltered) stays above <support>.force_limit (rig.yaml: 150 N upper arm,
+160 N lower arm, ISO/TS 15066 quasi-static) for limit_samples samples, it publishes the
+named trip ("upper_arm_force: 163.2 N ...") on protective_stop, and repeats it every
+trip_republish_periods samples while the force stays over the limit, so drive_io knows
+the cause is still present.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import partial
+
+import numpy as np
+from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
+from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
+from exo4_description.ros.qos import LOOP_QOS, STOP_EVENT_QOS
+from exo4_description.ros.spin import run
+from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from exo4_description import topics
+from exo4_description.config import RigConfig, SupportParams, load_rig
+
+from .errors import SampleError
+from .force_sensing import ForceCalibration, ForceSensorParams, SupportForceSensor
+from .trips import LOWER_ARM_FORCE, UPPER_ARM_FORCE
+
+__all__ = ["NODE_NAME", "SUPPORTS", "SupportSensingParams", "SupportSensing",
+           "parameter_specs", "main"]
+
+NODE_NAME = "support_sensing"
+# (parameter prefix, trip name, force topic); the channel order of topics.SUPPORT_CHANNELS.
+SUPPORTS = (("upper_arm", UPPER_ARM_FORCE, topics.UPPER_ARM_FORCE),
+            ("lower_arm", LOWER_ARM_FORCE, topics.LOWER_ARM_FORCE))
+
+
+def _support(rig: RigConfig, key: str) -> SupportParams:
+    return rig.upper_arm if key == "upper_arm" else rig.lower_arm
+
+
+def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
+    """support_sensing's parameters; defaults from rig.yaml supports."""
+    rig = rig if rig is not None else load_rig()
+    specs = [ParamSpec("t_s", rig.t_s, "control sampling time, rig.yaml control.t_s [s]",
+                       bounds=(1e-5, 0.1), read_only=True)]
+    for key, _, _ in SUPPORTS:
+        s = _support(rig, key)
+        specs += [
+            ParamSpec(f"{key}.force_gain", tuple(float(v) for v in s.force_gain),
+                      f"{key} force sensors x, y, z: f = gain (v - offset); a calibration, "
+                      f"so read-only (a step would jolt the arm) [N/V]",
+                      bounds=(1e-6, 1.0e4), read_only=True),
+            ParamSpec(f"{key}.force_offset", tuple(float(v) for v in s.force_offset),
+                      f"{key} sensor outputs at zero force; set by ~/tare_{key} [V]",
+                      bounds=(-10.0, 10.0)),
+            ParamSpec(f"{key}.force_limit", float(s.force_limit),
+                      f"{key} protective stop above |f| (rig.yaml, ISO/TS 15066) [N]",
+                      bounds=(1.0, 1000.0)),
+        ]
+    specs += [
+        ParamSpec("filter_cutoff", 0.0, "first-order low-pass on the published forces; "
+                  "0 = off (the limit check always uses the unfiltered force) [rad/s]",
+                  bounds=(0.0, 1.0e5)),
+        ParamSpec("limit_samples", 3, "consecutive samples above the limit before the "
+                  "protective stop. ASSUMPTION: 3, rides through a one-sample glitch "
+                  "[samples]", bounds=(1, 1000)),
+        ParamSpec("tare_window", 100, "raw samples averaged by a tare [samples]",
+                  bounds=(1, 100_000)),
+        ParamSpec("trip_republish_periods", 50, "repeat the protective stop this often "
+                  "while the force stays over the limit (keep it under drive_io's "
+                  "protective_hold_periods) [samples]", bounds=(1, 100_000)),
+        ParamSpec("diagnostics_period", 0.5, "period of /diagnostics [s]",
+                  bounds=(0.05, 10.0), read_only=True),
+    ]
+    return tuple(specs)
+
+
+@dataclass(frozen=True)
+class SupportSensingParams:
+    """support_sensing's parameters as frozen objects for the cores."""
+
+    t_s: float
+    upper_arm: ForceSensorParams
+    lower_arm: ForceSensorParams
+    trip_republish_periods: int
+    diagnostics_period: float
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, ParamValue]) -> SupportSensingParams:
+        def sensor(key: str, name: str) -> ForceSensorParams:
+            return ForceSensorParams(
+                name=name,
+                calibration=ForceCalibration(
+                    gain=np.asarray(values[f"{key}.force_gain"], dtype=np.float64),
+                    offset=np.asarray(values[f"{key}.force_offset"], dtype=np.float64)),
+                limit=float(values[f"{key}.force_limit"]),  # type: ignore[arg-type]
+                limit_samples=int(values["limit_samples"]),  # type: ignore[arg-type]
+                cutoff=float(values["filter_cutoff"]),  # type: ignore[arg-type]
+                tare_window=int(values["tare_window"]))  # type: ignore[arg-type]
+        return cls(t_s=float(values["t_s"]),  # type: ignore[arg-type]
+                   upper_arm=sensor("upper_arm", UPPER_ARM_FORCE),
+                   lower_arm=sensor("lower_arm", LOWER_ARM_FORCE),
+                   trip_republish_periods=int(values["trip_republish_periods"]),  # type: ignore[arg-type]
+                   diagnostics_period=float(values["diagnostics_period"]))  # type: ignore[arg-type]
+
+
+def cross_rules(values: Mapping[str, ParamValue]) -> str | None:
+    """A protective stop must act within 0.1 s of the force crossing its limit."""
+    delay = int(values["limit_samples"]) * float(values["t_s"])  # type: ignore[arg-type]
+    if delay > 0.1:
+        return (f"limit_samples * t_s = {delay:g} s: a protective stop must act within "
+                f"0.1 s of the force crossing its limit")
+    return None
+
+
+class _Channel:
+    """One support's sensor, its pre-built message and publisher."""
+
+    def __init__(self, node: Node, key: str, topic: str, params: ForceSensorParams,
+                 frame: str) -> None:
+        self.key = key
+        self.sensor = SupportForceSensor(params)
+        self.msg = WrenchStamped()
+        self.msg.header.frame_id = frame
+        self.pub = node.create_publisher(WrenchStamped, topic, LOOP_QOS)
+        self.last_trip_k: int | None = None
+        self.trips_sent = 0
+
+
+class SupportSensing(Node):
+    """The support_sensing node (see the module docstring)."""
+
+    def __init__(self, *, rig: RigConfig | None = None, **node_kwargs: object) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)  # type: ignore[arg-type]
+        self._rig = rig if rig is not None else load_rig()
+        self._pset = ParameterSet(self, parameter_specs(self._rig),
+                                  build=SupportSensingParams.from_values, check=cross_rules,
+                                  on_change=self._swap_params)
+        p = self._p = self._pset.value
+        self._channels = (
+            _Channel(self, "upper_arm", topics.UPPER_ARM_FORCE, p.upper_arm,
+                     self._rig.upper_arm.frame),
+            _Channel(self, "lower_arm", topics.LOWER_ARM_FORCE, p.lower_arm,
+                     self._rig.lower_arm.frame))
+        self._names = list(topics.SUPPORT_CHANNELS)
+        self._k = -1
+        self._last_ns: int | None = None
+        self.bad_samples = 0
+        self.bad_stamps = 0
+        self.non_finite_samples = 0
+        self._stop_msg = String()
+        self._stop_pub = self.create_publisher(String, topics.PROTECTIVE_STOP, STOP_EVENT_QOS)
+        self.create_subscription(JointState, topics.SUPPORT_RAW, self._on_raw, LOOP_QOS)
+        for ch in self._channels:
+            self.create_service(Trigger, f"~/tare_{ch.key}", partial(self._srv_tare, ch))
+        self._diag = DiagnosticsPublisher(self, self._health, period=p.diagnostics_period)
+        self.get_logger().info(
+            f"support_sensing up: limits {p.upper_arm.limit:g} N / {p.lower_arm.limit:g} N, "
+            f"filter {p.upper_arm.cutoff:g} rad/s")
+
+    @property
+    def params(self) -> SupportSensingParams:
+        return self._p
+
+    def sensor(self, key: str) -> SupportForceSensor:
+        """The core of support `key` ("upper_arm" or "lower_arm")."""
+        return next(ch.sensor for ch in self._channels if ch.key == key)
+
+    def _swap_params(self, old: SupportSensingParams, new: SupportSensingParams) -> None:
+        self._p = new
+        self._channels[0].sensor.params = new.upper_arm
+        self._channels[1].sensor.params = new.lower_arm
+
+    # --- the 1 kHz path ------------------------------------------------------------
+    def _on_raw(self, msg: JointState) -> None:
+        if len(msg.effort) != 6 or (msg.name and list(msg.name) != self._names):
+            self.bad_samples += 1
+            return
+        ns = to_nanoseconds(msg.header.stamp)
+        dt = None if self._last_ns is None else (ns - self._last_ns) * 1e-9
+        if dt is not None and dt <= 0:
+            self.bad_stamps += 1
+            return
+        volts = np.array(msg.effort, dtype=np.float64)
+        try:
+            forces = (self._channels[0].sensor.update(volts[:3], dt),
+                      self._channels[1].sensor.update(volts[3:], dt))
+        except SampleError:
+            # Publishing NaN forces would poison the planner; the missing messages are
+            # what the planner's own staleness check sees.
+            self.non_finite_samples += 1
+            return
+        k = self._k = self._k + 1
+        self._last_ns = ns
+        for ch, f in zip(self._channels, forces, strict=True):
+            m = ch.msg
+            set_stamp_ns(m.header.stamp, ns)
+            m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = f.tolist()
+            ch.pub.publish(m)
+            trip = ch.sensor.limit_trip(k)
+            if trip is None:
+                ch.last_trip_k = None
+            elif ch.last_trip_k is None or k - ch.last_trip_k >= self._p.trip_republish_periods:
+                if ch.last_trip_k is None:
+                    self.get_logger().error(f"protective stop: {trip.describe()}")
+                ch.last_trip_k = k
+                ch.trips_sent += 1
+                self._stop_msg.data = trip.describe()
+                self._stop_pub.publish(self._stop_msg)
+
+    # --- services and diagnostics --------------------------------------------------
+    def _srv_tare(self, ch: _Channel, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        try:
+            cal = ch.sensor.tare()
+        except SampleError as exc:
+            response.success = False
+            response.message = str(exc)
+            return response
+        result = self.set_parameters([Parameter(f"{ch.key}.force_offset",
+                                                Parameter.Type.DOUBLE_ARRAY,
+                                                cal.offset.tolist())])[0]
+        response.success = bool(result.successful)
+        response.message = (f"{ch.key} offsets now {np.round(cal.offset, 6).tolist()} V"
+                            if result.successful else f"tare refused: {result.reason}")
+        if result.successful:
+            self.get_logger().info(f"~/tare_{ch.key}: {response.message}")
+        return response
+
+    def _health(self) -> list[tuple[str, Health]]:
+        out = []
+        for ch in self._channels:
+            s = ch.sensor
+            p = s.params
+            if self._k < 0:
+                level, message = Level.WARN, "no hw/support_raw sample yet"
+            elif s.limit_trip() is not None:
+                level, message = Level.ERROR, f"|f| over the {p.limit:g} N limit"
+            else:
+                level, message = Level.OK, "ok"
+            out.append((ch.key, Health(level, message, {
+                "f_raw": s.f_raw, "abs_f": float(np.linalg.norm(s.f_raw)), "peak": s.peak,
+                "limit": p.limit, "offset": p.calibration.offset, "gain": p.calibration.gain,
+                "protective_stops_sent": ch.trips_sent, "samples": self._k + 1,
+                "bad_samples": self.bad_samples, "bad_stamps": self.bad_stamps,
+                "non_finite_samples": self.non_finite_samples,
+            })))
+        return out
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of the `support_sensing` executable."""
+    return run(lambda: SupportSensing(), args, name=NODE_NAME, description=__doc__ or "",
+               parameters=parameter_specs)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
