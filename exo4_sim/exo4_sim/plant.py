@@ -1,0 +1,458 @@
+"""The numpy plant: the "true" exo4 rig, raw signals out, drive commands i_r (V) in.
+
+The plant composes the drives (drives.py), the rigid body with the reflected rotor
+and gear inertia (rigid_body.py), the two compliant supports (supports.py), the
+human (human.py, trials.py) and the sensors (sensors.py), all built from the TRUE rig:
+rig.yaml with a `PlantPerturbation` applied.  It imports exo4_description only, never
+the controller or the drivers; they agree with it through rig.yaml alone.
+
+Time and integration.  `step(i_r)` advances exactly one control period t_s (rig.yaml,
+1 ms) with i_r held (zero-order hold), in `substeps` equal sub-steps h = t_s/substeps
+(default 4, h = 0.25 ms).  Per sub-step:
+
+1. the electrical state [i_a, v_c] of every drive advances exactly over h
+   (matrix exponential, omega_m = eta dq held), giving the mean current over h;
+2. the mechanics take one semi-implicit (symplectic) Euler step: ddq from ABA with
+   M(q) + diag(J_refl + h d tau_f/d dq) (friction linearly implicit), the motor
+   torque of the mean current and the support and end-stop loads at the sub-step's
+   start, then dq' = dq + h ddq, q' = q + h dq';
+3. a compliant human's contacts take a linearly implicit Euler step with the same
+   support force (action = reaction);
+4. the supports' kinematics and forces are evaluated at the new state; the last of
+   these is the sample the sensors report, and the first of the next period.
+
+Outputs.  The sensors sample the state at the end of the period: encoder counts of
+q, the torque sensors' tau_L = tau_m - tau_f - J_refl ddq (the torque the gear output
+passes to the link, = M ddq + C dq + g + tau_h (+ end stop), eq. 2) with the
+instantaneous current and acceleration, and the support forces f^e_h.  `truth` holds
+the noise-free state.  Everything is deterministic: the same seed gives a bit-identical
+run (noise from numpy's PCG64 generator, re-seeded by `reset`).
+
+The plant does no supervision: it has end stops at the Table C4 range ends (rigid_body),
+but no velocity, torque or force limits beyond the physical saturations.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+from exo4_description.validate import as_vector
+from numpy.typing import ArrayLike, NDArray
+
+from exo4_description.config import N_JOINTS, RigConfig, load_rig
+
+from .drives import DriveBank
+from .errors import SimError
+from .human import HumanImpedance
+from .perturbation import PlantPerturbation
+from .rigid_body import ArmDynamics, SupportFrames
+from .sensors import SensorModel
+from .supports import SupportSpring, reaction
+from .trials import Trial
+
+__all__ = ["Plant", "PlantTruth", "RawSensors", "PlantState", "PlantEnergy", "DEFAULT_SUBSTEPS"]
+
+Vec = NDArray[np.float64]
+
+DEFAULT_SUBSTEPS = 4   # h = 0.25 ms at t_s = 1 ms; see test_plant's convergence test
+_NAN3 = np.full(3, np.nan)
+_ZERO3 = np.zeros(3)
+_ZERO4 = np.zeros(N_JOINTS)
+for _a in (_NAN3, _ZERO3, _ZERO4):
+    _a.setflags(write=False)
+
+
+def _check_shapes(obj: Any, shapes: dict[str, tuple[int, ...]]) -> None:
+    for name, shape in shapes.items():
+        value = getattr(obj, name)
+        if getattr(value, "shape", None) != shape:
+            raise SimError(f"{type(obj).__name__}.{name}: expected shape {shape}, "
+                           f"got {np.shape(value)}")
+
+
+_TRUTH_SHAPES: dict[str, tuple[int, ...]] = {
+    **{k: (N_JOINTS,) for k in ("q", "dq", "ddq", "tau_L", "i_a", "v_c", "i_r", "tau_h")},
+    **{k: (3,) for k in ("f_e_ua", "f_e_la", "f_ua", "f_la", "x_ua", "x_la", "x_h_ua",
+                         "x_h_la", "delta_ua", "delta_la")},
+}
+
+
+@dataclass(frozen=True)
+class PlantTruth:
+    """The noise-free state behind one sample (base frame unless said otherwise).
+
+    NaN marks a support that is not attached (x_h, delta); its forces are zero.
+    """
+
+    t: float         # s
+    q: Vec           # (4,) rad, D-H angles (eq. 1)
+    dq: Vec          # (4,) rad/s
+    ddq: Vec         # (4,) rad/s^2, at the sample instant
+    tau_L: Vec       # (4,) Nm, what the joint torque sensors measure
+    i_a: Vec         # (4,) A armature currents
+    v_c: Vec         # (4,) V current-controller outputs
+    i_r: Vec         # (4,) V the applied set values (after the 10 V saturation)
+    tau_h: Vec       # (4,) Nm, the supports' load torque (both), tau_h_ua + tau_h_la
+    f_e_ua: Vec      # (3,) N on the human, in upper_arm_support
+    f_e_la: Vec      # (3,) N on the human, in lower_arm_support
+    f_ua: Vec        # (3,) N on the human, in base
+    f_la: Vec        # (3,) N on the human, in base
+    x_ua: Vec        # (3,) m, upper-arm support origin
+    x_la: Vec        # (3,) m, lower-arm support origin
+    x_h_ua: Vec      # (3,) m, human upper-arm contact
+    x_h_la: Vec      # (3,) m, human lower-arm contact
+    delta_ua: Vec    # (3,) m, spring deflection R^T (x - x_h) in upper_arm_support
+    delta_la: Vec    # (3,) m, in lower_arm_support
+    drive_enabled: bool
+
+    def __post_init__(self) -> None:
+        _check_shapes(self, _TRUTH_SHAPES)
+
+
+@dataclass(frozen=True)
+class RawSensors:
+    """One sample of the rig's raw signals (what hw/joint_raw and hw/support_raw carry)."""
+
+    t: float                           # s
+    encoder_counts: NDArray[np.int64]  # (4,) motor-shaft counts, q_m = q - q_0
+    torque_v: Vec                      # (4,) V joint torque sensors
+    support_v: Vec                     # (6,) V force sensors: ua x, y, z, la x, y, z
+    truth: PlantTruth
+
+    def __post_init__(self) -> None:
+        _check_shapes(self, {"encoder_counts": (N_JOINTS,), "torque_v": (N_JOINTS,),
+                             "support_v": (6,)})
+        if self.encoder_counts.dtype != np.int64:
+            raise SimError(f"RawSensors.encoder_counts: expected int64, got "
+                           f"{self.encoder_counts.dtype}")
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """A snapshot of everything that evolves (`Plant.snapshot`, `Plant.restore`)."""
+
+    substep: int              # sub-steps since reset
+    period: int               # control periods since reset
+    q: Vec                    # (4,) rad
+    dq: Vec                   # (4,) rad/s
+    i_a: Vec                  # (4,) A
+    v_c: Vec                  # (4,) V
+    sat: Vec                  # (4,) -1/0/+1 integrator held at a limit
+    x_c: Vec                  # (6,) m compliant contacts (ua, la); NaN when stiff
+    v_c_contact: Vec          # (6,) m/s
+    rng_state: dict[str, Any]
+    drive_enabled: bool
+
+    def __post_init__(self) -> None:
+        _check_shapes(self, {**{k: (N_JOINTS,) for k in ("q", "dq", "i_a", "v_c", "sat")},
+                             "x_c": (6,), "v_c_contact": (6,)})
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, np.ndarray):
+                arr = value.copy()
+                arr.setflags(write=False)
+                object.__setattr__(self, f.name, arr)
+        object.__setattr__(self, "rng_state", copy.deepcopy(self.rng_state))
+
+
+@dataclass(frozen=True)
+class PlantEnergy:
+    """Mechanical energy (J): kinetic incl. rotor and gear, gravity, support springs."""
+
+    kinetic: float
+    gravity: float
+    springs: float
+
+    @property
+    def total(self) -> float:
+        """J, the sum."""
+        return self.kinetic + self.gravity + self.springs
+
+
+class _Eval:
+    """Kinematics and support forces at one (q, t): the sub-step's explicit loads."""
+
+    __slots__ = ("frames", "x_h_ua", "x_h_la", "delta_ua", "delta_la", "f_e_ua", "f_e_la",
+                 "f_ua", "f_la", "tau_h", "load")
+    frames: SupportFrames
+    x_h_ua: Vec
+    x_h_la: Vec
+    delta_ua: Vec
+    delta_la: Vec
+    f_e_ua: Vec
+    f_e_la: Vec
+    f_ua: Vec
+    f_la: Vec
+    tau_h: Vec
+    load: Vec
+
+
+def _support(spring: SupportSpring, x: Vec, R: Vec, J: Vec,
+             x_h: Vec) -> tuple[Vec, Vec, Vec, Vec]:
+    """(delta, f^e_h, f_h, tau_h) of one attached support (eq. 20, supports.reaction)."""
+    delta = (x - x_h) @ R          # = R^T (x - x_h)
+    f_e, parallel = spring.force_and_parallel(delta)
+    f, tau = reaction(J, R, x, x_h, f_e, parallel=parallel)
+    return delta, f_e, f, tau
+
+
+class Plant:
+    """The true rig for one trial.
+
+    rig: the NOMINAL configuration (default: the installed rig.yaml); the plant applies
+    `perturbation` to it (default `PlantPerturbation.default()`, a modest documented
+    mismatch; pass `PlantPerturbation.nominal()` for the exact rig).
+    trial: the contacts' motion and the start pose.
+    k_s_la, k_s_ua: N/m (scalar or (3,)) support stiffness overriding rig.yaml, for
+    stiffness sweeps; the perturbation's relative k_s error (zero by default) applies
+    on top.
+    seed, noise: the sensor noise generator and whether noise is added.
+    substeps: sub-steps per control period.
+    human: a `HumanImpedance` for a compliant human; None = infinitely stiff (default).
+    friction: False removes all friction and gear losses (energy tests only).
+    coulomb: (4,) Nm optional output-side Coulomb friction.
+    joint_stops: the mechanical end stops at the range ends.
+    """
+
+    def __init__(self, rig: RigConfig | None = None, *, trial: Trial,
+                 k_s_la: ArrayLike | None = None, k_s_ua: ArrayLike | None = None,
+                 perturbation: PlantPerturbation | None = None, seed: int = 0,
+                 noise: bool = False, substeps: int = DEFAULT_SUBSTEPS,
+                 human: HumanImpedance | None = None, friction: bool = True,
+                 coulomb: ArrayLike | None = None, joint_stops: bool = True,
+                 drive_enabled: bool = True) -> None:
+        if not isinstance(trial, Trial):
+            raise SimError(f"Plant: trial must be a Trial, got {type(trial).__name__}")
+        if not (isinstance(substeps, int) and substeps >= 1):
+            raise SimError(f"Plant: substeps must be an int >= 1, got {substeps!r}")
+        self.nominal_rig = rig if rig is not None else load_rig()
+        self.perturbation = (perturbation if perturbation is not None
+                             else PlantPerturbation.default())
+        self.rig = self.perturbation.apply(self.nominal_rig)   # the TRUE rig
+        self.trial = trial
+        self.t_s = float(self.rig.t_s)
+        self.substeps = substeps
+        self.h = self.t_s / substeps
+        self.seed = int(seed)
+        self.noise = bool(noise)
+        self.human = human
+        self.joint_stops = bool(joint_stops)
+        self.drives = DriveBank(self.rig.drives, self.h, coulomb=coulomb, friction=friction)
+        self.body = ArmDynamics(self.rig, self.drives.J_refl)
+        self.spring_ua = SupportSpring.from_params(
+            self.rig.upper_arm,
+            k_s=None if k_s_ua is None else _stiffness(k_s_ua, "k_s_ua")
+            * (1.0 + self.perturbation.k_s_ua))
+        self.spring_la = SupportSpring.from_params(
+            self.rig.lower_arm,
+            k_s=None if k_s_la is None else _stiffness(k_s_la, "k_s_la")
+            * (1.0 + self.perturbation.k_s_la))
+        self.sensors = SensorModel(self.rig)
+        self._J_refl = self.drives.J_refl
+        self._eta = self.drives.eta
+        self._drive_enabled = bool(drive_enabled)
+        self.reset()
+
+    # -- state -----------------------------------------------------------------------
+    def reset(self, q0: ArrayLike | None = None) -> RawSensors:
+        """Back to t = 0 at rest at q0 (default trial.q_start), noise re-seeded.
+
+        Returns the sample at t = 0.  A q0 other than the trial's start pose starts
+        with the supports deflected (the contacts are registered at q_start).
+        """
+        q = np.array(self.trial.q_start if q0 is None else as_vector(q0, N_JOINTS, "q0"))
+        self._q = q
+        self._dq = np.zeros(N_JOINTS)
+        self._i_a = np.zeros(N_JOINTS)
+        self._v_c = np.zeros(N_JOINTS)
+        self._sat = np.zeros(N_JOINTS)
+        self._i_r = np.zeros(N_JOINTS)
+        self._sub = 0
+        self._period = 0
+        self._rng = np.random.Generator(np.random.PCG64(self.seed))
+        x_ua, x_la = self.trial.human_positions(0.0)
+        v_ua, v_la = self.trial.human_velocities(0.0)
+        if self.human is not None:
+            self._x_c = np.concatenate((x_ua, x_la))
+            self._v_contact = np.concatenate((v_ua, v_la))
+        else:
+            self._x_c = np.full(6, np.nan)
+            self._v_contact = np.full(6, np.nan)
+        self._ev = self._evaluate(0.0)
+        return self.sample()
+
+    @property
+    def t(self) -> float:
+        """s, the time of the current state (the last sample)."""
+        return self._period * self.t_s
+
+    @property
+    def drive_enabled(self) -> bool:
+        """Whether the servo amplifiers are enabled (False: power stage open, i_a = 0)."""
+        return self._drive_enabled
+
+    @drive_enabled.setter
+    def drive_enabled(self, value: bool) -> None:
+        self._drive_enabled = bool(value)
+        if not self._drive_enabled:
+            self._i_a = np.zeros(N_JOINTS)
+            self._v_c = np.zeros(N_JOINTS)
+            self._sat = np.zeros(N_JOINTS)
+
+    def snapshot(self) -> PlantState:
+        """Everything that evolves, for `restore` (e.g. to branch a run)."""
+        return PlantState(substep=self._sub, period=self._period, q=self._q, dq=self._dq,
+                          i_a=self._i_a, v_c=self._v_c, sat=self._sat, x_c=self._x_c,
+                          v_c_contact=self._v_contact,
+                          rng_state=dict(self._rng.bit_generator.state),
+                          drive_enabled=self._drive_enabled)
+
+    def restore(self, state: PlantState) -> RawSensors:
+        """Return to a snapshot of this plant; gives the sample there (noise continues)."""
+        self._sub, self._period = state.substep, state.period
+        self._q, self._dq = np.array(state.q), np.array(state.dq)
+        self._i_a, self._v_c, self._sat = np.array(state.i_a), np.array(state.v_c), \
+            np.array(state.sat)
+        self._x_c, self._v_contact = np.array(state.x_c), np.array(state.v_c_contact)
+        self._rng.bit_generator.state = copy.deepcopy(state.rng_state)
+        self._drive_enabled = state.drive_enabled
+        self._ev = self._evaluate(self._sub * self.h)
+        return self._sample(draw_noise=False)
+
+    # -- the loop ----------------------------------------------------------------------
+    def step(self, i_r: ArrayLike) -> RawSensors:
+        """Advance one control period t_s with i_r (4,) V held; the sample at its end."""
+        cmd = self.drives.command(as_vector(i_r, N_JOINTS, "i_r"))
+        self._i_r = cmd
+        drives, body, h = self.drives, self.body, self.h
+        J_refl, eta = self._J_refl, self._eta
+        enabled = self._drive_enabled
+        q, dq = self._q, self._dq
+        i_a, v_c, sat = self._i_a, self._v_c, self._sat
+        ev = self._ev
+        for _ in range(self.substeps):
+            i_a, v_c, sat, i_mean = drives.advance(i_a, v_c, sat, cmd, eta * dq, enabled)
+            tau_m = drives.motor_torque(i_mean)
+            tau_f, d_f = drives.friction_torque(dq, tau_m)
+            ddq = body.forward(q, dq, tau_m - tau_f - ev.load, J_refl + h * d_f)
+            if self.human is not None:
+                self._step_contacts(ev, h)
+            dq = dq + h * ddq
+            q = q + h * dq
+            self._sub += 1
+            self._q, self._dq = q, dq
+            ev = self._ev = self._evaluate(self._sub * h)
+        self._i_a, self._v_c, self._sat = i_a, v_c, sat
+        self._period += 1
+        return self.sample()
+
+    def sample(self) -> RawSensors:
+        """The sensors at the current state (draws noise when noise is on)."""
+        return self._sample(draw_noise=True)
+
+    def _sample(self, *, draw_noise: bool) -> RawSensors:
+        ev = self._ev
+        q, dq = self._q, self._dq
+        tau_m = self.drives.motor_torque(self._i_a)
+        tau_f, _ = self.drives.friction_torque(dq, tau_m)
+        ddq = self.body.forward(q, dq, tau_m - tau_f - ev.load, self._J_refl)
+        tau_L = tau_m - tau_f - self._J_refl * ddq
+        f_e = np.concatenate((ev.f_e_ua, ev.f_e_la))
+        if self.noise and draw_noise:
+            n = self._rng.standard_normal(self.sensors.n_noise) * self.sensors.noise_std
+            torque_v = self.sensors.torque_voltage(tau_L, n[:N_JOINTS])
+            support_v = self.sensors.force_voltage(f_e, n[N_JOINTS:])
+        else:
+            torque_v = self.sensors.torque_voltage(tau_L)
+            support_v = self.sensors.force_voltage(f_e)
+        t = self._period * self.t_s
+        fr = ev.frames
+        truth = PlantTruth(
+            t=t, q=q.copy(), dq=dq.copy(), ddq=ddq, tau_L=tau_L, i_a=self._i_a.copy(),
+            v_c=self._v_c.copy(), i_r=self._i_r.copy(), tau_h=ev.tau_h,
+            f_e_ua=ev.f_e_ua, f_e_la=ev.f_e_la, f_ua=ev.f_ua, f_la=ev.f_la,
+            x_ua=fr.x_ua, x_la=fr.x_la, x_h_ua=ev.x_h_ua, x_h_la=ev.x_h_la,
+            delta_ua=ev.delta_ua, delta_la=ev.delta_la, drive_enabled=self._drive_enabled)
+        return RawSensors(t=t, encoder_counts=self.sensors.encoder_counts(q),
+                          torque_v=torque_v, support_v=support_v, truth=truth)
+
+    # -- internals ----------------------------------------------------------------------
+    def _contacts(self, t: float) -> tuple[Vec, Vec]:
+        if self.human is None:
+            return self.trial.human_positions(t)
+        trial = self.trial
+        return (self._x_c[:3] if trial.attach_ua else _NAN3,
+                self._x_c[3:] if trial.attach_la else _NAN3)
+
+    def _evaluate(self, t: float) -> _Eval:
+        ev = _Eval()
+        fr = ev.frames = self.body.supports(self._q)
+        x_h_ua, x_h_la = self._contacts(t)
+        ev.x_h_ua, ev.x_h_la = x_h_ua, x_h_la
+        trial = self.trial
+        if trial.attach_ua:
+            ev.delta_ua, ev.f_e_ua, ev.f_ua, tau_ua = _support(
+                self.spring_ua, fr.x_ua, fr.R_ua, fr.J_ua, x_h_ua)
+        else:
+            ev.delta_ua, ev.f_e_ua, ev.f_ua, tau_ua = _NAN3, _ZERO3, _ZERO3, None
+        if trial.attach_la:
+            ev.delta_la, ev.f_e_la, ev.f_la, tau_la = _support(
+                self.spring_la, fr.x_la, fr.R_la, fr.J_la, x_h_la)
+        else:
+            ev.delta_la, ev.f_e_la, ev.f_la, tau_la = _NAN3, _ZERO3, _ZERO3, None
+        if tau_ua is None:
+            tau_h = _ZERO4 if tau_la is None else tau_la
+        else:
+            tau_h = tau_ua if tau_la is None else tau_ua + tau_la
+        ev.tau_h = tau_h
+        load = tau_h
+        if self.joint_stops:
+            stop = self.body.stops.torque(self._q, self._dq)
+            if stop is not None:
+                load = tau_h + stop
+        ev.load = load
+        return ev
+
+    def _step_contacts(self, ev: _Eval, h: float) -> None:
+        """Compliant human: one implicit step of each attached contact (f held over h)."""
+        assert self.human is not None
+        t_next = (self._sub + 1) * h
+        xp_ua, xp_la = self.trial.human_positions(t_next)
+        vp_ua, vp_la = self.trial.human_velocities(t_next)
+        if self.trial.attach_ua:
+            x, v = self.human.step("ua", self._x_c[:3], self._v_contact[:3], xp_ua, vp_ua,
+                                   ev.f_ua, h)
+            self._x_c = np.concatenate((x, self._x_c[3:]))
+            self._v_contact = np.concatenate((v, self._v_contact[3:]))
+        if self.trial.attach_la:
+            x, v = self.human.step("la", self._x_c[3:], self._v_contact[3:], xp_la, vp_la,
+                                   ev.f_la, h)
+            self._x_c = np.concatenate((self._x_c[:3], x))
+            self._v_contact = np.concatenate((self._v_contact[:3], v))
+
+    # -- diagnostics ---------------------------------------------------------------------
+    def energy(self) -> PlantEnergy:
+        """Mechanical energy at the current state (kinetic incl. J_refl, gravity, springs)."""
+        kinetic, potential = self.body.energy(self._q, self._dq)
+        ev = self._ev
+        springs = 0.0
+        if self.trial.attach_ua:
+            springs += self.spring_ua.energy(ev.delta_ua)
+        if self.trial.attach_la:
+            springs += self.spring_la.energy(ev.delta_la)
+        return PlantEnergy(kinetic=kinetic, gravity=potential, springs=springs)
+
+    @property
+    def J_refl(self) -> Vec:
+        """(4,) kg m^2, the drives' reflected inertia j_m eta^2 + j_g (true rig)."""
+        return self._J_refl.copy()
+
+
+def _stiffness(value: ArrayLike, name: str) -> Vec:
+    arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (3,)).copy()
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise SimError(f"Plant: {name} must be > 0 N/m (scalar or (3,)), got {arr.tolist()}")
+    return arr
