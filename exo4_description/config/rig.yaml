@@ -136,7 +136,7 @@ supports:
     k_s: [1245.0, 1245.0, 1245.0]   # N/m per axis, diag K_s_ua. ASSUMPTION: the paper's
                                     # reference stiffness (Table 2) used for both supports
     travel: 0.010                   # m each way before the hard stop [paper Sec. 7]
-    k_stop: 1.0e5                   # N/m added beyond the travel. ASSUMPTION: ~100x k_s
+    k_stop: 1.0e+5                  # N/m added beyond the travel. ASSUMPTION: ~100x k_s
     force_gain: [20.0, 20.0, 20.0]  # N/V per axis. ASSUMPTION: +/-10 V = +/-200 N
     force_offset: [0.0, 0.0, 0.0]   # V. ASSUMPTION
     force_limit: 150.0              # N protective stop [ISO/TS 15066 quasi-static, upper arm]
@@ -145,7 +145,7 @@ supports:
     frame: lower_arm_support
     k_s: [1245.0, 1245.0, 1245.0]   # N/m, diag K_s_la; the paper's reference [paper Table 2]
     travel: 0.010                   # m [paper Sec. 7]
-    k_stop: 1.0e5                   # N/m. ASSUMPTION
+    k_stop: 1.0e+5                  # N/m. ASSUMPTION
     force_gain: [20.0, 20.0, 20.0]  # N/V. ASSUMPTION
     force_offset: [0.0, 0.0, 0.0]   # V. ASSUMPTION
     force_limit: 160.0              # N protective stop [ISO/TS 15066 quasi-static, lower arm]
