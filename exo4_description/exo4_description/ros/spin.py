@@ -66,9 +66,9 @@ def spin(target: Node | Executor, *, timeout_sec: float = SPIN_TIMEOUT) -> None:
     """Run callbacks until the target's context shuts down.
 
     `target` is a node (an EventsExecutor is made for it and shut down afterwards) or an
-    executor that already holds the nodes.  SIGINT surfaces as KeyboardInterrupt and
-    SIGTERM either as ExternalShutdownException or as a normal return once the context
-    is shut down; `run()` treats all three as a clean exit.
+    executor that already holds the nodes.  It returns normally once the context is
+    shut down (SIGTERM, `try_shutdown()` from a callback); SIGINT surfaces as
+    KeyboardInterrupt.  `run()` treats both as a clean exit.
     """
     if not timeout_sec > 0:
         raise Exo4Error(f"spin: timeout_sec must be > 0 (EventsExecutor busy-loops "
@@ -77,6 +77,8 @@ def spin(target: Node | Executor, *, timeout_sec: float = SPIN_TIMEOUT) -> None:
     try:
         while context.ok():
             executor.spin_once(timeout_sec=timeout_sec)
+    except ExternalShutdownException:
+        pass  # the context was shut down (SIGTERM, try_shutdown): stop spinning
     finally:
         if owned:
             executor.shutdown()
