@@ -1,0 +1,302 @@
+"""The per-joint current loop: DOB-based DLTC for n CCDC drives, eqs. (10)-(18), (25).
+
+One `step(tau_L, dq, q_r, q)` per controller tick (t_s) gives the current reference
+i_r in V for every drive::
+
+    tau_Lm = tau_L/eta,  omega_m = eta dq,  tau_r = c(z) eta (q_r - q)       (18), (25)
+    dob_dltc:  i_r = N_Dc_f(z) tau_Lm + (h_c/k_t) tau_e*,  tau_e* = tau_r - d_hat
+    sltc:      i_r = (h_c/k_t) (tau_Lm + tau_r)       = N_Dc_f(0) tau_Lm + ...
+    none:      i_r = (h_c/k_t) tau_r
+    i_r saturated at +/- v_c_max (10 V)
+
+Mode choices:
+
+- `sltc` is the classical static compensator of [34]/Fig. 11 and has no DOB (the
+  lead's suggestion): the comparison DOB-DLTC / SLTC / none then separates the
+  dynamic compensation and the observer from the static one.
+- All filters (DLTC, DOB, c) run in every mode.  The DOB is always fed the torque
+  that was applied beyond the DLTC term, tau_e = (i_r,sat - N_Dc_f tau_Lm) k_t/h_c,
+  so its estimate is the disturbance left after dynamic compensation whatever the
+  mode; switching into dob_dltc then starts from a converged observer.
+- Bumpless switching: `set_mode` (and `set_params`) keep every filter running; the
+  step between the last applied i_r and the new law's i_r at the switching tick is
+  added back and faded out with the time constant `mode_transfer_time`.
+
+Start and restart: `reset(q)` marks every filter for re-initialisation; at the next
+`step` each bank is put in the steady state of that tick's measured inputs (the DOB
+with d_hat = 0), so enabling the loop gives no filter transient.
+
+Bad input: a non-finite element of tau_L, dq, q_r or q never reaches the filters;
+the joint's last good value is used instead and `input_valid` is False for that
+joint at that tick.  The output is finite by construction; a last guard zeroes any
+non-finite i_r and re-initialises the filters.
+
+Discretisation at t_s: Tustin for N_Dc_f, c and Q_o G_T^-1, ZOH for the Q_o that
+filters the applied torque (strictly proper, see `dob`).  Every bank is a
+`FilterBank` (DF2T, pre-allocated state, in-place updates).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from exo4_description import DriveParams
+
+from .dltc import DynamicLoadTorqueCompensator, q_dc
+from .dob import DisturbanceObserver
+from .drive_model import DriveModel
+from .errors import ControlInputError, ParameterError
+from .filterbank import FilterBank
+from .params import MODES, CurrentLoopParams
+from .position_control import LeadDesign, PositionController
+from .transfer_function import TransferFunction
+
+__all__ = ["CurrentLoop"]
+
+Vec = NDArray[np.float64]
+BoolVec = NDArray[np.bool_]
+
+
+class CurrentLoop:
+    """DOB-based DLTC current loop of eq. (25) for n drives (n = 4 on the rig)."""
+
+    def __init__(self, drives: Sequence[DriveParams], params: CurrentLoopParams, *,
+                 t_s: float):
+        if not isinstance(params, CurrentLoopParams):
+            raise ParameterError(f"expected CurrentLoopParams, got {type(params).__name__}")
+        if len(drives) == 0:
+            raise ParameterError("CurrentLoop: need at least one drive")
+        self._t_s = float(t_s)
+        self.models = tuple(DriveModel.from_params(d, t_s=self._t_s) for d in drives)
+        n = len(self.models)
+        self._n = n
+        self._eta = np.array([m.eta for m in self.models])
+        self._inv_eta = 1.0 / self._eta
+        self._hk = np.array([m.sltc_gain for m in self.models])     # V/Nm, h_c/k_t
+        self._inv_hk = 1.0 / self._hk
+        self._v_max = np.array([m.v_c_max for m in self.models])
+        # Inputs, rows tau_L, dq, q_r, q: the new sample and the last good values.
+        self._raw = np.zeros((4, n))
+        self._good = np.zeros((4, n))
+        self._fin = np.ones((4, n), dtype=bool)
+        self._tau_L, self._dq, self._q_r, self._q = self._good
+        # The banks' inputs x = [tau_Lm, e_m, omega_m] = S @ good.ravel(): one product.
+        S = np.zeros((3 * n, 4 * n))
+        idx = np.arange(n)
+        S[idx, idx] = self._inv_eta                    # tau_Lm = tau_L/eta
+        S[n + idx, 2 * n + idx] = self._eta            # e_m = eta (q_r - q)
+        S[n + idx, 3 * n + idx] = -self._eta
+        S[2 * n + idx, n + idx] = self._eta            # omega_m = eta dq
+        self._S = S
+        self._x = np.zeros(3 * n)
+        self._y = np.zeros(3 * n)
+        self._tau_Lm, self._e_m, self._omega = self._x[:n], self._x[n:2 * n], self._x[2 * n:]
+        self._i_dltc, self._tau_r, self._g_o_omega = (self._y[:n], self._y[n:2 * n],
+                                                      self._y[2 * n:])
+        self._q_o_tau = np.zeros(n)
+        self._d_hat = np.zeros(n)
+        self._i_cmd = np.zeros(n)
+        self._i_out = np.zeros(n)
+        self._tau_app = np.zeros(n)
+        self._bump = np.zeros(n)
+        self._valid = np.ones(n, dtype=bool)
+        self._saturated = np.zeros(n, dtype=bool)
+        self._has_output = False
+        self._needs_init = True
+        self._transfer_pending = False
+        self._build(params)
+
+    # -- construction ---------------------------------------------------------------
+    def _build(self, params: CurrentLoopParams) -> None:
+        omega_n = np.array([m.omega_n for m in self.models])
+        params.validate_for(self._t_s, omega_n)
+        self._params = params
+        self._mode = params.mode
+        self.dltc = DynamicLoadTorqueCompensator(self.models, params.omega_c, t_s=self._t_s)
+        self.dob = DisturbanceObserver(self.models, params.omega_oc_per_omega_n * omega_n,
+                                       t_s=self._t_s)
+        self.position = PositionController(self.models, bandwidth=params.position_bandwidth,
+                                           phase_margin_deg=params.position_phase_margin_deg,
+                                           t_s=self._t_s)
+        # One bank for everything fed by measurements (N_Dc_f, c, Q_o G_T^-1), run in a
+        # single DF2T step; the Q_o on the applied torque is the DOB's own strictly
+        # proper bank, updated after the saturation.
+        self._bank = FilterBank.from_transfer_functions(
+            self.dltc.discrete + self.position.discrete + self.dob.g_o_discrete)
+        self._q_o_bank = self.dob.torque_bank
+        self._inv_k_n = np.array([1.0 / m.k_n for m in self.models])
+        T = params.mode_transfer_time
+        self._bump_decay = 0.0 if T == 0 else math.exp(-self._t_s / T)
+
+    # -- properties -------------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Number of drives."""
+        return self._n
+
+    @property
+    def t_s(self) -> float:
+        """s, sampling time."""
+        return self._t_s
+
+    @property
+    def params(self) -> CurrentLoopParams:
+        """The parameters in use (mode included)."""
+        return self._params
+
+    @property
+    def mode(self) -> str:
+        """dob_dltc | sltc | none."""
+        return self._mode
+
+    @property
+    def saturated(self) -> BoolVec:
+        """(n,) True where the last i_r hit +/- v_c_max."""
+        return self._saturated.copy()
+
+    @property
+    def input_valid(self) -> BoolVec:
+        """(n,) False where the last step had a non-finite input for that joint."""
+        return self._valid.copy()
+
+    @property
+    def d_hat(self) -> Vec:
+        """(n,) Nm motor side, the last DOB estimate (eq. 15)."""
+        return self._d_hat.copy()
+
+    @property
+    def tau_r(self) -> Vec:
+        """(n,) Nm motor side, the last position-controller torque (eq. 18)."""
+        return self._tau_r.copy()
+
+    @property
+    def i_dltc(self) -> Vec:
+        """(n,) V, the last DLTC term N_Dc_f tau_Lm."""
+        return self._i_dltc.copy()
+
+    @property
+    def designs(self) -> tuple[LeadDesign, ...]:
+        """The c(s) gains of every joint."""
+        return self.position.designs
+
+    @property
+    def omega_oc(self) -> Vec:
+        """(n,) rad/s DOB filter cut-offs."""
+        return self.dob.omega_oc.copy()
+
+    # -- transfer functions (for tests and figures) -------------------------------------
+    def transfer_functions(self, joint: int) -> dict[str, TransferFunction]:
+        """Continuous g_A, g_B, g_T, n_Dc, q_Dc, N_Dc_f, q_o, g_o, c of one joint."""
+        m = self.models[joint]
+        return {"g_A": m.g_A(), "g_B": m.g_B(), "g_T": m.g_T(), "n_Dc": m.n_Dc(),
+                "q_Dc": q_dc(self._params.omega_c), "N_Dc_f": self.dltc.continuous[joint],
+                "q_o": self.dob.q_o[joint], "g_o": self.dob.g_o[joint],
+                "c": self.position.continuous[joint]}
+
+    def discrete_filters(self, joint: int) -> dict[str, TransferFunction]:
+        """The discrete filters actually run: N_Dc_f, g_o (Tustin), q_o (ZOH), c (Tustin)."""
+        return {"N_Dc_f": self.dltc.discrete[joint], "g_o": self.dob.g_o_discrete[joint],
+                "q_o": self.dob.q_o_discrete[joint], "c": self.position.discrete[joint]}
+
+    # -- commands ---------------------------------------------------------------------
+    def reset(self, q: ArrayLike) -> None:
+        """Re-initialise from the measured state: filters start in steady state next step."""
+        qv = self._vector(q, "q")
+        np.copyto(self._q, qv, where=np.isfinite(qv))
+        np.copyto(self._q_r, self._q)
+        self._tau_L.fill(0.0)
+        self._dq.fill(0.0)
+        self._bump.fill(0.0)
+        self._saturated.fill(False)
+        self._needs_init = True
+        self._transfer_pending = False
+        self._has_output = False
+
+    def set_mode(self, mode: str) -> None:
+        """Switch dob_dltc | sltc | none bumplessly (see the module docstring)."""
+        if mode not in MODES:
+            raise ParameterError(f"current_loop.mode: expected one of {MODES}, got {mode!r}")
+        if mode == self._mode:
+            return
+        self._mode = mode
+        self._params = _replace(self._params, mode=mode)
+        self._transfer_pending = self._has_output
+
+    def set_params(self, params: CurrentLoopParams) -> None:
+        """Rebuild the filters for new design parameters, bumplessly (filters restart in
+        steady state of the next inputs; the step in i_r is faded out)."""
+        if not isinstance(params, CurrentLoopParams):
+            raise ParameterError(f"expected CurrentLoopParams, got {type(params).__name__}")
+        self._build(params)
+        self._needs_init = True
+        self._transfer_pending = self._has_output
+
+    # -- the tick ---------------------------------------------------------------------
+    def _vector(self, value: ArrayLike, name: str) -> Vec:
+        arr = np.asarray(value, dtype=np.float64)
+        if arr.shape != (self._n,):
+            raise ControlInputError(f"CurrentLoop.{name}: expected shape ({self._n},), "
+                                    f"got {arr.shape}")
+        return arr
+
+    def step(self, tau_L: ArrayLike, dq: ArrayLike, q_r: ArrayLike, q: ArrayLike) -> Vec:
+        """(n,) V, i_r for load torques tau_L (Nm, output shaft), dq (rad/s), q_r, q (rad)."""
+        raw, good, fin = self._raw, self._good, self._fin
+        raw[0] = self._vector(tau_L, "tau_L")
+        raw[1] = self._vector(dq, "dq")
+        raw[2] = self._vector(q_r, "q_r")
+        raw[3] = self._vector(q, "q")
+        np.isfinite(raw, out=fin)
+        np.copyto(good, raw, where=fin)
+        np.all(fin, axis=0, out=self._valid)
+        np.matmul(self._S, good.ravel(), out=self._x)
+        if self._needs_init:
+            self._bank.set_steady(self._x)
+            self._q_o_bank.set_steady(self._omega * self._inv_k_n)
+            self._needs_init = False
+        self._bank.step(self._x, self._y)
+        d = self._d_hat
+        np.subtract(self._g_o_omega, self._q_o_bank.output(self._q_o_tau), out=d)  # (15)
+        i = self._i_cmd
+        if self._mode == "dob_dltc":
+            np.subtract(self._tau_r, d, out=i)
+            i *= self._hk
+            i += self._i_dltc
+        elif self._mode == "sltc":
+            np.add(self._tau_r, self._tau_Lm, out=i)
+            i *= self._hk
+        else:
+            np.multiply(self._tau_r, self._hk, out=i)
+        if self._transfer_pending:
+            np.subtract(self._i_out, i, out=self._bump)
+            self._transfer_pending = False
+        if self._bump_decay > 0.0:
+            i += self._bump
+            self._bump *= self._bump_decay
+        else:
+            self._bump.fill(0.0)
+        out = self._i_out
+        np.clip(i, -self._v_max, self._v_max, out=out)
+        np.not_equal(out, i, out=self._saturated)
+        if not np.isfinite(out).all():
+            # Cannot happen with finite inputs and stable filters; never emit NaN anyway.
+            bad = ~np.isfinite(out)
+            out[bad] = 0.0
+            self._saturated[bad] = False
+            self._valid[bad] = False
+            self._needs_init = True
+        # The DOB sees the torque applied beyond the DLTC term (after saturation).
+        np.subtract(out, self._i_dltc, out=self._tau_app)
+        self._tau_app *= self._inv_hk
+        self._q_o_bank.update(self._tau_app)
+        self._has_output = True
+        return out.copy()
+
+
+def _replace(params: CurrentLoopParams, **changes: object) -> CurrentLoopParams:
+    from dataclasses import replace
+    return replace(params, **changes)  # type: ignore[arg-type]

@@ -1,0 +1,91 @@
+"""The human lower-arm contact position, eq. (22), and the filter that differentiates it.
+
+Eq. (22): x_hat_h_la = x_la - K_hat_s_la^-1 R_la f^e_h_la.  It is exact when
+K_hat_s_la = K_s_la, because the support's force on the human is
+f_h_la = K_s_la (x_la - x_h_la) (eq. 20).
+
+Eqs. (21), (23), (24) need the velocity and acceleration of x_hat_h_la, which is
+measured, not modelled.  `HumanMotionFilter` is a critically damped second-order
+state-variable filter per axis (cut-off w = human_acc_cutoff)::
+
+    p'' = w^2 (u - p) - 2 w p'          (DC gain 1, no overshoot)
+
+with position p, velocity v = p' and acceleration a = p'' as the three estimates.
+It is discretised exactly for an input held over each tick (ZOH; the matrix
+exponential of a critically damped pair is closed form, so changing w at run time
+costs a few exponentials, not an expm).  At tick k the outputs are the state
+(p_k, v_k) and a_k = w^2 (u_k - p_k) - 2 w v_k, then the state advances with u_k
+held.  Between ticks p' = v and v' = a hold exactly, so (p, v, a) are mutually
+consistent derivatives, which is what makes the impedance error of eq. (4) exact
+under ideal tracking (test_ctl_planner).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import ParameterError
+
+__all__ = ["human_position_estimate", "HumanMotionFilter"]
+
+Vec = NDArray[np.float64]
+
+
+def human_position_estimate(x_la: Vec, R_la: NDArray[np.float64], f_e_la: Vec,
+                            k_hat_s_la: Vec) -> Vec:
+    """Eq. (22): (3,) m in base, x_la - K_hat^-1 R_la f^e_h_la (K_hat diagonal, (3,) N/m)."""
+    return np.asarray(x_la - (R_la @ f_e_la) / k_hat_s_la, dtype=np.float64)
+
+
+class HumanMotionFilter:
+    """Critically damped 2nd-order state-variable filter on n axes (exact ZOH)."""
+
+    def __init__(self, cutoff: float, *, t_s: float, n: int = 3):
+        if not (math.isfinite(t_s) and t_s > 0):
+            raise ParameterError(f"t_s: expected > 0 s, got {t_s}")
+        self._t_s = float(t_s)
+        self._s = np.zeros((2, n))        # rows p, v
+        self._a = np.zeros(n)
+        self._F = np.eye(2)
+        self._G = np.zeros((2, 1))
+        self._w = 0.0
+        self.set_cutoff(cutoff)
+
+    @property
+    def cutoff(self) -> float:
+        """rad/s."""
+        return self._w
+
+    def set_cutoff(self, cutoff: float) -> None:
+        """Change w (rad/s, below the Nyquist rate); the state is kept."""
+        w = float(cutoff)
+        if not (math.isfinite(w) and 0 < w < math.pi / self._t_s):
+            raise ParameterError(f"human_acc_cutoff: expected 0 < w < pi/t_s = "
+                                 f"{math.pi / self._t_s:.1f} rad/s, got {cutoff}")
+        T = self._t_s
+        e = math.exp(-w * T)
+        # exp(A T), A = [[0, 1], [-w^2, -2w]], and its ZOH input column for B = [0, w^2].
+        self._F[:] = [[e * (1.0 + w * T), e * T], [-e * w * w * T, e * (1.0 - w * T)]]
+        self._G[:, 0] = [1.0 - e * (1.0 + w * T), e * w * w * T]
+        self._w = w
+
+    def reset(self, p: ArrayLike, v: ArrayLike | None = None) -> None:
+        """Start at position p with velocity v (default 0)."""
+        self._s[0] = p
+        if v is None:
+            self._s[1] = 0.0
+        else:
+            self._s[1] = v
+        self._a.fill(0.0)
+
+    def step(self, u: Vec) -> tuple[Vec, Vec, Vec]:
+        """(p_k, v_k, a_k) for input u_k (3,); advances the state.  Fresh arrays."""
+        w = self._w
+        p, v = self._s
+        a = w * w * (u - p) - (2.0 * w) * v
+        out = (p.copy(), v.copy(), a)
+        self._s = self._F @ self._s + self._G * u
+        return out

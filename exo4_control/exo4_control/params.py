@@ -1,0 +1,225 @@
+"""Frozen, validated parameter objects of the planner and the current loop.
+
+`PlannerParams.from_rig(rig)` and `CurrentLoopParams.from_rig(rig)` build the
+defaults from config/rig.yaml (`planner`, `current_loop`).  Every constructor checks
+lengths, finiteness and signs and raises `ParameterError` (a `ControlError`) with
+the field, the rule and the value.  Checks that need the sampling time (cut-offs
+below the Nyquist rate) are done by `validate_for(t_s)`, which the cores call.
+
+Run-time changes are blended, not stepped: `PlannerParams.pack()` flattens the
+gains into one vector, and the planner interpolates linearly between two packed
+vectors over the blend time (`blend`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from exo4_description import RigConfig
+
+from .errors import ParameterError
+
+__all__ = ["PlannerParams", "CurrentLoopParams", "MODES", "blend"]
+
+Vec = NDArray[np.float64]
+MODES = ("dob_dltc", "sltc", "none")
+
+
+def _vector(value: ArrayLike, n: int, name: str, rule: str) -> Vec:
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"{name}: expected {n} numbers, got {value!r}") from exc
+    if arr.shape != (n,):
+        raise ParameterError(f"{name}: expected shape ({n},), got {arr.shape} ({value!r})")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"{name}: expected finite values, got {arr.tolist()}")
+    bad = {"> 0": arr <= 0, ">= 0": arr < 0, "any": np.zeros(n, dtype=bool)}[rule]
+    if np.any(bad):
+        raise ParameterError(f"{name}: every value must be {rule}, got {arr.tolist()}")
+    arr.setflags(write=False)
+    return arr
+
+
+def _scalar(value: Any, name: str, rule: str) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"{name}: expected a number, got {value!r}") from exc
+    if not math.isfinite(x):
+        raise ParameterError(f"{name}: expected a finite number, got {x}")
+    if (rule == "> 0" and x <= 0) or (rule == ">= 0" and x < 0):
+        raise ParameterError(f"{name}: must be {rule}, got {x}")
+    return x
+
+
+def _nyquist(t_s: float) -> float:
+    if not (math.isfinite(t_s) and t_s > 0):
+        raise ParameterError(f"t_s: expected a sampling time > 0 s, got {t_s}")
+    return math.pi / t_s
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """Gains of the planner, eqs. (4), (6), (8), (22)-(24).
+
+    Vectors are per task axis (3,) in base, or per joint (4,).
+    """
+
+    m_vd: Vec                 # (3,) kg desired mass M_vd, > 0
+    b_vd: Vec                 # (3,) N s/m desired damping B_vd, >= 0
+    k_vd: Vec                 # (3,) N/m desired stiffness K_vd, >= 0
+    k_hat_s_la: Vec           # (3,) N/m stiffness estimate K_hat_s_la of eq. (22), > 0
+    k_f: Vec                  # (3,) force-controller gain K_f of eq. (6), >= 0
+    f_hd_ua: Vec              # (3,) N desired upper-arm force in upper_arm_support
+    m_xi: Vec                 # (4,) kg m^2 null-space mass M_xi of eq. (8), > 0
+    b_xi: Vec                 # (4,) N m s/rad null-space damping B_xi, >= 0
+    human_acc_cutoff: float   # rad/s cut-off of the x_hat_h_la filter, > 0
+    jacobian_damping: float   # m, damped-least-squares lambda (and threshold), > 0
+
+    _RULES: ClassVar[dict[str, tuple[int, str]]] = {
+        "m_vd": (3, "> 0"), "b_vd": (3, ">= 0"), "k_vd": (3, ">= 0"),
+        "k_hat_s_la": (3, "> 0"), "k_f": (3, ">= 0"), "f_hd_ua": (3, "any"),
+        "m_xi": (4, "> 0"), "b_xi": (4, ">= 0"),
+        "human_acc_cutoff": (0, "> 0"), "jacobian_damping": (0, "> 0"),
+    }
+
+    def __post_init__(self) -> None:
+        for name, (n, rule) in self._RULES.items():
+            value = getattr(self, name)
+            checked: Any = (_scalar(value, f"planner.{name}", rule) if n == 0
+                            else _vector(value, n, f"planner.{name}", rule))
+            object.__setattr__(self, name, checked)
+
+    @classmethod
+    def from_rig(cls, rig: RigConfig, **overrides: Any) -> PlannerParams:
+        """Defaults from rig.yaml `planner` (b_vd = b_vd_per_m_vd m_vd), with overrides."""
+        p = rig.planner
+        values: dict[str, Any] = dict(
+            m_vd=p.m_vd, b_vd=p.b_vd, k_vd=p.k_vd, k_hat_s_la=p.k_hat_s_la, k_f=p.k_f,
+            f_hd_ua=p.f_hd_ua, m_xi=p.m_xi, b_xi=p.b_xi, human_acc_cutoff=p.human_acc_cutoff,
+            jacobian_damping=p.jacobian_damping)
+        unknown = set(overrides) - set(values)
+        if unknown:
+            raise ParameterError(f"planner: unknown parameter(s) {sorted(unknown)}; "
+                                 f"known: {sorted(values)}")
+        values.update(overrides)
+        return cls(**values)
+
+    def validate_for(self, t_s: float) -> None:
+        """Raise ParameterError if the filter cut-off is at or above the Nyquist rate."""
+        nyq = _nyquist(t_s)
+        if self.human_acc_cutoff >= nyq:
+            raise ParameterError(
+                f"planner.human_acc_cutoff: {self.human_acc_cutoff} rad/s is at or above the "
+                f"Nyquist rate pi/t_s = {nyq:.1f} rad/s")
+
+    # -- packing for blending --------------------------------------------------------
+    @classmethod
+    def layout(cls) -> dict[str, slice]:
+        """Where each field sits in `pack()`."""
+        out: dict[str, slice] = {}
+        i = 0
+        for f in fields(cls):
+            n = max(cls._RULES[f.name][0], 1)
+            out[f.name] = slice(i, i + n)
+            i += n
+        return out
+
+    def pack(self) -> Vec:
+        """All gains as one flat vector (see `layout`)."""
+        return np.concatenate([np.atleast_1d(np.asarray(getattr(self, f.name), dtype=float))
+                               for f in fields(self)])
+
+    @classmethod
+    def unpack(cls, vector: ArrayLike) -> PlannerParams:
+        """Inverse of `pack` (validates)."""
+        v = np.asarray(vector, dtype=np.float64)
+        values: dict[str, Any] = {}
+        for name, sl in cls.layout().items():
+            values[name] = float(v[sl][0]) if cls._RULES[name][0] == 0 else v[sl].copy()
+        return cls(**values)
+
+
+def blend(start: PlannerParams, end: PlannerParams, alpha: float) -> PlannerParams:
+    """(1 - alpha) start + alpha end, alpha clipped to [0, 1] (validated result)."""
+    a = min(max(float(alpha), 0.0), 1.0)
+    return PlannerParams.unpack((1.0 - a) * start.pack() + a * end.pack())
+
+
+@dataclass(frozen=True)
+class CurrentLoopParams:
+    """Design choices of the current loop, eqs. (13), (17), (18), (25).
+
+    `VALID` declares the ranges over which the discretised loops are verified stable
+    (exo4_control/test/test_ctl_stability.py); `validate_for` refuses values outside
+    them and any cut-off at or above the Nyquist rate.
+    """
+
+    mode: str = "dob_dltc"                 # dob_dltc | sltc | none
+    omega_c: float = 314.16                # rad/s DLTC filter cut-off, eq. (13)
+    omega_oc_per_omega_n: float = 0.2      # omega_oc / omega_n, eq. (17), Sec. 4.3.1
+    position_bandwidth: float = 62.8       # rad/s crossover of c(s), eq. (18)
+    position_phase_margin_deg: float = 60.0  # deg
+    # ASSUMPTION (not in rig.yaml): a mode change's step in i_r is faded out over this
+    # time constant (bumpless transfer).
+    mode_transfer_time: float = field(default=0.05)  # s
+
+    # Ranges verified by the stability tests (at t_s = 1 ms; fractions of the Nyquist
+    # rate where that is what limits them).  (low, high), inclusive.
+    VALID: ClassVar[dict[str, tuple[float, float]]] = {
+        "omega_c": (10.0, 1000.0),                  # rad/s
+        "omega_oc_per_omega_n": (0.02, 1.0),
+        "position_bandwidth": (2.0, 200.0),         # rad/s
+        "position_phase_margin_deg": (30.0, 80.0),  # deg
+    }
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ParameterError(f"current_loop.mode: expected one of {MODES}, got {self.mode!r}")
+        for name in ("omega_c", "omega_oc_per_omega_n", "position_bandwidth",
+                     "position_phase_margin_deg"):
+            object.__setattr__(self, name, _scalar(getattr(self, name),
+                                                   f"current_loop.{name}", "> 0"))
+        object.__setattr__(self, "mode_transfer_time",
+                           _scalar(self.mode_transfer_time, "current_loop.mode_transfer_time",
+                                   ">= 0"))
+
+    @classmethod
+    def from_rig(cls, rig: RigConfig, **overrides: Any) -> CurrentLoopParams:
+        """Defaults from rig.yaml `current_loop`, with overrides."""
+        c = rig.current_loop
+        values: dict[str, Any] = dict(
+            mode=c.mode, omega_c=c.omega_c, omega_oc_per_omega_n=c.omega_oc_per_omega_n,
+            position_bandwidth=c.position_bandwidth,
+            position_phase_margin_deg=c.position_phase_margin_deg)
+        known = {f.name for f in fields(cls)}
+        unknown = set(overrides) - known
+        if unknown:
+            raise ParameterError(f"current_loop: unknown parameter(s) {sorted(unknown)}; "
+                                 f"known: {sorted(known)}")
+        values.update(overrides)
+        return cls(**values)
+
+    def validate_for(self, t_s: float, omega_n: ArrayLike | None = None) -> None:
+        """Raise ParameterError for a cut-off at/above Nyquist or outside `VALID`."""
+        nyq = _nyquist(t_s)
+        cutoffs = {"omega_c": self.omega_c, "position_bandwidth": self.position_bandwidth}
+        if omega_n is not None:
+            w_oc = self.omega_oc_per_omega_n * np.asarray(omega_n, dtype=float)
+            cutoffs["omega_oc"] = float(np.max(w_oc))
+        for name, value in cutoffs.items():
+            if value >= nyq:
+                raise ParameterError(f"current_loop.{name}: {value:g} rad/s is at or above the "
+                                     f"Nyquist rate pi/t_s = {nyq:.1f} rad/s")
+        for name, (low, high) in self.VALID.items():
+            value = getattr(self, name)
+            if not low <= value <= high:
+                raise ParameterError(
+                    f"current_loop.{name}: {value:g} is outside the range verified stable "
+                    f"[{low:g}, {high:g}]")

@@ -1,0 +1,332 @@
+"""The joint reference planner of Fig. 4: eqs. (3)-(8), (19)-(24), position form.
+
+Per tick, from the measured q, dq and the support forces (on the human, in the
+support frames)::
+
+    x_hat_h_la = x_la - K_hat_s_la^-1 R_la f^e_h_la                    (22)
+    (p, v, a)  = HumanMotionFilter(x_hat_h_la)      position, velocity, acceleration
+    x_d = x''_d + p,  dx_d = dx''_d + v,  xdd_d = xdd'_d + a           (21), (23)
+    e = x_d - x_la,   de = dx_d - J_v_la dq
+    xdd_r = xdd_d - M_vd^-1 (R_la f^e_h_la - B_vd de - K_vd e)         (24)
+    tau_xi = Je_v_ua^T K_f (f_hd_ua - f^e_h_ua),  xi = M_xi^-1 (tau_xi - B_xi dq)   (6), (8)
+    ddq_r = J^+ (xdd_r - dJ/dt dq) + N xi                              (24), see `nullspace`
+
+Integration (Sec. 4.3, "q_r = double integral of ddq_r"): the paper's position
+form is kept, i.e. q_r and dq_r are free-running integrals of ddq_r, not re-tied
+to the measured state each tick.  Semi-implicit (symplectic) Euler at t_s::
+
+    dq_r <- clip(dq_r + t_s ddq_r, -dq_max, dq_max)
+    q_r  <- clip(q_r + t_s dq_r, q_min, q_max)   (dq_r zeroed where it pushes past a limit)
+
+so that q_r cannot run away: the clamps are the joint ranges of Table C4 and the
+supervision limit joints.dq_max of rig.yaml.  Section 4.2's "lack of initial
+conditions" is answered by starting from the measured state: `reset(q, dq)` sets
+q_r = q, dq_r = dq, and the x_hat_h filter is started at the first estimate with
+the support's velocity J_v_la dq, so enabling or re-enabling gives no jump.
+
+The filtered estimate p (not the raw x_hat_h_la) is used in x_d so that x_d, dx_d and
+xdd_d are exact derivatives of one another; with ideal tracking the error then obeys
+M_vd e'' + B_vd e' + K_vd e = f_h_la exactly (verified in the tests).  The raw
+estimate of eq. (22) is reported as `x_hat_h_la`.
+
+Robustness: a non-finite input, non-finite kinematics or an R_la that is not a
+rotation (a column norm or det R off 1 by more than 1e-6; unit columns with det 1
+are orthonormal) does not update anything: the last good
+reference is held (dq_r = ddq_r = 0, so the position controller holds q_r) and the
+output says `valid=False`.  The first good tick afterwards integrates on from the
+held q_r.  Near-singular J_v_la is handled by `nullspace.resolve`.
+
+Run-time gain changes: `set_params(params, blend_time=T)` moves every gain
+linearly from its present value to the new one over T seconds (no step).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from exo4_description.errors import Exo4Error
+from exo4_description.model import ExoModel
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import ControlInputError, ParameterError
+from .human_estimate import HumanMotionFilter
+from .nullspace import resolve_acceleration
+from .params import PlannerParams
+
+__all__ = ["Planner", "PlannerOutput"]
+
+Vec = NDArray[np.float64]
+BoolVec = NDArray[np.bool_]
+
+_SHAPES = {"q_r": (4,), "dq_r": (4,), "ddq_r": (4,), "ddq_task": (4,), "ddq_null": (4,),
+           "x_hat_h_la": (3,), "x_la": (3,), "x_d_la": (3,), "dx_hat_h_la": (3,),
+           "ddx_hat_h_la": (3,), "e_la": (3,), "de_la": (3,), "xdd_r_la": (3,),
+           "f_h_la": (3,), "tau_xi": (4,), "clamped": (4,)}
+
+
+@dataclass(frozen=True)
+class PlannerOutput:
+    """One tick of the planner.  Vectors in base (3,) or per joint (4,), SI units."""
+
+    q_r: Vec            # (4,) rad joint reference (for the position controller, eq. 18)
+    dq_r: Vec           # (4,) rad/s
+    ddq_r: Vec          # (4,) rad/s^2, eq. (24) (before the clamps)
+    ddq_task: Vec       # (4,) rad/s^2, J^+ (xdd_r - dJ dq)
+    ddq_null: Vec       # (4,) rad/s^2, N xi (J_v_la ddq_null = 0)
+    x_hat_h_la: Vec     # (3,) m, eq. (22) raw estimate of the human contact
+    dx_hat_h_la: Vec    # (3,) m/s, filter velocity of x_hat_h_la
+    ddx_hat_h_la: Vec   # (3,) m/s^2, filter acceleration (eq. 23)
+    x_la: Vec           # (3,) m, lower-arm support position
+    x_d_la: Vec         # (3,) m, desired position (eq. 21, filtered estimate)
+    e_la: Vec           # (3,) m
+    de_la: Vec          # (3,) m/s
+    xdd_r_la: Vec       # (3,) m/s^2, eq. (24) first line
+    f_h_la: Vec         # (3,) N, R_la f^e_h_la, force on the human in base
+    tau_xi: Vec         # (4,) Nm, eq. (6)
+    sigma_min: float    # m, smallest singular value of J_v_la
+    damped: bool        # True when the pseudo-inverse was damped (near-singular)
+    clamped: BoolVec    # (4,) True where q_r or dq_r hit its limit this tick
+    valid: bool         # False: inputs were bad, the last good reference is held
+
+    def __post_init__(self) -> None:
+        for name, shape in _SHAPES.items():
+            value = getattr(self, name)
+            if value.shape != shape:
+                raise ControlInputError(f"PlannerOutput.{name}: expected shape {shape}, "
+                                        f"got {value.shape}")
+            value.setflags(write=False)
+
+
+class Planner:
+    """Impedance + null-space reference planner (Fig. 4), one `step` per tick."""
+
+    def __init__(self, model: ExoModel, params: PlannerParams, *, t_s: float):
+        if not isinstance(params, PlannerParams):
+            raise ParameterError(f"expected PlannerParams, got {type(params).__name__}")
+        if not (math.isfinite(t_s) and t_s > 0):
+            raise ParameterError(f"t_s: expected a sampling time > 0 s, got {t_s}")
+        params.validate_for(t_s)
+        self.model = model
+        self._t_s = float(t_s)
+        self._q_min = np.array(model.q_min)
+        self._q_max = np.array(model.q_max)
+        self._dq_max = np.array(model.rig.joints.dq_max)
+        self._layout = PlannerParams.layout()
+        self._target = params
+        self._p_from = params.pack()
+        self._p_to = self._p_from.copy()
+        self._p = self._p_from.copy()           # effective (blended) gains
+        self._dp = np.zeros_like(self._p)
+        self._blend_ticks = 0
+        self._blend_k = 0
+        g = self._layout
+        self._m_vd = self._p[g["m_vd"]]
+        self._b_vd = self._p[g["b_vd"]]
+        self._k_vd = self._p[g["k_vd"]]
+        self._k_hat = self._p[g["k_hat_s_la"]]
+        self._k_f = self._p[g["k_f"]]
+        self._f_hd = self._p[g["f_hd_ua"]]
+        self._m_xi = self._p[g["m_xi"]]
+        self._b_xi = self._p[g["b_xi"]]
+        self._i_cut = g["human_acc_cutoff"].start
+        self._i_lam = g["jacobian_damping"].start
+        self._filter = HumanMotionFilter(params.human_acc_cutoff, t_s=self._t_s)
+        self._zero3 = np.zeros(3)
+        self._q_r = model.mid_range()
+        self._dq_r = np.zeros(4)
+        self._needs_init = True
+        self._last: PlannerOutput | None = None
+
+    # -- properties -------------------------------------------------------------------
+    @property
+    def t_s(self) -> float:
+        """s, sampling time."""
+        return self._t_s
+
+    @property
+    def params(self) -> PlannerParams:
+        """The target parameters (the last ones set)."""
+        return self._target
+
+    @property
+    def effective_params(self) -> PlannerParams:
+        """The gains in use now (between old and target while blending)."""
+        return PlannerParams.unpack(self._p)
+
+    @property
+    def blending(self) -> bool:
+        """True while a `set_params` blend is in progress."""
+        return self._blend_k < self._blend_ticks
+
+    @property
+    def q_r(self) -> Vec:
+        """(4,) rad present joint reference."""
+        return self._q_r.copy()
+
+    @property
+    def dq_r(self) -> Vec:
+        """(4,) rad/s present joint reference velocity."""
+        return self._dq_r.copy()
+
+    # -- commands ---------------------------------------------------------------------
+    def reset(self, q: ArrayLike, dq: ArrayLike) -> None:
+        """Start (or restart) from the measured state: q_r = q, dq_r = dq (clamped)."""
+        qv = _vector(q, 4, "q")
+        dqv = _vector(dq, 4, "dq")
+        if not (np.all(np.isfinite(qv)) and np.all(np.isfinite(dqv))):
+            raise ControlInputError(f"Planner.reset: q and dq must be finite, got "
+                                    f"q={qv.tolist()}, dq={dqv.tolist()}")
+        np.clip(dqv, -self._dq_max, self._dq_max, out=self._dq_r)
+        np.clip(qv, self._q_min, self._q_max, out=self._q_r)
+        self._needs_init = True
+        self._last = None
+
+    def set_params(self, params: PlannerParams, *, blend_time: float) -> None:
+        """Move every gain linearly to `params` over blend_time seconds (0 = at once)."""
+        if not isinstance(params, PlannerParams):
+            raise ParameterError(f"expected PlannerParams, got {type(params).__name__}")
+        if not (math.isfinite(blend_time) and blend_time >= 0):
+            raise ParameterError(f"blend_time: expected >= 0 s, got {blend_time}")
+        params.validate_for(self._t_s)
+        self._target = params
+        np.copyto(self._p_from, self._p)
+        self._p_to = params.pack()
+        np.subtract(self._p_to, self._p_from, out=self._dp)
+        self._blend_ticks = int(math.ceil(blend_time / self._t_s))
+        self._blend_k = 0
+        if self._blend_ticks == 0:
+            np.copyto(self._p, self._p_to)
+            self._filter.set_cutoff(float(self._p[self._i_cut]))
+
+    def _advance_blend(self) -> None:
+        self._blend_k += 1
+        alpha = min(self._blend_k / self._blend_ticks, 1.0)
+        np.multiply(self._dp, alpha, out=self._p)
+        self._p += self._p_from
+        if alpha >= 1.0:
+            np.copyto(self._p, self._p_to)
+        if self._dp[self._i_cut] != 0.0:
+            self._filter.set_cutoff(float(self._p[self._i_cut]))
+
+    # -- the tick ---------------------------------------------------------------------
+    def step(self, q: ArrayLike, dq: ArrayLike, f_e_ua: ArrayLike, f_e_la: ArrayLike, *,
+             x_ext_la: ArrayLike | None = None, dx_ext_la: ArrayLike | None = None,
+             ddx_ext_la: ArrayLike | None = None) -> PlannerOutput:
+        """One tick of eq. (24) and the integration to q_r, dq_r.
+
+        q (4,) rad, dq (4,) rad/s; f_e_ua, f_e_la (3,) N measured forces on the human
+        in upper_arm_support / lower_arm_support.  x_ext_la, dx_ext_la, ddx_ext_la: the
+        external desired position x''_d_la (m), its velocity (m/s) and the external
+        acceleration xdd'_d_la (m/s^2), in base; zero (transparency) by default.
+        """
+        qv = _vector(q, 4, "q")
+        dqv = _vector(dq, 4, "dq")
+        fua = _vector(f_e_ua, 3, "f_e_ua")
+        fla = _vector(f_e_la, 3, "f_e_la")
+        xe = self._zero3 if x_ext_la is None else _vector(x_ext_la, 3, "x_ext_la")
+        dxe = self._zero3 if dx_ext_la is None else _vector(dx_ext_la, 3, "dx_ext_la")
+        ddxe = self._zero3 if ddx_ext_la is None else _vector(ddx_ext_la, 3, "ddx_ext_la")
+        # x.x is finite exactly when every element is (one cheap reduction per input).
+        if not math.isfinite(float(qv @ qv + dqv @ dqv + fua @ fua + fla @ fla + xe @ xe
+                                   + dxe @ dxe + ddxe @ ddxe)):
+            return self._hold()
+        try:
+            kin = self.model.kinematics(qv, dqv)
+        except Exo4Error:
+            return self._hold()
+        R = kin.R_la
+        J = kin.J_v_la
+        if not (math.isfinite(float(np.sum(J * J) + kin.x_la @ kin.x_la
+                                    + kin.dJdq_la @ kin.dJdq_la
+                                    + np.sum(kin.Je_v_ua * kin.Je_v_ua)))
+                and _is_rotation(R)):
+            return self._hold()
+        if self.blending:
+            self._advance_blend()
+
+        # Eq. (22) and the x_hat_h filter.
+        f_h = R @ fla                                        # (3,) N in base
+        x_hat = kin.x_la - f_h / self._k_hat
+        dx_la = J @ dqv
+        if self._needs_init:
+            self._filter.reset(x_hat, dx_la)
+            self._needs_init = False
+        p, v, a = self._filter.step(x_hat)
+
+        # Eqs. (21), (23), (24): impedance law in the linear task space.
+        x_d = xe + p
+        e = x_d - kin.x_la
+        de = dxe + v - dx_la
+        xdd_r = ddxe + a - (f_h - self._b_vd * de - self._k_vd * e) / self._m_vd
+
+        # Eqs. (6), (8): upper-arm force control in the null space.
+        tau_xi = kin.Je_v_ua.T @ (self._k_f * (self._f_hd - fua))
+        xi = (tau_xi - self._b_xi * dqv) / self._m_xi
+
+        # Eq. (24): resolution with the exact projector (see nullspace.resolve).
+        lam = float(self._p[self._i_lam])
+        ddq_task, ddq_null, sigma_min = resolve_acceleration(J, xdd_r - kin.dJdq_la, xi,
+                                                             damping=lam)
+        ddq_r = ddq_task + ddq_null
+        if not np.isfinite(ddq_r).all():
+            return self._hold()
+
+        # Position form: semi-implicit Euler, clamped.
+        clamped = np.zeros(4, dtype=bool)
+        dq_new = self._dq_r + self._t_s * ddq_r
+        over = np.abs(dq_new) > self._dq_max
+        np.clip(dq_new, -self._dq_max, self._dq_max, out=dq_new)
+        q_new = self._q_r + self._t_s * dq_new
+        low = q_new < self._q_min
+        high = q_new > self._q_max
+        np.clip(q_new, self._q_min, self._q_max, out=q_new)
+        dq_new[(low & (dq_new < 0)) | (high & (dq_new > 0))] = 0.0
+        clamped |= over | low | high
+        np.copyto(self._q_r, q_new)
+        np.copyto(self._dq_r, dq_new)
+
+        out = PlannerOutput(
+            q_r=q_new, dq_r=dq_new.copy(), ddq_r=ddq_r, ddq_task=ddq_task, ddq_null=ddq_null,
+            x_hat_h_la=x_hat, dx_hat_h_la=v, ddx_hat_h_la=a, x_la=kin.x_la, x_d_la=x_d, e_la=e,
+            de_la=de, xdd_r_la=xdd_r, f_h_la=f_h, tau_xi=tau_xi, sigma_min=sigma_min,
+            damped=bool(sigma_min < 2.0 * lam), clamped=clamped, valid=True)
+        self._last = out
+        return out
+
+    def _hold(self) -> PlannerOutput:
+        """The last good reference, at rest, flagged invalid."""
+        self._dq_r.fill(0.0)
+        last = self._last
+        z3, z4 = np.zeros(3), np.zeros(4)
+        if last is None:
+            x3 = {name: z3.copy() for name in ("x_hat_h_la", "x_la", "x_d_la")}
+            sigma, damped = 0.0, False
+        else:
+            x3 = {name: getattr(last, name).copy() for name in ("x_hat_h_la", "x_la", "x_d_la")}
+            sigma, damped = last.sigma_min, last.damped
+        return PlannerOutput(
+            q_r=self._q_r.copy(), dq_r=z4.copy(), ddq_r=z4.copy(), ddq_task=z4.copy(),
+            ddq_null=z4.copy(), dx_hat_h_la=z3.copy(), ddx_hat_h_la=z3.copy(), e_la=z3.copy(),
+            de_la=z3.copy(), xdd_r_la=z3.copy(), f_h_la=z3.copy(), tau_xi=z4.copy(),
+            sigma_min=sigma, damped=damped, clamped=np.zeros(4, dtype=bool), valid=False,
+            **x3)
+
+
+def _is_rotation(R: NDArray[np.float64], tol: float = 1e-6) -> bool:
+    """True for a finite R with unit columns and det R = 1 (then it is orthonormal)."""
+    a, b, c, d, e, f, g, h, i = R.ravel().tolist()
+    if not math.isfinite(a + b + c + d + e + f + g + h + i):
+        return False
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    return (abs(det - 1.0) < tol and abs(a * a + d * d + g * g - 1.0) < tol
+            and abs(b * b + e * e + h * h - 1.0) < tol and abs(c * c + f * f + i * i - 1.0) < tol)
+
+
+def _vector(value: ArrayLike, n: int, name: str) -> Vec:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (n,):
+        raise ControlInputError(f"Planner.{name}: expected shape ({n},), got {arr.shape}")
+    return arr
+

@@ -1,0 +1,101 @@
+"""Joint position controller c(s) = k_d (tau_1 s + 1)/(tau_2 s + 1) of eq. (18).
+
+tau_r = c(s) eta (q_r - q) is a motor-side torque.  The lead is designed on the
+nominal forward system g_f = g_T/s (Sec. 4.3.2) including the sample-and-hold of
+the 1 kHz command, g_zoh = 1/(1 + s t_s/2).  Rule (documented choice; the paper
+gives none):
+
+1. tau_1 = tau_A: the zero cancels g_T's slow mechanical pole, leaving
+   L(s) = k_d k_n g_zoh(s) / (s (tau_2 s + 1)).
+2. tau_2 from the phase margin PM at the crossover omega_gc (position_bandwidth):
+   arg L(j omega_gc) = -90 deg - atan(omega_gc tau_2) - atan(omega_gc t_s/2)
+   = -180 deg + PM, so tau_2 = tan(90 deg - PM - atan(omega_gc t_s/2))/omega_gc.
+3. k_d from |L(j omega_gc)| = 1.
+
+The tests check the crossover and margin numerically on the design loop and on the
+discretised loop with the full drive model.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .drive_model import DriveModel
+from .errors import ParameterError
+from .filterbank import FilterBank
+from .transfer_function import TransferFunction
+
+__all__ = ["LeadDesign", "design_lead", "PositionController"]
+
+Vec = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class LeadDesign:
+    """Gains of one c(s) (eq. 18) and the crossover/margin they were designed for."""
+
+    k_d: float               # Nm/rad (motor side)
+    tau_1: float             # s
+    tau_2: float             # s
+    omega_gc: float          # rad/s
+    phase_margin_deg: float  # deg
+
+    def __post_init__(self) -> None:
+        for key in ("k_d", "tau_1", "tau_2", "omega_gc"):
+            value = getattr(self, key)
+            if not (math.isfinite(value) and value > 0):
+                raise ParameterError(f"lead design: {key} must be finite and > 0, got {value}")
+
+    def transfer_function(self) -> TransferFunction:
+        """c(s) = k_d (tau_1 s + 1)/(tau_2 s + 1)."""
+        return TransferFunction([self.k_d * self.tau_1, self.k_d], [self.tau_2, 1.0])
+
+
+def design_lead(model: DriveModel, *, bandwidth: float, phase_margin_deg: float) -> LeadDesign:
+    """The lead of eq. (18) for one drive by the rule in the module docstring."""
+    if not (math.isfinite(bandwidth) and bandwidth > 0):
+        raise ParameterError(f"position_bandwidth: expected > 0 rad/s, got {bandwidth}")
+    if not (math.isfinite(phase_margin_deg) and 0 < phase_margin_deg < 90):
+        raise ParameterError("position_phase_margin_deg: expected 0 < PM < 90 deg, got "
+                             f"{phase_margin_deg}")
+    w = bandwidth
+    zoh_lag = math.atan(w * model.t_s / 2.0)
+    lag = math.pi / 2 - math.radians(phase_margin_deg) - zoh_lag
+    if lag <= 0:
+        raise ParameterError(
+            f"position controller: a phase margin of {phase_margin_deg} deg at "
+            f"{bandwidth} rad/s leaves no room for the lead's pole after the "
+            f"{math.degrees(zoh_lag):.1f} deg of the sample-and-hold; lower one of them")
+    tau_2 = math.tan(lag) / w
+    zoh_gain = 1.0 / math.hypot(1.0, w * model.t_s / 2.0)
+    k_d = w * math.hypot(1.0, w * tau_2) / (model.k_n * zoh_gain)
+    return LeadDesign(k_d=k_d, tau_1=model.tau_A, tau_2=tau_2, omega_gc=w,
+                      phase_margin_deg=float(phase_margin_deg))
+
+
+class PositionController:
+    """The bank of c(z) (Tustin): tau_r = c eta (q_r - q), motor-side Nm."""
+
+    def __init__(self, models: Sequence[DriveModel], *, bandwidth: float,
+                 phase_margin_deg: float, t_s: float):
+        self.models = tuple(models)
+        self.t_s = float(t_s)
+        self.designs = tuple(design_lead(m, bandwidth=bandwidth,
+                                         phase_margin_deg=phase_margin_deg)
+                             for m in self.models)
+        self.continuous = tuple(d.transfer_function() for d in self.designs)
+        self.discrete = tuple(tf.bilinear(self.t_s) for tf in self.continuous)
+        self.bank = FilterBank.from_transfer_functions(self.discrete)
+
+    def step(self, e_m: Vec, out: Vec | None = None) -> Vec:
+        """(n,) Nm motor-side torque for the motor-side position errors e_m = eta (q_r - q)."""
+        return self.bank.step(e_m, out)
+
+    def set_steady(self, e_m: Vec) -> None:
+        """Start from the steady state of the present error (output k_d e_m at once)."""
+        self.bank.set_steady(e_m)
