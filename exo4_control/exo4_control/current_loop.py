@@ -79,6 +79,7 @@ class CurrentLoop:
         self._hk = np.array([m.sltc_gain for m in self.models])     # V/Nm, h_c/k_t
         self._inv_hk = 1.0 / self._hk
         self._v_max = np.array([m.v_c_max for m in self.models])
+        self._neg_v_max = -self._v_max
         # Inputs, rows tau_L, dq, q_r, q: the new sample and the last good values.
         self._raw = np.zeros((4, n))
         self._good = np.zeros((4, n))
@@ -280,7 +281,8 @@ class CurrentLoop:
         else:
             self._bump.fill(0.0)
         out = self._i_out
-        np.clip(i, -self._v_max, self._v_max, out=out)
+        np.minimum(i, self._v_max, out=out)
+        np.maximum(out, self._neg_v_max, out=out)
         np.not_equal(out, i, out=self._saturated)
         if not np.isfinite(out).all():
             # Cannot happen with finite inputs and stable filters; never emit NaN anyway.

@@ -87,9 +87,10 @@ def resolve_acceleration(J: Mat, xdd: Vec, xi: Vec, *, damping: float) -> tuple[
     acceleration of eq. (8).  Same numbers as `resolve`, without forming J^+ or N.
     """
     U, s, Vt = np.linalg.svd(J, full_matrices=True)
-    s_inv = np.array([damped_inverse(float(s[0]), damping), damped_inverse(float(s[1]), damping),
-                      damped_inverse(float(s[2]), damping)])
+    s0, s1, s2 = s.tolist()
+    s_inv = np.array([damped_inverse(s0, damping), damped_inverse(s1, damping),
+                      damped_inverse(s2, damping)])
     ddq_task = Vt[:3].T @ (s_inv * (U.T @ xdd))
     v4 = Vt[3]
     ddq_null = v4 * float(v4 @ xi)
-    return ddq_task, ddq_null, float(s[2])
+    return ddq_task, ddq_null, s2

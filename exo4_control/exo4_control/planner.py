@@ -113,6 +113,7 @@ class Planner:
         self._q_min = np.array(model.q_min)
         self._q_max = np.array(model.q_max)
         self._dq_max = np.array(model.rig.joints.dq_max)
+        self._neg_dq_max = -self._dq_max
         self._layout = PlannerParams.layout()
         self._target = params
         self._p_from = params.pack()
@@ -178,8 +179,8 @@ class Planner:
         if not (np.all(np.isfinite(qv)) and np.all(np.isfinite(dqv))):
             raise ControlInputError(f"Planner.reset: q and dq must be finite, got "
                                     f"q={qv.tolist()}, dq={dqv.tolist()}")
-        np.clip(dqv, -self._dq_max, self._dq_max, out=self._dq_r)
-        np.clip(qv, self._q_min, self._q_max, out=self._q_r)
+        self._dq_r[:] = np.clip(dqv, -self._dq_max, self._dq_max)
+        self._q_r[:] = np.clip(qv, self._q_min, self._q_max)
         self._needs_init = True
         self._last = None
 
@@ -228,20 +229,16 @@ class Planner:
         xe = self._zero3 if x_ext_la is None else _vector(x_ext_la, 3, "x_ext_la")
         dxe = self._zero3 if dx_ext_la is None else _vector(dx_ext_la, 3, "dx_ext_la")
         ddxe = self._zero3 if ddx_ext_la is None else _vector(ddx_ext_la, 3, "ddx_ext_la")
-        # x.x is finite exactly when every element is (one cheap reduction per input).
-        if not math.isfinite(float(qv @ qv + dqv @ dqv + fua @ fua + fla @ fla + xe @ xe
-                                   + dxe @ dxe + ddxe @ ddxe)):
-            return self._hold()
+        # Non-finite q or dq make the kinematics raise; every other input reaches ddq_r,
+        # which is checked before anything is integrated.  Only the x_hat filter has
+        # state that is touched earlier, so its input is checked before it runs.
         try:
             kin = self.model.kinematics(qv, dqv)
         except Exo4Error:
             return self._hold()
         R = kin.R_la
         J = kin.J_v_la
-        if not (math.isfinite(float(np.sum(J * J) + kin.x_la @ kin.x_la
-                                    + kin.dJdq_la @ kin.dJdq_la
-                                    + np.sum(kin.Je_v_ua * kin.Je_v_ua)))
-                and _is_rotation(R)):
+        if not _is_rotation(R):
             return self._hold()
         if self.blending:
             self._advance_blend()
@@ -249,6 +246,8 @@ class Planner:
         # Eq. (22) and the x_hat_h filter.
         f_h = R @ fla                                        # (3,) N in base
         x_hat = kin.x_la - f_h / self._k_hat
+        if not math.isfinite(float(x_hat @ x_hat)):
+            return self._hold()
         dx_la = J @ dqv
         if self._needs_init:
             self._filter.reset(x_hat, dx_la)
@@ -274,16 +273,18 @@ class Planner:
             return self._hold()
 
         # Position form: semi-implicit Euler, clamped.
-        clamped = np.zeros(4, dtype=bool)
         dq_new = self._dq_r + self._t_s * ddq_r
         over = np.abs(dq_new) > self._dq_max
-        np.clip(dq_new, -self._dq_max, self._dq_max, out=dq_new)
+        np.minimum(dq_new, self._dq_max, out=dq_new)
+        np.maximum(dq_new, self._neg_dq_max, out=dq_new)
         q_new = self._q_r + self._t_s * dq_new
         low = q_new < self._q_min
         high = q_new > self._q_max
-        np.clip(q_new, self._q_min, self._q_max, out=q_new)
-        dq_new[(low & (dq_new < 0)) | (high & (dq_new > 0))] = 0.0
-        clamped |= over | low | high
+        clamped = over | low | high
+        if clamped.any():
+            np.maximum(q_new, self._q_min, out=q_new)
+            np.minimum(q_new, self._q_max, out=q_new)
+            dq_new[(low & (dq_new < 0)) | (high & (dq_new > 0))] = 0.0
         np.copyto(self._q_r, q_new)
         np.copyto(self._dq_r, dq_new)
 

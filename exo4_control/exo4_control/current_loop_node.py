@@ -1,0 +1,340 @@
+"""current_loop: the per-joint DOB-based DLTC current loop (eq. 25) as a ROS node.
+
+Event-driven: every new joint_states (sensor_msgs/JointState: q rad, dq rad/s, tau_L Nm)
+yields at once one current_command (sensor_msgs/JointState, names q1..q4, effort = i_r
+in V, the joint state's stamp) from the `CurrentLoop` core, with the compensator of the
+`mode` parameter (dob_dltc | sltc | none).  The reference is the planner's
+joint_reference (trajectory_msgs/JointTrajectory, one point; positions = q_r).
+
+Which reference (parameter `sync`; auto = lockstep when use_sim_time is true):
+
+- lockstep: at tick t_k the reference used is the planner's reference stamped t_{k-1},
+  exactly as the in-process runner (exo4_sim.experiments.closed_loop) does.  When it has
+  not arrived yet the joint state is buffered and answered as soon as it does (never
+  with another reference).  A newer joint state replaces a buffered one that is still
+  waiting (the plant has moved on after its lockstep timeout; counted as `dropped`).
+- free_running: the latest reference received, whatever its stamp.
+
+Before any reference, and after every (re)start, it holds q_r = the measured q of the
+tick it (re)started at, until a reference computed at or after that tick arrives.
+(Re)start = the first joint state, the drives being re-enabled (hw/drive_enable going
+True after False) and `~/reset` (std_srvs/Trigger): the core's filters are then
+re-initialised from the measured state (`CurrentLoop.reset`), so there is no jump.
+
+Run-time parameters: `mode` switches bumplessly (`CurrentLoop.set_mode`); the design
+parameters (omega_c, omega_oc_per_omega_n, position_bandwidth,
+position_phase_margin_deg, mode_transfer_time) rebuild the filters bumplessly
+(`CurrentLoop.set_params`: the filters restart in steady state and the step in i_r is
+faded out over mode_transfer_time).  Values outside the ranges the core is verified
+stable for (`CurrentLoopParams.VALID`), or at/above the Nyquist rate, are refused.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
+from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
+from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS
+from exo4_description.ros.spin import run
+from exo4_description.ros.stamps import copy_stamp, to_nanoseconds
+from numpy.typing import NDArray
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from exo4_description import topics
+from exo4_description.config import N_JOINTS, RigConfig, load_rig
+
+from .current_loop import CurrentLoop
+from .drive_model import DriveModel
+from .errors import ParameterError
+from .params import MODES, CurrentLoopParams
+
+__all__ = ["NODE_NAME", "SYNC_MODES", "CurrentLoopNodeParams", "CurrentLoopNode",
+           "parameter_specs", "lockstep_from", "main"]
+
+NODE_NAME = "current_loop"
+SYNC_MODES = ("auto", "lockstep", "free_running")
+_REF_KEEP = 64          # references kept by stamp (lockstep needs only the last one or two)
+
+Vec = NDArray[np.float64]
+
+
+def lockstep_from(sync: str, use_sim_time: bool) -> bool:
+    """Whether `sync` means lockstep: auto follows use_sim_time (the lockstep plant's clock)."""
+    if sync not in SYNC_MODES:
+        raise ParameterError(f"sync: expected one of {SYNC_MODES}, got {sync!r}")
+    return use_sim_time if sync == "auto" else sync == "lockstep"
+
+
+def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
+    """current_loop's parameters; the numeric defaults are rig.yaml `current_loop`."""
+    rig = rig if rig is not None else load_rig()
+    c = CurrentLoopParams.from_rig(rig)
+    valid = CurrentLoopParams.VALID
+    return (
+        ParamSpec("t_s", rig.t_s, "control period, rig.yaml control.t_s [s]",
+                  bounds=(1e-5, 0.1), read_only=True),
+        ParamSpec("sync", "auto", "which reference a tick uses: lockstep = the planner's "
+                  "of the previous tick (waits for it), free_running = the latest, auto = "
+                  "lockstep when use_sim_time is true [-]", choices=SYNC_MODES,
+                  read_only=True),
+        ParamSpec("mode", c.mode, "load compensator: dob_dltc (eq. 25), sltc (static "
+                  "h_c/k_t, no DOB), none (Fig. 11) [-]", choices=MODES),
+        ParamSpec("omega_c", c.omega_c, "DLTC filter cut-off of eq. (13) [rad/s]",
+                  bounds=valid["omega_c"]),
+        ParamSpec("omega_oc_per_omega_n", c.omega_oc_per_omega_n, "DOB filter cut-off "
+                  "omega_oc of eq. (17) as a fraction of each drive's omega_n [-]",
+                  bounds=valid["omega_oc_per_omega_n"]),
+        ParamSpec("position_bandwidth", c.position_bandwidth, "crossover of the position "
+                  "controller c(s) of eq. (18) [rad/s]", bounds=valid["position_bandwidth"]),
+        ParamSpec("position_phase_margin_deg", c.position_phase_margin_deg, "phase margin "
+                  "of c(s) [deg]", bounds=valid["position_phase_margin_deg"]),
+        ParamSpec("mode_transfer_time", c.mode_transfer_time, "time constant over which the "
+                  "i_r step of a mode or design change is faded out (bumpless) [s]",
+                  bounds=(0.0, 10.0)),
+        ParamSpec("diagnostics_period", 0.5, "period of /diagnostics [s]",
+                  bounds=(0.05, 10.0), read_only=True),
+    )
+
+
+@dataclass(frozen=True)
+class CurrentLoopNodeParams:
+    """current_loop's parameters: the core's `CurrentLoopParams` and the ROS-side ones."""
+
+    t_s: float
+    sync: str
+    diagnostics_period: float
+    core: CurrentLoopParams
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, ParamValue], *, t_s: float,
+                    omega_n: Vec) -> CurrentLoopNodeParams:
+        v: dict[str, Any] = dict(values)
+        core = CurrentLoopParams(
+            mode=str(v["mode"]), omega_c=float(v["omega_c"]),
+            omega_oc_per_omega_n=float(v["omega_oc_per_omega_n"]),
+            position_bandwidth=float(v["position_bandwidth"]),
+            position_phase_margin_deg=float(v["position_phase_margin_deg"]),
+            mode_transfer_time=float(v["mode_transfer_time"]))
+        core.validate_for(t_s, omega_n)       # raises ParameterError: the change is refused
+        if abs(float(v["t_s"]) - t_s) > 1e-15:
+            raise ParameterError(f"t_s must equal rig.yaml control.t_s = {t_s} s")
+        return cls(t_s=float(v["t_s"]), sync=str(v["sync"]),
+                   diagnostics_period=float(v["diagnostics_period"]), core=core)
+
+
+class CurrentLoopNode(Node):
+    """The current_loop node (see the module docstring)."""
+
+    def __init__(self, *, rig: RigConfig | None = None, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self._rig = rig if rig is not None else load_rig()
+        t_s = self._rig.t_s
+        omega_n = np.array([DriveModel.from_params(d, t_s=t_s).omega_n
+                            for d in self._rig.drives])
+        self._pset = ParameterSet(
+            self, parameter_specs(self._rig),
+            build=lambda values: CurrentLoopNodeParams.from_values(values, t_s=t_s,
+                                                                   omega_n=omega_n),
+            on_change=self._swap_params)
+        p = self._p = self._pset.value
+        self.lockstep = lockstep_from(p.sync, bool(self.get_parameter("use_sim_time").value))
+        self.core = CurrentLoop(self._rig.drives, p.core, t_s=t_s)
+        self._names = list(self._rig.joints.name)
+        # Tick state.
+        self._prev_ns: int | None = None       # stamp of the previous joint state
+        self._reset_ns = -1                    # references older than this are not used
+        self._reset_pending = True
+        self._q_hold = np.zeros(N_JOINTS)
+        self._refs: dict[int, Vec] = {}        # stamp (ns) -> q_r
+        self._latest_ref_ns = -1
+        self._pending: tuple[JointState, int] | None = None   # (joint state, needed stamp)
+        self._enabled: bool | None = None
+        # Counters (diagnostics).
+        self.ticks = 0
+        self.held_ticks = 0
+        self.buffered = 0
+        self.dropped = 0
+        self.duplicates = 0
+        self.bad_inputs = 0
+        self.saturated_ticks = 0
+        self.resets = 0
+        self._window_ticks = 0
+        self._window_sat = 0
+        self._last_i = np.zeros(N_JOINTS)
+        # Pre-built output.
+        self._cmd = JointState()
+        self._cmd.name = list(self._names)
+        self._cmd.effort = [0.0] * N_JOINTS
+        self._pub = self.create_publisher(JointState, topics.CURRENT_COMMAND, LOOP_QOS)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state,
+                                 LOOP_QOS)
+        self.create_subscription(JointTrajectory, topics.JOINT_REFERENCE, self._on_reference,
+                                 LOOP_QOS)
+        self.create_subscription(Bool, topics.DRIVE_ENABLE, self._on_enable, LATCHED_QOS)
+        self.create_service(Trigger, "~/reset", self._srv_reset)
+        self._diag = DiagnosticsPublisher(self, self._health, period=p.diagnostics_period)
+        self.get_logger().info(
+            f"current_loop up: mode {p.core.mode}, "
+            f"{'lockstep' if self.lockstep else 'free-running'}, t_s {t_s:g} s")
+
+    # --- parameters ----------------------------------------------------------------
+    @property
+    def params(self) -> CurrentLoopNodeParams:
+        return self._p
+
+    def _swap_params(self, old: CurrentLoopNodeParams, new: CurrentLoopNodeParams) -> None:
+        self._p = new
+        design_old = _design(old.core)
+        design_new = _design(new.core)
+        if design_new != design_old:
+            self.core.set_params(new.core)            # keeps the new mode too
+        elif new.core.mode != old.core.mode:
+            self.core.set_mode(new.core.mode)
+        self.get_logger().info(f"parameters changed: mode {new.core.mode}, "
+                               f"{', '.join(f'{k} {v:g}' for k, v in design_new.items())}")
+
+    # --- the 1 kHz path --------------------------------------------------------------
+    def _on_joint_state(self, msg: JointState) -> None:
+        ns = to_nanoseconds(msg.header.stamp)
+        if self._prev_ns is not None and ns <= self._prev_ns:
+            self.duplicates += 1              # a repeated or older sample: answered already
+            return
+        if self._pending is not None:
+            self.dropped += 1                 # the plant moved on without the reference
+            self._pending = None
+        need = self._prev_ns
+        self._prev_ns = ns
+        if self._reset_pending:
+            self._answer(msg, ns, None)
+            return
+        if self.lockstep:
+            if need is None or need < self._reset_ns:
+                self._answer(msg, ns, None)
+                return
+            q_r = self._refs.get(need)
+            if q_r is None:
+                self._pending = (msg, need)
+                self.buffered += 1
+                return
+            self._answer(msg, ns, q_r)
+            return
+        if self._latest_ref_ns >= self._reset_ns and self._latest_ref_ns in self._refs:
+            self._answer(msg, ns, self._refs[self._latest_ref_ns])
+        else:
+            self._answer(msg, ns, None)
+
+    def _answer(self, msg: JointState, ns: int, q_r: Vec | None) -> None:
+        """Compute and publish i_r for one joint state; q_r None = hold the reset q."""
+        if len(msg.position) != N_JOINTS or len(msg.velocity) != N_JOINTS or \
+                len(msg.effort) != N_JOINTS or (msg.name and list(msg.name) != self._names):
+            self.bad_inputs += 1
+            return
+        q = np.array(msg.position, dtype=np.float64)
+        if self._reset_pending:
+            if not np.all(np.isfinite(q)):
+                self.bad_inputs += 1
+                return
+            self.core.reset(q)
+            np.copyto(self._q_hold, q)
+            self._reset_ns = ns
+            self._reset_pending = False
+            self.resets += 1
+        if q_r is None:
+            q_r = self._q_hold
+            self.held_ticks += 1
+        i_r = self.core.step(np.array(msg.effort, dtype=np.float64),
+                             np.array(msg.velocity, dtype=np.float64), q_r, q)
+        cmd = self._cmd
+        copy_stamp(cmd.header.stamp, msg.header.stamp)
+        cmd.effort = i_r.tolist()
+        self._pub.publish(cmd)
+        self.ticks += 1
+        self._window_ticks += 1
+        self._last_i = i_r
+        if self.core.saturated.any():
+            self.saturated_ticks += 1
+            self._window_sat += 1
+
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        if len(msg.points) != 1 or len(msg.points[0].positions) != N_JOINTS:
+            self.bad_inputs += 1
+            return
+        ns = to_nanoseconds(msg.header.stamp)
+        self._refs[ns] = np.array(msg.points[0].positions, dtype=np.float64)
+        if ns > self._latest_ref_ns:
+            self._latest_ref_ns = ns
+        if len(self._refs) > _REF_KEEP:
+            del self._refs[min(self._refs)]
+        pending = self._pending
+        if pending is not None and pending[1] == ns:
+            self._pending = None
+            self._answer(pending[0], to_nanoseconds(pending[0].header.stamp), self._refs[ns])
+
+    # --- (re)start -------------------------------------------------------------------
+    def request_reset(self) -> None:
+        """Re-initialise from the next measured state (hold its q until a newer reference)."""
+        self._reset_pending = True
+        self._pending = None
+
+    def _on_enable(self, msg: Bool) -> None:
+        on = bool(msg.data)
+        if on and self._enabled is False:
+            self.get_logger().info("drives re-enabled: re-initialising from the measured state")
+            self.request_reset()
+        self._enabled = on
+
+    def _srv_reset(self, request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        self.request_reset()
+        response.success = True
+        response.message = "re-initialising from the next measured state"
+        return response
+
+    # --- diagnostics -------------------------------------------------------------------
+    def _health(self) -> Health:
+        window, sat = self._window_ticks, self._window_sat
+        self._window_ticks = self._window_sat = 0
+        duty = sat / window if window else 0.0
+        if self.ticks == 0:
+            level, message = Level.OK, "waiting for joint_states"
+        elif self._pending is not None:
+            level, message = Level.WARN, "waiting for the previous tick's joint_reference"
+        elif duty > 0:
+            level, message = Level.WARN, f"running, i_r saturated {100 * duty:.0f} % of ticks"
+        else:
+            level, message = Level.OK, "running"
+        return Health(level, message, {
+            "mode": self.core.mode, "sync": "lockstep" if self.lockstep else "free_running",
+            "ticks": self.ticks, "held_ticks": self.held_ticks, "buffered": self.buffered,
+            "dropped": self.dropped, "duplicates": self.duplicates,
+            "bad_inputs": self.bad_inputs, "resets": self.resets,
+            "saturation_duty": duty, "saturated_ticks": self.saturated_ticks,
+            "i_r": self._last_i, "omega_oc": self.core.omega_oc,
+        })
+
+
+def _design(core: CurrentLoopParams) -> dict[str, float]:
+    return {"omega_c": core.omega_c, "omega_oc_per_omega_n": core.omega_oc_per_omega_n,
+            "position_bandwidth": core.position_bandwidth,
+            "position_phase_margin_deg": core.position_phase_margin_deg,
+            "mode_transfer_time": core.mode_transfer_time}
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of the `current_loop` executable."""
+    return run(lambda: CurrentLoopNode(), args, name=NODE_NAME, description=__doc__ or "",
+               parameters=parameter_specs)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+

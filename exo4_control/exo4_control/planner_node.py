@@ -1,0 +1,350 @@
+"""planner: the impedance + null-space reference planner of Fig. 4 (eq. 24) as a ROS node.
+
+Inputs: joint_states (sensor_msgs/JointState: q rad, dq rad/s), upper_arm_support/force
+and lower_arm_support/force (geometry_msgs/WrenchStamped: f^e_h on the human in N, in
+the support frames).  Per tick the `Planner` core gives the joint reference, published as
+
+  joint_reference          trajectory_msgs/JointTrajectory, one point: positions q_r,
+                           velocities dq_r, accelerations ddq_r (eq. 24), stamped with
+                           the joint state's stamp it answers
+  human_position_estimate  geometry_msgs/PointStamped in base: x_hat_h_la of eq. (22)
+
+Synchronisation (parameter `sync`; auto = lockstep when use_sim_time is true):
+
+- lockstep: the tick t_k is computed when the joint state and both forces stamped t_k
+  are in, in whatever order they arrive (as the in-process runner does: the same sample
+  for all three).  Incomplete older stamps are dropped when a newer one completes.
+- free_running: on each joint state, with the latest forces (nothing is published until
+  both forces have been received once).
+
+Start and restart: the first tick, the drives being re-enabled (hw/drive_enable True
+after False) and `~/reset` (std_srvs/Trigger) re-initialise the core from that tick's
+measured state (`Planner.reset(q, dq)`: q_r = q, dq_r = dq), then step it: no jump.
+
+Parameters (defaults from rig.yaml `planner`): the desired impedance m_vd, b_vd (as
+b_vd_per_m_vd x m_vd, the paper's 40; b_vd_per_m_vd = 0 uses the b_vd array), k_vd;
+the stiffness estimate k_hat_s_la of eq. (22); the null-space force control k_f,
+f_hd_ua, m_xi, b_xi of eqs. (6), (8); the x_hat_h filter cut-off and the Jacobian
+damping.  A change is blended in linearly over `blend_time` by the core (no gain step);
+a bad value (negative mass, NaN, wrong length or type, out of range) is refused with a
+reason and the old value stays in use.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from exo4_description.model import ExoModel
+from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
+from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
+from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS
+from exo4_description.ros.spin import run
+from exo4_description.ros.stamps import copy_stamp, to_nanoseconds
+from geometry_msgs.msg import PointStamped, WrenchStamped
+from numpy.typing import NDArray
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from exo4_description import topics
+from exo4_description.config import N_JOINTS, RigConfig, load_rig
+
+from .current_loop_node import SYNC_MODES, lockstep_from
+from .errors import ParameterError
+from .params import PlannerParams
+from .planner import Planner, PlannerOutput
+
+__all__ = ["NODE_NAME", "PlannerNodeParams", "PlannerNode", "parameter_specs", "main"]
+
+NODE_NAME = "planner"
+_KEEP = 32                 # lockstep: incomplete ticks kept by stamp
+
+Vec = NDArray[np.float64]
+
+
+def _t(values: Any) -> tuple[float, ...]:
+    return tuple(float(v) for v in values)
+
+
+def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
+    """The planner's parameters; numeric defaults from rig.yaml `planner`."""
+    rig = rig if rig is not None else load_rig()
+    p = rig.planner
+    nyquist = math.pi / rig.t_s
+    return (
+        ParamSpec("t_s", rig.t_s, "control period, rig.yaml control.t_s [s]",
+                  bounds=(1e-5, 0.1), read_only=True),
+        ParamSpec("sync", "auto", "which inputs make a tick: lockstep = joint state and both "
+                  "forces of the same stamp, free_running = each joint state with the latest "
+                  "forces, auto = lockstep when use_sim_time is true [-]",
+                  choices=SYNC_MODES, read_only=True),
+        ParamSpec("m_vd", _t(p.m_vd), "desired mass M_vd of the lower-arm support "
+                  "impedance, eq. (4), per base axis [kg]", bounds=(1e-3, 1e3)),
+        ParamSpec("b_vd_per_m_vd", float(p.b_vd_per_m_vd), "desired damping as B_vd = "
+                  "b_vd_per_m_vd M_vd (Sec. 5: 40); 0 = use the b_vd array [1/s]",
+                  bounds=(0.0, 1e4)),
+        ParamSpec("b_vd", _t(p.b_vd), "desired damping B_vd per base axis, used only when "
+                  "b_vd_per_m_vd = 0 [N s/m]", bounds=(0.0, 1e5)),
+        ParamSpec("k_vd", _t(p.k_vd), "desired stiffness K_vd per base axis [N/m]",
+                  bounds=(0.0, 1e6)),
+        ParamSpec("k_hat_s_la", _t(p.k_hat_s_la), "stiffness estimate K_hat_s_la of the "
+                  "lower-arm support springs, eq. (22), per axis of lower_arm_support [N/m]",
+                  bounds=(1.0, 1e6)),
+        ParamSpec("k_f", _t(p.k_f), "upper-arm force controller gain K_f of eq. (6) [N/N]",
+                  bounds=(0.0, 1e3)),
+        ParamSpec("f_hd_ua", _t(p.f_hd_ua), "desired upper-arm force f_hd_ua, eq. (6), in "
+                  "upper_arm_support [N]", bounds=(-500.0, 500.0)),
+        ParamSpec("m_xi", _t(p.m_xi), "null-space mass M_xi of eq. (8) per joint [kg m^2]",
+                  bounds=(1e-5, 1e3)),
+        ParamSpec("b_xi", _t(p.b_xi), "null-space damping B_xi of eq. (8) per joint "
+                  "[N m s/rad]", bounds=(0.0, 1e4)),
+        ParamSpec("human_acc_cutoff", float(p.human_acc_cutoff), "cut-off of the x_hat_h_la "
+                  "velocity/acceleration filter, below the Nyquist rate pi/t_s [rad/s]",
+                  bounds=(0.1, nyquist * (1 - 1e-9))),
+        ParamSpec("jacobian_damping", float(p.jacobian_damping), "damped least-squares "
+                  "lambda of J_v_la^+ near singularities [m]", bounds=(1e-6, 1.0)),
+        ParamSpec("blend_time", 0.5, "a gain change is blended in linearly over this time "
+                  "(0 = at once) [s]", bounds=(0.0, 60.0)),
+        ParamSpec("diagnostics_period", 0.5, "period of /diagnostics [s]",
+                  bounds=(0.05, 10.0), read_only=True),
+    )
+
+
+@dataclass(frozen=True)
+class PlannerNodeParams:
+    """The planner's parameters: the core's `PlannerParams` and the ROS-side ones."""
+
+    t_s: float
+    sync: str
+    blend_time: float
+    diagnostics_period: float
+    core: PlannerParams
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, ParamValue], *, t_s: float) -> PlannerNodeParams:
+        v: dict[str, Any] = dict(values)
+        m_vd = np.array(v["m_vd"], dtype=np.float64)
+        ratio = float(v["b_vd_per_m_vd"])
+        b_vd = ratio * m_vd if ratio > 0 else np.array(v["b_vd"], dtype=np.float64)
+        core = PlannerParams(
+            m_vd=m_vd, b_vd=b_vd, k_vd=np.array(v["k_vd"]), k_hat_s_la=np.array(v["k_hat_s_la"]),
+            k_f=np.array(v["k_f"]), f_hd_ua=np.array(v["f_hd_ua"]), m_xi=np.array(v["m_xi"]),
+            b_xi=np.array(v["b_xi"]), human_acc_cutoff=float(v["human_acc_cutoff"]),
+            jacobian_damping=float(v["jacobian_damping"]))
+        core.validate_for(t_s)
+        if abs(float(v["t_s"]) - t_s) > 1e-15:
+            raise ParameterError(f"t_s must equal rig.yaml control.t_s = {t_s} s")
+        return cls(t_s=float(v["t_s"]), sync=str(v["sync"]), blend_time=float(v["blend_time"]),
+                   diagnostics_period=float(v["diagnostics_period"]), core=core)
+
+
+def _force(msg: WrenchStamped) -> Vec:
+    f = msg.wrench.force
+    return np.array((f.x, f.y, f.z), dtype=np.float64)
+
+
+class PlannerNode(Node):
+    """The planner node (see the module docstring)."""
+
+    def __init__(self, *, rig: RigConfig | None = None, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self._rig = rig if rig is not None else load_rig()
+        t_s = self._rig.t_s
+        self._pset = ParameterSet(
+            self, parameter_specs(self._rig),
+            build=lambda values: PlannerNodeParams.from_values(values, t_s=t_s),
+            on_change=self._swap_params)
+        p = self._p = self._pset.value
+        self.lockstep = lockstep_from(p.sync, bool(self.get_parameter("use_sim_time").value))
+        self.core = Planner(ExoModel(self._rig), p.core, t_s=t_s)
+        self._names = list(self._rig.joints.name)
+        # Lockstep: stamp -> [joint state, f_ua, f_la] until complete.
+        self._slots: dict[int, list[Any]] = {}
+        self._done_ns = -1                  # newest stamp computed
+        self._f_ua: Vec | None = None       # free-running: the latest forces
+        self._f_la: Vec | None = None
+        self._reset_pending = True
+        self._enabled: bool | None = None
+        self.ticks = 0
+        self.invalid_ticks = 0
+        self.damped_ticks = 0
+        self.clamped_ticks = 0
+        self.dropped = 0
+        self.duplicates = 0
+        self.bad_inputs = 0
+        self.resets = 0
+        self._last: PlannerOutput | None = None
+        # Pre-built outputs.
+        self._traj = JointTrajectory()
+        self._traj.joint_names = list(self._names)
+        self._point = JointTrajectoryPoint()
+        self._traj.points = [self._point]
+        self._est = PointStamped()
+        self._est.header.frame_id = "base"
+        self._traj_pub = self.create_publisher(JointTrajectory, topics.JOINT_REFERENCE,
+                                               LOOP_QOS)
+        self._est_pub = self.create_publisher(PointStamped, topics.HUMAN_POSITION_ESTIMATE,
+                                              LOOP_QOS)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state,
+                                 LOOP_QOS)
+        self.create_subscription(WrenchStamped, topics.UPPER_ARM_FORCE,
+                                 lambda m: self._on_force(1, m), LOOP_QOS)
+        self.create_subscription(WrenchStamped, topics.LOWER_ARM_FORCE,
+                                 lambda m: self._on_force(2, m), LOOP_QOS)
+        self.create_subscription(Bool, topics.DRIVE_ENABLE, self._on_enable, LATCHED_QOS)
+        self.create_service(Trigger, "~/reset", self._srv_reset)
+        self._diag = DiagnosticsPublisher(self, self._health, period=p.diagnostics_period)
+        self.get_logger().info(
+            f"planner up: m_vd {p.core.m_vd.tolist()} kg, b_vd {p.core.b_vd.tolist()} N s/m, "
+            f"k_hat_s_la {p.core.k_hat_s_la.tolist()} N/m, "
+            f"{'lockstep' if self.lockstep else 'free-running'}")
+
+    # --- parameters ----------------------------------------------------------------
+    @property
+    def params(self) -> PlannerNodeParams:
+        return self._p
+
+    def _swap_params(self, old: PlannerNodeParams, new: PlannerNodeParams) -> None:
+        self._p = new
+        if not np.array_equal(old.core.pack(), new.core.pack()):
+            self.core.set_params(new.core, blend_time=new.blend_time)
+            self.get_logger().info(
+                f"gains blended in over {new.blend_time:g} s: m_vd {new.core.m_vd.tolist()}, "
+                f"b_vd {new.core.b_vd.tolist()}, k_vd {new.core.k_vd.tolist()}, k_hat_s_la "
+                f"{new.core.k_hat_s_la.tolist()}, k_f {new.core.k_f.tolist()}")
+
+    # --- the 1 kHz path --------------------------------------------------------------
+    def _on_joint_state(self, msg: JointState) -> None:
+        if len(msg.position) != N_JOINTS or len(msg.velocity) != N_JOINTS or \
+                (msg.name and list(msg.name) != self._names):
+            self.bad_inputs += 1
+            return
+        if not self.lockstep:
+            ns = to_nanoseconds(msg.header.stamp)
+            if ns <= self._done_ns:
+                self.duplicates += 1
+                return
+            if self._f_ua is not None and self._f_la is not None:
+                self._tick(msg, self._f_ua, self._f_la)
+            return
+        self._slot(0, msg)
+
+    def _on_force(self, index: int, msg: WrenchStamped) -> None:
+        if self.lockstep:
+            self._slot(index, msg)
+        elif index == 1:
+            self._f_ua = _force(msg)
+        else:
+            self._f_la = _force(msg)
+
+    def _slot(self, index: int, msg: Any) -> None:
+        ns = to_nanoseconds(msg.header.stamp)
+        if ns <= self._done_ns:
+            self.duplicates += 1
+            return
+        slot = self._slots.get(ns)
+        if slot is None:
+            slot = self._slots[ns] = [None, None, None]
+            if len(self._slots) > _KEEP:
+                del self._slots[min(self._slots)]
+                self.dropped += 1
+        slot[index] = msg
+        if slot[0] is None or slot[1] is None or slot[2] is None:
+            return
+        del self._slots[ns]
+        for old in [s for s in self._slots if s < ns]:
+            del self._slots[old]         # older ticks that never completed
+            self.dropped += 1
+        self._tick(slot[0], _force(slot[1]), _force(slot[2]))
+
+    def _tick(self, js: JointState, f_ua: Vec, f_la: Vec) -> None:
+        q = np.array(js.position, dtype=np.float64)
+        dq = np.array(js.velocity, dtype=np.float64)
+        if self._reset_pending:
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+                self.bad_inputs += 1
+                return
+            self.core.reset(q, dq)
+            self._reset_pending = False
+            self.resets += 1
+        out = self.core.step(q, dq, f_ua, f_la)
+        self._done_ns = to_nanoseconds(js.header.stamp)
+        traj, point = self._traj, self._point
+        copy_stamp(traj.header.stamp, js.header.stamp)
+        point.positions = out.q_r.tolist()
+        point.velocities = out.dq_r.tolist()
+        point.accelerations = out.ddq_r.tolist()
+        self._traj_pub.publish(traj)
+        est = self._est
+        copy_stamp(est.header.stamp, js.header.stamp)
+        x = out.x_hat_h_la
+        est.point.x, est.point.y, est.point.z = float(x[0]), float(x[1]), float(x[2])
+        self._est_pub.publish(est)
+        self.ticks += 1
+        if not out.valid:
+            self.invalid_ticks += 1
+        if out.damped:
+            self.damped_ticks += 1
+        if out.clamped.any():
+            self.clamped_ticks += 1
+        self._last = out
+
+    # --- (re)start -------------------------------------------------------------------
+    def request_reset(self) -> None:
+        """Re-initialise the core from the next tick's measured state."""
+        self._reset_pending = True
+
+    def _on_enable(self, msg: Bool) -> None:
+        on = bool(msg.data)
+        if on and self._enabled is False:
+            self.get_logger().info("drives re-enabled: re-initialising from the measured state")
+            self.request_reset()
+        self._enabled = on
+
+    def _srv_reset(self, request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        self.request_reset()
+        response.success = True
+        response.message = "re-initialising from the next measured state"
+        return response
+
+    # --- diagnostics -------------------------------------------------------------------
+    def _health(self) -> Health:
+        last = self._last
+        if last is None:
+            level, message = Level.OK, "waiting for joint_states and both support forces"
+        elif not last.valid:
+            level, message = Level.WARN, "holding the last reference: invalid input"
+        elif self.core.blending:
+            level, message = Level.OK, "running, blending new gains"
+        else:
+            level, message = Level.OK, "running"
+        eff = self.core.effective_params
+        values: dict[str, Any] = {
+            "sync": "lockstep" if self.lockstep else "free_running", "ticks": self.ticks,
+            "invalid_ticks": self.invalid_ticks, "damped_ticks": self.damped_ticks,
+            "clamped_ticks": self.clamped_ticks, "dropped": self.dropped,
+            "duplicates": self.duplicates, "bad_inputs": self.bad_inputs,
+            "resets": self.resets, "m_vd": eff.m_vd, "b_vd": eff.b_vd, "k_vd": eff.k_vd,
+            "k_hat_s_la": eff.k_hat_s_la, "k_f": eff.k_f}
+        if last is not None:
+            values.update({"x_hat_h_la": last.x_hat_h_la, "f_h_la": last.f_h_la,
+                           "sigma_min": last.sigma_min})
+        return Health(level, message, values)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of the `planner` executable."""
+    return run(lambda: PlannerNode(), args, name=NODE_NAME, description=__doc__ or "",
+               parameters=parameter_specs)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

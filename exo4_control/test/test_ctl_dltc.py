@@ -1,0 +1,73 @@
+"""Test 4: the DLTC fits the drive model (eqs. 12-14); the SLTC gain is N_Dc_f(0)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from exo4_control.current_loop import CurrentLoop
+from exo4_control.params import CurrentLoopParams
+
+from exo4_description import load_rig
+
+RIG = load_rig()
+LOOP = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
+OMEGA_C = LOOP.params.omega_c
+
+
+def _g_B_over_g_A(joint: int, w: np.ndarray) -> np.ndarray:
+    """The model ratio from the exact Fig. 6 quotients (not from the closed form C.2)."""
+    m = LOOP.models[joint]
+    quotient = m.g_A_block_quotient()
+    return m.g_B().freqresp(w) / quotient.freqresp(w)
+
+
+@pytest.mark.parametrize("joint", range(4))
+def test_continuous_dltc_is_the_model_ratio_times_the_filter(joint: int) -> None:
+    """N_Dc_f / (g_B/g_A) is exactly q_Dc (eq. 14) at every frequency."""
+    w = np.logspace(-2, 4, 300)
+    tfs = LOOP.transfer_functions(joint)
+    ratio = tfs["N_Dc_f"].freqresp(w) / _g_B_over_g_A(joint, w)
+    q = (1j * w / (0.98 * OMEGA_C) + 1) / (1j * w / OMEGA_C + 1) ** 6
+    np.testing.assert_allclose(ratio, q, rtol=1e-8)
+
+
+@pytest.mark.parametrize("joint", range(4))
+def test_dltc_matches_g_B_over_g_A_below_omega_c(joint: int) -> None:
+    """Continuous and discrete N_Dc_f match g_B/g_A below omega_c.
+
+    The match is what q_Dc allows (6 poles, one zero at omega_c): within 0.05 dB and
+    3 deg up to omega_c/100, 0.5 dB and 30 deg up to omega_c/10, 2.5 dB up to omega_c/3.
+    """
+    tfs = LOOP.transfer_functions(joint)
+    disc = LOOP.discrete_filters(joint)["N_Dc_f"]
+    for hi, tol_db, tol_deg in ((OMEGA_C / 100, 0.05, 3.0), (OMEGA_C / 10, 0.5, 30.0),
+                                (OMEGA_C / 3, 2.5, None)):
+        w = np.logspace(-2, np.log10(hi), 80)
+        model = _g_B_over_g_A(joint, w)
+        for resp in (tfs["N_Dc_f"].freqresp(w), disc.freqresp(w)):
+            ratio = resp / model
+            assert np.max(np.abs(20 * np.log10(np.abs(ratio)))) < tol_db
+            if tol_deg is not None:
+                assert np.max(np.abs(np.degrees(np.angle(ratio)))) < tol_deg
+
+
+@pytest.mark.parametrize("joint", range(4))
+def test_tustin_dltc_follows_the_continuous_one(joint: int) -> None:
+    """The discrete N_Dc_f is within 0.5 % of the continuous one up to omega_c/3 and
+    within 3 % up to omega_c (Tustin's frequency warping, tan(w t_s/2) vs w t_s/2)."""
+    w = np.logspace(-2, np.log10(OMEGA_C), 100)
+    cont = LOOP.transfer_functions(joint)["N_Dc_f"].freqresp(w)
+    disc = LOOP.discrete_filters(joint)["N_Dc_f"].freqresp(w)
+    err = np.abs(disc / cont - 1)
+    assert np.max(err[w <= OMEGA_C / 3]) < 0.005
+    assert np.max(err) < 0.03
+
+
+@pytest.mark.parametrize("joint", range(4))
+def test_sltc_gain_is_the_dc_gain_of_the_dltc(joint: int) -> None:
+    """h_c/k_t = N_Dc_f(0), continuous and discrete (and as the filter bank runs it)."""
+    m = LOOP.models[joint]
+    assert LOOP.transfer_functions(joint)["N_Dc_f"].dc_gain == pytest.approx(m.h_c / m.k_t)
+    assert LOOP.discrete_filters(joint)["N_Dc_f"].dc_gain == pytest.approx(m.h_c / m.k_t,
+                                                                          rel=1e-9)
+    assert LOOP.dltc.bank.dc_gain[joint] == pytest.approx(m.h_c / m.k_t, rel=1e-9)

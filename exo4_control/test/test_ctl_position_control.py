@@ -1,0 +1,79 @@
+"""c(s) of eq. (18): the design rule gives the configured crossover and phase margin."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from control_testplant import continuous_model
+from exo4_control.current_loop import CurrentLoop
+from exo4_control.errors import ControlError
+from exo4_control.params import CurrentLoopParams
+from exo4_control.position_control import design_lead
+from exo4_control.transfer_function import TransferFunction
+from scipy import optimize, signal
+
+from exo4_description import load_rig
+
+RIG = load_rig()
+
+
+def _margins(L, w_lo: float, w_hi: float) -> tuple[float, float]:
+    """(crossover rad/s, phase margin deg) of an open loop L(w) -> complex."""
+    w_gc = optimize.brentq(lambda w: abs(L(w)) - 1.0, w_lo, w_hi, xtol=1e-10)
+    return w_gc, 180.0 + np.degrees(np.angle(L(w_gc)))
+
+
+@pytest.mark.parametrize(("bandwidth", "pm"), [(62.8, 60.0), (20.0, 45.0), (150.0, 70.0)])
+@pytest.mark.parametrize("joint", [0, 1])
+def test_design_loop_has_the_requested_crossover_and_margin(joint: int, bandwidth: float,
+                                                            pm: float) -> None:
+    """L = c g_T g_zoh / s crosses 0 dB at position_bandwidth with the phase margin asked."""
+    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(
+        RIG, position_bandwidth=bandwidth, position_phase_margin_deg=pm), t_s=RIG.t_s)
+    m = loop.models[joint]
+    L_tf = (loop.transfer_functions(joint)["c"] * m.g_T() * m.g_zoh()
+            / TransferFunction([1.0, 0.0], [1.0]))
+
+    def L(w: float) -> complex:
+        return complex(L_tf.freqresp(np.array([w]))[0])
+
+    w_gc, margin = _margins(L, bandwidth / 10, bandwidth * 10)
+    assert w_gc == pytest.approx(bandwidth, rel=1e-6)
+    assert margin == pytest.approx(pm, abs=1e-6)
+    d = loop.designs[joint]
+    assert d.tau_1 == pytest.approx(m.tau_A)
+
+
+@pytest.mark.parametrize("joint", [0, 1])
+def test_discrete_loop_on_the_true_drive_keeps_crossover_and_margin(joint: int) -> None:
+    """With the ZOH-exact full drive (test plant) and the Tustin c(z) actually run, the
+    crossover is within 5 % and the phase margin within 4 deg of the design."""
+    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
+    d = RIG.drives[joint]
+    A, B_i, _ = continuous_model(d)
+    C = np.zeros((1, 5))
+    C[0, 4] = 1.0  # motor angle theta_m
+    Ad, Bd, Cd, Dd, _ = signal.cont2discrete((A, B_i[:, None], C, np.zeros((1, 1))), RIG.t_s)
+    num, den = signal.ss2tf(Ad, Bd, Cd, Dd)
+    P = TransferFunction(np.ravel(num), den, RIG.t_s)
+    c = loop.discrete_filters(joint)["c"]
+    hk = loop.models[joint].sltc_gain
+
+    def L(w: float) -> complex:
+        return complex(hk * c.freqresp(np.array([w]))[0] * P.freqresp(np.array([w]))[0])
+
+    bw = loop.params.position_bandwidth
+    w_gc, margin = _margins(L, bw / 5, bw * 5)
+    assert w_gc == pytest.approx(bw, rel=0.05)
+    assert margin == pytest.approx(loop.params.position_phase_margin_deg, abs=4.0)
+
+
+def test_impossible_designs_are_refused() -> None:
+    """A margin >= 90 deg or one that the sample-and-hold leaves no room for raises."""
+    m = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s).models[0]
+    with pytest.raises(ControlError, match="phase"):
+        design_lead(m, bandwidth=62.8, phase_margin_deg=95.0)
+    with pytest.raises(ControlError, match="sample-and-hold"):
+        design_lead(m, bandwidth=2500.0, phase_margin_deg=89.0)
+    with pytest.raises(ControlError, match="position_bandwidth"):
+        design_lead(m, bandwidth=-1.0, phase_margin_deg=60.0)
