@@ -1,0 +1,537 @@
+"""plant: the virtual rig, a ROS node around the numpy plant (exo4_sim.plant.Plant).
+
+It publishes what the rig's I/O would deliver, stamped with the plant's time
+t_k = k t_s (sample k, from 0):
+
+  hw/joint_raw          sensor_msgs/JointState  names q1..q4, position = encoder counts
+                        (float64), effort = torque-sensor V
+  hw/support_raw        sensor_msgs/JointState  names ua_x..la_z, effort = force-sensor V
+  trial/human_position  geometry_msgs/PointStamped  the true x_h_la in base (sim only)
+  /clock                rosgraph_msgs/Clock     t_k, for use_sim_time
+  trial/done            std_msgs/Bool (latched) True once the trial has ended
+
+and consumes hw/drive_command (effort = i_r V, the sample's stamp) and hw/drive_enable
+(std_msgs/Bool, latched; the amplifiers start disabled until it says True).
+
+Modes (`mode`, read-only):
+
+- lockstep: the plant publishes sample k, then waits until every `barrier_topics` topic
+  has delivered the message stamped t_k (by default hw/drive_command, whose i_r it
+  applies, and the planner's joint_reference: the reference of tick k is then in before
+  sample k+1 exists, so the current loop uses it at k+1 whatever the delivery order);
+  then it advances one t_s with that i_r held and publishes sample k+1.  The graph then
+  computes exactly what the in-process runner (exo4_sim.experiments) computes, and the
+  simulation runs as fast as the graph answers.  If a barrier has not completed after
+  `lockstep_timeout` wall seconds it advances anyway with the command it has for t_k or
+  zero (a warning is logged; `timeouts` counts them), so a dead graph cannot hang it.
+- free_running: a steady-clock timer at t_s advances with the latest command (held,
+  like the amplifier's analog input).  Samples are still stamped with plant time.
+
+Start: the first sample is published only once the graph is connected (each of its
+outputs has a matched subscriber, each barrier topic a matched publisher, and
+hw/drive_enable has been received), either when `~/start` (std_srvs/Trigger) is called
+(it answers with what is missing) or, with `autostart`, `start_delay` s after the graph
+first looked connected (time for the hops the plant cannot see to match too).
+
+End: after `duration` s of plant time (0 = the trial's own length; trial none runs until
+stopped) and once the last sample's barrier is complete, it publishes trial/done, logs the
+counts and the real-time factor, and holds (`on_end` hold) or exits (exit).
+
+Run-time parameters: k_s_la, k_s_ua (the supports' true stiffness, N/m per axis) are
+blended linearly to a new value over `stiffness_blend_time` (a spring stiffness step
+with the spring deflected would jolt the arm).  Everything else is read-only.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import partial
+from typing import Any
+
+import numpy as np
+from exo4_description.model import ExoModel
+from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
+from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
+from exo4_description.ros.qos import CLOCK_QOS, LATCHED_QOS, LOOP_QOS
+from exo4_description.ros.spin import run
+from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
+from geometry_msgs.msg import PointStamped
+from numpy.typing import NDArray
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from exo4_description import topics
+from exo4_description.config import N_JOINTS, RigConfig, load_rig
+
+from .errors import SimError
+from .perturbation import PlantPerturbation
+from .plant import Plant, RawSensors
+from .supports import SupportSpring
+from .trials import Trial, idle_trial, kuka_trial, step_trial
+
+__all__ = ["NODE_NAME", "MODES", "TRIALS", "BARRIER_TYPES", "TRIAL_DONE", "PlantNodeParams",
+           "PlantNode", "parameter_specs", "make_trial", "main"]
+
+NODE_NAME = "plant"
+MODES = ("lockstep", "free_running")
+TRIALS = ("kuka", "step_q1", "step_q2", "step_q3", "step_q4", "step_all", "none")
+PERTURBATIONS = ("default", "nominal")
+TRIAL_DONE = "trial/done"
+# Topics the lockstep plant can wait for, with their types; each carries the stamp of
+# the sample it answers in its header.
+BARRIER_TYPES: Mapping[str, type] = {
+    topics.DRIVE_COMMAND: JointState,
+    topics.JOINT_REFERENCE: JointTrajectory,
+    topics.CURRENT_COMMAND: JointState,
+}
+_CHECK_PERIOD = 0.02   # s, steady clock: lockstep timeout and autostart checks
+_WARN_EVERY = 2.0      # s, at most one timeout warning per this wall time
+
+Vec = NDArray[np.float64]
+
+
+def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
+    """The plant node's parameters; numeric defaults from rig.yaml."""
+    rig = rig if rig is not None else load_rig()
+    return (
+        ParamSpec("t_s", rig.t_s, "control period, one plant step, rig.yaml control.t_s [s]",
+                  bounds=(1e-5, 0.1), read_only=True),
+        ParamSpec("mode", "lockstep", "lockstep: advance once the barrier topics answered "
+                  "the sample (deterministic, as fast as the graph); free_running: a "
+                  "steady-clock timer at t_s with the latest command [-]", choices=MODES,
+                  read_only=True),
+        ParamSpec("trial", "kuka", "the coupling trial: kuka (Sec. 7 circle), step_q1.."
+                  "step_q4, step_all (Sec. 5 20 deg human joint steps), none (nothing "
+                  "attached) [-]", choices=TRIALS, read_only=True),
+        ParamSpec("duration", 0.0, "plant time after which the trial ends; 0 = the trial's "
+                  "own length (kuka: 0.5 s + ramp + turns 2 pi / 1 rad/s; steps: 3 s; "
+                  "none: never) [s]", bounds=(0.0, 1.0e6), read_only=True),
+        ParamSpec("kuka_turns", 2.0, "kuka trial: revolutions of the circle after the 1 s "
+                  "ramp [-]", bounds=(0.01, 1000.0), read_only=True),
+        ParamSpec("k_s_la", tuple(float(v) for v in rig.lower_arm.k_s), "true stiffness "
+                  "of the lower-arm support springs, per axis of lower_arm_support "
+                  "(rig.yaml supports.lower_arm.k_s) [N/m]", bounds=(1.0, 1.0e6)),
+        ParamSpec("k_s_ua", tuple(float(v) for v in rig.upper_arm.k_s), "true stiffness "
+                  "of the upper-arm support springs, per axis of upper_arm_support "
+                  "(rig.yaml supports.upper_arm.k_s) [N/m]", bounds=(1.0, 1.0e6)),
+        ParamSpec("stiffness_blend_time", 0.5, "a k_s change is blended in linearly over "
+                  "this plant time; 0 = step [s]", bounds=(0.0, 60.0)),
+        ParamSpec("perturbation", "default", "plant mismatch against rig.yaml: default (the "
+                  "documented modest mismatch of PlantPerturbation.default) or nominal [-]",
+                  choices=PERTURBATIONS, read_only=True),
+        ParamSpec("seed", 0, "seed of the sensor-noise generator [-]",
+                  bounds=(0, 2 ** 31 - 1), read_only=True),
+        ParamSpec("noise", True, "add the rig.yaml sensor noise (seeded) [bool]",
+                  read_only=True),
+        ParamSpec("substeps", 4, "integration sub-steps per control period [-]",
+                  bounds=(1, 100), read_only=True),
+        ParamSpec("barrier_topics", (topics.DRIVE_COMMAND, topics.JOINT_REFERENCE),
+                  "lockstep: topics whose message stamped t_k must be in before the plant "
+                  "leaves sample k; hw/drive_command supplies i_r and should be one [-]",
+                  choices=tuple(BARRIER_TYPES), any_length=True, read_only=True),
+        ParamSpec("lockstep_timeout", 2.0, "lockstep: wall time a sample may wait for its "
+                  "barrier before the plant advances with zero (or the command it has) [s]",
+                  bounds=(0.01, 600.0)),
+        ParamSpec("autostart", True, "start by itself start_delay after the graph looks "
+                  "connected; false: wait for ~/start [bool]", read_only=True),
+        ParamSpec("start_delay", 1.0, "autostart: wall time between the graph looking "
+                  "connected and the first sample [s]", bounds=(0.0, 60.0), read_only=True),
+        ParamSpec("on_end", "hold", "at the end of the trial: hold (stay up, idle) or exit "
+                  "[-]", choices=("hold", "exit"), read_only=True),
+        ParamSpec("diagnostics_period", 0.5, "period of /diagnostics [s]",
+                  bounds=(0.05, 10.0), read_only=True),
+    )
+
+
+@dataclass(frozen=True)
+class PlantNodeParams:
+    """The plant node's parameters as one frozen object."""
+
+    t_s: float
+    mode: str
+    trial: str
+    duration: float
+    kuka_turns: float
+    k_s_la: Vec
+    k_s_ua: Vec
+    stiffness_blend_time: float
+    perturbation: str
+    seed: int
+    noise: bool
+    substeps: int
+    barrier_topics: tuple[str, ...]
+    lockstep_timeout: float
+    autostart: bool
+    start_delay: float
+    on_end: str
+    diagnostics_period: float
+
+    def __post_init__(self) -> None:
+        for name in ("k_s_la", "k_s_ua"):
+            arr = np.array(getattr(self, name), dtype=np.float64)
+            if arr.shape != (3,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+                raise SimError(f"plant.{name}: expected 3 finite stiffnesses > 0 N/m, "
+                               f"got {arr.tolist()}")
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        if len(set(self.barrier_topics)) != len(self.barrier_topics):
+            raise SimError(f"plant.barrier_topics: duplicates in {list(self.barrier_topics)}")
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, ParamValue]) -> PlantNodeParams:
+        v: dict[str, Any] = dict(values)
+        return cls(t_s=float(v["t_s"]), mode=str(v["mode"]), trial=str(v["trial"]),
+                   duration=float(v["duration"]), kuka_turns=float(v["kuka_turns"]),
+                   k_s_la=np.array(v["k_s_la"]), k_s_ua=np.array(v["k_s_ua"]),
+                   stiffness_blend_time=float(v["stiffness_blend_time"]),
+                   perturbation=str(v["perturbation"]), seed=int(v["seed"]),
+                   noise=bool(v["noise"]), substeps=int(v["substeps"]),
+                   barrier_topics=tuple(v["barrier_topics"]),
+                   lockstep_timeout=float(v["lockstep_timeout"]),
+                   autostart=bool(v["autostart"]), start_delay=float(v["start_delay"]),
+                   on_end=str(v["on_end"]), diagnostics_period=float(v["diagnostics_period"]))
+
+
+def _cross_rules(rig: RigConfig, values: Mapping[str, ParamValue]) -> str | None:
+    if abs(float(values["t_s"]) - rig.t_s) > 1e-15:  # type: ignore[arg-type]
+        return f"t_s must equal rig.yaml control.t_s = {rig.t_s} s"
+    return None
+
+
+def make_trial(name: str, *, model: ExoModel, kuka_turns: float = 2.0) -> Trial:
+    """The trial the `trial` parameter names (contacts registered with the nominal model)."""
+    if name == "kuka":
+        return kuka_trial(model=model, turns=kuka_turns)
+    if name == "step_all":
+        return step_trial(None, model=model)
+    if name.startswith("step_q") and name[6:] in ("1", "2", "3", "4"):
+        return step_trial(int(name[6:]) - 1, model=model)
+    if name == "none":
+        return idle_trial(model=model)
+    raise SimError(f"plant: unknown trial {name!r}, expected one of {TRIALS}")
+
+
+class PlantNode(Node):
+    """The virtual rig (see the module docstring)."""
+
+    def __init__(self, *, rig: RigConfig | None = None, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self._rig = rig if rig is not None else load_rig()
+        self._pset = ParameterSet(self, parameter_specs(self._rig),
+                                  build=PlantNodeParams.from_values,
+                                  check=partial(_cross_rules, self._rig),
+                                  on_change=self._swap_params)
+        p = self._p = self._pset.value
+        self._lockstep = p.mode == "lockstep"
+        model = ExoModel(self._rig)
+        self.trial = make_trial(p.trial, model=model, kuka_turns=p.kuka_turns)
+        perturbation = (PlantPerturbation.default() if p.perturbation == "default"
+                        else PlantPerturbation.nominal())
+        self.plant = Plant(self._rig, trial=self.trial, k_s_la=p.k_s_la, k_s_ua=p.k_s_ua,
+                           perturbation=perturbation, seed=p.seed, noise=p.noise,
+                           substeps=p.substeps, drive_enabled=False)
+        # Sample 0 as the in-process runner takes it: reset() re-seeds the noise.
+        self._raw0 = self.plant.reset()
+        self._t_s_ns = int(round(p.t_s * 1e9))
+        duration = p.duration if p.duration > 0 else (
+            math.inf if p.trial == "none" else self.trial.duration)
+        self.duration = duration
+        self.n_steps = (math.inf if math.isinf(duration)
+                        else int(round(duration / p.t_s)))   # samples 0..n_steps
+        # Stiffness blending: (start, end, t0 [s plant time], T [s]) per support.
+        self._k_now = {"la": np.array(p.k_s_la), "ua": np.array(p.k_s_ua)}
+        self._blend: dict[str, tuple[Vec, Vec, float, float]] = {}
+        # State of the loop.
+        self._k = -1                      # index of the last sample published
+        self._sample_ns = -1
+        self._started = False
+        self._done = False
+        self._enable_seen = False
+        self._cmd = np.zeros(N_JOINTS)    # latest valid i_r (V)
+        self._cmd_ns = -1
+        self._barrier_ns = {t: -1 for t in p.barrier_topics}
+        self._sent_at = 0.0               # monotonic time sample k was published
+        self._wall_start = 0.0
+        self._wall_end = 0.0
+        self._ready_since: float | None = None
+        self._last_warn = -math.inf
+        self.timeouts = 0
+        self.bad_commands = 0
+        self.samples_published = 0
+        self.steps = 0
+        self.commands = 0
+        # Pre-built messages: the 1 kHz path fills numbers and stamps only.
+        self._joint_raw = JointState()
+        self._joint_raw.name = list(self._rig.joints.name)
+        self._support_raw = JointState()
+        self._support_raw.name = list(topics.SUPPORT_CHANNELS)
+        self._human = PointStamped()
+        self._human.header.frame_id = "base"
+        self._clock_msg = ClockMsg()
+        self._joint_pub = self.create_publisher(JointState, topics.JOINT_RAW, LOOP_QOS)
+        self._support_pub = self.create_publisher(JointState, topics.SUPPORT_RAW, LOOP_QOS)
+        self._human_pub = self.create_publisher(PointStamped, topics.TRUE_HUMAN_POSITION,
+                                                LOOP_QOS)
+        self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, CLOCK_QOS)
+        self._done_pub = self.create_publisher(Bool, TRIAL_DONE, LATCHED_QOS)
+        self._subs = {}
+        self._subs[topics.DRIVE_COMMAND] = self.create_subscription(
+            JointState, topics.DRIVE_COMMAND, self._on_drive_command, LOOP_QOS)
+        for topic in p.barrier_topics:
+            if topic != topics.DRIVE_COMMAND:
+                self._subs[topic] = self.create_subscription(
+                    BARRIER_TYPES[topic], topic, partial(self._on_barrier, topic), LOOP_QOS)
+        self.create_subscription(Bool, topics.DRIVE_ENABLE, self._on_enable, LATCHED_QOS)
+        self.create_service(Trigger, "~/start", self._srv_start)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(_CHECK_PERIOD, self._check, clock=steady)
+        self._step_timer = None
+        if not self._lockstep:
+            self._step_timer = self.create_timer(p.t_s, self._free_tick, clock=steady,
+                                                 autostart=False)
+        self._done_msg = Bool()
+        self._done_msg.data = False
+        self._done_pub.publish(self._done_msg)
+        self._diag = DiagnosticsPublisher(self, self._health, period=p.diagnostics_period)
+        self.get_logger().info(
+            f"plant up: {p.mode}, trial {self.trial.name} ({duration:g} s), k_s_la "
+            f"{p.k_s_la.tolist()} N/m, perturbation {p.perturbation}, seed {p.seed}, noise "
+            f"{p.noise}, barrier {list(p.barrier_topics) if self._lockstep else '-'}; "
+            + ("starts by itself once connected" if p.autostart else "waiting for ~/start"))
+
+    # --- parameters ----------------------------------------------------------------
+    @property
+    def params(self) -> PlantNodeParams:
+        return self._p
+
+    def _swap_params(self, old: PlantNodeParams, new: PlantNodeParams) -> None:
+        self._p = new
+        t = self.plant.t
+        for tag in ("la", "ua"):
+            target = getattr(new, f"k_s_{tag}")
+            if not np.array_equal(target, getattr(old, f"k_s_{tag}")):
+                self._blend[tag] = (self._k_now[tag].copy(), np.array(target), t,
+                                    new.stiffness_blend_time)
+                self.get_logger().info(f"k_s_{tag} -> {target.tolist()} N/m over "
+                                       f"{new.stiffness_blend_time:g} s")
+                if new.stiffness_blend_time == 0.0:
+                    self._apply_blend(t)
+
+    def _apply_blend(self, t: float) -> None:
+        """Move each blending support stiffness to its value at plant time t."""
+        for tag, (start, end, t0, T) in list(self._blend.items()):
+            alpha = 1.0 if T <= 0.0 else min(max((t - t0) / T, 0.0), 1.0)
+            k = start + alpha * (end - start)
+            self._k_now[tag] = k
+            support = self.plant.rig.lower_arm if tag == "la" else self.plant.rig.upper_arm
+            rel = getattr(self.plant.perturbation, f"k_s_{tag}")
+            # The same scaling the Plant constructor applies to an explicit k_s.
+            setattr(self.plant, f"spring_{tag}",
+                    SupportSpring.from_params(support, k_s=k * (1.0 + rel)))
+            if alpha >= 1.0:
+                del self._blend[tag]
+
+    # --- start ---------------------------------------------------------------------
+    def missing(self) -> list[str]:
+        """What the graph still lacks before the first sample (empty: ready)."""
+        out = []
+        for name, pub in (("subscriber of " + topics.JOINT_RAW, self._joint_pub),
+                          ("subscriber of " + topics.SUPPORT_RAW, self._support_pub)):
+            if pub.get_subscription_count() < 1:
+                out.append(name)
+        for topic, sub in self._subs.items():
+            if sub.get_publisher_count() < 1:
+                out.append("publisher of " + topic)
+        if not self._enable_seen:
+            out.append(topics.DRIVE_ENABLE + " message")
+        return out
+
+    def start(self) -> tuple[bool, str]:
+        """Publish the first sample if the graph is connected; (started, reason)."""
+        if self._started:
+            return True, "already started"
+        missing = self.missing()
+        if missing:
+            return False, "not connected yet, missing: " + ", ".join(missing)
+        self._started = True
+        self._wall_start = time.monotonic()
+        self._publish(self._raw0)
+        if self._step_timer is not None:
+            self._step_timer.reset()
+        self.get_logger().info(f"started: first sample published ({self._p.mode})")
+        return True, "started"
+
+    def _srv_start(self, request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        response.success, response.message = self.start()
+        return response
+
+    # --- the loop ------------------------------------------------------------------
+    def _publish(self, raw: RawSensors) -> None:
+        self._k += 1
+        ns = self._sample_ns = self._k * self._t_s_ns
+        js = self._joint_raw
+        set_stamp_ns(js.header.stamp, ns)
+        js.position = raw.encoder_counts.astype(np.float64).tolist()
+        js.effort = raw.torque_v.tolist()
+        sr = self._support_raw
+        set_stamp_ns(sr.header.stamp, ns)
+        sr.effort = raw.support_v.tolist()
+        set_stamp_ns(self._clock_msg.clock, ns)
+        # The clock first: a use_sim_time node then already has t_k when the data comes.
+        self._clock_pub.publish(self._clock_msg)
+        x_h = raw.truth.x_h_la
+        if self.trial.attach_la:
+            hp = self._human
+            set_stamp_ns(hp.header.stamp, ns)
+            hp.point.x, hp.point.y, hp.point.z = float(x_h[0]), float(x_h[1]), float(x_h[2])
+            self._human_pub.publish(hp)
+        self._support_pub.publish(sr)
+        self._joint_pub.publish(js)
+        self.samples_published += 1
+        self._sent_at = time.monotonic()
+
+    def _advance(self, i_r: Vec) -> None:
+        """Leave sample k: step one t_s with i_r held and publish sample k + 1 (or end)."""
+        if self._k >= self.n_steps:
+            self._finish()
+            return
+        if self._blend:
+            self._apply_blend(self.plant.t)
+        raw = self.plant.step(i_r)
+        self.steps += 1
+        self._publish(raw)
+
+    def _finish(self) -> None:
+        if self._done:
+            return
+        self._done = True
+        self._wall_end = time.monotonic()
+        if self._step_timer is not None:
+            self._step_timer.cancel()
+        wall = self._wall_end - self._wall_start
+        # Logged before trial/done goes out: whoever waits for it may stop us at once.
+        self.get_logger().info(
+            f"trial done: {self.plant.t:.3f} s plant time in {wall:.2f} s wall "
+            f"(real-time factor {self.real_time_factor:.3f}), {self.steps} steps, "
+            f"{self.samples_published} samples published, {self.commands} commands, "
+            f"{self.timeouts} lockstep timeouts")
+        self._done_msg.data = True
+        self._done_pub.publish(self._done_msg)
+        if self._p.on_end == "exit":
+            self.context.try_shutdown()
+
+    @property
+    def real_time_factor(self) -> float:
+        """Plant time per wall time since the first sample (0 before it)."""
+        if not self._started:
+            return 0.0
+        end = self._wall_end if self._done else time.monotonic()
+        return self.plant.t / max(end - self._wall_start, 1e-9)
+
+    def _on_drive_command(self, msg: JointState) -> None:
+        effort = msg.effort
+        if len(effort) != N_JOINTS:
+            self.bad_commands += 1
+            return
+        cmd = np.array(effort, dtype=np.float64)
+        if not np.all(np.isfinite(cmd)):
+            self.bad_commands += 1     # drive_io never sends one; hold the last good i_r
+            return
+        self._cmd = cmd
+        self._cmd_ns = to_nanoseconds(msg.header.stamp)
+        self.commands += 1
+        if self._lockstep and topics.DRIVE_COMMAND in self._barrier_ns:
+            self._barrier_ns[topics.DRIVE_COMMAND] = self._cmd_ns
+            self._try_advance()
+
+    def _on_barrier(self, topic: str, msg: Any) -> None:
+        self._barrier_ns[topic] = to_nanoseconds(msg.header.stamp)
+        if self._lockstep:
+            self._try_advance()
+
+    def _try_advance(self) -> None:
+        if not self._started or self._done:
+            return
+        ns = self._sample_ns
+        for stamp in self._barrier_ns.values():
+            if stamp != ns:
+                return
+        self._advance(self._cmd if self._cmd_ns == ns else np.zeros(N_JOINTS))
+
+    def _free_tick(self) -> None:
+        if self._started and not self._done:
+            self._advance(self._cmd)
+
+    def _on_enable(self, msg: Bool) -> None:
+        self._enable_seen = True
+        on = bool(msg.data)
+        if on != self.plant.drive_enabled:
+            self.plant.drive_enabled = on
+            self.get_logger().info(f"drives {'enabled' if on else 'disabled'}")
+
+    def _check(self) -> None:
+        now = time.monotonic()
+        p = self._p
+        if not self._started:
+            if p.autostart:
+                if self.missing():
+                    self._ready_since = None
+                elif self._ready_since is None:
+                    self._ready_since = now
+                elif now - self._ready_since >= p.start_delay:
+                    self.start()
+            return
+        if not self._lockstep or self._done or now - self._sent_at <= p.lockstep_timeout:
+            return
+        self.timeouts += 1
+        waiting = [t for t, s in self._barrier_ns.items() if s != self._sample_ns]
+        if now - self._last_warn >= _WARN_EVERY:
+            self._last_warn = now
+            self.get_logger().warning(
+                f"lockstep timeout at t = {self.plant.t:.3f} s: no answer on {waiting} "
+                f"within {p.lockstep_timeout:g} s; advancing with "
+                + ("the command received" if self._cmd_ns == self._sample_ns
+                   else "zero i_r") + f" ({self.timeouts} timeouts so far)")
+        self._advance(self._cmd if self._cmd_ns == self._sample_ns else np.zeros(N_JOINTS))
+
+    # --- diagnostics ---------------------------------------------------------------
+    def _health(self) -> Health:
+        if not self._started:
+            level, message = Level.WARN, "waiting to start: " + (
+                ", ".join(self.missing()) or "ready")
+        elif self._done:
+            level, message = Level.OK, "trial done"
+        elif self.timeouts:
+            level, message = Level.WARN, f"running, {self.timeouts} lockstep timeouts"
+        else:
+            level, message = Level.OK, "running"
+        return Health(level, message, {
+            "mode": self._p.mode, "trial": self.trial.name,
+            "sim_time": self.plant.t, "duration": self.duration,
+            "real_time_factor": self.real_time_factor,
+            "samples_published": self.samples_published, "steps": self.steps,
+            "commands": self.commands, "bad_commands": self.bad_commands,
+            "timeouts": self.timeouts, "drives_enabled": self.plant.drive_enabled,
+            "k_s_la": self._k_now["la"], "k_s_ua": self._k_now["ua"],
+            "done": self._done,
+        })
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of the `plant` executable."""
+    return run(lambda: PlantNode(), args, name=NODE_NAME, description=__doc__ or "",
+               parameters=parameter_specs)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
