@@ -229,9 +229,11 @@ class Planner:
         xe = self._zero3 if x_ext_la is None else _vector(x_ext_la, 3, "x_ext_la")
         dxe = self._zero3 if dx_ext_la is None else _vector(dx_ext_la, 3, "dx_ext_la")
         ddxe = self._zero3 if ddx_ext_la is None else _vector(ddx_ext_la, 3, "ddx_ext_la")
-        # Non-finite q or dq make the kinematics raise; every other input reaches ddq_r,
-        # which is checked before anything is integrated.  Only the x_hat filter has
-        # state that is touched earlier, so its input is checked before it runs.
+        # Non-finite q or dq make the kinematics raise; v.v is finite exactly when every
+        # element of v is (and squares cannot produce inf - inf).
+        if not math.isfinite(float(fua @ fua) + float(fla @ fla) + float(xe @ xe)
+                             + float(dxe @ dxe) + float(ddxe @ ddxe)):
+            return self._hold()
         try:
             kin = self.model.kinematics(qv, dqv)
         except Exo4Error:
