@@ -1,0 +1,250 @@
+"""The closed loop in one process, tick for tick in the order of the ROS graph.
+
+At tick k (t_k = k t_s) the lockstep graph does, and `ClosedLoop` does the same:
+
+1. the plant's raw sample at t_k (hw/joint_raw, hw/support_raw);
+2. the drivers convert it: q, dq, tau_L (joint_states) and f^e_ua, f^e_la (the support
+   forces); the supervisor runs its sample checks (`DriverChain.sense`);
+3. the current loop computes i_r(t_k) from the joint state at t_k and the planner's
+   reference of the PREVIOUS tick, q_r(t_{k-1}) (joint_reference arrives after
+   joint_states); before the first reference it holds q_r = the first measured q;
+4. the supervisor saturates / validates i_r (hw/drive_command; `DriverChain.command`);
+5. the planner computes its reference at t_k from (q, dq, f^e_ua, f^e_la) at t_k, used
+   by the current loop at tick k+1;
+6. the plant advances one t_s with i_r(t_k) held (and the drive-enable line).
+
+The planner and the current loop are reset from the first measured state (q, dq at
+t_0).  `run` pre-allocates every recorded array and only fills rows in the loop.
+
+The planner slot takes anything with `reset(q, dq)` and `step(q, dq, f_e_ua, f_e_la)`
+returning an object with `q_r`, `x_hat_h_la` and `valid` (`exo4_control.Planner`, or
+`reference.JointReferencePlayer` for the open-loop runs of Fig. 17).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from exo4_description.config import N_JOINTS
+
+from ..plant import Plant
+from .driver_chain import DriverChain
+from .errors import ExperimentError
+
+__all__ = ["PlannerLike", "CurrentLoopLike", "Recording", "ClosedLoop", "ticks_for"]
+
+Vec = NDArray[np.float64]
+
+
+class _PlannerOutputLike(Protocol):
+    q_r: Vec
+    x_hat_h_la: Vec
+    valid: bool
+
+
+class PlannerLike(Protocol):
+    """The planner's interface as the loop uses it (exo4_control.Planner fits)."""
+
+    def reset(self, q: ArrayLike, dq: ArrayLike) -> None: ...
+
+    def step(self, q: ArrayLike, dq: ArrayLike, f_e_ua: ArrayLike,
+             f_e_la: ArrayLike) -> _PlannerOutputLike: ...
+
+
+class CurrentLoopLike(Protocol):
+    """The current loop's interface as the loop uses it (exo4_control.CurrentLoop fits)."""
+
+    def reset(self, q: ArrayLike) -> None: ...
+
+    def step(self, tau_L: ArrayLike, dq: ArrayLike, q_r: ArrayLike, q: ArrayLike) -> Vec: ...
+
+
+# name -> columns (0 = a scalar per tick), dtype.  Base frame unless noted.
+_LAYOUT: dict[str, tuple[int, type]] = {
+    "t": (0, np.float64),              # s
+    "q": (N_JOINTS, np.float64),       # rad, measured (drivers)
+    "dq": (N_JOINTS, np.float64),      # rad/s, measured
+    "tau_L": (N_JOINTS, np.float64),   # Nm, measured
+    "q_r": (N_JOINTS, np.float64),     # rad, the reference the current loop used at t_k
+    "q_r_next": (N_JOINTS, np.float64),  # rad, the planner's output at t_k (used at t_k+1)
+    "i_r_cmd": (N_JOINTS, np.float64),  # V, the current loop's output
+    "i_r": (N_JOINTS, np.float64),     # V, after the supervisor (what the drives get)
+    "f_e_ua": (3, np.float64),         # N on the human, measured, in upper_arm_support
+    "f_e_la": (3, np.float64),         # N on the human, measured, in lower_arm_support
+    "x_hat_h_la": (3, np.float64),     # m, the planner's eq. (22) estimate (NaN if none)
+    "planner_valid": (0, np.bool_),
+    "drive_enabled": (0, np.bool_),
+    # plant truth
+    "q_true": (N_JOINTS, np.float64),
+    "dq_true": (N_JOINTS, np.float64),
+    "tau_L_true": (N_JOINTS, np.float64),
+    "f_ua": (3, np.float64),           # N on the human, true
+    "f_la": (3, np.float64),           # N on the human, true
+    "x_ua": (3, np.float64),
+    "x_la": (3, np.float64),
+    "x_h_ua": (3, np.float64),         # m, NaN when not attached
+    "x_h_la": (3, np.float64),
+    "delta_ua": (3, np.float64),       # m, spring deflection in upper_arm_support
+    "delta_la": (3, np.float64),       # m, in lower_arm_support
+}
+
+
+@dataclass(frozen=True)
+class Recording:
+    """Every tick of one run: arrays (N,) or (N, m), read-only (see `_LAYOUT` for units).
+
+    `trips` lists the supervisor's trips (their `describe()` lines) in order.
+    """
+
+    t: Vec
+    q: Vec
+    dq: Vec
+    tau_L: Vec
+    q_r: Vec
+    q_r_next: Vec
+    i_r_cmd: Vec
+    i_r: Vec
+    f_e_ua: Vec
+    f_e_la: Vec
+    x_hat_h_la: Vec
+    planner_valid: NDArray[np.bool_]
+    drive_enabled: NDArray[np.bool_]
+    q_true: Vec
+    dq_true: Vec
+    tau_L_true: Vec
+    f_ua: Vec
+    f_la: Vec
+    x_ua: Vec
+    x_la: Vec
+    x_h_ua: Vec
+    x_h_la: Vec
+    delta_ua: Vec
+    delta_la: Vec
+    t_s: float = 0.0
+    trips: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        n = len(self.t)
+        for name, (cols, _) in _LAYOUT.items():
+            arr = getattr(self, name)
+            want = (n,) if cols == 0 else (n, cols)
+            if arr.shape != want:
+                raise ExperimentError(f"Recording.{name}: expected shape {want}, got "
+                                      f"{arr.shape}")
+            arr.setflags(write=False)
+
+    @property
+    def n(self) -> int:
+        """Number of ticks."""
+        return len(self.t)
+
+    def arrays(self) -> dict[str, NDArray[Any]]:
+        """name -> array, for saving and comparing."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if isinstance(getattr(self, f.name), np.ndarray)}
+
+
+def ticks_for(duration: float, t_s: float) -> int:
+    """Number of ticks in `duration` s: round(duration / t_s), at least 1."""
+    if not (math.isfinite(duration) and duration > 0):
+        raise ExperimentError(f"duration: expected > 0 s, got {duration}")
+    return max(1, int(round(duration / t_s)))
+
+
+class ClosedLoop:
+    """Plant + drivers + current loop + planner, in the graph's order (module docstring).
+
+    plant: a fresh `Plant` (it is reset at the start of `run`); planner: a `PlannerLike`;
+    current_loop: a `CurrentLoopLike`; drivers: a `DriverChain` built from the nominal rig.
+    One `run` per instance: the drivers' state (encoders, supervisor) is not rewound.
+    """
+
+    def __init__(self, plant: Plant, planner: PlannerLike, current_loop: CurrentLoopLike,
+                 drivers: DriverChain) -> None:
+        self.plant = plant
+        self.planner = planner
+        self.current_loop = current_loop
+        self.drivers = drivers
+        self._used = False
+
+    def run(self, duration: float, *, tare_samples: int = 0,
+            progress: Callable[[float, float], None] | None = None) -> Recording:
+        """Run `duration` s (round(duration / t_s) ticks) from the trial's start.
+
+        tare_samples: when > 0, the support force sensors are tared first on that many
+        readings of the plant at rest at t = 0 (the contacts are registered there, so the
+        true force is zero), as `~/tare_*` would be called before a trial.
+        progress: called as progress(t, duration) about once per simulated second.
+        """
+        if self._used:
+            raise ExperimentError("ClosedLoop.run: one run per ClosedLoop (build a new one)")
+        self._used = True
+        plant, planner, loop, drivers = self.plant, self.planner, self.current_loop, self.drivers
+        t_s = plant.t_s
+        n = ticks_for(duration, t_s)
+        rec = {name: (np.zeros(n, dtype=dt) if cols == 0 else np.zeros((n, cols), dtype=dt))
+               for name, (cols, dt) in _LAYOUT.items()}
+        # Local names of the rows to fill: no dict look-ups in the loop.
+        r_t, r_q, r_dq, r_tau = rec["t"], rec["q"], rec["dq"], rec["tau_L"]
+        r_qr, r_qrn, r_icmd, r_ir = rec["q_r"], rec["q_r_next"], rec["i_r_cmd"], rec["i_r"]
+        r_fua, r_fla, r_xhat = rec["f_e_ua"], rec["f_e_la"], rec["x_hat_h_la"]
+        r_valid, r_en = rec["planner_valid"], rec["drive_enabled"]
+        r_qt, r_dqt, r_taut = rec["q_true"], rec["dq_true"], rec["tau_L_true"]
+        r_fua_t, r_fla_t = rec["f_ua"], rec["f_la"]
+        r_xua, r_xla, r_xhua, r_xhla = rec["x_ua"], rec["x_la"], rec["x_h_ua"], rec["x_h_la"]
+        r_dua, r_dla = rec["delta_ua"], rec["delta_la"]
+
+        raw = plant.reset()
+        if tare_samples > 0:
+            # Taring draws fresh sensor noise from the plant's seeded generator.
+            drivers.tare(np.array([plant.sample().support_v for _ in range(tare_samples)]))
+        q_r = np.zeros(N_JOINTS)
+        every = max(1, int(round(1.0 / t_s)))
+        for k in range(n):
+            s = drivers.sense(raw.t, raw.encoder_counts, raw.torque_v, raw.support_v)
+            if k == 0:
+                planner.reset(s.q, s.dq)
+                loop.reset(s.q)
+                np.copyto(q_r, s.q)            # no reference yet: hold the first q
+            i_cmd = loop.step(s.tau_L, s.dq, q_r, s.q)
+            i_out = drivers.command(i_cmd)
+            out = planner.step(s.q, s.dq, s.f_e_ua, s.f_e_la)
+            tr = raw.truth
+            r_t[k] = raw.t
+            r_q[k] = s.q
+            r_dq[k] = s.dq
+            r_tau[k] = s.tau_L
+            r_qr[k] = q_r
+            r_qrn[k] = out.q_r
+            r_icmd[k] = i_cmd
+            r_ir[k] = i_out
+            r_fua[k] = s.f_e_ua
+            r_fla[k] = s.f_e_la
+            r_xhat[k] = out.x_hat_h_la
+            r_valid[k] = out.valid
+            r_en[k] = drivers.enabled
+            r_qt[k] = tr.q
+            r_dqt[k] = tr.dq
+            r_taut[k] = tr.tau_L
+            r_fua_t[k] = tr.f_ua
+            r_fla_t[k] = tr.f_la
+            r_xua[k] = tr.x_ua
+            r_xla[k] = tr.x_la
+            r_xhua[k] = tr.x_h_ua
+            r_xhla[k] = tr.x_h_la
+            r_dua[k] = tr.delta_ua
+            r_dla[k] = tr.delta_la
+            np.copyto(q_r, out.q_r)            # joint_reference for tick k+1
+            if plant.drive_enabled != drivers.enabled:
+                plant.drive_enabled = drivers.enabled   # hw/drive_enable
+            raw = plant.step(i_out)
+            if progress is not None and (k + 1) % every == 0:
+                progress((k + 1) * t_s, n * t_s)
+        return Recording(**rec, t_s=t_s,
+                         trips=tuple(trip.describe() for trip in drivers.trips))

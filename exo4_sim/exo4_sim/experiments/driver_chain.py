@@ -1,0 +1,148 @@
+"""The drivers' conversions and the drive supervisor, composed as the ROS graph runs them.
+
+In the graph, `drive_io` turns hw/joint_raw into joint_states (encoders, torque
+sensors, the supervisor's sample checks) and answers each current_command with
+hw/drive_command (the supervisor's saturation, non-finite check and watchdog);
+`support_sensing` turns hw/support_raw into the two support forces and raises a
+protective stop when |f| stays above its ISO/TS 15066 limit.  `DriverChain` runs the
+same pure cores of exo4_drivers in one process, in that order, from the NOMINAL rig
+(the plant uses the perturbed one, so calibration errors enter exactly as on the rig).
+
+Defaults are the nodes' parameter defaults (drive_io: velocity_cutoff 314.16 rad/s,
+watchdog 5 periods, every sample check; support_sensing: no force filter, 3 samples
+over the limit).  Differences from the graph, all deliberate and small:
+
+- a support-force trip reaches the supervisor at the same tick (the graph carries it
+  over the protective_stop topic, a tick or so later);
+- the watchdog never fires here: every sample gets its command at once (age 0);
+- `tare(samples)` is what the `~/tare_*` services do; the runner calls it only when
+  asked (`ClosedLoop.run(tare_samples=...)`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from exo4_drivers.encoders import EncoderParams, JointEncoders
+from exo4_drivers.force_sensing import ForceCalibration, ForceSensorParams, SupportForceSensor
+from exo4_drivers.supervisor import SAMPLE_CHECKS, Supervisor, SupervisorParams
+from exo4_drivers.torque_sensing import TorqueCalibration, tau_from_volts
+from exo4_drivers.trips import LOWER_ARM_FORCE, UPPER_ARM_FORCE, Trip
+from numpy.typing import NDArray
+
+from exo4_description.config import N_JOINTS, RigConfig
+
+from .errors import ExperimentError
+
+__all__ = ["DriverSettings", "DriverChain", "JointSample"]
+
+Vec = NDArray[np.float64]
+_ZERO4 = np.zeros(N_JOINTS)
+_ZERO4.setflags(write=False)
+
+
+@dataclass(frozen=True)
+class DriverSettings:
+    """The drivers' parameters that the runner may change (defaults = the nodes')."""
+
+    velocity_cutoff: float = 314.16        # rad/s, drive_io velocity_cutoff
+    watchdog_periods: int = 5              # drive_io watchdog_periods
+    checks: tuple[str, ...] = field(default_factory=lambda: tuple(SAMPLE_CHECKS))
+    force_cutoff: float = 0.0              # rad/s, support_sensing filter_cutoff (0 = off)
+    force_limit_samples: int = 3           # support_sensing limit_samples
+    force_limits: bool = True              # raise the protective stop on |f| > limit
+
+    def __post_init__(self) -> None:
+        unknown = set(self.checks) - set(SAMPLE_CHECKS)
+        if unknown:
+            raise ExperimentError(f"DriverSettings.checks: unknown {sorted(unknown)}; known "
+                                  f"are {list(SAMPLE_CHECKS)}")
+
+
+@dataclass(frozen=True)
+class JointSample:
+    """What drive_io and support_sensing publish for one raw sample."""
+
+    q: Vec        # (4,) rad, D-H angles (eq. 1)
+    dq: Vec       # (4,) rad/s
+    tau_L: Vec    # (4,) Nm at the output shafts
+    f_e_ua: Vec   # (3,) N on the human, in upper_arm_support
+    f_e_la: Vec   # (3,) N on the human, in lower_arm_support
+
+
+class DriverChain:
+    """exo4_drivers' cores in the order of the graph (see the module docstring)."""
+
+    def __init__(self, rig: RigConfig, settings: DriverSettings | None = None) -> None:
+        self.rig = rig
+        self.settings = s = settings if settings is not None else DriverSettings()
+        self.encoders = JointEncoders(EncoderParams.from_rig(rig,
+                                                             velocity_cutoff=s.velocity_cutoff))
+        self.torque = TorqueCalibration.from_rig(rig)
+        self.sensor_ua = SupportForceSensor(self._force_params(UPPER_ARM_FORCE, rig.upper_arm))
+        self.sensor_la = SupportForceSensor(self._force_params(LOWER_ARM_FORCE, rig.lower_arm))
+        self.supervisor = Supervisor(
+            SupervisorParams.from_rig(rig, watchdog_periods=s.watchdog_periods,
+                                      checks=s.checks),
+            enabled=True)
+        self.trips: list[Trip] = []
+        self._k = -1
+        self._t_prev: float | None = None
+
+    def _force_params(self, name: str, support: object) -> ForceSensorParams:
+        s = self.settings
+        return ForceSensorParams(name=name,
+                                 calibration=ForceCalibration.from_support(support),  # type: ignore[arg-type]
+                                 limit=float(support.force_limit),  # type: ignore[attr-defined]
+                                 limit_samples=s.force_limit_samples, cutoff=s.force_cutoff)
+
+    @property
+    def enabled(self) -> bool:
+        """The drive-enable line (hw/drive_enable)."""
+        return self.supervisor.enabled
+
+    def tare(self, support_volts: NDArray[np.float64]) -> None:
+        """Set both supports' offsets to the mean of raw readings (M, 6) V, as ~/tare_* do."""
+        v = np.asarray(support_volts, dtype=np.float64)
+        if v.ndim != 2 or v.shape[1] != 6 or v.shape[0] < 1 or not np.all(np.isfinite(v)):
+            raise ExperimentError(f"tare: expected finite (M, 6) volts, got shape {v.shape}")
+        mean = v.mean(axis=0)
+        for sensor, part in ((self.sensor_ua, mean[:3]), (self.sensor_la, mean[3:])):
+            p = sensor.params
+            cal = ForceCalibration(gain=p.calibration.gain, offset=part)
+            sensor.params = ForceSensorParams(name=p.name, calibration=cal, limit=p.limit,
+                                              limit_samples=p.limit_samples, cutoff=p.cutoff,
+                                              tare_window=p.tare_window)
+
+    def sense(self, t: float, counts: NDArray[np.int64], torque_v: Vec,
+              support_v: Vec) -> JointSample:
+        """One raw sample at time t (s): drive_io's and support_sensing's conversions,
+        then the supervisor's sample checks and the support-force limits."""
+        dt = None if self._t_prev is None else t - self._t_prev
+        self._t_prev = t
+        self._k += 1
+        q, dq = self.encoders.update(counts, dt)
+        tau_L = tau_from_volts(torque_v, self.torque)
+        f_ua = self.sensor_ua.update(support_v[:3], dt)
+        f_la = self.sensor_la.update(support_v[3:], dt)
+        trip = self.supervisor.on_sample(self._k, q, dq, tau_L)
+        if trip is not None:
+            self.trips.append(trip)
+        if self.settings.force_limits:
+            for sensor in (self.sensor_ua, self.sensor_la):
+                force_trip = sensor.limit_trip(self._k)
+                if force_trip is not None and self.supervisor.enabled:
+                    self.supervisor.protective_stop(force_trip.name, force_trip.value,
+                                                    detail=force_trip.detail)
+                    if self.supervisor.trip is not None:
+                        self.trips.append(self.supervisor.trip)
+        return JointSample(q=q, dq=dq, tau_L=tau_L, f_e_ua=f_ua, f_e_la=f_la)
+
+    def command(self, i_r: Vec) -> Vec:
+        """drive_io's answer to a current_command for the latest sample: (4,) V to write."""
+        tripped_before = self.supervisor.trip
+        out = self.supervisor.on_command(i_r, 0)
+        if self.supervisor.trip is not None and self.supervisor.trip is not tripped_before:
+            self.trips.append(self.supervisor.trip)
+        return _ZERO4 if out is None else out
