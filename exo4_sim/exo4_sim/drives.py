@@ -44,6 +44,7 @@ Mechanics at the OUTPUT shaft (rigid transmission q = theta_m / eta):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -115,6 +116,9 @@ class DriveBank:
             self.tau_c = on * tau_c
         self.friction = friction
         self._has_tanh = bool(np.any(self.loss > 0) or np.any(self.tau_c > 0))
+        self._f_v_list = self.f_v.tolist()
+        self._loss_list = self.loss.tolist()
+        self._tau_c_list = self.tau_c.tolist()
         self._build_discretisation()
 
     # -- electrical ------------------------------------------------------------
@@ -197,9 +201,16 @@ class DriveBank:
         """
         if not self._has_tanh:
             return self.f_v * dq, self.f_v
-        th = np.tanh(dq * (1.0 / self.v_s))
-        amp = self.loss * np.abs(tau_m) + self.tau_c
-        return self.f_v * dq + amp * th, self.f_v + (amp * (1.0 / self.v_s)) * (1.0 - th * th)
+        # Scalar loop: on 4 elements it costs half of the ~12 numpy calls it replaces.
+        inv = 1.0 / self.v_s
+        tau_f, slope = [], []
+        for v, t, f, loss, c in zip(dq.tolist(), tau_m.tolist(), self._f_v_list,
+                                    self._loss_list, self._tau_c_list, strict=True):
+            th = math.tanh(v * inv)
+            amp = loss * abs(t) + c
+            tau_f.append(f * v + amp * th)
+            slope.append(f + amp * inv * (1.0 - th * th))
+        return np.array(tau_f), np.array(slope)
 
     # -- analytic figures the tests compare against --------------------------------
     @property

@@ -110,6 +110,10 @@ class PlantTruth:
 
     def __post_init__(self) -> None:
         _check_shapes(self, _TRUTH_SHAPES)
+        # The plant hands over fresh arrays; freezing them (no copy) keeps the value
+        # immutable without the cost of 19 copies per sample.
+        for name in _TRUTH_SHAPES:
+            getattr(self, name).setflags(write=False)
 
 
 @dataclass(frozen=True)
@@ -128,6 +132,8 @@ class RawSensors:
         if self.encoder_counts.dtype != np.int64:
             raise SimError(f"RawSensors.encoder_counts: expected int64, got "
                            f"{self.encoder_counts.dtype}")
+        for arr in (self.encoder_counts, self.torque_v, self.support_v):
+            arr.setflags(write=False)
 
 
 @dataclass(frozen=True)
@@ -141,13 +147,14 @@ class PlantState:
     i_a: Vec                  # (4,) A
     v_c: Vec                  # (4,) V
     sat: Vec                  # (4,) -1/0/+1 integrator held at a limit
+    i_r: Vec                  # (4,) V the last applied set value
     x_c: Vec                  # (6,) m compliant contacts (ua, la); NaN when stiff
     v_c_contact: Vec          # (6,) m/s
     rng_state: dict[str, Any]
     drive_enabled: bool
 
     def __post_init__(self) -> None:
-        _check_shapes(self, {**{k: (N_JOINTS,) for k in ("q", "dq", "i_a", "v_c", "sat")},
+        _check_shapes(self, {**{k: (N_JOINTS,) for k in ("q", "dq", "i_a", "v_c", "sat", "i_r")},
                              "x_c": (6,), "v_c_contact": (6,)})
         for f in fields(self):
             value = getattr(self, f.name)
@@ -305,7 +312,8 @@ class Plant:
     def snapshot(self) -> PlantState:
         """Everything that evolves, for `restore` (e.g. to branch a run)."""
         return PlantState(substep=self._sub, period=self._period, q=self._q, dq=self._dq,
-                          i_a=self._i_a, v_c=self._v_c, sat=self._sat, x_c=self._x_c,
+                          i_a=self._i_a, v_c=self._v_c, sat=self._sat, i_r=self._i_r,
+                          x_c=self._x_c,
                           v_c_contact=self._v_contact,
                           rng_state=dict(self._rng.bit_generator.state),
                           drive_enabled=self._drive_enabled)
@@ -316,6 +324,7 @@ class Plant:
         self._q, self._dq = np.array(state.q), np.array(state.dq)
         self._i_a, self._v_c, self._sat = np.array(state.i_a), np.array(state.v_c), \
             np.array(state.sat)
+        self._i_r = np.array(state.i_r)
         self._x_c, self._v_contact = np.array(state.x_c), np.array(state.v_c_contact)
         self._rng.bit_generator.state = copy.deepcopy(state.rng_state)
         self._drive_enabled = state.drive_enabled

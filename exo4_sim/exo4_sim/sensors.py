@@ -59,14 +59,14 @@ class SensorModel:
         v = tau_L / self.torque_gain + self.torque_offset
         if noise is not None:
             v = v + noise
-        return np.clip(v, -ANALOG_RANGE, ANALOG_RANGE)
+        return np.minimum(np.maximum(v, -ANALOG_RANGE), ANALOG_RANGE)
 
     def force_voltage(self, f_e: Vec, noise: Vec | None = None) -> Vec:
         """(6,) V for the support forces f_e (6,) N (ua x, y, z, la x, y, z, support frames)."""
         v = f_e / self.force_gain + self.force_offset
         if noise is not None:
             v = v + noise
-        return np.clip(v, -ANALOG_RANGE, ANALOG_RANGE)
+        return np.minimum(np.maximum(v, -ANALOG_RANGE), ANALOG_RANGE)
 
     @property
     def n_noise(self) -> int:

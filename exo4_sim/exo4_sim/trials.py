@@ -108,8 +108,11 @@ class HumanJointMotion:
         object.__setattr__(self, "q_h0", _frozen(self.q_h0, (N_JOINTS,), "q_h0"))
         object.__setattr__(self, "delta", _frozen(self.delta, (N_JOINTS,), "delta"))
         # The contacts are still before and after the step: compute those once.
-        object.__setattr__(self, "_before", self.arm.contact_positions(self.q_h0))
-        object.__setattr__(self, "_after", self.arm.contact_positions(self.q_h0 + self.delta))
+        for name, q_h in (("_before", self.q_h0), ("_after", self.q_h0 + self.delta)):
+            ends = self.arm.contact_positions(q_h)
+            for arr in ends:
+                arr.setflags(write=False)
+            object.__setattr__(self, name, ends)
 
     def joints(self, t: float) -> tuple[Vec, Vec, Vec]:
         """(q_h, dq_h, ddq_h) at t, (4,) each."""

@@ -42,6 +42,18 @@ def test_aligned_arm_moves_its_contacts_exactly_like_the_supports():
         np.testing.assert_allclose(h_la, x_la, atol=1e-12)
 
 
+def test_pinocchio_and_numpy_chains_agree():
+    """The fast (pinocchio) contact positions equal the plain rotation chain's."""
+    arm = HumanArm.registered(MODEL, Q0, shoulder_offset=(0.01, 0.02, -0.01),
+                              elbow_offset=(0.02, -0.01, 0.03))
+    rng = np.random.default_rng(12)
+    for _ in range(20):
+        q = _random_q(rng) + rng.normal(scale=0.5, size=4)
+        for fast, ref in zip(arm.contact_positions(q), arm.contact_positions_reference(q),
+                             strict=True):
+            np.testing.assert_allclose(fast, ref, atol=1e-14)
+
+
 def test_shoulder_centre_is_where_the_q1_q2_q3_axes_meet():
     """S lies on the z axes of base, Sigma_1 and Sigma_2 (the q1, q2, q3 axes)."""
     arm = HumanArm.registered(MODEL, Q0)
