@@ -24,9 +24,10 @@ a SIGKILL" a plain statement:
 
 A closed bag is a normal rosbags/rosbag2 bag: `ros2 bag info`, `ros2 bag play` and
 `rosbags.rosbag2.Reader` open it.  Trial metadata and parameter snapshots are
-std_msgs/String JSON messages on `<ns>/trial/metadata` and `<ns>/trial/parameters`, and
-the last of each is copied into metadata.yaml's `custom_data` under `exo4.trial` and
-`exo4.parameters`.
+std_msgs/String JSON messages on `<ns>/trial/metadata` and `<ns>/trial/parameters`.
+metadata.yaml's `custom_data` holds the last trial metadata under `exo4.trial` and, under
+`exo4.parameters`, all parameter snapshots merged (`merge_parameter_snapshots`: each
+node's newest parameters, and the list of snapshots taken).
 """
 
 from __future__ import annotations
@@ -34,14 +35,13 @@ from __future__ import annotations
 import json
 import math
 import sqlite3
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Final, Literal
 
 import yaml
-from exo4_description.errors import Exo4Error
 from rosbags.interfaces import (
     Connection,
     Qos,
@@ -57,10 +57,12 @@ from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
+from .errors import DriversError
+
 __all__ = [
     "BAG_VERSION", "STORAGE_ID", "STRING_TYPE", "CUSTOM_TRIAL", "CUSTOM_PARAMETERS",
     "METADATA_TOPIC", "PARAMETERS_TOPIC", "BagError", "FlushPolicy", "TrialBagWriter",
-    "fresh_bag_path", "qos", "jazzy_typestore", "reindex_bag",
+    "fresh_bag_path", "qos", "jazzy_typestore", "reindex_bag", "merge_parameter_snapshots",
 ]
 
 BAG_VERSION: Final[Literal[9]] = 9  # rosbag2 metadata version of Jazzy
@@ -74,7 +76,7 @@ PARAMETERS_TOPIC = "trial/parameters"
 _CUSTOM_KEY_OF_TOPIC = {METADATA_TOPIC: CUSTOM_TRIAL, PARAMETERS_TOPIC: CUSTOM_PARAMETERS}
 
 
-class BagError(Exo4Error):
+class BagError(DriversError):
     """A bag cannot be created, written, closed or recovered as asked."""
 
 
@@ -163,6 +165,7 @@ class TrialBagWriter:
         self._pending = 0
         self._last_flush: float | None = None
         self._custom: dict[str, str] = {}
+        self._snapshots: list[Any] = []
         self._closed = False
 
     # -- properties -----------------------------------------------------------------
@@ -261,7 +264,11 @@ class TrialBagWriter:
         msg = self._typestore.types[STRING_TYPE](data=text)
         self.write(handle, timestamp_ns, self._typestore.serialize_cdr(msg, STRING_TYPE))
         key = _custom_key(conn.topic)
-        if key is not None:
+        if key == CUSTOM_PARAMETERS:
+            self._snapshots.append(_parse_json(text))
+            self._custom[key] = json.dumps(merge_parameter_snapshots(self._snapshots),
+                                           sort_keys=True)
+        elif key is not None:
             self._custom[key] = text
         self.flush()
 
@@ -343,6 +350,34 @@ class TrialBagWriter:
         self._pending = 0
 
 
+def merge_parameter_snapshots(snapshots: Sequence[Any]) -> dict[str, Any]:
+    """One view of a trial's parameter snapshots (oldest first): each node's newest
+    parameters under "nodes", and what each snapshot held under "snapshots".
+
+    A snapshot is {"when", "stamp_ns", "nodes": {node: {param: value}}, "unreachable"};
+    entries that are not JSON objects are skipped.
+    """
+    nodes: dict[str, Any] = {}
+    log: list[dict[str, Any]] = []
+    for snap in snapshots:
+        if not isinstance(snap, Mapping):
+            continue
+        held = snap.get("nodes", {})
+        if isinstance(held, Mapping):
+            nodes.update(held)
+        log.append({"when": snap.get("when"), "stamp_ns": snap.get("stamp_ns"),
+                    "nodes": sorted(held) if isinstance(held, Mapping) else [],
+                    "unreachable": list(snap.get("unreachable", []))})
+    return {"nodes": dict(sorted(nodes.items())), "snapshots": log}
+
+
+def _parse_json(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return None
+
+
 def _custom_key(topic: str) -> str | None:
     """The custom_data key of a recorder-written topic (matched on its relative tail)."""
     for tail, key in _CUSTOM_KEY_OF_TOPIC.items():
@@ -394,11 +429,16 @@ def reindex_bag(path: str | Path, *, typestore: Typestore | None = None) -> Path
             key = _custom_key(name)
             if key is None or msgtype != STRING_TYPE:
                 continue
-            row = conn.execute("SELECT data FROM messages WHERE topic_id = ? "
-                               "ORDER BY timestamp DESC, id DESC LIMIT 1", (tid,)).fetchone()
-            if row is not None:
-                msg: Any = ts.deserialize_cdr(bytes(row[0]), STRING_TYPE)
-                custom[key] = str(msg.data)
+            texts = [str(ts.deserialize_cdr(bytes(row[0]), STRING_TYPE).data)  # type: ignore
+                     for row in conn.execute("SELECT data FROM messages WHERE topic_id = ? "
+                                             "ORDER BY timestamp, id", (tid,))]
+            if not texts:
+                continue
+            if key == CUSTOM_PARAMETERS:
+                merged = merge_parameter_snapshots([_parse_json(t) for t in texts])
+                custom[key] = json.dumps(merged, sort_keys=True)
+            else:
+                custom[key] = texts[-1]
         info = _metadata(db.name, topics, counts, t_min, t_max, total, custom)
         inner = yaml.safe_dump(info["rosbag2_bagfile_information"], default_flow_style=False)
         conn.execute("INSERT INTO metadata(metadata_version, metadata) VALUES(?, ?)",

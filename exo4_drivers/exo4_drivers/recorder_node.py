@@ -69,7 +69,7 @@ from exo4_description import topics as contract
 from exo4_drivers import bagio
 
 __all__ = ["NODE_NAME", "CONTRACT_TYPES", "SPECS", "RecorderParams", "TrialRecorder",
-           "ParameterSnapshot", "main"]
+           "ParameterSnapshot", "nodes_in_namespace", "trial_metadata", "main"]
 
 NODE_NAME = "trial_recorder"
 
@@ -138,6 +138,9 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("trial_metadata", "", "trial metadata as a JSON object (any further keys); a "
               "key also given as a parameter must agree with it [JSON]", read_only=True),
 )
+
+# A node that has not answered this many snapshots is left to the stop snapshot.
+_MAX_ATTEMPTS = 3
 
 # Parameters that are trial metadata, with the value meaning "not given".
 _META_UNSET: Mapping[str, ParamValue] = {
@@ -254,14 +257,27 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-class ParameterSnapshot:
-    """Every node's parameters in a namespace, fetched asynchronously with a deadline.
+def nodes_in_namespace(node: Node, namespace: str) -> list[str]:
+    """Fully qualified names of the visible nodes in `namespace` and below (sorted)."""
+    found = set()
+    inner = namespace.rstrip("/") + "/"
+    for name, ns in node.get_node_names_and_namespaces():
+        if name.startswith("_") or not (ns == namespace or ns.startswith(inner)):
+            continue
+        found.add((ns.rstrip("/") + "/" + name) if ns != "/" else "/" + name)
+    return sorted(found)
 
-    `poll()` (from a timer, or from the stop loop) calls the services once they are
-    discovered; `done` once every node answered or the deadline passed.
+
+class ParameterSnapshot:
+    """The parameters of the given nodes, fetched asynchronously with a deadline.
+
+    `poll()` (from a timer, or from the stop loop) calls each node's list_parameters and
+    get_parameters services once they are discovered; `done` once every node answered or
+    the deadline passed.  The recorder's own parameters are read directly.
     """
 
-    def __init__(self, node: Node, *, when: str, namespace: str, timeout: float) -> None:
+    def __init__(self, node: Node, nodes: Sequence[str], *, when: str,
+                 timeout: float) -> None:
         self._node = node
         self.when = when
         self.stamp_ns = node.get_clock().now().nanoseconds
@@ -272,15 +288,13 @@ class ParameterSnapshot:
         self._names: dict[str, list[str]] = {}
         self.nodes: dict[str, dict[str, Any]] = {}
         own = node.get_fully_qualified_name()
-        for name, ns in node.get_node_names_and_namespaces():
-            full = (ns.rstrip("/") + "/" + name) if ns != "/" else "/" + name
-            inside = ns == namespace or ns.startswith(namespace.rstrip("/") + "/")
-            if not inside or name.startswith("_") or full in self._clients:
-                continue
+        for full in nodes:
             if full == own:
                 own_params: Mapping[str, Any] = node.get_parameters_by_prefix("")
                 self.nodes[full] = {key: _jsonable(param.value)
                                     for key, param in sorted(own_params.items())}
+                continue
+            if full in self._clients:
                 continue
             self._clients[full] = (
                 node.create_client(ListParameters, f"{full}/list_parameters"),
@@ -321,11 +335,16 @@ class ParameterSnapshot:
                     if v.type != ParameterType.PARAMETER_NOT_SET}
                 self._state[full] = "ok"
 
+    @property
+    def unreachable(self) -> list[str]:
+        """The nodes that have not (yet) answered."""
+        return sorted(k for k, st in self._state.items() if st != "ok")
+
     def result(self) -> dict[str, Any]:
         """The snapshot as JSON-ready data."""
         return {"when": self.when, "stamp_ns": self.stamp_ns,
                 "nodes": {k: self.nodes[k] for k in sorted(self.nodes)},
-                "unreachable": sorted(k for k, s in self._state.items() if s != "ok")}
+                "unreachable": self.unreachable}
 
     def destroy(self) -> None:
         """Drop the service clients."""
@@ -368,7 +387,7 @@ class TrialRecorder(Node):
         self._received: list[int] = []               # per handle, DDS messages written
         self._write_errors = 0
         self._unknown: dict[str, str] = {}           # absolute -> as requested, type unknown
-        self._subs: list[Any] = []
+        self._subs: dict[str, Any] = {}             # absolute topic -> subscription
         self._meta_handle = self._bag.add_topic(self.resolve_topic_name(bagio.METADATA_TOPIC),
                                                 bagio.STRING_TYPE, offered_qos=(
                                                     _to_bag_qos(LATCHED_QOS),))
@@ -401,6 +420,9 @@ class TrialRecorder(Node):
         self._snapshots_written = 0
         self._start_snapshot_due = time.monotonic() + p.snapshot_delay
         self._start_snapshot_taken = False
+        self._snapshotted: set[str] = set()      # nodes whose parameters are in the bag
+        self._attempts: dict[str, int] = {}      # node -> snapshots it did not answer
+        self._next_join_check = 0.0
         self._flush_timer = self.create_timer(p.flush.period, self._flush, clock=self._steady)
         self._poll_timer = self.create_timer(0.05, self._poll_snapshot, clock=self._steady)
         self._discovery_timer = self.create_timer(p.discovery_period, self._discover,
@@ -439,9 +461,9 @@ class TrialRecorder(Node):
         self._handles[absolute] = handle
         while len(self._received) <= handle:
             self._received.append(0)
-        self._subs.append(self.create_subscription(
+        self._subs[absolute] = self.create_subscription(
             msg_class, absolute, self._writer_for(handle), _subscription_qos(offered, depth),
-            raw=True))
+            raw=True)
 
     def _writer_for(self, handle: int) -> Callable[[bytes], None]:
         clock, bag, received = self.get_clock(), self._bag, self._received
@@ -488,25 +510,42 @@ class TrialRecorder(Node):
             del self._unknown[absolute]
 
     def _poll_snapshot(self) -> None:
+        """Start snapshot after snapshot_delay; then a "join" snapshot of each node that
+        appears later (nodes start in any order); one snapshot in flight at a time."""
         if self._closed:
             return
-        if self._snapshot is None:
-            if not self._start_snapshot_taken and time.monotonic() >= self._start_snapshot_due:
+        p = self._params.value
+        now = time.monotonic()
+        if self._snapshot is not None:
+            self._snapshot.poll()
+            if self._snapshot.done:
+                self._write_snapshot(self._snapshot)
+                self._snapshot = None
+            return
+        if not self._start_snapshot_taken:
+            if now >= self._start_snapshot_due:
                 self._start_snapshot_taken = True
                 self._snapshot = ParameterSnapshot(
-                    self, when="start", namespace=self._namespace,
-                    timeout=self._params.value.snapshot_timeout)
+                    self, nodes_in_namespace(self, self._namespace), when="start",
+                    timeout=p.snapshot_timeout)
             return
-        self._snapshot.poll()
-        if self._snapshot.done:
-            self._write_snapshot(self._snapshot)
-            self._snapshot = None
+        if now < self._next_join_check:
+            return
+        self._next_join_check = now + p.discovery_period
+        new = [n for n in nodes_in_namespace(self, self._namespace)
+               if n not in self._snapshotted and self._attempts.get(n, 0) < _MAX_ATTEMPTS]
+        if new:
+            self._snapshot = ParameterSnapshot(self, new, when="join",
+                                               timeout=p.snapshot_timeout)
 
     def _write_snapshot(self, snap: ParameterSnapshot) -> None:
         data = snap.result()
         snap.destroy()
         self._bag.write_json(self._param_handle, snap.stamp_ns, data)
         self._snapshots_written += 1
+        self._snapshotted.update(data["nodes"])
+        for name in data["unreachable"]:
+            self._attempts[name] = self._attempts.get(name, 0) + 1
         if data["unreachable"]:
             self.get_logger().warning(f"parameter snapshot ({snap.when}): no answer from "
                                       f"{data['unreachable']}")
@@ -533,13 +572,17 @@ class TrialRecorder(Node):
                                   "on disk": sum(self.committed_counts().values()),
                                   "pending": self._bag.pending,
                                   "write errors": self._write_errors,
-                                  "parameter snapshots": self._snapshots_written}
+                                  "parameter snapshots": self._snapshots_written,
+                                  "nodes in snapshots": sorted(self._snapshotted)}
         if self._unknown:
             values["waiting for type"] = sorted(self._unknown.values())
         for rel, n in self.counts().items():
             values[f"count {rel}"] = n
         for rel, n in self.committed_counts().items():
             values[f"on disk {rel}"] = n
+        # Matched publishers per topic: a sample sent before the match may be lost.
+        for absolute, sub in self._subs.items():
+            values[f"publishers {self._relative[absolute]}"] = sub.get_publisher_count()
         if self._write_errors:
             return Health(Level.ERROR, f"{self._write_errors} bag write errors", values)
         if self._unknown:
@@ -574,8 +617,8 @@ class TrialRecorder(Node):
             self._snapshot.destroy()
             self._snapshot = None
         if not hurry() and self.context.ok():
-            snap = ParameterSnapshot(self, when="stop", namespace=self._namespace,
-                                     timeout=p.snapshot_timeout)
+            snap = ParameterSnapshot(self, nodes_in_namespace(self, self._namespace),
+                                     when="stop", timeout=p.snapshot_timeout)
             while not snap.done and not hurry():
                 snap.poll()
                 executor.spin_once(timeout_sec=0.02)

@@ -83,7 +83,9 @@ def test_round_trip_counts_types_contents_and_custom_data(tmp_path):
                    ).ext.offered_qos_profiles
         assert qos[0].depth == 1000
     assert json.loads(custom[bagio.CUSTOM_TRIAL])["stiffness"] == 312.0
-    assert json.loads(custom[bagio.CUSTOM_PARAMETERS])["when"] == "stop"
+    merged = json.loads(custom[bagio.CUSTOM_PARAMETERS])
+    assert [s["when"] for s in merged["snapshots"]] == ["start", "stop"]
+    assert merged["nodes"] == {"/exo4/planner": {"a": 2}}   # the newest value wins
     meta = (path / "metadata.yaml").read_text()
     assert "version: 9" in meta and "storage_identifier: sqlite3" in meta
     # A closed bag is one self-contained database: no WAL left behind.
@@ -206,6 +208,19 @@ def test_sigkill_keeps_every_committed_message_and_reindex_recovers_it(tmp_path)
     assert sorted(p.name for p in bag_path.iterdir()) == ["killed.db3", "metadata.yaml"]
     with pytest.raises(bagio.BagError, match="closed properly"):
         bagio.reindex_bag(bag_path)
+
+
+def test_merge_parameter_snapshots_keeps_each_nodes_newest_parameters():
+    """Nodes from several snapshots are merged, newest first; junk entries are skipped."""
+    merged = bagio.merge_parameter_snapshots([
+        {"when": "start", "stamp_ns": 1, "nodes": {"/a": {"x": 1}}, "unreachable": ["/c"]},
+        None,
+        {"when": "join", "stamp_ns": 2, "nodes": {"/b": {"y": 2}}, "unreachable": []},
+        {"when": "stop", "stamp_ns": 3, "nodes": {"/a": {"x": 5}}, "unreachable": []},
+    ])
+    assert merged["nodes"] == {"/a": {"x": 5}, "/b": {"y": 2}}
+    assert [s["when"] for s in merged["snapshots"]] == ["start", "join", "stop"]
+    assert merged["snapshots"][0]["unreachable"] == ["/c"]
 
 
 def test_reindex_rejects_what_is_no_bag(tmp_path):

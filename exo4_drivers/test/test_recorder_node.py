@@ -96,7 +96,9 @@ def test_records_messages_metadata_and_parameter_snapshots(tmp_path):
         assert snap["nodes"]["/exo4/trial_recorder"]["stiffness"] == 312.0
         assert snap["unreachable"] == []
     assert json.loads(custom[bagio.CUSTOM_TRIAL]) == meta
-    assert json.loads(custom[bagio.CUSTOM_PARAMETERS])["when"] == "stop"
+    merged = json.loads(custom[bagio.CUSTOM_PARAMETERS])
+    assert merged["nodes"]["/exo4/probe_planner"]["mode"] == "dob_dltc"
+    assert [s["when"] for s in merged["snapshots"]] == ["start", "stop"]
 
 
 def test_refuses_an_existing_output_or_picks_a_numbered_one(tmp_path):
@@ -145,6 +147,23 @@ def test_a_topic_of_unknown_type_is_recorded_once_it_appears(tmp_path):
     msgs, counts, _ = _read(path)
     assert counts["/exo4/extra/value"] == 20
     np.testing.assert_allclose([m.data for m in msgs["/exo4/extra/value"]], np.arange(20.0))
+
+
+def test_a_node_that_starts_late_gets_a_join_snapshot(tmp_path):
+    """A node appearing after the start snapshot is snapshotted when it shows up."""
+    with InProcessRos() as ros:
+        rec = _recorder(ros, tmp_path / "bag", discovery_period=0.05)
+        ros.wait_for(lambda: rec._snapshots_written >= 1, 10.0, "the start snapshot")
+        late = ros.node("late_node")
+        late.declare_parameter("gain", 2.5)
+        ros.wait_for(lambda: "/exo4/late_node" in rec._snapshotted, 10.0,
+                     "a join snapshot of late_node")
+        path = rec.finish(ros.executor, hurry=lambda: True)   # no stop snapshot
+    msgs, _, _ = _read(path)
+    snaps = [json.loads(m.data) for m in msgs["/exo4/trial/parameters"]]
+    assert snaps[0]["when"] == "start" and "/exo4/late_node" not in snaps[0]["nodes"]
+    join = next(s for s in snaps if "/exo4/late_node" in s["nodes"])
+    assert join["when"] == "join" and join["nodes"]["/exo4/late_node"]["gain"] == 2.5
 
 
 def test_destroying_the_node_without_finish_still_closes_the_bag(tmp_path):
