@@ -174,7 +174,7 @@ class CurrentLoopParams:
     # rate where that is what limits them).  (low, high), inclusive.
     VALID: ClassVar[dict[str, tuple[float, float]]] = {
         "omega_c": (10.0, 1000.0),                  # rad/s
-        "omega_oc_per_omega_n": (0.02, 1.0),
+        "omega_oc_per_omega_n": (0.02, 20.0),
         "position_bandwidth": (2.0, 200.0),         # rad/s
         "position_phase_margin_deg": (30.0, 80.0),  # deg
     }
