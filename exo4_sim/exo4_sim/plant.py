@@ -264,11 +264,15 @@ class Plant:
         self.reset()
 
     # -- state -----------------------------------------------------------------------
-    def reset(self, q0: ArrayLike | None = None) -> RawSensors:
+    def reset(self, q0: ArrayLike | None = None, *, hold: bool = False) -> RawSensors:
         """Back to t = 0 at rest at q0 (default trial.q_start), noise re-seeded.
 
         Returns the sample at t = 0.  A q0 other than the trial's start pose starts
         with the supports deflected (the contacts are registered at q_start).
+        hold: start with the amplifiers in the steady state that holds the arm still at
+        q0 (i_a = (g + tau_h) / (eta k_t), v_c = r_a i_a / k_r), as a rig whose drives
+        took the load over from the locking disks; `holding_command()` is the i_r that
+        keeps it.  Without it the arm starts with zero current and sags at once.
         """
         q = np.array(self.trial.q_start if q0 is None else as_vector(q0, N_JOINTS, "q0"))
         self._q = q
@@ -289,7 +293,22 @@ class Plant:
             self._x_c = np.full(6, np.nan)
             self._v_contact = np.full(6, np.nan)
         self._ev = self._evaluate(0.0)
+        if hold and self._drive_enabled:
+            d = self.drives
+            self._i_r = self.holding_command()
+            self._i_a = self._i_r / d.h_c
+            self._v_c = d.r_a * self._i_a / d.k_r      # di/dt = 0 at omega_m = 0
         return self.sample()
+
+    def holding_command(self) -> Vec:
+        """(4,) V, the set value whose steady current holds the arm still at the current q.
+
+        i_r = h_c (g(q) + tau_h + tau_stop) / (eta k_t) of the TRUE rig (no gear loss at
+        rest), clipped to +/- 10 V.  An oracle for starting runs, not a controller.
+        """
+        d = self.drives
+        tau = self.body.gravity(self._q) + self._ev.load
+        return d.command(d.h_c * tau / d.motor_torque(np.ones(N_JOINTS)))
 
     @property
     def t(self) -> float:

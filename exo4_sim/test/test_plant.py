@@ -149,6 +149,28 @@ def test_gravity_compensating_current_holds_the_arm():
     assert np.abs(s.truth.q - Q0).max() > 0.05
 
 
+def test_reset_with_hold_starts_in_static_equilibrium():
+    """reset(hold=True) + holding_command(): the arm does not move at all (deflected too)."""
+    trial = idle_trial(model=MODEL, attach_ua=True, attach_la=True)
+    plant = Plant(trial=trial)
+    q_off = Q0 + np.radians([0.2, -0.3, 0.2, 0.4])       # supports loaded a little
+    s = plant.reset(q_off, hold=True)
+    i_r = plant.holding_command()
+    assert np.abs(s.truth.f_e_la).max() > 0.5
+    np.testing.assert_allclose(s.truth.i_a, i_r / plant.drives.h_c)
+    np.testing.assert_allclose(s.truth.ddq, 0.0, atol=1e-9)
+    for _ in range(200):
+        s = plant.step(i_r)
+    np.testing.assert_allclose(s.truth.q, q_off, atol=1e-10)
+    np.testing.assert_allclose(s.truth.tau_L, plant.body.gravity(q_off) + s.truth.tau_h,
+                               atol=1e-8)
+    # Without hold the same start sags.
+    plant.reset(q_off)
+    for _ in range(20):
+        s = plant.step(i_r)
+    assert np.abs(s.truth.q - q_off).max() > 2e-5
+
+
 def test_outputs_are_consistent_with_eq_2_and_the_sensors():
     """tau_L = M ddq + C dq + g + tau_h (true rig); the raw signals encode the truth."""
     trial = idle_trial(model=MODEL, attach_ua=True, attach_la=True)
