@@ -102,11 +102,20 @@ class TruePlant:
         self.eta = np.array([d.eta for d in self.drives])
         self.x = np.zeros((n, 5))
 
-    def disturbance_effect(self, tau_L: Callable[[Vec], Vec], n_ticks: int) -> Vec:
-        """(n_ticks, n, 5) per-tick state increments of tau_L(t) (t (m,) -> (m, n))."""
-        t = np.arange(n_ticks * self.sub) * self.h
-        tau = tau_L(t).reshape(n_ticks, self.sub, -1)          # (ticks, sub, n)
-        return np.einsum("tkn,nki->tni", tau, self.W)
+    def disturbance_effect(self, tau_L: Callable[[Vec], Vec], n_ticks: int, *,
+                           chunk: int = 500) -> Vec:
+        """(n_ticks, n, 5) per-tick state increments of tau_L(t) (t (m,) -> (m, n)).
+
+        tau_L is sampled at every fine step and held over it; computed in chunks of
+        ticks to bound the memory.
+        """
+        out = np.zeros((n_ticks, self.Phi.shape[0], 5))
+        for start in range(0, n_ticks, chunk):
+            stop = min(start + chunk, n_ticks)
+            t = (start * self.sub + np.arange((stop - start) * self.sub)) * self.h
+            tau = tau_L(t).reshape(stop - start, self.sub, -1)      # (ticks, sub, n)
+            out[start:stop] = np.einsum("tkn,nki->tni", tau, self.W)
+        return out
 
     def step(self, i_r: Vec, dx: Vec) -> None:
         """Advance one tick with i_r held and the precomputed disturbance increment dx."""

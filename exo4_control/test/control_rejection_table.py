@@ -1,0 +1,27 @@
+"""Print the load-torque rejection table of test_ctl_rejection (dB re no compensation)."""
+
+from __future__ import annotations
+
+import sys
+
+from test_ctl_rejection import FREQS, JOINTS, db, simulate
+
+
+def main(ratios: tuple[float | None, ...] = (None, 1.0, 5.0)) -> None:
+    none = simulate("none")
+    sltc = simulate("sltc")
+    for ratio in ratios:
+        dob = simulate("dob_dltc", ratio)
+        label = "0.2 (rig)" if ratio is None else f"{ratio:g}"
+        print(f"omega_oc/omega_n = {label}")
+        print("joint  signal   none[rad]   SLTC[dB]  DOB-DLTC[dB]  DOB-DLTC re SLTC[dB]")
+        for j in JOINTS:
+            for f in (0.0, *FREQS):
+                name = "step" if f == 0.0 else f"{f:g} Hz"
+                print(f"q{j + 1}     {name:7s} {none[(j, f)]:10.3e}  {db(sltc[(j, f)], none[(j, f)]):8.1f}"
+                      f"  {db(dob[(j, f)], none[(j, f)]):12.1f}  {db(dob[(j, f)], sltc[(j, f)]):12.1f}")
+        print()
+
+
+if __name__ == "__main__":
+    main(tuple(float(a) for a in sys.argv[1:]) or (None, 1.0, 5.0))
