@@ -18,8 +18,9 @@ def main(ratios: tuple[float | None, ...] = (None, 1.0, 5.0)) -> None:
         for j in JOINTS:
             for f in (0.0, *FREQS):
                 name = "step" if f == 0.0 else f"{f:g} Hz"
-                print(f"q{j + 1}     {name:7s} {none[(j, f)]:10.3e}  {db(sltc[(j, f)], none[(j, f)]):8.1f}"
-                      f"  {db(dob[(j, f)], none[(j, f)]):12.1f}  {db(dob[(j, f)], sltc[(j, f)]):12.1f}")
+                c = (j, f)
+                print(f"q{j + 1}     {name:7s} {none[c]:10.3e}  {db(sltc[c], none[c]):8.1f}"
+                      f"  {db(dob[c], none[c]):12.1f}  {db(dob[c], sltc[c]):12.1f}")
         print()
 
 
