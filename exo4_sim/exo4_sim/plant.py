@@ -35,6 +35,7 @@ but no velocity, torque or force limits beyond the physical saturations.
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -300,6 +301,24 @@ class Plant:
             self._v_c = d.r_a * self._i_a / d.k_r      # di/dt = 0 at omega_m = 0
         return self.sample()
 
+    def set_stiffness(self, *, k_s_la: ArrayLike | None = None,
+                      k_s_ua: ArrayLike | None = None) -> None:
+        """Change the true support stiffness now (N/m, scalar or (3,)), as the constructor's
+        k_s_la / k_s_ua would (the perturbation's relative k_s error applies on top).
+
+        The forces at the current state are re-evaluated.  A caller that must not jolt
+        the arm blends the value in over several calls.
+        """
+        if k_s_la is not None:
+            self.spring_la = SupportSpring.from_params(
+                self.rig.lower_arm,
+                k_s=_stiffness(k_s_la, "k_s_la") * (1.0 + self.perturbation.k_s_la))
+        if k_s_ua is not None:
+            self.spring_ua = SupportSpring.from_params(
+                self.rig.upper_arm,
+                k_s=_stiffness(k_s_ua, "k_s_ua") * (1.0 + self.perturbation.k_s_ua))
+        self._ev = self._evaluate(self._sub * self.h)
+
     def holding_command(self) -> Vec:
         """(4,) V, the set value whose steady current holds the arm still at the current q.
 
@@ -375,6 +394,9 @@ class Plant:
             ev = self._ev = self._evaluate(self._sub * h)
         self._i_a, self._v_c, self._sat = i_a, v_c, sat
         self._period += 1
+        if not math.isfinite(float(dq @ dq)):
+            raise SimError(f"Plant: the state diverged (dq = {dq.tolist()} rad/s) at "
+                           f"t = {self.t:.4f} s; the commands or options drove it unstable")
         return self.sample()
 
     def sample(self) -> RawSensors:

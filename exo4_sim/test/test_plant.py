@@ -247,6 +247,13 @@ def test_stiffness_override_and_command_saturation():
     perturbed = Plant(trial=kuka_trial(model=MODEL), k_s_la=312.0,
                       perturbation=PlantPerturbation(k_s_la=np.full(3, 0.1)))
     np.testing.assert_allclose(perturbed.spring_la.k_s, 343.2)
+    # A run-time change acts on the very next sample.
+    plant.reset(Q0 + np.radians([0.0, 0.0, 0.0, 0.3]))
+    f_before = plant.sample().truth.f_e_la
+    plant.set_stiffness(k_s_la=624.0)
+    np.testing.assert_allclose(plant.sample().truth.f_e_la, 2.0 * f_before, rtol=1e-12)
+    perturbed.set_stiffness(k_s_la=[100.0, 200.0, 300.0])
+    np.testing.assert_allclose(perturbed.spring_la.k_s, [110.0, 220.0, 330.0])
 
 
 def test_disabled_drives_carry_no_current():
@@ -304,3 +311,17 @@ def test_bad_inputs_are_refused():
         Plant(trial=idle_trial(model=MODEL), k_s_la=-5.0)
     with pytest.raises(SimError, match="Trial"):
         Plant(trial="kuka")  # type: ignore[arg-type]
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_divergence_is_reported_not_propagated():
+    """A plant driven unstable raises SimError instead of returning NaN samples.
+
+    A 1e9 N/m support at h = 1 ms is far beyond what the explicit spring step resolves.
+    """
+    trial = idle_trial(model=MODEL, attach_la=True)
+    plant = Plant(trial=trial, substeps=1, joint_stops=False, k_s_la=1e9)
+    plant.reset(Q0 + np.radians([0.0, 0.0, 0.0, 0.5]))
+    with pytest.raises(SimError, match="diverged"):
+        for _ in range(2000):
+            plant.step(np.zeros(4))
