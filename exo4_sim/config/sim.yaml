@@ -21,6 +21,7 @@
     seed: 0                                          # sensor noise seed
     noise: true                                      # rig.yaml sensor noise on
     substeps: 4                                      # integration sub-steps per t_s
+    hold_at_start: false                             # true: drives already holding the arm at t = 0
     autostart: true                                  # start by itself once connected; bringup sets false and calls ~/start
     start_delay: 1.0                                 # s wall after the graph looks connected
     on_end: hold                                     # hold | exit

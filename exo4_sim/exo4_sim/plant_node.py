@@ -141,6 +141,10 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
         ParamSpec("lockstep_timeout", 2.0, "lockstep: wall time a sample may wait for its "
                   "barrier before the plant advances with zero (or the command it has) [s]",
                   bounds=(0.01, 600.0)),
+        ParamSpec("hold_at_start", False, "start with the amplifiers already holding the arm "
+                  "still (Plant.reset(hold=True), as the drives take the load over from the "
+                  "brakes); false: zero current at t = 0, the arm sags until the loop acts "
+                  "[bool]", read_only=True),
         ParamSpec("autostart", True, "start by itself start_delay after the graph looks "
                   "connected; false: wait for ~/start [bool]", read_only=True),
         ParamSpec("start_delay", 1.0, "autostart: wall time between the graph looking "
@@ -170,6 +174,7 @@ class PlantNodeParams:
     substeps: int
     barrier_topics: tuple[str, ...]
     lockstep_timeout: float
+    hold_at_start: bool
     autostart: bool
     start_delay: float
     on_end: str
@@ -197,6 +202,7 @@ class PlantNodeParams:
                    noise=bool(v["noise"]), substeps=int(v["substeps"]),
                    barrier_topics=tuple(v["barrier_topics"]),
                    lockstep_timeout=float(v["lockstep_timeout"]),
+                   hold_at_start=bool(v["hold_at_start"]),
                    autostart=bool(v["autostart"]), start_delay=float(v["start_delay"]),
                    on_end=str(v["on_end"]), diagnostics_period=float(v["diagnostics_period"]))
 
@@ -239,8 +245,6 @@ class PlantNode(Node):
         self.plant = Plant(self._rig, trial=self.trial, k_s_la=p.k_s_la, k_s_ua=p.k_s_ua,
                            perturbation=perturbation, seed=p.seed, noise=p.noise,
                            substeps=p.substeps, drive_enabled=False)
-        # Sample 0 as the in-process runner takes it: reset() re-seeds the noise.
-        self._raw0 = self.plant.reset()
         self._t_s_ns = int(round(p.t_s * 1e9))
         duration = p.duration if p.duration > 0 else (
             math.inf if p.trial == "none" else self.trial.duration)
@@ -364,7 +368,9 @@ class PlantNode(Node):
             return False, "not connected yet, missing: " + ", ".join(missing)
         self._started = True
         self._wall_start = time.monotonic()
-        self._publish(self._raw0)
+        # Sample 0 as the in-process runner takes it: reset() re-seeds the noise, and
+        # with hold_at_start it needs the drives enabled (hw/drive_enable is in by now).
+        self._publish(self.plant.reset(hold=self._p.hold_at_start))
         if self._step_timer is not None:
             self._step_timer.reset()
         self.get_logger().info(f"started: first sample published ({self._p.mode})")
