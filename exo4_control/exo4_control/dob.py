@@ -11,7 +11,8 @@ as printed, would wind up while the drive saturates.
 
 The nominal forward model is g_T = k_n/(1 + tau_A s) (C.3, corrected, see
 `drive_model`).  Eq. (17) as typeset, 1.1 w 2 (s + 0.9 w)/(s + w)^3, is not
-dimensionless and has a DC gain of 1.98; the "2" is read as a squared exponent::
+dimensionless (DC gain 1.98/w, i.e. 1.98 at w = 1 rad/s); the "2" is read as a
+squared exponent::
 
     q_o = 1.1 omega_oc^2 (s + 0.9 omega_oc) / (s + omega_oc)^3
 
