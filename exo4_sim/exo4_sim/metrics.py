@@ -157,21 +157,26 @@ def jitter_db(f: ArrayLike, f_ref: ArrayLike, *, fs: float, fs_ref: float | None
     return attenuation_db(np.abs(j), np.abs(j_ref))
 
 
-def saturation_fraction(i_r: ArrayLike, *, limit: float = I_R_LIMIT,
+def saturation_fraction(i_r: ArrayLike, *, limit: float | ArrayLike = I_R_LIMIT,
                         tol: float = SATURATION_TOL) -> float:
-    """Share of samples (0..1) in which any |i_r_j| >= limit - tol.
+    """Share of samples (0..1) in which any |i_r_j| >= limit_j - tol.
 
-    `i_r`: (N, n) V, uniformly sampled (then the share is a share of time).
+    `i_r`: (N, n) V, uniformly sampled (then the share is a share of time); `limit` V, one
+    value or one per joint (n,).
     """
     arr = np.asarray(i_r, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[0] < 1 or arr.shape[1] < 1:
         raise InputError(f"i_r: expected shape (N, n) with N, n >= 1, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise InputError("i_r: expected finite values")
-    if not (limit > 0 and 0 <= tol < limit):
+    lim = np.broadcast_to(np.asarray(limit, dtype=np.float64), (arr.shape[1],)) \
+        if np.ndim(limit) in (0, 1) and np.size(limit) in (1, arr.shape[1]) else None
+    if lim is None:
+        raise InputError(f"limit: expected one value or {arr.shape[1]}, got {limit!r}")
+    if not (np.all(lim > 0) and 0 <= tol < float(np.min(lim))):
         raise InputError(f"limit, tol: expected limit > 0 and 0 <= tol < limit, got "
-                         f"{limit}, {tol}")
-    return float(np.mean(np.any(np.abs(arr) >= limit - tol, axis=1)))
+                         f"{limit!r}, {tol}")
+    return float(np.mean(np.any(np.abs(arr) >= lim - tol, axis=1)))
 
 
 def resample_uniform(t: ArrayLike, x: ArrayLike, *, fs: float,

@@ -145,6 +145,10 @@ def test_saturation_fraction_counts_samples_with_any_joint_at_the_limit():
     assert metrics.saturation_fraction(i_r, tol=0.0) == pytest.approx(
         np.mean(np.any(np.abs(i_r) >= 10.0, axis=1)))
     assert metrics.saturation_fraction(np.zeros((3, 4))) == 0.0
+    # Per-joint limits: only joint 0 limited at 5 V; samples with |i_r_0| >= 5 - tol count.
+    lim = np.array([5.0, 100.0, 100.0, 100.0])
+    assert metrics.saturation_fraction(i_r, limit=lim) == pytest.approx(
+        np.mean(np.abs(i_r[:, 0]) >= 5.0 - 0.01))
     with pytest.raises(InputError):
         metrics.saturation_fraction(np.zeros(4))
 
