@@ -6,7 +6,7 @@
 # cut-off defaults to exo4_description/config/rig.yaml (`planner`, `current_loop`), the one
 # file that gives a source for each number; `planner --help` and `current_loop --help`
 # list them.  A value mirrored from rig.yaml (`mode`) is checked to agree with it by
-# exo4_control/test/test_control_yaml_node.py, which also checks that every key here is a
+# exo4_control/test/test_planner_node.py, which also checks that every key here is a
 # parameter the node declares.
 
 /**/planner:

@@ -75,7 +75,6 @@ from exo4_description.config import N_JOINTS, RigConfig, load_rig
 from .errors import SimError
 from .perturbation import PlantPerturbation
 from .plant import Plant, RawSensors
-from .supports import SupportSpring
 from .trials import Trial, idle_trial, kuka_trial, step_trial
 
 __all__ = ["NODE_NAME", "MODES", "TRIALS", "BARRIER_TYPES", "TRIAL_DONE", "PlantNodeParams",
@@ -268,6 +267,7 @@ class PlantNode(Node):
         self._wall_end = 0.0
         self._ready_since: float | None = None
         self._last_warn = -math.inf
+        self.failure: str | None = None
         self.timeouts = 0
         self.bad_commands = 0
         self.samples_published = 0
@@ -336,11 +336,7 @@ class PlantNode(Node):
             alpha = 1.0 if T <= 0.0 else min(max((t - t0) / T, 0.0), 1.0)
             k = start + alpha * (end - start)
             self._k_now[tag] = k
-            support = self.plant.rig.lower_arm if tag == "la" else self.plant.rig.upper_arm
-            rel = getattr(self.plant.perturbation, f"k_s_{tag}")
-            # The same scaling the Plant constructor applies to an explicit k_s.
-            setattr(self.plant, f"spring_{tag}",
-                    SupportSpring.from_params(support, k_s=k * (1.0 + rel)))
+            self.plant.set_stiffness(**{f"k_s_{tag}": k})
             if alpha >= 1.0:
                 del self._blend[tag]
 
@@ -413,7 +409,14 @@ class PlantNode(Node):
             return
         if self._blend:
             self._apply_blend(self.plant.t)
-        raw = self.plant.step(i_r)
+        try:
+            raw = self.plant.step(i_r)
+        except SimError as exc:
+            # A diverged plant cannot go on: say so and end with an error status.
+            self.failure = f"plant step at t = {self.plant.t:.3f} s failed: {exc}"
+            self.get_logger().error(self.failure)
+            self.context.try_shutdown()
+            return
         self.steps += 1
         self._publish(raw)
 
@@ -534,9 +537,18 @@ class PlantNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Entry point of the `plant` executable."""
-    return run(lambda: PlantNode(), args, name=NODE_NAME, description=__doc__ or "",
-               parameters=parameter_specs)
+    """Entry point of the `plant` executable (exit status 1 when the plant failed)."""
+    made: list[PlantNode] = []
+
+    def factory() -> PlantNode:
+        made.append(PlantNode())
+        return made[-1]
+    status = run(factory, args, name=NODE_NAME, description=__doc__ or "",
+                 parameters=parameter_specs)
+    if made and made[0].failure is not None:
+        print(f"{NODE_NAME}: {made[0].failure}", file=sys.stderr)
+        return 1
+    return status
 
 
 if __name__ == "__main__":
