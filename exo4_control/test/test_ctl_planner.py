@@ -284,7 +284,7 @@ def test_blending_never_steps_a_gain() -> None:
         assert np.all(np.abs(now - previous) <= limit), k
         previous = now
     np.testing.assert_allclose(previous, target.pack())
-    assert planner.params == target and not planner.blending
+    assert planner.params is target and not planner.blending
     # Change again, then again half-way: never a jump.
     other = PlannerParams.from_rig(RIG)
     planner.set_params(other, blend_time=T)
