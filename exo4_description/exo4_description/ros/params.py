@@ -351,10 +351,12 @@ def _format_value(value: ParamValue) -> str:
 
 def format_help(name: str, description: str, specs: Sequence[ParamSpec]) -> str:
     """The text of `<executable> --help`: description, usage and the parameter table."""
-    lines = [f"{name}: " + (description.strip().splitlines() or [""])[0], ""]
-    body = description.strip().splitlines()[1:]
-    if body:
-        lines += [line.rstrip() for line in body] + [""]
+    text = description.strip().splitlines() or [""]
+    first = text[0] if text[0].startswith(f"{name}:") else f"{name}: {text[0]}"
+    body = [line.rstrip() for line in text[1:]]
+    while body and not body[0]:
+        body.pop(0)
+    lines = [first, ""] + (body + [""] if body else [])
     lines += [f"usage: {name} [--help] [--ros-args -r __ns:=/exo4 -p name:=value ...]", ""]
     if specs:
         lines.append("parameters:")

@@ -20,6 +20,7 @@ so an installed executable can always be probed without a ROS graph.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -76,9 +77,22 @@ def spin(target: Node | Executor, *, timeout_sec: float = SPIN_TIMEOUT) -> None:
     executor, context, owned = _executor_for(target)
     try:
         while context.ok():
-            executor.spin_once(timeout_sec=timeout_sec)
-    except ExternalShutdownException:
-        pass  # the context was shut down (SIGTERM, try_shutdown): stop spinning
+            try:
+                executor.spin_once(timeout_sec=timeout_sec)
+            except ExternalShutdownException:
+                break  # the context was shut down (SIGTERM, try_shutdown): stop spinning
+            except (KeyboardInterrupt, SystemExit):
+                raise
+            except Exception as exc:
+                if context.ok():
+                    raise
+                # Measured with rclpy 7.1.6: when SIGINT/SIGTERM shuts the context down
+                # while messages are arriving, EventsExecutor.spin_once sometimes raises
+                # a RuntimeError ("Unable to convert call argument '0' to Python object")
+                # instead of KeyboardInterrupt.  The shutdown is what happened; say so.
+                print(f"spin: ignoring {type(exc).__name__} from the executor during "
+                      f"shutdown: {exc}", file=sys.stderr)
+                break
     finally:
         if owned:
             executor.shutdown()
@@ -126,7 +140,11 @@ def run(node_factory: Callable[[], Node], args: Sequence[str] | None = None, *,
     wants_help, extra = help_requested(args)
     if wants_help:
         specs = parameters() if callable(parameters) else parameters
-        print(format_help(name, description, specs))
+        try:
+            print(format_help(name, description, specs), flush=True)
+        except BrokenPipeError:  # `drive_io --help | head`: the reader left, not an error
+            # As the Python docs advise: point stdout at devnull so the exit flush is quiet.
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     if extra:
         print(f"{name}: unknown arguments {extra}; parameters go after --ros-args -p "

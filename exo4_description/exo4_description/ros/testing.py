@@ -263,11 +263,17 @@ def format_param(value: Any) -> str:
 def ros_arguments(*, namespace: str = DEFAULT_NAMESPACE,
                   params: Mapping[str, Any] | None = None,
                   remaps: Mapping[str, str] | None = None,
+                  params_files: Sequence[str | Path] = (),
                   extra: Sequence[str] = ()) -> list[str]:
-    """`--ros-args -r __ns:=<ns> [-r from:=to] [-p name:=value] ...`."""
+    """`--ros-args -r __ns:=<ns> [-r from:=to] [--params-file f] [-p name:=value] ...`.
+
+    Parameter files come before the -p values because rcl lets the later one win.
+    """
     out = ["--ros-args", "-r", f"__ns:={namespace}"]
     for src, dst in (remaps or {}).items():
         out += ["-r", f"{src}:={dst}"]
+    for path in params_files:
+        out += ["--params-file", str(path)]
     for name, value in (params or {}).items():
         out += ["-p", f"{name}:={format_param(value)}"]
     return out + list(extra)
@@ -284,7 +290,8 @@ class NodeProcess:
 
     def __init__(self, target: str, *, domain_id: int, namespace: str = DEFAULT_NAMESPACE,
                  params: Mapping[str, Any] | None = None,
-                 remaps: Mapping[str, str] | None = None, args: Sequence[str] = (),
+                 remaps: Mapping[str, str] | None = None,
+                 params_files: Sequence[str | Path] = (), args: Sequence[str] = (),
                  ros_args: Sequence[str] = (), log_dir: str | Path | None = None,
                  env: Mapping[str, str] | None = None, ros: bool = True,
                  module: bool | None = None) -> None:
@@ -301,7 +308,7 @@ class NodeProcess:
         cmd += list(args)
         if ros:
             cmd += ros_arguments(namespace=namespace, params=params, remaps=remaps,
-                                 extra=ros_args)
+                                 params_files=params_files, extra=ros_args)
         self.cmd = cmd
         self.domain_id = domain_id
         log_root = Path(log_dir) if log_dir is not None else Path(

@@ -1,0 +1,274 @@
+"""Layer 2: the drive_io node in its own Context - raw samples in, joint_states out,
+current_command -> supervised hw/drive_command, watchdog latch, services, parameters."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from exo4_description.ros.qos import DIAGNOSTICS_QOS, LATCHED_QOS, LOOP_QOS, STOP_EVENT_QOS
+from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
+from exo4_description.ros.testing import InProcessRos, MessageLog
+from exo4_drivers.drive_io_node import DriveIo, parameter_specs
+from exo4_drivers.encoders import counts_from_q_m
+from exo4_drivers.supervisor import DriveState
+from exo4_drivers.torque_sensing import TorqueCalibration, volts_from_tau
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, String
+from std_srvs.srv import Trigger
+
+from exo4_description import topics
+from exo4_description.config import load_rig
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
+
+RIG = load_rig()
+NAMES = ["q1", "q2", "q3", "q4"]
+Q = np.radians([60.0, 300.0, 40.0, 80.0])          # D-H, inside Table C4
+TAU = np.array([1.5, -6.0, 3.0, 0.25])              # Nm
+T0 = 1_000_000_000                                  # ns, first stamp
+
+
+class Harness:
+    """A probe node playing the rig (hw/joint_raw) and the controller (current_command)."""
+
+    def __init__(self, ros: InProcessRos, overrides: list[Parameter] | None = None) -> None:
+        self.ros = ros
+        self.node = ros.add(DriveIo(context=ros.context, namespace=ros.namespace,
+                                    parameter_overrides=overrides or []))
+        p = self.probe = ros.node("probe")
+        self.raw = p.create_publisher(JointState, topics.JOINT_RAW, LOOP_QOS)
+        self.cmd = p.create_publisher(JointState, topics.CURRENT_COMMAND, LOOP_QOS)
+        self.estop = p.create_publisher(Bool, topics.EMERGENCY_STOP, LATCHED_QOS)
+        self.pstop = p.create_publisher(String, topics.PROTECTIVE_STOP, STOP_EVENT_QOS)
+        self.js = MessageLog(p, JointState, topics.JOINT_STATES)
+        self.dc = MessageLog(p, JointState, topics.DRIVE_COMMAND)
+        self.enable_log = MessageLog(p, Bool, topics.DRIVE_ENABLE, qos=LATCHED_QOS)
+        self.diag = MessageLog(p, DiagnosticArray, topics.DIAGNOSTICS, qos=DIAGNOSTICS_QOS)
+        self.k = 0
+        ros.wait_for(lambda: all(x.get_subscription_count() > 0 for x in
+                                 (self.raw, self.cmd, self.estop, self.pstop))
+                     and self.js.subscription.get_publisher_count() > 0
+                     and self.dc.subscription.get_publisher_count() > 0,
+                     10.0, "discovery between the probe and drive_io")
+
+    def sample(self, q: np.ndarray = Q, tau: np.ndarray = TAU, *, wait: bool = True) -> int:
+        """Publish raw sample k (stamp T0 + k ms); wait for its joint_states."""
+        cal = TorqueCalibration.from_rig(RIG)
+        m = JointState()
+        m.name = NAMES
+        set_stamp_ns(m.header.stamp, T0 + self.k * 1_000_000)
+        m.position = counts_from_q_m(q - RIG.q_0, RIG.joints.counts_per_rad).tolist()
+        m.effort = volts_from_tau(tau, cal).tolist()
+        n = len(self.js)
+        self.raw.publish(m)
+        self.k += 1
+        if wait:
+            self.ros.wait_for(lambda: len(self.js) > n, 5.0,
+                              f"joint_states for sample {self.k - 1}")
+        return T0 + (self.k - 1) * 1_000_000
+
+    def command(self, i_r: Any, stamp_ns: int, *, expect_answer: bool = True) -> None:
+        m = JointState()
+        set_stamp_ns(m.header.stamp, stamp_ns)
+        m.effort = [float(v) for v in i_r]
+        n = len(self.dc)
+        self.cmd.publish(m)
+        if expect_answer:
+            self.ros.wait_for(lambda: len(self.dc) > n, 5.0, "hw/drive_command")
+        else:
+            self.ros.spin_some(20)
+
+    def call(self, service: str) -> Trigger.Response:
+        client = self.probe.create_client(Trigger, f"drive_io/{service}")
+        self.ros.wait_for(client.service_is_ready, 10.0, f"service drive_io/{service}")
+        future = client.call_async(Trigger.Request())
+        self.ros.wait_for(future.done, 10.0, f"answer of drive_io/{service}")
+        return future.result()  # type: ignore[return-value]
+
+    def lockstep(self, n: int, i_r: Any = (1.0, 2.0, 3.0, 4.0)) -> None:
+        for _ in range(n):
+            self.command(i_r, self.sample())
+
+
+def test_joint_states_from_raw_samples() -> None:
+    """q (eq. 1), tau_L and the raw stamp are published at once for each raw sample."""
+    with InProcessRos() as ros:
+        h = Harness(ros)
+        stamp = h.sample()
+        js = h.js.last
+        assert list(js.name) == NAMES
+        assert to_nanoseconds(js.header.stamp) == stamp
+        np.testing.assert_allclose(js.position, Q, atol=1.0 / RIG.joints.counts_per_rad.min())
+        np.testing.assert_allclose(js.effort, TAU, atol=1e-9)
+        np.testing.assert_array_equal(js.velocity, np.zeros(4))   # first sample
+
+
+def test_velocity_from_consecutive_samples() -> None:
+    """A ramp in q gives a positive dq estimate of about the ramp's slope after a while."""
+    with InProcessRos() as ros:
+        h = Harness(ros, [Parameter("velocity_cutoff", value=2000.0)])
+        w = np.array([0.5, -0.5, 0.2, 1.0])
+        for k in range(30):
+            h.command(np.zeros(4), h.sample(Q + w * k * RIG.t_s))
+        np.testing.assert_allclose(h.js.last.velocity, w, atol=0.05)
+
+
+def test_command_is_supervised_and_answers_its_stamp() -> None:
+    """hw/drive_command carries the command's stamp and i_r saturated at +/-10 V."""
+    with InProcessRos() as ros:
+        h = Harness(ros)
+        stamp = h.sample()
+        h.command([12.0, -3.0, -15.0, 0.5], stamp)
+        dc = h.dc.last
+        assert to_nanoseconds(dc.header.stamp) == stamp
+        np.testing.assert_array_equal(dc.effort, [10.0, -3.0, -10.0, 0.5])
+        assert h.node.supervisor.state is DriveState.RUNNING
+        # a second answer to the same sample is not written
+        h.command([1.0, 1.0, 1.0, 1.0], stamp, expect_answer=False)
+        assert len(h.dc) == 1 and h.node.late_commands == 1
+
+
+def test_watchdog_zeroes_latches_and_enable_re_arms() -> None:
+    """No command for > watchdog_periods samples: zero command, drive_enable False, latched;
+    ~/enable re-arms, then commands pass again."""
+    with InProcessRos() as ros:
+        h = Harness(ros, [Parameter("watchdog_periods", value=3)])
+        h.lockstep(5)
+        n_dc = len(h.dc)
+        for _ in range(3):
+            h.sample()
+        assert h.node.supervisor.running and len(h.dc) == n_dc
+        h.sample()                                         # 4 periods since the last answer
+        ros.wait_for(lambda: len(h.dc) > n_dc, 5.0, "the zero command of the watchdog")
+        assert np.all(np.asarray(h.dc.last.effort) == 0)
+        trip = h.node.supervisor.trip
+        assert trip is not None and trip.name == "watchdog" and trip.value == 4
+        ros.wait_for(lambda: len(h.enable_log) > 0 and not h.enable_log.last.data, 5.0,
+                     "hw/drive_enable False")
+        # latched: fresh commands are ignored and every sample is answered with zero
+        stamp = h.sample()
+        ros.wait_for(lambda: to_nanoseconds(h.dc.last.header.stamp) == stamp, 5.0,
+                     "zero answer while stopped")
+        h.command([5.0, 5.0, 5.0, 5.0], stamp, expect_answer=False)
+        assert np.all(np.asarray(h.dc.last.effort) == 0)
+        response = h.call("enable")
+        assert response.success and "cleared watchdog" in response.message
+        ros.wait_for(lambda: h.enable_log.last.data, 5.0, "hw/drive_enable True")
+        h.lockstep(2, i_r=(1.0, 0.0, 0.0, 0.0))
+        assert h.dc.last.effort[0] == 1.0 and h.node.supervisor.running
+
+
+def test_emergency_stop_topic_blocks_enable_until_released() -> None:
+    """emergency_stop True stops the drives; ~/enable is refused with a reason until False."""
+    with InProcessRos() as ros:
+        h = Harness(ros)
+        h.lockstep(2)
+        h.estop.publish(Bool(data=True))
+        ros.wait_for(lambda: h.node.supervisor.state is DriveState.TRIPPED, 5.0, "e-stop trip")
+        assert h.node.supervisor.trip.name == "emergency_stop"  # type: ignore[union-attr]
+        refused = h.call("enable")
+        assert not refused.success and "emergency stop still active" in refused.message
+        h.estop.publish(Bool(data=False))
+        ros.wait_for(lambda: h.call("enable").success, 5.0, "enable after releasing the e-stop")
+
+
+def test_emergency_stop_service_and_protective_stop() -> None:
+    """~/emergency_stop latches; a protective_stop names its trip and value."""
+    with InProcessRos() as ros:
+        h = Harness(ros, [Parameter("protective_hold_periods", value=0)])
+        h.lockstep(2)
+        assert h.call("emergency_stop").success
+        assert h.node.supervisor.trip.name == "emergency_stop"  # type: ignore[union-attr]
+        assert h.call("enable").success
+        h.lockstep(2)
+        h.pstop.publish(String(data="lower_arm_force: 171.5 N (limit 160 N for 3 samples)"))
+        ros.wait_for(lambda: h.node.supervisor.state is DriveState.TRIPPED, 5.0,
+                     "protective stop")
+        trip = h.node.supervisor.trip
+        assert trip is not None and trip.name == "lower_arm_force" and trip.value == 171.5
+
+
+def test_non_finite_command_and_joint_range_trip() -> None:
+    """A NaN command writes zero and trips; a q outside Table C4 trips joint_range."""
+    with InProcessRos() as ros:
+        h = Harness(ros)
+        h.lockstep(2)
+        h.command([0.0, float("nan"), 0.0, 0.0], h.sample())
+        assert np.all(np.asarray(h.dc.last.effort) == 0)
+        assert h.node.supervisor.trip.name == "non_finite_command"  # type: ignore[union-attr]
+        assert h.call("enable").success
+        h.lockstep(1)
+        h.sample(q=Q + np.array([0.0, 0.0, 3.0, 0.0]))
+        trip = h.node.supervisor.trip
+        assert trip is not None and trip.name == "joint_range" and trip.index == 2
+        refused = h.call("enable")
+        assert not refused.success and "joint_range" in refused.message
+
+
+def test_disabled_at_start_answers_each_sample_with_zero() -> None:
+    """auto_enable false: drive_enable False, every raw sample answered with zero at once."""
+    with InProcessRos() as ros:
+        h = Harness(ros, [Parameter("auto_enable", value=False)])
+        for _ in range(3):
+            stamp = h.sample()
+            ros.wait_for(lambda s=stamp: len(h.dc) > 0
+                         and to_nanoseconds(h.dc.last.header.stamp) == s, 5.0, "zero answer")
+            assert np.all(np.asarray(h.dc.last.effort) == 0)
+        ros.wait_for(lambda: len(h.enable_log) > 0, 5.0, "latched hw/drive_enable")
+        assert h.enable_log.last.data is False
+        assert h.node.supervisor.state is DriveState.DISABLED
+
+
+def test_bad_parameters_are_refused_with_a_reason() -> None:
+    """Out of range, cross-field and read-only changes are refused; the old value is kept."""
+    with InProcessRos() as ros:
+        h = Harness(ros)
+        node = h.node
+        cases = [
+            (Parameter("watchdog_periods", value=0), "out of range"),
+            (Parameter("command_timeout", value=0.003), "longer than the sample watchdog"),
+            (Parameter("t_s", value=0.002), "read-only"),
+            (Parameter("v_c_max", value=[10.0, 10.0, 10.0]), "exactly 4"),
+            (Parameter("dq_trip", value=[1.0, float("nan"), 1.0, 1.0]), "finite"),
+            (Parameter("checks", value=["joint_range", "bogus"]), "one of"),
+        ]
+        for param, words in cases:
+            result = node.set_parameters([param])[0]
+            assert not result.successful and words in result.reason, (param.name, result.reason)
+        assert node.params.supervisor.watchdog_periods == 5
+        assert node.params.command_timeout == 0.5
+        assert node.get_parameter("watchdog_periods").value == 5
+        ok = node.set_parameters([Parameter("watchdog_periods", value=8)])[0]
+        assert ok.successful and node.supervisor.params.watchdog_periods == 8
+
+
+def test_diagnostics_report_state_with_the_namespace_as_hardware_id() -> None:
+    """/diagnostics carries drive_io's state, saturation duty and counters."""
+    with InProcessRos() as ros:
+        h = Harness(ros, [Parameter("diagnostics_period", value=0.1)])
+        h.command([11.0, 0.0, 0.0, 0.0], h.sample())
+        ros.wait_for(lambda: any(s.name == "drive_io: health" and
+                                 dict((kv.key, kv.value) for kv in s.values).get("state")
+                                 == "running"
+                                 for m in h.diag.messages for s in m.status),
+                     5.0, "a drive_io diagnostics status in state running")
+        status = next(s for m in h.diag.messages for s in m.status
+                      if dict((kv.key, kv.value) for kv in s.values).get("state") == "running")
+        values = {kv.key: kv.value for kv in status.values}
+        assert status.hardware_id == "/exo4"
+        assert values["saturation_duty_total"] == "[1, 0, 0, 0]"
+        assert values["commands"] == "1"
+
+
+def test_parameter_table_defaults_come_from_rig() -> None:
+    """t_s, v_c_max, dq_trip, tau_trip, torque gains default to rig.yaml."""
+    specs = {s.name: s for s in parameter_specs(RIG)}
+    assert specs["t_s"].default == RIG.t_s and specs["t_s"].read_only
+    assert specs["v_c_max"].default == (10.0, 10.0, 10.0, 10.0)
+    assert specs["tau_trip"].default == tuple(RIG.joints.tau_rated)
+    assert specs["torque_gain"].default == tuple(RIG.torque_sensors.gain)
+    assert specs["backend"].read_only

@@ -1,0 +1,176 @@
+"""Layer 2: the support_sensing node in its own Context - raw volts in, WrenchStamped per
+support out (frame, stamp, force), tare services, protective stop, parameters."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from exo4_description.ros.qos import LOOP_QOS, STOP_EVENT_QOS
+from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
+from exo4_description.ros.testing import InProcessRos, MessageLog
+from exo4_drivers.force_sensing import ForceCalibration, volts_from_force
+from exo4_drivers.support_sensing_node import SupportSensing
+from geometry_msgs.msg import WrenchStamped
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from exo4_description import topics
+from exo4_description.config import load_rig
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
+
+RIG = load_rig()
+CAL_UA = ForceCalibration.from_support(RIG.upper_arm)
+CAL_LA = ForceCalibration.from_support(RIG.lower_arm)
+
+
+class Harness:
+    def __init__(self, ros: InProcessRos, overrides: list[Parameter] | None = None) -> None:
+        self.ros = ros
+        self.node = ros.add(SupportSensing(context=ros.context, namespace=ros.namespace,
+                                           parameter_overrides=overrides or []))
+        p = self.probe = ros.node("probe")
+        self.raw = p.create_publisher(JointState, topics.SUPPORT_RAW, LOOP_QOS)
+        self.ua = MessageLog(p, WrenchStamped, topics.UPPER_ARM_FORCE)
+        self.la = MessageLog(p, WrenchStamped, topics.LOWER_ARM_FORCE)
+        self.stops = MessageLog(p, String, topics.PROTECTIVE_STOP, qos=STOP_EVENT_QOS)
+        self.k = 0
+        ros.wait_for(lambda: self.raw.get_subscription_count() > 0
+                     and self.ua.subscription.get_publisher_count() > 0
+                     and self.la.subscription.get_publisher_count() > 0
+                     and self.stops.subscription.get_publisher_count() > 0,
+                     10.0, "discovery between the probe and support_sensing")
+
+    def sample_volts(self, v: np.ndarray) -> int:
+        m = JointState()
+        m.name = list(topics.SUPPORT_CHANNELS)
+        stamp = 5_000_000_000 + self.k * 1_000_000
+        set_stamp_ns(m.header.stamp, stamp)
+        m.effort = [float(x) for x in v]
+        n = len(self.la)
+        self.raw.publish(m)
+        self.k += 1
+        self.ros.wait_for(lambda: len(self.la) > n, 5.0, f"forces for sample {self.k - 1}")
+        return stamp
+
+    def sample(self, f_ua: np.ndarray, f_la: np.ndarray, bias: np.ndarray | None = None) -> int:
+        v = np.concatenate([volts_from_force(f_ua, CAL_UA), volts_from_force(f_la, CAL_LA)])
+        return self.sample_volts(v if bias is None else v + bias)
+
+    def call(self, service: str) -> Trigger.Response:
+        client = self.probe.create_client(Trigger, f"support_sensing/{service}")
+        self.ros.wait_for(client.service_is_ready, 10.0, f"service {service}")
+        future = client.call_async(Trigger.Request())
+        self.ros.wait_for(future.done, 10.0, f"answer of {service}")
+        return future.result()  # type: ignore[return-value]
+
+
+def force_of(msg: WrenchStamped) -> np.ndarray:
+    return np.array([msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z])
+
+
+def test_forces_per_support_with_frame_and_stamp() -> None:
+    """Each support's force comes out in its own frame, with the raw stamp, torque zero."""
+    with InProcessRos() as ros:
+        h = Harness(ros)
+        f_ua, f_la = np.array([1.0, -2.0, 3.0]), np.array([-10.0, 20.0, 5.5])
+        stamp = h.sample(f_ua, f_la)
+        ua, la = h.ua.last, h.la.last
+        assert ua.header.frame_id == "upper_arm_support"
+        assert la.header.frame_id == "lower_arm_support"
+        assert to_nanoseconds(ua.header.stamp) == stamp == to_nanoseconds(la.header.stamp)
+        np.testing.assert_allclose(force_of(ua), f_ua, atol=1e-9)
+        np.testing.assert_allclose(force_of(la), f_la, atol=1e-9)
+        assert (la.wrench.torque.x, la.wrench.torque.y, la.wrench.torque.z) == (0.0, 0.0, 0.0)
+
+
+def test_tare_upper_arm_only() -> None:
+    """~/tare_upper_arm zeroes the upper arm's bias, sets its offset parameter, and leaves
+    the lower arm alone."""
+    with InProcessRos() as ros:
+        h = Harness(ros, [Parameter("tare_window", value=5)])
+        bias = np.array([0.2, -0.1, 0.05, 0.3, 0.3, 0.3])
+        for _ in range(5):
+            h.sample(np.zeros(3), np.zeros(3), bias)
+        assert np.linalg.norm(force_of(h.ua.last)) > 4.0
+        response = h.call("tare_upper_arm")
+        assert response.success and "upper_arm offsets now" in response.message
+        np.testing.assert_allclose(h.node.get_parameter("upper_arm.force_offset").value,
+                                   bias[:3], atol=1e-12)
+        h.sample(np.zeros(3), np.zeros(3), bias)
+        np.testing.assert_allclose(force_of(h.ua.last), np.zeros(3), atol=1e-9)
+        np.testing.assert_allclose(force_of(h.la.last), CAL_LA.gain * bias[3:], atol=1e-9)
+
+
+def test_tare_before_any_sample_fails_with_a_reason() -> None:
+    """A tare with no readings is refused, saying why."""
+    with InProcessRos() as ros:
+        h = Harness(ros)
+        response = h.call("tare_lower_arm")
+        assert not response.success and "before the first sample" in response.message
+
+
+def test_protective_stop_over_the_limit_and_repeats() -> None:
+    """|f_la| > 160 N for limit_samples samples publishes 'lower_arm_force: ...' on
+    protective_stop, repeated every trip_republish_periods while it lasts."""
+    with InProcessRos() as ros:
+        h = Harness(ros, [Parameter("limit_samples", value=2),
+                          Parameter("trip_republish_periods", value=3)])
+        over = np.array([0.0, 120.0, 120.0])                # 169.7 N > 160 N
+        h.sample(np.zeros(3), over)
+        h.ros.spin_some(5)
+        assert len(h.stops) == 0                            # one sample is not enough
+        for _ in range(7):
+            h.sample(np.zeros(3), over)
+        ros.wait_for(lambda: len(h.stops) >= 3, 5.0, "three protective stops")
+        assert h.stops.messages[0].data.startswith("lower_arm_force: 169.706 N")
+        assert len(h.stops) == 3                            # samples 1, 4, 7
+        # the upper arm at 149 N stays quiet
+        for _ in range(3):
+            h.sample(np.array([149.0, 0.0, 0.0]), np.zeros(3))
+        h.ros.spin_some(5)
+        assert all("upper_arm" not in m.data for m in h.stops.messages)
+
+
+def test_bad_samples_are_not_published() -> None:
+    """NaN volts and wrong channel counts are counted, not turned into forces."""
+    with InProcessRos() as ros:
+        h = Harness(ros)
+        h.sample(np.zeros(3), np.zeros(3))
+        n = len(h.la)
+        m = JointState()
+        set_stamp_ns(m.header.stamp, 9_000_000_000)
+        m.effort = [0.0, float("nan"), 0.0, 0.0, 0.0, 0.0]
+        h.raw.publish(m)
+        m2 = JointState()
+        set_stamp_ns(m2.header.stamp, 9_001_000_000)
+        m2.effort = [0.0] * 5
+        h.raw.publish(m2)
+        ros.wait_for(lambda: h.node.non_finite_samples == 1 and h.node.bad_samples == 1,
+                     5.0, "both bad samples counted")
+        assert len(h.la) == n
+
+
+def test_bad_parameters_are_refused_with_a_reason() -> None:
+    """Gains are read-only, offsets need 3 finite values in +/-10 V, limits are ranged,
+    and limit_samples * t_s must stay under 0.1 s; the old values are kept."""
+    with InProcessRos() as ros:
+        h = Harness(ros)
+        node = h.node
+        cases = [
+            (Parameter("upper_arm.force_gain", value=[1.0, 1.0, 1.0]), "read-only"),
+            (Parameter("lower_arm.force_offset", value=[0.0, 0.0]), "exactly 3"),
+            (Parameter("lower_arm.force_offset", value=[0.0, float("nan"), 0.0]), "finite"),
+            (Parameter("lower_arm.force_offset", value=[0.0, 11.0, 0.0]), "outside"),
+            (Parameter("upper_arm.force_limit", value=-5.0), "out of range"),
+            (Parameter("limit_samples", value=500), "within 0.1 s"),
+        ]
+        for param, words in cases:
+            result = node.set_parameters([param])[0]
+            assert not result.successful and words in result.reason, (param.name, result.reason)
+        assert node.params.lower_arm.limit == 160.0 and node.params.upper_arm.limit == 150.0
+        assert node.params.upper_arm.limit_samples == 3
+        assert node.set_parameters([Parameter("upper_arm.force_limit", value=120.0)])[0].successful
+        assert node.sensor("upper_arm").params.limit == 120.0
