@@ -47,10 +47,11 @@ class HumanMotionFilter:
         if not (math.isfinite(t_s) and t_s > 0):
             raise ParameterError(f"t_s: expected > 0 s, got {t_s}")
         self._t_s = float(t_s)
-        self._s = np.zeros((2, n))        # rows p, v
-        self._a = np.zeros(n)
-        self._F = np.eye(2)
-        self._G = np.zeros((2, 1))
+        # Plain floats: for three axes the scalar recursion is cheaper than numpy calls.
+        self._p = [0.0] * n
+        self._v = [0.0] * n
+        self._F = (1.0, 0.0, 0.0, 1.0)
+        self._G = (0.0, 0.0)
         self._w = 0.0
         self.set_cutoff(cutoff)
 
@@ -68,24 +69,26 @@ class HumanMotionFilter:
         T = self._t_s
         e = math.exp(-w * T)
         # exp(A T), A = [[0, 1], [-w^2, -2w]], and its ZOH input column for B = [0, w^2].
-        self._F[:] = [[e * (1.0 + w * T), e * T], [-e * w * w * T, e * (1.0 - w * T)]]
-        self._G[:, 0] = [1.0 - e * (1.0 + w * T), e * w * w * T]
+        self._F = (e * (1.0 + w * T), e * T, -e * w * w * T, e * (1.0 - w * T))
+        self._G = (1.0 - e * (1.0 + w * T), e * w * w * T)
         self._w = w
 
     def reset(self, p: ArrayLike, v: ArrayLike | None = None) -> None:
         """Start at position p with velocity v (default 0)."""
-        self._s[0] = p
-        if v is None:
-            self._s[1] = 0.0
-        else:
-            self._s[1] = v
-        self._a.fill(0.0)
+        self._p = [float(x) for x in np.asarray(p, dtype=np.float64)]
+        n = len(self._p)
+        self._v = [0.0] * n if v is None else [float(x) for x in np.asarray(v, dtype=float)]
 
     def step(self, u: Vec) -> tuple[Vec, Vec, Vec]:
-        """(p_k, v_k, a_k) for input u_k (3,); advances the state.  Fresh arrays."""
+        """(p_k, v_k, a_k) for input u_k (n,); advances the state.  Fresh arrays."""
         w = self._w
-        p, v = self._s
-        a = w * w * (u - p) - (2.0 * w) * v
-        out = (p.copy(), v.copy(), a)
-        self._s = self._F @ self._s + self._G * u
+        w2, w_2 = w * w, 2.0 * w
+        f11, f12, f21, f22 = self._F
+        g1, g2 = self._G
+        uu = u.tolist()
+        p, v = self._p, self._v
+        a = [w2 * (ui - pi) - w_2 * vi for ui, pi, vi in zip(uu, p, v, strict=True)]
+        out = (np.array(p), np.array(v), np.array(a))
+        self._p = [f11 * pi + f12 * vi + g1 * ui for ui, pi, vi in zip(uu, p, v, strict=True)]
+        self._v = [f21 * pi + f22 * vi + g2 * ui for ui, pi, vi in zip(uu, p, v, strict=True)]
         return out

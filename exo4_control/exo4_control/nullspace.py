@@ -6,6 +6,8 @@
 
 J_v_la is 3 x 4, so away from singularities (5) has an exact solution and a
 one-dimensional null space.  `resolve` computes the SVD J = U S V^T once and gives
+(`resolve_acceleration`, used every tick, gives the same products without the SVD away
+from singularities, see its docstring)
 
 - the pseudo-inverse with *selective* damping: each singular value at or above the
   threshold eps = 2 lambda (lambda = jacobian_damping, m) is inverted exactly
@@ -25,6 +27,7 @@ one-dimensional null space.  `resolve` computes the SVD J = U S V^T once and giv
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,12 +83,70 @@ def resolve(J: Mat, *, damping: float) -> TaskResolution:
                           damped=bool(s[-1] < 2.0 * damping))
 
 
+def _det3(a: float, b: float, c: float, d: float, e: float, f: float, g: float, h: float,
+          i: float) -> float:
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
+def _sym3_min_eigenvalue(a00: float, a01: float, a02: float, a11: float, a12: float,
+                         a22: float) -> float:
+    """Smallest eigenvalue of a symmetric 3 x 3 matrix (closed form, trigonometric)."""
+    q = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p2 = (b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12)) / 6.0
+    if p2 <= 0.0:
+        return q
+    p = math.sqrt(p2)
+    r = _det3(b00, a01, a02, a01, b11, a12, a02, a12, b22) / (2.0 * p2 * p)
+    r = min(1.0, max(-1.0, r))
+    return q + 2.0 * p * math.cos(math.acos(r) / 3.0 + 2.0 * math.pi / 3.0)
+
+
 def resolve_acceleration(J: Mat, xdd: Vec, xi: Vec, *, damping: float) -> tuple[Vec, Vec, float]:
-    """Eq. (7)/(24) in one pass: (J^+ xdd, N xi, sigma_min) with `resolve`'s J^+ and N.
+    """Eq. (7)/(24) in one pass: (J^+ xdd, N xi, sigma_min), the same J^+ and N as `resolve`.
 
     xdd (3,) is the task acceleration minus dJ/dt dq; xi (4,) the null-space
-    acceleration of eq. (8).  Same numbers as `resolve`, without forming J^+ or N.
+    acceleration of eq. (8).  Away from the damped band (sigma_min >= 2 lambda) this
+    avoids the SVD: J^+ = J^T (J J^T)^-1 (= V S^-1 U^T exactly for a full-rank J), and
+    the null direction v_4 is the vector of signed 3 x 3 minors of J (each row of J
+    dotted with it is a determinant with a repeated row, so J v_4 = 0), normalised.
+    In the damped band it falls back to the SVD of `resolve`.
     """
+    (a, b, c, d), (e, f, g, h), (i, j, k, m) = J.tolist()
+    s00 = a * a + b * b + c * c + d * d
+    s01 = a * e + b * f + c * g + d * h
+    s02 = a * i + b * j + c * k + d * m
+    s11 = e * e + f * f + g * g + h * h
+    s12 = e * i + f * j + g * k + h * m
+    s22 = i * i + j * j + k * k + m * m
+    lam_min = _sym3_min_eigenvalue(s00, s01, s02, s11, s12, s22)
+    sigma_min = math.sqrt(lam_min) if lam_min > 0.0 else 0.0
+    if sigma_min < 2.0 * damping:
+        return _resolve_acceleration_svd(J, xdd, xi, damping=damping)
+    n0, n1 = _det3(b, c, d, f, g, h, j, k, m), -_det3(a, c, d, e, g, h, i, k, m)
+    n2, n3 = _det3(a, b, d, e, f, h, i, j, m), -_det3(a, b, c, e, f, g, i, j, k)
+    # y = (J J^T)^-1 xdd by the adjugate (J J^T is symmetric positive definite here).
+    x0, x1, x2 = xdd.tolist()
+    c00 = s11 * s22 - s12 * s12
+    c01 = s02 * s12 - s01 * s22
+    c02 = s01 * s12 - s02 * s11
+    c11 = s00 * s22 - s02 * s02
+    c12 = s01 * s02 - s00 * s12
+    c22 = s00 * s11 - s01 * s01
+    det = s00 * c00 + s01 * c01 + s02 * c02
+    y0 = (c00 * x0 + c01 * x1 + c02 * x2) / det
+    y1 = (c01 * x0 + c11 * x1 + c12 * x2) / det
+    y2 = (c02 * x0 + c12 * x1 + c22 * x2) / det
+    ddq_task = np.array([a * y0 + e * y1 + i * y2, b * y0 + f * y1 + j * y2,
+                         c * y0 + g * y1 + k * y2, d * y0 + h * y1 + m * y2])
+    w0, w1, w2, w3 = xi.tolist()
+    scale = (n0 * w0 + n1 * w1 + n2 * w2 + n3 * w3) / (n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3)
+    ddq_null = np.array([n0 * scale, n1 * scale, n2 * scale, n3 * scale])
+    return ddq_task, ddq_null, sigma_min
+
+
+def _resolve_acceleration_svd(J: Mat, xdd: Vec, xi: Vec, *,
+                              damping: float) -> tuple[Vec, Vec, float]:
     U, s, Vt = np.linalg.svd(J, full_matrices=True)
     s0, s1, s2 = s.tolist()
     s_inv = np.array([damped_inverse(s0, damping), damped_inverse(s1, damping),

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 from exo4_control.errors import ControlError
-from exo4_control.nullspace import resolve
+from exo4_control.nullspace import resolve, resolve_acceleration
 from exo4_control.params import PlannerParams
 from exo4_control.planner import Planner
 from hypothesis import given, settings
@@ -295,3 +295,21 @@ def test_blending_never_steps_a_gain() -> None:
     planner.step(q, np.zeros(4), np.zeros(3), np.zeros(3))
     step = np.abs(planner.effective_params.pack() - mid)
     assert np.all(step <= np.abs(target.pack() - mid) * T_S / T * (1 + 1e-9) + 1e-12)
+
+
+def test_fast_resolution_equals_the_svd_one() -> None:
+    """resolve_acceleration's closed form (adjugate, minors) equals resolve()'s SVD J^+ and
+    N = v4 v4^T, on random Jacobians on both sides of the damped band."""
+    rng = np.random.default_rng(6)
+    lam = 0.01
+    for scale in (0.3, 0.02, 0.004):
+        for _ in range(200):
+            J = rng.normal(size=(3, 4)) * 0.3
+            J[2] *= scale / 0.3
+            xdd, xi = rng.normal(size=3), rng.normal(size=4)
+            task, null, sigma = resolve_acceleration(J, xdd, xi, damping=lam)
+            res = resolve(J, damping=lam)
+            np.testing.assert_allclose(task, res.J_pinv @ xdd,
+                                       atol=1e-10 * (1 + np.abs(res.J_pinv @ xdd).max()))
+            np.testing.assert_allclose(null, res.N @ xi, atol=1e-10 * (1 + np.abs(xi).max()))
+            assert sigma == pytest.approx(res.sigma[2], rel=1e-8, abs=1e-12)
