@@ -10,10 +10,17 @@ What it writes (a rosbag2 directory, sqlite3, version 9, see exo4_drivers.bagio)
   type, seed and software version, from the parameters and/or `trial_metadata` (a JSON
   object), plus the recorder's own settings;
 - `trial/parameters` (std_msgs/String, JSON): every node's parameters in the namespace,
-  via the standard list_parameters/get_parameters services, `snapshot_delay` s after the
-  start and again at the stop (each bounded by `snapshot_timeout`);
-- the last of each JSON copied into metadata.yaml's custom_data (`exo4.trial`,
-  `exo4.parameters`).
+  via the standard list_parameters/get_parameters services: a "start" snapshot
+  `snapshot_delay` s after the start, a "join" snapshot of each node that appears later
+  (nodes start in any order), and a "stop" snapshot at the stop; each bounded by
+  `snapshot_timeout`, a node that does not answer is listed as unreachable;
+- metadata.yaml's custom_data: `exo4.trial` (the trial metadata JSON) and
+  `exo4.parameters` (the snapshots merged: each node's newest parameters).
+
+Bag timestamps are the node clock at reception (system time, or sim time with
+use_sim_time), as `ros2 bag record` does; the header stamps stay inside the messages.
+Diagnostics (/diagnostics, 2 Hz): per topic the messages received, committed and the
+matched publishers.
 
 It never overwrites: an existing `output` is refused (exit status 1) unless `numbered`
 picks output_1, output_2...  On SIGINT or SIGTERM it takes what is still queued, takes
