@@ -60,7 +60,7 @@ from latency_stats import distribution, events_by_stamp, hop_medians, loop_stats
 from processes import BENCH_DIR, PYTHON, BenchProcess, runner_command
 from realtime import fifo_permitted
 from results import machine_state, new_run_dir, write_json
-from tracing import PUBLISH, RECEIVE
+from tracing import PUBLISH, PUBLISH_CALL, RECEIVE
 
 from exo4_description import topics
 
@@ -91,6 +91,7 @@ class LoopConfig:
     plant_args: tuple[str, ...] = ()
     requires: tuple[str, ...] = ()              # modules that must exist
     udp: bool = False
+    real_plant: bool = False                    # the exo4_sim plant node, free-running
     fifo: bool = False
     spacing_of: tuple[str, str] | None = None   # (process label, topic) publish spacing
     extra_params: dict[str, tuple[tuple[str, Any], ...]] = field(default_factory=dict)
@@ -102,6 +103,7 @@ _DRIVE_IO = "exo4_drivers.drive_io_node"
 _CURRENT_LOOP = "exo4_control.current_loop_node"
 _PLANNER = "exo4_control.planner_node"
 _SUPPORT = "exo4_drivers.support_sensing_node"
+_PLANT = "exo4_sim.plant_node"
 
 
 def _exo4_chain(dio: str, cl: str) -> tuple[tuple[str, str, int], ...]:
@@ -147,6 +149,14 @@ CONFIGS: dict[str, LoopConfig] = {
          Proc("support_sensing", _SUPPORT), Proc("planner", _PLANNER)),
         _exo4_chain("drive_io", "current_loop"), plant_args=("--support",),
         requires=(_DRIVE_IO, _CURRENT_LOOP, _PLANNER, _SUPPORT),
+        spacing_of=("drive_io", topics.JOINT_STATES)),
+    "real": LoopConfig(
+        "real", "the real plant node free-running + drive_io, support_sensing, planner, "
+        "current_loop (the whole graph on the wall clock)",
+        (Proc("drive_io", _DRIVE_IO), Proc("current_loop", _CURRENT_LOOP),
+         Proc("support_sensing", _SUPPORT), Proc("planner", _PLANNER)),
+        _exo4_chain("drive_io", "current_loop"), real_plant=True,
+        requires=(_DRIVE_IO, _CURRENT_LOOP, _PLANNER, _SUPPORT, _PLANT),
         spacing_of=("drive_io", topics.JOINT_STATES)),
     "udp": LoopConfig("udp", "raw Python UDP ping-pong on localhost, no ROS", (), (),
                       udp=True),
@@ -196,6 +206,18 @@ def _load_npz(path: Path) -> dict[str, Any] | None:
         return {k: d[k] for k in d.files}
 
 
+def _responder(p: Proc, *, out_dir: Path, rt: list[str], trace: bool, domain: int,
+               user_params: dict[str, list[tuple[str, Any]]],
+               traces: dict[str, Path]) -> BenchProcess:
+    traces[p.label] = out_dir / f"{p.label}.trace.npz"
+    params = (*p.params, *user_params.get(p.label, ()))
+    cmd = runner_command(p.target, [*p.args, *_ros_args(tuple(params))], rt=rt,
+                         trace=traces[p.label] if trace else None,
+                         report=out_dir / f"{p.label}.report.json")
+    return BenchProcess(p.label, cmd, log_path=out_dir / f"{p.label}.log",
+                        domain_id=domain).start()
+
+
 def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeout: float,
               out_dir: Path, tag: str, trace: bool,
               user_params: dict[str, list[tuple[str, Any]]]) -> dict[str, Any]:
@@ -205,9 +227,12 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
     domain = allocate_domain_id()
     procs: list[BenchProcess] = []
     traces: dict[str, Path] = {}
-    reports: dict[str, Path] = {}
     plant: BenchProcess | None = None
     ended: dict[str, str] = {}
+    cpu0: dict[str, float | None] = {}
+    cpu1: dict[str, float | None] = {}
+    t_window = [0, 0]                    # CLOCK_MONOTONIC ns, the measured window
+    start_marker, end_marker = "MEASURE_START", "MEASURE_END"
     try:
         if cfg.udp:
             port = _free_port()
@@ -217,59 +242,87 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
                 report=out_dir / "echo.report.json"),
                 log_path=out_dir / "echo.log").start())
             procs[0].wait_for_output("ECHO_READY", 20.0)
-            plant_cmd = runner_command(str(BENCH_DIR / "udp_pingpong.py"), [
-                "--role", "probe", "--port", str(port), "--out", str(out_dir / "plant.npz"),
-                "--duration", str(block_s), "--warmup", str(warmup_s)], rt=rt,
-                report=out_dir / "plant.report.json")
+            plant = BenchProcess("plant", runner_command(
+                str(BENCH_DIR / "udp_pingpong.py"), [
+                    "--role", "probe", "--port", str(port), "--out",
+                    str(out_dir / "plant.npz"), "--duration", str(block_s), "--warmup",
+                    str(warmup_s)], rt=rt, report=out_dir / "plant.report.json"),
+                log_path=out_dir / "plant.log").start()
+        elif cfg.real_plant:
+            # The real plant node free-running; the round trip comes from its own trace.
+            # A passive timing plant only re-arms drive_io after a watchdog trip.
+            for p in cfg.responders:
+                procs.append(_responder(p, out_dir=out_dir, rt=rt, trace=True, domain=domain,
+                                        user_params=user_params, traces=traces))
+            total = warmup_s + block_s + 3.0
+            procs.append(BenchProcess("rearm", runner_command(
+                str(BENCH_DIR / "timing_plant.py"), [
+                    "--out", str(out_dir / "rearm.npz"), "--passive",
+                    str(startup_timeout + total + 10.0), "--rearm", "--expect-enable",
+                    *_ros_args(())]), log_path=out_dir / "rearm.log", domain_id=domain).start())
+            plant_params = (("mode", "free_running"), ("trial", "kuka"),
+                            ("duration", float(total)), ("on_end", "exit"),
+                            ("kuka_turns", float(np.ceil(total / (2 * np.pi)) + 1)),
+                            ("autostart", True))
+            plant = _responder(Proc("plant", _PLANT, params=plant_params), out_dir=out_dir,
+                               rt=rt, trace=True, domain=domain, user_params=user_params,
+                               traces=traces)
+            start_marker, end_marker = "started: first sample published", ""
         else:
             for p in cfg.responders:
-                traces[p.label] = out_dir / f"{p.label}.trace.npz"
-                reports[p.label] = out_dir / f"{p.label}.report.json"
-                params = (*p.params, *user_params.get(p.label, ()))
-                cmd = runner_command(p.target, [*p.args, *_ros_args(tuple(params))], rt=rt,
-                                     trace=traces[p.label] if trace else None,
-                                     report=reports[p.label])
-                procs.append(BenchProcess(p.label, cmd, log_path=out_dir / f"{p.label}.log",
-                                          domain_id=domain).start())
+                procs.append(_responder(p, out_dir=out_dir, rt=rt, trace=trace, domain=domain,
+                                        user_params=user_params, traces=traces))
             traces["plant"] = out_dir / "plant.trace.npz"
-            plant_cmd = runner_command(str(BENCH_DIR / "timing_plant.py"), [
-                "--out", str(out_dir / "plant.npz"), "--duration", str(block_s),
-                "--warmup", str(warmup_s), "--startup-timeout", str(startup_timeout),
-                *cfg.plant_args, *(("--rearm", "--expect-enable") if cfg.spacing_of else ()),
-                *_ros_args(())], rt=rt,
-                trace=traces["plant"] if trace else None,
-                report=out_dir / "plant.report.json")
-        plant = BenchProcess("plant", plant_cmd, log_path=out_dir / "plant.log",
-                             domain_id=None if cfg.udp else domain).start()
+            plant = BenchProcess("plant", runner_command(
+                str(BENCH_DIR / "timing_plant.py"), [
+                    "--out", str(out_dir / "plant.npz"), "--duration", str(block_s),
+                    "--warmup", str(warmup_s), "--startup-timeout", str(startup_timeout),
+                    *cfg.plant_args,
+                    *(("--rearm", "--expect-enable") if cfg.spacing_of else ()),
+                    *_ros_args(())], rt=rt, trace=traces["plant"] if trace else None,
+                report=out_dir / "plant.report.json"),
+                log_path=out_dir / "plant.log", domain_id=domain).start()
         everyone = [plant, *procs]
-        cpu0: dict[str, float | None] = {}
-        cpu1: dict[str, float | None] = {}
-        t_window = [0.0, 0.0]
-        if plant.wait_for_output("MEASURE_START", startup_timeout + warmup_s + 10.0):
-            t_window[0] = time.monotonic()
+        if plant.wait_for_output(start_marker, startup_timeout + warmup_s + 10.0):
+            if cfg.real_plant:
+                time.sleep(warmup_s)       # a fixed wait for the warm-up, not a condition
+            t_window[0] = time.monotonic_ns()
             cpu0 = {p.label: p.cpu_seconds() for p in everyone}
-            if plant.wait_for_output("MEASURE_END", block_s + 10.0):
-                t_window[1] = time.monotonic()
+            if cfg.real_plant:
+                time.sleep(block_s)        # the window itself
+                ok = plant.running
+            else:
+                ok = plant.wait_for_output(end_marker, block_s + 10.0)
+            if ok:
+                t_window[1] = time.monotonic_ns()
                 cpu1 = {p.label: p.cpu_seconds() for p in everyone}
-        plant.wait(15.0)
+        plant.wait(block_s + warmup_s + 20.0 if cfg.real_plant else 15.0)
     finally:
         if plant is not None and plant.running:
             plant.stop()
         ended = {p.label: p.stop() for p in procs}
         release_domain_id(domain)
-    run = _load_npz(out_dir / "plant.npz")
     block: dict[str, Any] = {"config": cfg.name, "tag": tag, "domain": domain,
                              "plant_status": None if plant is None else plant.returncode,
                              "ended_by": ended}
+    if cfg.real_plant:
+        tr = _load_npz(traces["plant"])
+        run = None if tr is None or not t_window[1] else _run_from_plant_trace(
+            tr, t_window[0], t_window[1])
+    else:
+        run = _load_npz(out_dir / "plant.npz")
     if run is None or not bool(run.get("measured", False)):
         tail = "" if plant is None else plant.output()[-600:]
-        block["error"] = f"the timing plant measured nothing; its log ends with: {tail}"
+        block["error"] = f"the plant measured nothing; its log ends with: {tail}"
         return block
-    wall = t_window[1] - t_window[0]
+    wall = (t_window[1] - t_window[0]) / 1e9
     block["cpu_fraction"] = {k: (None if cpu0.get(k) is None or cpu1.get(k) is None or
                                  wall <= 0 else (cpu1[k] - cpu0[k]) / wall)  # type: ignore
                              for k in cpu0}
     block["stats"] = loop_stats(run)
+    if cfg.real_plant:
+        rearm = _load_npz(out_dir / "rearm.npz")
+        run["rearms"] = 0 if rearm is None else rearm["rearms"]
     block["rearms"] = int(run["rearms"])
     block["trips"] = int(sum(1 for _t, on in run["enable_events"] if not on
                              and _t >= run["send_ns"][0]))
@@ -278,9 +331,52 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
     good = (run["arrival_ns"] > 0) & run["nonzero"] & run["enabled_at_arrival"]
     block["_rtt_us"] = rtt[good]
     block["_late"] = int(block["stats"]["late"])
-    if trace and not cfg.udp:
+    if (trace or cfg.real_plant) and not cfg.udp:
         block.update(_trace_figures(cfg, run, traces, period))
     return block
+
+
+def _run_from_plant_trace(tr: dict[str, Any], t_lo: int, t_hi: int) -> dict[str, Any]:
+    """The timing plant's record, rebuilt from the real plant node's trace over [t_lo, t_hi).
+
+    Sample instants: entry of its hw/joint_raw publish call; answers: receipt of
+    hw/drive_command with the same stamp; the enable state from hw/drive_enable receipts.
+    """
+    names = [str(n)[len(NS) + 1:] if str(n).startswith(NS + "/") else str(n)
+             for n in tr["topics"]]
+
+    def stream(topic: str, kind: int, window: bool = True) -> tuple[Any, Any]:
+        if topic not in names:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        m = (tr["topic"] == names.index(topic)) & (tr["kind"] == kind)
+        if window:
+            m &= (tr["t_ns"] >= t_lo) & (tr["t_ns"] < t_hi)
+        return events_by_stamp(tr["stamp_ns"][m], tr["t_ns"][m])
+
+    stamps, send = stream(topics.JOINT_RAW, PUBLISH_CALL)
+    order = np.argsort(send)
+    stamps, send = stamps[order], send[order]
+    if stamps.size < 2:
+        return {"measured": False}
+    a_stamps, a_t = stream(topics.DRIVE_COMMAND, RECEIVE, window=False)
+    arrival = np.zeros(stamps.size, dtype=np.int64)
+    _c, i_s, i_a = np.intersect1d(stamps, a_stamps, assume_unique=True, return_indices=True)
+    arrival[i_s] = a_t[i_a]
+    if "hw/drive_enable" in names:
+        m = (tr["topic"] == names.index("hw/drive_enable")) & (tr["kind"] == RECEIVE)
+        ev_t, ev_v = tr["t_ns"][m], tr["stamp_ns"][m].astype(bool)
+    else:
+        ev_t, ev_v = np.zeros(0, np.int64), np.zeros(0, bool)
+    idx = np.searchsorted(ev_t, arrival, side="right") - 1
+    enabled = np.where(idx >= 0, ev_v[np.clip(idx, 0, None)] if ev_v.size else True, True)
+    period = int(np.median(np.diff(stamps)))
+    answers = (arrival > 0).astype(np.int16)
+    return {"measured": True, "k0": np.int64(0), "period_ns": np.int64(period),
+            "epoch_ns": np.int64(stamps[0]), "stamps": stamps, "send_ns": send,
+            "arrival_ns": arrival, "answers": answers, "nonzero": np.ones(stamps.size, bool),
+            "enabled_at_arrival": enabled.astype(bool),
+            "enable_events": np.stack([ev_t, ev_v.astype(np.int64)], axis=1),
+            "rearms": np.int64(0)}
 
 
 def _trace_figures(cfg: LoopConfig, run: dict[str, Any], traces: dict[str, Path],
@@ -308,16 +404,23 @@ def _trace_figures(cfg: LoopConfig, run: dict[str, Any], traces: dict[str, Path]
                           "by_generation": {int(k): int((gens == k).sum())
                                             for k in np.unique(gens)},
                           "over_100us": int((dur > 100).sum())}
-    stamps = run["epoch_ns"] + (run["k0"] + np.arange(run["send_ns"].size)) * period
-    chain: list[tuple[str, tuple[Any, Any]]] = [("plant sample", (stamps, run["send_ns"]))]
+    stamps = run["stamps"] if "stamps" in run else \
+        run["epoch_ns"] + (run["k0"] + np.arange(run["send_ns"].size)) * period
+    # Hops only over samples the current loop answered (not drive_io's stop path).
+    good = (run["arrival_ns"] > 0) & run["nonzero"] & run["enabled_at_arrival"]
+    keep = stamps[good]
+    chain: list[tuple[str, tuple[Any, Any]]] = [
+        ("plant sample", (keep, run["send_ns"][good]))]
     missing = []
     for label, topic, kind in cfg.chain:
         key = (label, topic, kind)
         if key not in streams:
             missing.append(f"{label} {'pub' if kind == PUBLISH else 'recv'} {topic}")
             continue
+        st, tt = streams[key]
+        m = np.isin(st, keep)
         chain.append((f"{label} {'pub' if kind == PUBLISH else 'recv'} {topic}",
-                      streams[key]))
+                      (st[m], tt[m])))
     out: dict[str, Any] = {"hops": hop_medians(chain), "gc": gc_info}
     if missing:
         out["hops_missing"] = missing

@@ -14,7 +14,8 @@ plant's message sizes, and no physics, so the loop under test is only what answe
   not drive_io's stop path, answered);
 - with `--expect-enable` it watches hw/drive_enable (latched): answers count only while
   it is True (drive_io publishes False on a trip, and answers with zeros then); with
-  `--rearm` it calls drive_io/enable once the trip is seen and counts the re-arms.
+  `--rearm` it calls drive_io/enable once the trip is seen and counts the re-arms
+  (`--passive S`: only this, for S seconds, beside the real plant node).
 
 The same process times the floor (bench/echo.py answers instead of the graph), so the
 floor and exo4 differ only in what answers.  It measures once the first answer has come
@@ -99,11 +100,19 @@ class TimingPlant(Node):
             self.support_pub = self.create_publisher(JointState, topics.SUPPORT_RAW, qos)
         self.create_subscription(JointState, topics.DRIVE_COMMAND, self._on_command, qos)
         self.create_subscription(Bool, topics.DRIVE_ENABLE, self._on_enable, LATCHED_QOS)
-        self.enable_client = self.create_client(Trigger, "drive_io/enable") \
-            if args.rearm else None
-        self.timer = self.create_timer(1.0 / args.rate, self._tick,
-                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.enable_client = None
+        self.was_enabled = False
+        if args.rearm:
+            self.enable_client = self.create_client(Trigger, "drive_io/enable")
+            self.create_timer(0.2, self._rearm, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.t_begin_ns = time.monotonic_ns()
+        if args.passive > 0:
+            # Only the re-arm service: the real plant node publishes the samples.
+            self.timer = self.create_timer(args.passive, self._finish_passive,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self.timer = self.create_timer(1.0 / args.rate, self._tick,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # --- the 1 kHz path ------------------------------------------------------------
     def _tick(self) -> None:
@@ -156,16 +165,22 @@ class TimingPlant(Node):
     def _on_enable(self, msg: Bool) -> None:
         on = bool(msg.data)
         self.enable_events.append((time.monotonic_ns(), on))
-        was, self.enabled = self.enabled, on
-        if was and not on and self.enable_client is not None:
-            self.create_timer(0.2, self._rearm_once)
+        self.enabled = on
+        self.was_enabled |= on
 
-    def _rearm_once(self) -> None:
-        if self.enabled or self.enable_client is None or self.done:
+    def _rearm(self) -> None:
+        """Every 0.2 s: after a trip (enabled once, now off), ask drive_io to re-arm."""
+        if self.enabled or not self.was_enabled or self.enable_client is None or self.done:
             return
         if self.enable_client.service_is_ready():
             self.enable_client.call_async(Trigger.Request())
             self.rearms += 1
+
+    def _finish_passive(self) -> None:
+        self.done = True
+        self.timer.cancel()
+        self._save(Path(self.args.out))
+        self.context.try_shutdown()
 
     # --- the end -------------------------------------------------------------------
     def _finish(self) -> None:
@@ -210,6 +225,9 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--qos", choices=QOS_CHOICES, default="loop")
     p.add_argument("--support", action="store_true", help="also publish hw/support_raw")
     p.add_argument("--rearm", action="store_true", help="call drive_io/enable after a trip")
+    p.add_argument("--passive", type=float, default=0.0, metavar="SECONDS",
+                   help="publish nothing: only watch hw/drive_enable and re-arm (with "
+                        "--rearm) for SECONDS, for runs with the real plant node")
     p.add_argument("--expect-enable", action="store_true",
                    help="answers count only while hw/drive_enable is True (drive_io)")
     return p.parse_args(argv)

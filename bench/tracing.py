@@ -7,7 +7,9 @@ splits the round trip into its hops (DDS transport + executor wake-up, and the w
 each node) without touching the nodes' code.  `install()` patches rclpy *before* the
 node is built:
 
-- `Publisher.publish` records (topic, stamp, t) after the message is handed to rmw;
+- `Publisher.publish` records (topic, stamp, t) on entry (PUBLISH_CALL, the instant a
+  sample is "taken" by a plant that publishes it) and after the message is handed to
+  rmw (PUBLISH);
 - `Node.create_subscription` wraps the callback so that it records (topic, stamp, t) on
   entry, before the node's own code runs;
 - `gc.callbacks` records the start and duration of every collection and its generation.
@@ -15,8 +17,10 @@ node is built:
 Cost per event: one Python call, `time.monotonic_ns()` and three array stores, about
 1 us; the floor's echo is traced the same way, so ratios stay fair.  Storage is
 pre-allocated (`capacity` events); events beyond it are counted, not stored.  `save()`
-writes an .npz: `topics` (names), `kind` (0 publish, 1 receive), `topic`, `stamp_ns`,
-`t_ns`, `gc_start_ns`, `gc_duration_ns`, `gc_generation`, `dropped`.
+writes an .npz: `topics` (names), `kind` (0 publish, 1 receive, 2 publish call),
+`topic`, `stamp_ns`, `t_ns`, `gc_start_ns`, `gc_duration_ns`, `gc_generation`,
+`dropped`.  A message without a header has stamp -1, except std_msgs/Bool (e.g.
+hw/drive_enable), whose stamp field holds its value, 0 or 1.
 """
 
 from __future__ import annotations
@@ -29,18 +33,20 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PUBLISH", "RECEIVE", "Tracer", "install", "stamp_ns_of"]
+__all__ = ["PUBLISH", "RECEIVE", "PUBLISH_CALL", "Tracer", "install", "stamp_ns_of"]
 
 PUBLISH = 0
 RECEIVE = 1
+PUBLISH_CALL = 2
 _GC_CAPACITY = 100_000
 
 
 def stamp_ns_of(msg: Any) -> int:
-    """Integer nanoseconds of msg.header.stamp, or -1 for a message without a header."""
+    """Integer nanoseconds of msg.header.stamp; -1 without a header (Bool: its value)."""
     header = getattr(msg, "header", None)
     if header is None:
-        return -1
+        data = getattr(msg, "data", None)
+        return int(data) if isinstance(data, bool) else -1
     stamp = header.stamp
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
@@ -111,13 +117,17 @@ def install(tracer: Tracer) -> None:
     ids: dict[int, int | None] = {}
 
     def publish(self: Publisher, msg: Any) -> None:
+        t_call = monotonic_ns()
         original_publish(self, msg)
+        t_done = monotonic_ns()
         key = id(self)
         tid = ids.get(key, -2)
         if tid == -2:
             tid = ids[key] = tracer.topic_id(self.topic_name)
         if tid is not None:
-            tracer.record(PUBLISH, tid, stamp_ns_of(msg), monotonic_ns())
+            stamp = stamp_ns_of(msg)
+            tracer.record(PUBLISH_CALL, tid, stamp, t_call)
+            tracer.record(PUBLISH, tid, stamp, t_done)
 
     original_create = Node.create_subscription
 
