@@ -24,8 +24,11 @@ def load() -> dict:  # type: ignore[type-arg]
 
 
 def test_wildcard_form_and_node_names() -> None:
-    """One '/**/<node>' block with ros__parameters per node."""
-    assert set(load()) == {f"/**/{name}" for name in NODES}
+    """A '/**/<node>' block with ros__parameters per node (and only exo4_drivers nodes)."""
+    blocks = load()
+    assert {f"/**/{name}" for name in NODES} <= set(blocks)
+    assert set(blocks) <= {f"/**/{name}" for name in (*NODES, "trial_recorder")}
+    assert all(set(b) == {"ros__parameters"} for b in blocks.values())
 
 
 @pytest.mark.parametrize("name", sorted(NODES))
