@@ -113,7 +113,9 @@ class Planner:
         self._q_min = np.array(model.q_min)
         self._q_max = np.array(model.q_max)
         self._dq_max = np.array(model.rig.joints.dq_max)
-        self._neg_dq_max = -self._dq_max
+        self._dq_max_list = self._dq_max.tolist()
+        self._q_min_list = self._q_min.tolist()
+        self._q_max_list = self._q_max.tolist()
         self._layout = PlannerParams.layout()
         self._target = params
         self._p_from = params.pack()
@@ -271,27 +273,36 @@ class Planner:
         ddq_task, ddq_null, sigma_min = resolve_acceleration(J, xdd_r - kin.dJdq_la, xi,
                                                              damping=lam)
         ddq_r = ddq_task + ddq_null
-        if not np.isfinite(ddq_r).all():
+        if not math.isfinite(float(ddq_r @ ddq_r)):
             return self._hold()
 
-        # Position form: semi-implicit Euler, clamped.
-        dq_new = self._dq_r + self._t_s * ddq_r
-        over = np.abs(dq_new) > self._dq_max
-        np.minimum(dq_new, self._dq_max, out=dq_new)
-        np.maximum(dq_new, self._neg_dq_max, out=dq_new)
-        q_new = self._q_r + self._t_s * dq_new
-        low = q_new < self._q_min
-        high = q_new > self._q_max
-        clamped = over | low | high
-        if clamped.any():
-            np.maximum(q_new, self._q_min, out=q_new)
-            np.minimum(q_new, self._q_max, out=q_new)
-            dq_new[(low & (dq_new < 0)) | (high & (dq_new > 0))] = 0.0
-        np.copyto(self._q_r, q_new)
-        np.copyto(self._dq_r, dq_new)
+        # Position form: semi-implicit Euler, clamped (scalar loop: 4 joints).
+        T = self._t_s
+        q_list, dq_list, flags = [], [], []
+        for qr, dqr, acc, vmax, lo, hi in zip(self._q_r.tolist(), self._dq_r.tolist(),
+                                             ddq_r.tolist(), self._dq_max_list,
+                                             self._q_min_list, self._q_max_list, strict=True):
+            w = dqr + T * acc
+            flag = abs(w) > vmax
+            w = min(max(w, -vmax), vmax)
+            x = qr + T * w
+            if x < lo:
+                x, flag = lo, True
+                w = max(w, 0.0)
+            elif x > hi:
+                x, flag = hi, True
+                w = min(w, 0.0)
+            q_list.append(x)
+            dq_list.append(w)
+            flags.append(flag)
+        q_new = np.array(q_list)
+        dq_new = np.array(dq_list)
+        clamped = np.array(flags)
+        self._q_r[:] = q_list
+        self._dq_r[:] = dq_list
 
         out = PlannerOutput(
-            q_r=q_new, dq_r=dq_new.copy(), ddq_r=ddq_r, ddq_task=ddq_task, ddq_null=ddq_null,
+            q_r=q_new, dq_r=dq_new, ddq_r=ddq_r, ddq_task=ddq_task, ddq_null=ddq_null,
             x_hat_h_la=x_hat, dx_hat_h_la=v, ddx_hat_h_la=a, x_la=kin.x_la, x_d_la=x_d, e_la=e,
             de_la=de, xdd_r_la=xdd_r, f_h_la=f_h, tau_xi=tau_xi, sigma_min=sigma_min,
             damped=bool(sigma_min < 2.0 * lam), clamped=clamped, valid=True)
