@@ -173,10 +173,13 @@ class ClosedLoop:
         self.drivers = drivers
         self._used = False
 
-    def run(self, duration: float, *, tare_samples: int = 0,
+    def run(self, duration: float, *, hold: bool = False, tare_samples: int = 0,
             progress: Callable[[float, float], None] | None = None) -> Recording:
         """Run `duration` s (round(duration / t_s) ticks) from the trial's start.
 
+        hold: start the plant with its amplifiers already holding the arm still
+        (`Plant.reset(hold=True)`, the plant node's hold_at_start); otherwise the arm
+        starts with zero current and sags until the loop takes the load.
         tare_samples: when > 0, the support force sensors are tared first on that many
         readings of the plant at rest at t = 0 (the contacts are registered there, so the
         true force is zero), as `~/tare_*` would be called before a trial.
@@ -188,8 +191,9 @@ class ClosedLoop:
         plant, planner, loop, drivers = self.plant, self.planner, self.current_loop, self.drivers
         t_s = plant.t_s
         n = ticks_for(duration, t_s)
-        rec = {name: (np.zeros(n, dtype=dt) if cols == 0 else np.zeros((n, cols), dtype=dt))
-               for name, (cols, dt) in _LAYOUT.items()}
+        rec: dict[str, NDArray[Any]] = {
+            name: (np.zeros(n, dtype=dt) if cols == 0 else np.zeros((n, cols), dtype=dt))
+            for name, (cols, dt) in _LAYOUT.items()}
         # Local names of the rows to fill: no dict look-ups in the loop.
         r_t, r_q, r_dq, r_tau = rec["t"], rec["q"], rec["dq"], rec["tau_L"]
         r_qr, r_qrn, r_icmd, r_ir = rec["q_r"], rec["q_r_next"], rec["i_r_cmd"], rec["i_r"]
@@ -200,7 +204,7 @@ class ClosedLoop:
         r_xua, r_xla, r_xhua, r_xhla = rec["x_ua"], rec["x_la"], rec["x_h_ua"], rec["x_h_la"]
         r_dua, r_dla = rec["delta_ua"], rec["delta_la"]
 
-        raw = plant.reset()
+        raw = plant.reset(hold=hold)
         if tare_samples > 0:
             # Taring draws fresh sensor noise from the plant's seeded generator.
             drivers.tare(np.array([plant.sample().support_v for _ in range(tare_samples)]))

@@ -63,7 +63,7 @@ def circle_joint_reference(model: ExoModel, trial: Trial, n: int, t_s: float, *,
     """
     if trial.reference is None:
         raise ExperimentError(f"trial {trial.name!r} has no task-space reference")
-    t = np.arange(n + 1) * t_s
+    t = np.arange(n + 1, dtype=np.float64) * t_s
     pts = np.array([trial.reference.state(float(tk))[0] for tk in t])
     q, err = track_ik(model, trial.q_start, pts, damping=damping)
     worst = float(err.max())

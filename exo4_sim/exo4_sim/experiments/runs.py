@@ -76,6 +76,8 @@ class RunSpec:
     of PlannerParams / CurrentLoopParams (a scalar planner value applies to every axis).
     supervise: run the supervisor's sample checks and the support-force stops (the
     graph's drive_io / support_sensing defaults); False keeps only the 10 V saturation.
+    hold: the plant starts with its amplifiers holding the arm still at the start pose
+    (as the rig's drives take over from the locking disks); False starts at zero current.
     """
 
     kind: str
@@ -89,6 +91,7 @@ class RunSpec:
     perturbation: str = "default"  # "default" | "nominal"
     supervise: bool = True
     tare: bool = True            # tare the support force sensors before the trial
+    hold: bool = True            # start with the drives holding the arm (Plant.reset(hold))
     duration: float = 0.0
     # step
     step_joint: int = -1         # -1: all four human joints; 0..3 one joint
@@ -324,7 +327,7 @@ def execute(spec: RunSpec) -> RunResult:
     """Build and run one spec in this process (the sweep workers call this)."""
     start = time.perf_counter()
     loop, trial, duration = build_loop(spec)
-    rec = loop.run(duration, tare_samples=TARE_SAMPLES if spec.tare else 0)
+    rec = loop.run(duration, hold=spec.hold, tare_samples=TARE_SAMPLES if spec.tare else 0)
     summary, series, traces = summarise(spec, trial, rec)
     return RunResult(spec=spec, summary=summary, series=series, traces=traces,
                      wall_s=time.perf_counter() - start)

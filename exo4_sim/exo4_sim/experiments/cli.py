@@ -1,0 +1,159 @@
+"""`exo4-experiment NAME`: reproduce the paper's simulation studies in one process.
+
+NAME is one of fig7 fig8 fig9 fig10 fig11 kuka fig17 impedance, or all.  Each
+invocation makes a NEW results folder (default results/<NAME>-<timestamp>; --out DIR
+must not exist) with PNG plots, a JSON of every number and a CSV table per experiment,
+and a summary.json with the options, the wall time and the software versions.
+Progress goes to stderr (a line per finished run, with an ETA); the summary tables go
+to stdout.  The same --seed gives bit-identical numbers, whatever --jobs is.
+
+Examples::
+
+    exo4-experiment fig7                      # full sweep, all cores
+    exo4-experiment all --jobs 2 --out /tmp/exo4-all
+    exo4-experiment kuka --quick --mode sltc
+    exo4-experiment fig11 --current-loop omega_c=1000 --planner human_acc_cutoff=30
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from ..errors import SimError
+from .catalogue import EXPERIMENTS, NAMES, Options, Report
+from .errors import ExperimentError
+from .results import results_dir, software_versions, write_csv, write_json
+from .sweep import default_jobs, run_specs
+
+__all__ = ["main", "run_experiments", "format_table", "parse_overrides"]
+
+
+def parse_overrides(items: Sequence[str], what: str) -> tuple[tuple[str, Any], ...]:
+    """NAME=VALUE strings -> ((name, value), ...); numbers become floats, a,b,c lists."""
+    out = []
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name:
+            raise ExperimentError(f"--{what}: expected NAME=VALUE, got {item!r}")
+        try:
+            value: Any = (tuple(float(v) for v in text.split(",")) if "," in text
+                          else float(text))
+        except ValueError:
+            value = text
+        out.append((name.strip(), value))
+    return tuple(out)
+
+
+def format_table(report: Report) -> str:
+    """A fixed-width text table of a report."""
+    def cell(v: Any) -> str:
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        return str(v)
+    rows = [[cell(v) for v in row] for row in report.rows]
+    header = list(report.header)
+    widths = [max(len(header[i]), *(len(r[i]) for r in rows)) if rows else len(header[i])
+              for i in range(len(header))]
+    lines = [report.title, "  ".join(h.rjust(w) for h, w in zip(header, widths, strict=True))]
+    lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    lines += [f"  note: {n}" for n in report.notes]
+    return "\n".join(lines)
+
+
+def run_experiments(name: str, options: Options, *, out: Path, jobs: int | None = None,
+                    progress: bool = True) -> dict[str, Report]:
+    """Run experiment `name` (or "all") into the existing, empty folder `out`."""
+    if name not in NAMES:
+        raise ExperimentError(f"unknown experiment {name!r}; choose one of {' '.join(NAMES)}")
+    names = list(EXPERIMENTS) if name == "all" else [name]
+    specs = [spec for n in names for spec in EXPERIMENTS[n].specs(options)]
+    start = time.perf_counter()
+    results = run_specs(specs, jobs=jobs, progress=progress)
+    wall = time.perf_counter() - start
+    reports: dict[str, Report] = {}
+    for n in names:
+        folder = out if len(names) == 1 else out / n
+        folder.mkdir(exist_ok=len(names) == 1)
+        report = EXPERIMENTS[n].report(results, options, folder)
+        files = [*report.files,
+                 write_json(folder / f"{n}.json", {"experiment": n, "title": report.title,
+                                                   "notes": report.notes,
+                                                   **report.data}).name,
+                 write_csv(folder / f"{n}.csv", report.header, report.rows).name]
+        report.files = files
+        reports[n] = report
+    write_json(out / "summary.json", {
+        "experiment": name, "command": sys.argv, "options": {
+            "quick": options.quick, "seed": options.seed, "noise": options.noise,
+            "supervise": options.supervise, "perturbation": options.perturbation,
+            "mode": options.mode, "planner": dict(options.planner),
+            "current_loop": dict(options.current_loop)},
+        "jobs": jobs if jobs is not None else default_jobs(), "runs": len(results),
+        "simulated_s": sum(r.summary["duration_s"] for r in results.values()),
+        "wall_time_s": wall, "run_wall_s_sum": sum(r.wall_s for r in results.values()),
+        "software": software_versions(),
+        "reports": {n: {"title": r.title, "files": r.files, "notes": r.notes}
+                    for n, r in reports.items()}})
+    return reports
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="exo4-experiment", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("name", choices=NAMES, help="the experiment to run")
+    p.add_argument("--quick", action="store_true", help="short trials, coarse sweeps")
+    p.add_argument("--out", type=Path, default=None,
+                   help="results folder (must not exist); default results/<name>-<time>")
+    p.add_argument("--results-root", type=Path, default=Path("results"),
+                   help="where the default results folder goes (default ./results)")
+    p.add_argument("--jobs", type=int, default=None,
+                   help=f"worker processes (default os.cpu_count() = {default_jobs()})")
+    p.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    p.add_argument("--noise", choices=("default", "on", "off"), default="default",
+                   help="sensor noise (default: per experiment)")
+    p.add_argument("--supervise", choices=("default", "on", "off"), default="default",
+                   help="supervisor trips (default: per experiment; saturation always)")
+    p.add_argument("--perturbation", choices=("default", "nominal"), default="default",
+                   help="the plant's mismatch against rig.yaml (default: the documented one)")
+    p.add_argument("--mode", choices=("dob_dltc", "sltc", "none"), default=None,
+                   help="current-loop mode where the experiment does not sweep it")
+    p.add_argument("--planner", nargs="*", default=[], metavar="NAME=VALUE",
+                   help="PlannerParams overrides (not m_vd, b_vd, k_hat_s_la, k_f)")
+    p.add_argument("--current-loop", nargs="*", default=[], metavar="NAME=VALUE",
+                   help="CurrentLoopParams overrides, e.g. omega_c=1000")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console entry point; returns the exit status (0 ok, 2 refused, 1 failed)."""
+    args = _parser().parse_args(argv)
+    try:
+        options = Options(quick=args.quick, seed=args.seed, noise=args.noise,
+                          supervise=args.supervise, perturbation=args.perturbation,
+                          mode=args.mode, planner=parse_overrides(args.planner, "planner"),
+                          current_loop=parse_overrides(args.current_loop, "current-loop"))
+        out = results_dir(args.name, out=args.out, root=args.results_root)
+    except SimError as exc:
+        print(f"exo4-experiment: {exc}", file=sys.stderr)
+        return 2
+    print(f"exo4-experiment {args.name}: results in {out}", file=sys.stderr)
+    start = time.perf_counter()
+    try:
+        reports = run_experiments(args.name, options, out=out, jobs=args.jobs)
+    except SimError as exc:
+        print(f"exo4-experiment: {exc}", file=sys.stderr)
+        return 1
+    for report in reports.values():
+        print(format_table(report))
+        print()
+    print(f"wall time {time.perf_counter() - start:.1f} s; results in {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

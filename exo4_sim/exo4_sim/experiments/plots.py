@@ -1,0 +1,197 @@
+"""Matplotlib figures of the experiments (Agg backend: files only, no display).
+
+Every function takes plain arrays and a path, writes one PNG and returns the path.  Runs
+that saturated the drives, hit a spring's hard stop or tripped the supervisor are drawn
+with an 'x' over their marker, so a reader sees at once which points are not the
+controller's small-signal behaviour.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from numpy.typing import NDArray  # noqa: E402
+
+__all__ = ["sweep_plot", "torque_plot", "kuka_paths_plot", "kuka_time_plot",
+           "circle_tracking_plot", "impedance_plot"]
+
+Vec = NDArray[np.float64]
+_DPI = 120
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=_DPI)
+    plt.close(fig)
+    return path
+
+
+def sweep_plot(path: Path, *, title: str, xlabel: str, ylabel: str,
+               lines: Mapping[str, tuple[Sequence[float], Sequence[float], Sequence[bool]]],
+               logx: bool = True, note: str = "") -> Path:
+    """One line per key: (x, y, flagged); flagged points get an 'x' overlay."""
+    fig, ax = plt.subplots(figsize=(7.0, 4.6))
+    flagged_any = False
+    for name, (x, y, flags) in lines.items():
+        xs, ys = np.asarray(x, float), np.asarray(y, float)
+        (line,) = ax.plot(xs, ys, "o-", label=name)
+        bad = np.asarray(flags, bool)
+        if bad.any():
+            flagged_any = True
+            ax.plot(xs[bad], ys[bad], "x", color="k", markersize=10, mew=2)
+    if flagged_any:
+        ax.plot([], [], "x", color="k", markersize=10, mew=2,
+                label="saturated / hard stop / trip")
+    if logx:
+        ax.set_xscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    if note:
+        fig.text(0.01, 0.01, note, fontsize=7, alpha=0.7)
+    return _save(fig, path)
+
+
+def torque_plot(path: Path, *, title: str, k_s: Sequence[float], peaks: Vec,
+                rated: Sequence[float], flags: Sequence[bool]) -> Path:
+    """Fig. 10: peak |tau_L_j| (N, 4) against k_s_la, beside the rated torques."""
+    fig, axes = plt.subplots(2, 2, figsize=(8.0, 6.0), sharex=True)
+    ks = np.asarray(k_s, float)
+    bad = np.asarray(flags, bool)
+    for j, ax in enumerate(axes.flat):
+        ax.plot(ks, peaks[:, j], "o-", label=f"peak |tau_L{j + 1}|")
+        if bad.any():
+            ax.plot(ks[bad], peaks[bad, j], "x", color="k", markersize=10, mew=2,
+                    label="saturated / hard stop / trip")
+        ax.axhline(rated[j], color="r", ls="--", label=f"rated {rated[j]:g} Nm (Table C4)")
+        ax.set_xscale("log")
+        ax.set_title(f"joint q{j + 1}")
+        ax.set_ylabel("torque (Nm)")
+        ax.set_xlabel("k_s_la (N/m)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def kuka_paths_plot(path: Path, *, title: str, circle: Vec,
+                    panels: Mapping[str, Mapping[str, Vec]]) -> Path:
+    """Fig. 15: x_hat_h_la in the base X-Z plane per stiffness, beside the circle.
+
+    panels: {panel title: {line label: (N, 3) points}}; circle: (M, 3) reference points.
+    """
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 5.0), squeeze=False)
+    for ax, (name, lines) in zip(axes.flat, panels.items(), strict=True):
+        ax.plot(circle[:, 0], circle[:, 2], "k--", lw=2, label="reference circle (KUKA)")
+        for label, pts in lines.items():
+            ax.plot(pts[:, 0], pts[:, 2], lw=1, label=label)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x (m), base")
+        ax.set_ylabel("z (m), base")
+        ax.set_title(name)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def kuka_time_plot(path: Path, *, title: str,
+                   panels: Mapping[str, tuple[str, Mapping[str, tuple[Vec, Vec]]]]) -> Path:
+    """Fig. 16: time series; panels {title: (ylabel, {label: (t, y)})}, laid out 2 x 2."""
+    n = len(panels)
+    cols = 2 if n > 1 else 1
+    rows = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(6.0 * cols, 3.4 * rows), squeeze=False)
+    for ax, (name, (ylabel, lines)) in zip(axes.flat, panels.items(), strict=False):
+        for label, (t, y) in lines.items():
+            ax.plot(t, y, lw=0.8, label=label)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(ylabel)
+        ax.set_title(name, fontsize=10)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def circle_tracking_plot(path: Path, *, title: str, runs: Mapping[str, Mapping[str, Vec]]) -> Path:
+    """Fig. 17: (a) 3-D path, (b) 3-D error, (c) tau_L, (d) i_r for each compensator.
+
+    runs: {compensator: {"t", "x_la" (N,3), "x_ref" (N,3), "err" (N,), "tau_L" (N,4),
+    "i_r" (N,4)}}.
+    """
+    fig = plt.figure(figsize=(12.0, 9.0))
+    ax3 = fig.add_subplot(2, 2, 1, projection="3d")
+    first = next(iter(runs.values()))
+    ref = first["x_ref"]
+    ax3.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=2, label="reference")
+    for name, r in runs.items():
+        ax3.plot(r["x_la"][:, 0], r["x_la"][:, 1], r["x_la"][:, 2], lw=1, label=name)
+    ax3.set_xlabel("x (m)")
+    ax3.set_ylabel("y (m)")
+    ax3.set_zlabel("z (m)")
+    ax3.set_title("(a) lower-arm support path, base frame")
+    ax3.legend(fontsize=7)
+    ax = fig.add_subplot(2, 2, 2)
+    for name, r in runs.items():
+        ax.plot(r["t"], 1e3 * r["err"], lw=0.8, label=name)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("|x_la - x_ref| (mm)")
+    ax.set_title("(b) 3-D tracking error")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    styles = ("-", "--", ":", "-.")
+    for idx, (key, ylabel, tag) in enumerate((("tau_L", "tau_L (Nm)", "(c) joint load torques"),
+                                              ("i_r", "i_r (V)", "(d) current commands"))):
+        ax = fig.add_subplot(2, 2, 3 + idx)
+        for c, (name, r) in enumerate(runs.items()):
+            for j in range(r[key].shape[1]):
+                ax.plot(r["t"], r[key][:, j], lw=0.7, ls=styles[c % len(styles)],
+                        color=f"C{j}", label=f"{name} q{j + 1}")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(ylabel)
+        ax.set_title(tag + " (colour = joint, line style = compensator)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=6, ncol=3)
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def impedance_plot(path: Path, *, title: str, frequency: Vec,
+                   measured: Mapping[str, NDArray[np.complex128]],
+                   ideal: Mapping[str, tuple[Vec, NDArray[np.complex128]]],
+                   bound: float) -> Path:
+    """Sec. 8: |z| and phase against frequency (Hz); a horizontal line at the bound k_s.
+
+    measured: {label: z at `frequency`}; ideal: {label: (frequencies, z)} drawn dashed.
+    """
+    fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(7.5, 7.0), sharex=True)
+    for name, z in measured.items():
+        ax_m.plot(frequency, np.abs(z), "o-", label=name)
+        ax_p.plot(frequency, np.degrees(np.angle(z)), "o-", label=name)
+    for name, (f, z) in ideal.items():
+        ax_m.plot(f, np.abs(z), "--", label=name)
+        ax_p.plot(f, np.degrees(np.angle(z)), "--", label=name)
+    ax_m.axhline(bound, color="r", lw=1.5, label=f"bound k_s_la = {bound:g} N/m")
+    ax_m.set_xscale("log")
+    ax_m.set_yscale("log")
+    ax_m.set_ylabel("|z_app| (N/m)")
+    ax_m.grid(True, which="both", alpha=0.3)
+    ax_m.legend(fontsize=7)
+    ax_m.set_title(title)
+    ax_p.set_xlabel("frequency (Hz)")
+    ax_p.set_ylabel("phase (deg)")
+    ax_p.grid(True, which="both", alpha=0.3)
+    return _save(fig, path)

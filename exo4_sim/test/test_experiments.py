@@ -1,0 +1,309 @@
+"""Layer 1 tests of the experiment runner: the closed loop's tick order, determinism, the
+results folder, the sweep and the command line (exo4_sim.experiments)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from exo4_control.current_loop import CurrentLoop
+from exo4_control.params import CurrentLoopParams
+from exo4_description.model import ExoModel
+from exo4_sim.experiments import (
+    ClosedLoop,
+    DriverChain,
+    ExperimentError,
+    JointReferencePlayer,
+    ResultsExistError,
+    RunSpec,
+    SineMotion,
+    apparent_impedance,
+    circle_joint_reference,
+    cli,
+    execute,
+    fit_fundamental,
+    ideal_impedance,
+    results_dir,
+    run_specs,
+    series_with_support,
+)
+from exo4_sim.experiments.driver_chain import DriverSettings
+from exo4_sim.trials import task_circle_trial
+
+from exo4_description.config import load_rig
+from exo4_sim import Plant, PlantPerturbation, idle_trial, step_trial
+
+RIG = load_rig()
+MODEL = ExoModel(RIG)
+
+
+class _SpyPlanner:
+    """Records every call; answers with a reference that moves a little each tick."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[str, tuple[np.ndarray, ...]]] = []
+        self.outputs: list[np.ndarray] = []
+
+    def reset(self, q, dq):  # type: ignore[no-untyped-def]
+        self.calls.append(("reset", (np.array(q), np.array(dq))))
+        self.q0 = np.array(q)
+
+    def step(self, q, dq, f_e_ua, f_e_la):  # type: ignore[no-untyped-def]
+        self.calls.append(("step", (np.array(q), np.array(dq), np.array(f_e_ua),
+                                    np.array(f_e_la))))
+        k = len(self.outputs)
+        out = type("Out", (), {})()
+        out.q_r = self.q0 + 1e-4 * (k + 1)
+        out.x_hat_h_la = np.full(3, float(k))
+        out.valid = True
+        self.outputs.append(out.q_r.copy())
+        return out
+
+
+class _SpyLoop:
+    """A current loop that records its inputs and commands a fixed pattern (V)."""
+
+    def __init__(self, pattern: list[np.ndarray]) -> None:
+        self.pattern = pattern
+        self.calls: list[tuple[str, tuple[np.ndarray, ...]]] = []
+
+    def reset(self, q):  # type: ignore[no-untyped-def]
+        self.calls.append(("reset", (np.array(q),)))
+
+    def step(self, tau_L, dq, q_r, q):  # type: ignore[no-untyped-def]
+        self.calls.append(("step", (np.array(tau_L), np.array(dq), np.array(q_r),
+                                    np.array(q))))
+        return self.pattern[(len(self.calls) - 2) % len(self.pattern)].copy()
+
+
+def _plant(**kw: object) -> Plant:
+    trial = idle_trial(model=MODEL, attach_ua=True, attach_la=True, duration=1.0)
+    return Plant(RIG, trial=trial, **kw)  # type: ignore[arg-type]
+
+
+def test_tick_order_matches_the_graph() -> None:
+    """Tick k: the current loop gets the joint state at t_k and the planner's q_r of tick
+    k-1 (the first measured q at k = 0); both are reset from the first measured state
+    before anything steps; the planner gets the state and forces at t_k; the plant gets
+    the supervised (10 V-saturated) command of tick k."""
+    n = 12
+    pattern = [np.array([0.5, -0.5, 0.2, 0.1]), np.array([25.0, -30.0, 0.0, 3.0])]
+    planner, loop = _SpyPlanner(), _SpyLoop(pattern)
+    plant = _plant()
+    rec = ClosedLoop(plant, planner, loop, DriverChain(RIG)).run(n * RIG.t_s)
+    assert rec.n == n
+    np.testing.assert_allclose(rec.t, np.arange(n) * RIG.t_s, rtol=0, atol=1e-12)
+    # resets first, from the first measured state
+    assert planner.calls[0][0] == "reset" and loop.calls[0][0] == "reset"
+    np.testing.assert_array_equal(planner.calls[0][1][0], rec.q[0])
+    np.testing.assert_array_equal(planner.calls[0][1][1], rec.dq[0])
+    np.testing.assert_array_equal(loop.calls[0][1][0], rec.q[0])
+    steps = [c[1] for c in loop.calls[1:]]
+    psteps = [c[1] for c in planner.calls[1:]]
+    assert len(steps) == len(psteps) == n
+    for k in range(n):
+        tau_L, dq, q_r, q = steps[k]
+        np.testing.assert_array_equal(tau_L, rec.tau_L[k])
+        np.testing.assert_array_equal(dq, rec.dq[k])
+        np.testing.assert_array_equal(q, rec.q[k])
+        expected_ref = rec.q[0] if k == 0 else planner.outputs[k - 1]
+        np.testing.assert_array_equal(q_r, expected_ref)
+        np.testing.assert_array_equal(rec.q_r[k], expected_ref)
+        pq, pdq, pfua, pfla = psteps[k]
+        np.testing.assert_array_equal(pq, rec.q[k])
+        np.testing.assert_array_equal(pdq, rec.dq[k])
+        np.testing.assert_array_equal(pfua, rec.f_e_ua[k])
+        np.testing.assert_array_equal(pfla, rec.f_e_la[k])
+        np.testing.assert_array_equal(rec.q_r_next[k], planner.outputs[k])
+        np.testing.assert_array_equal(rec.i_r_cmd[k], pattern[k % 2])
+        np.testing.assert_array_equal(rec.i_r[k], np.clip(pattern[k % 2], -10.0, 10.0))
+    # The plant's truth at t_{k+1} reports the set value applied over [t_k, t_k+1].
+    plant2 = _plant()
+    plant2.reset()
+    for k in range(3):
+        sample = plant2.step(rec.i_r[k])
+        np.testing.assert_array_equal(sample.truth.i_r, rec.i_r[k])
+        np.testing.assert_array_equal(sample.truth.q, rec.q_true[k + 1])
+
+
+def test_drivers_convert_the_raw_samples() -> None:
+    """The recorded q, tau_L and forces are the drivers' conversions of the plant's raw
+    signals: within one encoder count of the truth, tau_L and f within the sensor
+    perturbation (nominal plant: exact up to the 1 mV-scale numerics)."""
+    plant = _plant(perturbation=PlantPerturbation.nominal())
+    cl = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, mode="sltc"), t_s=RIG.t_s)
+    player = JointReferencePlayer(
+        circle_joint_reference(MODEL, task_circle_trial(model=MODEL), 50, RIG.t_s))
+    rec = ClosedLoop(plant, player, cl, DriverChain(RIG)).run(0.05, hold=True)
+    step = 1.0 / RIG.joints.counts_per_rad
+    assert np.all(rec.q_true - rec.q >= -1e-12)
+    assert np.all(rec.q_true - rec.q <= step + 1e-12)
+    np.testing.assert_allclose(rec.tau_L, rec.tau_L_true, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(rec.f_e_la, axis=1),
+                               np.linalg.norm(rec.f_la, axis=1), atol=1e-9)
+
+
+def test_one_run_per_loop_and_bad_duration() -> None:
+    """A ClosedLoop runs once; a non-positive duration is refused."""
+    loop = ClosedLoop(_plant(), _SpyPlanner(), _SpyLoop([np.zeros(4)]), DriverChain(RIG))
+    with pytest.raises(ExperimentError, match="duration"):
+        loop.run(0.0)
+    loop2 = ClosedLoop(_plant(), _SpyPlanner(), _SpyLoop([np.zeros(4)]), DriverChain(RIG))
+    loop2.run(0.003)
+    with pytest.raises(ExperimentError, match="one run"):
+        loop2.run(0.003)
+
+
+def test_supervisor_trip_disables_the_plant() -> None:
+    """A command the supervisor refuses (non-finite) trips it; the drive-enable line goes
+    to the plant and every later command is zero."""
+    pattern = [np.zeros(4), np.zeros(4), np.array([np.nan, 0.0, 0.0, 0.0])]
+    plant = _plant()
+    loop = ClosedLoop(plant, _SpyPlanner(), _SpyLoop(pattern), DriverChain(RIG))
+    rec = loop.run(0.01)
+    assert rec.drive_enabled[:2].all() and not rec.drive_enabled[2:].any()
+    assert np.all(rec.i_r[2:] == 0.0)
+    assert not plant.drive_enabled
+    assert rec.trips and rec.trips[0].startswith("non_finite_command")
+
+
+def test_same_seed_bit_identical_and_seed_matters() -> None:
+    """The same spec (noise on) gives a bit-identical run; another seed gives another."""
+    spec = RunSpec(kind="kuka", turns=0.02, ramp=0.1, t_start=0.05, noise=True, mode="sltc",
+                   seed=7)
+    a, b = execute(spec), execute(spec)
+    c = execute(RunSpec(**{**spec.__dict__, "seed": 8}))
+    assert a.summary == b.summary
+    for key in a.series:
+        np.testing.assert_array_equal(a.series[key], b.series[key])
+        assert a.series[key].tobytes() == b.series[key].tobytes()
+    for key in a.traces:
+        assert a.traces[key].tobytes() == b.traces[key].tobytes()
+    assert a.series["f_la_meas"].tobytes() != c.series["f_la_meas"].tobytes()
+
+
+def test_sweep_is_the_same_with_two_jobs() -> None:
+    """run_specs gives the same numbers in a 2-process pool as in this process, and runs a
+    duplicated spec once."""
+    specs = [RunSpec(kind="step", step_joint=3, duration=0.5, t_step=0.02, mode="sltc",
+                     k_s_la=k, supervise=False) for k in (312.0, 1245.0)]
+    serial = run_specs(specs + specs[:1], jobs=1, progress=False)
+    parallel = run_specs(specs, jobs=2, progress=False)
+    assert set(serial) == set(parallel) == set(specs)
+    for spec in specs:
+        assert serial[spec].summary == parallel[spec].summary
+        assert serial[spec].traces["f_la"].tobytes() == parallel[spec].traces["f_la"].tobytes()
+
+
+def test_results_folder_is_never_overwritten(tmp_path, monkeypatch, capsys) -> None:  # type: ignore[no-untyped-def]
+    """--out of an existing folder is refused (exit 2, contents untouched); default names
+    get a numbered suffix instead of reusing a folder."""
+    existing = tmp_path / "old"
+    existing.mkdir()
+    (existing / "keep.txt").write_text("data")
+    with pytest.raises(ResultsExistError, match="exists already"):
+        results_dir("fig7", out=existing)
+    assert cli.main(["fig7", "--quick", "--out", str(existing)]) == 2
+    assert "never overwrites" in capsys.readouterr().err
+    assert sorted(p.name for p in existing.iterdir()) == ["keep.txt"]
+    assert (existing / "keep.txt").read_text() == "data"
+    monkeypatch.setattr("time.strftime", lambda fmt: "20240101-000000")
+    first = results_dir("fig7", root=tmp_path)
+    second = results_dir("fig7", root=tmp_path)
+    assert first != second and first.exists() and second.exists()
+    assert second.name == "fig7-20240101-000000-2"
+
+
+def test_cli_writes_plots_numbers_and_progress(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """A quick impedance run writes PNG, JSON, CSV and summary.json, prints a progress
+    line per run (stderr) and the summary table (stdout)."""
+    out = tmp_path / "imp"
+    assert cli.main(["impedance", "--quick", "--out", str(out), "--jobs", "1",
+                     "--mode", "sltc"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err.count("ETA") == 2
+    assert "apparent impedance" in captured.out
+    names = sorted(p.name for p in out.iterdir())
+    assert "impedance.json" in names and "impedance.csv" in names
+    assert "summary.json" in names and any(n.endswith(".png") for n in names)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["runs"] == 2 and summary["wall_time_s"] > 0
+    data = json.loads((out / "impedance.json").read_text())
+    z = data["by_k_s_la"]["1245"]
+    assert len(z["frequency_hz"]) == 2
+
+
+def test_cli_refuses_bad_overrides(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """Overrides of per-run parameters and malformed NAME=VALUE are refused (exit 2)."""
+    assert cli.main(["fig7", "--quick", "--out", str(tmp_path / "a"),
+                     "--planner", "m_vd=2"]) == 2
+    assert "set per run" in capsys.readouterr().err
+    assert cli.main(["fig7", "--quick", "--out", str(tmp_path / "b"),
+                     "--current-loop", "omega_c"]) == 2
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_circle_reference_is_exact_and_starts_at_the_pose() -> None:
+    """The IK table of the Fig. 17 circle hits the circle to 1 um and starts at q_start."""
+    trial = task_circle_trial(model=MODEL)
+    ref = circle_joint_reference(MODEL, trial, 3000, RIG.t_s)
+    np.testing.assert_allclose(ref.q_r[0], trial.q_start, atol=1e-9)
+    assert ref.err.max() < 1e-6
+    for k in (0, 1500, 3000):
+        np.testing.assert_allclose(MODEL.support_positions(ref.q_r[k])[1], ref.x_ref[k],
+                                   atol=1e-6)
+    player = JointReferencePlayer(ref)
+    player.reset(trial.q_start, np.zeros(4))
+    first = player.step(trial.q_start, np.zeros(4), np.zeros(3), np.zeros(3))
+    np.testing.assert_array_equal(first.q_r, ref.q_r[1])
+
+
+def test_fundamental_fit_and_impedance_formulas() -> None:
+    """fit_fundamental recovers a sine's complex amplitude; apparent_impedance is -F/X;
+    the series combination of eq. (29) tends to k_s for a rigid exoskeleton and exceeds
+    k_s at the resonance w^2 = k_s/m (the paper's bound is not universal)."""
+    t = np.arange(0, 2.0, 1e-3)
+    f = 2.0
+    y = 3.0 * np.cos(2 * np.pi * f * t + 0.4) + 0.7
+    Y = fit_fundamental(t, y, f)
+    assert abs(Y - 3.0 * np.exp(0.4j)) < 1e-9
+    np.testing.assert_allclose(apparent_impedance([2.0, 0, 0], -0.01), [200.0, 0, 0])
+    k_s = 1245.0
+    assert abs(series_with_support(1e12, k_s) - k_s) < 1e-3
+    f_res = math.sqrt(k_s / 0.5) / (2 * math.pi)
+    z = series_with_support(ideal_impedance(f_res, 0.5, 20.0, 0.0), k_s)
+    assert abs(z) / k_s == pytest.approx(math.sqrt(k_s**2 + (20 * 2 * math.pi * f_res)**2)
+                                         / (20 * 2 * math.pi * f_res), rel=1e-9)
+    assert abs(z) > 1.5 * k_s
+
+
+def test_sine_motion_is_smooth_and_on_one_axis() -> None:
+    """The excitation starts at rest, moves along its axis only, and its velocity is the
+    derivative of its position."""
+    m = SineMotion(x0=np.array([0.1, 0.2, 0.3]), axis=2, amplitude=0.004, frequency=1.5)
+    assert np.array_equal(m.positions(0.0)[1], m.x0)
+    for t in (0.3, 0.55, 1.7):
+        x = m.positions(t)[1]
+        assert x[0] == 0.1 and x[1] == 0.2
+        h = 1e-6
+        num = (m.positions(t + h)[1] - m.positions(t - h)[1]) / (2 * h)
+        np.testing.assert_allclose(m.velocities(t)[1], num, atol=1e-7)
+    with pytest.raises(ExperimentError):
+        SineMotion(x0=np.zeros(3), axis=3, amplitude=0.001, frequency=1.0)
+
+
+def test_driver_settings_refuse_unknown_checks() -> None:
+    """Only the supervisor's named checks may be enabled."""
+    with pytest.raises(ExperimentError, match="unknown"):
+        DriverSettings(checks=("joint_range", "telepathy"))
+
+
+def test_step_trial_spec_builds_the_papers_trial() -> None:
+    """The step spec is the plant's 20 deg step of all four human joints by default."""
+    from exo4_sim.experiments.runs import build_trial
+    trial = build_trial(RunSpec(kind="step"), MODEL)
+    ref = step_trial(None, model=MODEL)
+    assert trial.name == ref.name == "step_all"
+    assert trial.duration == ref.duration
