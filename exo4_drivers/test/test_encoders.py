@@ -33,7 +33,7 @@ def test_counts_per_rad_from_table_c4() -> None:
     np.testing.assert_allclose(CPR, expected)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(st.lists(st.floats(0.0, 1.0), min_size=4, max_size=4))
 def test_decoding_inverts_floor_encoding_within_one_count(u: list[float]) -> None:
     """q from floor(q_m * cpr) is within one count below the true q, for q in range."""

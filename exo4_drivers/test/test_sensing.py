@@ -22,7 +22,7 @@ RIG = load_rig()
 finite = st.floats(-200.0, 200.0, allow_nan=False)
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=100, deadline=None, derandomize=True)
 @given(st.lists(finite, min_size=4, max_size=4), st.lists(st.floats(-1, 1), min_size=4,
                                                           max_size=4))
 def test_torque_inverts_the_sensor_model(tau: list[float], offset: list[float]) -> None:
