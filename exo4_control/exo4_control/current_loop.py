@@ -32,8 +32,11 @@ joint at that tick.  The output is finite by construction; a last guard zeroes a
 non-finite i_r and re-initialises the filters.
 
 Discretisation at t_s: Tustin for N_Dc_f, c and Q_o G_T^-1, ZOH for the Q_o that
-filters the applied torque (strictly proper, see `dob`).  Every bank is a
-`FilterBank` (DF2T, pre-allocated state, in-place updates).
+filters the applied torque (strictly proper, see `dob`).  The `dltc`, `dob` and
+`position` objects hold the designs and the discrete filters; the tick runs N_Dc_f, c
+and Q_o G_T^-1 of all joints as one `FilterBank` (DF2T, pre-allocated state, in-place
+updates) fed by one matrix product of the measurements, and the DOB's ZOH Q_o as a
+second, strictly proper bank.  The only allocation per tick is the returned copy.
 """
 
 from __future__ import annotations

@@ -51,8 +51,9 @@ from exo4_description.model import ExoModel
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ControlInputError, ParameterError
-from .human_estimate import HumanMotionFilter
-from .nullspace import resolve_acceleration
+from .human_estimate import HumanMotionFilter, human_position_estimate
+from .impedance import desired_position, reference_task_acceleration
+from .nullspace import null_space_acceleration, null_space_torque, resolve_acceleration
 from .params import PlannerParams
 
 __all__ = ["Planner", "PlannerOutput"]
@@ -249,7 +250,7 @@ class Planner:
 
         # Eq. (22) and the x_hat_h filter.
         f_h = R @ fla                                        # (3,) N in base
-        x_hat = kin.x_la - f_h / self._k_hat
+        x_hat = human_position_estimate(kin.x_la, R, fla, self._k_hat)
         if not math.isfinite(float(x_hat @ x_hat)):
             return self._hold()
         dx_la = J @ dqv
@@ -259,14 +260,15 @@ class Planner:
         p, v, a = self._filter.step(x_hat)
 
         # Eqs. (21), (23), (24): impedance law in the linear task space.
-        x_d = xe + p
+        x_d = desired_position(xe, p)
         e = x_d - kin.x_la
         de = dxe + v - dx_la
-        xdd_r = ddxe + a - (f_h - self._b_vd * de - self._k_vd * e) / self._m_vd
+        xdd_r = reference_task_acceleration(ddxe + a, f_h, e, de, self._m_vd, self._b_vd,
+                                            self._k_vd)
 
         # Eqs. (6), (8): upper-arm force control in the null space.
-        tau_xi = kin.Je_v_ua.T @ (self._k_f * (self._f_hd - fua))
-        xi = (tau_xi - self._b_xi * dqv) / self._m_xi
+        tau_xi = null_space_torque(kin.Je_v_ua, self._k_f, self._f_hd, fua)
+        xi = null_space_acceleration(tau_xi, dqv, self._m_xi, self._b_xi)
 
         # Eq. (24): resolution with the exact projector (see nullspace.resolve).
         lam = float(self._p[self._i_lam])
