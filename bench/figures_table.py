@@ -27,9 +27,10 @@ def _loop_rows(s: dict[str, Any]) -> list[str]:
     floor = s.get("floor", "floor")
     when = s.get("machine_before", {}).get("time_utc", "?")
     load = s.get("machine_before", {}).get("loadavg", ["?"])[0]
-    rows.append(f"\nloop_latency ({when}, load {load}, {s['settings']['rounds']} rounds x "
-                f"{s['settings']['block_s']:g} s per configuration; us; ratio = median over "
-                f"rounds of config / {floor} in the same round)\n")
+    rows.append(f"\nloop_latency ({when}, load {load:.1f}, {s['settings']['rounds']} rounds "
+                f"x {s['settings']['block_s']:g} s per configuration; us; x floor = median "
+                f"over rounds of config / floor (with the same variants, else {floor}) in "
+                f"the same round)\n")
     rows.append("| configuration | round trip p50 | p99 | p99.9 | max | late periods | "
                 "x floor p50 | x floor p99 | drive_io spacing p99 | CPU |")
     rows.append("|---|---|---|---|---|---|---|---|---|---|")
@@ -54,7 +55,7 @@ def _loop_rows(s: dict[str, Any]) -> list[str]:
 
 def _compute_rows(s: dict[str, Any]) -> list[str]:
     rows = [f"\ncompute_per_tick ({s['machine']['time_utc']}, load "
-            f"{s['machine']['loadavg'][0]}; {s['calls']} calls, gc off; us per call)\n",
+            f"{s['machine']['loadavg'][0]:.1f}; {s['calls']} calls, gc off; us per call)\n",
             "| core | wall p50 | wall p99 | CPU p50 | CPU p99 |", "|---|---|---|---|---|"]
     for name, f in s["figures"].items():
         if name == "empty":
@@ -71,7 +72,7 @@ def _compute_rows(s: dict[str, Any]) -> list[str]:
 
 def _sim_rows(s: dict[str, Any]) -> list[str]:
     rows = [f"\nsim_speed ({s['machine_before']['time_utc']}, load "
-            f"{s['machine_before']['loadavg'][0]})\n", "| what | figure | target |",
+            f"{s['machine_before']['loadavg'][0]:.1f})\n", "| what | figure | target |",
             "|---|---|---|"]
     cl = s.get("closed_loop", {})
     if "rtf_median" in cl:

@@ -23,9 +23,12 @@ What answers it is the configuration:
              the floor with SingleThreadedExecutor / best-effort depth-1 QoS.
   udp        raw Python UDP ping-pong on localhost, no ROS (bench/udp_pingpong.py).
 
-Each configuration name may end in "+fifo": every process at SCHED_FIFO 80 (only
-when this process may; otherwise skipped with the reason).  `--fifo` adds the +fifo
-variant of each configuration asked for.
+Variants, appended to a configuration's name (combinable, e.g. separate+fifo+gc):
+"+fifo" every process at SCHED_FIFO 80 (only when this process may; otherwise skipped
+with the reason); "+gc" every process with the GC policy "freeze" (realtime.py);
+"+mlock" mlockall in every process; "+pin" the plant on CPU 0 and every responder on
+CPU 1.  All through bench/node_runner.py, so the nodes run unchanged.  `--fifo` adds
+the +fifo variant of each configuration asked for.
 
 The measurement is split into blocks of `--block` s; every round runs one block of each
 configuration (the order rotated per round), so the floor and exo4 see the same machine
@@ -93,6 +96,7 @@ class LoopConfig:
     udp: bool = False
     real_plant: bool = False                    # the exo4_sim plant node, free-running
     fifo: bool = False
+    variants: tuple[str, ...] = ()              # of VARIANTS
     spacing_of: tuple[str, str] | None = None   # (process label, topic) publish spacing
     extra_params: dict[str, tuple[tuple[str, Any], ...]] = field(default_factory=dict)
 
@@ -162,15 +166,31 @@ CONFIGS: dict[str, LoopConfig] = {
                       udp=True),
 }
 DEFAULT_CONFIGS = ("floor", "separate", "composed")
+VARIANTS = ("fifo", "gc", "mlock", "pin")
 
 
 def resolve_config(name: str) -> LoopConfig:
-    base, _, variant = name.partition("+")
-    if base not in CONFIGS or variant not in ("", "fifo"):
+    base, *variants = name.split("+")
+    if base not in CONFIGS or any(v not in VARIANTS for v in variants):
         raise SystemExit(f"loop_latency: unknown configuration {name!r}; choose from "
-                         f"{sorted(CONFIGS)} (optionally with +fifo)")
+                         f"{sorted(CONFIGS)}, optionally with +{'/+'.join(VARIANTS)}")
     cfg = CONFIGS[base]
-    return replace(cfg, name=name, fifo=True) if variant else cfg
+    return replace(cfg, name=name, fifo="fifo" in variants, variants=tuple(variants)) \
+        if variants else cfg
+
+
+def _rt_options(cfg: LoopConfig, role: str) -> list[str]:
+    """node_runner options of one process ('plant' or a responder) for cfg's variants."""
+    out: list[str] = []
+    if cfg.fifo:
+        out += ["--fifo", str(FIFO_PRIORITY)]
+    if "gc" in cfg.variants:
+        out += ["--gc", "freeze"]
+    if "mlock" in cfg.variants:
+        out += ["--mlock"]
+    if "pin" in cfg.variants:
+        out += ["--cpus", "0" if role == "plant" else "1"]
+    return out
 
 
 def unavailable(cfg: LoopConfig) -> str | None:
@@ -223,7 +243,8 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
               user_params: dict[str, list[tuple[str, Any]]]) -> dict[str, Any]:
     """Run one block of `cfg`; its statistics and the raw arrays needed for pooling."""
     out_dir.mkdir(parents=True, exist_ok=False)
-    rt = ["--fifo", str(FIFO_PRIORITY)] if cfg.fifo else []
+    rt = _rt_options(cfg, "responder")
+    rt_plant = _rt_options(cfg, "plant")
     domain = allocate_domain_id()
     procs: list[BenchProcess] = []
     traces: dict[str, Path] = {}
@@ -246,7 +267,7 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
                 str(BENCH_DIR / "udp_pingpong.py"), [
                     "--role", "probe", "--port", str(port), "--out",
                     str(out_dir / "plant.npz"), "--duration", str(block_s), "--warmup",
-                    str(warmup_s)], rt=rt, report=out_dir / "plant.report.json"),
+                    str(warmup_s)], rt=rt_plant, report=out_dir / "plant.report.json"),
                 log_path=out_dir / "plant.log").start()
         elif cfg.real_plant:
             # The real plant node free-running; the round trip comes from its own trace.
@@ -265,7 +286,7 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
                             ("kuka_turns", float(np.ceil(total / (2 * np.pi)) + 1)),
                             ("autostart", True))
             plant = _responder(Proc("plant", _PLANT, params=plant_params), out_dir=out_dir,
-                               rt=rt, trace=True, domain=domain, user_params=user_params,
+                               rt=rt_plant, trace=True, domain=domain, user_params=user_params,
                                traces=traces)
             start_marker, end_marker = "started: first sample published", ""
         else:
@@ -279,7 +300,7 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
                     "--warmup", str(warmup_s), "--startup-timeout", str(startup_timeout),
                     *cfg.plant_args,
                     *(("--rearm", "--expect-enable") if cfg.spacing_of else ()),
-                    *_ros_args(())], rt=rt, trace=traces["plant"] if trace else None,
+                    *_ros_args(())], rt=rt_plant, trace=traces["plant"] if trace else None,
                 report=out_dir / "plant.report.json"),
                 log_path=out_dir / "plant.log", domain_id=domain).start()
         everyone = [plant, *procs]
@@ -482,20 +503,29 @@ def pool(blocks: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def floor_for(name: str, summary: dict[str, dict[str, Any]], floor: str) -> str:
+    """The floor a configuration is compared with: the floor with the same variants
+    (separate+fifo -> floor+fifo) when that was measured, else `floor`."""
+    _base, *variants = name.split("+")
+    same = "+".join([floor.split("+")[0], *variants])
+    rt = summary.get(same, {}).get("round_trip")
+    return same if rt and rt.get("n") else floor
+
+
 def ratios(summary: dict[str, dict[str, Any]], rounds: list[dict[str, dict[str, Any]]],
            floor: str) -> dict[str, dict[str, Any]]:
-    """Each configuration against `floor`: pooled ratios and median per-round ratios."""
+    """Each configuration against its floor (`floor_for`): pooled ratios and the median
+    of the per-round ratios (both measured in the same round)."""
     out: dict[str, dict[str, Any]] = {}
-    fl = summary.get(floor, {}).get("round_trip")
-    if not fl or fl.get("n", 0) == 0:
-        return out
     for name, s in summary.items():
+        ref = floor_for(name, summary, floor)
+        fl = summary.get(ref, {}).get("round_trip")
         rt = s.get("round_trip")
-        if name == floor or not rt or rt.get("n", 0) == 0:
+        if name == ref or not rt or rt.get("n", 0) == 0 or not fl or fl.get("n", 0) == 0:
             continue
         per_round: dict[str, list[float]] = {"p50": [], "p99": []}
         for r in rounds:
-            a, b = r.get(name), r.get(floor)
+            a, b = r.get(name), r.get(ref)
             if a and b and "stats" in a and "stats" in b:
                 for p in ("p50", "p99"):
                     x, y = a["stats"]["round_trip"][f"{p}_us"], \
@@ -503,6 +533,7 @@ def ratios(summary: dict[str, dict[str, Any]], rounds: list[dict[str, dict[str, 
                     if x is not None and y:
                         per_round[p].append(x / y)
         out[name] = {
+            "floor": ref,
             "pooled_p50": rt["p50_us"] / fl["p50_us"],
             "pooled_p99": rt["p99_us"] / fl["p99_us"],
             "pooled_p99.9": rt["p99.9_us"] / fl["p99.9_us"],
@@ -539,7 +570,8 @@ def print_report(summary: dict[str, Any], rat: dict[str, Any], skipped: dict[str
               f"{100 * s['late_fraction']:>8.3f}{s['lost']:>6}"
               f"{_fmt(r.get('median_round_p50'), '.2f'):>7}"
               f"{_fmt(r.get('median_round_p99'), '.2f'):>7}  {cpu}")
-    print(f"(x p50, x p99: median over rounds of the ratio to {floor} in the same round)")
+    print(f"(x p50, x p99: median over rounds of the ratio to the floor with the same "
+          f"variants, else {floor}, in the same round)")
     for name, reason in skipped.items():
         print(f"{name:<22} skipped: {reason}")
     for name, s in summary.items():
@@ -565,7 +597,8 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--warmup", type=float, default=2.0, help="s after the first answer")
     p.add_argument("--startup-timeout", type=float, default=40.0, help="s")
     p.add_argument("--configs", default=",".join(DEFAULT_CONFIGS),
-                   help=f"comma-separated, from {sorted(CONFIGS)}, each optionally +fifo")
+                   help=f"comma-separated, from {sorted(CONFIGS)}, each optionally with "
+                        f"variants +{'/+'.join(VARIANTS)}")
     p.add_argument("--fifo", action="store_true", help="add the +fifo variant of each")
     p.add_argument("--floor", default="floor", help="the configuration ratios refer to")
     p.add_argument("--no-trace", action="store_true", help="no in-process tracing")
@@ -583,7 +616,7 @@ def main(argv: list[str] | None = None) -> int:
         args.duration, args.block, args.warmup = 4.0, 2.0, 1.0
     names = [n for n in args.configs.split(",") if n]
     if args.fifo:
-        names += [f"{n}+fifo" for n in names if not n.endswith("+fifo")]
+        names += [f"{n}+fifo" for n in names if "fifo" not in n.split("+")]
     configs = [resolve_config(n) for n in names]
     skipped = {c.name: why for c in configs if (why := unavailable(c)) is not None}
     runnable = [c for c in configs if c.name not in skipped]
