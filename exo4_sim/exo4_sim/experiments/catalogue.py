@@ -87,6 +87,7 @@ class Options:
 
     noise / supervise: "default" (the experiment's own, module docstring), "on", "off".
     mode: the current-loop mode of the experiments that do not sweep it (default: rig.yaml).
+    step_joint: the human joint of the Section 5 step (-1: all four together, the default).
     planner / current_loop: (name, value) overrides of the controller parameters.
     """
 
@@ -96,10 +97,14 @@ class Options:
     supervise: str = "default"
     perturbation: str = "default"
     mode: str | None = None
+    step_joint: int = -1
     planner: _Pairs = ()
     current_loop: _Pairs = ()
 
     def __post_init__(self) -> None:
+        if self.step_joint not in (-1, 0, 1, 2, 3):
+            raise ExperimentError(f"--step-joint: expected -1 (all) or 0..3, got "
+                                  f"{self.step_joint}")
         swept = {"m_vd", "b_vd", "k_hat_s_la", "k_f"} & {name for name, _ in self.planner}
         if swept:
             raise ExperimentError(f"planner overrides {sorted(swept)}: these are set per run "
@@ -179,7 +184,8 @@ def _step(o: Options, **kw: Any) -> RunSpec:
     sw = o.sweeps
     base = o.common(noise=False, supervise=False)
     base.update(kw)
-    return RunSpec(kind="step", duration=sw.step_duration, t_step=sw.t_step, **base)
+    return RunSpec(kind="step", duration=sw.step_duration, t_step=sw.t_step,
+                   step_joint=o.step_joint, **base)
 
 
 def _run_row(r: RunResult, *first: Any) -> tuple[Any, ...]:

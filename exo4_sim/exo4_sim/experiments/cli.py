@@ -91,7 +91,8 @@ def run_experiments(name: str, options: Options, *, out: Path, jobs: int | None 
         "experiment": name, "command": sys.argv, "options": {
             "quick": options.quick, "seed": options.seed, "noise": options.noise,
             "supervise": options.supervise, "perturbation": options.perturbation,
-            "mode": options.mode, "planner": dict(options.planner),
+            "mode": options.mode, "step_joint": options.step_joint,
+            "planner": dict(options.planner),
             "current_loop": dict(options.current_loop)},
         "jobs": jobs if jobs is not None else default_jobs(), "runs": len(results),
         "simulated_s": sum(r.summary["duration_s"] for r in results.values()),
@@ -122,6 +123,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="the plant's mismatch against rig.yaml (default: the documented one)")
     p.add_argument("--mode", choices=("dob_dltc", "sltc", "none"), default=None,
                    help="current-loop mode where the experiment does not sweep it")
+    p.add_argument("--step-joint", type=int, default=-1, choices=(-1, 0, 1, 2, 3),
+                   help="human joint of the Sec. 5 step: -1 all four together (default), "
+                        "0..3 one joint")
     p.add_argument("--planner", nargs="*", default=[], metavar="NAME=VALUE",
                    help="PlannerParams overrides (not m_vd, b_vd, k_hat_s_la, k_f)")
     p.add_argument("--current-loop", nargs="*", default=[], metavar="NAME=VALUE",
@@ -135,7 +139,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         options = Options(quick=args.quick, seed=args.seed, noise=args.noise,
                           supervise=args.supervise, perturbation=args.perturbation,
-                          mode=args.mode, planner=parse_overrides(args.planner, "planner"),
+                          mode=args.mode, step_joint=args.step_joint,
+                          planner=parse_overrides(args.planner, "planner"),
                           current_loop=parse_overrides(args.current_loop, "current-loop"))
         out = results_dir(args.name, out=args.out, root=args.results_root)
     except SimError as exc:

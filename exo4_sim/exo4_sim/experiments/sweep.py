@@ -5,7 +5,9 @@ Fig. 7, runs them once).  With jobs > 1 the runs go to a process pool of the
 'forkserver' context (Linux; 'spawn' elsewhere): each worker imports the package and
 builds its own models from the spec (pinocchio objects do not pickle).  A result
 depends only on its spec (the plant's noise generator is seeded from `RunSpec.seed`),
-so the outcome is the same for any number of jobs and any completion order.
+so the outcome is the same for any number of jobs and any completion order.  As with
+any 'spawn'/'forkserver' pool, a script that calls `run_specs` with jobs > 1 must do so
+under `if __name__ == "__main__":`.
 
 Progress (stderr): one line per finished run with the elapsed wall time and an ETA
 that weights the remaining runs by their simulated duration.

@@ -1,0 +1,131 @@
+"""The issue's verification tests: the paper's simulation claims, on the quick sweeps.
+
+All runs use the configured controllers (rig.yaml: DOB-based DLTC, m_vd 0.5, ...) on the
+default plant (documented mismatch), the experiments' own settings (no noise, no trips
+for the Section 5 studies), with --quick sweeps.  A claim is checked only in the regime
+it is about: a run whose lower- or upper-arm spring went past its 10 mm travel into the
+hard stop no longer has the stiffness k_s the claim varies, so every run a claim uses
+must stay inside the travel (Fig. 11 also asks for no saturation, as the paper says).
+
+Where the simulation disagrees with the paper the test is xfail(strict=True) with the
+numbers measured when it was written and the physical reason; the assertion message
+prints the numbers of the current run.  Two causes, both measured (see the report):
+
+1. The DOB-based DLTC destabilises joint q1: on the rigid exoskeleton the sensed load
+   torque contains the link's inertial torque, tau_L = M(q) ddq + ..., which on q1 is
+   ~40 times the drive's reflected inertia (M_11 = 1.22 kg m^2 at mid-range against
+   J_refl = 0.030 kg m^2).  Compensating it through N_Dc_f's sixth-order filter
+   (omega_c = 50 Hz) is delayed positive acceleration feedback, i.e. negative damping
+   ~ M_11 T w^2; an independent single-joint linear model (drive ODE + the real
+   CurrentLoop) is unstable from a load inertia of ~0.2 kg m^2 up (SLTC from ~1.2).
+   The closed loop then saturates and drives the springs into their stops even at rest.
+2. The 20 deg step of all four human joints in 0.4 s asks for more torque than the
+   stand-in drives give (q1: ~14 Nm at i_s_max and 72 % gear efficiency); the support
+   springs pass their 10 mm travel whatever the compensator.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import pytest
+from exo4_sim.experiments import EXPERIMENTS, Options, RunResult, RunSpec, run_specs
+from exo4_sim.experiments.catalogue import IMPEDANCE_TOLERANCE, QUICK, _step
+
+OPT = Options(quick=True)
+_NAMES = ("fig7", "fig9", "fig11", "impedance")
+
+
+@pytest.fixture(scope="module")
+def results() -> Mapping[RunSpec, RunResult]:
+    """Every run the claims below need, once, on two worker processes."""
+    specs = [spec for name in _NAMES for spec in EXPERIMENTS[name].specs(OPT)]
+    return run_specs(specs, jobs=2, progress=False)
+
+
+def _in_travel(r: RunResult) -> bool:
+    return not (r.summary["hit_stop_la"] or r.summary["hit_stop_ua"])
+
+
+def _describe(runs: Mapping[str, RunResult], key: str) -> str:
+    return "; ".join(f"{name}: peak {r.summary[key + '_peak']:.1f} N, "
+                     f"{'in travel' if _in_travel(r) else 'HARD STOP'}, "
+                     f"sat {100 * r.summary['sat_fraction']:.0f} %"
+                     for name, r in runs.items())
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "physics (module docstring, causes 1 and 2): every quick Fig. 7 run hits the 10 mm "
+    "hard stop and saturates (peak |f_la| 493-548 N, 63-67 % of the ticks at 10 V); at "
+    "k_s_la = 1245 the m_vd = 0.5 run peaks at 548.5 N against 539.6 N for m_vd = 2"))
+def test_fig7_force_falls_with_stiffness_and_desired_mass(results) -> None:  # type: ignore[no-untyped-def]
+    """Fig. 7: |f_h_la| falls as k_s_la falls and as m_vd falls (peak over the trial)."""
+    lo_k, hi_k = min(QUICK.k_s_la), max(QUICK.k_s_la)
+    lo_m, hi_m = min(QUICK.m_vd), max(QUICK.m_vd)
+    runs = {f"k{k:g}/m{m:g}": results[_step(OPT, k_s_la=k, m_vd=m)]
+            for k in (lo_k, hi_k) for m in (lo_m, hi_m)}
+    text = _describe(runs, "f_la")
+    assert all(_in_travel(r) for r in runs.values()), text
+    peak = {name: r.summary["f_la_peak"] for name, r in runs.items()}
+    for m in (lo_m, hi_m):
+        assert peak[f"k{lo_k:g}/m{m:g}"] < peak[f"k{hi_k:g}/m{m:g}"], text
+    for k in (lo_k, hi_k):
+        assert peak[f"k{k:g}/m{lo_m:g}"] < peak[f"k{k:g}/m{hi_m:g}"], text
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "physics (module docstring, causes 1 and 2): every quick Fig. 9 run hits the hard "
+    "stop (peak |f_ua| 607-813 N); at k_f = 0 the k_s_ua = 312 run peaks at 813.2 N "
+    "against 802.9 N at 1245"))
+def test_fig9_upper_arm_force_falls_with_k_f_and_lower_stiffness(results) -> None:  # type: ignore[no-untyped-def]
+    """Figs. 8, 9: |f_h_ua| falls as k_f rises, and is lower for the lower k_s_ua."""
+    lo_k, hi_k = min(QUICK.k_s_ua_fig9), max(QUICK.k_s_ua_fig9)
+    lo_f, hi_f = min(QUICK.k_f), max(QUICK.k_f)
+    runs = {f"k{k:g}/kf{kf:g}": results[_step(OPT, k_s_ua=k, k_f=kf)]
+            for k in (lo_k, hi_k) for kf in (lo_f, hi_f)}
+    text = _describe(runs, "f_ua")
+    assert all(_in_travel(r) for r in runs.values()), text
+    peak = {name: r.summary["f_ua_peak"] for name, r in runs.items()}
+    for k in (lo_k, hi_k):
+        assert peak[f"k{k:g}/kf{hi_f:g}"] < peak[f"k{k:g}/kf{lo_f:g}"], text
+    for kf in (lo_f, hi_f):
+        assert peak[f"k{lo_k:g}/kf{kf:g}"] < peak[f"k{hi_k:g}/kf{kf:g}"], text
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "physics (module docstring, causes 1 and 2): with the configured gains no compensator "
+    "keeps the quick step inside the travel without saturating (DOB-DLTC 493/548 N, "
+    "SLTC 522/780 N, none 490/406 N peak at k_s_la 312/1245, all at the hard stop)"))
+def test_fig11_dob_dltc_beats_sltc_beats_none(results) -> None:  # type: ignore[no-untyped-def]
+    """Fig. 11: DOB-DLTC gives a lower |f_h_la| than SLTC, SLTC lower than none, at every
+    k_s_la, without saturating the actuators."""
+    for k in QUICK.k_s_la:
+        runs = {mode: results[_step(OPT, k_s_la=k, mode=mode)]
+                for mode in ("dob_dltc", "sltc", "none")}
+        text = f"k_s_la {k:g}: " + _describe(runs, "f_la")
+        assert all(_in_travel(r) and r.summary["sat_fraction"] == 0 for r in runs.values()), \
+            text
+        peak = {mode: r.summary["f_la_peak"] for mode, r in runs.items()}
+        assert peak["dob_dltc"] < peak["sltc"] < peak["none"], text
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "physics (module docstring, cause 1): the DOB-DLTC loop is unstable at k_s_la = 1245 "
+    "N/m; the quick sine runs saturate (73-75 % of the ticks) and measure |z_app,xx| = "
+    "2.93 k_s at 0.5 Hz and 2.87 k_s at 5 Hz"))
+def test_apparent_impedance_stays_below_support_stiffness(results) -> None:  # type: ignore[no-untyped-def]
+    """Sec. 8, eq. (29): |z_app| <= k_s_la (5 % tolerance) at every measured frequency."""
+    import numpy as np
+    from exo4_sim.experiments.catalogue import _sine_spec
+    from exo4_sim.experiments.impedance import apparent_impedance
+    ratios = []
+    for k in QUICK.imp_k_s:
+        for a in QUICK.imp_axes:
+            for f in QUICK.imp_frequency:
+                s = results[_sine_spec(OPT, k, a, f)].summary
+                F = np.array(s["F_re"]) + 1j * np.array(s["F_im"])
+                z = apparent_impedance(F, complex(s["X_re"], s["X_im"]))[a]
+                ratios.append((k, a, f, abs(z) / k, s["sat_fraction"]))
+    text = "; ".join(f"k_s {k:g} axis {'xyz'[a]} {f:g} Hz: |z|/k_s {r:.3f} (sat {100 * sf:.0f} %)"
+                     for k, a, f, r, sf in ratios)
+    assert all(r <= 1 + IMPEDANCE_TOLERANCE for *_, r, _ in ratios), text
