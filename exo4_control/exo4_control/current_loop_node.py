@@ -8,11 +8,12 @@ joint_reference (trajectory_msgs/JointTrajectory, one point; positions = q_r).
 
 Which reference (parameter `sync`; auto = lockstep when use_sim_time is true):
 
-- lockstep: at tick t_k the reference used is the planner's reference stamped t_{k-1},
-  exactly as the in-process runner (exo4_sim.experiments.closed_loop) does.  When it has
-  not arrived yet the joint state is buffered and answered as soon as it does (never
-  with another reference).  A newer joint state replaces a buffered one that is still
-  waiting (the plant has moved on after its lockstep timeout; counted as `dropped`).
+- lockstep: at tick t_k the reference used is the planner's reference stamped
+  t_{k-1} = t_k - t_s, exactly as the in-process runner (exo4_sim.experiments.closed_loop)
+  does.  When it has not arrived yet the joint state is buffered and answered as soon as
+  it does (never with another reference).  A newer joint state replaces a buffered one
+  that is still waiting (the plant has moved on after its lockstep timeout; counted as
+  `dropped`).
 - free_running: the latest reference received, whatever its stamp.
 
 Before any reference, and after every (re)start, it holds q_r = the measured q of the
@@ -44,6 +45,7 @@ from exo4_description.ros.spin import run
 from exo4_description.ros.stamps import copy_stamp, to_nanoseconds
 from numpy.typing import NDArray
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
@@ -57,11 +59,18 @@ from .drive_model import DriveModel
 from .errors import ParameterError
 from .params import MODES, CurrentLoopParams
 
-__all__ = ["NODE_NAME", "SYNC_MODES", "CurrentLoopNodeParams", "CurrentLoopNode",
+__all__ = ["NODE_NAME", "SYNC_MODES", "WRITER_QOS", "CurrentLoopNodeParams", "CurrentLoopNode",
            "parameter_specs", "lockstep_from", "main"]
 
 NODE_NAME = "current_loop"
 SYNC_MODES = ("auto", "lockstep", "free_running")
+# The loop QoS with a deep WRITER history.  A reliable keep-last writer drops a sample
+# from its history when `depth` newer ones follow before every reader has acknowledged
+# it, so a trial_recorder starved of CPU for 5 ms (LOOP_QOS depth 5 at 1 kHz) would lose
+# samples.  1000 = 1 s of slack; compatible with every LOOP_QOS reader, whose own depth
+# still bounds its queue.
+WRITER_QOS = QoSProfile(reliability=LOOP_QOS.reliability, history=LOOP_QOS.history,
+                        depth=1000, durability=LOOP_QOS.durability)
 _REF_KEEP = 64          # references kept by stamp (lockstep needs only the last one or two)
 
 Vec = NDArray[np.float64]
@@ -151,6 +160,7 @@ class CurrentLoopNode(Node):
         self._names = list(self._rig.joints.name)
         # Tick state.
         self._prev_ns: int | None = None       # stamp of the previous joint state
+        self._t_s_ns = int(round(t_s * 1e9))
         self._reset_ns = -1                    # references older than this are not used
         self._reset_pending = True
         self._q_hold = np.zeros(N_JOINTS)
@@ -174,12 +184,14 @@ class CurrentLoopNode(Node):
         self._cmd = JointState()
         self._cmd.name = list(self._names)
         self._cmd.effort = [0.0] * N_JOINTS
-        self._pub = self.create_publisher(JointState, topics.CURRENT_COMMAND, LOOP_QOS)
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state,
-                                 LOOP_QOS)
-        self.create_subscription(JointTrajectory, topics.JOINT_REFERENCE, self._on_reference,
-                                 LOOP_QOS)
-        self.create_subscription(Bool, topics.DRIVE_ENABLE, self._on_enable, LATCHED_QOS)
+        self._pub = self.create_publisher(JointState, topics.CURRENT_COMMAND, WRITER_QOS)
+        self._inputs = {
+            topics.JOINT_STATES: self.create_subscription(
+                JointState, topics.JOINT_STATES, self._on_joint_state, LOOP_QOS),
+            topics.JOINT_REFERENCE: self.create_subscription(
+                JointTrajectory, topics.JOINT_REFERENCE, self._on_reference, LOOP_QOS),
+            topics.DRIVE_ENABLE: self.create_subscription(
+                Bool, topics.DRIVE_ENABLE, self._on_enable, LATCHED_QOS)}
         self.create_service(Trigger, "~/reset", self._srv_reset)
         self._diag = DiagnosticsPublisher(self, self._health, period=p.diagnostics_period)
         self.get_logger().info(
@@ -211,8 +223,11 @@ class CurrentLoopNode(Node):
         if self._pending is not None:
             self.dropped += 1                 # the plant moved on without the reference
             self._pending = None
-        need = self._prev_ns
+        first = self._prev_ns is None
         self._prev_ns = ns
+        # Lockstep samples are t_k = k t_s: the reference of the previous tick is stamped
+        # one period earlier (not "the previous joint state", which a lost one would shift).
+        need = None if first else ns - self._t_s_ns
         if self._reset_pending:
             self._answer(msg, ns, None)
             return
@@ -319,6 +334,9 @@ class CurrentLoopNode(Node):
             "bad_inputs": self.bad_inputs, "resets": self.resets,
             "saturation_duty": duty, "saturated_ticks": self.saturated_ticks,
             "i_r": self._last_i, "omega_oc": self.core.omega_oc,
+            # DDS matches per topic (bringup waits for them before starting the plant).
+            **{f"publishers {t}": s.get_publisher_count() for t, s in self._inputs.items()},
+            f"subscribers {topics.CURRENT_COMMAND}": self._pub.get_subscription_count(),
         })
 
 

@@ -56,7 +56,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from exo4_description import topics
 from exo4_description.config import N_JOINTS, RigConfig, load_rig
 
-from .current_loop_node import SYNC_MODES, lockstep_from
+from .current_loop_node import SYNC_MODES, WRITER_QOS, lockstep_from
 from .errors import ParameterError
 from .params import PlannerParams
 from .planner import Planner, PlannerOutput
@@ -189,16 +189,22 @@ class PlannerNode(Node):
         self._est = PointStamped()
         self._est.header.frame_id = "base"
         self._traj_pub = self.create_publisher(JointTrajectory, topics.JOINT_REFERENCE,
-                                               LOOP_QOS)
+                                               WRITER_QOS)
         self._est_pub = self.create_publisher(PointStamped, topics.HUMAN_POSITION_ESTIMATE,
-                                              LOOP_QOS)
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state,
-                                 LOOP_QOS)
-        self.create_subscription(WrenchStamped, topics.UPPER_ARM_FORCE,
-                                 lambda m: self._on_force(1, m), LOOP_QOS)
-        self.create_subscription(WrenchStamped, topics.LOWER_ARM_FORCE,
-                                 lambda m: self._on_force(2, m), LOOP_QOS)
-        self.create_subscription(Bool, topics.DRIVE_ENABLE, self._on_enable, LATCHED_QOS)
+                                              WRITER_QOS)
+        self._inputs = {
+            topics.JOINT_STATES: self.create_subscription(
+                JointState, topics.JOINT_STATES, self._on_joint_state, LOOP_QOS),
+            topics.UPPER_ARM_FORCE: self.create_subscription(
+                WrenchStamped, topics.UPPER_ARM_FORCE, lambda m: self._on_force(1, m),
+                LOOP_QOS),
+            topics.LOWER_ARM_FORCE: self.create_subscription(
+                WrenchStamped, topics.LOWER_ARM_FORCE, lambda m: self._on_force(2, m),
+                LOOP_QOS),
+            topics.DRIVE_ENABLE: self.create_subscription(
+                Bool, topics.DRIVE_ENABLE, self._on_enable, LATCHED_QOS)}
+        self._outputs = {topics.JOINT_REFERENCE: self._traj_pub,
+                         topics.HUMAN_POSITION_ESTIMATE: self._est_pub}
         self.create_service(Trigger, "~/reset", self._srv_reset)
         self._diag = DiagnosticsPublisher(self, self._health, period=p.diagnostics_period)
         self.get_logger().info(
@@ -337,6 +343,11 @@ class PlannerNode(Node):
         if last is not None:
             values.update({"x_hat_h_la": last.x_hat_h_la, "f_h_la": last.f_h_la,
                            "sigma_min": last.sigma_min})
+        # DDS matches per topic (bringup waits for them before starting the plant).
+        values.update({f"publishers {t}": s.get_publisher_count()
+                       for t, s in self._inputs.items()})
+        values.update({f"subscribers {t}": p.get_subscription_count()
+                       for t, p in self._outputs.items()})
         return Health(level, message, values)
 
 

@@ -14,7 +14,7 @@
     trial: kuka                                      # kuka | step_q1..step_q4 | step_all | none
     duration: 0.0                                    # s, 0 = the trial's own length
     kuka_turns: 2.0                                  # revolutions after the 1 s ramp
-    barrier_topics: [hw/drive_command, joint_reference]   # lockstep: answers awaited per sample
+    barrier_topics: [hw/drive_command, joint_reference, current_command]   # lockstep: answers awaited per sample
     lockstep_timeout: 2.0                            # s wall, then advance with zero i_r (warned)
     stiffness_blend_time: 0.5                        # s, run-time k_s changes are blended in
     perturbation: default                            # default (modest mismatch) | nominal

@@ -54,6 +54,7 @@ from exo4_description.topics import DEFAULT_NAMESPACE
 from exo4_description import topics
 
 from .errors import SimError
+from .plant_node import DEFAULT_BARRIER
 
 __all__ = ["BringupError", "NodeSpec", "TrialOptions", "TrialResult", "SimGraph",
            "sim_graph", "run_trial", "package_share", "installed_launcher", "main"]
@@ -223,7 +224,7 @@ def sim_graph(opts: TrialOptions) -> tuple[NodeSpec, ...]:
     loop_params: dict[str, Any] = dict(clock)
     if opts.compensator is not None:
         loop_params["mode"] = opts.compensator
-    barrier = (topics.DRIVE_COMMAND, topics.JOINT_REFERENCE) if opts.lockstep else ()
+    barrier = DEFAULT_BARRIER if opts.lockstep else ()
     nodes = []
     if opts.record:
         assert opts.bag is not None
@@ -234,7 +235,8 @@ def sim_graph(opts: TrialOptions) -> tuple[NodeSpec, ...]:
             subscribes=tuple(t for t in topics.LOOP_TOPICS if t != topics.DIAGNOSTICS)))
     nodes += [
         NodeSpec("plant", "exo4_sim", "plant", params=plant_params, params_files=sim,
-                 subscribes=(topics.DRIVE_COMMAND, topics.DRIVE_ENABLE) + barrier[1:],
+                 subscribes=(topics.DRIVE_COMMAND, topics.DRIVE_ENABLE)
+                 + tuple(t for t in barrier if t != topics.DRIVE_COMMAND),
                  publishes=(topics.JOINT_RAW, topics.SUPPORT_RAW, topics.TRUE_HUMAN_POSITION),
                  first_output=topics.JOINT_RAW),
         NodeSpec("drive_io", "exo4_drivers", "drive_io", params=dict(clock),
@@ -538,21 +540,53 @@ class SimGraph:
             have = node.count_publishers(t)
             if have < n:
                 out.append(f"{t}: {have}/{n} publishers")
+        return out + self.unmatched()
+
+    def unmatched(self) -> list[str]:
+        """Endpoints that the graph shows but that DDS has not matched yet, as far as the
+        nodes report it on /diagnostics ('publishers <topic>' / 'subscribers <topic>': the
+        exo4_control nodes, the plant and trial_recorder do).  A sample published before
+        the match would be lost for that reader (volatile QoS), so the plant must not
+        start earlier.  Every pair of the loop has at least one end that reports."""
+        subs, pubs = self.expected_counts()
+        out = []
+        for spec in self.nodes:
+            status = next((v for k, v in self.status.items()
+                           if k.startswith(spec.name + ":")), None)
+            if status is None:
+                continue
+            for t in spec.subscribes:
+                have = status.get(f"publishers {t}")
+                if have is not None and int(have) < pubs.get(self.topic(t), 0):
+                    out.append(f"{spec.name}: {t} matched {have}/{pubs[self.topic(t)]} "
+                               f"publishers")
+            for t in spec.publishes:
+                have = status.get(f"subscribers {t}")
+                if have is not None and int(have) < subs.get(self.topic(t), 0):
+                    out.append(f"{spec.name}: {t} matched {have}/{subs[self.topic(t)]} "
+                               f"subscribers")
         return out
+
+    def reporting(self) -> list[str]:
+        """Nodes whose /diagnostics have not been seen yet (their match report is needed)."""
+        return [spec.name for spec in self.nodes
+                if not any(k.startswith(spec.name + ":") for k in self.status)]
 
     def wait_connected(self, timeout: float) -> None:
         """Every node in the graph and every topic connected, without a break for `settle`."""
         since: dict[str, float] = {}
 
         def connected() -> bool:
-            if self.missing():
+            if self.missing() or self.reporting():
                 since.clear()
                 return False
             t0 = since.setdefault("t", time.monotonic())
             return time.monotonic() - t0 >= self._settle
 
         self.wait(connected, timeout, lambda: "the graph to connect; missing: "
-                  + (", ".join(self.missing()) or "(connected, but not yet for the settle time)"))
+                  + (", ".join(self.missing() + [f"/diagnostics of {n}"
+                                                 for n in self.reporting()])
+                     or "(connected, but not yet for the settle time)"))
 
     def call_trigger(self, service: str, timeout: float) -> tuple[bool, str]:
         """Call a std_srvs/Trigger service (relative names are in the namespace)."""

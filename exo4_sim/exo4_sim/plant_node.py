@@ -17,8 +17,9 @@ Modes (`mode`, read-only):
 
 - lockstep: the plant publishes sample k, then waits until every `barrier_topics` topic
   has delivered the message stamped t_k (by default hw/drive_command, whose i_r it
-  applies, and the planner's joint_reference: the reference of tick k is then in before
-  sample k+1 exists, so the current loop uses it at k+1 whatever the delivery order);
+  applies, the planner's joint_reference - the reference of tick k is then in before
+  sample k+1 exists - and current_command, so that the current loop cannot fall behind
+  while drive_io answers a stopped drive without it);
   then it advances one t_s with that i_r held and publishes sample k+1.  The graph then
   computes exactly what the in-process runner (exo4_sim.experiments) computes, and the
   simulation runs as fast as the graph answers.  If a barrier has not completed after
@@ -63,6 +64,7 @@ from geometry_msgs.msg import PointStamped
 from numpy.typing import NDArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -77,8 +79,8 @@ from .perturbation import PlantPerturbation
 from .plant import Plant, RawSensors
 from .trials import Trial, idle_trial, kuka_trial, step_trial
 
-__all__ = ["NODE_NAME", "MODES", "TRIALS", "BARRIER_TYPES", "TRIAL_DONE", "PlantNodeParams",
-           "PlantNode", "parameter_specs", "make_trial", "main"]
+__all__ = ["NODE_NAME", "MODES", "TRIALS", "BARRIER_TYPES", "DEFAULT_BARRIER", "TRIAL_DONE",
+           "WRITER_QOS", "PlantNodeParams", "PlantNode", "parameter_specs", "make_trial", "main"]
 
 NODE_NAME = "plant"
 MODES = ("lockstep", "free_running")
@@ -92,6 +94,17 @@ BARRIER_TYPES: Mapping[str, type] = {
     topics.JOINT_REFERENCE: JointTrajectory,
     topics.CURRENT_COMMAND: JointState,
 }
+# Every node of the loop answers each sample before the next one exists, so none can lag
+# behind and lose samples from its (keep-last) queue: with the drives stopped drive_io
+# answers at once, and only current_command keeps the current loop in step.
+DEFAULT_BARRIER = (topics.DRIVE_COMMAND, topics.JOINT_REFERENCE, topics.CURRENT_COMMAND)
+# The loop QoS with a deep WRITER history.  A reliable keep-last writer drops a sample
+# from its history when `depth` newer ones follow before every reader has acknowledged
+# it, so a trial_recorder starved of CPU for 5 ms (LOOP_QOS depth 5 at 1 kHz) loses
+# samples (measured: 16 in a row on hw/joint_raw on the 2-core machine).  1000 = 1 s of
+# slack; compatible with every LOOP_QOS reader, whose own depth still bounds its queue.
+WRITER_QOS = QoSProfile(reliability=LOOP_QOS.reliability, history=LOOP_QOS.history,
+                        depth=1000, durability=LOOP_QOS.durability)
 _CHECK_PERIOD = 0.02   # s, steady clock: lockstep timeout and autostart checks
 _WARN_EVERY = 2.0      # s, at most one timeout warning per this wall time
 
@@ -133,7 +146,7 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
                   read_only=True),
         ParamSpec("substeps", 4, "integration sub-steps per control period [-]",
                   bounds=(1, 100), read_only=True),
-        ParamSpec("barrier_topics", (topics.DRIVE_COMMAND, topics.JOINT_REFERENCE),
+        ParamSpec("barrier_topics", DEFAULT_BARRIER,
                   "lockstep: topics whose message stamped t_k must be in before the plant "
                   "leaves sample k; hw/drive_command supplies i_r and should be one [-]",
                   choices=tuple(BARRIER_TYPES), any_length=True, read_only=True),
@@ -281,10 +294,10 @@ class PlantNode(Node):
         self._human = PointStamped()
         self._human.header.frame_id = "base"
         self._clock_msg = ClockMsg()
-        self._joint_pub = self.create_publisher(JointState, topics.JOINT_RAW, LOOP_QOS)
-        self._support_pub = self.create_publisher(JointState, topics.SUPPORT_RAW, LOOP_QOS)
+        self._joint_pub = self.create_publisher(JointState, topics.JOINT_RAW, WRITER_QOS)
+        self._support_pub = self.create_publisher(JointState, topics.SUPPORT_RAW, WRITER_QOS)
         self._human_pub = self.create_publisher(PointStamped, topics.TRUE_HUMAN_POSITION,
-                                                LOOP_QOS)
+                                                WRITER_QOS)
         self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, CLOCK_QOS)
         self._done_pub = self.create_publisher(Bool, TRIAL_DONE, LATCHED_QOS)
         self._subs = {}
@@ -294,7 +307,8 @@ class PlantNode(Node):
             if topic != topics.DRIVE_COMMAND:
                 self._subs[topic] = self.create_subscription(
                     BARRIER_TYPES[topic], topic, partial(self._on_barrier, topic), LOOP_QOS)
-        self.create_subscription(Bool, topics.DRIVE_ENABLE, self._on_enable, LATCHED_QOS)
+        self._enable_sub = self.create_subscription(Bool, topics.DRIVE_ENABLE, self._on_enable,
+                                                    LATCHED_QOS)
         self.create_service(Trigger, "~/start", self._srv_start)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(_CHECK_PERIOD, self._check, clock=steady)
@@ -532,8 +546,20 @@ class PlantNode(Node):
             "commands": self.commands, "bad_commands": self.bad_commands,
             "timeouts": self.timeouts, "drives_enabled": self.plant.drive_enabled,
             "k_s_la": self._k_now["la"], "k_s_ua": self._k_now["ua"],
-            "done": self._done,
+            "done": self._done, **self.matched(),
         })
+
+    def matched(self) -> dict[str, int]:
+        """DDS matches per topic: 'subscribers <topic>' of each output, 'publishers
+        <topic>' of each input (bringup waits for them before ~/start)."""
+        out = {f"subscribers {topic}": pub.get_subscription_count()
+               for topic, pub in ((topics.JOINT_RAW, self._joint_pub),
+                                  (topics.SUPPORT_RAW, self._support_pub),
+                                  (topics.TRUE_HUMAN_POSITION, self._human_pub))}
+        for topic, sub in self._subs.items():
+            out[f"publishers {topic}"] = sub.get_publisher_count()
+        out[f"publishers {topics.DRIVE_ENABLE}"] = self._enable_sub.get_publisher_count()
+        return out
 
 
 def main(args: list[str] | None = None) -> int:

@@ -55,6 +55,7 @@ class Rig:
         self.human = MessageLog(p, PointStamped, topics.TRUE_HUMAN_POSITION)
         self.done = MessageLog(p, Bool, TRIAL_DONE, qos=LATCHED_QOS)
         self.cmd = p.create_publisher(JointState, topics.DRIVE_COMMAND, LOOP_QOS)
+        self.loop_cmd = p.create_publisher(JointState, topics.CURRENT_COMMAND, LOOP_QOS)
         self.ref = p.create_publisher(JointTrajectory, topics.JOINT_REFERENCE, LOOP_QOS)
         self.enable = p.create_publisher(Bool, topics.DRIVE_ENABLE, LATCHED_QOS)
 
@@ -70,6 +71,12 @@ class Rig:
         m.effort = [float(v) for v in i_r]
         self.cmd.publish(m)
 
+    def answer_current_command(self, stamp_ns: int) -> None:
+        m = JointState()
+        set_stamp_ns(m.header.stamp, stamp_ns)
+        m.effort = [0.0] * 4
+        self.loop_cmd.publish(m)
+
     def answer_reference(self, stamp_ns: int) -> None:
         m = JointTrajectory()
         set_stamp_ns(m.header.stamp, stamp_ns)
@@ -81,6 +88,7 @@ class Rig:
         n = len(self.raw)
         ns = to_nanoseconds(self.raw.last.header.stamp)
         self.answer_command(ns, i_r)
+        self.answer_current_command(ns)
         self.answer_reference(ns)
         self.ros.wait_for(lambda: len(self.raw) > n or bool(self.done.messages
                                                             and self.done.last.data),
@@ -105,6 +113,7 @@ def test_start_waits_for_the_graph_and_names_what_is_missing() -> None:
         assert not ok
         for part in ("subscriber of hw/joint_raw", "subscriber of hw/support_raw",
                      "publisher of hw/drive_command", "publisher of joint_reference",
+                     "publisher of current_command",
                      "hw/drive_enable message"):
             assert part in reason, reason
         probe = ros.node("probe")
@@ -131,8 +140,9 @@ def test_lockstep_waits_for_every_barrier_and_matches_the_numpy_plant() -> None:
     with InProcessRos() as ros:
         rig = Rig(ros)
         rig.connect()
-        # Only the command of sample 0: the plant must not advance.
+        # Only the commands of sample 0: the plant must not advance.
         rig.answer_command(0, commands[0])
+        rig.answer_current_command(0)
         ros.spin_some(50)
         assert len(rig.raw) == 1 and rig.node.steps == 0, "advanced without joint_reference"
         # A reference for another stamp does not complete the barrier either.
@@ -141,7 +151,14 @@ def test_lockstep_waits_for_every_barrier_and_matches_the_numpy_plant() -> None:
         assert len(rig.raw) == 1, "advanced on a joint_reference of the wrong stamp"
         rig.answer_reference(0)
         ros.wait_for(lambda: len(rig.raw) == 2, 5.0, "sample 1")
-        for i_r in commands[1:]:
+        # Sample 1: drive_command and joint_reference but no current_command yet.
+        rig.answer_command(MS, commands[1])
+        rig.answer_reference(MS)
+        ros.spin_some(50)
+        assert len(rig.raw) == 2, "advanced without current_command"
+        rig.answer_current_command(MS)
+        ros.wait_for(lambda: len(rig.raw) == 3, 5.0, "sample 2")
+        for i_r in commands[2:]:
             rig.answer(i_r)
         assert len(rig.raw) == len(expected)
         for k, (msg, exp) in enumerate(zip(rig.raw.messages, expected, strict=True)):

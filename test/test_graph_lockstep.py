@@ -1,0 +1,211 @@
+"""Layer 3: the whole simulated graph over DDS in lockstep, against the in-process runner.
+
+One graph run (module fixture): plant, drive_io, support_sensing, planner, current_loop
+and trial_recorder as separate processes on an isolated ROS domain (exo4_sim.bringup's
+SimGraph), the KUKA trial for DURATION s of plant time at k_s_la = 1245 N/m, seed 0,
+sensor noise on, the default plant mismatch.  The bag it records is then read with
+rosbags and checked three ways:
+
+1. closed loop: the lower-arm force stays under FORCE_BOUND (the ISO/TS 15066 protective
+   limit of rig.yaml, 160 N) with no stop, and x_hat_h_la follows the KUKA circle within
+   CIRCLE_TOL once the ramp is over;
+2. the graph equals exo4_sim.experiments.closed_loop.ClosedLoop run in one process with
+   the same trial, seed and parameters: q, dq, tau_L, both forces, i_r and the
+   planner's q_r agree within GRAPH_TOL = 1e-9 (float64 crosses CDR exactly; the
+   tolerance only allows for the 1e-16 relative difference between the stamp-based and
+   the float-time sample interval the two feed the velocity filter), the current loop's
+   own i_r within I_R_CMD_TOL = 1e-6 V (see there);
+3. the bag round-trips: every loop topic is there with exactly one message per lockstep
+   sample (the count the plant reports), with the trial metadata and the parameter
+   snapshot.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from exo4_description.model import ExoModel
+from exo4_sim.bringup import SimGraph, TrialOptions, sim_graph
+from exo4_sim.experiments.closed_loop import ClosedLoop, Recording
+from exo4_sim.experiments.driver_chain import DriverChain
+from exo4_sim.plant_node import make_trial
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from exo4_control import CurrentLoop, CurrentLoopParams, Planner, PlannerParams
+from exo4_description import topics
+from exo4_description.config import load_rig
+from exo4_sim import Plant, PlantPerturbation
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(240)]
+
+DURATION = 4.0        # s of plant time: the 0.5 s rest, the 1 s ramp and 2.5 s of circle
+K_S_LA = 1245.0       # N/m
+SEED = 0
+FORCE_BOUND = 160.0   # N, rig.yaml supports.lower_arm.force_limit (ISO/TS 15066)
+CIRCLE_TOL = 0.010    # m, distance of x_hat_h_la to the KUKA circle after the ramp
+GRAPH_TOL = 1e-9      # graph vs in-process runner, absolute (rad, rad/s, Nm, N, V)
+# except the current loop's raw output: its DOB inverts the drive model (G_T^-1, a
+# differentiator), which lifts the 1e-16 relative sample-interval difference (drive_io:
+# integer-ns stamps; DriverChain: t_k - t_k-1 of float times) to ~1e-8 V (measured
+# 5.3e-8 V after the supervisor stopped the drives and the arm fell freely).
+I_R_CMD_TOL = 1e-6    # V
+RIG = load_rig()
+NS = "/exo4"
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+def read_bag(bag: Path) -> dict[str, list[tuple[int, Any]]]:
+    """topic -> [(header stamp ns or bag time, message)] for every topic of the bag."""
+    out: dict[str, list[tuple[int, Any]]] = {}
+    with Reader(bag) as reader:
+        for conn, t, raw in reader.messages():
+            msg = TYPESTORE.deserialize_cdr(raw, conn.msgtype)
+            header = getattr(msg, "header", None)
+            stamp = t if header is None else header.stamp.sec * 10**9 + header.stamp.nanosec
+            out.setdefault(conn.topic, []).append((stamp, msg))
+    return out
+
+
+def by_tick(msgs: list[tuple[int, Any]], field: Any) -> dict[int, np.ndarray]:
+    """tick index (stamp / t_s) -> the field's values."""
+    t_s_ns = int(round(RIG.t_s * 1e9))
+    return {stamp // t_s_ns: np.asarray(field(m), dtype=np.float64) for stamp, m in msgs}
+
+
+def in_process_run() -> Recording:
+    """ClosedLoop with the same trial, seed, mismatch and parameters as the graph."""
+    model = ExoModel(RIG)
+    trial = make_trial("kuka", model=model, kuka_turns=2.0)
+    plant = Plant(RIG, trial=trial, k_s_la=[K_S_LA] * 3, k_s_ua=RIG.upper_arm.k_s,
+                  perturbation=PlantPerturbation.default(), seed=SEED, noise=True)
+    planner = Planner(ExoModel(RIG), PlannerParams.from_rig(RIG, k_hat_s_la=[K_S_LA] * 3),
+                      t_s=RIG.t_s)
+    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
+    return ClosedLoop(plant, planner, loop, DriverChain(RIG)).run(DURATION)
+
+
+@pytest.fixture(scope="module")
+def graph_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    base = tmp_path_factory.mktemp("graph_lockstep")
+    bag = base / "bag"
+    opts = TrialOptions(label="kuka_lockstep", trial="kuka", duration=DURATION,
+                        k_s_la=K_S_LA, seed=SEED, noise=True, record=True, bag=bag)
+    with SimGraph(sim_graph(opts), run_dir=base / "logs", namespace=NS) as graph:
+        graph.wait_connected(90.0)
+        graph.start_plant(20.0)
+        graph.wait_outputs(30.0)
+        graph.wait_done(timeout=200.0)
+        status = dict(graph.plant_status())
+        codes = graph.stop()
+        logs = {name: child.output() for name, child in graph.children.items()}
+    assert all(code == 0 for code in codes.values()), (codes, logs)
+    return {"bag": bag, "status": status, "messages": read_bag(bag), "logs": logs}
+
+
+@pytest.fixture(scope="module")
+def runner() -> Recording:
+    return in_process_run()
+
+
+def test_closed_loop_kuka_force_bounded_and_estimate_follows_the_circle(
+        graph_run: dict[str, Any]) -> None:
+    """Over DDS in lockstep the trial runs to the end without a stop or a lockstep
+    timeout, |f_h_la| < FORCE_BOUND throughout, and x_hat_h_la stays within CIRCLE_TOL
+    of the KUKA circle after the ramp."""
+    status, msgs = graph_run["status"], graph_run["messages"]
+    assert int(status["timeouts"]) == 0
+    assert float(status["sim_time"]) == pytest.approx(DURATION)
+    assert "drives stopped" not in graph_run["logs"]["drive_io"], graph_run["logs"]["drive_io"]
+    f = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z]
+                  for _, m in msgs[f"{NS}/{topics.LOWER_ARM_FORCE}"]])
+    f_abs = np.linalg.norm(f, axis=1)
+    assert f_abs.max() < FORCE_BOUND, f"max |f_h_la| = {f_abs.max():.1f} N"
+    trial = make_trial("kuka", model=ExoModel(RIG))
+    circle = trial.motion
+    assert circle is not None
+    est = msgs[f"{NS}/{topics.HUMAN_POSITION_ESTIMATE}"]
+    t_after = circle.t0 + circle.ramp  # type: ignore[attr-defined]
+    dist = []
+    for stamp, m in est:
+        if stamp * 1e-9 < t_after:
+            continue
+        x = np.array([m.point.x, m.point.y, m.point.z])
+        d = x - circle.centre  # type: ignore[attr-defined]
+        in_plane = np.array([d @ circle.e1, d @ circle.e2])  # type: ignore[attr-defined]
+        normal = d - in_plane[0] * circle.e1 - in_plane[1] * circle.e2  # type: ignore[attr-defined]
+        dist.append(math.hypot(np.linalg.norm(in_plane) - circle.radius,  # type: ignore[attr-defined]
+                               float(np.linalg.norm(normal))))
+    assert len(dist) > 1000
+    assert max(dist) < CIRCLE_TOL, f"x_hat_h_la is up to {max(dist) * 1e3:.2f} mm off the circle"
+
+
+def test_graph_equals_the_in_process_runner(graph_run: dict[str, Any],
+                                            runner: Recording) -> None:
+    """Same trial, seed and parameters: the graph's signals equal ClosedLoop's, tick by
+    tick, within GRAPH_TOL."""
+    msgs = graph_run["messages"]
+    n = runner.n
+    pairs = {
+        "q": (by_tick(msgs[f"{NS}/{topics.JOINT_STATES}"], lambda m: m.position), runner.q),
+        "dq": (by_tick(msgs[f"{NS}/{topics.JOINT_STATES}"], lambda m: m.velocity), runner.dq),
+        "tau_L": (by_tick(msgs[f"{NS}/{topics.JOINT_STATES}"], lambda m: m.effort),
+                  runner.tau_L),
+        "f_e_la": (by_tick(msgs[f"{NS}/{topics.LOWER_ARM_FORCE}"],
+                           lambda m: (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z)),
+                   runner.f_e_la),
+        "f_e_ua": (by_tick(msgs[f"{NS}/{topics.UPPER_ARM_FORCE}"],
+                           lambda m: (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z)),
+                   runner.f_e_ua),
+        "i_r_cmd": (by_tick(msgs[f"{NS}/{topics.CURRENT_COMMAND}"], lambda m: m.effort),
+                    runner.i_r_cmd),
+        "i_r": (by_tick(msgs[f"{NS}/{topics.DRIVE_COMMAND}"], lambda m: m.effort), runner.i_r),
+        "q_r_next": (by_tick(msgs[f"{NS}/{topics.JOINT_REFERENCE}"],
+                             lambda m: m.points[0].positions), runner.q_r_next),
+        "x_hat_h_la": (by_tick(msgs[f"{NS}/{topics.HUMAN_POSITION_ESTIMATE}"],
+                               lambda m: (m.point.x, m.point.y, m.point.z)),
+                       runner.x_hat_h_la),
+    }
+    worst = {}
+    for name, (graph, expected) in pairs.items():
+        ticks = sorted(graph)
+        assert ticks[:n] == list(range(n)), f"{name}: ticks missing in the graph's bag"
+        got = np.array([graph[k] for k in range(n)])
+        worst[name] = float(np.max(np.abs(got - expected)))
+    print("graph vs in-process runner, max abs difference:", worst)
+    assert all(v <= (I_R_CMD_TOL if k == "i_r_cmd" else GRAPH_TOL)
+               for k, v in worst.items()), worst
+
+
+def test_the_bag_round_trips_with_every_topic_counts_metadata_and_parameters(
+        graph_run: dict[str, Any]) -> None:
+    """Every loop topic has exactly one message per lockstep sample (the plant's count),
+    the metadata says what was run, the snapshot holds every node's parameters."""
+    msgs, status = graph_run["messages"], graph_run["status"]
+    samples = int(status["samples_published"])
+    assert samples == int(round(DURATION / RIG.t_s)) + 1
+    for t in topics.LOOP_TOPICS:
+        name = t if t.startswith("/") else f"{NS}/{t}"
+        assert name in msgs, f"{name} missing from the bag"
+        if t != topics.DIAGNOSTICS:
+            assert len(msgs[name]) == samples, f"{name}: {len(msgs[name])} != {samples}"
+            stamps = [s for s, _ in msgs[name]]
+            assert stamps == sorted(stamps) and len(set(stamps)) == samples, name
+    meta = json.loads(msgs[f"{NS}/trial/metadata"][-1][1].data)
+    assert meta["stiffness"] == K_S_LA and meta["seed"] == SEED
+    assert meta["trial_type"] == "kuka_circle" and meta["compensator"] == "dob_dltc"
+    assert meta["impedance"] == float(RIG.planner.m_vd[0]) and "software_version" in meta
+    snapshot = json.loads(msgs[f"{NS}/trial/parameters"][-1][1].data)
+    nodes = snapshot["nodes"]
+    for node in ("plant", "drive_io", "support_sensing", "planner", "current_loop"):
+        assert f"{NS}/{node}" in nodes, sorted(nodes)
+    assert nodes[f"{NS}/planner"]["k_hat_s_la"] == [K_S_LA] * 3
+    assert nodes[f"{NS}/plant"]["k_s_la"] == [K_S_LA] * 3
+    assert nodes[f"{NS}/current_loop"]["mode"] == "dob_dltc"
+    with Reader(graph_run["bag"]) as reader:
+        assert reader.message_count == sum(len(v) for v in msgs.values())
