@@ -31,6 +31,7 @@ def main(ticks: int = 20000) -> None:
     rng = np.random.default_rng(0)
     t_p = np.zeros(ticks)
     t_c = np.zeros(ticks)
+    cpu0 = time.process_time()
     for k in range(ticks):
         phase = 2 * np.pi * 0.16 * k * rig.t_s
         q = q0 + 0.05 * np.sin(phase + np.arange(4))
@@ -44,10 +45,13 @@ def main(ticks: int = 20000) -> None:
         loop.step(tau_L, dq, out.q_r, q)
         c = time.perf_counter_ns()
         t_p[k], t_c[k] = (b - a) / 1e3, (c - b) / 1e3
+    cpu = (time.process_time() - cpu0) / ticks * 1e6
     warm = ticks // 10
     for name, x in (("planner", t_p[warm:]), ("current loop", t_c[warm:]),
                     ("both", t_p[warm:] + t_c[warm:])):
         print(f"{name:13s} median {np.median(x):7.1f} us   p99 {np.percentile(x, 99):7.1f} us")
+    print(f"process CPU time per tick (both cores' calls + the benchmark's own input "
+          f"generation): {cpu:.1f} us")
 
 
 if __name__ == "__main__":

@@ -101,6 +101,10 @@ class TruePlant:
                 self.W[c, k] = powers[sub - 1 - k] @ GL
         self.eta = np.array([d.eta for d in self.drives])
         self.x = np.zeros((n, 5))
+        # Block-diagonal lifted matrices: one (5n x 5n) product per tick.
+        self._Phi_blk = np.zeros((5 * n, 5 * n))
+        for c in range(n):
+            self._Phi_blk[5 * c:5 * c + 5, 5 * c:5 * c + 5] = self.Phi[c]
 
     def disturbance_effect(self, tau_L: Callable[[Vec], Vec], n_ticks: int, *,
                            chunk: int = 500) -> Vec:
@@ -119,7 +123,8 @@ class TruePlant:
 
     def step(self, i_r: Vec, dx: Vec) -> None:
         """Advance one tick with i_r held and the precomputed disturbance increment dx."""
-        self.x = np.einsum("nij,nj->ni", self.Phi, self.x) + self.G_i * i_r[:, None] + dx
+        x = self._Phi_blk @ self.x.ravel()
+        self.x = x.reshape(-1, 5) + self.G_i * i_r[:, None] + dx
 
     @property
     def q(self) -> Vec:

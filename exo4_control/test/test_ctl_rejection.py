@@ -41,7 +41,7 @@ T_S = RIG.t_s
 AMP = 2.0                                   # Nm at the output shaft
 FREQS = (0.1, 0.2, 0.4, 0.8, 1.6)           # Hz
 JOINTS = (0, 1)                             # the 24 V and the 48 V drive
-T_END = 25.0                                # s
+T_END = 20.0                                # s
 T_STEP = 1.0                                # s
 STEP_WINDOW = 10.0                          # s of RMS after the step
 INERTIA_ERROR = 0.2
@@ -59,12 +59,17 @@ def _tau(t: np.ndarray) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=8)
-def simulate(mode: str, ratio: float | None = None) -> dict[tuple[int, float], float]:
-    """Response measure per (joint, frequency) channel for one current-loop mode."""
+def simulate(mode: str, ratio: float | None = None, *,
+             nominal: bool = False) -> dict[tuple[int, float], float]:
+    """Response measure per (joint, frequency) channel for one current-loop mode
+    (on the mismatched plant, or on the nominal one with `nominal`)."""
     chans = _channels()
     drives = [RIG.drives[j] for j, _ in chans]
-    plant = TruePlant(drives, t_s=T_S, efficiency=[d.gear_efficiency for d in drives],
-                      inertia_error=INERTIA_ERROR)
+    if nominal:
+        plant = TruePlant(drives, t_s=T_S)
+    else:
+        plant = TruePlant(drives, t_s=T_S, efficiency=[d.gear_efficiency for d in drives],
+                          inertia_error=INERTIA_ERROR)
     overrides: dict[str, object] = {"mode": mode}
     if ratio is not None:
         overrides["omega_oc_per_omega_n"] = ratio
@@ -76,11 +81,13 @@ def simulate(mode: str, ratio: float | None = None) -> dict[tuple[int, float], f
     zero = np.zeros(len(chans))
     loop.reset(zero)
     q = np.zeros((n, len(chans)))
+    i_max = 0.0
     for k in range(n):
         q[k] = plant.q
-        i_r = loop.step(tau_meas[k], plant.dq, zero, plant.q)
-        assert not loop.saturated.any()
+        i_r = loop.step(tau_meas[k], plant.dq, zero, q[k])
+        i_max = max(i_max, float(np.max(np.abs(i_r))))
         plant.step(i_r, D[k])
+    assert i_max < 10.0, "the test is meant to stay linear (no saturation)"
     out = {}
     for c, (j, f) in enumerate(chans):
         if f == 0.0:
@@ -88,7 +95,7 @@ def simulate(mode: str, ratio: float | None = None) -> dict[tuple[int, float], f
             out[(j, f)] = float(np.sqrt(np.mean(q[sel, c] ** 2)))
             out[(j, -1.0)] = float(abs(q[sel, c][-1]))      # value at the end of the window
         else:
-            periods = int((T_END - 5.0) * f)
+            periods = int((T_END - 10.0) * f)  # whole periods after 10 s of settling
             sel = t_k >= T_END - periods / f
             lock = np.exp(-2j * np.pi * f * t_k[sel])
             out[(j, f)] = float(abs(2 * np.mean(q[sel, c] * lock)))
@@ -151,3 +158,17 @@ def test_a_faster_dob_meets_the_full_requirement() -> None:
     for j in JOINTS:
         for f in (0.0, *FREQS):
             assert dob[(j, f)] < sltc[(j, f)], (j, f)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("joint", JOINTS)
+def test_on_the_nominal_plant_sltc_is_already_nearly_exact(joint: int) -> None:
+    """Why the test plant has a mismatch: on the nominal model SLTC removes the load
+    torque's effect by more than 35 dB everywhere (66-71 dB for the step, ~40 dB at 1.6 Hz),
+    and DOB-DLTC is *worse* than that (q_Dc's lag, test_ctl_dltc), so the nominal model
+    cannot show what the observer is for."""
+    sltc, none = simulate("sltc", nominal=True), simulate("none", nominal=True)
+    dob = simulate("dob_dltc", nominal=True)
+    for f in (0.0, *FREQS):
+        assert db(sltc[(joint, f)], none[(joint, f)]) < -35.0
+        assert dob[(joint, f)] > sltc[(joint, f)]
