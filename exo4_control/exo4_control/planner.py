@@ -22,7 +22,9 @@ so that q_r cannot run away: the clamps are the joint ranges of Table C4 and the
 supervision limit joints.dq_max of rig.yaml.  Section 4.2's "lack of initial
 conditions" is answered by starting from the measured state: `reset(q, dq)` sets
 q_r = q, dq_r = dq, and the x_hat_h filter is started at the first estimate with
-the support's velocity J_v_la dq, so enabling or re-enabling gives no jump.
+the support's velocity J_v_la dq, so enabling or re-enabling gives no jump.  A planner
+that was never reset resets itself at its first good tick; until then its outputs are
+flagged invalid and q_r is meaningless.
 
 The filtered estimate p (not the raw x_hat_h_la) is used in x_d so that x_d, dx_d and
 xdd_d are exact derivatives of one another; with ideal tracking the error then obeys
@@ -140,6 +142,7 @@ class Planner:
         self._zero3 = np.zeros(3)
         self._q_r = model.mid_range()
         self._dq_r = np.zeros(4)
+        self._started = False                  # the first good tick resets from it
         self._needs_init = True
         self._last: PlannerOutput | None = None
 
@@ -184,6 +187,7 @@ class Planner:
                                     f"q={qv.tolist()}, dq={dqv.tolist()}")
         self._dq_r[:] = np.clip(dqv, -self._dq_max, self._dq_max)
         self._q_r[:] = np.clip(qv, self._q_min, self._q_max)
+        self._started = True
         self._needs_init = True
         self._last = None
 
@@ -245,6 +249,9 @@ class Planner:
         J = kin.J_v_la
         if not _is_rotation(R):
             return self._hold()
+        if not self._started:
+            # Never reset: start from this measured state rather than from mid-range.
+            self.reset(qv, dqv)
         if self.blending:
             self._advance_blend()
 

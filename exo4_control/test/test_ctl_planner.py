@@ -313,3 +313,15 @@ def test_fast_resolution_equals_the_svd_one() -> None:
                                        atol=1e-10 * (1 + np.abs(res.J_pinv @ xdd).max()))
             np.testing.assert_allclose(null, res.N @ xi, atol=1e-10 * (1 + np.abs(xi).max()))
             assert sigma == pytest.approx(res.sigma[2], rel=1e-8, abs=1e-12)
+
+
+def test_a_planner_never_reset_starts_from_the_first_good_measurement() -> None:
+    """Without reset(), the first valid tick starts from the measured state (no jump to
+    mid-range); before it, outputs are flagged invalid."""
+    planner = _planner()
+    q = MODEL.mid_range() + np.array([0.2, -0.1, 0.3, -0.2])
+    bad = planner.step(np.full(4, np.nan), np.zeros(4), np.zeros(3), np.zeros(3))
+    assert not bad.valid
+    out = planner.step(q, np.zeros(4), np.zeros(3), np.zeros(3))
+    assert out.valid
+    assert np.max(np.abs(out.q_r - q)) < 1e-4
