@@ -57,7 +57,8 @@ from .errors import SimError
 from .plant_node import DEFAULT_BARRIER
 
 __all__ = ["BringupError", "NodeSpec", "TrialOptions", "TrialResult", "SimGraph",
-           "sim_graph", "run_trial", "package_share", "installed_launcher", "main"]
+           "sim_graph", "run_trial", "package_share", "installed_launcher", "installed_share",
+           "main"]
 
 DEMO_STIFFNESS = (1245.0, 312.0)   # N/m: the reference and a soft support [paper Table 2]
 DEMO_TURNS = 3.0
@@ -202,11 +203,18 @@ _LOOP_IN_PLANNER = (topics.JOINT_STATES, topics.UPPER_ARM_FORCE, topics.LOWER_AR
                     topics.DRIVE_ENABLE)
 
 
-def sim_graph(opts: TrialOptions) -> tuple[NodeSpec, ...]:
-    """The node set of one simulated trial (recorder first when recording)."""
-    sim = (package_share("exo4_sim") / "config" / "sim.yaml",)
-    control = (package_share("exo4_control") / "config" / "control.yaml",)
-    drivers = (package_share("exo4_drivers") / "config" / "drivers.yaml",)
+def installed_share(install_base: Path) -> Callable[[str], Path]:
+    """The share directories of a colcon install (install/<pkg>/share/<pkg>)."""
+    return lambda package: Path(install_base) / package / "share" / package
+
+
+def sim_graph(opts: TrialOptions, *,
+              share: Callable[[str], Path] = package_share) -> tuple[NodeSpec, ...]:
+    """The node set of one simulated trial (recorder first when recording); `share`
+    finds each package's share directory (for its config/*.yaml)."""
+    sim = (share("exo4_sim") / "config" / "sim.yaml",)
+    control = (share("exo4_control") / "config" / "control.yaml",)
+    drivers = (share("exo4_drivers") / "config" / "drivers.yaml",)
     for f in sim + control + drivers:
         if not f.is_file():
             raise BringupError(f"missing parameter file {f}")
