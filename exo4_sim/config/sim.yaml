@@ -24,5 +24,6 @@
     hold_at_start: false                             # true: drives already holding the arm at t = 0
     autostart: true                                  # start by itself once connected; bringup sets false and calls ~/start
     start_delay: 1.0                                 # s wall after the graph looks connected
+    clock_every: 10                                  # /clock every 10th sample (100 Hz plant time): ~20 % faster lockstep
     on_end: hold                                     # hold | exit
     diagnostics_period: 0.5                          # s

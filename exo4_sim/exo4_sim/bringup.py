@@ -188,7 +188,17 @@ class TrialOptions:
         """What the recorder stores as trial metadata."""
         from exo4_description.config import load_rig
         rig = load_rig()
-        return {"stiffness": self.k_s_la,
+        extra: dict[str, Any] = {}
+        if self.trial == "kuka":
+            # The KUKA circle the plant plays (analysis: Fig. 15 reference, tracking error).
+            from exo4_description.model import ExoModel
+
+            from .plant_node import make_trial
+            circle = make_trial("kuka", model=ExoModel(rig), kuka_turns=self.kuka_turns).motion
+            extra["reference_circle"] = {
+                "center": [float(v) for v in circle.centre],  # type: ignore[union-attr]
+                "radius": float(circle.radius), "plane": "xz"}  # type: ignore[union-attr]
+        return {**extra, "stiffness": self.k_s_la,
                 "k_hat_s_la": self.k_s_la if self.k_hat_s_la is None else self.k_hat_s_la,
                 "impedance": float(rig.planner.m_vd[0]) if self.m_vd is None else self.m_vd,
                 "compensator": (rig.current_loop.mode if self.compensator is None
@@ -670,7 +680,7 @@ class SimGraph:
 
     def wait_done(self, *, timeout: float | None = None, stall_timeout: float = 30.0,
                   progress: Callable[[dict[str, str]], None] | None = None,
-                  progress_period: float = 2.0) -> None:
+                  progress_period: float = 5.0) -> None:
         """Until trial/done; progress(plant status) every progress_period s; BringupError
         when the plant's time has not moved for stall_timeout s or after `timeout`."""
         start = time.monotonic()

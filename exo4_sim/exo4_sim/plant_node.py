@@ -161,6 +161,10 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
                   "connected; false: wait for ~/start [bool]", read_only=True),
         ParamSpec("start_delay", 1.0, "autostart: wall time between the graph looking "
                   "connected and the first sample [s]", bounds=(0.0, 60.0), read_only=True),
+        ParamSpec("clock_every", 10, "publish /clock with every n-th sample (the nodes on "
+                  "use_sim_time only stamp diagnostics and logs with it; every /clock message "
+                  "is a callback in each of them) [samples]", bounds=(1, 1000),
+                  read_only=True),
         ParamSpec("on_end", "hold", "at the end of the trial: hold (stay up, idle) or exit "
                   "[-]", choices=("hold", "exit"), read_only=True),
         ParamSpec("diagnostics_period", 0.5, "period of /diagnostics [s]",
@@ -189,6 +193,7 @@ class PlantNodeParams:
     hold_at_start: bool
     autostart: bool
     start_delay: float
+    clock_every: int
     on_end: str
     diagnostics_period: float
 
@@ -216,6 +221,7 @@ class PlantNodeParams:
                    lockstep_timeout=float(v["lockstep_timeout"]),
                    hold_at_start=bool(v["hold_at_start"]),
                    autostart=bool(v["autostart"]), start_delay=float(v["start_delay"]),
+                   clock_every=int(v["clock_every"]),
                    on_end=str(v["on_end"]), diagnostics_period=float(v["diagnostics_period"]))
 
 
@@ -258,6 +264,7 @@ class PlantNode(Node):
                            perturbation=perturbation, seed=p.seed, noise=p.noise,
                            substeps=p.substeps, drive_enabled=False)
         self._t_s_ns = int(round(p.t_s * 1e9))
+        self._clock_every = p.clock_every
         duration = p.duration if p.duration > 0 else (
             math.inf if p.trial == "none" else self.trial.duration)
         self.duration = duration
@@ -402,9 +409,10 @@ class PlantNode(Node):
         sr = self._support_raw
         set_stamp_ns(sr.header.stamp, ns)
         sr.effort = raw.support_v.tolist()
-        set_stamp_ns(self._clock_msg.clock, ns)
-        # The clock first: a use_sim_time node then already has t_k when the data comes.
-        self._clock_pub.publish(self._clock_msg)
+        if self._k % self._clock_every == 0:
+            set_stamp_ns(self._clock_msg.clock, ns)
+            # The clock first: a use_sim_time node then has t_k when the data comes.
+            self._clock_pub.publish(self._clock_msg)
         x_h = raw.truth.x_h_la
         if self.trial.attach_la:
             hp = self._human
