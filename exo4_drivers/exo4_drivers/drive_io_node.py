@@ -4,9 +4,18 @@ On every raw joint sample (hw/joint_raw from the simulated rig, or the hardware 
 it publishes joint_states at once: q (rad, D-H, eq. 1), dq (rad/s, filtered difference),
 tau_L (Nm), stamped with the raw sample's stamp.  On every current_command (effort = i_r
 in V, stamped with the joint_states stamp it answers) it runs the supervisor (non-finite
-check, saturation at +/-v_c_max, watchdog) and writes hw/drive_command with that stamp.
-While disabled or stopped it answers every raw sample at once with zero i_r, so a
-lockstep plant keeps stepping.  Each raw sample is answered at most once.
+check, saturation at +/-v_c_max, soft walls ahead of the range ends, watchdog) and
+writes hw/drive_command with that stamp.  While disabled or stopped it answers every raw
+sample at once with zero i_r, so a lockstep plant keeps stepping.  Each raw sample is
+answered at most once.
+
+Raw-signal checks before anything is converted (`checks`): non-finite counts or volts
+(always), torque-sensor volts at/beyond +/-analog_range (sensor_out_of_range), a
+torque channel bit-identical for frozen_samples samples while the others change
+(sensor_frozen, see exo4_drivers.supervisor), non-integer counts (encoder_invalid) and
+a stamp that does not advance (sensor_stale).  A sample that fails one is never
+published on joint_states (the controllers see a missing sample, not a wrong one) and
+stops the drives.  See docs/safety.md for the whole policy.
 
 Stops are latched until ~/enable (std_srvs/Trigger), which re-arms only if the cause is
 gone.  Inputs that stop: emergency_stop (std_msgs/Bool, latched, True = stop),
@@ -50,10 +59,26 @@ from exo4_description.config import N_JOINTS, RigConfig, load_rig
 
 from .backend import DaqBackend, HardwareBackend
 from .encoders import EncoderParams, JointEncoders
-from .supervisor import SAMPLE_CHECKS, DriveState, Supervisor, SupervisorParams
+from .supervisor import (
+    ALL_CHECKS,
+    ChannelCheckParams,
+    ChannelMonitor,
+    DriveState,
+    Supervisor,
+    SupervisorParams,
+)
 from .topic_backend import TopicBackend
 from .torque_sensing import TorqueCalibration, tau_from_volts
-from .trips import SENSOR_STALE, WATCHDOG, Trip, parse_protective_stop
+from .trips import (
+    ENCODER_INVALID,
+    NON_FINITE_SENSOR,
+    SENSOR_FROZEN,
+    SENSOR_OUT_OF_RANGE,
+    SENSOR_STALE,
+    WATCHDOG,
+    Trip,
+    parse_protective_stop,
+)
 
 __all__ = ["NODE_NAME", "BACKENDS", "DriveIoParams", "DriveIo", "parameter_specs", "main"]
 
@@ -101,10 +126,21 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
                   bounds=(0.0, 1.0e5)),
         ParamSpec("v_c_max", v_c_max, "|i_r| saturation per joint, the drives' analog "
                   "input range (Sec. 7) [V]", bounds=(1e-3, max(v_c_max))),
-        ParamSpec("checks", tuple(SAMPLE_CHECKS), "enabled sample checks (trip names)",
-                  choices=tuple(SAMPLE_CHECKS), any_length=True),
+        ParamSpec("checks", tuple(ALL_CHECKS), "enabled checks (trip names); "
+                  "non-finite counts/volts are always refused", choices=tuple(ALL_CHECKS),
+                  any_length=True),
         ParamSpec("range_margin", 0.0, "joint_range trips this far outside the Table C4 "
                   "range [rad]", bounds=(0.0, 0.5)),
+        ParamSpec("soft_wall", float(rig.joints.soft_wall), "width of the soft walls ahead "
+                  "of each end of the Table C4 range: i_r towards the end is scaled to 0 at "
+                  "the end (rig.yaml joints.soft_wall_deg); 0 = off [rad]",
+                  bounds=(0.0, 0.5)),
+        ParamSpec("frozen_samples", 20, "sensor_frozen: a torque-sensor channel "
+                  "bit-identical for this many samples while another changes; 0 = off "
+                  "[samples]", bounds=(0, 100_000)),
+        ParamSpec("analog_range", 10.0, "sensor_out_of_range: torque-sensor volts at or "
+                  "beyond +/- this (the conditioned +/-10 V input range, ASSUMPTION of "
+                  "rig.yaml) [V]", bounds=(0.1, 100.0)),
         ParamSpec("dq_trip", tuple(float(v) for v in rig.joints.dq_max), "joint_velocity "
                   "trips above |dq| (rig.yaml joints.dq_max) [rad/s]", bounds=(1e-3, 100.0)),
         ParamSpec("tau_trip", tuple(float(v) for v in rig.joints.tau_rated), "joint_torque "
@@ -136,11 +172,19 @@ class DriveIoParams:
     encoders: EncoderParams
     torque: TorqueCalibration
     supervisor: SupervisorParams
+    torque_checks: ChannelCheckParams
 
     @classmethod
     def from_values(cls, values: Mapping[str, ParamValue], *, rig: RigConfig) -> DriveIoParams:
         def arr(name: str) -> Vec:
             return np.asarray(values[name], dtype=np.float64)
+        checks = tuple(values["checks"])  # type: ignore[arg-type]
+        torque_checks = ChannelCheckParams(
+            names=tuple(f"tau_L_{n}" for n in rig.joints.name),
+            frozen_samples=(int(values["frozen_samples"])  # type: ignore[arg-type]
+                            if SENSOR_FROZEN in checks else 0),
+            analog_range=(float(values["analog_range"])  # type: ignore[arg-type]
+                          if SENSOR_OUT_OF_RANGE in checks else math.inf))
         return cls(
             t_s=float(values["t_s"]),  # type: ignore[arg-type]
             backend=str(values["backend"]), auto_enable=bool(values["auto_enable"]),
@@ -154,8 +198,9 @@ class DriveIoParams:
                 rig, watchdog_periods=int(values["watchdog_periods"]),  # type: ignore[arg-type]
                 range_margin=float(values["range_margin"]),  # type: ignore[arg-type]
                 dq_trip=arr("dq_trip"), tau_trip=arr("tau_trip"), v_c_max=arr("v_c_max"),
-                checks=tuple(values["checks"]),  # type: ignore[arg-type]
-                protective_hold_periods=int(values["protective_hold_periods"])))  # type: ignore[arg-type]
+                checks=checks, soft_wall=float(values["soft_wall"]),  # type: ignore[arg-type]
+                protective_hold_periods=int(values["protective_hold_periods"])),  # type: ignore[arg-type]
+            torque_checks=torque_checks)
 
 
 def cross_rules(values: Mapping[str, ParamValue]) -> str | None:
@@ -182,6 +227,7 @@ class DriveIo(Node):
                                   check=cross_rules, on_change=self._swap_params)
         p = self._p = self._pset.value
         self._encoders = JointEncoders(p.encoders)
+        self._torque_monitor = ChannelMonitor(p.torque_checks)
         self._sup = Supervisor(p.supervisor, enabled=p.auto_enable)
         self._ring = [-1] * _RING          # stamp (ns) of sample k at k % _RING
         self._k = -1
@@ -195,6 +241,7 @@ class DriveIo(Node):
         self.late_commands = 0
         self.ignored_commands = 0
         self.non_finite_samples = 0
+        self.invalid_samples = 0           # failed a raw-signal check: not published
         # Pre-built output: the 1 kHz path only fills numbers and the stamp.
         self._js = JointState()
         self._js.name = list(self._names)
@@ -236,6 +283,7 @@ class DriveIo(Node):
         self._p = new
         self._encoders.params = new.encoders
         self._sup.params = new.supervisor
+        self._torque_monitor.params = new.torque_checks
 
     # --- the 1 kHz path ------------------------------------------------------------
     def _on_sample(self) -> None:
@@ -245,28 +293,43 @@ class DriveIo(Node):
         ns = sample.stamp_ns
         dt = None if self._last_ns is None else (ns - self._last_ns) * 1e-9
         if dt is not None and dt <= 0:
-            self.bad_stamps += 1          # repeated or out-of-order: not a new sample
+            # Repeated or out of order: not a new sample, never published.
+            self.bad_stamps += 1
+            if SENSOR_STALE in self._p.supervisor.checks:
+                periods = (self._last_ns - ns) / (self._p.t_s * 1e9)  # type: ignore[operator]
+                if self._sup.sensor_fault(Trip(
+                        SENSOR_STALE, periods, "periods", sample=self._k,
+                        detail=f"hw/joint_raw stamp {ns} ns does not advance past "
+                               f"{self._last_ns} ns")):
+                    self._stopped(self._sup.trip)  # type: ignore[arg-type]
             return
         k = self._k = self._k + 1
         self._last_ns = ns
         self._ring[k % _RING] = ns
         self._arrival = time.monotonic()
         self._first_sample_seen = True
-        finite = bool(np.isfinite(sample.counts).all() and np.isfinite(sample.volts).all())
-        if finite:
+        raw = self._check_counts(sample.counts)
+        counts_ok = raw is None
+        volts_cause = self._torque_monitor.update(sample.volts)
+        raw = raw or volts_cause
+        if counts_ok:
             q, dq = self._encoders.update(sample.counts, dt)
-            tau_L = tau_from_volts(sample.volts, self._p.torque)
         else:
-            self.non_finite_samples += 1
             self._encoders.reset()
-            q = dq = tau_L = _NAN
-        trip = self._sup.on_sample(k, q, dq, tau_L)
+            q = dq = _NAN
+        tau_L = tau_from_volts(sample.volts, self._p.torque) \
+            if volts_cause is None or volts_cause.name != NON_FINITE_SENSOR else _NAN
+        if raw is not None:
+            self.invalid_samples += 1
+            if raw.name == NON_FINITE_SENSOR:
+                self.non_finite_samples += 1
+        trip = self._sup.on_sample(k, q, dq, tau_L, raw_cause=raw)
         estop = self._backend.estop_active()
         if estop != self._backend_estop:
             self._backend_estop = estop
             if self._sup.emergency_stop("backend", estop):
                 trip = self._sup.trip
-        if finite:
+        if raw is None:
             js = self._js
             set_stamp_ns(js.header.stamp, ns)
             js.position = q.tolist()
@@ -277,6 +340,21 @@ class DriveIo(Node):
             self._stopped(trip)
         elif not self._sup.enabled:
             self._answer_zero()
+
+    def _check_counts(self, counts: Vec) -> Trip | None:
+        """Non-finite (always) or non-integer (encoder_invalid) encoder counts."""
+        finite = np.isfinite(counts)
+        if not finite.all():
+            j = int(np.argmax(~finite))
+            return Trip(NON_FINITE_SENSOR, float(counts[j]), "counts", j,
+                        detail=f"encoder {self._names[j]}")
+        if ENCODER_INVALID in self._p.supervisor.checks:
+            bad = counts != np.floor(counts)
+            if bad.any():
+                j = int(np.argmax(bad))
+                return Trip(ENCODER_INVALID, float(counts[j]), "counts", j,
+                            detail=f"encoder {self._names[j]}: counts must be integers")
+        return None
 
     def _on_command(self, msg: JointState) -> None:
         if len(msg.effort) != N_JOINTS or (msg.name and list(msg.name) != list(self._names)):
@@ -313,8 +391,17 @@ class DriveIo(Node):
     def _stopped(self, trip: Trip) -> None:
         self._backend.disable()
         self._answer_zero()
-        self.get_logger().error(f"drives stopped: {trip.describe()} (sample {trip.sample}); "
-                                f"call ~/enable to re-arm once the cause is gone")
+        self.get_logger().error(f"drives stopped: {trip.describe()} (sample {trip.sample}, "
+                                f"stamp {self.trip_stamp_ns(trip)} ns); call ~/enable to "
+                                f"re-arm once the cause is gone")
+
+    def trip_stamp_ns(self, trip: Trip | None = None) -> int:
+        """Stamp (ns) of the newest raw sample when `trip` (default: the latched one)
+        latched; -1 if none."""
+        trip = trip if trip is not None else self._sup.trip
+        if trip is None or trip.sample < 0 or trip.sample <= self._k - _RING:
+            return -1
+        return self._ring[trip.sample % _RING]
 
     def _trip(self, trip: Trip) -> None:
         if self._sup.trip_now(trip):
@@ -378,6 +465,7 @@ class DriveIo(Node):
     def _health(self) -> Health:
         sup = self._sup
         duty = sup.take_window_saturation_duty()
+        wall = sup.take_window_soft_wall_duty()
         state = sup.state
         if state is DriveState.TRIPPED:
             level, message = Level.ERROR, f"stopped: {sup.trip.describe() if sup.trip else '?'}"
@@ -387,6 +475,8 @@ class DriveIo(Node):
             level, message = Level.OK, "enabled, waiting for the first current_command"
         elif duty.any():
             level, message = Level.WARN, "running, i_r saturated at v_c_max"
+        elif wall.any():
+            level, message = Level.WARN, "running, a soft wall limits i_r near a range end"
         else:
             level, message = Level.OK, "running"
         backend_bad = getattr(self._backend, "bad_samples", 0)
@@ -394,6 +484,7 @@ class DriveIo(Node):
             "state": state.value,
             "trip": sup.trip.describe() if sup.trip else "",
             "cause_now": sup.cause.describe() if sup.cause else "",
+            "trip_stamp_ns": self.trip_stamp_ns(),
             "trip_count": sup.trip_count,
             "samples": self._k + 1,
             "commands": sup.commands,
@@ -405,8 +496,11 @@ class DriveIo(Node):
             "bad_samples": backend_bad,
             "bad_stamps": self.bad_stamps,
             "non_finite_samples": self.non_finite_samples,
+            "invalid_samples": self.invalid_samples,
             "saturation_duty": duty,
             "saturation_duty_total": sup.saturation_duty(),
+            "soft_wall_duty": wall,
+            "soft_wall_duty_total": sup.soft_wall_duty(),
             "watchdog_periods": self._p.supervisor.watchdog_periods,
             "backend": self._backend.name,
         })

@@ -9,11 +9,34 @@ Every i_r (V, the current reference of the CCDC drives, Sec. 4.3 / Fig. 6) passe
    sample that arrives more than `watchdog_periods` periods after the sample the last
    accepted command answered trips `watchdog` - zero commands, drives disabled.
 
-Every raw sample runs the sample checks (`SAMPLE_CHECKS`, each one a named function;
-issue 6 adds soft walls, frozen-sensor and further checks the same way): non-finite
-q/dq/tau_L, joint range (Table C4, plus a margin), joint velocity and joint torque.
-An emergency stop (topic, service or the backend's hardware line) and protective stops
-from other nodes (named trips, e.g. a support force over its ISO/TS 15066 limit) trip too.
+4. soft walls (command side): within `soft_wall` rad of either end of a joint's Table C4
+   range the part of i_r that drives the joint further towards that end is scaled down
+   linearly, to zero at the end (`soft_wall_limit`); i_r away from the end passes.  The
+   wall only takes the drive's own push away: gravity or the human can still move the
+   joint to the end, where the joint_range check below makes a protective stop.  The
+   fraction of commands the wall changed is counted per joint (`soft_wall_duty`).
+
+Every raw sample runs the sample checks (`SAMPLE_CHECKS`, each one a named function):
+non-finite q/dq/tau_L, joint range (Table C4, plus a margin: the protective stop at the
+range end), joint velocity (joints.dq_max) and joint torque (the rated torque).  The
+node's raw-signal checks (`ChannelMonitor`: non-finite, out-of-range and frozen analog
+channels; the node's own encoder and stamp checks) come in as `raw_cause`; the names
+are `RAW_CHECKS`.  An emergency stop (topic, service or the backend's hardware line)
+and protective stops from other nodes (named trips, e.g. a support force over its
+ISO/TS 15066 limit) trip too.
+
+Frozen channels (`ChannelMonitor`): an analog channel (a torque or force sensor, after
+the ADC) is frozen when its value has been bit-identical for `frozen_samples`
+consecutive samples, it had changed at least once before (so a channel that never
+moves, e.g. an unattached support in a noise-free simulation, is not flagged), and at
+least one other channel of the same group changed within those samples (so a paused or
+perfectly still noise-free simulation, where every channel stands, is not flagged).
+Encoder counts are never checked this way: they are quantised and legitimately stand
+still at rest.  False alarms: a conditioned analog channel with noise of sigma >= 1 LSB
+repeats a reading with probability p <= 1/(2 sqrt(pi) sigma/LSB) ~ 0.28 per sample, so
+N = 20 identical readings in a row have p^N < 1e-11 (rig.yaml: 2 mV torque-sensor
+noise is ~6.5 LSB of a 16-bit +/-10 V ADC, p ~ 0.04 and p^20 ~ 1e-28).  A rig whose
+channels are quieter than 1 LSB must raise frozen_samples or turn the check off.
 
 A trip is latched: the drives stay disabled and every command is zero until `enable()`,
 which re-arms only if the cause is gone (no e-stop input held, the latest sample passes
@@ -41,17 +64,22 @@ from exo4_description.config import N_JOINTS, RigConfig
 from .errors import DriversConfigError
 from .trips import (
     EMERGENCY_STOP,
+    ENCODER_INVALID,
     JOINT_RANGE,
     JOINT_TORQUE,
     JOINT_VELOCITY,
     NON_FINITE_COMMAND,
     NON_FINITE_SENSOR,
+    SENSOR_FROZEN,
+    SENSOR_OUT_OF_RANGE,
+    SENSOR_STALE,
     WATCHDOG,
     Trip,
 )
 
 __all__ = ["DriveState", "SupervisorParams", "Supervisor", "SampleCheck", "SAMPLE_CHECKS",
-           "saturate"]
+           "RAW_CHECKS", "ALL_CHECKS", "saturate", "soft_wall_limit", "ChannelCheckParams",
+           "ChannelMonitor"]
 
 Vec = NDArray[np.float64]
 _ZERO = np.zeros(N_JOINTS)
@@ -79,8 +107,9 @@ class SupervisorParams:
     range_margin: float          # rad beyond the range before joint_range trips
     dq_trip: Vec                 # (4,) rad/s, joint_velocity trips above
     tau_trip: Vec                # (4,) Nm, joint_torque trips above
-    checks: frozenset[str]       # enabled sample checks (names in SAMPLE_CHECKS)
+    checks: frozenset[str]       # enabled checks (names in ALL_CHECKS)
     protective_hold_periods: int  # periods a protective stop blocks re-enable
+    soft_wall: float = 0.0       # rad, command-limiting zone ahead of each range end; 0 = off
 
     def __post_init__(self) -> None:
         for key in ("v_c_max", "q_min", "q_max", "dq_trip", "tau_trip"):
@@ -102,20 +131,26 @@ class SupervisorParams:
         if not (math.isfinite(self.range_margin) and self.range_margin >= 0):
             raise DriversConfigError(f"range_margin: expected a finite value >= 0 rad, got "
                                      f"{self.range_margin}")
+        width = float(np.min(self.q_max - self.q_min))
+        if not (math.isfinite(self.soft_wall) and 0 <= self.soft_wall < 0.5 * width):
+            raise DriversConfigError(f"soft_wall: expected 0 <= soft_wall < half the narrowest "
+                                     f"joint range ({0.5 * width:.4f} rad), got {self.soft_wall}")
         checks = frozenset(self.checks)
-        unknown = checks - set(SAMPLE_CHECKS)
+        unknown = checks - set(ALL_CHECKS)
         if unknown:
             raise DriversConfigError(f"checks: unknown {sorted(unknown)}; known are "
-                                     f"{list(SAMPLE_CHECKS)}")
+                                     f"{list(ALL_CHECKS)}")
         object.__setattr__(self, "checks", checks)
 
     @classmethod
     def from_rig(cls, rig: RigConfig, *, watchdog_periods: int = 5, range_margin: float = 0.0,
                  dq_trip: ArrayLike | None = None, tau_trip: ArrayLike | None = None,
                  v_c_max: ArrayLike | None = None, checks: Iterable[str] | None = None,
-                 protective_hold_periods: int = 100) -> SupervisorParams:
+                 protective_hold_periods: int = 100,
+                 soft_wall: float | None = None) -> SupervisorParams:
         """Defaults from rig.yaml: v_c_max of each joint's drive, the Table C4 range,
-        joints.dq_max and tau_rated as the trip levels."""
+        joints.dq_max and tau_rated as the trip levels, joints.soft_wall_deg; every
+        check of ALL_CHECKS."""
         return cls(
             v_c_max=np.array([d.v_c_max for d in rig.drives]) if v_c_max is None
             else np.asarray(v_c_max, dtype=np.float64),
@@ -123,8 +158,9 @@ class SupervisorParams:
             range_margin=range_margin,
             dq_trip=rig.joints.dq_max if dq_trip is None else np.asarray(dq_trip, float),
             tau_trip=rig.joints.tau_rated if tau_trip is None else np.asarray(tau_trip, float),
-            checks=frozenset(SAMPLE_CHECKS if checks is None else checks),
-            protective_hold_periods=protective_hold_periods)
+            checks=frozenset(ALL_CHECKS if checks is None else checks),
+            protective_hold_periods=protective_hold_periods,
+            soft_wall=float(rig.joints.soft_wall if soft_wall is None else soft_wall))
 
 
 SampleCheck = Callable[[SupervisorParams, Vec, Vec, Vec], Trip | None]
@@ -178,9 +214,124 @@ SAMPLE_CHECKS: Mapping[str, SampleCheck] = {
 }
 
 
+# The node's raw-signal checks (ChannelMonitor, encoder counts, stamps); they reach the
+# supervisor as `raw_cause` or `sensor_fault`.  NON_FINITE_SENSOR is always on.
+RAW_CHECKS = (SENSOR_OUT_OF_RANGE, SENSOR_FROZEN, SENSOR_STALE, ENCODER_INVALID)
+ALL_CHECKS = (*SAMPLE_CHECKS, *RAW_CHECKS)
+
+
 def saturate(i_r: Vec, v_c_max: Vec) -> tuple[Vec, NDArray[np.bool_]]:
     """(clip(i_r, -v_c_max, v_c_max), which joints were clipped)."""
     return np.clip(i_r, -v_c_max, v_c_max), np.abs(i_r) > v_c_max
+
+
+def soft_wall_limit(i_r: Vec, q: Vec, q_min: Vec, q_max: Vec, width: float
+                    ) -> tuple[Vec, NDArray[np.bool_]]:
+    """Command-side soft walls: (limited i_r (4,) V, which joints were limited).
+
+    Positive i_r drives q up (i_r = (h_c/k_t) tau_r, tau_r = c eta (q_r - q), eq. 18/25).
+    The part pushing towards the nearer range end is scaled by the distance to that end
+    over `width` (1 at `width` rad from the end, 0 at and beyond it); the part pushing
+    away is not touched.  width = 0 returns i_r unchanged.
+    """
+    if width <= 0:
+        return i_r, np.zeros(i_r.shape, dtype=bool)
+    up = np.clip((q_max - q) / width, 0.0, 1.0)
+    down = np.clip((q - q_min) / width, 0.0, 1.0)
+    out = np.where(i_r > 0, i_r * up, i_r * down)
+    return out, out != i_r
+
+
+@dataclass(frozen=True)
+class ChannelCheckParams:
+    """Raw-signal checks of one group of analog channels (e.g. the 4 torque sensors)."""
+
+    names: tuple[str, ...]       # channel names, for the trip details
+    frozen_samples: int = 20     # N identical readings make a frozen channel; 0 = off
+    analog_range: float = 10.0   # V, |v| >= this is at/beyond the input range; inf = off
+    unit: str = "V"
+
+    def __post_init__(self) -> None:
+        names = tuple(self.names)
+        if not names or len(set(names)) != len(names):
+            raise DriversConfigError(f"ChannelCheckParams: distinct channel names expected, "
+                                     f"got {list(names)}")
+        object.__setattr__(self, "names", names)
+        if not (isinstance(self.frozen_samples, int) and self.frozen_samples >= 0):
+            raise DriversConfigError(f"frozen_samples: expected an integer >= 0 (0 = off), got "
+                                     f"{self.frozen_samples!r}")
+        if not (self.analog_range > 0):   # inf is allowed: the check is off
+            raise DriversConfigError(f"analog_range: expected > 0 V (inf = off), got "
+                                     f"{self.analog_range}")
+
+
+class ChannelMonitor:
+    """Non-finite, out-of-range and frozen analog channels (module docstring).
+
+    `update(v)` once per raw sample; the first failing channel as a Trip, or None.
+    Order: non_finite_sensor, sensor_out_of_range, sensor_frozen.  A non-finite sample
+    does not change the frozen-run state (it is not a reading).
+    """
+
+    def __init__(self, params: ChannelCheckParams) -> None:
+        n = len(params.names)
+        self._params = params
+        self._n = n
+        self._last = np.zeros(n)
+        self._same = np.zeros(n, dtype=np.int64)      # readings equal to the previous one
+        self._armed = np.zeros(n, dtype=bool)          # has changed at least once
+        self._changed_k = np.full(n, -(2 ** 62), dtype=np.int64)  # sample of the last change
+        self._k = -1
+
+    @property
+    def params(self) -> ChannelCheckParams:
+        return self._params
+
+    @params.setter
+    def params(self, value: ChannelCheckParams) -> None:
+        if len(value.names) != self._n:
+            raise DriversConfigError(f"ChannelMonitor: {self._n} channels, got params for "
+                                     f"{len(value.names)}")
+        self._params = value
+
+    def reset(self) -> None:
+        """Forget the history (the next reading starts a new run on every channel)."""
+        self._same[:] = 0
+        self._armed[:] = False
+        self._changed_k[:] = -(2 ** 62)
+        self._k = -1
+
+    def update(self, v: Vec) -> Trip | None:
+        p = self._params
+        finite = np.isfinite(v)
+        if not finite.all():
+            j = _first(~finite)
+            return Trip(NON_FINITE_SENSOR, float(v[j]), p.unit, j, detail=p.names[j])
+        self._k += 1
+        k = self._k
+        if k > 0:
+            changed = v != self._last
+            self._same = np.where(changed, 0, self._same + 1)
+            self._armed |= changed
+            self._changed_k[changed] = k
+        np.copyto(self._last, v)
+        railed = np.abs(v) >= p.analog_range
+        if railed.any():
+            j = _first(railed)
+            return Trip(SENSOR_OUT_OF_RANGE, float(v[j]), p.unit, j,
+                        detail=f"{p.names[j]}: at or beyond the +/-{p.analog_range:g} "
+                               f"{p.unit} input range")
+        N = p.frozen_samples
+        if N > 0 and k >= N:
+            recent = (k - self._changed_k) < N
+            others = int(recent.sum()) - recent
+            frozen = self._armed & (self._same >= N) & (others > 0)
+            if frozen.any():
+                j = _first(frozen)
+                return Trip(SENSOR_FROZEN, float(v[j]), p.unit, j,
+                            detail=f"{p.names[j]}: bit-identical for {int(self._same[j])} "
+                                   f"samples while other channels change")
+        return None
 
 
 class Supervisor:
@@ -208,6 +359,10 @@ class Supervisor:
         self._n_total = 0
         self._sat_window = np.zeros(N_JOINTS, dtype=np.int64)
         self._n_window = 0
+        self._q: Vec | None = None         # latest finite q (rad), for the soft walls
+        self._wall_total = np.zeros(N_JOINTS, dtype=np.int64)
+        self._wall_window = np.zeros(N_JOINTS, dtype=np.int64)
+        self._n_wall_window = 0
 
     # --- state ---------------------------------------------------------------------
     @property
@@ -261,6 +416,18 @@ class Supervisor:
         self._n_window = 0
         return duty
 
+    def soft_wall_duty(self) -> Vec:
+        """(4,) fraction of accepted commands a soft wall changed, since the start."""
+        return self._wall_total / self._n_total if self._n_total else np.zeros(N_JOINTS)
+
+    def take_window_soft_wall_duty(self) -> Vec:
+        """(4,) the same since the previous call; resets."""
+        n = self._n_wall_window
+        duty = self._wall_window / n if n else np.zeros(N_JOINTS)
+        self._wall_window[:] = 0
+        self._n_wall_window = 0
+        return duty
+
     # --- events --------------------------------------------------------------------
     def trip_now(self, trip: Trip) -> bool:
         """Latch `trip` (first cause wins); True if it stopped running/waiting drives."""
@@ -274,17 +441,27 @@ class Supervisor:
         self._state = DriveState.TRIPPED
         return was_enabled
 
-    def on_sample(self, k: int, q: Vec, dq: Vec, tau_L: Vec) -> Trip | None:
-        """Run the sample checks and the watchdog for raw sample `k`; the new trip if any."""
+    def on_sample(self, k: int, q: Vec, dq: Vec, tau_L: Vec, *,
+                  raw_cause: Trip | None = None) -> Trip | None:
+        """Run the sample checks and the watchdog for raw sample `k`; the new trip if any.
+
+        raw_cause: the node's raw-signal check result for this sample (it wins over the
+        sample checks, whose input it invalidates); like them it blocks `enable()` while
+        it lasts.
+        """
         self._k = k
         p = self._params
-        cause = None
-        for name, check in SAMPLE_CHECKS.items():
-            if name in p.checks:
-                cause = check(p, q, dq, tau_L)
-                if cause is not None:
-                    break
+        cause = raw_cause
+        if cause is None:
+            for name, check in SAMPLE_CHECKS.items():
+                if name in p.checks:
+                    cause = check(p, q, dq, tau_L)
+                    if cause is not None:
+                        break
         self._cause = cause
+        if cause is None or cause.name not in (NON_FINITE_SENSOR, *RAW_CHECKS):
+            if np.isfinite(q).all():
+                self._q = q.copy()
         if not self.enabled:
             return None
         if cause is not None:
@@ -323,7 +500,21 @@ class Supervisor:
         self._sat_window += clipped
         self._n_total += 1
         self._n_window += 1
+        self._n_wall_window += 1
+        if p.soft_wall > 0 and self._q is not None:
+            out, walled = soft_wall_limit(out, self._q, p.q_min, p.q_max, p.soft_wall)
+            self._wall_total += walled
+            self._wall_window += walled
         return out
+
+    def sensor_fault(self, trip: Trip) -> bool:
+        """A raw-signal fault found outside `on_sample` (e.g. a stamp that does not
+        advance): latch it if enabled, and keep it as the cause (blocking `enable()`)
+        until the next good sample.  True if it stopped running/waiting drives."""
+        self._cause = trip
+        if not self.enabled:
+            return False
+        return self.trip_now(trip)
 
     def emergency_stop(self, source: str, active: bool = True, *, hold: bool = True) -> bool:
         """An e-stop from `source` ("topic", "service", "backend"); True if it tripped now.

@@ -11,14 +11,24 @@ the mean of the last tare_window raw readings (do it with the arm out of the sup
 the new offsets become the <support>.force_offset parameters.
 
 When |f| (unfiltered) stays above <support>.force_limit (rig.yaml: 150 N upper arm,
-160 N lower arm, ISO/TS 15066 quasi-static) for limit_samples samples, it publishes the
-named trip ("upper_arm_force: 163.2 N ...") on protective_stop, and repeats it every
+160 N lower arm, ISO/TS 15066 quasi-static) for limit_samples samples (default 1: the
+stop goes out on the first sample over the limit), it publishes the named trip
+("upper_arm_force: 163.2 N ...") on protective_stop, and repeats it every
 trip_republish_periods samples while the force stays over the limit, so drive_io knows
 the cause is still present.
+
+Sensor checks (`checks`, see exo4_drivers.supervisor.ChannelMonitor): non-finite volts
+(always), a channel at/beyond +/-analog_range (sensor_out_of_range), a channel
+bit-identical for frozen_samples samples while another changes (sensor_frozen), a
+stamp that does not advance and hw/support_raw lagging more than stale_periods behind
+joint_states (sensor_stale).  A failing sample is not published (the planner never
+sees a wrong force, only a missing one) and the named trip goes out on protective_stop,
+repeated like the force limit while the fault lasts.
 """
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -42,15 +52,25 @@ from exo4_description.config import RigConfig, SupportParams, load_rig
 
 from .errors import SampleError
 from .force_sensing import ForceCalibration, ForceSensorParams, SupportForceSensor
-from .trips import LOWER_ARM_FORCE, UPPER_ARM_FORCE
+from .supervisor import ChannelCheckParams, ChannelMonitor
+from .trips import (
+    LOWER_ARM_FORCE,
+    SENSOR_FROZEN,
+    SENSOR_OUT_OF_RANGE,
+    SENSOR_STALE,
+    UPPER_ARM_FORCE,
+    Trip,
+)
 
-__all__ = ["NODE_NAME", "SUPPORTS", "SupportSensingParams", "SupportSensing",
-           "parameter_specs", "main"]
+__all__ = ["NODE_NAME", "SUPPORTS", "SENSOR_CHECKS", "SupportSensingParams",
+           "SupportSensing", "parameter_specs", "main"]
 
 NODE_NAME = "support_sensing"
 # (parameter prefix, trip name, force topic); the channel order of topics.SUPPORT_CHANNELS.
 SUPPORTS = (("upper_arm", UPPER_ARM_FORCE, topics.UPPER_ARM_FORCE),
             ("lower_arm", LOWER_ARM_FORCE, topics.LOWER_ARM_FORCE))
+# The sensor checks that can be turned off (non-finite volts are always refused).
+SENSOR_CHECKS = (SENSOR_OUT_OF_RANGE, SENSOR_FROZEN, SENSOR_STALE)
 
 
 def _support(rig: RigConfig, key: str) -> SupportParams:
@@ -80,9 +100,22 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
         ParamSpec("filter_cutoff", 0.0, "first-order low-pass on the published forces; "
                   "0 = off (the limit check always uses the unfiltered force) [rad/s]",
                   bounds=(0.0, 1.0e5)),
-        ParamSpec("limit_samples", 3, "consecutive samples above the limit before the "
-                  "protective stop. ASSUMPTION: 3, rides through a one-sample glitch "
-                  "[samples]", bounds=(1, 1000)),
+        ParamSpec("limit_samples", 1, "consecutive samples above the limit before the "
+                  "protective stop; 1 = on the first sample over the limit (the issue: "
+                  "within one period of crossing it); a rig with electrical glitches may "
+                  "use 2-3 [samples]", bounds=(1, 1000)),
+        ParamSpec("checks", SENSOR_CHECKS, "enabled sensor checks (trip names); "
+                  "non-finite volts are always refused", choices=SENSOR_CHECKS,
+                  any_length=True),
+        ParamSpec("frozen_samples", 20, "sensor_frozen: a force channel bit-identical for "
+                  "this many samples while another changes; 0 = off [samples]",
+                  bounds=(0, 100_000)),
+        ParamSpec("analog_range", 10.0, "sensor_out_of_range: force-sensor volts at or "
+                  "beyond +/- this (the conditioned +/-10 V input range, ASSUMPTION of "
+                  "rig.yaml) [V]", bounds=(0.1, 100.0)),
+        ParamSpec("stale_periods", 20, "sensor_stale: joint_states running more than this "
+                  "many periods ahead of the newest hw/support_raw sample [periods]",
+                  bounds=(1, 100_000)),
         ParamSpec("tare_window", 100, "raw samples averaged by a tare [samples]",
                   bounds=(1, 100_000)),
         ParamSpec("trip_republish_periods", 50, "repeat the protective stop this often "
@@ -103,6 +136,8 @@ class SupportSensingParams:
     lower_arm: ForceSensorParams
     trip_republish_periods: int
     diagnostics_period: float
+    channel_checks: ChannelCheckParams
+    stale_periods: int          # 0 = the sensor_stale check is off
 
     @classmethod
     def from_values(cls, values: Mapping[str, ParamValue]) -> SupportSensingParams:
@@ -116,11 +151,21 @@ class SupportSensingParams:
                 limit_samples=int(values["limit_samples"]),  # type: ignore[arg-type]
                 cutoff=float(values["filter_cutoff"]),  # type: ignore[arg-type]
                 tare_window=int(values["tare_window"]))  # type: ignore[arg-type]
+        checks = tuple(values["checks"])  # type: ignore[arg-type]
+        channel_checks = ChannelCheckParams(
+            names=topics.SUPPORT_CHANNELS,
+            frozen_samples=(int(values["frozen_samples"])  # type: ignore[arg-type]
+                            if SENSOR_FROZEN in checks else 0),
+            analog_range=(float(values["analog_range"])  # type: ignore[arg-type]
+                          if SENSOR_OUT_OF_RANGE in checks else math.inf))
         return cls(t_s=float(values["t_s"]),  # type: ignore[arg-type]
                    upper_arm=sensor("upper_arm", UPPER_ARM_FORCE),
                    lower_arm=sensor("lower_arm", LOWER_ARM_FORCE),
                    trip_republish_periods=int(values["trip_republish_periods"]),  # type: ignore[arg-type]
-                   diagnostics_period=float(values["diagnostics_period"]))  # type: ignore[arg-type]
+                   diagnostics_period=float(values["diagnostics_period"]),  # type: ignore[arg-type]
+                   channel_checks=channel_checks,
+                   stale_periods=(int(values["stale_periods"])  # type: ignore[arg-type]
+                                  if SENSOR_STALE in checks else 0))
 
 
 def cross_rules(values: Mapping[str, ParamValue]) -> str | None:
@@ -162,14 +207,25 @@ class SupportSensing(Node):
             _Channel(self, "lower_arm", topics.LOWER_ARM_FORCE, p.lower_arm,
                      self._rig.lower_arm.frame))
         self._names = list(topics.SUPPORT_CHANNELS)
-        self._k = -1
+        self._monitor = ChannelMonitor(p.channel_checks)
+        self._t_s_ns = int(round(p.t_s * 1e9))
+        self._k = -1                      # samples with a new stamp (good or not)
         self._last_ns: int | None = None
+        self._js_ref_ns: int | None = None  # first joint_states stamp (no support sample yet)
+        self._fault: Trip | None = None   # the latest sample's sensor fault, if any
+        self._fault_k: int | None = None  # sample of the last protective stop for it
+        self._stale_k: int | None = None  # joint_states count of the last stale stop
+        self._js_count = 0
         self.bad_samples = 0
         self.bad_stamps = 0
         self.non_finite_samples = 0
+        self.invalid_samples = 0
+        self.sensor_stops_sent = 0
         self._stop_msg = String()
         self._stop_pub = self.create_publisher(String, topics.PROTECTIVE_STOP, STOP_EVENT_QOS)
         self.create_subscription(JointState, topics.SUPPORT_RAW, self._on_raw, LOOP_QOS)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state,
+                                 LOOP_QOS)
         for ch in self._channels:
             self.create_service(Trigger, f"~/tare_{ch.key}", partial(self._srv_tare, ch))
         self._diag = DiagnosticsPublisher(self, self._health, period=p.diagnostics_period)
@@ -189,6 +245,7 @@ class SupportSensing(Node):
         self._p = new
         self._channels[0].sensor.params = new.upper_arm
         self._channels[1].sensor.params = new.lower_arm
+        self._monitor.params = new.channel_checks
 
     # --- the 1 kHz path ------------------------------------------------------------
     def _on_raw(self, msg: JointState) -> None:
@@ -199,18 +256,33 @@ class SupportSensing(Node):
         dt = None if self._last_ns is None else (ns - self._last_ns) * 1e-9
         if dt is not None and dt <= 0:
             self.bad_stamps += 1
-            return
-        volts = np.array(msg.effort, dtype=np.float64)
-        try:
-            forces = (self._channels[0].sensor.update(volts[:3], dt),
-                      self._channels[1].sensor.update(volts[3:], dt))
-        except SampleError:
-            # Publishing NaN forces would poison the planner; the missing messages are
-            # what the planner's own staleness check sees.
-            self.non_finite_samples += 1
+            if self._p.stale_periods > 0:
+                self._sensor_fault(Trip(
+                    SENSOR_STALE, (self._last_ns - ns) / self._t_s_ns, "periods",  # type: ignore[operator]
+                    detail=f"support_sensing: hw/support_raw stamp {ns} ns does not "
+                           f"advance past {self._last_ns} ns"))
             return
         k = self._k = self._k + 1
         self._last_ns = ns
+        volts = np.array(msg.effort, dtype=np.float64)
+        fault = self._monitor.update(volts)
+        if fault is not None:
+            # Never published: a wrong force would poison the planner; the missing
+            # sample is what it sees (lockstep: it waits, free-running: it holds).
+            self.invalid_samples += 1
+            if not np.all(np.isfinite(volts)):
+                self.non_finite_samples += 1
+            self._sensor_fault(Trip(fault.name, fault.value, fault.unit, fault.index,
+                                    sample=k, detail=f"support_sensing {fault.detail}"))
+            return
+        self._fault = None
+        self._fault_k = None
+        try:
+            forces = (self._channels[0].sensor.update(volts[:3], dt),
+                      self._channels[1].sensor.update(volts[3:], dt))
+        except SampleError:    # pragma: no cover - the monitor refused non-finite volts
+            self.non_finite_samples += 1
+            return
         for ch, f in zip(self._channels, forces, strict=True):
             m = ch.msg
             set_stamp_ns(m.header.stamp, ns)
@@ -226,6 +298,50 @@ class SupportSensing(Node):
                 ch.trips_sent += 1
                 self._stop_msg.data = trip.describe()
                 self._stop_pub.publish(self._stop_msg)
+
+    def _sensor_fault(self, trip: Trip) -> None:
+        """Publish a sensor fault on protective_stop: at once, then every
+        trip_republish_periods samples while it lasts."""
+        k = self._k
+        first = self._fault is None or self._fault.name != trip.name
+        self._fault = trip
+        if not first and self._fault_k is not None and \
+                k - self._fault_k < self._p.trip_republish_periods:
+            return
+        self._fault_k = k
+        self._publish_stop(trip, log=first)
+
+    def _publish_stop(self, trip: Trip, *, log: bool) -> None:
+        self.sensor_stops_sent += 1
+        self._stop_msg.data = trip.describe()
+        self._stop_pub.publish(self._stop_msg)
+        if log:
+            self.get_logger().error(f"protective stop: {trip.describe()}")
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        """sensor_stale: the support samples lag behind the joint samples."""
+        stale = self._p.stale_periods
+        if stale <= 0:
+            return
+        ns = to_nanoseconds(msg.header.stamp)
+        self._js_count += 1
+        ref = self._last_ns
+        if ref is None:
+            if self._js_ref_ns is None:
+                self._js_ref_ns = ns
+            ref = self._js_ref_ns
+        lag = (ns - ref) / self._t_s_ns
+        if lag <= stale:
+            self._stale_k = None
+            return
+        if self._stale_k is not None and \
+                self._js_count - self._stale_k < self._p.trip_republish_periods:
+            return
+        first = self._stale_k is None
+        self._stale_k = self._js_count
+        self._publish_stop(Trip(SENSOR_STALE, lag, "periods",
+                                detail=f"support_sensing: hw/support_raw is {lag:g} periods "
+                                       f"behind joint_states (limit {stale})"), log=first)
 
     # --- services and diagnostics --------------------------------------------------
     def _srv_tare(self, ch: _Channel, request: Trigger.Request, response: Trigger.Response
@@ -253,6 +369,8 @@ class SupportSensing(Node):
             p = s.params
             if self._k < 0:
                 level, message = Level.WARN, "no hw/support_raw sample yet"
+            elif self._fault is not None:
+                level, message = Level.ERROR, f"sensor fault: {self._fault.describe()}"
             elif s.limit_trip() is not None:
                 level, message = Level.ERROR, f"|f| over the {p.limit:g} N limit"
             else:
@@ -263,6 +381,8 @@ class SupportSensing(Node):
                 "protective_stops_sent": ch.trips_sent, "samples": self._k + 1,
                 "bad_samples": self.bad_samples, "bad_stamps": self.bad_stamps,
                 "non_finite_samples": self.non_finite_samples,
+                "invalid_samples": self.invalid_samples,
+                "sensor_stops_sent": self.sensor_stops_sent,
             })))
         return out
 

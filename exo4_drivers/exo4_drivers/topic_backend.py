@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import exo4_description.topics as topics
 import numpy as np
 from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
@@ -21,7 +22,6 @@ from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
-from exo4_description import topics
 from exo4_description.config import N_JOINTS
 
 from .backend import HardwareBackend, RawJointSample

@@ -14,7 +14,8 @@ from .errors import DriversConfigError
 
 __all__ = ["Trip", "WATCHDOG", "NON_FINITE_COMMAND", "EMERGENCY_STOP", "PROTECTIVE_STOP",
            "NON_FINITE_SENSOR", "JOINT_RANGE", "JOINT_VELOCITY", "JOINT_TORQUE",
-           "SENSOR_STALE", "UPPER_ARM_FORCE", "LOWER_ARM_FORCE", "parse_protective_stop"]
+           "SENSOR_STALE", "SENSOR_FROZEN", "SENSOR_OUT_OF_RANGE", "ENCODER_INVALID",
+           "UPPER_ARM_FORCE", "LOWER_ARM_FORCE", "parse_protective_stop"]
 
 WATCHDOG = "watchdog"                      # no fresh finite i_r within N periods
 NON_FINITE_COMMAND = "non_finite_command"  # NaN/inf in i_r
@@ -24,7 +25,13 @@ NON_FINITE_SENSOR = "non_finite_sensor"    # NaN/inf in q, dq or tau_L
 JOINT_RANGE = "joint_range"                # q outside the Table C4 range (+ margin)
 JOINT_VELOCITY = "joint_velocity"          # |dq| above dq_max
 JOINT_TORQUE = "joint_torque"              # |tau_L| above the trip torque
-SENSOR_STALE = "sensor_stale"              # no raw sample for sample_timeout (wall clock)
+SENSOR_STALE = "sensor_stale"              # no raw sample for sample_timeout (wall clock), a
+                                           # stamp that does not advance, or forces lagging
+                                           # behind joint_states
+SENSOR_FROZEN = "sensor_frozen"            # an analog channel bit-identical for N samples
+                                           # while the other channels change
+SENSOR_OUT_OF_RANGE = "sensor_out_of_range"  # an analog channel at/beyond its input range
+ENCODER_INVALID = "encoder_invalid"        # encoder counts that are not integers
 UPPER_ARM_FORCE = "upper_arm_force"        # |f_ua| above its ISO/TS 15066 limit
 LOWER_ARM_FORCE = "lower_arm_force"        # |f_la| above its ISO/TS 15066 limit
 

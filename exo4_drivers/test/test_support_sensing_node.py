@@ -171,6 +171,6 @@ def test_bad_parameters_are_refused_with_a_reason() -> None:
             result = node.set_parameters([param])[0]
             assert not result.successful and words in result.reason, (param.name, result.reason)
         assert node.params.lower_arm.limit == 160.0 and node.params.upper_arm.limit == 150.0
-        assert node.params.upper_arm.limit_samples == 3
+        assert node.params.upper_arm.limit_samples == 1
         assert node.set_parameters([Parameter("upper_arm.force_limit", value=120.0)])[0].successful
         assert node.sensor("upper_arm").params.limit == 120.0
