@@ -272,3 +272,107 @@ def test_parameter_table_defaults_come_from_rig() -> None:
     assert specs["tau_trip"].default == tuple(RIG.joints.tau_rated)
     assert specs["torque_gain"].default == tuple(RIG.torque_sensors.gain)
     assert specs["backend"].read_only
+
+
+# --- issue 6: raw-signal checks and soft walls in the node -------------------------------
+def publish_raw(h: Harness, counts: np.ndarray, volts: np.ndarray, *, k: int | None = None
+                ) -> int:
+    """Publish one raw sample with given counts and volts (stamp T0 + k ms)."""
+    m = JointState()
+    m.name = NAMES
+    k = h.k if k is None else k
+    stamp = T0 + k * 1_000_000
+    set_stamp_ns(m.header.stamp, stamp)
+    m.position = [float(c) for c in counts]
+    m.effort = [float(v) for v in volts]
+    h.raw.publish(m)
+    h.k = max(h.k, k + 1)
+    return stamp
+
+
+def raw_of(q: np.ndarray = Q, tau: np.ndarray = TAU) -> tuple[np.ndarray, np.ndarray]:
+    return (counts_from_q_m(q - RIG.q_0, RIG.joints.counts_per_rad).astype(float),
+            volts_from_tau(tau, TorqueCalibration.from_rig(RIG)))
+
+
+def test_nan_torque_volts_are_never_published_and_stop_the_drives() -> None:
+    """A NaN torque-sensor channel: no joint_states for that sample, non_finite_sensor
+    trip naming the channel, the sample answered with zero, enable refused until a good
+    sample."""
+    with InProcessRos() as ros:
+        h = Harness(ros)
+        h.lockstep(3)
+        n_js, n_dc = len(h.js), len(h.dc)
+        counts, volts = raw_of()
+        volts[2] = float("nan")
+        stamp = publish_raw(h, counts, volts)
+        ros.wait_for(lambda: len(h.dc) > n_dc, 5.0, "the zero answer to the NaN sample")
+        assert to_nanoseconds(h.dc.last.header.stamp) == stamp
+        assert np.all(np.asarray(h.dc.last.effort) == 0)
+        ros.spin_some(20)
+        assert len(h.js) == n_js, "a NaN sample reached joint_states"
+        trip = h.node.supervisor.trip
+        assert trip is not None and trip.name == "non_finite_sensor" and trip.index == 2
+        assert "tau_L_q3" in trip.detail
+        assert not h.call("enable").success
+        h.sample()
+        assert h.call("enable").success
+
+
+def test_frozen_torque_channel_trips_after_frozen_samples() -> None:
+    """Noisy torque channels, one held bit-identical from sample s0: joint_states carry
+    it until the N-th repeat, whose sample is not published and trips sensor_frozen."""
+    with InProcessRos() as ros:
+        n = 5
+        h = Harness(ros, [Parameter("frozen_samples", value=n)])
+        rng = np.random.default_rng(7)
+        counts, volts0 = raw_of()
+        for _ in range(10):
+            v = volts0 + rng.normal(0.0, 0.002, 4)
+            nj = len(h.js)
+            h.command(np.zeros(4), publish_raw(h, counts, v))
+            assert len(h.js) > nj
+        stuck = float(volts0[1] + 0.01)
+        for i in range(n + 1):
+            v = volts0 + rng.normal(0.0, 0.002, 4)
+            v[1] = stuck
+            nj, nd = len(h.js), len(h.dc)
+            stamp = publish_raw(h, counts, v)
+            if i < n:
+                ros.wait_for(lambda nj=nj: len(h.js) > nj, 5.0, f"joint_states {i}")
+                h.command(np.zeros(4), stamp)
+            else:
+                ros.wait_for(lambda nd=nd: len(h.dc) > nd, 5.0, "the zero answer")
+                ros.spin_some(20)
+                assert len(h.js) == nj, "the frozen sample was published"
+        trip = h.node.supervisor.trip
+        assert trip is not None and trip.name == "sensor_frozen" and trip.index == 1
+        assert trip.value == stuck
+        assert not h.node.supervisor.enabled
+
+
+def test_a_stamp_that_does_not_advance_trips_sensor_stale() -> None:
+    """A raw sample repeating the previous stamp is not published and trips sensor_stale."""
+    with InProcessRos() as ros:
+        h = Harness(ros)
+        h.lockstep(3)
+        n_js = len(h.js)
+        counts, volts = raw_of()
+        publish_raw(h, counts, volts, k=h.k - 1)
+        ros.wait_for(lambda: h.node.supervisor.state is DriveState.TRIPPED, 5.0,
+                     "the sensor_stale trip")
+        assert h.node.supervisor.trip.name == "sensor_stale"  # type: ignore[union-attr]
+        assert len(h.js) == n_js and h.node.bad_stamps == 1
+
+
+def test_soft_wall_limits_the_command_near_a_range_end() -> None:
+    """q3 at half the soft-wall width before q_max: a positive i_r on q3 is halved on
+    hw/drive_command, a negative one passes."""
+    with InProcessRos() as ros:
+        h = Harness(ros)
+        q = Q.copy()
+        q[2] = RIG.joints.q_max[2] - 0.5 * RIG.joints.soft_wall
+        h.command([1.0, 1.0, 4.0, 1.0], h.sample(q))
+        np.testing.assert_allclose(h.dc.last.effort, [1.0, 1.0, 2.0, 1.0], atol=0.01)
+        h.command([1.0, 1.0, -4.0, 1.0], h.sample(q))
+        np.testing.assert_allclose(h.dc.last.effort, [1.0, 1.0, -4.0, 1.0])

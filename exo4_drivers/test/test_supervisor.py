@@ -231,3 +231,160 @@ def test_params_are_validated() -> None:
         SupervisorParams.from_rig(RIG, checks=["no_such_check"])
     with pytest.raises(DriversConfigError, match="v_c_max"):
         SupervisorParams.from_rig(RIG, v_c_max=[10.0, 0.0, 10.0, 10.0])
+
+
+# --- issue 6: soft walls, raw-signal checks ---------------------------------------------
+W = RIG.joints.soft_wall   # rad, rig.yaml joints.soft_wall_deg
+
+
+def test_soft_wall_limit_scales_the_push_towards_the_end_only() -> None:
+    """Within W of q_max a positive i_r scales linearly to 0 at q_max (and stays 0 beyond);
+    a negative one passes; mirrored at q_min; outside the zones nothing changes."""
+    from exo4_drivers.supervisor import soft_wall_limit
+    q_min, q_max = RIG.joints.q_min, RIG.joints.q_max
+    i_r = np.array([4.0, -4.0, 4.0, -4.0])
+    q = np.array([q_max[0] - 1.01 * W, q_max[1] - 0.5 * W, q_max[2], q_max[3] + 0.1])
+    out, walled = soft_wall_limit(i_r, q, q_min, q_max, W)
+    np.testing.assert_allclose(out, [4.0, -4.0, 0.0, -4.0])
+    np.testing.assert_array_equal(walled, [False, False, True, False])
+    q = np.array([q_max[0] - 0.25 * W, q_min[1] + 0.5 * W, q_min[2] - 0.1,
+                  q_min[3] + 2 * W])
+    out, walled = soft_wall_limit(np.array([4.0, -4.0, -4.0, -4.0]), q, q_min, q_max, W)
+    np.testing.assert_allclose(out, [1.0, -2.0, 0.0, -4.0])
+    np.testing.assert_array_equal(walled, [True, True, True, False])
+    same, none = soft_wall_limit(i_r, np.asarray(q_max), q_min, q_max, 0.0)
+    assert same is i_r and not none.any()
+
+
+def test_soft_wall_never_amplifies_or_flips_a_command() -> None:
+    """For random q and i_r: |out| <= |i_r|, same sign, and out == i_r when q is at least
+    W inside the range (seeded)."""
+    from exo4_drivers.supervisor import soft_wall_limit
+    rng = np.random.default_rng(6)
+    q_min, q_max = RIG.joints.q_min, RIG.joints.q_max
+    for _ in range(2000):
+        q = rng.uniform(q_min - 0.2, q_max + 0.2)
+        i_r = rng.uniform(-12.0, 12.0, 4)
+        out, walled = soft_wall_limit(i_r, q, q_min, q_max, W)
+        assert np.all(np.abs(out) <= np.abs(i_r) + 1e-15)
+        assert np.all(out * i_r >= 0)
+        inside = (q >= q_min + W) & (q <= q_max - W)
+        np.testing.assert_array_equal(out[inside], i_r[inside])
+        np.testing.assert_array_equal(walled, out != i_r)
+
+
+def test_supervisor_applies_soft_walls_after_saturation_and_counts_the_duty() -> None:
+    """A command answering a sample 1/4 W before q_max on q2 is clipped at 10 V, then
+    scaled to 2.5 V; the duty counts it; soft_wall = 0 turns the walls off."""
+    q = Q_MID.copy()
+    q[1] = RIG.joints.q_max[1] - 0.25 * W
+    sup = make()
+    _, out = step(sup, 0, [1.0, 20.0, -1.0, 0.0], q=q)
+    np.testing.assert_allclose(out, [1.0, 2.5, -1.0, 0.0])
+    np.testing.assert_array_equal(sup.soft_wall_duty(), [0.0, 1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(sup.saturation_duty(), [0.0, 1.0, 0.0, 0.0])
+    _, out = step(sup, 1, [1.0, -3.0, -1.0, 0.0], q=q)      # away from the end: passes
+    np.testing.assert_allclose(out, [1.0, -3.0, -1.0, 0.0])
+    np.testing.assert_array_equal(sup.take_window_soft_wall_duty(), [0.0, 0.5, 0.0, 0.0])
+    off = make(soft_wall=0.0)
+    _, out = step(off, 0, [1.0, 5.0, -1.0, 0.0], q=q)
+    np.testing.assert_allclose(out, [1.0, 5.0, -1.0, 0.0])
+
+
+def test_soft_wall_width_is_validated() -> None:
+    """soft_wall must be >= 0 and leave the middle of every range free."""
+    with pytest.raises(DriversConfigError, match="soft_wall"):
+        SupervisorParams.from_rig(RIG, soft_wall=-0.01)
+    with pytest.raises(DriversConfigError, match="soft_wall"):
+        SupervisorParams.from_rig(RIG, soft_wall=1.0)
+    assert SupervisorParams.from_rig(RIG).soft_wall == pytest.approx(np.radians(5.0))
+
+
+def monitor(n: int = 4, frozen: int = 20, rail: float = 10.0):  # type: ignore[no-untyped-def]
+    from exo4_drivers.supervisor import ChannelCheckParams, ChannelMonitor
+    return ChannelMonitor(ChannelCheckParams(names=tuple(f"c{i}" for i in range(n)),
+                                             frozen_samples=frozen, analog_range=rail))
+
+
+def test_frozen_channel_trips_exactly_n_samples_after_it_stuck() -> None:
+    """Noisy channels; channel 2 holds its value from sample 100 on: the trip comes at
+    sample 100 + N, names channel 2 and its value; not one sample earlier."""
+    from exo4_drivers.trips import SENSOR_FROZEN
+    rng = np.random.default_rng(1)
+    mon, N = monitor(), 20
+    for k in range(100 + N + 1):
+        v = rng.normal(0.0, 0.002, 4)
+        if k >= 100:
+            v[2] = 0.1234
+        trip = mon.update(v)
+        if k < 100 + N:
+            assert trip is None, k
+    assert trip is not None and trip.name == SENSOR_FROZEN
+    assert trip.index == 2 and trip.value == 0.1234 and "c2" in trip.detail
+
+
+def test_frozen_rule_ignores_still_groups_and_channels_that_never_moved() -> None:
+    """No trip when every channel stands (a paused or noise-free still simulation), nor
+    for a channel that never changed (an unattached support without noise)."""
+    rng = np.random.default_rng(2)
+    mon = monitor(6)
+    for k in range(500):
+        v = np.full(6, 0.05) if k >= 50 else rng.normal(0.0, 0.005, 6)
+        assert mon.update(v) is None, k
+    mon = monitor(6)
+    for k in range(500):
+        v = np.concatenate([np.zeros(3), rng.normal(0.0, 0.005, 3)])
+        assert mon.update(v) is None, k
+
+
+def test_frozen_rule_has_no_false_alarm_on_quantised_noise() -> None:
+    """A 16-bit +/-10 V ADC with noise of 1 LSB rms (the quietest channel the rule is
+    documented for): 100 000 samples (100 s at 1 kHz) of 4 channels, no trip (seeded);
+    with N = 3 the same signal does trip (the test can fail)."""
+    lsb = 20.0 / 2 ** 16
+    rng = np.random.default_rng(3)
+    v = np.round(rng.normal(0.0, lsb, (100_000, 4)) / lsb) * lsb
+    mon = monitor()
+    assert all(mon.update(row) is None for row in v)
+    strict = monitor(frozen=3)
+    assert any(strict.update(row) is not None for row in v[:20_000])
+
+
+def test_non_finite_and_out_of_range_channels() -> None:
+    """NaN/inf trip non_finite_sensor naming the channel; |v| >= the range trips
+    sensor_out_of_range; 0 frozen samples and an infinite range turn those checks off."""
+    from exo4_drivers.trips import NON_FINITE_SENSOR, SENSOR_OUT_OF_RANGE
+    mon = monitor()
+    trip = mon.update(np.array([0.0, np.nan, 0.0, 0.0]))
+    assert trip is not None and trip.name == NON_FINITE_SENSOR and trip.index == 1
+    assert mon.update(np.array([0.0, 0.0, 9.999, 0.0])) is None
+    trip = mon.update(np.array([0.0, 0.0, -10.0, 0.0]))
+    assert trip is not None and trip.name == SENSOR_OUT_OF_RANGE and trip.value == -10.0
+    off = monitor(frozen=0, rail=np.inf)
+    rng = np.random.default_rng(4)
+    for k in range(200):
+        v = rng.normal(0.0, 1.0, 4)
+        v[0] = 50.0 if k > 10 else v[0]
+        assert off.update(v) is None
+
+
+def test_raw_cause_trips_and_blocks_re_enable_until_a_clean_sample() -> None:
+    """A raw-signal fault given to on_sample latches under its own name, and enable() is
+    refused while the latest sample still has it; sensor_fault() does the same for
+    faults found between samples (a stamp that does not advance)."""
+    from exo4_drivers.trips import SENSOR_FROZEN, SENSOR_STALE, Trip
+    sup = make()
+    step(sup, 0, np.ones(4))
+    frozen = Trip(SENSOR_FROZEN, 0.5, "V", 1, detail="tau_L_q2")
+    trip = sup.on_sample(1, Q_MID, Z, Z, raw_cause=frozen)
+    assert trip is not None and trip.name == SENSOR_FROZEN and trip.sample == 1
+    ok, reason = sup.enable()
+    assert not ok and SENSOR_FROZEN in reason
+    assert sup.on_sample(2, Q_MID, Z, Z) is None
+    assert sup.enable()[0]
+    step(sup, 3, np.ones(4))
+    assert sup.sensor_fault(Trip(SENSOR_STALE, 1.0, "periods"))
+    assert sup.trip is not None and sup.trip.name == SENSOR_STALE
+    assert not sup.enable()[0]
+    sup.on_sample(4, Q_MID, Z, Z)
+    assert sup.enable()[0]

@@ -174,3 +174,73 @@ def test_bad_parameters_are_refused_with_a_reason() -> None:
         assert node.params.upper_arm.limit_samples == 1
         assert node.set_parameters([Parameter("upper_arm.force_limit", value=120.0)])[0].successful
         assert node.sensor("upper_arm").params.limit == 120.0
+
+
+# --- issue 6: sensor checks ------------------------------------------------------------
+def test_nan_force_volts_are_not_published_and_raise_a_protective_stop() -> None:
+    """A NaN on la_y: no force message for that sample, and 'non_finite_sensor' naming
+    la_y on protective_stop at once."""
+    with InProcessRos() as ros:
+        h = Harness(ros)
+        h.sample(np.zeros(3), np.zeros(3))
+        n = len(h.la)
+        v = np.zeros(6)
+        v[4] = float("nan")
+        m = JointState()
+        m.name = list(topics.SUPPORT_CHANNELS)
+        set_stamp_ns(m.header.stamp, 5_000_000_000 + h.k * 1_000_000)
+        m.effort = v.tolist()
+        h.k += 1
+        h.raw.publish(m)
+        ros.wait_for(lambda: len(h.stops) > 0, 5.0, "the protective stop")
+        assert h.stops.last.data.startswith("non_finite_sensor: nan V")
+        assert "la_y" in h.stops.last.data
+        ros.spin_some(10)
+        assert len(h.la) == n and h.node.non_finite_samples == 1
+
+
+def test_frozen_force_channel_raises_sensor_frozen() -> None:
+    """Noisy force channels with ua_z stuck: sensor_frozen after frozen_samples repeats."""
+    with InProcessRos() as ros:
+        n = 4
+        h = Harness(ros, [Parameter("frozen_samples", value=n)])
+        rng = np.random.default_rng(8)
+        for _ in range(5):
+            h.sample_volts(rng.normal(0.0, 0.005, 6))
+        for _ in range(n):
+            v = rng.normal(0.0, 0.005, 6)
+            v[2] = 0.25
+            h.sample_volts(v)
+        assert len(h.stops) == 0
+        v = rng.normal(0.0, 0.005, 6)
+        v[2] = 0.25
+        m = JointState()
+        m.name = list(topics.SUPPORT_CHANNELS)
+        set_stamp_ns(m.header.stamp, 5_000_000_000 + h.k * 1_000_000)
+        m.effort = v.tolist()
+        h.raw.publish(m)
+        ros.wait_for(lambda: len(h.stops) > 0, 5.0, "the sensor_frozen protective stop")
+        assert h.stops.last.data.startswith("sensor_frozen: 0.25 V") and "ua_z" in \
+            h.stops.last.data
+
+
+def test_support_samples_lagging_behind_joint_states_raise_sensor_stale() -> None:
+    """joint_states more than stale_periods ahead of the newest hw/support_raw sample
+    raise sensor_stale; within the limit nothing is sent."""
+    with InProcessRos() as ros:
+        h = Harness(ros, [Parameter("stale_periods", value=5)])
+        stamp = h.sample(np.zeros(3), np.zeros(3))
+        js_pub = h.probe.create_publisher(JointState, topics.JOINT_STATES, LOOP_QOS)
+        ros.wait_for(lambda: js_pub.get_subscription_count() > 0, 10.0,
+                     "support_sensing subscribed to joint_states")
+        for lag in (1, 3, 5):
+            m = JointState()
+            set_stamp_ns(m.header.stamp, stamp + lag * 1_000_000)
+            js_pub.publish(m)
+        ros.spin_some(20)
+        assert len(h.stops) == 0
+        m = JointState()
+        set_stamp_ns(m.header.stamp, stamp + 6 * 1_000_000)
+        js_pub.publish(m)
+        ros.wait_for(lambda: len(h.stops) > 0, 5.0, "the sensor_stale protective stop")
+        assert h.stops.last.data.startswith("sensor_stale: 6 periods")
