@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from exo4_description.errors import InputError
 from numpy.typing import NDArray
 
 from ..metrics import Circle, attenuation_db, jitter_db
@@ -210,9 +211,9 @@ def _fig7_specs(o: Options) -> list[RunSpec]:
 
 
 def _grid_report(name: str, title: str, results: Results, o: Options, out: Path, *,
-                 lines: Sequence[float], xs: Sequence[float],
-                 spec: Callable[[float, float], RunSpec], line_label: str, x_label: str,
-                 y_key: str, ylabel: str, line_fmt: Callable[[float], str]) -> Report:
+                 lines: Sequence[Any], xs: Sequence[float],
+                 spec: Callable[[Any, float], RunSpec], line_label: str, x_label: str,
+                 y_key: str, ylabel: str, line_fmt: Callable[[Any], str]) -> Report:
     rows, plot_lines, data_lines, used = [], {}, {}, []
     for ln in lines:
         ys, flags, rms = [], [], []
@@ -309,15 +310,12 @@ def _fig11_report(results: Results, o: Options, out: Path) -> Report:
     sw = o.sweeps
     labels = {"dob_dltc": "DOB-based DLTC", "sltc": "SLTC", "none": "no compensator"}
     m = float(nominal_rig().planner.m_vd[0])
-    rep = _grid_report(
+    return _grid_report(
         "fig11", f"Fig. 11: |f_h_la| for the load-torque compensators (m_vd = {m:g} kg)",
-        results, o, out, lines=[MODES.index(mo) for mo in MODES], xs=sw.k_s_la,
-        spec=lambda i, k: _step(o, k_s_la=k, mode=MODES[int(i)]), line_label="compensator",
+        results, o, out, lines=MODES, xs=sw.k_s_la,
+        spec=lambda mode, k: _step(o, k_s_la=k, mode=mode), line_label="compensator",
         x_label="k_s_la (N/m)", y_key="f_la", ylabel="peak |f_h_la| (N)",
-        line_fmt=lambda i: labels[MODES[int(i)]])
-    rep.rows = [(MODES[int(r[0])], *r[1:]) for r in rep.rows]
-    rep.data["lines"] = {MODES[int(k)]: v for k, v in rep.data["lines"].items()}
-    return rep
+        line_fmt=lambda mode: labels[mode])
 
 
 # -- Figs. 15, 16, Table 2 --------------------------------------------------------------
@@ -363,7 +361,7 @@ def _kuka_report(results: Results, o: Options, out: Path) -> Report:
                 try:
                     entry[f"db_{tag}"] = attenuation_db(r.series[key], ref.series[key])
                     entry[f"jitter_db_{tag}"] = jitter_db(r.series[key], ref.series[key], fs=fs)
-                except Exception as exc:   # a zero series: report, do not invent a number
+                except InputError as exc:   # a zero series: report, do not invent a number
                     entry[f"db_{tag}"] = entry[f"jitter_db_{tag}"] = math.nan
                     notes.append(f"m_vd {m:g}, k_s {k:g}: {tag} dB undefined ({exc})")
             table[f"{m:g}/{k:g}"] = entry
@@ -461,15 +459,17 @@ def _impedance_report(results: Results, o: Options, out: Path) -> Report:
         measured = {f"|z_app| {'xyz'[a]}{'xyz'[a]} (simulated)": Z[:, a, a]
                     for a in sw.imp_axes}
         sigma = None
+        magnitudes = {}
         if len(sw.imp_axes) == 3:
             sigma = np.array([np.linalg.svd(Z[i], compute_uv=False)[0] for i in range(len(freq))])
-            measured["largest singular value of Z_app"] = sigma.astype(np.complex128)
+            magnitudes["largest singular value of Z_app"] = sigma
         ideal = {f"z_d = {m:g} s^2 + {b:g} s + {k_vd:g}": (f_fine, z_d),
                  "z_d k_s/(z_d + k_s), eq. (29)": (f_fine, z_series)}
         files.append(plots.impedance_plot(
             out / f"impedance_k{k:g}.png",
             title=f"Sec. 8: apparent impedance of the lower-arm support, k_s_la = {k:g} N/m",
-            frequency=freq, measured=measured, ideal=ideal, bound=k).name)
+            frequency=freq, measured=measured, ideal=ideal, bound=k,
+            magnitudes=magnitudes).name)
         worst = 0.0
         for a in sw.imp_axes:
             for i, f in enumerate(freq):

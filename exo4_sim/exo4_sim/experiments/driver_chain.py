@@ -31,7 +31,7 @@ from exo4_drivers.torque_sensing import TorqueCalibration, tau_from_volts
 from exo4_drivers.trips import LOWER_ARM_FORCE, UPPER_ARM_FORCE, Trip
 from numpy.typing import NDArray
 
-from exo4_description.config import N_JOINTS, RigConfig
+from exo4_description.config import N_JOINTS, RigConfig, SupportParams
 
 from .errors import ExperimentError
 
@@ -90,11 +90,10 @@ class DriverChain:
         self._k = -1
         self._t_prev: float | None = None
 
-    def _force_params(self, name: str, support: object) -> ForceSensorParams:
+    def _force_params(self, name: str, support: SupportParams) -> ForceSensorParams:
         s = self.settings
-        return ForceSensorParams(name=name,
-                                 calibration=ForceCalibration.from_support(support),  # type: ignore[arg-type]
-                                 limit=float(support.force_limit),  # type: ignore[attr-defined]
+        return ForceSensorParams(name=name, calibration=ForceCalibration.from_support(support),
+                                 limit=float(support.force_limit),
                                  limit_samples=s.force_limit_samples, cutoff=s.force_cutoff)
 
     @property

@@ -172,15 +172,18 @@ def circle_tracking_plot(path: Path, *, title: str, runs: Mapping[str, Mapping[s
 def impedance_plot(path: Path, *, title: str, frequency: Vec,
                    measured: Mapping[str, NDArray[np.complex128]],
                    ideal: Mapping[str, tuple[Vec, NDArray[np.complex128]]],
-                   bound: float) -> Path:
+                   bound: float, magnitudes: Mapping[str, Vec] | None = None) -> Path:
     """Sec. 8: |z| and phase against frequency (Hz); a horizontal line at the bound k_s.
 
-    measured: {label: z at `frequency`}; ideal: {label: (frequencies, z)} drawn dashed.
+    measured: {label: z at `frequency`}; ideal: {label: (frequencies, z)} drawn dashed;
+    magnitudes: {label: |.| at `frequency`} drawn in the magnitude plot only.
     """
     fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(7.5, 7.0), sharex=True)
     for name, z in measured.items():
         ax_m.plot(frequency, np.abs(z), "o-", label=name)
         ax_p.plot(frequency, np.degrees(np.angle(z)), "o-", label=name)
+    for name, mag in (magnitudes or {}).items():
+        ax_m.plot(frequency, mag, "s:", label=name)
     for name, (f, z) in ideal.items():
         ax_m.plot(f, np.abs(z), "--", label=name)
         ax_p.plot(f, np.degrees(np.angle(z)), "--", label=name)
