@@ -307,3 +307,24 @@ def test_step_trial_spec_builds_the_papers_trial() -> None:
     ref = step_trial(None, model=MODEL)
     assert trial.name == ref.name == "step_all"
     assert trial.duration == ref.duration
+
+
+def test_driver_chain_mirrors_the_nodes_checks() -> None:
+    """A force channel at the +/-10 V rail (support_sensing's out-of-range check) and a
+    force over the ISO/TS 15066 limit stop the drives as the graph would; with
+    DriverSettings.off() neither trips (only the 10 V command saturation is left)."""
+    counts = np.zeros(4, dtype=np.int64)
+    torque_v = np.zeros(4)
+    for volts, name in ((np.array([0, 0, 0, 10.0, 0, 0]), "sensor_out_of_range"),
+                        (np.array([0, 0, 0, 8.5, 0, 0]), "lower_arm_force")):
+        chain = DriverChain(RIG)
+        chain.sense(0.0, counts, torque_v, np.zeros(6))
+        assert chain.enabled
+        chain.sense(0.001, counts, torque_v, volts)
+        assert not chain.enabled and chain.trips[0].name == name
+        np.testing.assert_array_equal(chain.command(np.ones(4)), np.zeros(4))
+        quiet = DriverChain(RIG, DriverSettings.off())
+        quiet.sense(0.0, counts, torque_v, np.zeros(6))
+        quiet.sense(0.001, counts, torque_v, volts)
+        assert quiet.enabled and not quiet.trips
+        np.testing.assert_array_equal(quiet.command(np.full(4, 12.0)), np.full(4, 10.0))

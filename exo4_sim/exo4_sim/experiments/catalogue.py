@@ -409,14 +409,19 @@ def _fig17_specs(o: Options) -> list[RunSpec]:
 
 def _fig17_report(results: Results, o: Options, out: Path) -> Report:
     runs = {mode: _get(results, _circle_spec(o, mode)) for mode in MODES}
-    rows = [(mode, 1e3 * r.summary["err_rms"], 1e3 * r.summary["err_max"],
+    def mm(x: float | None) -> float:
+        return math.nan if x is None else 1e3 * x
+    rows = [(mode, mm(r.summary["err_rms"]), mm(r.summary["err_max"]),
+             mm(r.summary["err_rms_enabled"]), mm(r.summary["err_max_enabled"]),
+             r.summary["t_disabled"] if r.summary["t_disabled"] is not None else "-",
              100 * r.summary["sat_fraction"], *r.summary["tau_L_peak"], _flags(r.summary))
             for mode, r in runs.items()]
     title = "Fig. 17: open-loop circle tracking (10 cm, 0.32 Hz) per load-torque compensator"
     png = plots.circle_tracking_plot(out / "fig17.png", title=title,
                                      runs={m: r.traces for m, r in runs.items()})
     return Report(name="fig17", title=title,
-                  header=("compensator", "err rms mm", "err max mm", "sat %", "tau1 Nm",
+                  header=("compensator", "err rms mm", "err max mm", "rms to trip mm",
+                          "max to trip mm", "trip at s", "sat %", "tau1 Nm",
                           "tau2 Nm", "tau3 Nm", "tau4 Nm", "flags"), rows=rows,
                   data={"window": "error after the ramp (t >= t_start + ramp)",
                         "runs": _runs_json(list(runs.values()))}, files=[png.name])

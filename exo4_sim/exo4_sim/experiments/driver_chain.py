@@ -9,11 +9,16 @@ same pure cores of exo4_drivers in one process, in that order, from the NOMINAL 
 (the plant uses the perturbed one, so calibration errors enter exactly as on the rig).
 
 Defaults are the nodes' parameter defaults (drive_io: velocity_cutoff 314.16 rad/s,
-watchdog 5 periods, every sample check; support_sensing: no force filter, 3 samples
-over the limit).  Differences from the graph, all deliberate and small:
+watchdog 5 periods, every check of ALL_CHECKS, soft walls of rig.yaml's width, the
+torque channels' frozen/out-of-range checks; support_sensing: no force filter, the stop
+on the first sample over the force limit, the force channels' checks).  Differences from
+the graph, all deliberate and small:
 
-- a support-force trip reaches the supervisor at the same tick (the graph carries it
-  over the protective_stop topic, a tick or so later);
+- a support-force stop or a force-channel fault reaches the supervisor at the same tick
+  (the graph carries it over the protective_stop topic, a tick or so later);
+- a raw-signal fault trips the supervisor as in drive_io, but the controllers still get
+  that tick's converted values (the graph skips the message); the drives are disabled
+  from then on either way, so only the controllers' internal state can differ;
 - the watchdog never fires here: every sample gets its command at once (age 0);
 - `tare(samples)` is what the `~/tare_*` services do; the runner calls it only when
   asked (`ClosedLoop.run(tare_samples=...)`).
@@ -21,14 +26,29 @@ over the limit).  Differences from the graph, all deliberate and small:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from exo4_drivers.encoders import EncoderParams, JointEncoders
 from exo4_drivers.force_sensing import ForceCalibration, ForceSensorParams, SupportForceSensor
-from exo4_drivers.supervisor import SAMPLE_CHECKS, Supervisor, SupervisorParams
+from exo4_drivers.supervisor import (
+    ALL_CHECKS,
+    ChannelCheckParams,
+    ChannelMonitor,
+    Supervisor,
+    SupervisorParams,
+)
 from exo4_drivers.torque_sensing import TorqueCalibration, tau_from_volts
-from exo4_drivers.trips import LOWER_ARM_FORCE, UPPER_ARM_FORCE, Trip
+from exo4_drivers.trips import (
+    ENCODER_INVALID,
+    LOWER_ARM_FORCE,
+    NON_FINITE_SENSOR,
+    SENSOR_FROZEN,
+    SENSOR_OUT_OF_RANGE,
+    UPPER_ARM_FORCE,
+    Trip,
+)
 from numpy.typing import NDArray
 
 from exo4_description.config import N_JOINTS, RigConfig, SupportParams
@@ -44,20 +64,38 @@ _ZERO4.setflags(write=False)
 
 @dataclass(frozen=True)
 class DriverSettings:
-    """The drivers' parameters that the runner may change (defaults = the nodes')."""
+    """The drivers' parameters that the runner may change (defaults = the nodes').
+
+    `DriverSettings.off()` keeps only the 10 V saturation (no trips, no soft walls).
+    """
 
     velocity_cutoff: float = 314.16        # rad/s, drive_io velocity_cutoff
     watchdog_periods: int = 5              # drive_io watchdog_periods
-    checks: tuple[str, ...] = field(default_factory=lambda: tuple(SAMPLE_CHECKS))
+    checks: tuple[str, ...] = field(default_factory=lambda: tuple(ALL_CHECKS))
+    soft_wall: float | None = None         # rad, drive_io soft_wall (None: rig.yaml's)
+    frozen_samples: int = 20               # drive_io / support_sensing frozen_samples
+    analog_range: float = 10.0             # V, drive_io / support_sensing analog_range
     force_cutoff: float = 0.0              # rad/s, support_sensing filter_cutoff (0 = off)
-    force_limit_samples: int = 3           # support_sensing limit_samples
+    force_limit_samples: int = 1           # support_sensing limit_samples
     force_limits: bool = True              # raise the protective stop on |f| > limit
 
     def __post_init__(self) -> None:
-        unknown = set(self.checks) - set(SAMPLE_CHECKS)
+        unknown = set(self.checks) - set(ALL_CHECKS)
         if unknown:
             raise ExperimentError(f"DriverSettings.checks: unknown {sorted(unknown)}; known "
-                                  f"are {list(SAMPLE_CHECKS)}")
+                                  f"are {list(ALL_CHECKS)}")
+
+    @classmethod
+    def off(cls) -> DriverSettings:
+        """No supervision beyond the 10 V saturation (the paper's Simulink studies)."""
+        return cls(checks=(), soft_wall=0.0, force_limits=False)
+
+    def channel_checks(self, names: tuple[str, ...]) -> ChannelCheckParams:
+        """The nodes' ChannelCheckParams for a group of analog channels."""
+        return ChannelCheckParams(
+            names=names,
+            frozen_samples=self.frozen_samples if SENSOR_FROZEN in self.checks else 0,
+            analog_range=self.analog_range if SENSOR_OUT_OF_RANGE in self.checks else math.inf)
 
 
 @dataclass(frozen=True)
@@ -84,8 +122,12 @@ class DriverChain:
         self.sensor_la = SupportForceSensor(self._force_params(LOWER_ARM_FORCE, rig.lower_arm))
         self.supervisor = Supervisor(
             SupervisorParams.from_rig(rig, watchdog_periods=s.watchdog_periods,
-                                      checks=s.checks),
+                                      checks=s.checks, soft_wall=s.soft_wall),
             enabled=True)
+        self.torque_monitor = ChannelMonitor(
+            s.channel_checks(tuple(f"tau_L_{n}" for n in rig.joints.name)))
+        self.force_monitor = ChannelMonitor(
+            s.channel_checks(("ua_x", "ua_y", "ua_z", "la_x", "la_y", "la_z")))
         self.trips: list[Trip] = []
         self._k = -1
         self._t_prev: float | None = None
@@ -116,32 +158,50 @@ class DriverChain:
 
     def sense(self, t: float, counts: NDArray[np.int64], torque_v: Vec,
               support_v: Vec) -> JointSample:
-        """One raw sample at time t (s): drive_io's and support_sensing's conversions,
-        then the supervisor's sample checks and the support-force limits."""
+        """One raw sample at time t (s): drive_io's and support_sensing's raw-signal checks
+        and conversions, then the supervisor's sample checks and the support-force stops."""
         dt = None if self._t_prev is None else t - self._t_prev
         self._t_prev = t
         self._k += 1
+        raw = self._check_counts(counts) or self.torque_monitor.update(torque_v)
         q, dq = self.encoders.update(counts, dt)
         tau_L = tau_from_volts(torque_v, self.torque)
+        self._record(self.supervisor.on_sample(self._k, q, dq, tau_L, raw_cause=raw))
+        fault = self.force_monitor.update(support_v)
         f_ua = self.sensor_ua.update(support_v[:3], dt)
         f_la = self.sensor_la.update(support_v[3:], dt)
-        trip = self.supervisor.on_sample(self._k, q, dq, tau_L)
-        if trip is not None:
-            self.trips.append(trip)
+        if fault is not None:
+            self._protective(Trip(fault.name, fault.value, fault.unit, fault.index,
+                                  sample=self._k, detail=f"support_sensing {fault.detail}"))
         if self.settings.force_limits:
             for sensor in (self.sensor_ua, self.sensor_la):
                 force_trip = sensor.limit_trip(self._k)
-                if force_trip is not None and self.supervisor.enabled:
-                    self.supervisor.protective_stop(force_trip.name, force_trip.value,
-                                                    detail=force_trip.detail)
-                    if self.supervisor.trip is not None:
-                        self.trips.append(self.supervisor.trip)
+                if force_trip is not None:
+                    self._protective(force_trip)
         return JointSample(q=q, dq=dq, tau_L=tau_L, f_e_ua=f_ua, f_e_la=f_la)
+
+    def _check_counts(self, counts: NDArray[np.int64]) -> Trip | None:
+        """drive_io's encoder checks: non-finite (always), non-integer (encoder_invalid)."""
+        c = np.asarray(counts, dtype=np.float64)
+        if not np.all(np.isfinite(c)):
+            j = int(np.argmax(~np.isfinite(c)))
+            return Trip(NON_FINITE_SENSOR, float(c[j]), "counts", j, detail="encoder")
+        if ENCODER_INVALID in self.settings.checks and np.any(c != np.floor(c)):
+            j = int(np.argmax(c != np.floor(c)))
+            return Trip(ENCODER_INVALID, float(c[j]), "counts", j, detail="encoder")
+        return None
+
+    def _protective(self, trip: Trip) -> None:
+        if self.supervisor.enabled:
+            self.supervisor.protective_stop(trip.name, trip.value, detail=trip.detail)
+            self._record(self.supervisor.trip)
+
+    def _record(self, trip: Trip | None) -> None:
+        if trip is not None and (not self.trips or self.trips[-1] is not trip):
+            self.trips.append(trip)
 
     def command(self, i_r: Vec) -> Vec:
         """drive_io's answer to a current_command for the latest sample: (4,) V to write."""
-        tripped_before = self.supervisor.trip
         out = self.supervisor.on_command(i_r, 0)
-        if self.supervisor.trip is not None and self.supervisor.trip is not tripped_before:
-            self.trips.append(self.supervisor.trip)
+        self._record(self.supervisor.trip)
         return _ZERO4 if out is None else out

@@ -74,7 +74,7 @@ class RunSpec:
 
     duration: s, 0 = the trial's own.  planner / current_loop: (name, value) overrides
     of PlannerParams / CurrentLoopParams (a scalar planner value applies to every axis).
-    supervise: run the supervisor's sample checks and the support-force stops (the
+    supervise: run the supervisor's checks, soft walls and the support-force stops (the
     graph's drive_io / support_sensing defaults); False keeps only the 10 V saturation.
     hold: the plant starts with its amplifiers holding the arm still at the start pose
     (as the rig's drives take over from the locking disks); False starts at zero current.
@@ -227,8 +227,7 @@ def build_loop(spec: RunSpec) -> tuple[ClosedLoop, Trial, float]:
         planner = JointReferencePlayer(reference)
     else:
         planner = Planner(model, _planner_params(spec, rig), t_s=rig.t_s)
-    settings = DriverSettings() if spec.supervise else DriverSettings(checks=(),
-                                                                      force_limits=False)
+    settings = DriverSettings() if spec.supervise else DriverSettings.off()
     return ClosedLoop(plant, planner, current_loop, DriverChain(rig, settings)), trial, duration
 
 
@@ -304,6 +303,9 @@ def summarise(spec: RunSpec, trial: Trial, rec: Recording) -> tuple[dict[str, An
         after = rec.t >= ref.t0 + ref.ramp
         s.update({"err_rms": float(np.sqrt(np.mean(err[after]**2))),
                   "err_max": float(err[after].max()), "err_mean": float(err[after].mean())})
+        live = after & rec.drive_enabled     # until a trip, if any
+        s["err_rms_enabled"] = float(np.sqrt(np.mean(err[live]**2))) if live.any() else None
+        s["err_max_enabled"] = float(err[live].max()) if live.any() else None
         traces.update({"x_la": rec.x_la[dec], "x_ref": x_ref[dec], "err": err[dec],
                        "tau_L": rec.tau_L[dec], "i_r": rec.i_r[dec]})
     elif spec.kind == "sine":
