@@ -14,6 +14,14 @@ Synchronisation (parameter `sync`; auto = lockstep when use_sim_time is true):
 - lockstep: the tick t_k is computed when the joint state and both forces stamped t_k
   are in, in whatever order they arrive (as the in-process runner does: the same sample
   for all three).  Incomplete older stamps are dropped when a newer one completes.
+  support_sensing withholds the forces of a sample its sensor checks refuse (and says
+  so on protective_stop): from such a message until a force comes again, a joint state
+  without forces is answered at once by holding the last reference (the core's answer
+  to invalid input, `valid` False; the first tick after the fault may be held or not,
+  depending on arrival order, while the drives are stopped anyway); any other tick
+  whose forces are still missing `input_timeout` wall seconds after its joint state is
+  answered the same way (with a warning), so that the lockstep graph never waits on a
+  sample that will not come.
 - free_running: on each joint state, with the latest forces (nothing is published until
   both forces have been received once).
 
@@ -34,6 +42,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -42,14 +51,15 @@ import numpy as np
 from exo4_description.model import ExoModel
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
-from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS
+from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS, STOP_EVENT_QOS
 from exo4_description.ros.spin import run
 from exo4_description.ros.stamps import copy_stamp, to_nanoseconds
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from numpy.typing import NDArray
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -65,6 +75,9 @@ __all__ = ["NODE_NAME", "PlannerNodeParams", "PlannerNode", "parameter_specs", "
 
 NODE_NAME = "planner"
 _KEEP = 32                 # lockstep: incomplete ticks kept by stamp
+_CHECK_PERIOD = 0.02       # s, steady clock: the input_timeout check (not the 1 kHz path)
+_NAN3 = np.full(3, np.nan)
+_NAN3.setflags(write=False)
 
 Vec = NDArray[np.float64]
 
@@ -110,6 +123,9 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
                   bounds=(0.1, nyquist * (1 - 1e-9))),
         ParamSpec("jacobian_damping", float(p.jacobian_damping), "damped least-squares "
                   "lambda of J_v_la^+ near singularities [m]", bounds=(1e-6, 1.0)),
+        ParamSpec("input_timeout", 0.2, "lockstep: a joint state whose forces have not come "
+                  "after this wall time is answered holding the last reference; below "
+                  "drive_io's command_timeout [s]", bounds=(0.001, 60.0)),
         ParamSpec("blend_time", 0.5, "a gain change is blended in linearly over this time "
                   "(0 = at once) [s]", bounds=(0.0, 60.0)),
         ParamSpec("diagnostics_period", 0.5, "period of /diagnostics [s]",
@@ -123,6 +139,7 @@ class PlannerNodeParams:
 
     t_s: float
     sync: str
+    input_timeout: float
     blend_time: float
     diagnostics_period: float
     core: PlannerParams
@@ -141,7 +158,8 @@ class PlannerNodeParams:
         core.validate_for(t_s)
         if abs(float(v["t_s"]) - t_s) > 1e-15:
             raise ParameterError(f"t_s must equal rig.yaml control.t_s = {t_s} s")
-        return cls(t_s=float(v["t_s"]), sync=str(v["sync"]), blend_time=float(v["blend_time"]),
+        return cls(t_s=float(v["t_s"]), sync=str(v["sync"]),
+                   input_timeout=float(v["input_timeout"]), blend_time=float(v["blend_time"]),
                    diagnostics_period=float(v["diagnostics_period"]), core=core)
 
 
@@ -172,7 +190,10 @@ class PlannerNode(Node):
         self._f_la: Vec | None = None
         self._reset_pending = True
         self._enabled: bool | None = None
+        self._force_fault = False          # support_sensing said it withholds forces
+        self._arrived: dict[int, float] = {}   # lockstep: stamp -> joint state arrival
         self.ticks = 0
+        self.held_ticks = 0                # answered without forces (fault or timeout)
         self.invalid_ticks = 0
         self.damped_ticks = 0
         self.clamped_ticks = 0
@@ -205,7 +226,12 @@ class PlannerNode(Node):
                 Bool, topics.DRIVE_ENABLE, self._on_enable, LATCHED_QOS)}
         self._outputs = {topics.JOINT_REFERENCE: self._traj_pub,
                          topics.HUMAN_POSITION_ESTIMATE: self._est_pub}
+        self.create_subscription(String, topics.PROTECTIVE_STOP, self._on_protective_stop,
+                                 STOP_EVENT_QOS)
         self.create_service(Trigger, "~/reset", self._srv_reset)
+        if self.lockstep:
+            self.create_timer(_CHECK_PERIOD, self._check_missing,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._diag = DiagnosticsPublisher(self, self._health, period=p.diagnostics_period)
         self.get_logger().info(
             f"planner up: m_vd {p.core.m_vd.tolist()} kg, b_vd {p.core.b_vd.tolist()} N s/m, "
@@ -244,6 +270,11 @@ class PlannerNode(Node):
 
     def _on_force(self, index: int, msg: WrenchStamped) -> None:
         if self.lockstep:
+            if self._force_fault:
+                # support_sensing publishes again: the fault is over.  (The tick that was
+                # already held meanwhile stays held; the drives are stopped by then.)
+                self._force_fault = False
+                self.get_logger().info("support forces are back: ticks use them again")
             self._slot(index, msg)
         elif index == 1:
             self._f_ua = _force(msg)
@@ -259,16 +290,54 @@ class PlannerNode(Node):
         if slot is None:
             slot = self._slots[ns] = [None, None, None]
             if len(self._slots) > _KEEP:
-                del self._slots[min(self._slots)]
+                oldest = min(self._slots)
+                del self._slots[oldest]
+                self._arrived.pop(oldest, None)
                 self.dropped += 1
         slot[index] = msg
+        if index == 0:
+            self._arrived[ns] = time.monotonic()
         if slot[0] is None or slot[1] is None or slot[2] is None:
+            if slot[0] is not None and self._force_fault:
+                self._complete(ns, held=True)
             return
-        del self._slots[ns]
+        self._complete(ns, held=False)
+
+    def _complete(self, ns: int, *, held: bool) -> None:
+        """Compute tick `ns` (its joint state is in); held: without forces."""
+        slot = self._slots.pop(ns)
+        self._arrived.pop(ns, None)
         for old in [s for s in self._slots if s < ns]:
             del self._slots[old]         # older ticks that never completed
+            self._arrived.pop(old, None)
             self.dropped += 1
-        self._tick(slot[0], _force(slot[1]), _force(slot[2]))
+        if held:
+            self.held_ticks += 1
+            self._tick(slot[0], _NAN3, _NAN3)
+        else:
+            self._tick(slot[0], _force(slot[1]), _force(slot[2]))
+
+    def _on_protective_stop(self, msg: String) -> None:
+        if "support_sensing" not in msg.data or self._force_fault:
+            return
+        self._force_fault = True
+        self.get_logger().warning(f"support_sensing withholds forces ({msg.data}): ticks "
+                                  f"without them hold the last reference")
+        for ns in sorted(s for s, slot in self._slots.items() if slot[0] is not None):
+            if ns in self._slots:
+                self._complete(ns, held=True)
+
+    def _check_missing(self) -> None:
+        now = time.monotonic()
+        late = [ns for ns, t in self._arrived.items() if now - t > self._p.input_timeout]
+        for ns in sorted(late):
+            if ns not in self._slots:
+                continue
+            self.get_logger().warning(
+                f"tick {ns * 1e-9:.3f} s: no support forces after "
+                f"{self._p.input_timeout:g} s; holding the last reference",
+                throttle_duration_sec=2.0)
+            self._complete(ns, held=True)
 
     def _tick(self, js: JointState, f_ua: Vec, f_la: Vec) -> None:
         q = np.array(js.position, dtype=np.float64)
@@ -335,7 +404,8 @@ class PlannerNode(Node):
         eff = self.core.effective_params
         values: dict[str, Any] = {
             "sync": "lockstep" if self.lockstep else "free_running", "ticks": self.ticks,
-            "invalid_ticks": self.invalid_ticks, "damped_ticks": self.damped_ticks,
+            "invalid_ticks": self.invalid_ticks, "held_ticks": self.held_ticks,
+            "force_fault": self._force_fault, "damped_ticks": self.damped_ticks,
             "clamped_ticks": self.clamped_ticks, "dropped": self.dropped,
             "duplicates": self.duplicates, "bad_inputs": self.bad_inputs,
             "resets": self.resets, "m_vd": eff.m_vd, "b_vd": eff.b_vd, "k_vd": eff.k_vd,

@@ -107,7 +107,7 @@ def test_lockstep_answers_when_the_state_and_both_forces_of_a_stamp_are_in() -> 
     """Inputs in any order; only complete stamps are computed; the output equals the core
     reset from the first measured state and stepped with the same inputs."""
     with InProcessRos() as ros:
-        h = Harness(ros, sync="lockstep")
+        h = Harness(ros, sync="lockstep", input_timeout=30.0)
         h.force("la", 0)
         h.force("ua", 0)
         h.quiet()
@@ -130,6 +130,52 @@ def test_lockstep_answers_when_the_state_and_both_forces_of_a_stamp_are_in() -> 
                 ref.step(*STATES[2], F_UA[2], F_LA[2])]
     for k in range(3):
         check(h.ref.messages[k], h.est.messages[k], expected[k], k)
+
+
+def test_lockstep_holds_when_support_sensing_withholds_the_forces() -> None:
+    """After support_sensing's sensor-fault message a joint state without forces is
+    answered at once holding the last reference (dq_r = 0); once forces come again ticks
+    use them; a tick whose forces never come is held after input_timeout."""
+    from exo4_description.ros.qos import STOP_EVENT_QOS
+    from std_msgs.msg import String
+    with InProcessRos() as ros:
+        h = Harness(ros, sync="lockstep", input_timeout=2.0)
+        stop = h.probe.create_publisher(String, topics.PROTECTIVE_STOP, STOP_EVENT_QOS)
+        ros.wait_for(lambda: stop.get_subscription_count() > 0, 5.0, "protective_stop match")
+        h.state(0)
+        h.force("ua", 0)
+        h.force("la", 0)
+        h.wait_refs(1, "the reference of t_0")
+        # A drive_io-only stop message does not matter; support_sensing's does.
+        stop.publish(String(data="watchdog: 6 periods (drive_io)"))
+        h.state(1)
+        h.quiet()
+        stop.publish(String(data="sensor_out_of_range: 10 V joint/axis 5 (support_sensing "
+                                 "la_z: at or beyond the +/-10 V input range)"))
+        h.wait_refs(2, "the held reference of t_1")
+        h.state(2)
+        h.wait_refs(3, "the held reference of t_2 (fault on: at once)")
+        h.force("ua", 3)                 # forces first: the fault is over, t_3 uses them
+        h.force("la", 3)
+        ros.wait_for(lambda: not h.node._force_fault, 5.0,   # noqa: SLF001
+                     "the fault to clear on the next force")
+        h.state(3)
+        h.wait_refs(4, "the reference of t_3 with forces again")
+        h.state(4)                       # no forces, no fault: held after input_timeout
+        h.wait_refs(5, "the reference of t_4 after input_timeout")
+        assert h.node.held_ticks == 3
+    ref = core()
+    ref.reset(*STATES[0])
+    nan3 = np.full(3, np.nan)
+    expected = [ref.step(*STATES[0], F_UA[0], F_LA[0]), ref.step(*STATES[1], nan3, nan3),
+                ref.step(*STATES[2], nan3, nan3), ref.step(*STATES[3], F_UA[3], F_LA[3]),
+                ref.step(*STATES[4], nan3, nan3)]
+    for k in range(5):
+        assert to_nanoseconds(h.ref.messages[k].header.stamp) == k * MS
+        np.testing.assert_array_equal(h.ref.messages[k].points[0].positions, expected[k].q_r)
+        np.testing.assert_array_equal(h.ref.messages[k].points[0].velocities,
+                                      expected[k].dq_r)
+    assert list(h.ref.messages[1].points[0].velocities) == [0.0] * 4
 
 
 def test_free_running_uses_the_latest_forces() -> None:

@@ -460,8 +460,9 @@ class SimGraph:
             commands[spec.name] = cmd
             self.children[spec.name] = child
             child.start()
+        pids = {name: c.proc.pid for name, c in self.children.items() if c.proc is not None}
         (self.run_dir / "graph.json").write_text(json.dumps(
-            {"domain_id": self.domain_id, "namespace": self.namespace,
+            {"domain_id": self.domain_id, "namespace": self.namespace, "pids": pids,
              "commands": commands}, indent=2) + "\n")
 
     def _start_monitor(self) -> None:
