@@ -54,8 +54,12 @@ def test_demo_records_both_bags_and_writes_the_table_and_plots(tmp_path: Path) -
         assert set(run["exit_codes"].values()) == {0}, run["exit_codes"]
         with Reader(out / "bags" / label) as reader:
             counts = {c.topic: c.msgcount for c in reader.connections}
-        assert counts["/exo4/lower_arm_support/force"] == expected_samples, counts
-        assert counts["/exo4/current_command"] == expected_samples, counts
+        # Every sample is answered (the planner holds where support_sensing withheld a
+        # force sample its checks refused, so there may be fewer forces).
+        for topic in ("hw/joint_raw", "joint_states", "joint_reference", "current_command",
+                      "hw/drive_command"):
+            assert counts[f"/exo4/{topic}"] == expected_samples, (topic, counts)
+        assert 0 < counts["/exo4/lower_arm_support/force"] <= expected_samples
     table = json.loads((out / "analysis" / "table2.json").read_text())
     text = json.dumps(table)
     assert "kuka_k1245" in text and "kuka_k312" in text

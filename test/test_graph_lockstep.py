@@ -16,7 +16,8 @@ rosbags and checked three ways:
    the float-time sample interval the two feed the velocity filter), the current loop's
    own i_r within I_R_CMD_TOL = 1e-6 V (see there);
 3. the bag round-trips: every loop topic is there with exactly one message per lockstep
-   sample (the count the plant reports), with the trial metadata and the parameter
+   sample (the count the plant reports; for the two forces, less the samples that
+   support_sensing reports it withheld), with the trial metadata and the parameter
    snapshot.
 """
 
@@ -102,10 +103,19 @@ def graph_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         graph.wait_outputs(30.0)
         graph.wait_done(timeout=200.0)
         status = dict(graph.plant_status())
+        samples = status["samples_published"]
+
+        def sensing() -> dict[str, str]:
+            return next((v for k, v in graph.status.items()
+                         if k.startswith("support_sensing:")), {})
+        graph.wait(lambda: sensing().get("samples") == samples, 10.0,
+                   "support_sensing's final /diagnostics")
+        withheld = int(sensing()["invalid_samples"])
         codes = graph.stop()
         logs = {name: child.output() for name, child in graph.children.items()}
     assert all(code == 0 for code in codes.values()), (codes, logs)
-    return {"bag": bag, "status": status, "messages": read_bag(bag), "logs": logs}
+    return {"bag": bag, "status": status, "messages": read_bag(bag), "logs": logs,
+            "withheld": withheld}
 
 
 @pytest.fixture(scope="module")
@@ -189,13 +199,16 @@ def test_the_bag_round_trips_with_every_topic_counts_metadata_and_parameters(
     msgs, status = graph_run["messages"], graph_run["status"]
     samples = int(status["samples_published"])
     assert samples == int(round(DURATION / RIG.t_s)) + 1
+    withheld = graph_run["withheld"]   # force samples support_sensing's checks refused
     for t in topics.LOOP_TOPICS:
         name = t if t.startswith("/") else f"{NS}/{t}"
         assert name in msgs, f"{name} missing from the bag"
         if t != topics.DIAGNOSTICS:
-            assert len(msgs[name]) == samples, f"{name}: {len(msgs[name])} != {samples}"
+            n = samples - (withheld if t in (topics.UPPER_ARM_FORCE, topics.LOWER_ARM_FORCE)
+                           else 0)
+            assert len(msgs[name]) == n, f"{name}: {len(msgs[name])} != {n}"
             stamps = [s for s, _ in msgs[name]]
-            assert stamps == sorted(stamps) and len(set(stamps)) == samples, name
+            assert stamps == sorted(stamps) and len(set(stamps)) == n, name
     meta = json.loads(msgs[f"{NS}/trial/metadata"][-1][1].data)
     assert meta["stiffness"] == K_S_LA and meta["seed"] == SEED
     assert meta["trial_type"] == "kuka_circle" and meta["compensator"] == "dob_dltc"
