@@ -8,10 +8,12 @@ Definitions (the README's "how to read it"):
 - lost: no answer by the end of the run (+ a grace of 50 ms): 50 periods, so a lost
   sample is also a late one.
 - late: lost, or answered more than one period after it was taken, i.e. after the next
-  sample is due; `late_fraction` is the share of periods that are late.  This is the
-  "miss" of the earlier floor table (reply lost or later than 1 ms).
-- stop-path answers: answered with i_r = 0 while drive_io was disabled (after a trip);
-  they are counted, and excluded from the round trip (they skip the current loop).
+  sample is due, or answered by drive_io's stop path (below); `late_fraction` is the
+  share of periods that are late.  Without trips this is the "miss" of the earlier
+  floor table (reply lost or later than 1 ms).
+- stop-path answers: answered with i_r = 0 while drive_io was disabled (after a
+  watchdog trip, until re-armed); they are counted as late (the current loop did not
+  answer), and excluded from the round trip (they skip the current loop).
 - spacing: differences of consecutive instants (timing plant sends, drive_io's
   joint_states publications), with the fraction of gaps over 1.5 periods.
 """
@@ -59,7 +61,7 @@ def loop_stats(run: Mapping[str, Any]) -> dict[str, Any]:
         else np.zeros(n, dtype=bool)
     real = answered & ~stop_path
     rtt = (arrival - send).astype(np.float64) / 1e3
-    late_mask = ~answered | (answered & (rtt > period / 1e3))
+    late_mask = ~answered | stop_path | (answered & (rtt > period / 1e3))
     after_next = np.zeros(n, dtype=bool)
     if n > 1:
         after_next[:-1] = answered[:-1] & (arrival[:-1] > send[1:])

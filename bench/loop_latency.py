@@ -228,12 +228,12 @@ def _load_npz(path: Path) -> dict[str, Any] | None:
 
 def _responder(p: Proc, *, out_dir: Path, rt: list[str], trace: bool, domain: int,
                user_params: dict[str, list[tuple[str, Any]]],
-               traces: dict[str, Path]) -> BenchProcess:
+               traces: dict[str, Path], lifetime: float) -> BenchProcess:
     traces[p.label] = out_dir / f"{p.label}.trace.npz"
     params = (*p.params, *user_params.get(p.label, ()))
     cmd = runner_command(p.target, [*p.args, *_ros_args(tuple(params))], rt=rt,
                          trace=traces[p.label] if trace else None,
-                         report=out_dir / f"{p.label}.report.json")
+                         report=out_dir / f"{p.label}.report.json", lifetime=lifetime)
     return BenchProcess(p.label, cmd, log_path=out_dir / f"{p.label}.log",
                         domain_id=domain).start()
 
@@ -254,45 +254,49 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
     cpu1: dict[str, float | None] = {}
     t_window = [0, 0]                    # CLOCK_MONOTONIC ns, the measured window
     start_marker, end_marker = "MEASURE_START", "MEASURE_END"
+    # Backstop: no process of this block outlives it by much, whatever happens here.
+    life = startup_timeout + warmup_s + block_s + 60.0
     try:
         if cfg.udp:
             port = _free_port()
             procs.append(BenchProcess("echo", runner_command(
                 str(BENCH_DIR / "udp_pingpong.py"), ["--role", "echo", "--port", str(port),
                                                      "--idle", "5"], rt=rt,
-                report=out_dir / "echo.report.json"),
+                report=out_dir / "echo.report.json", lifetime=life),
                 log_path=out_dir / "echo.log").start())
             procs[0].wait_for_output("ECHO_READY", 20.0)
             plant = BenchProcess("plant", runner_command(
                 str(BENCH_DIR / "udp_pingpong.py"), [
                     "--role", "probe", "--port", str(port), "--out",
                     str(out_dir / "plant.npz"), "--duration", str(block_s), "--warmup",
-                    str(warmup_s)], rt=rt_plant, report=out_dir / "plant.report.json"),
+                    str(warmup_s)], rt=rt_plant, report=out_dir / "plant.report.json",
+                lifetime=life),
                 log_path=out_dir / "plant.log").start()
         elif cfg.real_plant:
             # The real plant node free-running; the round trip comes from its own trace.
             # A passive timing plant only re-arms drive_io after a watchdog trip.
             for p in cfg.responders:
                 procs.append(_responder(p, out_dir=out_dir, rt=rt, trace=True, domain=domain,
-                                        user_params=user_params, traces=traces))
+                                        user_params=user_params, traces=traces, lifetime=life))
             total = warmup_s + block_s + 3.0
             procs.append(BenchProcess("rearm", runner_command(
                 str(BENCH_DIR / "timing_plant.py"), [
                     "--out", str(out_dir / "rearm.npz"), "--passive",
                     str(startup_timeout + total + 10.0), "--rearm", "--expect-enable",
-                    *_ros_args(())]), log_path=out_dir / "rearm.log", domain_id=domain).start())
+                    *_ros_args(())], lifetime=life), log_path=out_dir / "rearm.log",
+                domain_id=domain).start())
             plant_params = (("mode", "free_running"), ("trial", "kuka"),
                             ("duration", float(total)), ("on_end", "exit"),
                             ("kuka_turns", float(np.ceil(total / (2 * np.pi)) + 1)),
                             ("autostart", True))
             plant = _responder(Proc("plant", _PLANT, params=plant_params), out_dir=out_dir,
                                rt=rt_plant, trace=True, domain=domain, user_params=user_params,
-                               traces=traces)
+                               traces=traces, lifetime=life)
             start_marker, end_marker = "started: first sample published", ""
         else:
             for p in cfg.responders:
                 procs.append(_responder(p, out_dir=out_dir, rt=rt, trace=trace, domain=domain,
-                                        user_params=user_params, traces=traces))
+                                        user_params=user_params, traces=traces, lifetime=life))
             traces["plant"] = out_dir / "plant.trace.npz"
             plant = BenchProcess("plant", runner_command(
                 str(BENCH_DIR / "timing_plant.py"), [
@@ -301,7 +305,7 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
                     *cfg.plant_args,
                     *(("--rearm", "--expect-enable") if cfg.spacing_of else ()),
                     *_ros_args(())], rt=rt_plant, trace=traces["plant"] if trace else None,
-                report=out_dir / "plant.report.json"),
+                report=out_dir / "plant.report.json", lifetime=life),
                 log_path=out_dir / "plant.log", domain_id=domain).start()
         everyone = [plant, *procs]
         if plant.wait_for_output(start_marker, startup_timeout + warmup_s + 10.0):

@@ -11,7 +11,10 @@ wrapper only adds, around it:
    DDS threads rclpy.init starts inherit the policy (`realtime.py`);
 2. the GC policy after the imports (so gc.freeze covers numpy, pinocchio and rclpy);
 3. tracing of publish/receive instants and GC passes (`tracing.py`), saved on exit;
-4. a JSON report on exit: what was applied, CPU time, context switches, exit status.
+4. a JSON report on exit: what was applied, CPU time, context switches, exit status;
+5. with `--lifetime S`, a backstop: after S s the process interrupts itself (SIGINT,
+   then SIGTERM 5 s later, then exits hard 5 s after that), so that a node outlives
+   its benchmark by at most S s even if the orchestrator is killed.
 
 A target of the form `path/to/script.py` is run by file (the bench's own processes).
 """
@@ -22,8 +25,11 @@ import argparse
 import importlib
 import importlib.util
 import json
+import os
 import resource
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from types import ModuleType
@@ -53,6 +59,8 @@ def _parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     parser.add_argument("--trace-capacity", type=int, default=2_000_000,
                         help="events kept (default 2e6: 6 events/tick for 5 min at 1 kHz)")
     parser.add_argument("--report", default=None, help="write a JSON report here on exit")
+    parser.add_argument("--lifetime", type=float, default=None, metavar="SECONDS",
+                        help="stop this process after SECONDS (SIGINT, SIGTERM, exit)")
     return parser.parse_args(own), rest
 
 
@@ -70,8 +78,24 @@ def _load(target: str) -> ModuleType:
     return importlib.import_module(target)
 
 
+def _backstop(lifetime: float) -> None:
+    """A daemon thread that ends this process `lifetime` s from now."""
+    def stop() -> None:
+        time.sleep(lifetime)
+        print(f"node_runner: lifetime of {lifetime:g} s over, stopping", file=sys.stderr,
+              flush=True)
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(5.0)
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5.0)
+        os._exit(124)
+    threading.Thread(target=stop, name="lifetime", daemon=True).start()
+
+
 def main(argv: list[str] | None = None) -> int:
     args, rest = _parse(list(sys.argv[1:] if argv is None else argv))
+    if args.lifetime is not None:
+        _backstop(args.lifetime)
     cpus = None if args.cpus is None else tuple(int(c) for c in args.cpus.split(","))
     # Scheduling and memory first: threads started later (DDS) inherit them.
     report = apply_realtime(RealtimeRequest(fifo_priority=args.fifo, cpus=cpus,

@@ -27,9 +27,11 @@ _CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 def runner_command(target: str, args: Sequence[str] = (), *, rt: Sequence[str] = (),
                    trace: Path | None = None, trace_topics: str | None = None,
-                   report: Path | None = None) -> list[str]:
+                   report: Path | None = None, lifetime: float | None = None) -> list[str]:
     """`python bench/node_runner.py [rt] [--trace ..] [--report ..] target -- args`."""
     cmd = [PYTHON, str(BENCH_DIR / "node_runner.py"), *rt]
+    if lifetime is not None:
+        cmd += ["--lifetime", f"{lifetime:g}"]
     if trace is not None:
         cmd += ["--trace", str(trace)]
         if trace_topics:

@@ -26,7 +26,9 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
+import os
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -109,18 +111,34 @@ def closed_loop_speed(sim_seconds: float, reps: int, *, profile: bool) -> dict[s
 
 
 def _timed_command(cmd: list[str], log: Path, timeout: float) -> dict[str, Any]:
+    """Run cmd in its own process group with its output in `log`; on timeout stop the
+    group as Ctrl-C would (SIGINT: exo4-bringup then stops its graph cleanly), then
+    SIGTERM, then SIGKILL, so no node process outlives the benchmark."""
     t0 = time.monotonic()
+    timed_out = False
     with open(log, "wb") as f:
+        proc = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True)
         try:
-            proc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, timeout=timeout,
-                                  stdin=subprocess.DEVNULL)
-            status: int | None = proc.returncode
+            status: int | None = proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
+            timed_out = True
             status = None
+            for sig, grace in ((signal.SIGINT, 30.0), (signal.SIGTERM, 10.0),
+                               (signal.SIGKILL, 5.0)):
+                try:
+                    os.killpg(proc.pid, sig)      # the group this Popen created
+                except ProcessLookupError:
+                    break
+                try:
+                    proc.wait(timeout=grace)
+                    break
+                except subprocess.TimeoutExpired:
+                    continue
     wall = time.monotonic() - t0
     tail = log.read_text(errors="replace")[-1500:]
     return {"command": cmd, "wall_s": wall, "status": status, "log": str(log),
-            "log_tail": tail, "timed_out": status is None}
+            "log_tail": tail, "timed_out": timed_out}
 
 
 def _console(name: str) -> str | None:
@@ -171,6 +189,15 @@ def bringup_speed(run_dir: Path, seconds: float, *, timeout: float) -> dict[str,
               f"{r['startup_s']} s, total {r['wall_s']:.1f} s", file=sys.stderr, flush=True)
     else:
         r["error"] = f"no {result_file}: see the log"
+    # What slowed it, from the nodes' logs: lockstep timeouts and drive stops.
+    logs = {p.stem: p.read_text(errors="replace") for p in folder.rglob("*.log")} \
+        if folder.exists() else {}
+    r["lockstep_timeouts"] = logs.get("plant", "").count("lockstep timeout")
+    r["drive_stops"] = [line.strip()[:300] for line in logs.get("drive_io", "").splitlines()
+                        if "drives stopped" in line]
+    if r["lockstep_timeouts"] or r["drive_stops"]:
+        print(f"  bringup: {r['lockstep_timeouts']} lockstep timeouts; drive stops: "
+              f"{r['drive_stops'][:2]}", file=sys.stderr, flush=True)
     return r
 
 
@@ -185,6 +212,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--figures-timeout", type=float, default=3600.0, help="s per figure run")
     p.add_argument("--no-bringup", action="store_true", help="skip the node graph")
     p.add_argument("--bringup-seconds", type=float, default=3.0, help="lockstep trial, s")
+    p.add_argument("--bringup-timeout", type=float, default=300.0,
+                   help="wall s before the graph is stopped (Ctrl-C, then SIGTERM/SIGKILL)")
     p.add_argument("--quick", action="store_true", help="2 s closed loop, 1 rep, 1 s bringup")
     p.add_argument("--out", default=None, help="results folder (must not exist)")
     args = p.parse_args(argv)
@@ -202,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
                                                   profile=args.profile))]
     if not args.no_bringup:
         sections.append(("bringup", lambda: bringup_speed(
-            run_dir, args.bringup_seconds, timeout=600.0)))
+            run_dir, args.bringup_seconds, timeout=args.bringup_timeout)))
     if args.figures or args.figures_quick:
         sections.append(("figures", lambda: figure_set_time(
             run_dir, quick=args.figures_quick and not args.figures,
