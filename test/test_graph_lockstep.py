@@ -16,9 +16,9 @@ rosbags and checked three ways:
    the float-time sample interval the two feed the velocity filter), the current loop's
    own i_r within I_R_CMD_TOL = 1e-6 V (see there);
 3. the bag round-trips: every loop topic is there with exactly one message per lockstep
-   sample (the count the plant reports; for the two forces, less the samples that
-   support_sensing reports it withheld), with the trial metadata and the parameter
-   snapshot.
+   sample (the count the plant reports; the two forces: the count support_sensing
+   reports, samples converted less those its sensor checks withheld), with the trial
+   metadata and the parameter snapshot.
 """
 
 from __future__ import annotations
@@ -103,19 +103,16 @@ def graph_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         graph.wait_outputs(30.0)
         graph.wait_done(timeout=200.0)
         status = dict(graph.plant_status())
-        samples = status["samples_published"]
-
-        def sensing() -> dict[str, str]:
-            return next((v for k, v in graph.status.items()
-                         if k.startswith("support_sensing:")), {})
-        graph.wait(lambda: sensing().get("samples") == samples, 10.0,
-                   "support_sensing's final /diagnostics")
-        withheld = int(sensing()["invalid_samples"])
+        name = "support_sensing: lower_arm"
+        # A status of support_sensing sent after the end is final (no samples come).
+        graph.wait(lambda: graph.status_stamp.get(name, 0.0) > graph.t_done + 0.1, 10.0,
+                   "support_sensing's /diagnostics after the end of the trial")
+        sensing = {k: int(graph.status[name][k]) for k in ("samples", "invalid_samples")}
         codes = graph.stop()
         logs = {name: child.output() for name, child in graph.children.items()}
     assert all(code == 0 for code in codes.values()), (codes, logs)
     return {"bag": bag, "status": status, "messages": read_bag(bag), "logs": logs,
-            "withheld": withheld}
+            "sensing": sensing}
 
 
 @pytest.fixture(scope="module")
@@ -181,13 +178,20 @@ def test_graph_equals_the_in_process_runner(graph_run: dict[str, Any],
                                lambda m: (m.point.x, m.point.y, m.point.z)),
                        runner.x_hat_h_la),
     }
+    # support_sensing withholds a force sample its sensor checks refuse (a saturated
+    # channel); DriverChain has no such checks, so from that tick on the two are different
+    # systems (the planner holds instead of using a force).  Compare up to there - the
+    # whole run when no sample was withheld, which a healthy trial gives.
+    missing = [min(set(range(n)) - set(graph), default=n) for graph, _ in pairs.values()]
+    n_cmp = min(missing)
+    withheld = graph_run["sensing"]["invalid_samples"]
+    assert n_cmp == n or withheld > 0, f"ticks missing from the bag from {n_cmp} on"
     worst = {}
     for name, (graph, expected) in pairs.items():
-        ticks = sorted(graph)
-        assert ticks[:n] == list(range(n)), f"{name}: ticks missing in the graph's bag"
-        got = np.array([graph[k] for k in range(n)])
-        worst[name] = float(np.max(np.abs(got - expected)))
-    print("graph vs in-process runner, max abs difference:", worst)
+        got = np.array([graph[k] for k in range(n_cmp)])
+        worst[name] = float(np.max(np.abs(got - expected[:n_cmp])))
+    print(f"graph vs in-process runner over ticks 0..{n_cmp - 1} of {n} ({withheld} force "
+          f"samples withheld by support_sensing), max abs difference:", worst)
     assert all(v <= (I_R_CMD_TOL if k == "i_r_cmd" else GRAPH_TOL)
                for k, v in worst.items()), worst
 
@@ -199,13 +203,15 @@ def test_the_bag_round_trips_with_every_topic_counts_metadata_and_parameters(
     msgs, status = graph_run["messages"], graph_run["status"]
     samples = int(status["samples_published"])
     assert samples == int(round(DURATION / RIG.t_s)) + 1
-    withheld = graph_run["withheld"]   # force samples support_sensing's checks refused
+    # The forces: as many as support_sensing says it published (samples it converted,
+    # less those its sensor checks refused); with healthy sensors, one per sample.
+    sensing = graph_run["sensing"]
+    forces = sensing["samples"] - sensing["invalid_samples"]
     for t in topics.LOOP_TOPICS:
         name = t if t.startswith("/") else f"{NS}/{t}"
         assert name in msgs, f"{name} missing from the bag"
         if t != topics.DIAGNOSTICS:
-            n = samples - (withheld if t in (topics.UPPER_ARM_FORCE, topics.LOWER_ARM_FORCE)
-                           else 0)
+            n = forces if t in (topics.UPPER_ARM_FORCE, topics.LOWER_ARM_FORCE) else samples
             assert len(msgs[name]) == n, f"{name}: {len(msgs[name])} != {n}"
             stamps = [s for s, _ in msgs[name]]
             assert stamps == sorted(stamps) and len(set(stamps)) == n, name
