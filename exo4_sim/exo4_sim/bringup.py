@@ -864,7 +864,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The exo4-bringup command line."""
     parser = argparse.ArgumentParser(
-        prog="exo4-bringup", description=(__doc__ or "").split("\n\n")[0],
+        prog="exo4-bringup", description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command")
     run = sub.add_parser("run", help="one trial over real topics (the default command)")
