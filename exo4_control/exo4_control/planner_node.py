@@ -123,9 +123,10 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
                   bounds=(0.1, nyquist * (1 - 1e-9))),
         ParamSpec("jacobian_damping", float(p.jacobian_damping), "damped least-squares "
                   "lambda of J_v_la^+ near singularities [m]", bounds=(1e-6, 1.0)),
-        ParamSpec("input_timeout", 0.2, "lockstep: a joint state whose forces have not come "
-                  "after this wall time is answered holding the last reference; below "
-                  "drive_io's command_timeout [s]", bounds=(0.001, 60.0)),
+        ParamSpec("input_timeout", 1.0, "lockstep: a joint state whose forces have not come "
+                  "after this wall time (and no sensor fault was announced) is answered "
+                  "holding the last reference; long enough that a loaded machine does not "
+                  "take a late force for a missing one [s]", bounds=(0.001, 60.0)),
         ParamSpec("blend_time", 0.5, "a gain change is blended in linearly over this time "
                   "(0 = at once) [s]", bounds=(0.0, 60.0)),
         ParamSpec("diagnostics_period", 0.5, "period of /diagnostics [s]",

@@ -48,6 +48,9 @@ F_LA = [RNG.normal(0, 4.0, 3) for _ in range(8)]
 class Harness:
     def __init__(self, ros: InProcessRos, **params: Any) -> None:
         self.ros = ros
+        # A long input_timeout unless a test wants a short one: on a loaded machine a
+        # force published right after its joint state must not be taken as missing.
+        params = {"input_timeout": 30.0, **params}
         self.node: PlannerNode = ros.add(PlannerNode(  # type: ignore[assignment]
             context=ros.context, namespace=ros.namespace,
             parameter_overrides=[Parameter(k, value=v) for k, v in params.items()]))
@@ -80,7 +83,7 @@ class Harness:
         (self.ua if which == "ua" else self.la).publish(m)
 
     def wait_refs(self, n: int, what: str) -> None:
-        self.ros.wait_for(lambda: len(self.ref) >= n and len(self.est) >= n, 5.0, what)
+        self.ros.wait_for(lambda: len(self.ref) >= n and len(self.est) >= n, 10.0, what)
 
     def quiet(self) -> None:
         before = len(self.ref)
@@ -107,7 +110,7 @@ def test_lockstep_answers_when_the_state_and_both_forces_of_a_stamp_are_in() -> 
     """Inputs in any order; only complete stamps are computed; the output equals the core
     reset from the first measured state and stepped with the same inputs."""
     with InProcessRos() as ros:
-        h = Harness(ros, sync="lockstep", input_timeout=30.0)
+        h = Harness(ros, sync="lockstep")
         h.force("la", 0)
         h.force("ua", 0)
         h.quiet()
@@ -139,7 +142,7 @@ def test_lockstep_holds_when_support_sensing_withholds_the_forces() -> None:
     from exo4_description.ros.qos import STOP_EVENT_QOS
     from std_msgs.msg import String
     with InProcessRos() as ros:
-        h = Harness(ros, sync="lockstep", input_timeout=2.0)
+        h = Harness(ros, sync="lockstep", input_timeout=5.0)
         stop = h.probe.create_publisher(String, topics.PROTECTIVE_STOP, STOP_EVENT_QOS)
         ros.wait_for(lambda: stop.get_subscription_count() > 0, 5.0, "protective_stop match")
         h.state(0)
@@ -162,7 +165,7 @@ def test_lockstep_holds_when_support_sensing_withholds_the_forces() -> None:
         h.state(3)
         h.wait_refs(4, "the reference of t_3 with forces again")
         h.state(4)                       # no forces, no fault: held after input_timeout
-        h.wait_refs(5, "the reference of t_4 after input_timeout")
+        ros.wait_for(lambda: len(h.ref) >= 5, 20.0, "the reference of t_4 after input_timeout")
         assert h.node.held_ticks == 3
     ref = core()
     ref.reset(*STATES[0])

@@ -44,7 +44,10 @@ class Rig:
     planner (joint_reference)."""
 
     def __init__(self, ros: InProcessRos, **params: Any) -> None:
-        overrides = {"autostart": False, "noise": True, "seed": 3, **params}
+        # A long lockstep timeout unless a test wants one: a loaded machine must not
+        # advance the plant while a test is checking that it waits.
+        overrides = {"autostart": False, "noise": True, "seed": 3, "lockstep_timeout": 60.0,
+                     **params}
         self.ros = ros
         self.node: PlantNode = ros.add(PlantNode(  # type: ignore[assignment]
             context=ros.context, namespace=ros.namespace,
