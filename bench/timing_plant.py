@@ -32,6 +32,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -76,6 +77,7 @@ class TimingPlant(Node):
         self.enabled = not args.expect_enable
         self.enable_events: list[tuple[int, bool]] = []
         self.rearms = 0
+        self.last_rearm_answer = ""
         self.done = False
         self.status = 0
         self.epoch_ns = (time.time_ns() // 1_000_000_000) * 1_000_000_000
@@ -173,8 +175,16 @@ class TimingPlant(Node):
         if self.enabled or not self.was_enabled or self.enable_client is None or self.done:
             return
         if self.enable_client.service_is_ready():
-            self.enable_client.call_async(Trigger.Request())
+            future = self.enable_client.call_async(Trigger.Request())
+            future.add_done_callback(self._rearm_answer)
             self.rearms += 1
+
+    def _rearm_answer(self, future: Any) -> None:
+        response = future.result()
+        if response is not None and response.message != self.last_rearm_answer:
+            self.last_rearm_answer = response.message
+            print(f"timing_plant: drive_io/enable -> success={response.success}: "
+                  f"{response.message}", file=sys.stderr, flush=True)
 
     def _finish_passive(self) -> None:
         self.done = True
