@@ -1,11 +1,11 @@
 """Layer 3: a parameter changed at run time, over DDS, takes effect; a bad one is refused.
 
-The lockstep graph runs the KUKA trial (recorded).  About 1 s into it the test sends bad
-values (negative mass, NaN, wrong length, wrong type, out of range) to the planner, the
-current loop and the plant: each is refused with a reason, the value stays, and the
-graph keeps running to the end of the trial.  Then it raises the planner's desired mass
-m_vd from 0.5 to M_VD_NEW kg (b_vd = 40 m_vd follows), which the planner blends in over
-its blend_time.
+The lockstep graph runs the KUKA trial (recorded).  CHANGE_AFTER s into it the test
+raises the planner's desired mass m_vd from 0.5 to M_VD_NEW kg (b_vd = 40 m_vd
+follows), which the planner blends in over its blend_time; then it sends bad values
+(negative mass, NaN, wrong length, wrong type, out of range) to the planner, the current
+loop and the plant: each is refused with a reason, the value stays, and the graph keeps
+running to the end of the trial.
 
 What "takes effect" means, checked against the in-process runner (deterministic, and
 equal to the graph tick for tick, test_graph_lockstep): the graph's joint_reference
@@ -39,7 +39,7 @@ from exo4_sim import Plant, PlantPerturbation
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(240)]
 
 DURATION = 3.0        # s plant time
-CHANGE_AFTER = 1.0    # s plant time before the test starts changing parameters
+CHANGE_AFTER = 0.02   # s plant time before the test changes m_vd (then sends bad values)
 M_VD_NEW = 2.0        # kg
 BLEND = 0.5           # s, control.yaml blend_time
 GRAPH_TOL = 1e-9
@@ -109,6 +109,7 @@ def changed_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         graph.wait_outputs(30.0)
         graph.wait(lambda: float(graph.plant_status().get("sim_time", 0)) >= CHANGE_AFTER,
                    120.0, f"the plant to reach t = {CHANGE_AFTER} s")
+        [accepted] = graph.set_parameters("planner", {"m_vd": [M_VD_NEW] * 3})
         for node, name, value in (
                 ("planner", "m_vd", [-0.5, 0.5, 0.5]), ("planner", "m_vd", [float("nan")] * 3),
                 ("planner", "m_vd", [1.0, 1.0]), ("planner", "m_vd", "heavy"),
@@ -117,16 +118,21 @@ def changed_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
                 ("plant", "k_s_la", [-1.0, 1245.0, 1245.0])):
             [result] = graph.set_parameters(node, {name: value})
             refused[f"{node}.{name}={value!r}"] = result
-        kept = graph.get_parameters("planner", ["m_vd"])["m_vd"]
+        kept = {"m_vd": graph.get_parameters("planner", ["m_vd"])["m_vd"],
+                "k_s_la": graph.get_parameters("plant", ["k_s_la"])["k_s_la"],
+                "omega_c": graph.get_parameters("current_loop", ["omega_c"])["omega_c"]}
         t_refused = float(graph.plant_status().get("sim_time", 0))
-        [accepted] = graph.set_parameters(
-            "planner", {"m_vd": [M_VD_NEW] * 3})
         graph.wait_done(timeout=200.0)
+        name = "support_sensing: lower_arm"
+        graph.wait(lambda: graph.status_stamp.get(name, 0.0) > graph.t_done + 0.1, 10.0,
+                   "support_sensing's /diagnostics after the end of the trial")
+        withheld = int(graph.status[name]["invalid_samples"])
         status = dict(graph.plant_status())
         codes = graph.stop()
     assert all(code == 0 for code in codes.values()), codes
-    return {"bag": bag, "refused": refused, "kept": list(kept), "accepted": accepted,
-            "status": status, "t_refused": t_refused, "series": bag_series(bag)}
+    return {"bag": bag, "refused": refused, "kept": kept, "accepted": accepted,
+            "status": status, "t_refused": t_refused, "series": bag_series(bag),
+            "withheld": withheld}
 
 
 def test_bad_values_are_refused_with_a_reason_and_the_graph_keeps_running(
@@ -134,7 +140,10 @@ def test_bad_values_are_refused_with_a_reason_and_the_graph_keeps_running(
     for what, (ok, reason) in changed_run["refused"].items():
         assert not ok, f"{what} was accepted"
         assert reason, f"{what} was refused without a reason"
-    assert changed_run["kept"] == [float(v) for v in RIG.planner.m_vd]
+    kept = changed_run["kept"]
+    assert list(kept["m_vd"]) == [M_VD_NEW] * 3          # the good change, not a bad one
+    assert list(kept["k_s_la"]) == [float(v) for v in RIG.lower_arm.k_s]
+    assert kept["omega_c"] == RIG.current_loop.omega_c
     ok, reason = changed_run["accepted"]
     assert ok, reason
     status = changed_run["status"]
@@ -148,16 +157,21 @@ def test_a_heavier_impedance_takes_effect_exactly_as_in_process(
     series = changed_run["series"]
     base = runner(None)
     n = base.n
-    q_r = np.array([series["q_r"][k] for k in range(n)])
-    diff = np.max(np.abs(q_r - base.q_r_next), axis=1)
+    # Comparable up to the first force sample support_sensing withheld (the planner holds
+    # there, the runner's DriverChain passes the value on; test_graph_lockstep).
+    n_cmp = min(set(range(n)) - set(series["f_e_la"]), default=n)
+    assert n_cmp == n or changed_run["withheld"] > 0
+    q_r = np.array([series["q_r"][k] for k in range(n_cmp)])
+    diff = np.max(np.abs(q_r - base.q_r_next[:n_cmp]), axis=1)
     moved = np.flatnonzero(diff > GRAPH_TOL)
-    assert moved.size, "the m_vd change never reached the planner's output"
+    assert moved.size, (f"no effect of the m_vd change within the comparable ticks "
+                        f"0..{n_cmp - 1}")
     k_c = int(moved[0])
     assert k_c * RIG.t_s >= CHANGE_AFTER - RIG.t_s
     changed = runner(k_c)
-    err = float(np.max(np.abs(q_r - changed.q_r_next)))
+    err = float(np.max(np.abs(q_r - changed.q_r_next[:n_cmp])))
     print(f"m_vd change at tick {k_c} (t = {k_c * RIG.t_s:.3f} s); graph vs in-process "
-          f"with the change there: max |dq_r| = {err:.3g} rad")
+          f"with the change there, ticks 0..{n_cmp - 1}: max |q_r| difference {err:.3g} rad")
     assert err <= GRAPH_TOL
 
 
@@ -165,7 +179,7 @@ def test_a_heavier_impedance_takes_effect_exactly_as_in_process(
     "not the graph: the KUKA closed loop itself is unstable at present - the in-process "
     "runner (no ROS) stops the drives after 52 ms (joint_torque 41.13 Nm on q2 > 40 Nm; "
     "with hold-at-start the lower-arm force stop at 0.34-0.51 s) with every compensator, so "
-    "the change at ~1 s meets stopped drives and |f_h_la| is identical (50.85 N RMS both)"))
+    "the change (~0.07 s) meets stopped drives and |f_h_la| does not rise with m_vd"))
 def test_a_heavier_impedance_raises_the_force(changed_run: dict[str, Any]) -> None:
     """Fig. 7's direction: after the blend, a heavier desired impedance gives larger
     lower-arm forces than the unchanged run."""
