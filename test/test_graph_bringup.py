@@ -15,7 +15,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -93,10 +92,8 @@ def test_ctrl_c_stops_every_node_process(tmp_path: Path) -> None:
     output = (tmp_path / "bringup.log").read_text()
     assert code == 130, output
     assert "interrupted; the graph was stopped" in output
-    deadline = time.monotonic() + 10
-    while any(alive(pid) for pid in pids.values()) and time.monotonic() < deadline:
-        time.sleep(0.05)   # reaping after bringup's exit; bounded, checked right below
-    assert not any(alive(pid) for pid in pids.values()), "node processes left behind"
+    wait_for(lambda: not any(alive(pid) for pid in pids.values()), 10,
+             "every node process to exit after bringup's Ctrl-C (processes left behind)")
     for name in pids:
         text = (out / "logs" / f"{name}.log").read_text()
         assert "Traceback" not in text, (name, text[-2000:])

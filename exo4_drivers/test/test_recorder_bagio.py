@@ -150,7 +150,7 @@ def test_rejects_bad_topics_and_policies(tmp_path):
 
 
 _KILLED_WRITER = textwrap.dedent("""
-    import sys, time
+    import sys, threading
     sys.path[:0] = {paths!r}
     from exo4_drivers import bagio
     from test_recorder_bagio import _joint_state
@@ -168,7 +168,7 @@ _KILLED_WRITER = textwrap.dedent("""
     for k in range({lost}):
         bag.write(h, 10**9 + k, _joint_state(k) + pad)
     print("ready", flush=True)
-    time.sleep(60)
+    threading.Event().wait(60)  # the test kills this process here
 """)
 
 
