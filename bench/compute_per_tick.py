@@ -112,11 +112,15 @@ def _inputs(seconds: float) -> tuple[dict[str, np.ndarray], str]:
         from exo4_sim.experiments.runs import RunSpec, build_loop
     except ImportError as exc:
         return _synthetic(int(seconds * 1000)), f"synthetic (experiment runner missing: {exc})"
-    loop, _trial, _dur = build_loop(RunSpec(kind="kuka", duration=seconds))
+    # supervise=False: a supervisor stop would leave the drives off and the replayed
+    # inputs those of an arm falling limp, not of a running loop.
+    loop, _trial, _dur = build_loop(RunSpec(kind="kuka", duration=seconds, supervise=False))
     rec = loop.run(seconds)
     keys = ("q", "dq", "tau_L", "f_e_ua", "f_e_la", "q_r", "i_r")
+    sat = float(np.mean(np.any(np.abs(rec.i_r) >= 9.99, axis=1)))
     return ({k: np.array(getattr(rec, k)) for k in keys},
-            f"recorded: in-process KUKA closed loop, {seconds:g} s")
+            f"recorded: in-process KUKA closed loop, {seconds:g} s, unsupervised, i_r "
+            f"saturated in {100 * sat:.0f} % of the ticks")
 
 
 def _synthetic(n: int) -> dict[str, np.ndarray]:

@@ -72,13 +72,15 @@ def closed_loop_speed(sim_seconds: float, reps: int, *, profile: bool) -> dict[s
         t0 = time.perf_counter()
         loop, _trial, duration = build_loop(spec)
         t1 = time.perf_counter()
-        loop.run(duration)
+        rec = loop.run(duration)
         t2 = time.perf_counter()
         runs.append({"build_s": t1 - t0, "run_s": t2 - t1, "sim_s": duration,
-                     "rtf": duration / (t2 - t1)})
+                     "rtf": duration / (t2 - t1), "trips": list(rec.trips),
+                     "drive_enabled_fraction": float(rec.drive_enabled.mean())})
         print(f"  closed loop: {duration:g} s simulated in {t2 - t1:.2f} s "
-              f"(x{duration / (t2 - t1):.2f} real time; build {t1 - t0:.2f} s)",
-              file=sys.stderr, flush=True)
+              f"(x{duration / (t2 - t1):.2f} real time; build {t1 - t0:.2f} s; drives on "
+              f"{100 * runs[-1]['drive_enabled_fraction']:.0f} % of the ticks; trips "
+              f"{list(rec.trips)[:1]})", file=sys.stderr, flush=True)
     out: dict[str, Any] = {
         "spec": spec.as_dict(), "runs": runs,
         "rtf_median": statistics.median(r["rtf"] for r in runs),
@@ -251,6 +253,11 @@ def main(argv: list[str] | None = None) -> int:
               f"{cl.get('plant_substeps', '?')}): x{cl['rtf_median']:.2f} real time, "
               f"{cl['us_per_tick_median']:.0f} us per tick (median of {args.reps}); target "
               f">= {TARGET_RTF:g}x: {'met' if cl['met'] else 'MISSED'}")
+        trips = sorted({t for r in cl["runs"] for t in r["trips"]})
+        if trips:
+            print(f"    (the runner's KUKA run stops its drives on a supervisor trip, {trips[0]}"
+                  f"; drives on {100 * cl['runs'][0]['drive_enabled_fraction']:.0f} % of the "
+                  f"ticks: the speed is that of the loop as the figures run it)")
         for k, v in cl.get("profile_us_per_tick", {}).items():
             print(f"    {v:8.1f} us/tick  {k}")
     else:
