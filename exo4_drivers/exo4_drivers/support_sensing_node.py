@@ -15,7 +15,8 @@ When |f| (unfiltered) stays above <support>.force_limit (rig.yaml: 150 N upper a
 stop goes out on the first sample over the limit), it publishes the named trip
 ("upper_arm_force: 163.2 N ...") on protective_stop, and repeats it every
 trip_republish_periods samples while the force stays over the limit, so drive_io knows
-the cause is still present.
+the cause is still present.  Each protective stop ends with "[sample stamp <ns> ns]",
+the stamp of the sample that caused it.
 
 Sensor checks (`checks`, see exo4_drivers.supervisor.ChannelMonitor): non-finite volts
 (always), a channel at/beyond +/-analog_range (sensor_out_of_range), a channel
@@ -260,7 +261,7 @@ class SupportSensing(Node):
                 self._sensor_fault(Trip(
                     SENSOR_STALE, (self._last_ns - ns) / self._t_s_ns, "periods",  # type: ignore[operator]
                     detail=f"support_sensing: hw/support_raw stamp {ns} ns does not "
-                           f"advance past {self._last_ns} ns"))
+                           f"advance past {self._last_ns} ns"), ns)
             return
         k = self._k = self._k + 1
         self._last_ns = ns
@@ -273,7 +274,7 @@ class SupportSensing(Node):
             if not np.all(np.isfinite(volts)):
                 self.non_finite_samples += 1
             self._sensor_fault(Trip(fault.name, fault.value, fault.unit, fault.index,
-                                    sample=k, detail=f"support_sensing {fault.detail}"))
+                                    sample=k, detail=f"support_sensing {fault.detail}"), ns)
             return
         self._fault = None
         self._fault_k = None
@@ -296,10 +297,10 @@ class SupportSensing(Node):
                     self.get_logger().error(f"protective stop: {trip.describe()}")
                 ch.last_trip_k = k
                 ch.trips_sent += 1
-                self._stop_msg.data = trip.describe()
+                self._stop_msg.data = f"{trip.describe()} [sample stamp {ns} ns]"
                 self._stop_pub.publish(self._stop_msg)
 
-    def _sensor_fault(self, trip: Trip) -> None:
+    def _sensor_fault(self, trip: Trip, stamp_ns: int) -> None:
         """Publish a sensor fault on protective_stop: at once, then every
         trip_republish_periods samples while it lasts."""
         k = self._k
@@ -309,11 +310,12 @@ class SupportSensing(Node):
                 k - self._fault_k < self._p.trip_republish_periods:
             return
         self._fault_k = k
-        self._publish_stop(trip, log=first)
+        self._publish_stop(trip, stamp_ns, log=first)
 
-    def _publish_stop(self, trip: Trip, *, log: bool) -> None:
+    def _publish_stop(self, trip: Trip, stamp_ns: int, *, log: bool) -> None:
+        """protective_stop: "<name>: <value> <unit> ... [sample stamp <ns> ns]"."""
         self.sensor_stops_sent += 1
-        self._stop_msg.data = trip.describe()
+        self._stop_msg.data = f"{trip.describe()} [sample stamp {stamp_ns} ns]"
         self._stop_pub.publish(self._stop_msg)
         if log:
             self.get_logger().error(f"protective stop: {trip.describe()}")
@@ -341,7 +343,7 @@ class SupportSensing(Node):
         self._stale_k = self._js_count
         self._publish_stop(Trip(SENSOR_STALE, lag, "periods",
                                 detail=f"support_sensing: hw/support_raw is {lag:g} periods "
-                                       f"behind joint_states (limit {stale})"), log=first)
+                                       f"behind joint_states (limit {stale})"), ns, log=first)
 
     # --- services and diagnostics --------------------------------------------------
     def _srv_tare(self, ch: _Channel, request: Trigger.Request, response: Trigger.Response

@@ -1,0 +1,1259 @@
+"""Layer 3: fault injection into the whole simulated graph over DDS (issue 6).
+
+Two lockstep graphs of real node processes (exo4_sim.bringup's SimGraph, an isolated
+localhost domain each, every node with its YAML defaults), every fault at a known plant
+sample, every outcome read back from the bag the trial recorder wrote (lossless: one
+message per sample and topic) and from a probe for the live decisions.
+
+Both graphs play the step_q1 trial (human at rest until t = 0.5 s, then a 20 deg step of
+the shoulder joint q_h1 in 0.4 s; both supports attached) with the planner's desired
+mass m_vd = 1000 kg (b_vd = 40 m_vd): with the configured 0.5 kg the nominal loop stops
+itself ~0.2-0.4 s after every start on this plant (the DOB-based DLTC destabilises q1,
+exo4_sim's test_experiments_paper, and the free-running q_r integral drifts), so an
+injected fault would not be the first stop; with 1000 kg the reference stays nearly
+still and the loop holds the arm at rest until the human's step.
+
+Graph A: a fault injector between the plant and the drivers (the plant's hw/joint_raw
+and hw/support_raw are remapped to plant/*; the injector forwards them, corrupting a
+channel from a given sample on when told on fault/command) and two recorders:
+
+  3  a frozen torque channel and a frozen force channel (from the same sample), NaN on a
+     torque channel, NaN on a force channel, a raw stamp that does not advance;
+  5  emergency stop by topic (the injector sends it right before sample k0) and by
+     service;
+  8  re-enable after each cleared stop: no step in i_r, no force rise in 100 ms;
+  6  a burst of bad parameters on every node, refused with reasons;
+  4  too much force: the human's step pushes the held arm past a support's limit;
+  7  one recorder SIGKILLed mid-run (recovered with reindex), the other SIGTERMed.
+
+While the drives are stopped the injector holds the plant's samples back (the lockstep
+plant then advances one period per lockstep timeout) until the test has re-enabled the
+drives: on the rig the end stops, brakes or the wearer hold the arm while the operator
+clears a stop; in the simulation the arm would sag into the supports' hard stops.
+
+Graph B: the current loop takes the latest reference (sync free_running) and the plant
+waits only for hw/drive_command and current_command, as on the free-running rig:
+
+  2  killed planner: the loop holds the last reference (bounds on the i_r step and the
+     drift of q), then the human's step pushes on the held arm (test 4 once more);
+  1  killed current loop: samples keep coming (short lockstep timeout) without commands;
+     drive_io's watchdog zeroes the command within watchdog_periods and latches.
+
+"Time to the safe state": k_detect is the first sample at which the fault is detectable
+by its rule (the faulty sample itself; for a frozen channel FROZEN_SAMPLES later; for a
+force the first sample over the limit; for an e-stop the sample during which it
+arrived), k_safe the first sample from which drive_io answers zero i_r on
+hw/drive_command until the next enable, with hw/drive_enable False; k_safe - k_detect
+in control periods.  In lockstep the plant applies the answer to sample k over
+[t_k, t_k+1): 0 periods means the faulty sample's own period already ran with zero.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import textwrap
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from exo4_description.ros.qos import DIAGNOSTICS_QOS, LATCHED_QOS, STOP_EVENT_QOS
+from exo4_description.ros.testing import InProcessRos, MessageLog, WaitTimeoutError
+from exo4_sim.bringup import NodeSpec, SimGraph, TrialOptions, default_launcher, sim_graph
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, String
+
+from exo4_description import topics
+from exo4_description.config import load_rig
+from exo4_drivers import bagio
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(300)]
+
+RIG = load_rig()
+NS = "/exo4"
+T_S_NS = int(round(RIG.t_s * 1e9))
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+MAX_ATTEMPTS = 4          # per phase, when the loop stops by itself before the fault
+RUN_TIMEOUT = 0.2         # s, graph A's lockstep timeout while a fault is injected
+FROZEN_TIMEOUT = 60.0     # s, graph A's lockstep timeout while the drives are stopped
+DEAD_PLANNER_TIMEOUT = 0.03   # s, graph B's lockstep timeout once the planner is dead
+LEAD = 2                  # periods between the drives running again and the injection
+FIRST_FAULT = 30          # sample of the first fault (graph A), queued before the start
+FROZEN_SAMPLES = 20       # drive_io / support_sensing default frozen_samples
+WATCHDOG_PERIODS = 5      # drive_io default
+STEP_SAMPLE = 500         # the step trial's human step starts at t = 0.5 s
+M_VD = 5.0                # kg, the planner's desired mass in these runs (module docstring)
+# Re-enable (test 8): over the first REENABLE_WINDOW periods after the drives run again
+# (or until the next stop, if sooner):
+REENABLE_WINDOW = 100     # periods (100 ms)
+DI_R_MAX = 1.0            # V per period: no step larger than 10 % of the +/-10 V range
+F_RISE_MAX = 20.0         # N: neither |f| rises more than this above its value at the enable
+# Killed planner (test 2): over HOLD_WINDOW periods after the last reference:
+HOLD_WINDOW = 250         # periods
+Q_DRIFT_MAX = math.radians(2.0)   # rad, |q - q at the last reference|
+RECORDED = [*topics.LOOP_TOPICS, topics.DRIVE_ENABLE, topics.EMERGENCY_STOP,
+            topics.PROTECTIVE_STOP]
+DEEP = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                  depth=20_000, durability=DurabilityPolicy.VOLATILE)
+
+# ---------------------------------------------------------------------------------------
+# The fault injector: plant/joint_raw, plant/support_raw -> hw/joint_raw, hw/support_raw.
+INJECTOR = textwrap.dedent('''
+    """fault_injector: forwards the plant's raw samples to the drivers, corrupting them on
+    request (fault/command, std_msgs/String JSON), and plays e-stop events.
+
+    With hold_on_stop, the samples that come after a stop (hw/drive_enable False) are
+    held back, newest only, until the drives are enabled again (or a "release" command
+    forwards the newest one): the lockstep plant then advances only one period per
+    lockstep timeout while the test clears the stop, as if the arm were held."""
+    import json
+    import math
+    import sys
+
+    from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
+    from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS, STOP_EVENT_QOS
+    from exo4_description.ros.spin import run
+    from exo4_description.ros.stamps import to_nanoseconds
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Bool, String
+
+    T_S_NS = 1_000_000
+
+    class FaultInjector(Node):
+        def __init__(self):
+            super().__init__("fault_injector")
+            self.hold_on_stop = bool(self.declare_parameter("hold_on_stop", False).value)
+            self.faults = []
+            self.prev = {"joint": None, "support": None}
+            self.held = {}
+            self.holding = False
+            self.held_dropped = 0
+            self.k = -1
+            self.applied = 0
+            self.pubs = {"joint": self.create_publisher(JointState, "hw/joint_raw", LOOP_QOS),
+                         "support": self.create_publisher(JointState, "hw/support_raw",
+                                                          LOOP_QOS)}
+            self.estop = self.create_publisher(Bool, "emergency_stop", LATCHED_QOS)
+            self.status = self.create_publisher(String, "fault/status", STOP_EVENT_QOS)
+            self.create_subscription(JointState, "plant/joint_raw",
+                                     lambda m: self.forward("joint", m), LOOP_QOS)
+            self.create_subscription(JointState, "plant/support_raw",
+                                     lambda m: self.forward("support", m), LOOP_QOS)
+            self.create_subscription(String, "fault/command", self.command, STOP_EVENT_QOS)
+            self.create_subscription(Bool, "hw/drive_enable", self.on_enable, LATCHED_QOS)
+            self.diag = DiagnosticsPublisher(self, lambda: Health(
+                Level.OK, "forwarding", {"k": self.k, "faults": len(self.faults),
+                                         "applied": self.applied, "holding": self.holding,
+                                         "held_dropped": self.held_dropped}), period=0.5)
+
+        def say(self, **obj):
+            self.status.publish(String(data=json.dumps(obj)))
+
+        def command(self, msg):
+            cmd = json.loads(msg.data)
+            if cmd.get("kind") == "release":
+                self.release()
+                self.say(event="released", id=cmd.get("id"), k=self.k)
+                return
+            if cmd.get("kind") == "hold":
+                self.hold_on_stop = bool(cmd["on"])
+                self.holding = self.holding and self.hold_on_stop
+                if not self.holding:
+                    self.release()
+                self.say(event="hold", id=cmd.get("id"), on=self.hold_on_stop, k=self.k)
+                return
+            for fault in cmd.get("faults", [cmd]):
+                self.faults.append(fault)
+                self.say(event="accepted", k=self.k, **fault)
+
+        def on_enable(self, msg):
+            if msg.data:
+                # Faults queued "after_enable" start that many samples after the enable.
+                for f in self.faults:
+                    if f.get("start") is None and "after_enable" in f:
+                        f["start"] = self.k + 1 + f["after_enable"]
+                        n = f.get("samples")
+                        f["stop"] = None if n is None else f["start"] + n
+                        self.say(event="scheduled", id=f["id"], k=self.k, start=f["start"])
+                self.holding = False
+                self.release()
+            elif self.hold_on_stop:
+                self.holding = True
+
+        def release(self):
+            held, self.held = self.held, {}
+            for target in ("support", "joint"):
+                if target in held:
+                    self.send(target, held[target])
+
+        def forward(self, target, msg):
+            k = to_nanoseconds(msg.header.stamp) // T_S_NS
+            self.k = max(self.k, k)
+            for f in self.faults:
+                if f["kind"] in ("estop_on", "estop_off") and f.get("start") is not None \
+                        and k >= f["start"] and not f.get("done"):
+                    f["done"] = True
+                    self.estop.publish(Bool(data=f["kind"] == "estop_on"))
+                    self.say(event="applied", id=f["id"], k=k)
+            if self.holding:
+                if target in self.held:
+                    self.held_dropped += 1
+                self.held[target] = msg
+                if target == "joint":
+                    self.say(event="held", k=k)
+                return
+            self.send(target, msg)
+
+        def send(self, target, msg):
+            k = to_nanoseconds(msg.header.stamp) // T_S_NS
+            drop = repeat = False
+            for f in self.faults:
+                kind, start, stop = f["kind"], f.get("start"), f.get("stop")
+                if kind in ("estop_on", "estop_off") or f["target"] != target or \
+                        start is None or k < start or (stop is not None and k >= stop):
+                    continue
+                ch = f.get("channel", 0)
+                if kind == "nan":
+                    msg.effort[ch] = math.nan
+                elif kind == "freeze":
+                    f.setdefault("value", msg.effort[ch])
+                    msg.effort[ch] = f["value"]
+                elif kind == "repeat":
+                    repeat = True
+                elif kind == "drop":
+                    drop = True
+                if not f.get("first"):
+                    f["first"] = k
+                    self.applied += 1
+                    self.say(event="applied", id=f["id"], k=k)
+            if not drop:
+                self.pubs[target].publish(msg)
+            if repeat and self.prev[target] is not None:
+                self.pubs[target].publish(self.prev[target])
+            self.prev[target] = msg
+
+    if __name__ == "__main__":
+        sys.exit(run(FaultInjector, None, name="fault_injector", description="test injector"))
+''')
+
+
+# ---------------------------------------------------------------------------------------
+def read_bag(bag: Path) -> dict[str, list[tuple[int, int, Any]]]:
+    """topic (relative) -> [(header stamp ns or -1, bag time ns, message)]."""
+    out: dict[str, list[tuple[int, int, Any]]] = {}
+    with Reader(bag) as reader:
+        for conn, t, raw in reader.messages():
+            msg = TYPESTORE.deserialize_cdr(raw, conn.msgtype)
+            header = getattr(msg, "header", None)
+            stamp = -1 if header is None else header.stamp.sec * 10**9 + header.stamp.nanosec
+            name = conn.topic[len(NS) + 1:] if conn.topic.startswith(NS + "/") else conn.topic
+            out.setdefault(name, []).append((stamp, t, msg))
+    return out
+
+
+def _force(m: Any) -> tuple[float, float, float]:
+    f = m.wrench.force
+    return (f.x, f.y, f.z)
+
+
+@dataclass
+class Series:
+    """Per-sample signals of one run from its bag (row k = plant sample k, NaN = none)."""
+
+    n: int
+    i_r: np.ndarray            # (n, 4) V, hw/drive_command
+    i_cmd: np.ndarray          # (n, 4) V, current_command
+    f_la: np.ndarray           # (n,) N, |lower_arm_support/force|
+    f_ua: np.ndarray           # (n,) N, |upper_arm_support/force|
+    q: np.ndarray              # (n, 4) rad, joint_states
+    q_r: np.ndarray            # (n, 4) rad, joint_reference
+    stops: list[str]           # protective_stop texts, in order
+    enable: list[bool]         # hw/drive_enable values, in order
+    messages: dict[str, list[tuple[int, int, Any]]]
+
+    @classmethod
+    def from_bag(cls, bag: Path) -> Series:
+        msgs = read_bag(bag)
+        n = max(s for s, _, _ in msgs[topics.DRIVE_COMMAND]) // T_S_NS + 1
+
+        def table(topic: str, width: int, get: Callable[[Any], Any]) -> np.ndarray:
+            out = np.full((n, width), np.nan)
+            for s, _, m in msgs.get(topic, []):
+                if 0 <= s // T_S_NS < n:
+                    out[s // T_S_NS] = np.asarray(get(m), dtype=np.float64)
+            return out
+        return cls(n=n, i_r=table(topics.DRIVE_COMMAND, 4, lambda m: m.effort),
+                   i_cmd=table(topics.CURRENT_COMMAND, 4, lambda m: m.effort),
+                   f_la=np.linalg.norm(table(topics.LOWER_ARM_FORCE, 3, _force), axis=1),
+                   f_ua=np.linalg.norm(table(topics.UPPER_ARM_FORCE, 3, _force), axis=1),
+                   q=table(topics.JOINT_STATES, 4, lambda m: m.position),
+                   q_r=table(topics.JOINT_REFERENCE, 4, lambda m: m.points[0].positions),
+                   stops=[m.data for _, _, m in msgs.get(topics.PROTECTIVE_STOP, [])],
+                   enable=[bool(m.data) for _, _, m in msgs.get(topics.DRIVE_ENABLE, [])],
+                   messages=msgs)
+
+    def zero(self, k: int) -> bool:
+        return bool(np.all(self.i_r[k] == 0.0))
+
+    def safe_from(self, k: int, until: int) -> int | None:
+        """The first sample >= k from which every answer up to `until` (excl.) is zero."""
+        until = min(until, self.n)
+        if until <= k:
+            return None
+        nonzero = [j for j in range(k, until) if not self.zero(j)]
+        first = k if not nonzero else nonzero[-1] + 1
+        return first if first < until else None
+
+    def running_from(self, k: int) -> int | None:
+        """The first sample >= k answered with a non-zero i_r (drives running again)."""
+        for j in range(k, self.n):
+            if not self.zero(j) and np.all(np.isfinite(self.i_r[j])):
+                return j
+        return None
+
+
+@dataclass
+class Phase:
+    """One injected fault and what happened."""
+
+    name: str
+    expect: tuple[str, ...]          # the trip name(s) that must come first
+    delay: int = 0                   # periods from the fault to detectability, by design
+    k_enable: int = -1               # newest answered sample when the drives ran again
+    k_fault: int = -1                # first sample the fault affects
+    trip: str = ""                   # drive_io's trip text
+    trip_stamp_ns: int = -1          # newest sample drive_io had when the trip latched
+    attempts: int = 0
+    spontaneous: list[str] = field(default_factory=list)
+    refusals: list[str] = field(default_factory=list)
+    error: str = ""
+
+    @property
+    def k_detect(self) -> int:
+        return self.k_fault + self.delay
+
+    @property
+    def k_trip(self) -> int:
+        return self.trip_stamp_ns // T_S_NS if self.trip_stamp_ns >= 0 else -1
+
+
+class Probe:
+    """A probe node on the graph's domain, spun in a background thread (own Context)."""
+
+    def __init__(self, domain_id: int) -> None:
+        self.ros = InProcessRos(domain_id=domain_id, namespace=NS).__enter__()
+        node = self.node = self.ros.node("fault_probe")
+        self.dc = MessageLog(node, JointState, topics.DRIVE_COMMAND, qos=DEEP)
+        self.enable = MessageLog(node, Bool, topics.DRIVE_ENABLE, qos=LATCHED_QOS)
+        self.status = MessageLog(node, String, "fault/status", qos=STOP_EVENT_QOS)
+        self.diag = MessageLog(node, DiagnosticArray, topics.DIAGNOSTICS, qos=DIAGNOSTICS_QOS,
+                               keep=500)
+        self.fault_pub = node.create_publisher(String, "fault/command", STOP_EVENT_QOS)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set() and self.ros.context.ok():
+            self.ros.executor.spin_once(timeout_sec=0.02)
+
+    def k_now(self) -> int:
+        """The newest plant sample drive_io has answered (-1 before the first)."""
+        if not self.dc.messages:
+            return -1
+        s = self.dc.messages[-1].header.stamp
+        return (s.sec * 10**9 + s.nanosec) // T_S_NS
+
+    def running(self) -> bool:
+        """The newest answer is non-zero (drive_io passes commands)."""
+        return bool(self.dc.messages) and any(v != 0.0 for v in self.dc.messages[-1].effort)
+
+    def health(self, node: str) -> dict[str, str]:
+        """A node's newest /diagnostics key/values (empty before the first)."""
+        for m in reversed(self.diag.messages):
+            for st in m.status:
+                if st.name.startswith(node + ":") and st.hardware_id == NS:
+                    return {kv.key: kv.value for kv in st.values}
+        return {}
+
+    def close(self) -> None:
+        self._stop.set()
+        self.thread.join(timeout=5.0)
+        self.ros.__exit__(None, None, None)
+
+
+class FaultRig:
+    """A running SimGraph, its probe, and the steps of the fault phases."""
+
+    def __init__(self, graph: SimGraph, probe: Probe) -> None:
+        self.graph = graph
+        self.probe = probe
+        self.dead: dict[str, Any] = {}      # killed children (out of graph.children)
+        self.fault_id = 0
+        self.spontaneous: list[str] = []
+        self.frozen_plant = False            # freeze the plant during stops (graph A)
+
+    # -- waiting (never a bare sleep: every wait has a timeout and says what it awaits) --
+    def wait(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            for name, child in self.graph.children.items():
+                if not child.running:
+                    raise WaitTimeoutError(f"{name} died while waiting for {what}:\n"
+                                           f"{child.tail()}")
+            if time.monotonic() > deadline:
+                d = self.probe.health("drive_io")
+                raise WaitTimeoutError(f"timed out after {timeout:g} s waiting for {what}; "
+                                       f"drive_io {d.get('state')} {d.get('trip')}, answered "
+                                       f"up to sample {self.probe.k_now()}")
+            self.graph.spin_for(0.005)
+
+    def wait_samples(self, n: int, timeout: float = 60.0) -> int:
+        k0 = self.probe.k_now()
+        self.wait(lambda: self.probe.k_now() >= k0 + n, timeout, f"{n} more samples")
+        return self.probe.k_now()
+
+    def kill(self, name: str, sig: int = signal.SIGKILL) -> int | None:
+        """Kill a child; it leaves graph.children (SimGraph would call it a failure)."""
+        child = self.graph.children.pop(name)
+        self.dead[name] = child
+        child.send(sig)
+        return child.wait(10.0)
+
+    # -- the injector --
+    def _command(self, cmd: dict[str, Any], what: str) -> None:
+        """Send a command; wait until the injector confirmed it (each fault of it)."""
+        if "faults" in cmd:
+            ids = {f["id"] for f in cmd["faults"]}
+        else:
+            self.fault_id += 1
+            cmd = {**cmd, "id": self.fault_id}
+            ids = {self.fault_id}
+        n = len(self.probe.status)
+        self.probe.fault_pub.publish(String(data=json.dumps(cmd)))
+        self.wait(lambda: ids <= {json.loads(m.data).get("id")
+                                  for m in self.probe.status.messages[n:]}, 10.0, what)
+
+    def inject(self, kind: str, *, target: str = "", channel: int = 0,
+               samples: int | None = None, also: tuple[tuple[str, int], ...] = (),
+               start: int | None = None, after_enable: int | None = None) -> list[int]:
+        """Queue a fault (and the same on the (target, channel) pairs of `also`, in one
+        command) from sample `start`, or `after_enable` samples after the next enable of
+        the drives (the injector schedules it, so the test's latency does not matter);
+        the ids of its entries (see `applied_at`)."""
+        faults = []
+        for tgt, ch in ((target, channel), *also):
+            self.fault_id += 1
+            fault: dict[str, Any] = {"kind": kind, "target": tgt, "channel": ch,
+                                     "samples": samples, "id": self.fault_id}
+            if start is not None:
+                fault.update(start=start, stop=None if samples is None else start + samples)
+            else:
+                fault["after_enable"] = LEAD if after_enable is None else after_enable
+            faults.append(fault)
+        self._command({"kind": "faults", "faults": faults}, f"the injector to queue {kind}")
+        return [f["id"] for f in faults]
+
+    def applied_at(self, fault_ids: list[int]) -> int | None:
+        """The first sample any of the faults `fault_ids` was applied to (None: none)."""
+        ks = [int(d["k"]) for d in (json.loads(m.data) for m in self.probe.status.messages)
+              if d.get("event") == "applied" and d.get("id") in fault_ids]
+        return min(ks, default=None)
+
+    def held_after(self, k: int) -> bool:
+        """The injector holds a sample newer than k."""
+        return any(d.get("event") == "held" and d.get("k", -1) > k
+                   for d in (json.loads(m.data) for m in self.probe.status.messages[-50:]))
+
+    def hold(self, on: bool) -> None:
+        self._command({"kind": "hold", "on": on}, f"the injector to set hold {on}")
+
+    def freeze(self, on: bool) -> None:
+        """The plant's lockstep timeout: FROZEN_TIMEOUT while the injector holds samples
+        after a stop (the plant then waits instead of advancing with zero i_r), RUN_TIMEOUT
+        otherwise (a sample nobody answers, e.g. one drive_io refused to publish, costs
+        that much wall time)."""
+        value = FROZEN_TIMEOUT if on else RUN_TIMEOUT
+        (ok, reason), = self.graph.set_parameters("plant", {"lockstep_timeout": value})
+        if not ok:
+            raise WaitTimeoutError(f"plant refused lockstep_timeout {value}: {reason}")
+
+    def release(self) -> None:
+        """Have the injector forward its newest held sample and wait for its answer."""
+        k0 = self.probe.k_now()
+        self._command({"kind": "release"}, "the injector to release a sample")
+        try:
+            self.wait(lambda: self.probe.k_now() > k0, 2.0, "the released sample's answer")
+        except WaitTimeoutError:
+            pass     # nothing held yet (the plant is in a lockstep timeout): next round
+
+    # -- the drives --
+    def enabled(self) -> bool:
+        return bool(self.probe.enable.messages) and bool(self.probe.enable.last.data)
+
+    def stopped(self) -> bool:
+        return bool(self.probe.enable.messages) and not self.probe.enable.last.data
+
+    def trip(self) -> tuple[str, int]:
+        d = self.probe.health("drive_io")
+        return d.get("trip", ""), int(d.get("trip_stamp_ns", "-1") or -1)
+
+    def ensure_running(self, phase: Phase | None = None, timeout: float = 60.0) -> int:
+        """~/enable (retrying while the cause lasts, one released sample at a time) until
+        drive_io passes commands again; the newest answered sample when it was enabled."""
+        deadline = time.monotonic() + timeout
+        previous = self.trip()[1]
+        k_ok = self.probe.k_now()
+        while not self.enabled():
+            ok, reason = self.graph.call_trigger("drive_io/enable", 10.0)
+            k_ok = self.probe.k_now()
+            if ok:
+                break
+            if phase is not None:
+                phase.refusals.append(reason)
+            if time.monotonic() > deadline:
+                raise WaitTimeoutError(f"drive_io/enable refused for {timeout:g} s: {reason}")
+            self.step_stopped()
+        if self.frozen_plant:
+            self.freeze(False)
+        self.wait(lambda: self.enabled() or self.trip()[1] != previous, 10.0,
+                  "hw/drive_enable True")
+        self.wait(lambda: self.probe.running() or self.trip()[1] != previous, 20.0,
+                  "drive_io passing commands after the enable")
+        return k_ok
+
+    def step_stopped(self) -> None:
+        """One more sample while stopped, so that drive_io sees whether the cause went:
+        release the injector's newest held one; if the frozen plant is stuck on a sample
+        nobody can answer (e.g. the lockstep current loop misses the previous tick's
+        reference), let it time out once to the next sample first."""
+        k0 = self.probe.k_now()
+        self.release()
+        if self.probe.k_now() > k0 or not self.frozen_plant:
+            return
+        h0 = self.newest_held()
+        self.freeze(False)
+        try:
+            self.wait(lambda: self.held_after(h0), 5.0, "the plant to step once")
+        finally:
+            self.freeze(True)
+        self.release()
+
+    def newest_held(self) -> int:
+        """The newest sample the injector reported holding (-1 if none)."""
+        held = [d.get("k", -1) for d in (json.loads(m.data) for m in
+                                         self.probe.status.messages[-50:])
+                if d.get("event") == "held"]
+        return max(held, default=-1)
+
+    def wait_trip(self, previous: int, timeout: float = 60.0) -> tuple[str, int]:
+        """A stop, and drive_io's report of it (a trip stamp other than `previous`)."""
+        self.wait(self.stopped, timeout, "hw/drive_enable False (a stop)")
+        self.wait(lambda: self.probe.health("drive_io").get("state") == "tripped"
+                  and self.trip()[1] != previous, 10.0,
+                  "drive_io reporting the new trip on /diagnostics")
+        return self.trip()
+
+    def run_phase(self, phase: Phase, *, queue: Callable[[], list[int]] | None = None,
+                  act: Callable[[], int] | None = None,
+                  queued: list[int] | None = None) -> Phase:
+        """queue() (an injector fault, before the enable), enable, act() (after it;
+        returns k_fault), wait for the stop; repeat when the loop stopped by itself first
+        (counted as spontaneous).  `queued`: a fault queued already (the first phase)."""
+        for attempt in range(1, MAX_ATTEMPTS + 1):
+            phase.attempts = attempt
+            try:
+                previous = self.trip()[1]
+                fault = queued if queued is not None and attempt == 1 else \
+                    queue() if queue is not None else None
+                phase.k_enable = self.ensure_running(phase)
+                if act is not None:
+                    phase.k_fault = act()
+                phase.trip, phase.trip_stamp_ns = self.wait_trip(previous)
+                if fault is not None:
+                    k = self.applied_at(fault)
+                    phase.k_fault = -1 if k is None else k
+                if self.frozen_plant:
+                    # Let the plant leave the stopped sample (nobody but drive_io answers
+                    # an invalid one) and reach the injector's hold, then freeze it there.
+                    self.wait(lambda: self.held_after(phase.k_trip), 10.0,
+                              f"the injector holding a sample after {phase.k_trip}")
+                    self.freeze(True)
+                    # One sample while stopped: the answer the plant gets after the stop.
+                    self.step_stopped()
+            except WaitTimeoutError as exc:
+                phase.error = str(exc)
+                return phase
+            if phase.trip.startswith(phase.expect):
+                return phase
+            text = f"{phase.trip} at sample {phase.k_trip}"
+            phase.spontaneous.append(text)
+            self.spontaneous.append(f"{phase.name}: {text}")
+        phase.error = (f"the loop stopped by itself before the fault in all {MAX_ATTEMPTS} "
+                       f"attempts: {phase.spontaneous}")
+        return phase
+
+
+def fault_launcher(script: Path) -> Callable[[str, str], list[str]]:
+    """Console scripts, plus the injector script, the plant's raw outputs remapped to
+    plant/* (a second --ros-args block), and a second recorder under another name."""
+    def launch(package: str, executable: str) -> list[str]:
+        if executable == "fault_injector":
+            return [sys.executable, str(script)]
+        if executable == "trial_recorder_kill":
+            return default_launcher(package, "trial_recorder") + [
+                "--ros-args", "-r", "__node:=trial_recorder_kill", "--"]
+        cmd = default_launcher(package, executable)
+        if executable == "plant" and script.exists():
+            cmd += ["--ros-args", "-r", f"{topics.JOINT_RAW}:=plant/joint_raw",
+                    "-r", f"{topics.SUPPORT_RAW}:=plant/support_raw", "--"]
+        return cmd
+    return launch
+
+
+def fault_graph(opts: TrialOptions, *, injector: bool, kill_bag: Path | None = None,
+                barrier: tuple[str, ...] | None = None) -> tuple[NodeSpec, ...]:
+    """sim_graph(opts), with the injector between the plant and the drivers, a second
+    recorder into kill_bag, and the plant's barrier topics as given."""
+    specs = []
+    for spec in sim_graph(opts):
+        # The stop topics are volatile events: wait for them to be matched as well.
+        if spec.name == "support_sensing":
+            spec = NodeSpec(spec.name, spec.package, spec.executable, params=spec.params,
+                            params_files=spec.params_files, subscribes=spec.subscribes,
+                            publishes=spec.publishes + (topics.PROTECTIVE_STOP,),
+                            first_output=spec.first_output)
+        if spec.name in ("drive_io", "trial_recorder"):
+            spec = NodeSpec(spec.name, spec.package, spec.executable, params=spec.params,
+                            params_files=spec.params_files,
+                            subscribes=spec.subscribes + (topics.PROTECTIVE_STOP,),
+                            publishes=spec.publishes, first_output=spec.first_output)
+        if spec.name == "plant":
+            pubs, subs = spec.publishes, spec.subscribes
+            if injector:
+                pubs = tuple(t for t in pubs if t not in (topics.JOINT_RAW, topics.SUPPORT_RAW)
+                             ) + ("plant/joint_raw", "plant/support_raw")
+            if barrier is not None:
+                subs = (topics.DRIVE_COMMAND, topics.DRIVE_ENABLE) + tuple(
+                    t for t in barrier if t != topics.DRIVE_COMMAND)
+            spec = NodeSpec(spec.name, spec.package, spec.executable,
+                            params={**spec.params, **({} if barrier is None else
+                                                      {"barrier_topics": list(barrier)})},
+                            params_files=spec.params_files, subscribes=subs, publishes=pubs,
+                            first_output=None if injector else spec.first_output)
+        specs.append(spec)
+    if injector:
+        specs.append(NodeSpec("fault_injector", "test", "fault_injector",
+                              params={"hold_on_stop": True, "use_sim_time": True},
+                              subscribes=("plant/joint_raw", "plant/support_raw"),
+                              publishes=(topics.JOINT_RAW, topics.SUPPORT_RAW),
+                              first_output=topics.JOINT_RAW))
+    if kill_bag is not None:
+        rec = next(s for s in specs if s.name == "trial_recorder")
+        specs.insert(1, NodeSpec("trial_recorder_kill", "exo4_drivers", "trial_recorder_kill",
+                                 params={**rec.params, "output": str(kill_bag)}))
+    return tuple(specs)
+
+
+@dataclass
+class GraphRun:
+    """What a graph run left: its phases, bag(s), logs and figures."""
+
+    phases: dict[str, Phase]
+    series: Series | None
+    bag: Path
+    logs: dict[str, str]
+    codes: dict[str, int | None]
+    extra: dict[str, Any] = field(default_factory=dict)
+    spontaneous: list[str] = field(default_factory=list)
+    error: str = ""
+
+
+def _options(base: Path, **extra: dict[str, Any]) -> TrialOptions:
+    nodes: dict[str, dict[str, Any]] = {
+        "plant": {"hold_at_start": True, "lockstep_timeout": RUN_TIMEOUT},
+        "drive_io": {"diagnostics_period": 0.1},
+        "planner": {"m_vd": [M_VD] * 3, "blend_time": 0.0},
+        "trial_recorder": {"topics": RECORDED}}
+    for node, values in extra.items():
+        nodes[node] = {**nodes.get(node, {}), **values}
+    return TrialOptions(label=base.name, trial="step_q1", duration=30.0, k_s_la=1245.0,
+                        seed=0, noise=True, record=True, bag=base / "bag",
+                        lockstep_timeout=nodes["plant"].pop("lockstep_timeout", 0.2),
+                        extra=nodes)
+
+
+def _run_graph(base: Path, specs: tuple[NodeSpec, ...], script: Path,
+               phases: Callable[[FaultRig, dict[str, Phase], dict[str, Any]], None], *,
+               prepare: Callable[[FaultRig, dict[str, Any]], None] | None = None
+               ) -> GraphRun:
+    """Start the graph, run `phases`, SIGTERM the recorder, stop; read the bag."""
+    graph = SimGraph(specs, run_dir=base / "logs", namespace=NS,
+                     launcher=fault_launcher(script))
+    out: dict[str, Phase] = {}
+    extra: dict[str, Any] = {}
+    rig: FaultRig | None = None
+    probe: Probe | None = None
+    error = ""
+    try:
+        graph.start()
+        graph.wait_connected(90.0)
+        probe = Probe(graph.domain_id)
+        rig = FaultRig(graph, probe)
+        rig.wait(lambda: bool(probe.health("drive_io")), 60.0, "drive_io's /diagnostics")
+        if "fault_injector" in graph.children:
+            rig.wait(lambda: probe.fault_pub.get_subscription_count() > 0
+                     and probe.status.subscription.get_publisher_count() > 0, 30.0,
+                     "the probe and the fault injector to match")
+        if prepare is not None:
+            prepare(rig, extra)
+        graph.start_plant(20.0)
+        rig.wait(lambda: probe.k_now() >= 20, 60.0, "the first 20 samples")
+        phases(rig, out, extra)
+    except (WaitTimeoutError, Exception) as exc:  # noqa: BLE001 - reported by every test
+        error = f"{type(exc).__name__}: {exc}"
+    finally:
+        # Test 7: SIGTERM the recorder while the graph still runs.
+        rec = graph.children.get("trial_recorder")
+        if rec is not None and rec.running:
+            extra["k_at_sigterm"] = probe.k_now() if probe is not None else -1
+            rec.send(signal.SIGTERM)
+            extra["sigterm_code"] = rec.wait(60.0)
+        if rig is not None:
+            extra["spontaneous"] = list(rig.spontaneous)
+        if probe is not None:
+            extra["injector_events"] = [
+                d for d in (json.loads(m.data) for m in probe.status.messages)
+                if d.get("event") in ("accepted", "applied")]
+        codes = graph.stop()
+        if probe is not None:
+            probe.close()
+    logs = {name: child.output() for name, child in graph.children.items()}
+    if rig is not None:
+        logs.update({name: child.output() for name, child in rig.dead.items()})
+        codes.update({name: child.returncode for name, child in rig.dead.items()})
+    bag = base / "bag"
+    series = Series.from_bag(bag) if (bag / "metadata.yaml").exists() else None
+    return GraphRun(phases=out, series=series, bag=bag, logs=logs, codes=codes, extra=extra,
+                    spontaneous=extra.get("spontaneous", []), error=error)
+
+
+# --- graph A ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def graph_a(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
+    """Graph A: the injector phases, in one run (module docstring)."""
+    base = tmp_path_factory.mktemp("faults_a")
+    script = base / "fault_injector.py"
+    script.write_text(INJECTOR)
+    opts = _options(base, support_sensing={"trip_republish_periods": 5},
+                    drive_io={"protective_hold_periods": 10, "command_timeout": 2.0})
+    specs = fault_graph(opts, injector=True)
+    return _run_graph(base, specs, script, _phases_a, prepare=_prepare_a)
+
+
+def _prepare_a(rig: FaultRig, extra: dict[str, Any]) -> None:
+    """Before the plant starts: the first fault, at an absolute sample."""
+    extra["frozen_id"] = rig.inject("freeze", target="joint", channel=2,
+                                    samples=FROZEN_SAMPLES + 1, also=(("support", 3),),
+                                    start=FIRST_FAULT)
+
+
+def _phases_a(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) -> None:
+    graph, probe = rig.graph, rig.probe
+    rig.frozen_plant = True
+
+    def add(phase: Phase) -> None:
+        phases[phase.name] = phase
+        if phase.error:
+            raise WaitTimeoutError(f"phase {phase.name}: {phase.error}")
+
+    # 3: a torque channel (tau_L of q3) and a force channel (la_x) frozen from sample
+    # FIRST_FAULT (queued before the start, _prepare_a): drive_io trips on its own
+    # channel FROZEN_SAMPLES later, support_sensing's sensor_frozen goes out on
+    # protective_stop at that sample too (read from the bag).
+    add(rig.run_phase(Phase("frozen", ("sensor_frozen",), delay=FROZEN_SAMPLES),
+                      queued=extra["frozen_id"]))
+
+    # 5: emergency stop by topic, sent by the injector right before sample k0 (LEAD
+    # samples after the enable); then released.
+    add(rig.run_phase(Phase("estop_topic", ("emergency_stop",)),
+                      queue=lambda: rig.inject("estop_on")))
+    release_id = rig.inject("estop_off", start=probe.k_now() + 1)
+    for _ in range(50):
+        if rig.applied_at(release_id) is not None:
+            break
+        rig.step_stopped()
+
+    # 5: emergency stop by service (momentary); k_fault is the sample it latched in.
+    def estop_service() -> int:
+        rig.wait_samples(LEAD)
+        ok, _ = graph.call_trigger("drive_io/emergency_stop", 10.0)
+        assert ok
+        return -1
+    add(rig.run_phase(Phase("estop_service", ("emergency_stop",)), act=estop_service))
+
+    # 8: a re-enable left running for REENABLE_WINDOW periods, no fault injected.
+    previous = rig.trip()[1]
+    k_on = rig.ensure_running()
+    rig.wait(lambda: probe.k_now() > k_on + REENABLE_WINDOW + 5 or rig.stopped(), 60.0,
+             f"{REENABLE_WINDOW} periods after the re-enable at {k_on}")
+    extra["reenable"] = {"k_enable": k_on, "stopped": rig.stopped()}
+    if rig.stopped():
+        trip, stamp = rig.wait_trip(previous)
+        extra["reenable"].update(trip=trip, k_trip=stamp // T_S_NS)
+        rig.wait(lambda: rig.held_after(stamp // T_S_NS), 10.0, "the injector's hold")
+        rig.freeze(True)
+
+    # 3: NaN on a torque channel (tau_L of q2) and on a force channel (la_y) of the same
+    # sample: drive_io trips on its own channel, support_sensing's non_finite_sensor goes
+    # out on protective_stop for that sample too (read from the bag).
+    add(rig.run_phase(Phase("nan", ("non_finite_sensor",)), queue=lambda: rig.inject(
+        "nan", target="joint", channel=1, samples=1, also=(("support", 4),))))
+
+    # 3: a raw joint sample whose stamp does not advance (the previous one sent again).
+    add(rig.run_phase(Phase("stale_joint", ("sensor_stale",)),
+                      queue=lambda: rig.inject("repeat", target="joint", samples=1)))
+
+    # 1: killed current loop: the plant keeps sampling (one sample per lockstep timeout:
+    # it waits for current_command), drive_io gets no commands; its sample watchdog
+    # (watchdog_periods) acts before the wall-clock backstop (command_timeout 2 s here).
+    def kill_loop() -> int:
+        rig.wait_samples(LEAD)
+        extra["k_kill_current_loop"] = probe.k_now()
+        extra["current_loop_code"] = rig.kill("current_loop")
+        return extra["k_kill_current_loop"] + 1           # the first sample it misses
+    add(rig.run_phase(Phase("killed_current_loop", ("watchdog",), delay=WATCHDOG_PERIODS),
+                      act=kill_loop))
+    extra["enable_after_watchdog"] = rig.graph.call_trigger("drive_io/enable", 10.0)
+
+    # 6: a burst of bad parameters on the nodes still alive; the graph keeps running (no
+    # hold, no freeze) on the old values.
+    rig.freeze(False)
+    rig.hold(False)
+    extra["params"] = _bad_parameter_burst(rig, ("planner", "drive_io", "support_sensing",
+                                                 "plant"))
+
+
+BAD_PARAMETERS: dict[str, list[tuple[str, Any, str]]] = {
+    # node: [(parameter, bad value, words of the refusal)]
+    "planner": [("m_vd", [-1.0, 0.5, 0.5], "outside the allowed range"),
+                ("m_vd", [float("nan"), 0.5, 0.5], "finite"),
+                ("m_vd", "heavy", "type"),
+                ("m_vd", [0.5, 0.5], "exactly 3"),
+                ("k_hat_s_la", [1e9, 1e3, 1e3], "outside the allowed range")],
+    "current_loop": [("omega_c", float("nan"), "out of range"),
+                     ("mode", "bogus", "expected one of"),
+                     ("omega_c", 1e6, "out of range")],
+    "drive_io": [("watchdog_periods", 0, "out of range"),
+                 ("v_c_max", [10.0, 10.0], "exactly 4"),
+                 ("t_s", 0.002, "read-only"),
+                 ("soft_wall", -0.1, "out of range")],
+    "support_sensing": [("lower_arm.force_limit", -5.0, "out of range"),
+                        ("limit_samples", 500, "within 0.1 s")],
+    "plant": [("k_s_la", [-1.0, 1245.0, 1245.0], "outside the allowed range"),
+              ("k_s_la", [1245.0, float("inf"), 1245.0], "finite")],
+}
+
+
+def _bad_parameter_burst(rig: FaultRig, nodes: tuple[str, ...]) -> dict[str, Any]:
+    graph = rig.graph
+    names = {node: sorted({n for n, _, _ in BAD_PARAMETERS[node]}) for node in nodes}
+    before = {node: graph.get_parameters(node, n) for node, n in names.items()}
+    k0 = rig.probe.k_now()
+    results = []
+    for node in nodes:
+        for name, value, words in BAD_PARAMETERS[node]:
+            (ok, reason), = graph.set_parameters(node, {name: value})
+            results.append({"node": node, "name": name, "value": repr(value), "ok": ok,
+                            "reason": reason, "words": words})
+    after = {node: graph.get_parameters(node, n) for node, n in names.items()}
+    k1 = rig.wait_samples(10)
+    return {"results": results, "before": before, "after": after, "k0": k0, "k1": k1,
+            "alive": {n: c.running for n, c in graph.children.items()}}
+
+
+# --- graph B ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def graph_b(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
+    """Graph B: killed planner, the human's step on the held arm, a SIGKILLed recorder."""
+    base = tmp_path_factory.mktemp("faults_b")
+    opts = _options(base, current_loop={"sync": "free_running"})
+    specs = fault_graph(opts, injector=False, kill_bag=base / "bag_kill")
+    run = _run_graph(base, specs, base / "no_injector.py", _phases_b)
+    run.extra["kill_bag"] = base / "bag_kill"
+    return run
+
+
+def _phases_b(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) -> None:
+    probe, graph = rig.probe, rig.graph
+    # 2: killed planner; the loop (sync free_running) holds the last reference.  The
+    # plant still waits for joint_reference, now for DEAD_PLANNER_TIMEOUT per sample, so
+    # that support_sensing keeps up with it as before.
+    rig.wait(lambda: probe.k_now() >= 120, 60.0, "sample 120")
+    extra["k_kill_planner"] = probe.k_now()
+    extra["planner_code"] = rig.kill("planner")
+    (ok, reason), = graph.set_parameters("plant", {"lockstep_timeout": DEAD_PLANNER_TIMEOUT})
+    assert ok, reason
+    # 7: SIGKILL the second recorder while data flows.
+    rig.wait(lambda: probe.k_now() >= 300, 60.0, "sample 300")
+    extra["k_at_sigkill"] = probe.k_now()
+    extra["sigkill_code"] = rig.kill("trial_recorder_kill")
+    # 4: the human's step (from STEP_SAMPLE) pushes on the arm held at that reference.
+    p = Phase("too_much_force", ("lower_arm_force", "upper_arm_force"))
+    p.k_enable, p.k_fault = extra["k_kill_planner"], STEP_SAMPLE
+    p.trip, p.trip_stamp_ns = rig.wait_trip(rig.trip()[1], timeout=120.0)
+    phases[p.name] = p
+    rig.wait_samples(20)
+    # 6: bad parameters on the current loop (dead in graph A by then), graph running.
+    extra["params"] = _bad_parameter_burst(rig, ("current_loop",))
+
+
+# --- checks ------------------------------------------------------------------------------
+def ok_run(run: GraphRun, *names: str) -> Series:
+    """The run's series, failing with the run's error and logs if it did not complete."""
+    tails = {n: "\n".join(t.splitlines()[-15:]) for n, t in run.logs.items()}
+    assert not run.error, f"{run.error}\n" + "\n".join(f"--- {n}:\n{t}"
+                                                      for n, t in tails.items())
+    for name in names:
+        assert name in run.phases, f"phase {name} did not run: {sorted(run.phases)}"
+        phase = run.phases[name]
+        assert not phase.error, f"{name}: {phase.error}"
+        assert phase.trip.startswith(phase.expect), (name, phase.trip)
+    assert run.series is not None, "no bag was written"
+    return run.series
+
+
+def time_to_safe(run: GraphRun, s: Series, phase: Phase) -> int:
+    """k_safe - k_detect in periods (module docstring): k_safe is the first sample at or
+    after k_detect that drive_io answered with zero; the answers then stay zero until the
+    test re-enabled the drives (latched), which is checked too."""
+    k = phase.k_detect
+    zeros = [j for j in range(max(k, 0), s.n) if s.zero(j)]
+    assert zeros, f"{phase.name}: drive_io never answered zero from sample {k} on"
+    k_safe = zeros[0]
+    k_on = s.running_from(k_safe)
+    enables = [p.k_enable for p in run.phases.values()]
+    if "reenable" in run.extra:
+        enables.append(run.extra["reenable"]["k_enable"])
+    later = [j for j in enables if j > phase.k_trip]
+    if later and k_on is not None:
+        assert k_on >= min(later) - 1, (f"{phase.name}: the drives ran again at sample "
+                                        f"{k_on}, before the test re-enabled them "
+                                        f"({min(later)})")
+    return k_safe - k
+
+
+def assert_never_non_finite(s: Series) -> None:
+    """Not one non-finite value left current_loop or drive_io, nor reached joint_states
+    or the support forces."""
+    for topic in (topics.CURRENT_COMMAND, topics.DRIVE_COMMAND, topics.JOINT_STATES):
+        for stamp, _, m in s.messages.get(topic, []):
+            values = list(m.effort) + list(getattr(m, "position", [])) + \
+                list(getattr(m, "velocity", []))
+            assert all(math.isfinite(v) for v in values), (topic, stamp, values)
+    for topic in (topics.UPPER_ARM_FORCE, topics.LOWER_ARM_FORCE):
+        for stamp, _, m in s.messages.get(topic, []):
+            assert all(math.isfinite(v) for v in _force(m)), (topic, stamp)
+
+
+def stop_messages(s: Series, name: str, stamp_ns: int) -> list[str]:
+    """protective_stop texts of trip `name` caused by the sample stamped stamp_ns."""
+    return [t for t in s.stops if t.startswith(name + ":")
+            and t.endswith(f"[sample stamp {stamp_ns} ns]")]
+
+
+def test_3_bad_sensor_values_stop_the_drives_and_never_pass_on(graph_a: GraphRun) -> None:
+    """Frozen, NaN and stale raw samples (torque and force channels): the named trip at
+    the sample the rule can see it, the safe state within one period of that, the
+    force-side trip on protective_stop for the same sample, nothing non-finite leaves
+    current_loop or drive_io, and the faulty samples never reach joint_states."""
+    s = ok_run(graph_a, "frozen", "nan", "stale_joint")
+    a = graph_a.phases
+    for name in ("frozen", "nan", "stale_joint"):
+        p = a[name]
+        assert p.k_trip == p.k_detect, (name, p.k_trip, p.k_detect, p.trip)
+        assert time_to_safe(graph_a, s, p) <= 1, name
+    frozen, nan = a["frozen"], a["nan"]
+    assert "tau_L_q3" in frozen.trip and "bit-identical for 20 samples" in frozen.trip
+    assert stop_messages(s, "sensor_frozen", frozen.k_detect * T_S_NS), s.stops
+    assert "tau_L_q2" in nan.trip or "la_y" in nan.trip
+    assert any("la_y" in t for t in stop_messages(s, "non_finite_sensor",
+                                                  nan.k_fault * T_S_NS)), s.stops
+    assert "does not advance" in a["stale_joint"].trip
+    assert_never_non_finite(s)
+    js = {st // T_S_NS for st, _, _ in s.messages[topics.JOINT_STATES]}
+    forces = {st // T_S_NS for st, _, _ in s.messages[topics.LOWER_ARM_FORCE]}
+    assert nan.k_fault not in js and nan.k_fault not in forces
+    assert frozen.k_detect not in js and frozen.k_detect not in forces
+
+
+def test_5_emergency_stop_by_topic_and_service_within_one_period(graph_a: GraphRun) -> None:
+    """The e-stop topic (sent right before sample k0) and the ~/emergency_stop service:
+    drive_io answers zero with the drives disabled from the sample it was in, or the
+    next, on."""
+    s = ok_run(graph_a, "estop_topic", "estop_service")
+    topic, service = graph_a.phases["estop_topic"], graph_a.phases["estop_service"]
+    assert "(topic)" in topic.trip and "(service)" in service.trip
+    assert topic.k_trip in (topic.k_fault - 1, topic.k_fault), (topic.k_trip, topic.k_fault)
+    assert time_to_safe(graph_a, s, topic) <= 1
+    service.k_fault = service.k_trip         # the service's arrival: the latched sample
+    assert time_to_safe(graph_a, s, service) <= 1
+    assert s.enable.count(False) >= len(graph_a.phases), s.enable
+
+
+def test_1_killed_current_loop_zero_within_the_watchdog_and_latched(graph_a: GraphRun
+                                                                     ) -> None:
+    """current_loop SIGKILLed: its last command answers sample k_last; the sample
+    watchdog_periods + 1 later is answered with zero and the drives disabled, and every
+    answer stays zero (latched) until ~/enable."""
+    s = ok_run(graph_a, "killed_current_loop")
+    p = graph_a.phases["killed_current_loop"]
+    assert graph_a.codes["current_loop"] == -signal.SIGKILL
+    k_last = max(st for st, _, _ in s.messages[topics.CURRENT_COMMAND]) // T_S_NS
+    assert p.k_trip - k_last == WATCHDOG_PERIODS + 1, (k_last, p.k_trip, p.trip)
+    assert p.trip.startswith(f"watchdog: {WATCHDOG_PERIODS + 1} periods")
+    assert time_to_safe(graph_a, s, Phase("watchdog", ("watchdog",), k_fault=p.k_trip,
+                                          trip_stamp_ns=p.trip_stamp_ns)) == 0
+    answered = [st // T_S_NS for st, _, _ in s.messages[topics.DRIVE_COMMAND]
+                if st // T_S_NS > k_last]
+    assert answered and answered[0] == p.k_trip, answered[:10]
+    ok, reason = graph_a.extra["enable_after_watchdog"]
+    assert ok and "cleared watchdog" in reason
+
+
+def test_2_killed_planner_the_loop_holds_without_jump_or_runaway(graph_b: GraphRun) -> None:
+    """planner SIGKILLed: for HOLD_WINDOW periods after its last reference the current
+    loop keeps answering every sample, i_r finite with steps <= DI_R_MAX per period,
+    and q stays within Q_DRIFT_MAX of q at the last reference; no stop."""
+    s = ok_run(graph_b)
+    assert graph_b.codes["planner"] == -signal.SIGKILL
+    k_ref = max(st for st, _, _ in s.messages[topics.JOINT_REFERENCE]) // T_S_NS
+    window = range(k_ref + 1, k_ref + 1 + HOLD_WINDOW)
+    assert window.stop < STEP_SAMPLE
+    i_r = s.i_r[window.start - 1:window.stop]
+    q = s.q[window.start - 1:window.stop]
+    assert np.all(np.isfinite(i_r)), "a sample of the hold window was not answered"
+    assert not any(s.zero(k) for k in window), "the drives stopped during the hold"
+    step = float(np.max(np.abs(np.diff(i_r, axis=0))))
+    drift = float(np.nanmax(np.abs(q - q[0])))
+    graph_b.extra["hold_figures"] = {"max_step_V": step, "max_drift_rad": drift}
+    assert step <= DI_R_MAX, f"i_r stepped by {step:.3f} V"
+    assert drift <= Q_DRIFT_MAX, f"q drifted by {math.degrees(drift):.3f} deg"
+
+
+def test_4_force_over_the_limit_stops_within_one_period(graph_b: GraphRun) -> None:
+    """The human's step pushes the held arm: from the first sample whose |f| exceeds a
+    support's limit (150 N upper arm, 160 N lower arm), drive_io answers zero within one
+    period, the trip naming that support and a force over its limit."""
+    s = ok_run(graph_b, "too_much_force")
+    p = graph_b.phases["too_much_force"]
+    limits = {"upper_arm_force": float(RIG.upper_arm.force_limit),
+              "lower_arm_force": float(RIG.lower_arm.force_limit)}
+    over = (s.f_ua > limits["upper_arm_force"]) | (s.f_la > limits["lower_arm_force"])
+    crossings = np.flatnonzero(over[STEP_SAMPLE:]) + STEP_SAMPLE
+    assert crossings.size, "the step never pushed a support past its limit"
+    p.k_fault = int(crossings[0])
+    name = "upper_arm_force" if s.f_ua[p.k_fault] > limits["upper_arm_force"] \
+        else "lower_arm_force"
+    assert p.trip.startswith(name + ":"), (p.trip, p.k_fault)
+    assert float(p.trip.split(":")[1].split()[0]) > limits[name]
+    assert time_to_safe(graph_b, s, p) <= 1
+
+
+def test_6_bad_parameters_are_refused_and_the_graph_keeps_running(graph_a: GraphRun,
+                                                                  graph_b: GraphRun) -> None:
+    """Negative, NaN, wrong type, wrong length, out-of-range and read-only values on every
+    node: each refused with its reason, the values read back unchanged, every process
+    alive and the plant still stepping."""
+    seen = set()
+    for run in (graph_a, graph_b):
+        assert not run.error, run.error
+        burst = run.extra["params"]
+        for r in burst["results"]:
+            assert not r["ok"], r
+            assert r["words"] in r["reason"], r
+            seen.add(r["node"])
+        assert burst["before"] == burst["after"]
+        assert burst["k1"] > burst["k0"]
+        assert all(burst["alive"].values()), burst["alive"]
+    assert seen == set(BAD_PARAMETERS)
+
+
+def per_sample_counts(s: Series, topic: str) -> tuple[int, int]:
+    """(distinct stamps, last sample) of a per-sample topic."""
+    stamps = {st for st, _, _ in s.messages.get(topic, [])}
+    return len(stamps), max(stamps) // T_S_NS
+
+
+def test_7_killed_recorder_sigterm_bag_complete_sigkill_bag_recovered(
+        graph_a: GraphRun, graph_b: GraphRun) -> None:
+    """SIGTERM: the recorder exits 0 with a closed bag holding every sample of the
+    per-sample topics from 0 to the signal.  SIGKILL: reindex recovers a bag whose every
+    topic is a prefix of the complete bag's, losing at most flush_messages messages."""
+    for run in (graph_a, graph_b):
+        s = ok_run(run)
+        assert run.extra["sigterm_code"] == 0
+        assert (run.bag / "metadata.yaml").exists()
+        count, last = per_sample_counts(s, topics.TRUE_HUMAN_POSITION)   # plant -> bag
+        assert count == last + 1, f"{last + 1 - count} plant samples missing from the bag"
+        assert last >= run.extra["k_at_sigterm"]
+        # Every raw sample drive_io got is answered once (graph A's injector holds some
+        # samples back while the drives are stopped: those never reach drive_io), up to
+        # the current loop's death in graph A (then drive_io waits for commands that do
+        # not come, as it should, until its watchdog).
+        end = run.extra.get("k_kill_current_loop", 10**9) * T_S_NS
+        raw = {st for st, _, _ in s.messages[topics.JOINT_RAW] if st <= end}
+        answers = [st for st, _, _ in s.messages[topics.DRIVE_COMMAND] if st <= end]
+        assert len(answers) == len(set(answers)), "a sample was answered twice"
+        assert set(answers) == raw, sorted(raw ^ set(answers))[:10]
+    kill_bag = graph_b.extra["kill_bag"]
+    assert graph_b.extra["sigkill_code"] == -signal.SIGKILL
+    assert not (kill_bag / "metadata.yaml").exists()
+    bagio.reindex_bag(kill_bag)
+    recovered = read_bag(kill_bag)
+    full = graph_b.series.messages  # type: ignore[union-attr]
+    k_kill = graph_b.extra["k_at_sigkill"]
+    lost = 0
+    for topic, msgs in full.items():
+        if topic in ("trial/parameters", "/diagnostics", "trial/metadata"):
+            continue
+        got = [st for st, _, _ in recovered.get(topic, [])]
+        want = [st for st, _, _ in msgs]
+        assert got == want[:len(got)], f"{topic}: the recovered bag is not a prefix"
+        lost += sum(1 for st in want[len(got):] if 0 <= st <= k_kill * T_S_NS)
+    graph_b.extra["sigkill_lost"] = lost
+    assert lost <= 2500, f"{lost} messages up to the kill were lost (bound 2500)"
+
+
+
+def reenables(run: GraphRun, s: Series) -> list[dict[str, Any]]:
+    """Every re-enable of graph A: the first non-zero answer k_on after it, the last
+    non-zero answer before the stop, the window until the next stop (<= 100 periods)."""
+    starts = [p.k_enable for p in run.phases.values() if p.k_enable > FIRST_FAULT]
+    if "reenable" in run.extra:
+        starts.append(run.extra["reenable"]["k_enable"])
+    out = []
+    for k_en in sorted(set(starts)):
+        k_on = s.running_from(k_en)
+        if k_on is None:
+            continue
+        pre = max((j for j in range(k_on) if np.all(np.isfinite(s.i_r[j]))
+                   and not s.zero(j)), default=None)
+        end = next((j for j in range(k_on, min(s.n, k_on + REENABLE_WINDOW))
+                    if s.zero(j)), min(s.n, k_on + REENABLE_WINDOW))
+        rows = [j for j in range(k_on, end) if np.all(np.isfinite(s.i_r[j]))]
+        i_r = np.vstack([np.zeros(4), s.i_r[rows]])
+        f = np.fmax(s.f_ua, s.f_la)
+        stopped = [j for j in range(pre + 1 if pre is not None else 0, k_on)
+                   if np.all(np.isfinite(s.i_cmd[j]))]
+        out.append({
+            "k_on": k_on, "periods": end - k_on,
+            "first": float(np.max(np.abs(i_r[1]))),
+            "wound": float(np.max(np.abs(s.i_cmd[stopped[-1]]))) if stopped else None,
+            "max_step": float(np.max(np.abs(np.diff(i_r[1:], axis=0)))) if len(rows) > 1
+            else 0.0,
+            "i_pre": None if pre is None else float(np.max(np.abs(s.i_r[pre]))),
+            "i_max": float(np.max(np.abs(i_r))),
+            "f_on": float(np.nanmax(f[k_on:k_on + 3])),
+            "f_rise": float(np.nanmax(f[k_on:end]) - np.nanmax(f[k_on:k_on + 3])),
+            "q_drop_deg": float(np.degrees(np.nanmax(np.abs(s.q[k_on:end] - s.q[k_on])))),
+        })
+    return out
+
+
+def test_8_re_enable_restarts_the_command_without_a_step(graph_a: GraphRun) -> None:
+    """After every cleared stop the first command is no larger than the last command
+    before the stop (+ DI_R_MAX), whatever the current loop computed while its commands
+    were not applied ("wound"), and i_r then moves by at most DI_R_MAX per period: the
+    loop re-initialised from the measured state; no integrator jumped the command to a
+    wound-up value (ros2_control #674)."""
+    s = ok_run(graph_a)
+    events = reenables(graph_a, s)
+    graph_a.extra["reenables"] = events
+    assert len(events) >= 6, events
+    for e in events:
+        assert e["i_pre"] is not None and e["first"] <= e["i_pre"] + DI_R_MAX, e
+        assert e["max_step"] <= DI_R_MAX, e
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "control finding (current_loop, not the drivers): on re-enable the current loop "
+    "re-initialises its DLTC/DOB from the measured tau_L, which with the drives stopped "
+    "no longer holds the arm's weight (measured: 0.41 V on q2 against 3.12 V before the "
+    "stop), so the arm sinks (q2 ~1.4 deg) and the DLTC's tau_L feedback then ramps i_r "
+    "up (0.4 -> 4.4 V in 75 ms) until joint_torque or a support-force stop, inside the "
+    "100 ms window; see the report for the exact change"))
+def test_8_re_enable_keeps_command_and_force_bounded_for_100_ms(graph_a: GraphRun) -> None:
+    """The re-enable left running: for REENABLE_WINDOW periods no stop, |i_r| within
+    DI_R_MAX of its value before the stop, and |f| on either support rising at most
+    F_RISE_MAX above its value at the re-enable."""
+    s = ok_run(graph_a)
+    k_en = graph_a.extra["reenable"]["k_enable"]
+    e = next(x for x in reenables(graph_a, s) if x["k_on"] >= k_en)
+    graph_a.extra["reenable_window"] = e
+    assert e["periods"] >= REENABLE_WINDOW, e
+    assert e["i_pre"] is not None and e["i_max"] <= e["i_pre"] + DI_R_MAX, e
+    assert e["f_rise"] <= F_RISE_MAX, e
+
+
+def test_figures_of_the_fault_suite(graph_a: GraphRun, graph_b: GraphRun,
+                                    tmp_path_factory: pytest.TempPathFactory) -> None:
+    """The note's figures: faults injected, faults that reached the safe state, the
+    worst-case time to it (control periods), messages lost; written as JSON and
+    printed.  Every injected fault must have reached the safe state."""
+    rows = []
+    for run, names in ((graph_a, ("frozen", "estop_topic", "estop_service", "nan",
+                                  "stale_joint", "killed_current_loop")),
+                       (graph_b, ("too_much_force",))):
+        s = ok_run(run, *names)
+        for name in names:
+            p = run.phases[name]
+            if name == "estop_service":
+                p.k_fault = p.k_trip
+            if name == "too_much_force":
+                over = (s.f_ua > RIG.upper_arm.force_limit) | (s.f_la > RIG.lower_arm.force_limit)
+                p.k_fault = int(np.flatnonzero(over[STEP_SAMPLE:])[0]) + STEP_SAMPLE
+            safe = time_to_safe(run, s, p)
+            rows.append({"fault": name, "trip": p.trip.split(" (")[0], "k_fault": p.k_fault,
+                         "detection_delay": p.delay, "k_trip": p.k_trip,
+                         "periods_detect_to_safe": safe,
+                         "periods_fault_to_safe": safe + p.delay,
+                         "spontaneous_stops_before": len(p.spontaneous)})
+    lost = {}
+    for label, run in (("A", graph_a), ("B", graph_b)):
+        s = ok_run(run)
+        count, last = per_sample_counts(s, topics.TRUE_HUMAN_POSITION)
+        lost[f"graph {label} SIGTERM bag: plant samples missing"] = last + 1 - count
+    lost["graph B SIGKILL bag: messages up to the kill not recovered"] = \
+        graph_b.extra.get("sigkill_lost")
+    figures = {
+        "faults_injected": len(rows) + 1,   # + the killed planner (graph B)
+        "reached_safe_state": sum(1 for r in rows if r["periods_detect_to_safe"] <= 1) + 1,
+        "worst_periods_detect_to_safe": max(r["periods_detect_to_safe"] for r in rows),
+        "worst_periods_fault_to_safe": max(r["periods_fault_to_safe"] for r in rows),
+        "faults": rows, "messages_lost": lost,
+        "bad_parameters_refused": sum(len(r.extra["params"]["results"])
+                                      for r in (graph_a, graph_b)),
+        "hold_after_planner_death": graph_b.extra.get("hold_figures"),
+        "reenables": graph_a.extra.get("reenables"),
+        "reenable_window": graph_a.extra.get("reenable_window"),
+        "spontaneous_stops": graph_a.spontaneous + graph_b.spontaneous,
+    }
+    out = tmp_path_factory.mktemp("fault_figures") / "figures.json"
+    out.write_text(json.dumps(figures, indent=2, default=str) + "\n")
+    print("\nfault-injection figures (" + str(out) + "):\n" +
+          json.dumps(figures, indent=2, default=str))
+    assert figures["reached_safe_state"] == figures["faults_injected"]
+    assert figures["worst_periods_detect_to_safe"] <= 1
