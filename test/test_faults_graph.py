@@ -983,7 +983,9 @@ def test_3_bad_sensor_values_stop_the_drives_and_never_pass_on(graph_a: GraphRun
     a = graph_a.phases
     for name in ("frozen", "nan", "stale_joint"):
         p = a[name]
-        assert p.k_trip == p.k_detect, (name, p.k_trip, p.k_detect, p.trip)
+        # latched at the faulty sample, or the one before it when the stop came from
+        # support_sensing (its sample of the same stamp can arrive before drive_io's)
+        assert p.k_trip in (p.k_detect - 1, p.k_detect), (name, p.k_trip, p.k_detect, p.trip)
         assert time_to_safe(graph_a, s, p) <= 1, name
     frozen, nan = a["frozen"], a["nan"]
     assert "tau_L_q3" in frozen.trip and "bit-identical for 20 samples" in frozen.trip

@@ -1,0 +1,130 @@
+"""Layer 1 companions of the fault-injection suite (issue 6), no ROS: the cores the
+graph's nodes run, composed in one process with the plant exactly as the graph does
+(exo4_sim Plant -> exo4_drivers conversions and supervisor -> Planner, CurrentLoop).
+
+- re-enable after a stop: with the nodes' reset on the enable edge
+  (`CurrentLoop.reset(q)`, `Planner.reset(q, dq)`) the first command does not jump to
+  the value the loop wound up to while its commands were not applied, without it it
+  does (ros2_control #674) - so the check can fail;
+- the same re-enable does not carry the arm's weight (a finding, strict xfail);
+- non-finite or stale inputs never give a non-finite output of either core.
+
+Saturation without wind-up is the cores' own test (exo4_control/test/test_ctl_dob.py,
+test_feedback_form_does_not_wind_up_in_saturation: the DOB is fed the applied,
+saturated torque).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from exo4_description.model import ExoModel
+from exo4_sim.experiments.driver_chain import DriverChain
+from exo4_sim.plant_node import make_trial
+from numpy.typing import NDArray
+
+from exo4_control import CurrentLoop, CurrentLoopParams, Planner, PlannerParams
+from exo4_description.config import load_rig
+from exo4_sim import Plant, PlantPerturbation
+
+RIG = load_rig()
+PRE, STOP, POST = 150, 200, 5      # ticks before, during and after the stop
+DI_R_MAX = 1.0                     # V, as test_faults_graph: no step above 10 % of 10 V
+M_VD = 5.0                         # kg, as test_faults_graph (its module docstring)
+
+Vec = NDArray[np.float64]
+
+
+def stop_and_re_enable(*, reset: bool) -> dict[str, Vec]:
+    """step_q1 trial at rest, drives stopped for STOP ticks (the controllers keep
+    running on the measured state, their commands are not applied, as in the graph),
+    then enabled again with or without the nodes' reset."""
+    model = ExoModel(RIG)
+    plant = Plant(RIG, trial=make_trial("step_q1", model=model),
+                  perturbation=PlantPerturbation.default(), seed=0, noise=True)
+    params = dataclasses.replace(PlannerParams.from_rig(RIG), m_vd=np.full(3, M_VD),
+                                 b_vd=np.full(3, 40.0 * M_VD))
+    planner = Planner(ExoModel(RIG), params, t_s=RIG.t_s)
+    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
+    chain = DriverChain(RIG)
+    raw = plant.reset(hold=True)
+    q_r = np.zeros(4)
+    cmds = []
+    for k in range(PRE + STOP + POST):
+        s = chain.sense(raw.t, raw.encoder_counts, raw.torque_v, raw.support_v)
+        if k == 0 or (reset and k == PRE + STOP):
+            planner.reset(s.q, s.dq)
+            loop.reset(s.q)
+            q_r = s.q.copy()
+        i_r = loop.step(s.tau_L, s.dq, q_r, s.q)
+        q_r = planner.step(s.q, s.dq, s.f_e_ua, s.f_e_la).q_r
+        stopped = PRE <= k < PRE + STOP
+        plant.drive_enabled = not stopped
+        cmds.append(i_r.copy())
+        raw = plant.step(np.zeros(4) if stopped else np.clip(i_r, -10.0, 10.0))
+    c = np.array(cmds)
+    return {"before": c[PRE - 1], "wound": c[PRE + STOP - 1], "first": c[PRE + STOP],
+            "after": c[PRE + STOP:]}
+
+
+@pytest.fixture(scope="module")
+def with_reset() -> dict[str, Vec]:
+    return stop_and_re_enable(reset=True)
+
+
+def test_reset_on_re_enable_prevents_the_wound_up_jump(with_reset: dict[str, Vec]) -> None:
+    """The first command after the re-enable is, per joint, no larger than the command
+    before the stop + DI_R_MAX; without the reset it is the wound-up value, which is not
+    (so this check detects ros2_control #674)."""
+    bound = np.abs(with_reset["before"]) + DI_R_MAX
+    assert np.all(np.abs(with_reset["first"]) <= bound), (with_reset["first"], bound)
+    assert np.all(np.abs(np.diff(with_reset["after"], axis=0)) <= DI_R_MAX)
+    without = stop_and_re_enable(reset=False)
+    assert np.any(np.abs(without["first"]) > bound), (without["first"], bound)
+    assert np.any(np.abs(without["first"] - without["before"]) > 2.0)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "control finding: CurrentLoop.reset(q) starts the DLTC/DOB in the steady state of "
+    "the measured tau_L, which after a stop no longer contains the weight the drives "
+    "carried (tau_L q2 ~3 Nm stopped vs 23 Nm held): the first i_r on q2 is ~-0.3 V "
+    "against 3.07 V before the stop, so the arm sinks; a reset that starts from the "
+    "holding torque (the last applied i_r, or the model's g(q)) would carry it"))
+def test_re_enable_carries_the_load_the_drives_carried(with_reset: dict[str, Vec]) -> None:
+    """The first command after the re-enable is within 20 % of the command before the
+    stop on the gravity-loaded joint q2 (the arm at rest both times)."""
+    before, first = with_reset["before"][1], with_reset["first"][1]
+    assert abs(first - before) <= 0.2 * abs(before), (first, before)
+
+
+def test_non_finite_inputs_never_give_non_finite_outputs() -> None:
+    """Random NaN/inf patterns in every input of both cores (seeded, 300 ticks each):
+    i_r and q_r, dq_r, ddq_r stay finite; the planner flags its ticks invalid."""
+    rng = np.random.default_rng(66)
+    model = ExoModel(RIG)
+    q0 = model.mid_range()
+    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
+    planner = Planner(ExoModel(RIG), PlannerParams.from_rig(RIG), t_s=RIG.t_s)
+    loop.reset(q0)
+    planner.reset(q0, np.zeros(4))
+    bad_values = (math.nan, math.inf, -math.inf)
+    invalid = 0
+    for k in range(300):
+        q = q0 + 1e-3 * rng.standard_normal(4)
+        dq, tau = 1e-2 * rng.standard_normal(4), rng.standard_normal(4)
+        f_ua, f_la = rng.standard_normal(3), rng.standard_normal(3)
+        q_r = q0.copy()
+        arrays = (q, dq, tau, f_ua, f_la, q_r)
+        if k % 3:
+            target = arrays[rng.integers(len(arrays))]
+            target[rng.integers(target.size)] = bad_values[rng.integers(3)]
+        i_r = loop.step(tau, dq, q_r, q)
+        assert np.all(np.isfinite(i_r)), (k, i_r)
+        out = planner.step(q, dq, f_ua, f_la)
+        for name in ("q_r", "dq_r", "ddq_r"):
+            assert np.all(np.isfinite(getattr(out, name))), (k, name)
+        invalid += not out.valid
+    assert invalid > 0
