@@ -7,37 +7,46 @@ message per sample and topic) and from a probe for the live decisions.
 
 Both graphs play the step_q1 trial (human at rest until t = 0.5 s, then a 20 deg step of
 the shoulder joint q_h1 in 0.4 s; both supports attached) with the planner's desired
-mass m_vd = 1000 kg (b_vd = 40 m_vd): with the configured 0.5 kg the nominal loop stops
-itself ~0.2-0.4 s after every start on this plant (the DOB-based DLTC destabilises q1,
-exo4_sim's test_experiments_paper, and the free-running q_r integral drifts), so an
-injected fault would not be the first stop; with 1000 kg the reference stays nearly
-still and the loop holds the arm at rest until the human's step.
+mass m_vd = M_VD = 5 kg (b_vd = 40 m_vd): with the configured 0.5 kg the nominal loop
+stops itself ~0.2-0.45 s after the start on this plant, at rest (the DOB-based DLTC
+destabilises q1, exo4_sim's test_experiments_paper; measured in-process: step_q1 with
+hold_at_start trips lower_arm_force at 0.43 s), so an injected fault would not be the
+first stop; with 5 kg (also 20 and 100 kg) the loop holds the arm at rest until the
+human's step.
 
 Graph A: a fault injector between the plant and the drivers (the plant's hw/joint_raw
 and hw/support_raw are remapped to plant/*; the injector forwards them, corrupting a
-channel from a given sample on when told on fault/command) and two recorders:
+channel from a given sample on when told on fault/command, the sample being chosen by
+the injector relative to the drives' enable so that the test's latency does not count):
 
   3  a frozen torque channel and a frozen force channel (from the same sample), NaN on a
-     torque channel, NaN on a force channel, a raw stamp that does not advance;
+     torque channel and on a force channel (same sample), a raw stamp that does not
+     advance;
   5  emergency stop by topic (the injector sends it right before sample k0) and by
      service;
-  8  re-enable after each cleared stop: no step in i_r, no force rise in 100 ms;
-  6  a burst of bad parameters on every node, refused with reasons;
-  4  too much force: the human's step pushes the held arm past a support's limit;
-  7  one recorder SIGKILLed mid-run (recovered with reindex), the other SIGTERMed.
+  8  every re-enable after a cleared stop (no step, no wound-up value), and one left
+     running for 100 ms (bounded command and force: a strict xfail, see there);
+  1  killed current loop: the plant keeps sampling (one sample per lockstep timeout)
+     without commands; drive_io's sample watchdog zeroes and latches;
+  6  a burst of bad parameters on planner, drive_io, support_sensing and plant;
+  7  the recorder SIGTERMed at the end while the graph runs: a complete bag.
 
-While the drives are stopped the injector holds the plant's samples back (the lockstep
-plant then advances one period per lockstep timeout) until the test has re-enabled the
-drives: on the rig the end stops, brakes or the wearer hold the arm while the operator
-clears a stop; in the simulation the arm would sag into the supports' hard stops.
+While the drives are stopped the injector holds the plant's samples back and the plant
+waits (lockstep timeout FROZEN_TIMEOUT) until the test has re-enabled the drives,
+releasing one sample at a time while the cause is being cleared: on the rig the end
+stops, brakes or the wearer hold the arm while the operator clears a stop; in the
+simulation the arm would sag into the supports' hard stops and block every re-enable.
 
-Graph B: the current loop takes the latest reference (sync free_running) and the plant
-waits only for hw/drive_command and current_command, as on the free-running rig:
+Graph B, without injector: the current loop takes the latest reference (sync
+free_running), as on the free-running rig:
 
   2  killed planner: the loop holds the last reference (bounds on the i_r step and the
-     drift of q), then the human's step pushes on the held arm (test 4 once more);
-  1  killed current loop: samples keep coming (short lockstep timeout) without commands;
-     drive_io's watchdog zeroes the command within watchdog_periods and latches.
+     drift of q); the plant then waits DEAD_PLANNER_TIMEOUT per sample for the missing
+     reference;
+  7  a second recorder SIGKILLed mid-run, recovered with bagio.reindex_bag, compared
+     with the first (SIGTERMed) recorder's bag;
+  4  too much force: the human's step pushes the held arm past a support's limit;
+  6  the bad-parameter burst on the current loop.
 
 "Time to the safe state": k_detect is the first sample at which the fault is detectable
 by its rule (the faulty sample itself; for a frozen channel FROZEN_SAMPLES later; for a

@@ -9,9 +9,9 @@ own frame (Sigma_ua, Sigma_la) with its own sensor, so no decoupling matrix is n
 - an optional first-order low-pass (cut-off `cutoff` rad/s, 0 = off) on the published
   force; the limit check uses the unfiltered force so a filter does not delay a stop.
 - the protective-stop limit on |f| (ISO/TS 15066 quasi-static: 150 N upper arm, 160 N
-  lower arm, rig.yaml) trips after `limit_samples` consecutive samples above it.
-  ASSUMPTION: 3 samples (3 ms) by default, to ride through a single-sample electrical
-  glitch; far below any human reaction time.
+  lower arm, rig.yaml) trips after `limit_samples` consecutive samples above it; 1 by
+  default, as the issue asks for a stop within one period of crossing the limit (a rig
+  with electrical glitches on these channels may use 2-3).
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ class ForceSensorParams:
     name: str                       # trip name, e.g. "upper_arm_force"
     calibration: ForceCalibration
     limit: float                    # N on |f|
-    limit_samples: int = 3          # consecutive samples above the limit before a trip
+    limit_samples: int = 1          # consecutive samples above the limit before a trip
     cutoff: float = 0.0             # rad/s low-pass on the output, 0 = off
     tare_window: int = 100          # samples averaged by tare()
 

@@ -327,11 +327,12 @@ def test_frozen_torque_channel_trips_after_frozen_samples() -> None:
         h = Harness(ros, [Parameter("frozen_samples", value=n)])
         rng = np.random.default_rng(7)
         counts, volts0 = raw_of()
-        for _ in range(10):
+        for i in range(10):
             v = volts0 + rng.normal(0.0, 0.002, 4)
             nj = len(h.js)
-            h.command(np.zeros(4), publish_raw(h, counts, v))
-            assert len(h.js) > nj
+            stamp = publish_raw(h, counts, v)
+            ros.wait_for(lambda nj=nj: len(h.js) > nj, 5.0, f"joint_states of sample {i}")
+            h.command(np.zeros(4), stamp)
         stuck = float(volts0[1] + 0.01)
         for i in range(n + 1):
             v = volts0 + rng.normal(0.0, 0.002, 4)
