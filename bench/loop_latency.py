@@ -50,6 +50,8 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
+import os
+import re
 import socket
 import sys
 import time
@@ -70,7 +72,13 @@ from exo4_description import topics
 __all__ = ["CONFIGS", "Proc", "LoopConfig", "main"]
 
 FIFO_PRIORITY = 80
-NS = "/exo4"
+NS = "/exo4"   # the robot namespace; each block runs in a private variant of it
+
+
+def block_namespace(tag: str) -> str:
+    """A namespace no other graph on the machine uses: a graph that happens to share the
+    ROS domain (another engineer's test picking the same id) cannot reach this block."""
+    return f"{NS}_bench_{os.getpid()}_{re.sub(r'[^A-Za-z0-9_]', '_', tag)}"
 
 
 @dataclass(frozen=True)
@@ -215,8 +223,8 @@ def unavailable(cfg: LoopConfig) -> str | None:
 
 
 # --- one block -----------------------------------------------------------------------
-def _ros_args(params: tuple[tuple[str, Any], ...]) -> list[str]:
-    out = ["--ros-args", "-r", f"__ns:={NS}"]
+def _ros_args(params: tuple[tuple[str, Any], ...], ns: str) -> list[str]:
+    out = ["--ros-args", "-r", f"__ns:={ns}"]
     for name, value in params:
         out += ["-p", f"{name}:={format_param(value)}"]
     return out
@@ -237,10 +245,10 @@ def _load_npz(path: Path) -> dict[str, Any] | None:
 
 def _responder(p: Proc, *, out_dir: Path, rt: list[str], trace: bool, domain: int,
                user_params: dict[str, list[tuple[str, Any]]],
-               traces: dict[str, Path], lifetime: float) -> BenchProcess:
+               traces: dict[str, Path], lifetime: float, ns: str) -> BenchProcess:
     traces[p.label] = out_dir / f"{p.label}.trace.npz"
     params = (*p.params, *user_params.get(p.label, ()))
-    cmd = runner_command(p.target, [*p.args, *_ros_args(tuple(params))], rt=rt,
+    cmd = runner_command(p.target, [*p.args, *_ros_args(tuple(params), ns)], rt=rt,
                          trace=traces[p.label] if trace else None,
                          report=out_dir / f"{p.label}.report.json", lifetime=lifetime)
     return BenchProcess(p.label, cmd, log_path=out_dir / f"{p.label}.log",
@@ -265,6 +273,7 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
     start_marker, end_marker = "MEASURE_START", "MEASURE_END"
     # Backstop: no process of this block outlives it by much, whatever happens here.
     life = startup_timeout + warmup_s + block_s + 60.0
+    ns = block_namespace(tag)
     try:
         if cfg.udp:
             port = _free_port()
@@ -286,13 +295,14 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
             # A passive timing plant only re-arms drive_io after a watchdog trip.
             for p in cfg.responders:
                 procs.append(_responder(p, out_dir=out_dir, rt=rt, trace=True, domain=domain,
-                                        user_params=user_params, traces=traces, lifetime=life))
+                                        user_params=user_params, traces=traces,
+                                        lifetime=life, ns=ns))
             total = warmup_s + block_s + 3.0
             procs.append(BenchProcess("rearm", runner_command(
                 str(BENCH_DIR / "timing_plant.py"), [
                     "--out", str(out_dir / "rearm.npz"), "--passive",
                     str(startup_timeout + total + 10.0), "--rearm", "--expect-enable",
-                    *_ros_args(())], lifetime=life), log_path=out_dir / "rearm.log",
+                    *_ros_args((), ns)], lifetime=life), log_path=out_dir / "rearm.log",
                 domain_id=domain).start())
             plant_params = (("mode", "free_running"), ("trial", "kuka"),
                             ("duration", float(total)), ("on_end", "exit"),
@@ -300,12 +310,13 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
                             ("autostart", True))
             plant = _responder(Proc("plant", _PLANT, params=plant_params), out_dir=out_dir,
                                rt=rt_plant, trace=True, domain=domain, user_params=user_params,
-                               traces=traces, lifetime=life)
+                               traces=traces, lifetime=life, ns=ns)
             start_marker, end_marker = "started: first sample published", ""
         else:
             for p in cfg.responders:
                 procs.append(_responder(p, out_dir=out_dir, rt=rt, trace=trace, domain=domain,
-                                        user_params=user_params, traces=traces, lifetime=life))
+                                        user_params=user_params, traces=traces,
+                                        lifetime=life, ns=ns))
             traces["plant"] = out_dir / "plant.trace.npz"
             plant = BenchProcess("plant", runner_command(
                 str(BENCH_DIR / "timing_plant.py"), [
@@ -313,7 +324,7 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
                     "--warmup", str(warmup_s), "--startup-timeout", str(startup_timeout),
                     *cfg.plant_args,
                     *(("--rearm", "--expect-enable") if cfg.spacing_of else ()),
-                    *_ros_args(())], rt=rt_plant, trace=traces["plant"] if trace else None,
+                    *_ros_args((), ns)], rt=rt_plant, trace=traces["plant"] if trace else None,
                 report=out_dir / "plant.report.json", lifetime=life),
                 log_path=out_dir / "plant.log", domain_id=domain).start()
         everyone = [plant, *procs]
@@ -342,7 +353,7 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
     if cfg.real_plant:
         tr = _load_npz(traces["plant"])
         run = None if tr is None or not t_window[1] else _run_from_plant_trace(
-            tr, t_window[0], t_window[1])
+            tr, t_window[0], t_window[1], ns)
     else:
         run = _load_npz(out_dir / "plant.npz")
     if run is None or not bool(run.get("measured", False)):
@@ -366,17 +377,18 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
     block["_rtt_us"] = rtt[good]
     block["_late"] = int(block["stats"]["late"])
     if (trace or cfg.real_plant) and not cfg.udp:
-        block.update(_trace_figures(cfg, run, traces, period))
+        block.update(_trace_figures(cfg, run, traces, period, ns))
     return block
 
 
-def _run_from_plant_trace(tr: dict[str, Any], t_lo: int, t_hi: int) -> dict[str, Any]:
+def _run_from_plant_trace(tr: dict[str, Any], t_lo: int, t_hi: int,
+                          ns: str) -> dict[str, Any]:
     """The timing plant's record, rebuilt from the real plant node's trace over [t_lo, t_hi).
 
     Sample instants: entry of its hw/joint_raw publish call; answers: receipt of
     hw/drive_command with the same stamp; the enable state from hw/drive_enable receipts.
     """
-    names = [str(n)[len(NS) + 1:] if str(n).startswith(NS + "/") else str(n)
+    names = [str(n)[len(ns) + 1:] if str(n).startswith(ns + "/") else str(n)
              for n in tr["topics"]]
 
     def stream(topic: str, kind: int, window: bool = True) -> tuple[Any, Any]:
@@ -414,7 +426,7 @@ def _run_from_plant_trace(tr: dict[str, Any], t_lo: int, t_hi: int) -> dict[str,
 
 
 def _trace_figures(cfg: LoopConfig, run: dict[str, Any], traces: dict[str, Path],
-                   period: int) -> dict[str, Any]:
+                   period: int, ns: str) -> dict[str, Any]:
     t_lo, t_hi = int(run["send_ns"][0]), int(run["send_ns"][-1]) + period
     loaded = {label: _load_npz(path) for label, path in traces.items()}
     streams: dict[tuple[str, str, int], tuple[Any, Any]] = {}
@@ -427,7 +439,7 @@ def _trace_figures(cfg: LoopConfig, run: dict[str, Any], traces: dict[str, Path]
         for i, name in enumerate(names):
             for kind in (PUBLISH, RECEIVE):
                 m = in_window & (tr["topic"] == i) & (tr["kind"] == kind)
-                short = name[len(NS) + 1:] if name.startswith(NS + "/") else name
+                short = name[len(ns) + 1:] if name.startswith(ns + "/") else name
                 streams[(label, short, kind)] = events_by_stamp(tr["stamp_ns"][m],
                                                                 tr["t_ns"][m])
         g = (tr["gc_start_ns"] >= t_lo) & (tr["gc_start_ns"] <= t_hi)
