@@ -166,15 +166,22 @@ CONFIGS: dict[str, LoopConfig] = {
         "real", "the real plant node free-running + drive_io, support_sensing, planner, "
         "current_loop (the whole graph on the wall clock)",
         # With physics behind it, one stop ends the block: the arm falls out of its range
-        # and drive_io cannot be re-armed.  Two stops come from the loop's start, not its
-        # latency: the KUKA trial's joint-2 torque reaches the 40 Nm rated value (Table C4)
-        # at about sample 55 (joint_torque), and the first ticks of a cold graph exceed the
-        # 5-period watchdog.  So this configuration runs drive_io with tau_trip 80 Nm and
-        # watchdog_periods 100 (the checks still run, at the same cost) and counts late
-        # periods itself.
-        (Proc("drive_io", _DRIVE_IO, params=(("tau_trip", [80.0, 80.0, 80.0, 80.0]),
+        # and drive_io cannot be re-armed.  At this commit every run stops within 0.3 s:
+        # a cold graph misses the 5-period watchdog in its first ticks, and the loop
+        # itself drives the arm into the joint_torque (sample ~52 of the KUKA trial),
+        # joint_velocity or support-force limits.  So this configuration measures the
+        # loop's latency with the stops out of the way: drive_io with only the
+        # non_finite_sensor check and watchdog_periods 100, support_sensing with force
+        # limits of 1000 N and no sensor check (sensor_frozen with frozen_samples 0 = off;
+        # sensor_stale trips when the overloaded graph lets hw/support_raw fall behind).
+        # The cost of the checks left out is in compute_per_tick's `drivers` item; the
+        # round trip is otherwise that of the real graph.
+        (Proc("drive_io", _DRIVE_IO, params=(("checks", ["non_finite_sensor"]),
                                              ("watchdog_periods", 100))),
-         Proc("current_loop", _CURRENT_LOOP), Proc("support_sensing", _SUPPORT),
+         Proc("current_loop", _CURRENT_LOOP),
+         Proc("support_sensing", _SUPPORT, params=(
+             ("upper_arm.force_limit", 1000.0), ("lower_arm.force_limit", 1000.0),
+             ("checks", ["sensor_frozen"]), ("frozen_samples", 0))),
          Proc("planner", _PLANNER)),
         _exo4_chain("drive_io", "current_loop"), real_plant=True,
         requires=(_DRIVE_IO, _CURRENT_LOOP, _PLANNER, _SUPPORT, _PLANT),
@@ -257,7 +264,8 @@ def _responder(p: Proc, *, out_dir: Path, rt: list[str], trace: bool, domain: in
 
 def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeout: float,
               out_dir: Path, tag: str, trace: bool,
-              user_params: dict[str, list[tuple[str, Any]]]) -> dict[str, Any]:
+              user_params: dict[str, list[tuple[str, Any]]],
+              real_trial: str = "kuka") -> dict[str, Any]:
     """Run one block of `cfg`; its statistics and the raw arrays needed for pooling."""
     out_dir.mkdir(parents=True, exist_ok=False)
     rt = _rt_options(cfg, "responder")
@@ -304,7 +312,7 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
                     str(startup_timeout + total + 10.0), "--rearm", "--expect-enable",
                     *_ros_args((), ns)], lifetime=life), log_path=out_dir / "rearm.log",
                 domain_id=domain).start())
-            plant_params = (("mode", "free_running"), ("trial", "kuka"),
+            plant_params = (("mode", "free_running"), ("trial", real_trial),
                             ("duration", float(total)), ("on_end", "exit"),
                             ("kuka_turns", float(np.ceil(total / (2 * np.pi)) + 1)),
                             ("autostart", True))
@@ -634,6 +642,8 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--param", action="append", default=[], metavar="LABEL:NAME=VALUE",
                    help="extra ROS parameter for a responder, e.g. drive_io:watchdog_periods=5 "
                         "(VALUE is JSON)")
+    p.add_argument("--real-trial", default="kuka",
+                   help="the plant node's trial in the 'real' configuration (kuka, none, ...)")
     p.add_argument("--quick", action="store_true", help="2 s blocks, 4 s per config")
     p.add_argument("--out", default=None, help="results folder (must not exist)")
     return p.parse_args(argv)
@@ -677,7 +687,8 @@ def main(argv: list[str] | None = None) -> int:
             tag = f"r{r}-{cfg.name.replace('+', '_')}"
             b = run_block(cfg, block_s=block_s, warmup_s=args.warmup,
                           startup_timeout=args.startup_timeout, out_dir=run_dir / tag,
-                          tag=tag, trace=not args.no_trace, user_params=user_params)
+                          tag=tag, trace=not args.no_trace, user_params=user_params,
+                          real_trial=args.real_trial)
             blocks[cfg.name].append(b)
             this_round[cfg.name] = b
             st = b.get("stats")
