@@ -67,7 +67,7 @@ from .supervisor import (
     Supervisor,
     SupervisorParams,
 )
-from .topic_backend import TopicBackend
+from .topic_backend import WRITER_QOS, TopicBackend
 from .torque_sensing import TorqueCalibration, tau_from_volts
 from .trips import (
     ENCODER_INVALID,
@@ -248,7 +248,7 @@ class DriveIo(Node):
         self._js.position = [0.0] * N_JOINTS
         self._js.velocity = [0.0] * N_JOINTS
         self._js.effort = [0.0] * N_JOINTS
-        self._js_pub = self.create_publisher(JointState, topics.JOINT_STATES, LOOP_QOS)
+        self._js_pub = self.create_publisher(JointState, topics.JOINT_STATES, WRITER_QOS)
         self.create_subscription(JointState, topics.CURRENT_COMMAND, self._on_command, LOOP_QOS)
         self.create_subscription(Bool, topics.EMERGENCY_STOP, self._on_estop, LATCHED_QOS)
         self.create_subscription(String, topics.PROTECTIVE_STOP, self._on_protective,

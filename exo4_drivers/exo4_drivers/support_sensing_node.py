@@ -54,6 +54,7 @@ from exo4_description.config import RigConfig, SupportParams, load_rig
 from .errors import SampleError
 from .force_sensing import ForceCalibration, ForceSensorParams, SupportForceSensor
 from .supervisor import ChannelCheckParams, ChannelMonitor
+from .topic_backend import WRITER_QOS
 from .trips import (
     LOWER_ARM_FORCE,
     SENSOR_FROZEN,
@@ -187,7 +188,7 @@ class _Channel:
         self.sensor = SupportForceSensor(params)
         self.msg = WrenchStamped()
         self.msg.header.frame_id = frame
-        self.pub = node.create_publisher(WrenchStamped, topic, LOOP_QOS)
+        self.pub = node.create_publisher(WrenchStamped, topic, WRITER_QOS)
         self.last_trip_k: int | None = None
         self.trips_sent = 0
 

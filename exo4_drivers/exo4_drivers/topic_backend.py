@@ -18,6 +18,7 @@ from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
 from numpy.typing import NDArray
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -26,9 +27,20 @@ from exo4_description.config import N_JOINTS
 
 from .backend import HardwareBackend, RawJointSample
 
-__all__ = ["TopicBackend"]
+__all__ = ["TopicBackend", "WRITER_QOS"]
 
 Vec = NDArray[np.float64]
+
+# The loop QoS with a deep WRITER history, for the drivers' 1 kHz outputs (hw/drive_command,
+# joint_states, the support forces).  A reliable keep-last writer drops a sample from its
+# history once `depth` newer ones follow before every reader acknowledged it, so with
+# LOOP_QOS's depth 5 a trial_recorder starved of CPU for 5 ms loses samples (measured in
+# test_faults_graph on the loaded 2-core machine: 34 hw/drive_command in a row).  1000 =
+# 1 s of slack; compatible with every LOOP_QOS reader, whose own depth still bounds its
+# queue.  (The same as exo4_sim.plant_node and exo4_control's WRITER_QOS; one shared
+# definition in exo4_description.ros.qos would be better.)
+WRITER_QOS = QoSProfile(reliability=LOOP_QOS.reliability, history=LOOP_QOS.history,
+                        depth=1000, durability=LOOP_QOS.durability)
 
 
 class TopicBackend(HardwareBackend):
@@ -48,7 +60,7 @@ class TopicBackend(HardwareBackend):
         self._cmd.name = list(joint_names)
         self._cmd.effort = [0.0] * N_JOINTS
         self._enable_msg = Bool()
-        self._cmd_pub = node.create_publisher(JointState, topics.DRIVE_COMMAND, LOOP_QOS)
+        self._cmd_pub = node.create_publisher(JointState, topics.DRIVE_COMMAND, WRITER_QOS)
         self._enable_pub = node.create_publisher(Bool, topics.DRIVE_ENABLE, LATCHED_QOS)
         self._sub: Subscription | None = None
 
