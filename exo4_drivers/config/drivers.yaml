@@ -21,6 +21,7 @@
     range_margin: 0.0              # rad beyond the Table C4 range before joint_range trips
     frozen_samples: 20             # identical torque-sensor readings (others moving) -> sensor_frozen; 0 = off
     analog_range: 10.0             # V, torque-sensor volts at/beyond +/- this -> sensor_out_of_range. ASSUMPTION
+    enable_settle_periods: 2       # samples answered with zero after ~/enable (controllers see the edge first)
     protective_hold_periods: 100   # periods a protective stop blocks ~/enable
     diagnostics_period: 0.5        # s
 

@@ -18,7 +18,9 @@ published on joint_states (the controllers see a missing sample, not a wrong one
 stops the drives.  See docs/safety.md for the whole policy.
 
 Stops are latched until ~/enable (std_srvs/Trigger), which re-arms only if the cause is
-gone.  Inputs that stop: emergency_stop (std_msgs/Bool, latched, True = stop),
+gone; the first enable_settle_periods samples after it are answered with zero, so that
+no command computed before the controllers saw hw/drive_enable go True (and
+re-initialised) is applied.  Inputs that stop: emergency_stop (std_msgs/Bool, latched, True = stop),
 ~/emergency_stop (Trigger), protective_stop (std_msgs/String "name: value ..." from
 any node), the backend's hardware e-stop line, and the sample checks (non-finite
 sensors, joint range, velocity, torque).  ~/disable disables without a trip.
@@ -145,6 +147,11 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
                   "trips above |dq| (rig.yaml joints.dq_max) [rad/s]", bounds=(1e-3, 100.0)),
         ParamSpec("tau_trip", tuple(float(v) for v in rig.joints.tau_rated), "joint_torque "
                   "trips above |tau_L| (Table C4 rated torque) [Nm]", bounds=(1e-3, 1000.0)),
+        ParamSpec("enable_settle_periods", 2, "after ~/enable the first this many samples "
+                  "are answered with zero and commands answering them are ignored, so that "
+                  "the controllers have seen hw/drive_enable go True (and re-initialised) "
+                  "before a command is applied: the edge and joint_states are different "
+                  "topics, with no order between them [control periods]", bounds=(0, 100)),
         ParamSpec("protective_hold_periods", 100, "a protective stop blocks re-enable for "
                   "this many periods (its sender repeats it while the cause lasts) "
                   "[control periods]", bounds=(0, 1_000_000)),
@@ -166,6 +173,7 @@ class DriveIoParams:
     t_s: float
     backend: str
     auto_enable: bool
+    enable_settle_periods: int
     command_timeout: float
     sample_timeout: float
     diagnostics_period: float
@@ -188,6 +196,7 @@ class DriveIoParams:
         return cls(
             t_s=float(values["t_s"]),  # type: ignore[arg-type]
             backend=str(values["backend"]), auto_enable=bool(values["auto_enable"]),
+            enable_settle_periods=int(values["enable_settle_periods"]),  # type: ignore[arg-type]
             command_timeout=float(values["command_timeout"]),  # type: ignore[arg-type]
             sample_timeout=float(values["sample_timeout"]),  # type: ignore[arg-type]
             diagnostics_period=float(values["diagnostics_period"]),  # type: ignore[arg-type]
@@ -242,6 +251,8 @@ class DriveIo(Node):
         self.ignored_commands = 0
         self.non_finite_samples = 0
         self.invalid_samples = 0           # failed a raw-signal check: not published
+        self.settle_ignored = 0            # commands for samples of the enable's settling
+        self._settle_until = -1            # samples <= this are answered with zero
         # Pre-built output: the 1 kHz path only fills numbers and the stamp.
         self._js = JointState()
         self._js.name = list(self._names)
@@ -338,7 +349,7 @@ class DriveIo(Node):
             self._js_pub.publish(js)
         if trip is not None:
             self._stopped(trip)
-        elif not self._sup.enabled:
+        elif not self._sup.enabled or k <= self._settle_until:
             self._answer_zero()
 
     def _check_counts(self, counts: Vec) -> Trip | None:
@@ -370,6 +381,9 @@ class DriveIo(Node):
             if self._ring[(self._k - a) % _RING] == ns:
                 age = a
                 break
+        if age is not None and self._k - age <= self._settle_until:
+            self.settle_ignored += 1      # may predate the controller seeing the enable
+            return
         if age is not None and self._k - age <= self._answered_k:
             self.late_commands += 1       # that sample has been answered already
             return
@@ -425,6 +439,7 @@ class DriveIo(Node):
         was = self._sup.enabled
         ok, reason = self._sup.enable()
         if ok and not was:
+            self._settle_until = self._k + self._p.enable_settle_periods
             self._backend.enable()
             self.get_logger().info(f"~/enable: {reason}")
         response.success = ok
@@ -490,6 +505,7 @@ class DriveIo(Node):
             "commands": sup.commands,
             "stale_commands": sup.stale_commands,
             "late_commands": self.late_commands,
+            "settle_ignored": self.settle_ignored,
             "ignored_commands": self.ignored_commands,
             "bad_commands": self.bad_commands,
             "non_finite_commands": sup.non_finite_commands,

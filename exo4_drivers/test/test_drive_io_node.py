@@ -89,6 +89,15 @@ class Harness:
         self.ros.wait_for(future.done, 10.0, f"answer of drive_io/{service}")
         return future.result()  # type: ignore[return-value]
 
+    def settle(self) -> None:
+        """The samples after an enable that drive_io answers with zero on its own."""
+        for _ in range(self.node.params.enable_settle_periods):
+            n = len(self.dc)
+            stamp = self.sample()
+            self.ros.wait_for(lambda n=n: len(self.dc) > n, 5.0, "a settling zero answer")
+            assert to_nanoseconds(self.dc.last.header.stamp) == stamp
+            assert np.all(np.asarray(self.dc.last.effort) == 0)
+
     def lockstep(self, n: int, i_r: Any = (1.0, 2.0, 3.0, 4.0)) -> None:
         for _ in range(n):
             self.command(i_r, self.sample())
@@ -158,6 +167,7 @@ def test_watchdog_zeroes_latches_and_enable_re_arms() -> None:
         response = h.call("enable")
         assert response.success and "cleared watchdog" in response.message
         ros.wait_for(lambda: h.enable_log.last.data, 5.0, "hw/drive_enable True")
+        h.settle()
         h.lockstep(2, i_r=(1.0, 0.0, 0.0, 0.0))
         assert h.dc.last.effort[0] == 1.0 and h.node.supervisor.running
 
@@ -184,6 +194,7 @@ def test_emergency_stop_service_and_protective_stop() -> None:
         assert h.call("emergency_stop").success
         assert h.node.supervisor.trip.name == "emergency_stop"  # type: ignore[union-attr]
         assert h.call("enable").success
+        h.settle()
         h.lockstep(2)
         h.pstop.publish(String(data="lower_arm_force: 171.5 N (limit 160 N for 3 samples)"))
         ros.wait_for(lambda: h.node.supervisor.state is DriveState.TRIPPED, 5.0,
@@ -201,6 +212,7 @@ def test_non_finite_command_and_joint_range_trip() -> None:
         assert np.all(np.asarray(h.dc.last.effort) == 0)
         assert h.node.supervisor.trip.name == "non_finite_command"  # type: ignore[union-attr]
         assert h.call("enable").success
+        h.settle()
         h.lockstep(1)
         h.sample(q=Q + np.array([0.0, 0.0, 3.0, 0.0]))
         trip = h.node.supervisor.trip
@@ -377,3 +389,24 @@ def test_soft_wall_limits_the_command_near_a_range_end() -> None:
         np.testing.assert_allclose(h.dc.last.effort, [1.0, 1.0, 2.0, 1.0], atol=0.01)
         h.command([1.0, 1.0, -4.0, 1.0], h.sample(q))
         np.testing.assert_allclose(h.dc.last.effort, [1.0, 1.0, -4.0, 1.0])
+
+
+def test_after_an_enable_the_first_samples_are_answered_with_zero() -> None:
+    """After ~/enable the next enable_settle_periods samples are answered with zero at
+    once and a command answering one of them is ignored (it may have been computed
+    before the controller saw the enable edge and re-initialised); the next passes."""
+    with InProcessRos() as ros:
+        h = Harness(ros, [Parameter("enable_settle_periods", value=3)])
+        h.lockstep(2)
+        assert h.call("emergency_stop").success
+        assert h.call("enable").success
+        stamps = []
+        for _ in range(3):
+            n = len(h.dc)
+            stamps.append(h.sample())
+            ros.wait_for(lambda n=n: len(h.dc) > n, 5.0, "a settling zero answer")
+            assert np.all(np.asarray(h.dc.last.effort) == 0)
+        h.command([4.0, 4.0, 4.0, 4.0], stamps[-1], expect_answer=False)
+        assert h.node.settle_ignored == 1 and np.all(np.asarray(h.dc.last.effort) == 0)
+        h.lockstep(1, i_r=(2.0, 0.0, 0.0, 0.0))
+        assert h.dc.last.effort[0] == 2.0 and h.node.supervisor.running
