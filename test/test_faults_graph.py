@@ -1256,6 +1256,9 @@ def test_figures_of_the_fault_suite(graph_a: GraphRun, graph_b: GraphRun,
             p = run.phases[name]
             if name == "estop_service":
                 p.k_fault = p.k_trip
+            if name == "killed_current_loop":     # the first sample without a command
+                p.k_fault = max(st for st, _, _ in s.messages[topics.CURRENT_COMMAND]
+                                ) // T_S_NS + 1
             if name == "too_much_force":
                 over = (s.f_ua > RIG.upper_arm.force_limit) | (s.f_la > RIG.lower_arm.force_limit)
                 p.k_fault = int(np.flatnonzero(over[STEP_SAMPLE:])[0]) + STEP_SAMPLE
@@ -1286,6 +1289,7 @@ def test_figures_of_the_fault_suite(graph_a: GraphRun, graph_b: GraphRun,
         "hold_after_planner_death": graph_b.extra.get("hold_figures"),
         "reenables": graph_a.extra.get("reenables"),
         "reenable_window": graph_a.extra.get("reenable_window"),
+        "reenable_window_stop": graph_a.extra.get("reenable"),
         "spontaneous_stops": graph_a.spontaneous + graph_b.spontaneous,
     }
     out = tmp_path_factory.mktemp("fault_figures") / "figures.json"
