@@ -84,6 +84,11 @@ def spin(target: Node | Executor, *, timeout_sec: float = SPIN_TIMEOUT) -> None:
             except (KeyboardInterrupt, SystemExit):
                 raise
             except Exception as exc:
+                if context.ok() and "Unable to convert call argument" in str(exc):
+                    # Measured with rclpy 7.1.6: a SIGINT that lands while pybind11
+                    # converts a callback argument surfaces as this RuntimeError, before
+                    # the context is down.  It is the Ctrl-C; report it as such.
+                    raise KeyboardInterrupt from exc
                 if context.ok():
                     raise
                 # Measured with rclpy 7.1.6: when SIGINT/SIGTERM shuts the context down
