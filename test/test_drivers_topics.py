@@ -280,6 +280,8 @@ def test_support_forces_and_protective_stop_reach_drive_io(ros: InProcessRos,
             k[0] += 1
             return False
         ros.wait_for(drives_disabled, 10.0, "drive_io disabling the drives on the stop")
+        # drive_io may act on the stop before this probe's own subscription delivers it.
+        ros.wait_for(lambda: len(stops) > 0, 5.0, "the stop on protective_stop at the probe")
         assert stops.messages[0].data.startswith("lower_arm_force: 164.012 N")
         assert_clean_exit(sensing, sensing.stop(), "SIGINT")
         assert_clean_exit(drive, drive.stop(first=signal.SIGTERM), "SIGTERM")
