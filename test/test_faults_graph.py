@@ -41,8 +41,8 @@ Graph B, without injector: the current loop takes the latest reference (sync
 free_running), as on the free-running rig:
 
   2  killed planner: the loop holds the last reference (bounds on the i_r step and the
-     drift of q); the plant then waits DEAD_PLANNER_TIMEOUT per sample for the missing
-     reference;
+     drift of q); the plant drops joint_reference from its lockstep barrier (a run-time
+     change of barrier_topics) and goes on waiting for the drive command;
   7  a second recorder SIGKILLed mid-run, recovered with bagio.reindex_bag, compared
      with the first (SIGTERMed) recorder's bag;
   4  too much force: the human's step pushes the held arm past a support's limit;
@@ -96,7 +96,6 @@ TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 MAX_ATTEMPTS = 4          # per phase, when the loop stops by itself before the fault
 RUN_TIMEOUT = 0.2         # s, graph A's lockstep timeout while a fault is injected
 FROZEN_TIMEOUT = 60.0     # s, graph A's lockstep timeout while the drives are stopped
-DEAD_PLANNER_TIMEOUT = 0.03   # s, graph B's lockstep timeout once the planner is dead
 LEAD = 2                  # periods between the drives running again and the injection
 FIRST_FAULT = 30          # sample of the first fault (graph A), queued before the start
 FROZEN_SAMPLES = 20       # drive_io / support_sensing default frozen_samples
@@ -915,8 +914,8 @@ def graph_b(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
 def _phases_b(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) -> None:
     probe, graph = rig.probe, rig.graph
     # 2: killed planner; the loop (sync free_running) holds the last reference.  The
-    # plant still waits for joint_reference, now for DEAD_PLANNER_TIMEOUT per sample, so
-    # that support_sensing keeps up with it as before.
+    # plant drops joint_reference from its barrier (it still waits for the drive command
+    # and the current loop's answer, as before, so a slow machine changes nothing).
     rig.wait(lambda: probe.k_now() >= 100, 60.0, "sample 100")
     if not rig.enabled() or not probe.running():      # the loop stopped by itself
         rig.spontaneous.append(f"graph B: {rig.trip()[0]}")
@@ -924,7 +923,9 @@ def _phases_b(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) ->
     rig.wait(lambda: probe.k_now() >= 120, 60.0, "sample 120")
     extra["k_kill_planner"] = probe.k_now()
     extra["planner_code"] = rig.kill("planner")
-    (ok, reason), = graph.set_parameters("plant", {"lockstep_timeout": DEAD_PLANNER_TIMEOUT})
+    barrier = [t for t in graph.get_parameters("plant", ["barrier_topics"])["barrier_topics"]
+               if t != topics.JOINT_REFERENCE]
+    (ok, reason), = graph.set_parameters("plant", {"barrier_topics": barrier})
     assert ok, reason
     # 7: SIGKILL the second recorder while data flows.
     rig.wait(lambda: probe.k_now() >= 300, 60.0, "sample 300")
@@ -1071,8 +1072,7 @@ def test_2_killed_planner_the_loop_holds_without_jump_or_runaway(graph_b: GraphR
     assert window.stop < STEP_SAMPLE
     rows = [k for k in range(window.start - 1, window.stop)
             if np.all(np.isfinite(s.i_r[k]))]
-    # On a loaded machine an answer may miss the plant's short DEAD_PLANNER_TIMEOUT
-    # now and then (the plant then applies zero for that period); the hold must not.
+    # The plant waits for every answer (lockstep_timeout RUN_TIMEOUT), so a miss is rare.
     assert len(rows) >= 0.9 * len(window), f"only {len(rows)} of {len(window)} answered"
     assert not any(s.zero(k) for k in rows), "the drives stopped during the hold"
     i_r = s.i_r[rows]

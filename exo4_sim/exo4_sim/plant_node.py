@@ -148,8 +148,10 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
                   bounds=(1, 100), read_only=True),
         ParamSpec("barrier_topics", DEFAULT_BARRIER,
                   "lockstep: topics whose message stamped t_k must be in before the plant "
-                  "leaves sample k; hw/drive_command supplies i_r and should be one [-]",
-                  choices=tuple(BARRIER_TYPES), any_length=True, read_only=True),
+                  "leaves sample k; hw/drive_command supplies i_r and should be one; at run "
+                  "time it may shrink to a subset of the start-up set (drop a node that "
+                  "died, instead of waiting lockstep_timeout for it every sample) [-]",
+                  choices=tuple(BARRIER_TYPES), any_length=True),
         ParamSpec("lockstep_timeout", 2.0, "lockstep: wall time a sample may wait for its "
                   "barrier before the plant advances with zero (or the command it has) [s]",
                   bounds=(0.01, 600.0)),
@@ -250,9 +252,10 @@ class PlantNode(Node):
     def __init__(self, *, rig: RigConfig | None = None, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self._rig = rig if rig is not None else load_rig()
+        self._barrier_start: frozenset[str] | None = None   # set once the subs exist
         self._pset = ParameterSet(self, parameter_specs(self._rig),
                                   build=PlantNodeParams.from_values,
-                                  check=partial(_cross_rules, self._rig),
+                                  check=self._check_values,
                                   on_change=self._swap_params)
         p = self._p = self._pset.value
         self._lockstep = p.mode == "lockstep"
@@ -282,6 +285,7 @@ class PlantNode(Node):
         self._cmd = np.zeros(N_JOINTS)    # latest valid i_r (V)
         self._cmd_ns = -1
         self._barrier_ns = {t: -1 for t in p.barrier_topics}
+        self._barrier_start = frozenset(p.barrier_topics)
         self._sent_at = 0.0               # monotonic time sample k was published
         self._wall_start = 0.0
         self._wall_end = 0.0
@@ -338,8 +342,22 @@ class PlantNode(Node):
     def params(self) -> PlantNodeParams:
         return self._p
 
+    def _check_values(self, values: Mapping[str, ParamValue]) -> str | None:
+        reason = _cross_rules(self._rig, values)
+        if reason is None and self._barrier_start is not None:
+            extra = set(values["barrier_topics"]) - self._barrier_start  # type: ignore[arg-type]
+            if extra:
+                reason = (f"barrier_topics may only shrink at run time (to a subset of "
+                          f"{sorted(self._barrier_start)}); not subscribed: {sorted(extra)}")
+        return reason
+
     def _swap_params(self, old: PlantNodeParams, new: PlantNodeParams) -> None:
         self._p = new
+        if new.barrier_topics != old.barrier_topics:
+            self._barrier_ns = {t: self._barrier_ns.get(t, -1) for t in new.barrier_topics}
+            self.get_logger().info(f"barrier -> {list(new.barrier_topics)}")
+            if self._lockstep:
+                self._try_advance()
         t = self.plant.t
         for tag in ("la", "ua"):
             target = getattr(new, f"k_s_{tag}")
@@ -486,6 +504,8 @@ class PlantNode(Node):
             self._try_advance()
 
     def _on_barrier(self, topic: str, msg: Any) -> None:
+        if topic not in self._barrier_ns:
+            return                            # dropped from the barrier at run time
         self._barrier_ns[topic] = to_nanoseconds(msg.header.stamp)
         if self._lockstep:
             self._try_advance()

@@ -191,6 +191,29 @@ def test_lockstep_timeout_advances_with_zero_current() -> None:
             np.testing.assert_array_equal(msg.effort, exp.torque_v)
 
 
+def test_barrier_shrinks_at_run_time_and_never_grows() -> None:
+    """Dropping joint_reference from barrier_topics (its node died) completes a sample
+    that waited only for it, and later samples no longer wait for it; a topic the plant
+    did not subscribe at start-up is refused with the reason, the old barrier kept."""
+    with InProcessRos() as ros:
+        rig = Rig(ros, barrier_topics=[topics.DRIVE_COMMAND, topics.JOINT_REFERENCE])
+        rig.connect()
+        node = rig.node
+        bad = node.set_parameters([Parameter(
+            "barrier_topics", value=[topics.DRIVE_COMMAND, topics.CURRENT_COMMAND])])[0]
+        assert not bad.successful and "only shrink" in bad.reason, bad.reason
+        assert node.params.barrier_topics == (topics.DRIVE_COMMAND, topics.JOINT_REFERENCE)
+        rig.answer_command(0, np.zeros(4))
+        ros.spin_some(50)
+        assert len(rig.raw) == 1, "advanced without joint_reference"
+        ok = node.set_parameters([Parameter("barrier_topics", value=[topics.DRIVE_COMMAND])])
+        assert ok[0].successful, ok[0].reason
+        ros.wait_for(lambda: len(rig.raw) == 2, 5.0, "sample 1 once the barrier shrank")
+        rig.answer_command(MS, np.zeros(4))
+        ros.wait_for(lambda: len(rig.raw) == 3, 5.0, "sample 2 on the drive command alone")
+        assert node.timeouts == 0
+
+
 def test_trial_done_after_the_duration() -> None:
     """duration 5 ms: samples 0..5 are published, then trial/done True and no more."""
     with InProcessRos() as ros:
