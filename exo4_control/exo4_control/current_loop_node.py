@@ -87,7 +87,8 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
     """current_loop's parameters; the numeric defaults are rig.yaml `current_loop`."""
     rig = rig if rig is not None else load_rig()
     c = CurrentLoopParams.from_rig(rig)
-    valid = CurrentLoopParams.VALID
+    valid = {name: CurrentLoopParams.valid_range(name, rig.t_s)
+             for name in CurrentLoopParams.VALID}
     return (
         ParamSpec("t_s", rig.t_s, "control period, rig.yaml control.t_s [s]",
                   bounds=(1e-5, 0.1), read_only=True),

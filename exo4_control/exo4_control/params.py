@@ -171,13 +171,26 @@ class CurrentLoopParams:
     mode_transfer_time: float = field(default=0.05)  # s
 
     # Ranges verified by the stability tests (at t_s = 1 ms; fractions of the Nyquist
-    # rate where that is what limits them).  (low, high), inclusive.
+    # rate where that is what limits them).  (low, high), inclusive.  omega_c's upper
+    # end is a fraction of the Nyquist rate (1000 rad/s = 0.32 pi/t_s at 1 ms) and
+    # scales with it at other t_s (`SCALES_WITH_NYQUIST`).
     VALID: ClassVar[dict[str, tuple[float, float]]] = {
         "omega_c": (10.0, 1000.0),                  # rad/s
         "omega_oc_per_omega_n": (0.02, 20.0),
         "position_bandwidth": (2.0, 200.0),         # rad/s
         "position_phase_margin_deg": (30.0, 80.0),  # deg
     }
+    SCALES_WITH_NYQUIST: ClassVar[tuple[str, ...]] = ("omega_c",)
+    VALID_AT_T_S: ClassVar[float] = 1e-3        # s, the t_s the VALID figures are for
+
+    @classmethod
+    def valid_range(cls, name: str, t_s: float) -> tuple[float, float]:
+        """VALID[name] at the sampling time t_s (upper end scaled where it is a share of
+        the Nyquist rate)."""
+        low, high = cls.VALID[name]
+        if name in cls.SCALES_WITH_NYQUIST:
+            high *= cls.VALID_AT_T_S / t_s
+        return low, high
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -217,7 +230,8 @@ class CurrentLoopParams:
             if value >= nyq:
                 raise ParameterError(f"current_loop.{name}: {value:g} rad/s is at or above the "
                                      f"Nyquist rate pi/t_s = {nyq:.1f} rad/s")
-        for name, (low, high) in self.VALID.items():
+        for name in self.VALID:
+            low, high = self.valid_range(name, t_s)
             value = getattr(self, name)
             if not low <= value <= high:
                 raise ParameterError(

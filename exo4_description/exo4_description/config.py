@@ -24,7 +24,7 @@ from .validate import frozen_array, positive_vector
 
 __all__ = [
     "N_JOINTS", "DHRow", "LinkInertia", "JointParams", "DriveParams", "TorqueSensorParams",
-    "SupportParams", "PlannerDefaults", "CurrentLoopDefaults", "RigConfig",
+    "SupportParams", "PlannerDefaults", "CurrentLoopDefaults", "JointLoopDefaults", "RigConfig",
     "load_rig", "default_rig_path",
 ]
 
@@ -215,6 +215,24 @@ class CurrentLoopDefaults:
 
 
 @dataclass(frozen=True)
+class JointLoopDefaults:
+    """The joint-level loop (plant sampling, drivers, current loop) of a real-time target,
+    as the in-process experiment runner can run it (`exo4_sim.experiments`, --joint-loop):
+    its period, which divides control.t_s, and the DLTC cut-off of eq. (13) there."""
+
+    t_s: float
+    omega_c: float
+
+    def __post_init__(self) -> None:
+        if not (0 < self.t_s and math.isfinite(self.omega_c) and self.omega_c > 0):
+            raise ConfigError(f"joint_loop: expected t_s > 0 and omega_c > 0, got "
+                              f"{self.t_s}, {self.omega_c}")
+        if self.omega_c >= math.pi / self.t_s:
+            raise ConfigError(f"joint_loop.omega_c: {self.omega_c:g} rad/s is at or above the "
+                              f"Nyquist rate pi/t_s = {math.pi / self.t_s:.1f} rad/s")
+
+
+@dataclass(frozen=True)
 class RigConfig:
     """The whole rig: kinematics, inertias, joints, drives, sensors, supports, defaults."""
 
@@ -231,11 +249,16 @@ class RigConfig:
     lower_arm: SupportParams
     planner: PlannerDefaults
     current_loop: CurrentLoopDefaults
+    joint_loop: JointLoopDefaults
     source: str = ""                  # the file it came from
 
     def __post_init__(self) -> None:
         if not 0 < self.t_s < 0.1:
             raise ConfigError(f"control.t_s: expected 0 < t_s < 0.1 s, got {self.t_s}")
+        ratio = self.t_s / self.joint_loop.t_s
+        if not (round(ratio) >= 1 and math.isclose(round(ratio), ratio, rel_tol=1e-9)):
+            raise ConfigError(f"joint_loop.t_s: {self.joint_loop.t_s:g} s must divide "
+                              f"control.t_s = {self.t_s:g} s")
         if len(self.drives) != N_JOINTS:
             raise ConfigError(f"drives: expected {N_JOINTS}, got {len(self.drives)}")
         if np.shape(self.q_0) != (N_JOINTS,) or np.shape(self.gravity) != (3,):
@@ -403,7 +426,10 @@ def _parse(raw: Any, source: str) -> RigConfig:
         omega_oc_per_omega_n=c.number("omega_oc_per_omega_n"),
         position_bandwidth=c.number("position_bandwidth"),
         position_phase_margin_deg=c.number("position_phase_margin_deg"))
+    j = root.node("joint_loop")
+    joint_loop = JointLoopDefaults(t_s=j.number("t_s"), omega_c=j.number("omega_c"))
     return RigConfig(
+        joint_loop=joint_loop,
         t_s=root.node("control").number("t_s"),
         gravity=root.array("gravity", (3,)),
         dh=dh, beta=root.number("beta"),

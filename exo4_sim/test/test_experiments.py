@@ -156,6 +156,25 @@ def test_one_run_per_loop_and_bad_duration() -> None:
         loop2.run(0.003)
 
 
+def test_planner_runs_every_nth_tick_and_the_loop_keeps_its_newest_reference() -> None:
+    """planner_every = 4: the planner steps at ticks 0, 4, 8 (with that tick's state) and
+    the current loop uses its newest output from the next tick on; a planner_every that
+    is not a positive integer, or a joint_t_s that does not divide t_s, is refused."""
+    planner, loop = _SpyPlanner(), _SpyLoop([np.zeros(4)])
+    rec = ClosedLoop(_plant(), planner, loop, DriverChain(RIG), planner_every=4).run(0.010)
+    steps = [c for c in planner.calls if c[0] == "step"]
+    assert len(steps) == 3                                   # ticks 0, 4, 8 of 0..9
+    for k in range(1, rec.n):
+        expected = planner.outputs[(k - 1) // 4]
+        np.testing.assert_array_equal(rec.q_r[k], expected)
+    np.testing.assert_array_equal(steps[1][1][0], rec.q[4])
+    with pytest.raises(ExperimentError, match="planner_every"):
+        ClosedLoop(_plant(), planner, loop, DriverChain(RIG), planner_every=0)
+    with pytest.raises(ExperimentError, match="divide"):
+        RunSpec(kind="kuka", joint_t_s=3e-4).planner_every(RIG.t_s)
+    assert RunSpec(kind="kuka", joint_t_s=RIG.joint_loop.t_s).planner_every(RIG.t_s) == 10
+
+
 def test_supervisor_trip_disables_the_plant() -> None:
     """A command the supervisor refuses (non-finite) trips it; the drive-enable line goes
     to the plant and every later command is zero."""

@@ -90,6 +90,9 @@ class Options:
     mode: the current-loop mode of the experiments that do not sweep it (default: rig.yaml).
     step_joint: the human joint of the Section 5 step (-1: all four together, the default).
     planner / current_loop: (name, value) overrides of the controller parameters.
+    joint_loop: run the joint-level loop at rig.yaml joint_loop.t_s with its omega_c (the
+    real-time target's rate; the planner stays at control.t_s), not at control.t_s as
+    the ROS graph does.  About ten times the compute.
     """
 
     quick: bool = False
@@ -101,6 +104,7 @@ class Options:
     step_joint: int = -1
     planner: _Pairs = ()
     current_loop: _Pairs = ()
+    joint_loop: bool = False
 
     def __post_init__(self) -> None:
         if self.step_joint not in (-1, 0, 1, 2, 3):
@@ -132,7 +136,14 @@ class Options:
                 "m_vd": float(rig.planner.m_vd[0]), "k_f": float(rig.planner.k_f[0]),
                 "supervise": pick(self.supervise, supervise), "perturbation": self.perturbation,
                 "mode": self.mode or nominal_rig().current_loop.mode,
-                "planner": self.planner, "current_loop": self.current_loop}
+                "planner": self.planner, "current_loop": self.current_loop_pairs(),
+                "joint_t_s": rig.joint_loop.t_s if self.joint_loop else 0.0}
+
+    def current_loop_pairs(self) -> _Pairs:
+        """The current-loop overrides; with joint_loop, omega_c defaults to joint_loop's."""
+        if not self.joint_loop or any(name == "omega_c" for name, _ in self.current_loop):
+            return self.current_loop
+        return (("omega_c", nominal_rig().joint_loop.omega_c), *self.current_loop)
 
 
 @dataclass

@@ -28,6 +28,7 @@ from ..errors import SimError
 from .catalogue import EXPERIMENTS, NAMES, Options, Report
 from .errors import ExperimentError
 from .results import results_dir, software_versions, write_csv, write_json
+from .runs import nominal_rig
 from .sweep import default_jobs, run_specs
 
 __all__ = ["main", "run_experiments", "format_table", "parse_overrides"]
@@ -93,7 +94,8 @@ def run_experiments(name: str, options: Options, *, out: Path, jobs: int | None 
             "supervise": options.supervise, "perturbation": options.perturbation,
             "mode": options.mode, "step_joint": options.step_joint,
             "planner": dict(options.planner),
-            "current_loop": dict(options.current_loop)},
+            "current_loop": dict(options.current_loop_pairs()),
+            "joint_t_s": nominal_rig().joint_loop.t_s if options.joint_loop else None},
         "jobs": jobs if jobs is not None else default_jobs(), "runs": len(results),
         "simulated_s": sum(r.summary["duration_s"] for r in results.values()),
         "wall_time_s": wall, "run_wall_s_sum": sum(r.wall_s for r in results.values()),
@@ -130,6 +132,11 @@ def _parser() -> argparse.ArgumentParser:
                    help="PlannerParams overrides (not m_vd, b_vd, k_hat_s_la, k_f)")
     p.add_argument("--current-loop", nargs="*", default=[], metavar="NAME=VALUE",
                    help="CurrentLoopParams overrides, e.g. omega_c=1000")
+    p.add_argument("--joint-loop", action="store_true",
+                   help="run the joint-level loop at rig.yaml joint_loop.t_s (10 kHz) with "
+                        "its omega_c, the planner at control.t_s, as a real-time target "
+                        "would (about 10x the compute); default: all at control.t_s, as the "
+                        "ROS graph does")
     return p
 
 
@@ -141,7 +148,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                           supervise=args.supervise, perturbation=args.perturbation,
                           mode=args.mode, step_joint=args.step_joint,
                           planner=parse_overrides(args.planner, "planner"),
-                          current_loop=parse_overrides(args.current_loop, "current-loop"))
+                          current_loop=parse_overrides(args.current_loop, "current-loop"),
+                          joint_loop=args.joint_loop)
         out = results_dir(args.name, out=args.out, root=args.results_root)
     except SimError as exc:
         print(f"exo4-experiment: {exc}", file=sys.stderr)

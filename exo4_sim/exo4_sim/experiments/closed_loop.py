@@ -13,6 +13,12 @@ At tick k (t_k = k t_s) the lockstep graph does, and `ClosedLoop` does the same:
    by the current loop at tick k+1;
 6. the plant advances one t_s with i_r(t_k) held (and the drive-enable line).
 
+Multi-rate (`planner_every` = N > 1): the plant, the drivers and the current loop run at
+the plant's t_s (the joint-level loop of a real-time target) and the planner only at
+every N-th tick (its own period N t_s); between two planner ticks the current loop keeps
+the newest reference, as it would with joint_reference arriving at the planner's rate.
+With N = 1 the order above is exact.
+
 The planner and the current loop are reset from the first measured state (q, dq at
 t_0).  `run` pre-allocates every recorded array and only fills rows in the loop.
 
@@ -166,7 +172,11 @@ class ClosedLoop:
     """
 
     def __init__(self, plant: Plant, planner: PlannerLike, current_loop: CurrentLoopLike,
-                 drivers: DriverChain) -> None:
+                 drivers: DriverChain, *, planner_every: int = 1) -> None:
+        if not (isinstance(planner_every, int) and planner_every >= 1):
+            raise ExperimentError(f"ClosedLoop.planner_every: expected an integer >= 1, got "
+                                  f"{planner_every!r}")
+        self.planner_every = planner_every
         self.plant = plant
         self.planner = planner
         self.current_loop = current_loop
@@ -210,6 +220,8 @@ class ClosedLoop:
             drivers.tare(np.array([plant.sample().support_v for _ in range(tare_samples)]))
         q_r = np.zeros(N_JOINTS)
         every = max(1, int(round(1.0 / t_s)))
+        n_plan = self.planner_every
+        out: _PlannerOutputLike | None = None
         for k in range(n):
             s = drivers.sense(raw.t, raw.encoder_counts, raw.torque_v, raw.support_v)
             if k == 0:
@@ -218,7 +230,8 @@ class ClosedLoop:
                 np.copyto(q_r, s.q)            # no reference yet: hold the first q
             i_cmd = loop.step(s.tau_L, s.dq, q_r, s.q)
             i_out = drivers.command(i_cmd)
-            out = planner.step(s.q, s.dq, s.f_e_ua, s.f_e_la)
+            if out is None or k % n_plan == 0:
+                out = planner.step(s.q, s.dq, s.f_e_ua, s.f_e_la)
             tr = raw.truth
             r_t[k] = raw.t
             r_q[k] = s.q

@@ -31,6 +31,7 @@ travel into the hard stop.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
@@ -62,7 +63,7 @@ __all__ = ["RunSpec", "RunResult", "execute", "build_trial", "build_loop", "nomi
 Vec = NDArray[np.float64]
 KINDS = ("step", "kuka", "circle", "sine")
 TARE_SAMPLES = 100   # readings averaged by the pre-trial tare (support_sensing tare_window)
-DECIMATE = 10        # traces kept for plots: every 10th tick (100 Hz)
+DECIMATE = 10        # traces kept for plots: every 10th planner period (100 Hz)
 _SAT_TOL = 0.01      # V (exo4_sim.metrics.SATURATION_TOL)
 _Pairs = tuple[tuple[str, Any], ...]
 _PLANNER_SCALARS = ("human_acc_cutoff", "jacobian_damping")
@@ -78,6 +79,11 @@ class RunSpec:
     graph's drive_io / support_sensing defaults); False keeps only the 10 V saturation.
     hold: the plant starts with its amplifiers holding the arm still at the start pose
     (as the rig's drives take over from the locking disks); False starts at zero current.
+    joint_t_s: s, the period of the joint-level loop (plant sampling, drivers, current
+    loop); 0 = rig.yaml control.t_s, everything at one rate as in the ROS graph.  A
+    shorter period (it must divide control.t_s) runs the loop as a real-time target
+    would, the planner still at control.t_s (`ClosedLoop` planner_every); the drivers'
+    sample-count windows are scaled to keep their length in seconds.
     """
 
     kind: str
@@ -107,6 +113,7 @@ class RunSpec:
     settle: float = 0.5          # s after the fade-in before the fit window
     planner: _Pairs = ()
     current_loop: _Pairs = ()
+    joint_t_s: float = 0.0       # s, 0 = control.t_s (the ROS graph's single rate)
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -117,10 +124,24 @@ class RunSpec:
         for name in ("k_s_la", "k_s_ua", "m_vd"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ExperimentError(f"RunSpec.{name}: expected > 0, got {getattr(self, name)}")
+        if not (math.isfinite(self.joint_t_s) and self.joint_t_s >= 0):
+            raise ExperimentError(f"RunSpec.joint_t_s: expected >= 0 s, got {self.joint_t_s}")
+
+    def planner_every(self, t_s: float) -> int:
+        """Joint-loop ticks per planner period t_s (1 when joint_t_s is 0)."""
+        if self.joint_t_s == 0.0:
+            return 1
+        n = int(round(t_s / self.joint_t_s))
+        if not (n >= 1 and math.isclose(n * self.joint_t_s, t_s, rel_tol=1e-9)):
+            raise ExperimentError(f"RunSpec.joint_t_s: {self.joint_t_s:g} s must divide the "
+                                  f"planner period control.t_s = {t_s:g} s")
+        return n
 
     def describe(self) -> str:
         """A short label for progress lines."""
         base = f"{self.kind} {self.mode} k_s_la={self.k_s_la:g} m_vd={self.m_vd:g}"
+        if self.joint_t_s:
+            base += f" joint_t_s={self.joint_t_s * 1e3:g}ms"
         if self.kind == "step":
             base += f" k_s_ua={self.k_s_ua:g} k_f={self.k_f:g}"
         if self.kind == "sine":
@@ -139,7 +160,7 @@ class RunSpec:
 class RunResult:
     """The numbers of one run: `summary` (JSON-ready scalars and short lists), `series`
     (full-rate 1-D arrays the experiment needs, e.g. |f_la| for the dB metrics) and
-    `traces` (every DECIMATE-th tick, for plots)."""
+    `traces` (every DECIMATE-th planner period, for plots)."""
 
     spec: RunSpec
     summary: dict[str, Any]
@@ -213,14 +234,17 @@ def build_loop(spec: RunSpec) -> tuple[ClosedLoop, Trial, float]:
     """(the closed loop, its trial, the duration in s) for a spec."""
     rig = nominal_rig()
     model = nominal_model()
+    n_plan = spec.planner_every(rig.t_s)
+    # The joint-level loop's rig: the same rig sampled at joint_t_s (the planner keeps t_s).
+    joint_rig = rig if n_plan == 1 else dataclasses.replace(rig, t_s=spec.joint_t_s)
     trial = build_trial(spec, model)
     duration = spec.duration if spec.duration > 0 else trial.duration
     perturbation = (PlantPerturbation.default() if spec.perturbation == "default"
                     else PlantPerturbation.nominal())
-    plant = Plant(rig, trial=trial, k_s_la=spec.k_s_la, k_s_ua=spec.k_s_ua,
+    plant = Plant(joint_rig, trial=trial, k_s_la=spec.k_s_la, k_s_ua=spec.k_s_ua,
                   perturbation=perturbation, seed=spec.seed, noise=spec.noise)
     loop_params = CurrentLoopParams.from_rig(rig, mode=spec.mode, **dict(spec.current_loop))
-    current_loop = CurrentLoop(rig.drives, loop_params, t_s=rig.t_s)
+    current_loop = CurrentLoop(rig.drives, loop_params, t_s=joint_rig.t_s)
     planner: Any
     if spec.kind == "circle":
         reference = circle_joint_reference(model, trial, ticks_for(duration, rig.t_s), rig.t_s)
@@ -228,7 +252,13 @@ def build_loop(spec: RunSpec) -> tuple[ClosedLoop, Trial, float]:
     else:
         planner = Planner(model, _planner_params(spec, rig), t_s=rig.t_s)
     settings = DriverSettings() if spec.supervise else DriverSettings.off()
-    return ClosedLoop(plant, planner, current_loop, DriverChain(rig, settings)), trial, duration
+    if n_plan > 1:      # the same windows in seconds
+        settings = dataclasses.replace(settings,
+                                       watchdog_periods=settings.watchdog_periods * n_plan,
+                                       frozen_samples=settings.frozen_samples * n_plan)
+    drivers = DriverChain(joint_rig, settings)
+    return (ClosedLoop(plant, planner, current_loop, drivers, planner_every=n_plan),
+            trial, duration)
 
 
 def fit_fundamental(t: Vec, y: NDArray[np.float64], frequency: float) -> NDArray[np.complex128]:
@@ -279,7 +309,7 @@ def summarise(spec: RunSpec, trial: Trial, rec: Recording) -> tuple[dict[str, An
         "planner_invalid_ticks": int(np.sum(~rec.planner_valid)),
     }
     series: dict[str, Vec] = {}
-    dec = slice(None, None, DECIMATE)
+    dec = slice(None, None, DECIMATE * max(1, int(round(rig.t_s / rec.t_s))))
     traces: dict[str, Vec] = {"t": rec.t[dec]}
     if spec.kind == "kuka":
         motion = trial.motion
