@@ -9,8 +9,11 @@ Per joint the closed loop of Fig. 5 (no saturation) is assembled in state space 
 - the discrete filters the CurrentLoop actually runs (`discrete_filters`): c(z), the
   DOB's Q_o G_T^-1 (Tustin) and Q_o (ZOH) in its feedback form.
 
-The DLTC is a feed-forward of the measured load torque; it adds no closed-loop pole
-(its own poles are checked).  A cross-check simulates the real CurrentLoop against the
+The load torque is an external input here (a torque source on the output shaft), so
+the DLTC is a pure feed-forward and adds no closed-loop pole (its own poles are
+checked).  That is the drive-level claim only: on the rigid arm the sensed tau_L holds
+the link's inertial torque, the DLTC then closes a loop through it, and at t_s = 1 ms
+that loop is unstable (exo4_sim/test/test_joint_loop_rate.py, README "Status").  A cross-check simulates the real CurrentLoop against the
 same discrete plant and compares with the state-space model, so the poles belong to
 the code that runs.
 """
