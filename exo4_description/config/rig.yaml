@@ -174,13 +174,13 @@ current_loop:
   position_phase_margin_deg: 60.0   # deg phase margin of c(s). ASSUMPTION
 
 # The joint-level loop (plant sampling, drivers, current loop) at a real-time target's rate,
-# the planner staying at control.t_s.  Used by the in-process experiment runner with
-# --joint-loop; the ROS graph (Python over DDS) runs everything at control.t_s.
-# MEASURED NEED, not a paper value: at t_s = 1 ms the DOB-DLTC loop is unstable on this
-# rig model (the sensed tau_L holds the link's inertial torque, up to ~40x the reflected
-# rotor inertia on q1, and N_Dc_f's eq. (13) filter lags ~5/omega_c behind it; the DLTC
-# only leads the SLTC once 5/omega_c is below the current loop's own lag, ~0.6 ms). The
-# paper's rig ran on xPC Target [paper Sec. 7], a real-time target that can sample that fast.
+# the planner staying at control.t_s: a study option of the in-process experiment runner
+# (--joint-loop); the ROS graph (Python over DDS) runs everything at control.t_s.
+# Why it exists: at t_s = 1 ms the DOB-DLTC loop is unstable on this rig model (the sensed
+# tau_L holds the link's inertial torque, ~40x the reflected rotor inertia on q1, and
+# N_Dc_f's eq. (13) filter lags ~5/omega_c behind it). MEASURED: 0.1 ms is NOT enough: the
+# support force then stays small but the joints still oscillate (README "Status",
+# exo4_sim/test/test_joint_loop_rate.py).
 joint_loop:
   t_s: 1.0e-4                  # s (10 kHz). ASSUMPTION, see above; divides control.t_s
   omega_c: 1.0e+4              # rad/s DLTC cut-off at joint_loop.t_s: 0.32 of its Nyquist
