@@ -13,7 +13,8 @@ The load torque is an external input here (a torque source on the output shaft),
 the DLTC is a pure feed-forward and adds no closed-loop pole (its own poles are
 checked).  That is the drive-level claim only: on the rigid arm the sensed tau_L holds
 the link's inertial torque, the DLTC then closes a loop through it, and at t_s = 1 ms
-that loop is unstable (exo4_sim/test/test_joint_loop_rate.py, README "Status").  A cross-check simulates the real CurrentLoop against the
+that loop is unstable (exo4_sim/test/test_joint_loop_rate.py, README "Status").
+A cross-check simulates the real CurrentLoop against the
 same discrete plant and compares with the state-space model, so the poles belong to
 the code that runs.
 """
