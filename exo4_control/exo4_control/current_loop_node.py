@@ -40,15 +40,13 @@ from typing import Any
 import numpy as np
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
-from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS
+from exo4_description.ros.qos import LOOP_QOS, WRITER_QOS
+from exo4_description.ros.restart import RestartTriggers
 from exo4_description.ros.spin import run
 from exo4_description.ros.stamps import copy_stamp, to_nanoseconds
 from numpy.typing import NDArray
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool
-from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from exo4_description import topics
@@ -59,18 +57,11 @@ from .drive_model import DriveModel
 from .errors import ParameterError
 from .params import MODES, CurrentLoopParams
 
-__all__ = ["NODE_NAME", "SYNC_MODES", "WRITER_QOS", "CurrentLoopNodeParams", "CurrentLoopNode",
+__all__ = ["NODE_NAME", "SYNC_MODES", "CurrentLoopNodeParams", "CurrentLoopNode",
            "parameter_specs", "lockstep_from", "main"]
 
 NODE_NAME = "current_loop"
 SYNC_MODES = ("auto", "lockstep", "free_running")
-# The loop QoS with a deep WRITER history.  A reliable keep-last writer drops a sample
-# from its history when `depth` newer ones follow before every reader has acknowledged
-# it, so a trial_recorder starved of CPU for 5 ms (LOOP_QOS depth 5 at 1 kHz) would lose
-# samples.  1000 = 1 s of slack; compatible with every LOOP_QOS reader, whose own depth
-# still bounds its queue.
-WRITER_QOS = QoSProfile(reliability=LOOP_QOS.reliability, history=LOOP_QOS.history,
-                        depth=1000, durability=LOOP_QOS.durability)
 _REF_KEEP = 64          # references kept by stamp (lockstep needs only the last one or two)
 
 Vec = NDArray[np.float64]
@@ -168,7 +159,6 @@ class CurrentLoopNode(Node):
         self._refs: dict[int, Vec] = {}        # stamp (ns) -> q_r
         self._latest_ref_ns = -1
         self._pending: tuple[JointState, int] | None = None   # (joint state, needed stamp)
-        self._enabled: bool | None = None
         # Counters (diagnostics).
         self.ticks = 0
         self.held_ticks = 0
@@ -186,14 +176,13 @@ class CurrentLoopNode(Node):
         self._cmd.name = list(self._names)
         self._cmd.effort = [0.0] * N_JOINTS
         self._pub = self.create_publisher(JointState, topics.CURRENT_COMMAND, WRITER_QOS)
+        self._restart = RestartTriggers(self, self.request_reset)
         self._inputs = {
             topics.JOINT_STATES: self.create_subscription(
                 JointState, topics.JOINT_STATES, self._on_joint_state, LOOP_QOS),
             topics.JOINT_REFERENCE: self.create_subscription(
                 JointTrajectory, topics.JOINT_REFERENCE, self._on_reference, LOOP_QOS),
-            topics.DRIVE_ENABLE: self.create_subscription(
-                Bool, topics.DRIVE_ENABLE, self._on_enable, LATCHED_QOS)}
-        self.create_service(Trigger, "~/reset", self._srv_reset)
+            topics.DRIVE_ENABLE: self._restart.subscription}
         self._diag = DiagnosticsPublisher(self, self._health, period=p.diagnostics_period)
         self.get_logger().info(
             f"current_loop up: mode {p.core.mode}, "
@@ -300,20 +289,6 @@ class CurrentLoopNode(Node):
         """Re-initialise from the next measured state (hold its q until a newer reference)."""
         self._reset_pending = True
         self._pending = None
-
-    def _on_enable(self, msg: Bool) -> None:
-        on = bool(msg.data)
-        if on and self._enabled is False:
-            self.get_logger().info("drives re-enabled: re-initialising from the measured state")
-            self.request_reset()
-        self._enabled = on
-
-    def _srv_reset(self, request: Trigger.Request, response: Trigger.Response
-                   ) -> Trigger.Response:
-        self.request_reset()
-        response.success = True
-        response.message = "re-initialising from the next measured state"
-        return response
 
     # --- diagnostics -------------------------------------------------------------------
     def _health(self) -> Health:

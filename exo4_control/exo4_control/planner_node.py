@@ -51,7 +51,8 @@ import numpy as np
 from exo4_description.model import ExoModel
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
-from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS, STOP_EVENT_QOS
+from exo4_description.ros.qos import LOOP_QOS, STOP_EVENT_QOS, WRITER_QOS
+from exo4_description.ros.restart import RestartTriggers
 from exo4_description.ros.spin import run
 from exo4_description.ros.stamps import copy_stamp, to_nanoseconds
 from geometry_msgs.msg import PointStamped, WrenchStamped
@@ -59,14 +60,13 @@ from numpy.typing import NDArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool, String
-from std_srvs.srv import Trigger
+from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from exo4_description import topics
 from exo4_description.config import N_JOINTS, RigConfig, load_rig
 
-from .current_loop_node import SYNC_MODES, WRITER_QOS, lockstep_from
+from .current_loop_node import SYNC_MODES, lockstep_from
 from .errors import ParameterError
 from .params import PlannerParams
 from .planner import Planner, PlannerOutput
@@ -190,7 +190,6 @@ class PlannerNode(Node):
         self._f_ua: Vec | None = None       # free-running: the latest forces
         self._f_la: Vec | None = None
         self._reset_pending = True
-        self._enabled: bool | None = None
         self._force_fault = False          # support_sensing said it withholds forces
         self._arrived: dict[int, float] = {}   # lockstep: stamp -> joint state arrival
         self.ticks = 0
@@ -214,6 +213,7 @@ class PlannerNode(Node):
                                                WRITER_QOS)
         self._est_pub = self.create_publisher(PointStamped, topics.HUMAN_POSITION_ESTIMATE,
                                               WRITER_QOS)
+        self._restart = RestartTriggers(self, self.request_reset)
         self._inputs = {
             topics.JOINT_STATES: self.create_subscription(
                 JointState, topics.JOINT_STATES, self._on_joint_state, LOOP_QOS),
@@ -223,13 +223,11 @@ class PlannerNode(Node):
             topics.LOWER_ARM_FORCE: self.create_subscription(
                 WrenchStamped, topics.LOWER_ARM_FORCE, lambda m: self._on_force(2, m),
                 LOOP_QOS),
-            topics.DRIVE_ENABLE: self.create_subscription(
-                Bool, topics.DRIVE_ENABLE, self._on_enable, LATCHED_QOS)}
+            topics.DRIVE_ENABLE: self._restart.subscription}
         self._outputs = {topics.JOINT_REFERENCE: self._traj_pub,
                          topics.HUMAN_POSITION_ESTIMATE: self._est_pub}
         self.create_subscription(String, topics.PROTECTIVE_STOP, self._on_protective_stop,
                                  STOP_EVENT_QOS)
-        self.create_service(Trigger, "~/reset", self._srv_reset)
         if self.lockstep:
             self.create_timer(_CHECK_PERIOD, self._check_missing,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -376,20 +374,6 @@ class PlannerNode(Node):
     def request_reset(self) -> None:
         """Re-initialise the core from the next tick's measured state."""
         self._reset_pending = True
-
-    def _on_enable(self, msg: Bool) -> None:
-        on = bool(msg.data)
-        if on and self._enabled is False:
-            self.get_logger().info("drives re-enabled: re-initialising from the measured state")
-            self.request_reset()
-        self._enabled = on
-
-    def _srv_reset(self, request: Trigger.Request, response: Trigger.Response
-                   ) -> Trigger.Response:
-        self.request_reset()
-        response.success = True
-        response.message = "re-initialising from the next measured state"
-        return response
 
     # --- diagnostics -------------------------------------------------------------------
     def _health(self) -> Health:

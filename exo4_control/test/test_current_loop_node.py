@@ -162,7 +162,7 @@ def test_re_enable_re_initialises_from_the_measured_state() -> None:
         loop.wait_commands(1, "the answer to t_0")
         loop.reference(0)
         loop.enable.publish(Bool(data=False))
-        ros.wait_for(lambda: loop.node._enabled is False, 5.0,   # noqa: SLF001
+        ros.wait_for(lambda: loop.node._restart.enabled is False, 5.0,   # noqa: SLF001
                      "the disable to reach the node")
         loop.enable.publish(Bool(data=True))
         ros.wait_for(lambda: loop.node._reset_pending, 5.0,   # noqa: SLF001

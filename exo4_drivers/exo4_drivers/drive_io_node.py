@@ -46,7 +46,7 @@ from functools import partial
 import numpy as np
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
-from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS, STOP_EVENT_QOS
+from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS, STOP_EVENT_QOS, WRITER_QOS
 from exo4_description.ros.spin import run
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
 from numpy.typing import NDArray
@@ -69,7 +69,7 @@ from .supervisor import (
     Supervisor,
     SupervisorParams,
 )
-from .topic_backend import WRITER_QOS, TopicBackend
+from .topic_backend import TopicBackend
 from .torque_sensing import TorqueCalibration, tau_from_volts
 from .trips import (
     ENCODER_INVALID,

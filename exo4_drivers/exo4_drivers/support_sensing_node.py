@@ -38,7 +38,7 @@ from functools import partial
 import numpy as np
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
-from exo4_description.ros.qos import LOOP_QOS, STOP_EVENT_QOS
+from exo4_description.ros.qos import LOOP_QOS, STOP_EVENT_QOS, WRITER_QOS
 from exo4_description.ros.spin import run
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
 from geometry_msgs.msg import WrenchStamped
@@ -54,7 +54,6 @@ from exo4_description.config import RigConfig, SupportParams, load_rig
 from .errors import SampleError
 from .force_sensing import ForceCalibration, ForceSensorParams, SupportForceSensor
 from .supervisor import ChannelCheckParams, ChannelMonitor
-from .topic_backend import WRITER_QOS
 from .trips import (
     LOWER_ARM_FORCE,
     SENSOR_FROZEN,

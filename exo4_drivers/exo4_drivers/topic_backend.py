@@ -14,11 +14,10 @@ from collections.abc import Callable
 
 import exo4_description.topics as topics
 import numpy as np
-from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS
+from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS, WRITER_QOS
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
 from numpy.typing import NDArray
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -27,20 +26,9 @@ from exo4_description.config import N_JOINTS
 
 from .backend import HardwareBackend, RawJointSample
 
-__all__ = ["TopicBackend", "WRITER_QOS"]
+__all__ = ["TopicBackend"]
 
 Vec = NDArray[np.float64]
-
-# The loop QoS with a deep WRITER history, for the drivers' 1 kHz outputs (hw/drive_command,
-# joint_states, the support forces).  A reliable keep-last writer drops a sample from its
-# history once `depth` newer ones follow before every reader acknowledged it, so with
-# LOOP_QOS's depth 5 a trial_recorder starved of CPU for 5 ms loses samples (measured in
-# test_faults_graph on the loaded 2-core machine: 34 hw/drive_command in a row).  1000 =
-# 1 s of slack; compatible with every LOOP_QOS reader, whose own depth still bounds its
-# queue.  (The same as exo4_sim.plant_node and exo4_control's WRITER_QOS; one shared
-# definition in exo4_description.ros.qos would be better.)
-WRITER_QOS = QoSProfile(reliability=LOOP_QOS.reliability, history=LOOP_QOS.history,
-                        depth=1000, durability=LOOP_QOS.durability)
 
 
 class TopicBackend(HardwareBackend):

@@ -57,14 +57,13 @@ import numpy as np
 from exo4_description.model import ExoModel
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
-from exo4_description.ros.qos import CLOCK_QOS, LATCHED_QOS, LOOP_QOS
+from exo4_description.ros.qos import CLOCK_QOS, LATCHED_QOS, LOOP_QOS, WRITER_QOS
 from exo4_description.ros.spin import run
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
 from geometry_msgs.msg import PointStamped
 from numpy.typing import NDArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -80,7 +79,7 @@ from .plant import Plant, RawSensors
 from .trials import Trial, idle_trial, kuka_trial, step_trial
 
 __all__ = ["NODE_NAME", "MODES", "TRIALS", "BARRIER_TYPES", "DEFAULT_BARRIER", "TRIAL_DONE",
-           "WRITER_QOS", "PlantNodeParams", "PlantNode", "parameter_specs", "make_trial", "main"]
+           "PlantNodeParams", "PlantNode", "parameter_specs", "make_trial", "main"]
 
 NODE_NAME = "plant"
 MODES = ("lockstep", "free_running")
@@ -98,13 +97,6 @@ BARRIER_TYPES: Mapping[str, type] = {
 # behind and lose samples from its (keep-last) queue: with the drives stopped drive_io
 # answers at once, and only current_command keeps the current loop in step.
 DEFAULT_BARRIER = (topics.DRIVE_COMMAND, topics.JOINT_REFERENCE, topics.CURRENT_COMMAND)
-# The loop QoS with a deep WRITER history.  A reliable keep-last writer drops a sample
-# from its history when `depth` newer ones follow before every reader has acknowledged
-# it, so a trial_recorder starved of CPU for 5 ms (LOOP_QOS depth 5 at 1 kHz) loses
-# samples (measured: 16 in a row on hw/joint_raw on the 2-core machine).  1000 = 1 s of
-# slack; compatible with every LOOP_QOS reader, whose own depth still bounds its queue.
-WRITER_QOS = QoSProfile(reliability=LOOP_QOS.reliability, history=LOOP_QOS.history,
-                        depth=1000, durability=LOOP_QOS.durability)
 _CHECK_PERIOD = 0.02   # s, steady clock: lockstep timeout and autostart checks
 _WARN_EVERY = 2.0      # s, at most one timeout warning per this wall time
 

@@ -9,6 +9,12 @@
   seconds of stale commands when a subscriber stalls.  Volatile: a late joiner must not
   act on old samples.  A recorder that must not drop anything may subscribe with a deeper
   RELIABLE queue; it stays compatible.
+- `WRITER_QOS` (the loop topics' publishers): LOOP_QOS with a writer history of
+  `WRITER_DEPTH` = 1000.  A reliable keep-last writer drops a sample from its history
+  once `depth` newer ones follow before every reader acknowledged it, so with depth 5 a
+  trial_recorder starved of CPU for 5 ms loses samples (measured on the loaded 2-core
+  machine: 16 in a row on hw/joint_raw, 34 on hw/drive_command).  1000 = 1 s of slack at
+  1 kHz; compatible with every LOOP_QOS reader, whose own depth still bounds its queue.
 - `LATCHED_QOS` (hw/drive_enable, emergency_stop): RELIABLE, KEEP_LAST 1,
   TRANSIENT_LOCAL: they are states, and a node that starts or reconnects late must see
   the current one at once (an e-stop pressed before the drive node came up still holds).
@@ -34,7 +40,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..errors import ConfigError
 
-__all__ = ["LOOP_DEPTH", "LOOP_QOS", "LATCHED_QOS", "STOP_EVENT_QOS", "DIAGNOSTICS_QOS",
+__all__ = ["LOOP_DEPTH", "LOOP_QOS", "WRITER_DEPTH", "WRITER_QOS", "LATCHED_QOS",
+           "STOP_EVENT_QOS", "DIAGNOSTICS_QOS",
            "CLOCK_QOS", "MIN_DEADLINE_PERIODS", "with_deadline"]
 
 LOOP_DEPTH = 5
@@ -42,6 +49,9 @@ MIN_DEADLINE_PERIODS = 3.0
 
 LOOP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                       depth=LOOP_DEPTH, durability=DurabilityPolicy.VOLATILE)
+WRITER_DEPTH = 1000
+WRITER_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                        depth=WRITER_DEPTH, durability=DurabilityPolicy.VOLATILE)
 LATCHED_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST, depth=1,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -45,7 +45,7 @@ from exo4_control.planner import Planner
 from exo4_description.model import ExoModel
 from numpy.typing import NDArray
 
-from exo4_description.config import RigConfig, load_rig
+from exo4_description.config import JointLoopDefaults, RigConfig, load_rig
 
 from ..metrics import Circle, circle_distance, saturation_fraction
 from ..perturbation import PlantPerturbation
@@ -124,6 +124,10 @@ class RunSpec:
         for name in ("k_s_la", "k_s_ua", "m_vd"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ExperimentError(f"RunSpec.{name}: expected > 0, got {getattr(self, name)}")
+        if self.kind in ("kuka", "circle") and 0 < self.duration <= self.t_start:
+            raise ExperimentError(f"RunSpec.duration: a {self.kind} run of {self.duration:g} s "
+                                  f"ends before its circle starts at t_start = "
+                                  f"{self.t_start:g} s")
         if not (math.isfinite(self.joint_t_s) and self.joint_t_s >= 0):
             raise ExperimentError(f"RunSpec.joint_t_s: expected >= 0 s, got {self.joint_t_s}")
 
@@ -235,15 +239,18 @@ def build_loop(spec: RunSpec) -> tuple[ClosedLoop, Trial, float]:
     rig = nominal_rig()
     model = nominal_model()
     n_plan = spec.planner_every(rig.t_s)
-    # The joint-level loop's rig: the same rig sampled at joint_t_s (the planner keeps t_s).
-    joint_rig = rig if n_plan == 1 else dataclasses.replace(rig, t_s=spec.joint_t_s)
+    loop_params = CurrentLoopParams.from_rig(rig, mode=spec.mode, **dict(spec.current_loop))
+    # The joint-level loop's rig: the same rig sampled at joint_t_s, whose joint loop is
+    # this one (the planner keeps control.t_s).
+    joint_rig = rig if n_plan == 1 else dataclasses.replace(
+        rig, t_s=spec.joint_t_s, joint_loop=JointLoopDefaults(t_s=spec.joint_t_s,
+                                                             omega_c=loop_params.omega_c))
     trial = build_trial(spec, model)
     duration = spec.duration if spec.duration > 0 else trial.duration
     perturbation = (PlantPerturbation.default() if spec.perturbation == "default"
                     else PlantPerturbation.nominal())
     plant = Plant(joint_rig, trial=trial, k_s_la=spec.k_s_la, k_s_ua=spec.k_s_ua,
                   perturbation=perturbation, seed=spec.seed, noise=spec.noise)
-    loop_params = CurrentLoopParams.from_rig(rig, mode=spec.mode, **dict(spec.current_loop))
     current_loop = CurrentLoop(rig.drives, loop_params, t_s=joint_rig.t_s)
     planner: Any
     if spec.kind == "circle":
@@ -309,7 +316,7 @@ def summarise(spec: RunSpec, trial: Trial, rec: Recording) -> tuple[dict[str, An
         "planner_invalid_ticks": int(np.sum(~rec.planner_valid)),
     }
     series: dict[str, Vec] = {}
-    dec = slice(None, None, DECIMATE * max(1, int(round(rig.t_s / rec.t_s))))
+    dec = slice(None, None, DECIMATE * spec.planner_every(rig.t_s))
     traces: dict[str, Vec] = {"t": rec.t[dec]}
     if spec.kind == "kuka":
         motion = trial.motion
