@@ -173,8 +173,8 @@ def test_planner_runs_every_nth_tick_and_the_loop_keeps_its_newest_reference() -
     with pytest.raises(ExperimentError, match="divide"):
         RunSpec(kind="kuka", joint_t_s=3e-4).planner_every(RIG.t_s)
     assert RunSpec(kind="kuka", joint_t_s=RIG.joint_loop.t_s).planner_every(RIG.t_s) == 10
-    with pytest.raises(ExperimentError, match="before its circle starts"):
-        RunSpec(kind="kuka", duration=0.1)          # would have nothing to summarise
+    rest = execute(RunSpec(kind="kuka", duration=0.02, supervise=False)).summary
+    assert rest["x_hat_err_rms"] is None    # ended before the circle starts: at rest only
 
 
 def test_supervisor_trip_disables_the_plant() -> None:

@@ -124,10 +124,6 @@ class RunSpec:
         for name in ("k_s_la", "k_s_ua", "m_vd"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ExperimentError(f"RunSpec.{name}: expected > 0, got {getattr(self, name)}")
-        if self.kind in ("kuka", "circle") and 0 < self.duration <= self.t_start:
-            raise ExperimentError(f"RunSpec.duration: a {self.kind} run of {self.duration:g} s "
-                                  f"ends before its circle starts at t_start = "
-                                  f"{self.t_start:g} s")
         if not (math.isfinite(self.joint_t_s) and self.joint_t_s >= 0):
             raise ExperimentError(f"RunSpec.joint_t_s: expected >= 0 s, got {self.joint_t_s}")
 
@@ -323,12 +319,14 @@ def summarise(spec: RunSpec, trial: Trial, rec: Recording) -> tuple[dict[str, An
         assert isinstance(motion, CircleMotion)
         circle = Circle(center=motion.centre, radius=motion.radius)
         on = rec.t >= motion.t0
-        dist = circle_distance(rec.x_hat_h_la[on], circle)
-        dist_true = circle_distance(rec.x_h_la[on], circle)
-        s.update({"x_hat_err_rms": float(np.sqrt(np.mean(dist**2))),
-                  "x_hat_err_max": float(dist.max()),
-                  "x_h_err_max": float(dist_true.max()),
+        s.update({"x_hat_err_rms": None, "x_hat_err_max": None, "x_h_err_max": None,
                   "circle_center": motion.centre.tolist(), "circle_radius": motion.radius})
+        if on.any():          # None: the run ended before the circle started (at rest)
+            dist = circle_distance(rec.x_hat_h_la[on], circle)
+            dist_true = circle_distance(rec.x_h_la[on], circle)
+            s.update({"x_hat_err_rms": float(np.sqrt(np.mean(dist**2))),
+                      "x_hat_err_max": float(dist.max()),
+                      "x_h_err_max": float(dist_true.max())})
         series.update({"f_la": f_la, "f_la_meas": f_la_meas, "i_r_norm": i_norm})
         traces.update({"x_hat_h_la": rec.x_hat_h_la[dec], "x_h_la": rec.x_h_la[dec],
                        "f_la": f_la[dec], "f_la_meas": f_la_meas[dec], "i_r_norm": i_norm[dec]})
