@@ -3,10 +3,12 @@ graph's nodes run, composed in one process with the plant exactly as the graph d
 (exo4_sim Plant -> exo4_drivers conversions and supervisor -> Planner, CurrentLoop).
 
 - re-enable after a stop: with the nodes' reset on the enable edge
-  (`CurrentLoop.reset(q)`, `Planner.reset(q, dq)`) the first command does not jump to
-  the value the loop wound up to while its commands were not applied, without it it
-  does (ros2_control #674) - so the check can fail;
-- the same re-enable does not carry the arm's weight (a finding, strict xfail);
+  (`CurrentLoop.reset(q, tau_hold=g(q))`, `Planner.reset(q, dq)`) the first command does
+  not jump to the value the loop wound up to while its commands were not applied,
+  without it it does (ros2_control #674) - so the check can fail;
+- the same re-enable carries the arm's weight from its first command, and after a short
+  stop the command stays near its value before it; a reset from the measured tau_L
+  alone (no tau_hold) does neither, so both checks can fail;
 - non-finite or stale inputs never give a non-finite output of either core.
 
 Saturation without wind-up is the cores' own test (exo4_control/test/test_ctl_dob.py,
@@ -38,10 +40,12 @@ M_VD = 5.0                         # kg, as test_faults_graph (its module docstr
 Vec = NDArray[np.float64]
 
 
-def stop_and_re_enable(*, reset: bool) -> dict[str, Vec]:
-    """step_q1 trial at rest, drives stopped for STOP ticks (the controllers keep
+def stop_and_re_enable(*, reset: bool, hold: bool = True, stop: int = STOP,
+                       post: int = POST) -> dict[str, Vec]:
+    """step_q1 trial at rest, drives stopped for `stop` ticks (the controllers keep
     running on the measured state, their commands are not applied, as in the graph),
-    then enabled again with or without the nodes' reset."""
+    then enabled again with or without the nodes' reset; hold: the reset passes the
+    model's gravity torque as tau_hold, as the nodes do."""
     model = ExoModel(RIG)
     plant = Plant(RIG, trial=make_trial("step_q1", model=model),
                   perturbation=PlantPerturbation.default(), seed=0, noise=True)
@@ -53,21 +57,21 @@ def stop_and_re_enable(*, reset: bool) -> dict[str, Vec]:
     raw = plant.reset(hold=True)
     q_r = np.zeros(4)
     cmds = []
-    for k in range(PRE + STOP + POST):
+    for k in range(PRE + stop + post):
         s = chain.sense(raw.t, raw.encoder_counts, raw.torque_v, raw.support_v)
-        if k == 0 or (reset and k == PRE + STOP):
+        if k == 0 or (reset and k == PRE + stop):
             planner.reset(s.q, s.dq)
-            loop.reset(s.q)
+            loop.reset(s.q, model.gravity_torque(s.q) if hold else None)
             q_r = s.q.copy()
         i_r = loop.step(s.tau_L, s.dq, q_r, s.q)
         q_r = planner.step(s.q, s.dq, s.f_e_ua, s.f_e_la).q_r
-        stopped = PRE <= k < PRE + STOP
+        stopped = PRE <= k < PRE + stop
         plant.drive_enabled = not stopped
         cmds.append(i_r.copy())
         raw = plant.step(np.zeros(4) if stopped else np.clip(i_r, -10.0, 10.0))
     c = np.array(cmds)
-    return {"before": c[PRE - 1], "wound": c[PRE + STOP - 1], "first": c[PRE + STOP],
-            "after": c[PRE + STOP:]}
+    return {"before": c[PRE - 1], "wound": c[PRE + stop - 1], "first": c[PRE + stop],
+            "after": c[PRE + stop:]}
 
 
 @pytest.fixture(scope="module")
@@ -87,17 +91,28 @@ def test_reset_on_re_enable_prevents_the_wound_up_jump(with_reset: dict[str, Vec
     assert np.any(np.abs(without["first"] - without["before"]) > 2.0)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "control finding: CurrentLoop.reset(q) starts the DLTC/DOB in the steady state of "
-    "the measured tau_L, which after a stop no longer contains the weight the drives "
-    "carried (tau_L q2 ~3 Nm stopped vs 23 Nm held): the first i_r on q2 is ~-0.3 V "
-    "against 3.07 V before the stop, so the arm sinks; a reset that starts from the "
-    "holding torque (the last applied i_r, or the model's g(q)) would carry it"))
 def test_re_enable_carries_the_load_the_drives_carried(with_reset: dict[str, Vec]) -> None:
     """The first command after the re-enable is within 20 % of the command before the
-    stop on the gravity-loaded joint q2 (the arm at rest both times)."""
+    stop on the gravity-loaded joint q2 (the arm at rest both times).  Started from the
+    measured tau_L alone, which with the drives off no longer holds the weight (~3 Nm
+    against ~23 Nm held on q2), it is not (measured: -0.3 V against 3.07 V)."""
     before, first = with_reset["before"][1], with_reset["first"][1]
     assert abs(first - before) <= 0.2 * abs(before), (first, before)
+    without = stop_and_re_enable(reset=True, hold=False)
+    assert abs(without["first"][1] - before) > 0.2 * abs(before), (without["first"], before)
+
+
+def test_short_stop_re_enable_stays_near_the_held_command() -> None:
+    """A stop of SHORT ticks (the arm barely moves: < 0.1 deg), then 100 ms running: every
+    command stays within DI_R_MAX of the command before the stop.  Without tau_hold the
+    arm's weight is picked up by the position error and the DLTC's feedback, and q2's
+    command overshoots (measured: 3.07 -> 7.8 V)."""
+    short, window = 10, 100
+    held = stop_and_re_enable(reset=True, stop=short, post=window)
+    bound = np.abs(held["before"]) + DI_R_MAX
+    assert np.all(np.abs(held["after"]) <= bound), (np.abs(held["after"]).max(axis=0), bound)
+    plain = stop_and_re_enable(reset=True, hold=False, stop=short, post=window)
+    assert np.any(np.abs(plain["after"]) > bound), (np.abs(plain["after"]).max(axis=0), bound)
 
 
 def test_non_finite_inputs_never_give_non_finite_outputs() -> None:

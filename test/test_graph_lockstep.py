@@ -122,9 +122,9 @@ def runner() -> Recording:
 
 @pytest.mark.xfail(strict=True, reason=(
     "not the graph: the in-process runner (exo4_sim.experiments ClosedLoop, no ROS) fails the "
-    "same way - drive_io/DriverChain stop the drives at sample 52 (joint_torque 41.1325 Nm "
-    "on q2 > 40 Nm rated), |f_h_la| peaks at 876 N, the la_z force channel saturates; with "
-    "sltc/none or hold-at-start it trips too (exo4_control / plant tuning, reported)"))
+    "same way - drive_io/DriverChain stop the drives at sample 442 (lower_arm_force 169 N > "
+    "160 N), |f_h_la| peaks at 283 N, the la_z force channel saturates (exo4_control / "
+    "plant tuning, reported)"))
 def test_closed_loop_kuka_force_bounded_and_estimate_follows_the_circle(
         graph_run: dict[str, Any]) -> None:
     """Over DDS in lockstep the trial runs to the end without a stop or a lockstep
@@ -191,12 +191,25 @@ def test_graph_equals_the_in_process_runner(graph_run: dict[str, Any],
     n_cmp = min(missing)
     withheld = graph_run["sensing"]["invalid_samples"]
     assert n_cmp == n or withheld > 0, f"ticks missing from the bag from {n_cmp} on"
+    # A support-force stop at sample k is decided in support_sensing and reaches drive_io
+    # as a protective_stop message, racing current_loop's command for the same sample: the
+    # graph answers zero at k or k + 1 (test_faults_graph times it), DriverChain at k.
+    # Compare up to the runner's stop, and check the graph stopped within that period.
+    stopped = np.flatnonzero(~runner.drive_enabled)
+    if stopped.size and stopped[0] < n_cmp:
+        k_stop = int(stopped[0])
+        n_cmp = k_stop
+        graph_ir = pairs["i_r"][0]
+        zero_at = [k for k in (k_stop, k_stop + 1) if k in graph_ir and
+                   not np.any(graph_ir[k])]
+        assert zero_at, (k_stop, [graph_ir.get(k) for k in (k_stop, k_stop + 1)])
     worst = {}
     for name, (graph, expected) in pairs.items():
         got = np.array([graph[k] for k in range(n_cmp)])
         worst[name] = float(np.max(np.abs(got - expected[:n_cmp])))
     print(f"graph vs in-process runner over ticks 0..{n_cmp - 1} of {n} ({withheld} force "
-          f"samples withheld by support_sensing), max abs difference:", worst)
+          f"samples withheld by support_sensing; runner trips {runner.trips}), max abs "
+          f"difference:", worst)
     assert all(v <= (I_R_CMD_TOL if k == "i_r_cmd" else GRAPH_TOL)
                for k, v in worst.items()), worst
 

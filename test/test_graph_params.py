@@ -177,9 +177,9 @@ def test_a_heavier_impedance_takes_effect_exactly_as_in_process(
 
 @pytest.mark.xfail(strict=True, reason=(
     "not the graph: the KUKA closed loop itself is unstable at present - the in-process "
-    "runner (no ROS) stops the drives after 52 ms (joint_torque 41.13 Nm on q2 > 40 Nm; "
-    "with hold-at-start the lower-arm force stop at 0.34-0.51 s) with every compensator, so "
-    "the change (~0.07 s) meets stopped drives and |f_h_la| does not rise with m_vd"))
+    "runner (no ROS) stops the drives at 0.44 s (lower_arm_force 169 N > 160 N; with the "
+    "change to m_vd = 5 kg at 0.49 s, 178 N), |f_h_la| peaking at 283 / 310 N, so most of "
+    "the window after the blend meets stopped drives and |f_h_la| does not rise with m_vd"))
 def test_a_heavier_impedance_raises_the_force(changed_run: dict[str, Any]) -> None:
     """Fig. 7's direction: after the blend, a heavier desired impedance gives larger
     lower-arm forces than the unchanged run."""

@@ -24,7 +24,19 @@ Mode choices:
 
 Start and restart: `reset(q)` marks every filter for re-initialisation; at the next
 `step` each bank is put in the steady state of that tick's measured inputs (the DOB
-with d_hat = 0), so enabling the loop gives no filter transient.
+with d_hat = 0), so enabling the loop gives no filter transient.  After a stop the
+measured tau_L no longer holds the arm's weight (the drives were off; measured on q2:
+~3 Nm against ~23 Nm held), and a loop started from it lets the arm sink until the
+position error and the DLTC's own feedback pick the weight up again, with an overshoot.
+`reset(q, tau_hold=...)` therefore starts the load-torque input of the compensators
+(DLTC and SLTC) at tau_hold, the torque that holds the arm still (the nodes pass the
+model's gravity torque g(q)), and cross-fades it to the measured tau_L::
+
+    tau_L,used = tau_L + w_k (tau_hold - tau_L),   w_k = exp(-k t_s / mode_transfer_time)
+
+Once the drives carry the arm again the measurement agrees with tau_hold, so the fade
+is smooth whether the model's weight is right or not; it is gone after a few
+mode_transfer_time.
 
 Bad input: a non-finite element of tau_L, dq, q_r or q never reaches the filters;
 the joint's last good value is used instead and `input_valid` is False for that
@@ -112,6 +124,9 @@ class CurrentLoop:
         self._has_output = False
         self._needs_init = True
         self._transfer_pending = False
+        self._tau_hold_m = np.zeros(n)            # Nm motor side, restart load torque
+        self._hold_w = 0.0                        # its weight in the cross-fade
+        self._hold_mask = np.zeros(n, dtype=bool)
         self._build(params)
 
     # -- construction ---------------------------------------------------------------
@@ -135,6 +150,7 @@ class CurrentLoop:
         self._inv_k_n = np.array([1.0 / m.k_n for m in self.models])
         T = params.mode_transfer_time
         self._bump_decay = 0.0 if T == 0 else math.exp(-self._t_s / T)
+        self._hold_decay = self._bump_decay
 
     # -- properties -------------------------------------------------------------------
     @property
@@ -207,9 +223,22 @@ class CurrentLoop:
                 "q_o": self.dob.q_o_discrete[joint], "c": self.position.discrete[joint]}
 
     # -- commands ---------------------------------------------------------------------
-    def reset(self, q: ArrayLike) -> None:
-        """Re-initialise from the measured state: filters start in steady state next step."""
+    def reset(self, q: ArrayLike, tau_hold: ArrayLike | None = None) -> None:
+        """Re-initialise from the measured state: filters start in steady state next step.
+
+        tau_hold (n,) Nm at the output shaft, optional: the load torque the compensators
+        start from instead of the measured one, cross-faded to the measurement (module
+        docstring).  A non-finite element is ignored (that joint starts from tau_L).
+        """
         qv = self._vector(q, "q")
+        if tau_hold is None:
+            self._hold_w = 0.0
+        else:
+            th = self._vector(tau_hold, "tau_hold")
+            fin = np.isfinite(th)
+            self._tau_hold_m[:] = np.where(fin, th, 0.0) * self._inv_eta
+            self._hold_mask = fin
+            self._hold_w = 1.0 if fin.any() else 0.0
         np.copyto(self._q, qv, where=np.isfinite(qv))
         np.copyto(self._q_r, self._q)
         self._tau_L.fill(0.0)
@@ -258,6 +287,10 @@ class CurrentLoop:
         np.copyto(good, raw, where=fin)
         np.all(fin, axis=0, out=self._valid)
         np.matmul(self._S, good.ravel(), out=self._x)
+        if self._hold_w > 0.0:
+            tau = self._tau_Lm
+            np.copyto(tau, tau + self._hold_w * (self._tau_hold_m - tau), where=self._hold_mask)
+            self._hold_w = 0.0 if self._hold_w < 1e-9 else self._hold_w * self._hold_decay
         if self._needs_init:
             self._bank.set_steady(self._x)
             self._q_o_bank.set_steady(self._omega * self._inv_k_n)

@@ -20,7 +20,9 @@ Before any reference, and after every (re)start, it holds q_r = the measured q o
 tick it (re)started at, until a reference computed at or after that tick arrives.
 (Re)start = the first joint state, the drives being re-enabled (hw/drive_enable going
 True after False) and `~/reset` (std_srvs/Trigger): the core's filters are then
-re-initialised from the measured state (`CurrentLoop.reset`), so there is no jump.
+re-initialised from the measured state (`CurrentLoop.reset`), so there is no jump,
+and the compensators start from the model's gravity torque g(q) (tau_hold), not from
+the measured tau_L, which after a stop no longer holds the arm's weight.
 
 Run-time parameters: `mode` switches bumplessly (`CurrentLoop.set_mode`); the design
 parameters (omega_c, omega_oc_per_omega_n, position_bandwidth,
@@ -51,6 +53,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from exo4_description import topics
 from exo4_description.config import N_JOINTS, RigConfig, load_rig
+from exo4_description.model import ExoModel
 
 from .current_loop import CurrentLoop
 from .drive_model import DriveModel
@@ -149,6 +152,7 @@ class CurrentLoopNode(Node):
         p = self._p = self._pset.value
         self.lockstep = lockstep_from(p.sync, bool(self.get_parameter("use_sim_time").value))
         self.core = CurrentLoop(self._rig.drives, p.core, t_s=t_s)
+        self._model = ExoModel(self._rig)      # g(q): the torque a (re)start holds
         self._names = list(self._rig.joints.name)
         # Tick state.
         self._prev_ns: int | None = None       # stamp of the previous joint state
@@ -248,7 +252,7 @@ class CurrentLoopNode(Node):
             if not np.all(np.isfinite(q)):
                 self.bad_inputs += 1
                 return
-            self.core.reset(q)
+            self.core.reset(q, self._model.gravity_torque(q))
             np.copyto(self._q_hold, q)
             self._reset_ns = ns
             self._reset_pending = False

@@ -50,6 +50,38 @@ def test_start_and_restart_have_no_filter_transient(mode: str) -> None:
             loop.step(3 * TAU_L, np.ones(4), q_r, q)
 
 
+@pytest.mark.parametrize("mode", ["dob_dltc", "sltc"])
+def test_restart_with_tau_hold_starts_from_it_and_fades_to_the_measurement(mode: str
+                                                                           ) -> None:
+    """reset(q, tau_hold): the first i_r is the static law of tau_hold (not of the
+    measured tau_L), i_r then moves monotonically to the law of the measured tau_L, with
+    the fade's time constant mode_transfer_time (T): after T it has covered 1 - 1/e of the
+    way (exactly for the SLTC; within 0.2 for the DOB-DLTC, whose N_Dc_f lags ~5/omega_c
+    = 16 ms behind it), after 10 T all of it; a non-finite
+    element of tau_hold leaves that joint on its measurement."""
+    loop = _loop(mode=mode)
+    q = np.array([1.0, 4.5, 0.5, 1.2])
+    hold = np.array([5.0, 23.0, 2.0, math.nan])
+    loop.reset(q, hold)
+    T = loop.params.mode_transfer_time
+    n = int(round(10 * T / T_S))
+    out = np.array([loop.step(TAU_L, np.zeros(4), q, q) for _ in range(n)])
+    start = HK * np.where(np.isfinite(hold), hold, TAU_L) / ETA
+    end = HK * TAU_L / ETA
+    np.testing.assert_allclose(out[0], start, rtol=1e-9)
+    np.testing.assert_allclose(out[-1], end, rtol=1e-4)
+    np.testing.assert_allclose(out[:, 3], end[3], rtol=1e-9)     # NaN: measured only
+    for j in range(3):
+        steps = np.diff(out[:, j]) * np.sign(end[j] - start[j])
+        assert np.all(steps >= -1e-12), j
+        covered = (out[int(round(T / T_S)), j] - start[j]) / (end[j] - start[j])
+        tol = 1e-6 if mode == "sltc" else 0.2
+        assert abs(covered - (1 - math.exp(-1))) < tol, (j, covered)
+    # Without tau_hold the restart starts from the measurement, as before.
+    loop.reset(q)
+    np.testing.assert_allclose(loop.step(TAU_L, np.zeros(4), q, q), end, rtol=1e-9)
+
+
 def test_mode_switch_is_bumpless_and_settles_to_the_new_law() -> None:
     """Switching dob_dltc -> none -> sltc never steps i_r by more than the loop's own
     per-tick change, and the new law is reached within ~5 mode_transfer_time."""

@@ -32,7 +32,8 @@ pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 
 RIG = load_rig()
 MS = 1_000_000
-Q0 = ExoModel(RIG).mid_range()
+MODEL = ExoModel(RIG)
+Q0 = MODEL.mid_range()
 RNG = np.random.default_rng(7)
 # A few ticks of plausible measurements: q near mid-range, dq, tau_L.
 STATES = [(Q0 + RNG.normal(0, 0.01, 4), RNG.normal(0, 0.1, 4), RNG.normal(0, 3.0, 4))
@@ -97,7 +98,7 @@ def test_lockstep_uses_the_previous_ticks_reference_and_waits_for_it() -> None:
     """t_0 holds q_0; t_1 waits for the reference of t_0, then answers with it; a
     reference of another stamp is never used."""
     ref = core()
-    ref.reset(STATES[0][0])
+    ref.reset(STATES[0][0], MODEL.gravity_torque(STATES[0][0]))
     expected = [i_r(ref, 0, STATES[0][0]), i_r(ref, 1, REFS[0]), i_r(ref, 2, REFS[1]),
                 i_r(ref, 3, REFS[2])]
     with InProcessRos() as ros:
@@ -128,7 +129,7 @@ def test_lockstep_uses_the_previous_ticks_reference_and_waits_for_it() -> None:
 def test_free_running_uses_the_latest_reference() -> None:
     """Before any reference it holds q_0; then each tick takes the newest reference."""
     ref = core()
-    ref.reset(STATES[0][0])
+    ref.reset(STATES[0][0], MODEL.gravity_torque(STATES[0][0]))
     expected = [i_r(ref, 0, STATES[0][0]), i_r(ref, 1, REFS[3]), i_r(ref, 2, REFS[6])]
     with InProcessRos() as ros:
         loop = Loop(ros, sync="free_running")
@@ -148,12 +149,13 @@ def test_free_running_uses_the_latest_reference() -> None:
 
 def test_re_enable_re_initialises_from_the_measured_state() -> None:
     """drives disabled then enabled: the next tick resets the filters and holds its own q
-    (no jump), exactly as a freshly reset core; older references are not used."""
+    (no jump), exactly as a freshly reset core started from the model's g(q) (tau_hold);
+    older references are not used."""
     ref = core()
-    ref.reset(STATES[0][0])
+    ref.reset(STATES[0][0], MODEL.gravity_torque(STATES[0][0]))
     first = i_r(ref, 0, STATES[0][0])
     fresh = core()
-    fresh.reset(STATES[2][0])
+    fresh.reset(STATES[2][0], MODEL.gravity_torque(STATES[2][0]))
     after = i_r(fresh, 2, STATES[2][0])
     with InProcessRos() as ros:
         loop = Loop(ros, sync="lockstep")

@@ -69,7 +69,7 @@ class _SpyLoop:
         self.pattern = pattern
         self.calls: list[tuple[str, tuple[np.ndarray, ...]]] = []
 
-    def reset(self, q):  # type: ignore[no-untyped-def]
+    def reset(self, q, tau_hold=None):  # type: ignore[no-untyped-def]
         self.calls.append(("reset", (np.array(q),)))
 
     def step(self, tau_L, dq, q_r, q):  # type: ignore[no-untyped-def]

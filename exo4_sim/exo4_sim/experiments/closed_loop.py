@@ -20,7 +20,8 @@ the newest reference, as it would with joint_reference arriving at the planner's
 With N = 1 the order above is exact.
 
 The planner and the current loop are reset from the first measured state (q, dq at
-t_0).  `run` pre-allocates every recorded array and only fills rows in the loop.
+t_0), the current loop with tau_hold = the nominal model's gravity torque g(q), as the
+current_loop node does on every (re)start.  `run` pre-allocates every recorded array and only fills rows in the loop.
 
 The planner slot takes anything with `reset(q, dq)` and `step(q, dq, f_e_ua, f_e_la)`
 returning an object with `q_r`, `x_hat_h_la` and `valid` (`exo4_control.Planner`, or
@@ -38,6 +39,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from exo4_description.config import N_JOINTS
+from exo4_description.model import ExoModel
 
 from ..plant import Plant
 from .driver_chain import DriverChain
@@ -66,7 +68,7 @@ class PlannerLike(Protocol):
 class CurrentLoopLike(Protocol):
     """The current loop's interface as the loop uses it (exo4_control.CurrentLoop fits)."""
 
-    def reset(self, q: ArrayLike) -> None: ...
+    def reset(self, q: ArrayLike, tau_hold: ArrayLike | None = None) -> None: ...
 
     def step(self, tau_L: ArrayLike, dq: ArrayLike, q_r: ArrayLike, q: ArrayLike) -> Vec: ...
 
@@ -169,10 +171,13 @@ class ClosedLoop:
     plant: a fresh `Plant` (it is reset at the start of `run`); planner: a `PlannerLike`;
     current_loop: a `CurrentLoopLike`; drivers: a `DriverChain` built from the nominal rig.
     One `run` per instance: the drivers' state (encoders, supervisor) is not rewound.
+    hold_torque: q -> the current loop's tau_hold at the start (default: the gravity
+    torque of the drivers' rig's model, as the current_loop node).
     """
 
     def __init__(self, plant: Plant, planner: PlannerLike, current_loop: CurrentLoopLike,
-                 drivers: DriverChain, *, planner_every: int = 1) -> None:
+                 drivers: DriverChain, *, planner_every: int = 1,
+                 hold_torque: Callable[[Vec], Vec] | None = None) -> None:
         if not (isinstance(planner_every, int) and planner_every >= 1):
             raise ExperimentError(f"ClosedLoop.planner_every: expected an integer >= 1, got "
                                   f"{planner_every!r}")
@@ -181,6 +186,8 @@ class ClosedLoop:
         self.planner = planner
         self.current_loop = current_loop
         self.drivers = drivers
+        self.hold_torque = (hold_torque if hold_torque is not None
+                            else ExoModel(drivers.rig).gravity_torque)
         self._used = False
 
     def run(self, duration: float, *, hold: bool = False, tare_samples: int = 0,
@@ -226,7 +233,7 @@ class ClosedLoop:
             s = drivers.sense(raw.t, raw.encoder_counts, raw.torque_v, raw.support_v)
             if k == 0:
                 planner.reset(s.q, s.dq)
-                loop.reset(s.q)
+                loop.reset(s.q, self.hold_torque(s.q))
                 np.copyto(q_r, s.q)            # no reference yet: hold the first q
             i_cmd = loop.step(s.tau_L, s.dq, q_r, s.q)
             i_out = drivers.command(i_cmd)

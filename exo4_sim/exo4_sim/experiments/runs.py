@@ -260,7 +260,8 @@ def build_loop(spec: RunSpec) -> tuple[ClosedLoop, Trial, float]:
                                        watchdog_periods=settings.watchdog_periods * n_plan,
                                        frozen_samples=settings.frozen_samples * n_plan)
     drivers = DriverChain(joint_rig, settings)
-    return (ClosedLoop(plant, planner, current_loop, drivers, planner_every=n_plan),
+    return (ClosedLoop(plant, planner, current_loop, drivers, planner_every=n_plan,
+                       hold_torque=model.gravity_torque),
             trial, duration)
 
 
