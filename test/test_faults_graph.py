@@ -43,7 +43,10 @@ free_running), as on the free-running rig:
 
   2  killed planner: the loop holds the last reference (bounds on the i_r step and the
      drift of q); the plant drops joint_reference from its lockstep barrier (a run-time
-     change of barrier_topics) and goes on waiting for the drive command;
+     change of barrier_topics) and goes on waiting for the drive command, the current
+     loop and support_sensing's forces (so that a force stop, published before its
+     sample's force, is out before the next sample exists, as the planner's reference
+     ensured while it ran);
   7  a second recorder SIGKILLed mid-run, recovered with bagio.reindex_bag, compared
      with the first (SIGTERMed) recorder's bag;
   4  too much force: the human's step pushes the held arm past a support's limit;
@@ -78,6 +81,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from exo4_description.ros.qos import DIAGNOSTICS_QOS, LATCHED_QOS, STOP_EVENT_QOS
 from exo4_description.ros.testing import InProcessRos, MessageLog, WaitTimeoutError
 from exo4_sim.bringup import NodeSpec, SimGraph, TrialOptions, default_launcher, sim_graph
+from exo4_sim.plant_node import DEFAULT_BARRIER
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
@@ -906,7 +910,11 @@ def graph_b(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
     # at start-up; this graph tests the hold, not drive_io's backstop (graph A does).
     opts = _options(base, current_loop={"sync": "free_running"},
                     drive_io={"command_timeout": 5.0})
-    specs = fault_graph(opts, injector=False, kill_bag=base / "bag_kill")
+    # The plant also waits for support_sensing's forces: once the planner (which answers
+    # after them) is dead, that keeps a force stop of sample k ahead of sample k + 1.
+    specs = fault_graph(opts, injector=False, kill_bag=base / "bag_kill",
+                        barrier=DEFAULT_BARRIER + (topics.UPPER_ARM_FORCE,
+                                                   topics.LOWER_ARM_FORCE))
     run = _run_graph(base, specs, base / "no_injector.py", _phases_b)
     run.extra["kill_bag"] = base / "bag_kill"
     return run

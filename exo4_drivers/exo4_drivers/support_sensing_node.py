@@ -284,11 +284,9 @@ class SupportSensing(Node):
         except SampleError:    # pragma: no cover - the monitor refused non-finite volts
             self.non_finite_samples += 1
             return
+        # Each support's protective stop goes out before its force: whoever waits for the
+        # force of sample k (a lockstep plant) knows the stop of sample k is out.
         for ch, f in zip(self._channels, forces, strict=True):
-            m = ch.msg
-            set_stamp_ns(m.header.stamp, ns)
-            m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = f.tolist()
-            ch.pub.publish(m)
             trip = ch.sensor.limit_trip(k)
             if trip is None:
                 ch.last_trip_k = None
@@ -299,6 +297,10 @@ class SupportSensing(Node):
                 ch.trips_sent += 1
                 self._stop_msg.data = f"{trip.describe()} [sample stamp {ns} ns]"
                 self._stop_pub.publish(self._stop_msg)
+            m = ch.msg
+            set_stamp_ns(m.header.stamp, ns)
+            m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = f.tolist()
+            ch.pub.publish(m)
 
     def _sensor_fault(self, trip: Trip, stamp_ns: int) -> None:
         """Publish a sensor fault on protective_stop: at once, then every

@@ -60,7 +60,7 @@ from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
 from exo4_description.ros.qos import CLOCK_QOS, LATCHED_QOS, LOOP_QOS, WRITER_QOS
 from exo4_description.ros.spin import run
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import PointStamped, WrenchStamped
 from numpy.typing import NDArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -92,6 +92,12 @@ BARRIER_TYPES: Mapping[str, type] = {
     topics.DRIVE_COMMAND: JointState,
     topics.JOINT_REFERENCE: JointTrajectory,
     topics.CURRENT_COMMAND: JointState,
+    # support_sensing's forces: not in the default barrier (the planner's reference comes
+    # after them); a graph without a planner waits for them so that a force stop of
+    # sample k (published before that sample's force) is out before sample k + 1 exists.
+    # A force sample support_sensing withholds (a sensor fault) then costs a timeout.
+    topics.UPPER_ARM_FORCE: WrenchStamped,
+    topics.LOWER_ARM_FORCE: WrenchStamped,
 }
 # Every node of the loop answers each sample before the next one exists, so none can lag
 # behind and lose samples from its (keep-last) queue: with the drives stopped drive_io
