@@ -440,6 +440,11 @@ class FaultRig:
 
     def kill(self, name: str, sig: int = signal.SIGKILL) -> int | None:
         """Kill a child; it leaves graph.children (SimGraph would call it a failure)."""
+        if name not in self.graph.children:
+            # A phase retried after a spontaneous stop cannot kill its node twice.
+            raise WaitTimeoutError(f"{name} is not running any more (killed at "
+                                   f"{'an earlier attempt' if name in self.dead else '?'})"
+                                   f"; spontaneous stops: {self.spontaneous}")
         child = self.graph.children.pop(name)
         self.dead[name] = child
         child.send(sig)
@@ -827,11 +832,17 @@ def _phases_a(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) ->
     rig.wait(lambda: probe.k_now() > k_on + REENABLE_WINDOW + 5 or rig.stopped(), 60.0,
              f"{REENABLE_WINDOW} periods after the re-enable at {k_on}")
     extra["reenable"] = {"k_enable": k_on, "stopped": rig.stopped()}
-    if rig.stopped():
-        trip, stamp = rig.wait_trip(previous)
-        extra["reenable"].update(trip=trip, k_trip=stamp // T_S_NS)
-        rig.wait(lambda: rig.held_after(stamp // T_S_NS), 10.0, "the injector's hold")
-        rig.freeze(True)
+    if not rig.stopped():
+        # Park the arm as every other phase ends (stopped, the plant held), or the plant
+        # runs on while the test prepares the next fault and a slow machine meets the
+        # human's step at sample STEP_SAMPLE (seen once: a force stop at sample 601).
+        ok, reason = graph.call_trigger("drive_io/emergency_stop", 10.0)
+        assert ok, reason
+        extra["reenable"]["parked"] = True
+    trip, stamp = rig.wait_trip(previous)
+    extra["reenable"].update(trip=trip, k_trip=stamp // T_S_NS)
+    rig.wait(lambda: rig.held_after(stamp // T_S_NS), 10.0, "the injector's hold")
+    rig.freeze(True)
 
     # 3: NaN on a torque channel (tau_L of q2) and on a force channel (la_y) of the same
     # sample: drive_io trips on its own channel, support_sensing's non_finite_sensor goes
