@@ -40,6 +40,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from exo4_description.model import ExoModel
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
 from exo4_description.ros.qos import LOOP_QOS, WRITER_QOS
@@ -53,7 +54,6 @@ from trajectory_msgs.msg import JointTrajectory
 
 from exo4_description import topics
 from exo4_description.config import N_JOINTS, RigConfig, load_rig
-from exo4_description.model import ExoModel
 
 from .current_loop import CurrentLoop
 from .drive_model import DriveModel

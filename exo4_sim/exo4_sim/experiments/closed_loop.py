@@ -21,7 +21,8 @@ With N = 1 the order above is exact.
 
 The planner and the current loop are reset from the first measured state (q, dq at
 t_0), the current loop with tau_hold = the nominal model's gravity torque g(q), as the
-current_loop node does on every (re)start.  `run` pre-allocates every recorded array and only fills rows in the loop.
+current_loop node does on every (re)start.  `run` pre-allocates every recorded array and
+only fills rows in the loop.
 
 The planner slot takes anything with `reset(q, dq)` and `step(q, dq, f_e_ua, f_e_la)`
 returning an object with `q_r`, `x_hat_h_la` and `valid` (`exo4_control.Planner`, or
@@ -36,10 +37,10 @@ from dataclasses import dataclass, fields
 from typing import Any, Protocol
 
 import numpy as np
+from exo4_description.model import ExoModel
 from numpy.typing import ArrayLike, NDArray
 
 from exo4_description.config import N_JOINTS
-from exo4_description.model import ExoModel
 
 from ..plant import Plant
 from .driver_chain import DriverChain
