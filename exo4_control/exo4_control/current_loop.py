@@ -127,6 +127,7 @@ class CurrentLoop:
         self._tau_hold_m = np.zeros(n)            # Nm motor side, restart load torque
         self._hold_w = 0.0                        # its weight in the cross-fade
         self._hold_mask = np.zeros(n, dtype=bool)
+        self._hold_step = np.zeros(n)
         self._build(params)
 
     # -- construction ---------------------------------------------------------------
@@ -288,8 +289,10 @@ class CurrentLoop:
         np.all(fin, axis=0, out=self._valid)
         np.matmul(self._S, good.ravel(), out=self._x)
         if self._hold_w > 0.0:
-            tau = self._tau_Lm
-            np.copyto(tau, tau + self._hold_w * (self._tau_hold_m - tau), where=self._hold_mask)
+            tau, step = self._tau_Lm, self._hold_step
+            np.subtract(self._tau_hold_m, tau, out=step)
+            step *= self._hold_w
+            np.add(tau, step, out=tau, where=self._hold_mask)
             self._hold_w = 0.0 if self._hold_w < 1e-9 else self._hold_w * self._hold_decay
         if self._needs_init:
             self._bank.set_steady(self._x)
