@@ -169,7 +169,14 @@ def test_a_heavier_impedance_takes_effect_exactly_as_in_process(
     k_c = int(moved[0])
     assert k_c * RIG.t_s >= CHANGE_AFTER - RIG.t_s
     changed = runner(k_c)
-    err = float(np.max(np.abs(q_r - changed.q_r_next[:n_cmp])))
+    # A support-force stop reaches drive_io as a message racing the command of the same
+    # sample (answered with zero at k or k + 1; test_graph_lockstep): compare up to the
+    # runner's first stop.
+    stopped = np.flatnonzero(~changed.drive_enabled)
+    if stopped.size and stopped[0] < n_cmp:
+        n_cmp = int(stopped[0])
+    assert n_cmp > k_c + 100, (n_cmp, k_c)      # >= 0.1 s of the blend is compared
+    err = float(np.max(np.abs(q_r[:n_cmp] - changed.q_r_next[:n_cmp])))
     print(f"m_vd change at tick {k_c} (t = {k_c * RIG.t_s:.3f} s); graph vs in-process "
           f"with the change there, ticks 0..{n_cmp - 1}: max |q_r| difference {err:.3g} rad")
     assert err <= GRAPH_TOL
@@ -178,19 +185,28 @@ def test_a_heavier_impedance_takes_effect_exactly_as_in_process(
 @pytest.mark.xfail(strict=True, reason=(
     "not the graph: the KUKA closed loop itself is unstable at present - the in-process "
     "runner (no ROS) stops the drives at 0.44 s (lower_arm_force 169 N > 160 N; with the "
-    "change to m_vd = 5 kg at 0.49 s, 178 N), |f_h_la| peaking at 283 / 310 N, so most of "
-    "the window after the blend meets stopped drives and |f_h_la| does not rise with m_vd"))
+    "change to m_vd = 5 kg, 0.45-0.49 s), before the 0.5 s blend after the change (at "
+    "0.05-0.17 s) has ended, so there is no window in which to compare the forces"))
 def test_a_heavier_impedance_raises_the_force(changed_run: dict[str, Any]) -> None:
-    """Fig. 7's direction: after the blend, a heavier desired impedance gives larger
-    lower-arm forces than the unchanged run."""
+    """Fig. 7's direction: after the blend, and while the drives of both runs are still
+    running, a heavier desired impedance gives larger lower-arm forces than the
+    unchanged run.  The changed run's forces come from the in-process runner with the
+    change at the graph's tick, which the test above shows to be the graph's run."""
     series = changed_run["series"]
     base = runner(None)
     n = base.n
-    q_r = np.array([series["q_r"][k] for k in range(n)])
-    k_c = int(np.flatnonzero(np.max(np.abs(q_r - base.q_r_next), axis=1) > GRAPH_TOL)[0])
-    window = slice(k_c + int(BLEND / RIG.t_s), n)
-    f_graph = np.array([series["f_e_la"][k] for k in range(n)])[window]
-    rms_new = float(np.sqrt(np.mean(np.sum(f_graph**2, axis=1))))
+    k_ref = sorted(k for k in series["q_r"] if k < n)
+    q_r = np.array([series["q_r"][k] for k in k_ref])
+    k_c = k_ref[int(np.flatnonzero(np.max(np.abs(q_r - base.q_r_next[k_ref]), axis=1)
+                                   > GRAPH_TOL)[0])]
+    changed = runner(k_c)
+    stops = [int(np.flatnonzero(~r.drive_enabled)[0]) for r in (base, changed)
+             if not r.drive_enabled.all()]
+    window = slice(k_c + int(BLEND / RIG.t_s), min(stops, default=n))
+    assert window.start < window.stop, (f"no window: the m_vd change at tick {k_c} blends "
+                                        f"until {window.start}, the drives stopped at "
+                                        f"{stops}")
+    rms_new = float(np.sqrt(np.mean(np.sum(changed.f_e_la[window] ** 2, axis=1))))
     rms_old = float(np.sqrt(np.mean(np.sum(base.f_e_la[window] ** 2, axis=1))))
     print(f"|f_h_la| RMS after the change: {rms_new:.3f} N with m_vd = {M_VD_NEW} kg, "
           f"{rms_old:.3f} N without")
