@@ -16,7 +16,7 @@ from .drive_model import DriveModel
 from .errors import ControlError, ControlInputError, ParameterError
 from .filterbank import FilterBank
 from .human_estimate import HumanMotionFilter, human_position_estimate
-from .impedance import desired_position, reference_task_acceleration
+from .impedance import desired_position, min_joint_bandwidth, reference_task_acceleration
 from .nullspace import (
     TaskResolution,
     damped_inverse,
@@ -35,7 +35,8 @@ __all__ = [
     "blend", "DriveModel", "FilterBank", "TransferFunction", "DynamicLoadTorqueCompensator",
     "n_dc_f", "q_dc", "DisturbanceObserver", "q_o", "LeadDesign", "PositionController",
     "design_lead", "HumanMotionFilter", "human_position_estimate", "desired_position",
-    "reference_task_acceleration", "TaskResolution", "damped_inverse", "null_space_acceleration",
+    "reference_task_acceleration", "min_joint_bandwidth", "TaskResolution", "damped_inverse",
+    "null_space_acceleration",
     "null_space_torque", "resolve", "resolve_acceleration", "ControlError", "ControlInputError",
     "ParameterError",
 ]

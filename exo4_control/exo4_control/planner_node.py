@@ -68,6 +68,7 @@ from exo4_description.config import N_JOINTS, RigConfig, load_rig
 
 from .current_loop_node import SYNC_MODES, lockstep_from
 from .errors import ParameterError
+from .impedance import min_joint_bandwidth
 from .params import PlannerParams
 from .planner import Planner, PlannerOutput
 
@@ -236,6 +237,7 @@ class PlannerNode(Node):
             f"planner up: m_vd {p.core.m_vd.tolist()} kg, b_vd {p.core.b_vd.tolist()} N s/m, "
             f"k_hat_s_la {p.core.k_hat_s_la.tolist()} N/m, "
             f"{'lockstep' if self.lockstep else 'free-running'}")
+        self._check_bandwidth(p.core)
 
     # --- parameters ----------------------------------------------------------------
     @property
@@ -250,6 +252,23 @@ class PlannerNode(Node):
                 f"gains blended in over {new.blend_time:g} s: m_vd {new.core.m_vd.tolist()}, "
                 f"b_vd {new.core.b_vd.tolist()}, k_vd {new.core.k_vd.tolist()}, k_hat_s_la "
                 f"{new.core.k_hat_s_la.tolist()}, k_f {new.core.k_f.tolist()}")
+            self._check_bandwidth(new.core)
+
+    def _check_bandwidth(self, core: PlannerParams) -> None:
+        """Warn when the gains need a faster joint position loop than rig.yaml's c(s)
+        crossover (impedance.min_joint_bandwidth, joint-loop damping 0.7; k = k_hat_s_la
+        + k_vd, the planner's own estimate of the stiffness it pushes against)."""
+        need = max(min_joint_bandwidth(float(m), float(b), float(k + kv))
+                   for m, b, k, kv in zip(core.m_vd, core.b_vd, core.k_hat_s_la, core.k_vd,
+                                          strict=True))
+        self.min_joint_bandwidth = need
+        have = self._rig.current_loop.position_bandwidth
+        if need > have:
+            self.get_logger().warning(
+                f"these gains need a joint position loop faster than {need:.0f} rad/s to be "
+                f"stable in position form (b_vd/(2 z m_vd) + 2 z k/b_vd, z = 0.7); rig.yaml's "
+                f"position_bandwidth is {have:g} rad/s: raise m_vd, or use softer supports "
+                f"(k_s_la and k_hat_s_la)")
 
     # --- the 1 kHz path --------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
@@ -394,7 +413,8 @@ class PlannerNode(Node):
             "clamped_ticks": self.clamped_ticks, "dropped": self.dropped,
             "duplicates": self.duplicates, "bad_inputs": self.bad_inputs,
             "resets": self.resets, "m_vd": eff.m_vd, "b_vd": eff.b_vd, "k_vd": eff.k_vd,
-            "k_hat_s_la": eff.k_hat_s_la, "k_f": eff.k_f}
+            "k_hat_s_la": eff.k_hat_s_la, "k_f": eff.k_f,
+            "min_joint_bandwidth": self.min_joint_bandwidth}
         if last is not None:
             values.update({"x_hat_h_la": last.x_hat_h_la, "f_h_la": last.f_h_la,
                            "sigma_min": last.sigma_min})

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import yaml
 from exo4_control.current_loop_node import parameter_specs as loop_specs
+from exo4_control.impedance import min_joint_bandwidth
 from exo4_control.params import PlannerParams
 from exo4_control.planner import Planner
 from exo4_control.planner_node import PlannerNode, parameter_specs
@@ -241,9 +242,14 @@ def test_gain_changes_blend_in_and_bad_values_are_refused() -> None:
             assert not result.successful, (name, value)
             assert result.reason
         assert node.core.params.m_vd.tolist() == RIG.planner.m_vd.tolist()
+        m0 = float(RIG.planner.m_vd[0])          # the defaults need ~116 rad/s (warned)
+        assert node.min_joint_bandwidth == pytest.approx(min_joint_bandwidth(
+            m0, RIG.planner.b_vd_per_m_vd * m0, float(RIG.planner.k_hat_s_la[0])))
+        assert node.min_joint_bandwidth > RIG.current_loop.position_bandwidth
         ok = node.set_parameters([Parameter("m_vd", value=[1.0, 1.0, 1.0]),
                                   Parameter("k_hat_s_la", value=[312.0] * 3)])
         assert all(r.successful for r in ok)
+        assert node.min_joint_bandwidth == pytest.approx(min_joint_bandwidth(1.0, 40.0, 312.0))
         assert node.core.params.m_vd.tolist() == [1.0] * 3
         assert node.core.params.b_vd.tolist() == [40.0] * 3       # b_vd = 40 m_vd
         assert node.core.params.k_hat_s_la.tolist() == [312.0] * 3
