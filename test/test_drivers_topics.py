@@ -51,6 +51,7 @@ ECHO_CONTROLLER = textwrap.dedent('''
     import sys
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
+    from std_msgs.msg import Bool
     from exo4_description.ros.qos import LOOP_QOS
     from exo4_description.ros.spin import run
 
@@ -58,7 +59,20 @@ ECHO_CONTROLLER = textwrap.dedent('''
         def __init__(self):
             super().__init__("echo_controller")
             self.pub = self.create_publisher(JointState, "current_command", LOOP_QOS)
-            self.create_subscription(JointState, "joint_states", self.answer, LOOP_QOS)
+            self.sub = self.create_subscription(JointState, "joint_states", self.answer,
+                                                LOOP_QOS)
+            # Ready (a publisher on echo_ready appears) once drive_io's reader matched this
+            # writer and drive_io's writer matched this reader: no sample can be lost to
+            # discovery after the test sees it.
+            self.ready = None
+            self.check = self.create_timer(0.01, self.signal_ready)
+
+        def signal_ready(self):
+            matched = (self.pub.get_subscription_count() > 0
+                       and self.sub.get_publisher_count() > 0)
+            if self.ready is None and matched:
+                self.ready = self.create_publisher(Bool, "echo_ready", 1)
+                self.check.cancel()
 
         def answer(self, js):
             m = JointState()
@@ -147,10 +161,9 @@ def test_lockstep_joint_states_and_drive_command(ros: InProcessRos, tmp_path: Pa
         assert_clean_exit(drive, drive.stop(), "SIGINT")
 
 
-# Known DDS discovery race: the first raw sample can be lost before the echo controller's
-# current_command writer matches drive_io's reader (seen once in 6 CI runs); rerun, the
-# assertions are unchanged.  A match check on both ends would remove it.
-@pytest.mark.flaky(reruns=2, reruns_delay=1)
+# The DDS discovery race this test once had (the first sample lost before the echo
+# controller and drive_io matched, 1 in 6 CI runs) is closed in the echo controller: it
+# announces itself on echo_ready only once both of its endpoints matched drive_io's.
 def test_killed_command_source_trips_the_watchdog(ros: InProcessRos, tmp_path: Path) -> None:
     """With the echo controller SIGKILLed, raw samples keep coming: after watchdog_periods
     (3, from the command line over drivers.yaml) the command is zero, drive_enable goes
@@ -169,9 +182,8 @@ def test_killed_command_source_trips_the_watchdog(ros: InProcessRos, tmp_path: P
                         log_dir=tmp_path, env={"PYTHONPATH": str(tmp_path)}) as echo:
         started(ros, drive, lambda: raw.get_subscription_count() > 0
                 and dc.subscription.get_publisher_count() > 0, "drive_io on the graph")
-        started(ros, echo, lambda: probe.count_subscribers(topics.JOINT_STATES) >= 2
-                and probe.count_publishers(topics.CURRENT_COMMAND) >= 1,
-                "echo_controller on joint_states and current_command")
+        started(ros, echo, lambda: probe.count_publishers("echo_ready") >= 1,
+                "echo_controller matched with drive_io both ways")
         k = 0
         for k in range(20):                                   # closed loop through the echo
             raw.publish(raw_joint(k))
