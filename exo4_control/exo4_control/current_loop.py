@@ -151,7 +151,6 @@ class CurrentLoop:
         self._inv_k_n = np.array([1.0 / m.k_n for m in self.models])
         T = params.mode_transfer_time
         self._bump_decay = 0.0 if T == 0 else math.exp(-self._t_s / T)
-        self._hold_decay = self._bump_decay
 
     # -- properties -------------------------------------------------------------------
     @property
@@ -293,7 +292,7 @@ class CurrentLoop:
             np.subtract(self._tau_hold_m, tau, out=step)
             step *= self._hold_w
             np.add(tau, step, out=tau, where=self._hold_mask)
-            self._hold_w = 0.0 if self._hold_w < 1e-9 else self._hold_w * self._hold_decay
+            self._hold_w = 0.0 if self._hold_w < 1e-9 else self._hold_w * self._bump_decay
         if self._needs_init:
             self._bank.set_steady(self._x)
             self._q_o_bank.set_steady(self._omega * self._inv_k_n)

@@ -29,7 +29,7 @@ the second grows with k/M: 116 rad/s at M = 0.5 kg, k = 1245 N/m.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import ParameterError
 
@@ -50,15 +50,20 @@ def reference_task_acceleration(xdd_d_la: Vec, f_h_la: Vec, e_la: Vec, de_la: Ve
                       dtype=np.float64)
 
 
-def min_joint_bandwidth(m_vd: float, b_vd: float, k: float, *, zeta: float = 0.7) -> float:
+def min_joint_bandwidth(m_vd: ArrayLike, b_vd: ArrayLike, k: ArrayLike, *,
+                        zeta: float = 0.7) -> float:
     """rad/s: the joint position-loop bandwidth w above which the position-form impedance
-    loop of one task axis is stable (module docstring), B/(2 z M) + 2 z k/B.
+    loop is stable on every task axis (module docstring), max over the axes of
+    B/(2 z M) + 2 z k/B.
 
-    m_vd kg, b_vd N s/m (> 0), k N/m (>= 0: k_s_la + k_vd), zeta the joint loop's damping.
+    m_vd kg, b_vd N s/m (> 0), k N/m (>= 0: k_s_la + k_vd), scalars or per-axis arrays;
+    zeta the joint loop's damping.
     """
-    for name, value in (("m_vd", m_vd), ("b_vd", b_vd), ("zeta", zeta)):
-        if not (np.isfinite(value) and value > 0):
-            raise ParameterError(f"min_joint_bandwidth: {name} must be finite and > 0, got {value}")
-    if not (np.isfinite(k) and k >= 0):
-        raise ParameterError(f"min_joint_bandwidth: k must be finite and >= 0, got {k}")
-    return float(b_vd / (2.0 * zeta * m_vd) + 2.0 * zeta * k / b_vd)
+    m, b, kk = (np.asarray(v, dtype=np.float64) for v in (m_vd, b_vd, k))
+    for name, value in (("m_vd", m), ("b_vd", b), ("zeta", np.asarray(zeta))):
+        if not np.all(np.isfinite(value) & (value > 0)):
+            raise ParameterError(f"min_joint_bandwidth: {name} must be finite and > 0, "
+                                 f"got {value}")
+    if not np.all(np.isfinite(kk) & (kk >= 0)):
+        raise ParameterError(f"min_joint_bandwidth: k must be finite and >= 0, got {kk}")
+    return float(np.max(b / (2.0 * zeta * m) + 2.0 * zeta * kk / b))

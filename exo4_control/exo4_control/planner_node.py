@@ -258,9 +258,7 @@ class PlannerNode(Node):
         """Warn when the gains need a faster joint position loop than rig.yaml's c(s)
         crossover (impedance.min_joint_bandwidth, joint-loop damping 0.7; k = k_hat_s_la
         + k_vd, the planner's own estimate of the stiffness it pushes against)."""
-        need = max(min_joint_bandwidth(float(m), float(b), float(k + kv))
-                   for m, b, k, kv in zip(core.m_vd, core.b_vd, core.k_hat_s_la, core.k_vd,
-                                          strict=True))
+        need = min_joint_bandwidth(core.m_vd, core.b_vd, core.k_hat_s_la + core.k_vd)
         self.min_joint_bandwidth = need
         have = self._rig.current_loop.position_bandwidth
         if need > have:

@@ -34,7 +34,7 @@ import numpy as np
 import pytest
 from exo4_sim.experiments import RunSpec
 from exo4_sim.experiments.reference import ReferenceOutput
-from exo4_sim.experiments.runs import build_loop
+from exo4_sim.experiments.runs import build_loop, fit_fundamental
 
 from exo4_description.config import load_rig
 from exo4_sim import Plant, PlantPerturbation
@@ -70,7 +70,7 @@ class SineOnOneJoint:
 
 
 def tracking(mode: str, gear_efficiency: float | None) -> complex:
-    """q/q_r of JOINT at OMEGA (a least-squares sine fit with offset and drift)."""
+    """q/q_r of JOINT at OMEGA (least-squares fundamental with offset and drift)."""
     spec = RunSpec(kind="kuka", mode=mode, m_vd=1.0, k_s_la=620.0, k_s_ua=312.0,
                    duration=SETTLE + PERIODS * 2 * math.pi / OMEGA, t_start=100.0,
                    supervise=False)
@@ -84,12 +84,11 @@ def tracking(mode: str, gear_efficiency: float | None) -> complex:
     loop.planner = SineOnOneJoint(RIG.t_s)
     rec = loop.run(duration, hold=True)
     on = rec.t >= SETTLE
-    t = rec.t[on]
-    X = np.column_stack([np.sin(OMEGA * t), np.cos(OMEGA * t), np.ones(t.size), t])
-    cq = np.linalg.lstsq(X, rec.q[on, JOINT], rcond=None)[0]
-    cr = np.linalg.lstsq(X, rec.q_r[on, JOINT], rcond=None)[0]
-    assert abs(complex(cr[0], cr[1])) == pytest.approx(AMPLITUDE, rel=1e-3)
-    return complex(cq[0], cq[1]) / complex(cr[0], cr[1])
+    f = OMEGA / (2 * math.pi)
+    y_q, y_r = (complex(fit_fundamental(rec.t[on], x[on, JOINT], f, drift=True))
+                for x in (rec.q, rec.q_r))
+    assert abs(y_r) == pytest.approx(AMPLITUDE, rel=1e-3)
+    return y_q / y_r
 
 
 @pytest.mark.parametrize("mode", ["sltc", "dob_dltc"])

@@ -265,11 +265,14 @@ def build_loop(spec: RunSpec) -> tuple[ClosedLoop, Trial, float]:
             trial, duration)
 
 
-def fit_fundamental(t: Vec, y: NDArray[np.float64], frequency: float) -> NDArray[np.complex128]:
+def fit_fundamental(t: Vec, y: NDArray[np.float64], frequency: float, *,
+                    drift: bool = False) -> NDArray[np.complex128]:
     """Least-squares fundamental of y (N,) or (N, m) at `frequency` Hz: the complex
-    amplitude Y with y ~ Re(Y e^{j w t}) + c (a constant is fitted too)."""
+    amplitude Y with y ~ Re(Y e^{j w t}) + c (a constant is fitted too; with drift, also
+    a ramp c' t)."""
     w = 2.0 * math.pi * frequency
-    A = np.column_stack([np.cos(w * t), np.sin(w * t), np.ones_like(t)])
+    cols = [np.cos(w * t), np.sin(w * t), np.ones_like(t)] + ([t] if drift else [])
+    A = np.column_stack(cols)
     coef, *_ = np.linalg.lstsq(A, y, rcond=None)
     # y = a cos + b sin = Re((a - j b) e^{jwt})
     return np.asarray(coef[0] - 1j * coef[1], dtype=np.complex128)
