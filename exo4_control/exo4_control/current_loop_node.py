@@ -26,7 +26,7 @@ the measured tau_L, which after a stop no longer holds the arm's weight.
 
 Run-time parameters: `mode` switches bumplessly (`CurrentLoop.set_mode`); the design
 parameters (omega_c, omega_oc_per_omega_n, position_bandwidth,
-position_phase_margin_deg, mode_transfer_time) rebuild the filters bumplessly
+position_phase_margin_deg, position_load_inertia, mode_transfer_time) rebuild the filters bumplessly
 (`CurrentLoop.set_params`: the filters restart in steady state and the step in i_r is
 faded out over mode_transfer_time).  Values outside the ranges the core is verified
 stable for (`CurrentLoopParams.VALID`), or at/above the Nyquist rate, are refused.
@@ -101,6 +101,9 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
                   "controller c(s) of eq. (18) [rad/s]", bounds=valid["position_bandwidth"]),
         ParamSpec("position_phase_margin_deg", c.position_phase_margin_deg, "phase margin "
                   "of c(s) [deg]", bounds=valid["position_phase_margin_deg"]),
+        ParamSpec("position_load_inertia", tuple(c.position_load_inertia), "link inertia per "
+                  "joint at the output that c(s) is designed for on top of the drive's; 0 = "
+                  "the drive alone, as in Sec. 4.3.2 [kg m^2]", bounds=(0.0, 10.0)),
         ParamSpec("mode_transfer_time", c.mode_transfer_time, "time constant over which the "
                   "i_r step of a mode or design change is faded out (bumpless) [s]",
                   bounds=(0.0, 10.0)),
@@ -127,6 +130,7 @@ class CurrentLoopNodeParams:
             omega_oc_per_omega_n=float(v["omega_oc_per_omega_n"]),
             position_bandwidth=float(v["position_bandwidth"]),
             position_phase_margin_deg=float(v["position_phase_margin_deg"]),
+            position_load_inertia=tuple(float(x) for x in v["position_load_inertia"]),
             mode_transfer_time=float(v["mode_transfer_time"]))
         core.validate_for(t_s, omega_n)       # raises ParameterError: the change is refused
         if abs(float(v["t_s"]) - t_s) > 1e-15:
@@ -206,7 +210,7 @@ class CurrentLoopNode(Node):
         elif new.core.mode != old.core.mode:
             self.core.set_mode(new.core.mode)
         self.get_logger().info(f"parameters changed: mode {new.core.mode}, "
-                               f"{', '.join(f'{k} {v:g}' for k, v in design_new.items())}")
+                               f"{', '.join(f'{k} {_show(v)}' for k, v in design_new.items())}")
 
     # --- the 1 kHz path --------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
@@ -320,10 +324,17 @@ class CurrentLoopNode(Node):
         })
 
 
-def _design(core: CurrentLoopParams) -> dict[str, float]:
+def _show(value: float | tuple[float, ...]) -> str:
+    if isinstance(value, tuple):
+        return "[" + ", ".join(f"{x:g}" for x in value) + "]"
+    return f"{value:g}"
+
+
+def _design(core: CurrentLoopParams) -> dict[str, Any]:
     return {"omega_c": core.omega_c, "omega_oc_per_omega_n": core.omega_oc_per_omega_n,
             "position_bandwidth": core.position_bandwidth,
             "position_phase_margin_deg": core.position_phase_margin_deg,
+            "position_load_inertia": core.position_load_inertia,
             "mode_transfer_time": core.mode_transfer_time}
 
 

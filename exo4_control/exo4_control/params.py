@@ -166,6 +166,9 @@ class CurrentLoopParams:
     omega_oc_per_omega_n: float = 0.2      # omega_oc / omega_n, eq. (17), Sec. 4.3.1
     position_bandwidth: float = 62.8       # rad/s crossover of c(s), eq. (18)
     position_phase_margin_deg: float = 60.0  # deg
+    # kg m^2 per drive at the output: the link inertia c(s) is designed for, on top of the
+    # drive's own (eq. 18); () = none, the paper's design on g_f = g_T/s alone.
+    position_load_inertia: tuple[float, ...] = ()
     # ASSUMPTION (not in rig.yaml): a mode change's step in i_r is faded out over this
     # time constant (bumpless transfer).
     mode_transfer_time: float = field(default=0.05)  # s
@@ -199,6 +202,13 @@ class CurrentLoopParams:
                      "position_phase_margin_deg"):
             object.__setattr__(self, name, _scalar(getattr(self, name),
                                                    f"current_loop.{name}", "> 0"))
+        if isinstance(self.position_load_inertia, str | bytes) or not hasattr(
+                self.position_load_inertia, "__iter__"):
+            raise ParameterError("current_loop.position_load_inertia: expected one number per "
+                                 f"drive, got {self.position_load_inertia!r}")
+        object.__setattr__(self, "position_load_inertia", tuple(
+            _scalar(v, "current_loop.position_load_inertia", ">= 0")
+            for v in self.position_load_inertia))
         object.__setattr__(self, "mode_transfer_time",
                            _scalar(self.mode_transfer_time, "current_loop.mode_transfer_time",
                                    ">= 0"))
@@ -210,7 +220,8 @@ class CurrentLoopParams:
         values: dict[str, Any] = dict(
             mode=c.mode, omega_c=c.omega_c, omega_oc_per_omega_n=c.omega_oc_per_omega_n,
             position_bandwidth=c.position_bandwidth,
-            position_phase_margin_deg=c.position_phase_margin_deg)
+            position_phase_margin_deg=c.position_phase_margin_deg,
+            position_load_inertia=tuple(c.position_load_inertia.tolist()))
         known = {f.name for f in fields(cls)}
         unknown = set(overrides) - known
         if unknown:

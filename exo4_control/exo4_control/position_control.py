@@ -12,12 +12,20 @@ gives none):
    = -180 deg + PM, so tau_2 = tan(90 deg - PM - atan(omega_gc t_s/2))/omega_gc.
 3. k_d from |L(j omega_gc)| = 1.
 
+The design model may carry a link inertia at the output (`load_inertia`, rig.yaml
+current_loop.position_load_inertia): the paper designs on the drive alone, but the DLTC
+can cancel the link's inertial torque only below its filter's cut-off (lag ~5/omega_c),
+so at the crossover the drive still carries the link; designed on the drive alone, c(s)
+then has far too little gain and damping (measured: unstable at t_s = 1 ms, README
+"Status").
+
 The tests check the crossover and margin numerically on the design loop and on the
 discretised loop with the full drive model.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -30,7 +38,7 @@ from .errors import ParameterError
 from .filterbank import FilterBank
 from .transfer_function import TransferFunction
 
-__all__ = ["LeadDesign", "design_lead", "PositionController"]
+__all__ = ["LeadDesign", "design_lead", "with_load_inertia", "PositionController"]
 
 Vec = NDArray[np.float64]
 
@@ -78,16 +86,35 @@ def design_lead(model: DriveModel, *, bandwidth: float, phase_margin_deg: float)
                       phase_margin_deg=float(phase_margin_deg))
 
 
+def with_load_inertia(model: DriveModel, inertia: float) -> DriveModel:
+    """The drive model carrying a link of `inertia` kg m^2 at its output (added to j_g)."""
+    if not (math.isfinite(inertia) and inertia >= 0):
+        raise ParameterError(f"load inertia: expected >= 0 kg m^2, got {inertia}")
+    params = dataclasses.replace(model.params, j_g=model.params.j_g + inertia)
+    return DriveModel.from_params(params, t_s=model.t_s)
+
+
 class PositionController:
-    """The bank of c(z) (Tustin): tau_r = c eta (q_r - q), motor-side Nm."""
+    """The bank of c(z) (Tustin): tau_r = c eta (q_r - q), motor-side Nm.
+
+    load_inertia: kg m^2 per drive at the output, the link inertia each c(s) is designed
+    for on top of the drive's (None: none, the design on g_f = g_T/s alone).
+    """
 
     def __init__(self, models: Sequence[DriveModel], *, bandwidth: float,
-                 phase_margin_deg: float, t_s: float):
+                 phase_margin_deg: float, t_s: float,
+                 load_inertia: Sequence[float] | None = None):
         self.models = tuple(models)
         self.t_s = float(t_s)
+        loads = [0.0] * len(self.models) if load_inertia is None else list(load_inertia)
+        if len(loads) != len(self.models):
+            raise ParameterError(f"position_load_inertia: expected {len(self.models)} values "
+                                 f"(one per drive), got {len(loads)}")
+        self.design_models = tuple(with_load_inertia(m, j) for m, j in zip(self.models, loads,
+                                                                           strict=True))
         self.designs = tuple(design_lead(m, bandwidth=bandwidth,
                                          phase_margin_deg=phase_margin_deg)
-                             for m in self.models)
+                             for m in self.design_models)
         self.continuous = tuple(d.transfer_function() for d in self.designs)
         self.discrete = tuple(tf.bilinear(self.t_s) for tf in self.continuous)
         self.bank = FilterBank.from_transfer_functions(self.discrete)

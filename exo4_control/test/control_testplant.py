@@ -31,19 +31,32 @@ from scipy.linalg import expm
 
 from exo4_description.config import DriveParams
 
-__all__ = ["TruePlant", "continuous_model"]
+__all__ = ["TruePlant", "continuous_model", "DRIVE_ALONE", "PAPER_DRIVE_DESIGN"]
+
+# The drive-level tests run a drive alone, the load an external torque on its shaft, so
+# they design c(s) on the drive alone, as Sec. 4.3.2 does (rig.yaml designs it for the
+# drive plus the link it carries, `position_load_inertia`).
+DRIVE_ALONE: dict[str, object] = {"position_load_inertia": ()}
+# ... and, where a figure depends on them, with the cut-offs those tests were written for
+# (the DLTC at 50 Hz, c(s) at 10 Hz; rig.yaml's are chosen for the arm, README "Status").
+PAPER_DRIVE_DESIGN: dict[str, object] = {**DRIVE_ALONE, "omega_c": 314.16,
+                                         "position_bandwidth": 62.8}
 
 Vec = NDArray[np.float64]
 
 
-def continuous_model(d: DriveParams, *, efficiency: float = 1.0,
-                     inertia_error: float = 0.0) -> tuple[Vec, Vec, Vec]:
-    """(A (5, 5), B_i (5,), B_L (5,)): x' = A x + B_i i_r + B_L tau_L (output-shaft tau_L)."""
+def continuous_model(d: DriveParams, *, efficiency: float = 1.0, inertia_error: float = 0.0,
+                     link_inertia: float = 0.0) -> tuple[Vec, Vec, Vec]:
+    """(A (5, 5), B_i (5,), B_L (5,)): x' = A x + B_i i_r + B_L tau_L (output-shaft tau_L).
+
+    link_inertia: kg m^2 of a link rigidly on the output shaft (it adds link/eta^2 to the
+    motor-side inertia; tau_L is then the torque on the link beyond its inertia).
+    """
     k_a = 1.0 / d.r_a
     tau_a = d.l_a / d.r_a
     k_b = 1.0 / d.k_s
     f = d.i_0 * d.k_t / d.dq_max_motor + d.f_g / d.eta**2
-    j = (1.0 + inertia_error) * (d.j_m + d.j_g / d.eta**2)
+    j = (1.0 + inertia_error) * (d.j_m + d.j_g / d.eta**2) + link_inertia / d.eta**2
     k_r = d.V_dc / d.v_c_max
     h_c = d.v_c_max / d.i_s_max
     half_tr = 0.5 / d.f_c

@@ -10,11 +10,13 @@ from exo4_control.errors import ControlError
 from exo4_control.params import CurrentLoopParams
 from exo4_control.position_control import design_lead
 from exo4_control.transfer_function import TransferFunction
+from exo4_description.model import ExoModel
 from scipy import optimize, signal
 
 from exo4_description import load_rig
 
 RIG = load_rig()
+LOAD = RIG.current_loop.position_load_inertia
 
 
 def _margins(L, w_lo: float, w_hi: float) -> tuple[float, float]:
@@ -27,10 +29,12 @@ def _margins(L, w_lo: float, w_hi: float) -> tuple[float, float]:
 @pytest.mark.parametrize("joint", [0, 1])
 def test_design_loop_has_the_requested_crossover_and_margin(joint: int, bandwidth: float,
                                                             pm: float) -> None:
-    """L = c g_T g_zoh / s crosses 0 dB at position_bandwidth with the phase margin asked."""
+    """L = c g_T g_zoh / s crosses 0 dB at position_bandwidth with the phase margin asked,
+    g_T of the design model (the drive carrying rig.yaml's position_load_inertia)."""
     loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(
         RIG, position_bandwidth=bandwidth, position_phase_margin_deg=pm), t_s=RIG.t_s)
-    m = loop.models[joint]
+    m = loop.position.design_models[joint]
+    assert m.j_n == pytest.approx(loop.models[joint].j_n + LOAD[joint] / m.eta**2)
     L_tf = (loop.transfer_functions(joint)["c"] * m.g_T() * m.g_zoh()
             / TransferFunction([1.0, 0.0], [1.0]))
 
@@ -46,11 +50,13 @@ def test_design_loop_has_the_requested_crossover_and_margin(joint: int, bandwidt
 
 @pytest.mark.parametrize("joint", [0, 1])
 def test_discrete_loop_on_the_true_drive_keeps_crossover_and_margin(joint: int) -> None:
-    """With the ZOH-exact full drive (test plant) and the Tustin c(z) actually run, the
-    crossover is within 5 % and the phase margin within 4 deg of the design."""
+    """With the ZOH-exact full drive (test plant) carrying the design's link inertia and
+    the Tustin c(z) actually run, the crossover is within 5 % and the phase margin within
+    5 deg of the design (the current loop's lag, ~0.6 ms, which the design neglects,
+    costs ~4 deg at 130 rad/s)."""
     loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
     d = RIG.drives[joint]
-    A, B_i, _ = continuous_model(d)
+    A, B_i, _ = continuous_model(d, link_inertia=LOAD[joint])
     C = np.zeros((1, 5))
     C[0, 4] = 1.0  # motor angle theta_m
     Ad, Bd, Cd, Dd, _ = signal.cont2discrete((A, B_i[:, None], C, np.zeros((1, 1))), RIG.t_s)
@@ -65,7 +71,7 @@ def test_discrete_loop_on_the_true_drive_keeps_crossover_and_margin(joint: int) 
     bw = loop.params.position_bandwidth
     w_gc, margin = _margins(L, bw / 5, bw * 5)
     assert w_gc == pytest.approx(bw, rel=0.05)
-    assert margin == pytest.approx(loop.params.position_phase_margin_deg, abs=4.0)
+    assert margin == pytest.approx(loop.params.position_phase_margin_deg, abs=5.0)
 
 
 def test_impossible_designs_are_refused() -> None:
@@ -77,3 +83,25 @@ def test_impossible_designs_are_refused() -> None:
         design_lead(m, bandwidth=2500.0, phase_margin_deg=89.0)
     with pytest.raises(ControlError, match="position_bandwidth"):
         design_lead(m, bandwidth=-1.0, phase_margin_deg=60.0)
+
+
+def test_the_load_inertia_is_the_largest_diagonal_of_the_mass_matrix() -> None:
+    """rig.yaml's position_load_inertia is, to 3 %, the largest M(q)_jj over Table C4's
+    joint ranges (20000 uniform samples; it must not be below it, else some pose would get
+    a c(s) with too little gain for the link it carries)."""
+    model = ExoModel(RIG)
+    rng = np.random.default_rng(0)
+    qs = model.q_min + (model.q_max - model.q_min) * rng.random((20000, 4))
+    largest = np.max([np.diag(model.mass_matrix(q)) for q in qs], axis=0)
+    np.testing.assert_allclose(LOAD, largest, rtol=0.03)
+    assert np.all(np.asarray(LOAD) >= 0.99 * largest)
+
+
+def test_a_load_inertia_per_drive_is_required() -> None:
+    with pytest.raises(ControlError, match="one per drive"):
+        CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, position_load_inertia=(1.0,)),
+                    t_s=RIG.t_s)
+    with pytest.raises(ControlError, match=">= 0"):
+        CurrentLoopParams.from_rig(RIG, position_load_inertia=(1.0, -1.0, 0.0, 0.0))
+    with pytest.raises(ControlError, match="one number per drive"):
+        CurrentLoopParams.from_rig(RIG, position_load_inertia=1.0)

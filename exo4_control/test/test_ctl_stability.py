@@ -9,11 +9,18 @@ Per joint the closed loop of Fig. 5 (no saturation) is assembled in state space 
 - the discrete filters the CurrentLoop actually runs (`discrete_filters`): c(z), the
   DOB's Q_o G_T^-1 (Tustin) and Q_o (ZOH) in its feedback form.
 
-The load torque is an external input here (a torque source on the output shaft), so
-the DLTC is a pure feed-forward and adds no closed-loop pole (its own poles are
-checked).  That is the drive-level claim only: on the rigid arm the sensed tau_L holds
-the link's inertial torque, the DLTC then closes a loop through it, and at t_s = 1 ms
-that loop is unstable (exo4_sim/test/test_joint_loop_rate.py, README "Status").
+Two cases:
+
+- The drive alone, with c(s) designed on it (the paper's design, Sec. 4.3.2,
+  `position_load_inertia` 0).  The load torque is an external input (a torque source on
+  the output shaft), so the DLTC is a pure feed-forward and adds no closed-loop pole
+  (its own poles are checked).
+- The drive with a link rigidly on its shaft (`link_inertia`), the case of the arm:
+  the sensed tau_L then holds the link's inertial torque, tau_L = J_L dq', and the
+  DLTC (or SLTC) closes a loop through it.  With rig.yaml's design (c(s) for the drive
+  plus the link, the DLTC cut-off low) that loop is stable; with the paper's design at
+  t_s = 1 ms it is not, nor is the SLTC with either (README "Status").
+
 A cross-check simulates the real CurrentLoop against the
 same discrete plant and compares with the state-space model, so the poles belong to
 the code that runs.
@@ -47,18 +54,26 @@ def _ss(tf: TransferFunction) -> tuple[np.ndarray, ...]:
     return A, B, C, D
 
 
-def _plant(joint: int, inertia_error: float) -> tuple[np.ndarray, ...]:
-    A, B_i, B_L = continuous_model(RIG.drives[joint], inertia_error=inertia_error)
+def _plant(joint: int, inertia_error: float,
+           link_inertia: float = 0.0) -> tuple[np.ndarray, ...]:
+    """(Ad, Bd_i, Bd_L, C_L): the discrete plant and the sensed torque tau_L = C_L x of the
+    link on the shaft (J_L times the output acceleration, at the sampling instant)."""
+    A, B_i, B_L = continuous_model(RIG.drives[joint], inertia_error=inertia_error,
+                                   link_inertia=link_inertia)
     B = np.column_stack([B_i, B_L])
     Ad, Bd, _, _, _ = signal.cont2discrete((A, B, np.eye(5), np.zeros((5, 2))), T_S)
-    return Ad, Bd[:, :1], Bd[:, 1:]
+    C_L = (link_inertia / RIG.drives[joint].eta) * A[3:4, :]
+    return Ad, Bd[:, :1], Bd[:, 1:], C_L
 
 
 def closed_loop(loop: CurrentLoop, joint: int, *, inertia_error: float = 0.0,
-                mode: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(A_cl, B_d, C_theta) of one joint: x+ = A_cl x + B_d tau_L(unmeasured), theta = C x."""
+                mode: str | None = None,
+                link_inertia: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A_cl, B_d, C_theta) of one joint: x+ = A_cl x + B_d tau_L(unmeasured), theta = C x.
+
+    With a link on the shaft the compensator's input is the sensed tau_L = C_L x."""
     mode = loop.mode if mode is None else mode
-    Ap, Bp, BL = _plant(joint, inertia_error)
+    Ap, Bp, BL, C_L = _plant(joint, inertia_error, link_inertia)
     C_th = np.zeros((1, 5))
     C_th[0, 4] = 1.0
     C_w = np.zeros((1, 5))
@@ -69,10 +84,18 @@ def closed_loop(loop: CurrentLoop, joint: int, *, inertia_error: float = 0.0,
     Az, Bz, Cz, Dz = _ss(f["q_o"])
     assert np.all(Dz == 0)
     hk = loop.models[joint].sltc_gain
-    n_p, n_c, n_g, n_z = 5, Ac.shape[0], Ag.shape[0], Az.shape[0]
-    n = n_p + n_c + n_g + n_z
+    eta = loop.models[joint].eta
+    if mode == "dob_dltc":
+        An, Bn, Cn, Dn = _ss(f["N_Dc_f"])
+    else:   # sltc: the static h_c/k_t; none: nothing
+        gain = hk if mode == "sltc" else 0.0
+        An, Bn, Cn, Dn = (np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
+                          np.array([[gain]]))
+    n_p, n_c, n_g, n_z, n_n = 5, Ac.shape[0], Ag.shape[0], Az.shape[0], An.shape[0]
+    n = n_p + n_c + n_g + n_z + n_n
     sp, sc = slice(0, n_p), slice(n_p, n_p + n_c)
-    sg, sz = slice(n_p + n_c, n_p + n_c + n_g), slice(n_p + n_c + n_g, n)
+    sg, sz = slice(n_p + n_c, n_p + n_c + n_g), slice(n_p + n_c + n_g, n - n_n)
+    sn = slice(n - n_n, n)
     # tau_e = tau_r - (g - qz) as a row over the closed-loop state (q_r = 0: e_m = -theta).
     K = np.zeros((1, n))
     K[:, sp] = -Dc @ C_th
@@ -81,9 +104,15 @@ def closed_loop(loop: CurrentLoop, joint: int, *, inertia_error: float = 0.0,
         K[:, sp] -= Dg @ C_w
         K[:, sg] = -Cg
         K[:, sz] = Cz
+    # The compensator's current i_L = N(z) tau_L/eta, fed by the sensed link torque.
+    L = np.zeros((1, n))
+    L[:, sp] = Dn @ C_L / eta
+    L[:, sn] = Cn
     A = np.zeros((n, n))
-    A[sp, :] = hk * Bp @ K
+    A[sp, :] = Bp @ (hk * K + L)
     A[sp, sp] += Ap
+    A[sn, sp] = Bn @ C_L / eta
+    A[sn, sn] = An
     A[sc, sp] = -Bc @ C_th
     A[sc, sc] = Ac
     A[sg, sp] = Bg @ C_w
@@ -103,13 +132,20 @@ def spectral_radius(loop: CurrentLoop, joint: int, **kw: object) -> float:
 
 
 def _loop(**overrides: object) -> CurrentLoop:
-    return CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, **overrides), t_s=T_S)
+    """rig.yaml's loop with c(s) designed on the drive alone (unless overridden)."""
+    values: dict[str, object] = {"position_load_inertia": ()}
+    values.update(overrides)
+    return CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, **values), t_s=T_S)
+
+
+LOAD = RIG.current_loop.position_load_inertia     # kg m^2, what rig.yaml designs c(s) for
 
 
 @pytest.mark.parametrize("mode", ["dob_dltc", "sltc", "none"])
 @pytest.mark.parametrize("inertia_error", [-0.2, 0.0, 0.2])
 def test_configured_loops_are_stable(mode: str, inertia_error: float) -> None:
-    """All closed-loop poles inside the unit circle for rig.yaml's parameters."""
+    """All closed-loop poles inside the unit circle for rig.yaml's parameters, c(s) on
+    the drive alone."""
     loop = _loop(mode=mode)
     for joint in range(4):
         rho = spectral_radius(loop, joint, inertia_error=inertia_error)
@@ -150,7 +186,7 @@ def test_state_space_model_is_the_code_that_runs() -> None:
     loop = _loop()
     joint = 1
     A, B_d, C = closed_loop(loop, joint)
-    Ap, Bp, BL = _plant(joint, 0.0)
+    Ap, Bp, BL, _ = _plant(joint, 0.0)
     n, tau = 1500, 2.0
     x = np.zeros(A.shape[0])
     theta_ss = []
@@ -179,3 +215,37 @@ def test_the_analysis_detects_an_unstable_design(monkeypatch: pytest.MonkeyPatch
                         {k: (0.0, 1e9) for k in CurrentLoopParams.VALID})
     loop = _loop(position_bandwidth=1000.0, position_phase_margin_deg=30.0)
     assert spectral_radius(loop, 0) > 1.0
+
+
+@pytest.mark.parametrize("mode", ["dob_dltc", "none"])
+@pytest.mark.parametrize("share", [0.4, 1.0])
+def test_configured_design_is_stable_with_the_link_on_the_shaft(mode: str,
+                                                                 share: float) -> None:
+    """rig.yaml's design (c(s) for drive + position_load_inertia, omega_c 30 rad/s) with a
+    link of 0.4x and 1x that inertia on each shaft (M(q)'s diagonal ranges over about
+    0.4-1 of it on q1), +/-20 % drive inertia error: every pole inside the unit circle,
+    the DLTC closing its loop through the sensed link torque."""
+    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, mode=mode), t_s=T_S)
+    for joint in range(4):
+        for err in (-0.2, 0.0, 0.2):
+            rho = spectral_radius(loop, joint, inertia_error=err,
+                                  link_inertia=share * LOAD[joint])
+            assert rho < 1.0 - 1e-7, (joint, err, rho)
+
+
+def test_papers_design_is_unstable_with_the_link_on_the_shaft() -> None:
+    """The finding behind rig.yaml's design: c(s) on the drive alone (62.8 rad/s), the
+    DLTC at omega_c = 314 rad/s, q1 carrying its link (1.22 kg m^2 at mid-range): the DLTC
+    cancels the link's inertial torque ~5/omega_c late and the loop has a pole outside
+    the unit circle.  The same link with rig.yaml's design is stable (above)."""
+    loop = _loop(omega_c=314.16, position_bandwidth=62.8)
+    assert spectral_radius(loop, 0, link_inertia=1.22) > 1.0
+
+
+@pytest.mark.parametrize("load_inertia", [(), tuple(LOAD)])
+def test_sltc_is_unstable_with_the_link_on_the_shaft(load_inertia: tuple[float, ...]) -> None:
+    """The static compensator feeds the link's inertial torque back one sample late, at
+    full gain: with q1's link on the shaft the loop is unstable whether c(s) is designed
+    on the drive alone or on drive + link (Fig. 11's SLTC, README "Status")."""
+    loop = _loop(mode="sltc", position_load_inertia=load_inertia)
+    assert spectral_radius(loop, 0, link_inertia=1.22) > 1.0

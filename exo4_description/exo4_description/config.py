@@ -207,6 +207,7 @@ class CurrentLoopDefaults:
     omega_oc_per_omega_n: float
     position_bandwidth: float
     position_phase_margin_deg: float
+    position_load_inertia: Vec   # (4,) kg m^2 at the output: the link inertia c(s) is designed for
 
     def __post_init__(self) -> None:
         if self.mode not in ("dob_dltc", "sltc", "none"):
@@ -425,7 +426,8 @@ def _parse(raw: Any, source: str) -> RigConfig:
         mode=c.text("mode"), omega_c=c.number("omega_c"),
         omega_oc_per_omega_n=c.number("omega_oc_per_omega_n"),
         position_bandwidth=c.number("position_bandwidth"),
-        position_phase_margin_deg=c.number("position_phase_margin_deg"))
+        position_phase_margin_deg=c.number("position_phase_margin_deg"),
+        position_load_inertia=c.positive("position_load_inertia", N_JOINTS, allow_zero=True))
     j = root.node("joint_loop")
     joint_loop = JointLoopDefaults(t_s=j.number("t_s"), omega_c=j.number("omega_c"))
     return RigConfig(
