@@ -3,17 +3,19 @@
 One graph run (module fixture): plant, drive_io, support_sensing, planner, current_loop
 and trial_recorder as separate processes on an isolated ROS domain (exo4_sim.bringup's
 SimGraph), the KUKA trial for DURATION s of plant time at k_s_la = 1245 N/m, seed 0,
-sensor noise on, the default plant mismatch.  The bag it records is then read with
+sensor noise on, the default plant mismatch, with the main job's current-loop design
+(`exo4-bringup demo`: rig.yaml current_loop.arm_design; with the defaults, the paper's
+design, the loop is unstable in this trial, README "Status").  The bag it records is then read with
 rosbags and checked three ways:
 
-1. closed loop: the lower-arm force stays under FORCE_BOUND (the ISO/TS 15066 protective
-   limit of rig.yaml, 160 N) with no stop, and x_hat_h_la follows the KUKA circle within
+1. closed loop: the lower-arm force stays under FORCE_BOUND (5 N; the protective stop is
+   at 160 N) with no stop, and x_hat_h_la follows the KUKA circle within
    CIRCLE_TOL once the ramp is over;
 2. the graph equals exo4_sim.experiments.closed_loop.ClosedLoop run in one process with
    the same trial, seed and parameters: q, dq, tau_L, both forces, i_r and the
-   planner's q_r agree within GRAPH_TOL = 1e-9 (float64 crosses CDR exactly; the
-   tolerance only allows for the 1e-16 relative difference between the stamp-based and
-   the float-time sample interval the two feed the velocity filter), the current loop's
+   planner's q_r agree within GRAPH_TOL = 1e-9 (float64 crosses CDR exactly, and both
+   take the sample interval from integer nanosecond stamps; measured: bit-identical over
+   the whole run), the current loop's
    own i_r within I_R_CMD_TOL = 1e-6 V (see there);
 3. the bag round-trips: every loop topic is there with exactly one message per lockstep
    sample (the count the plant reports; the two forces: the count support_sensing
@@ -48,7 +50,8 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(240)]
 DURATION = 4.0        # s of plant time: the 0.5 s rest, the 1 s ramp and 2.5 s of circle
 K_S_LA = 1245.0       # N/m
 SEED = 0
-FORCE_BOUND = 160.0   # N, rig.yaml supports.lower_arm.force_limit (ISO/TS 15066)
+ARM = dict(load_rig().current_loop.arm_design)
+FORCE_BOUND = 5.0     # N; the in-process runner peaks at ~0.5 N (README "Status"), the stop is 160
 CIRCLE_TOL = 0.010    # m, distance of x_hat_h_la to the KUKA circle after the ramp
 GRAPH_TOL = 1e-9      # graph vs in-process runner, absolute (rad, rad/s, Nm, N, V)
 # except the current loop's raw output: its DOB inverts the drive model (G_T^-1, a
@@ -87,7 +90,7 @@ def in_process_run() -> Recording:
                   perturbation=PlantPerturbation.default(), seed=SEED, noise=True)
     planner = Planner(ExoModel(RIG), PlannerParams.from_rig(RIG, k_hat_s_la=[K_S_LA] * 3),
                       t_s=RIG.t_s)
-    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
+    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, **ARM), t_s=RIG.t_s)
     return ClosedLoop(plant, planner, loop, DriverChain(RIG)).run(DURATION)
 
 
@@ -96,7 +99,8 @@ def graph_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     base = tmp_path_factory.mktemp("graph_lockstep")
     bag = base / "bag"
     opts = TrialOptions(label="kuka_lockstep", trial="kuka", duration=DURATION,
-                        k_s_la=K_S_LA, seed=SEED, noise=True, record=True, bag=bag)
+                        k_s_la=K_S_LA, design="arm", seed=SEED, noise=True, record=True,
+                        bag=bag)
     with SimGraph(sim_graph(opts), run_dir=base / "logs", namespace=NS) as graph:
         graph.wait_connected(90.0)
         graph.start_plant(20.0)
@@ -120,11 +124,6 @@ def runner() -> Recording:
     return in_process_run()
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "not the graph: the in-process runner (exo4_sim.experiments ClosedLoop, no ROS) fails the "
-    "same way - drive_io/DriverChain stop the drives at sample 442 (lower_arm_force 169 N > "
-    "160 N), |f_h_la| peaks at 283 N, the la_z force channel saturates (exo4_control / "
-    "plant tuning, reported)"))
 def test_closed_loop_kuka_force_bounded_and_estimate_follows_the_circle(
         graph_run: dict[str, Any]) -> None:
     """Over DDS in lockstep the trial runs to the end without a stop or a lockstep

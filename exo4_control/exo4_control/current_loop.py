@@ -142,7 +142,9 @@ class CurrentLoop:
         self.position = PositionController(self.models, bandwidth=params.position_bandwidth,
                                            phase_margin_deg=params.position_phase_margin_deg,
                                            t_s=self._t_s,
-                                           load_inertia=params.position_load_inertia or None)
+                                           load_inertia=(params.position_load_inertia
+                                                         if any(params.position_load_inertia)
+                                                         else None))     # all 0: drive alone
         # One bank for everything fed by measurements (N_Dc_f, c, Q_o G_T^-1), run in a
         # single DF2T step; the Q_o on the applied torque is the DOB's own strictly
         # proper bank, updated after the saturation.

@@ -31,16 +31,7 @@ from scipy.linalg import expm
 
 from exo4_description.config import DriveParams
 
-__all__ = ["TruePlant", "continuous_model", "DRIVE_ALONE", "PAPER_DRIVE_DESIGN"]
-
-# The drive-level tests run a drive alone, the load an external torque on its shaft, so
-# they design c(s) on the drive alone, as Sec. 4.3.2 does (rig.yaml designs it for the
-# drive plus the link it carries, `position_load_inertia`).
-DRIVE_ALONE: dict[str, object] = {"position_load_inertia": ()}
-# ... and, where a figure depends on them, with the cut-offs those tests were written for
-# (the DLTC at 50 Hz, c(s) at 10 Hz; rig.yaml's are chosen for the arm, README "Status").
-PAPER_DRIVE_DESIGN: dict[str, object] = {**DRIVE_ALONE, "omega_c": 314.16,
-                                         "position_bandwidth": 62.8}
+__all__ = ["TruePlant", "continuous_model"]
 
 Vec = NDArray[np.float64]
 

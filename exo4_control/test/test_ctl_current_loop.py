@@ -43,9 +43,7 @@ def test_start_and_restart_have_no_filter_transient(mode: str) -> None:
     for _ in range(2):
         loop.reset(q)
         out = np.array([loop.step(TAU_L, np.zeros(4), q_r, q) for _ in range(200)])
-        # rtol: the 6th-order N_Dc_f bank at omega_c = 30 rad/s has its poles at z = 0.97;
-        # its DC gain from the rounded DF2T coefficients is good to a few 1e-6.
-        np.testing.assert_allclose(out, np.broadcast_to(static, out.shape), rtol=1e-5,
+        np.testing.assert_allclose(out, np.broadcast_to(static, out.shape), rtol=1e-9,
                                    atol=1e-12)
         # Run it somewhere else for a while so the restart has stale state to forget.
         for _ in range(300):
@@ -59,10 +57,9 @@ def test_restart_with_tau_hold_starts_from_it_and_fades_to_the_measurement(mode:
     measured tau_L), i_r then moves monotonically to the law of the measured tau_L, with
     the fade's time constant mode_transfer_time (T): after T it has covered 1 - 1/e of the
     way (exactly for the SLTC; within 0.2 for the DOB-DLTC, whose N_Dc_f lags ~5/omega_c
-    = 16 ms behind it at omega_c = 314 rad/s, set here so that the fade and not the
-    filter is what is measured), after 10 T all of it; a non-finite
+    = 16 ms behind it), after 10 T all of it; a non-finite
     element of tau_hold leaves that joint on its measurement."""
-    loop = _loop(mode=mode, omega_c=314.16)
+    loop = _loop(mode=mode)
     q = np.array([1.0, 4.5, 0.5, 1.2])
     hold = np.array([5.0, 23.0, 2.0, math.nan])
     loop.reset(q, hold)
@@ -119,7 +116,7 @@ def test_without_transfer_time_a_mode_switch_steps() -> None:
         last = loop.step(TAU_L, np.zeros(4), q, q)
     loop.set_mode("none")
     first = loop.step(TAU_L, np.zeros(4), q, q)
-    np.testing.assert_allclose(last, HK * TAU_L / ETA, rtol=1e-5)   # N_Dc_f(z)'s DC, above
+    np.testing.assert_allclose(last, HK * TAU_L / ETA, rtol=1e-9)
     np.testing.assert_allclose(first, 0.0, atol=1e-12)
 
 
@@ -177,14 +174,11 @@ def test_the_filters_that_run_are_the_ones_reported() -> None:
         got.append(dltc.i_dltc)
     got_arr = np.array(got)
     for j in range(4):
-        f = dltc.discrete_filters(j)["N_Dc_f"]
-        b, a = f.z_inverse_coefficients()
-        zi = signal.lfiltic(b, a, [f.dc_gain * tau[0, j] / ETA[j]] * len(a),
+        b, a = dltc.discrete_filters(j)["N_Dc_f"].z_inverse_coefficients()
+        zi = signal.lfiltic(b, a, [HK[j] * tau[0, j] / ETA[j]] * len(a),
                             [tau[0, j] / ETA[j]] * len(b))
         ref, _ = signal.lfilter(b, a, tau[:, j] / ETA[j], zi=zi)
-        # 1 uV: the 6th-order direct form at omega_c = 30 rad/s (poles at z = 0.97) amplifies
-        # the two realisations' different rounding to ~1e-7 V.
-        np.testing.assert_allclose(got_arr[:, j], ref, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(got_arr[:, j], ref, rtol=1e-8, atol=1e-10)
 
 
 @pytest.mark.parametrize(("field", "value", "message"), [

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from control_testplant import PAPER_DRIVE_DESIGN
 from exo4_control.current_loop import CurrentLoop
 from exo4_control.params import CurrentLoopParams
 
@@ -69,11 +68,9 @@ def test_sltc_gain_is_the_dc_gain_of_the_dltc(joint: int) -> None:
     """h_c/k_t = N_Dc_f(0), continuous and discrete (and as the filter bank runs it)."""
     m = LOOP.models[joint]
     assert LOOP.transfer_functions(joint)["N_Dc_f"].dc_gain == pytest.approx(m.h_c / m.k_t)
-    # rel: the 6th-order N_Dc_f(z) at omega_c = 30 rad/s has its poles at z = 0.97, and
-    # its DC gain from the rounded coefficients is good to a few 1e-6.
     assert LOOP.discrete_filters(joint)["N_Dc_f"].dc_gain == pytest.approx(m.h_c / m.k_t,
-                                                                          rel=1e-5)
-    assert LOOP.dltc.bank.dc_gain[joint] == pytest.approx(m.h_c / m.k_t, rel=1e-5)
+                                                                          rel=1e-9)
+    assert LOOP.dltc.bank.dc_gain[joint] == pytest.approx(m.h_c / m.k_t, rel=1e-9)
 
 
 @pytest.mark.parametrize("joint", [0, 1])
@@ -81,17 +78,13 @@ def test_on_this_drive_q_dc_costs_more_than_n_dc_gains(joint: int) -> None:
     """A finding, not a wish: the cancellation residual of the load torque in the nominal
     model, |1 - g_A N / g_B| with N the compensator, over 0.1-1.6 Hz.  The current loop
     (~1 ms) is so fast that SLTC (N = h_c/k_t) leaves < 2 %, while q_Dc at omega_c = 50 Hz
-    (group delay ~5/omega_c = 16 ms) leaves up to ~16 % for the DLTC (= |1 - q_Dc|).
-    (rig.yaml's omega_c = 30 rad/s leaves more: it is meant to compensate only the slow
-    load, README "Status".)"""
-    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, **PAPER_DRIVE_DESIGN),
-                       t_s=RIG.t_s)
-    m = loop.models[joint]
+    (group delay ~5/omega_c = 16 ms) leaves up to ~16 % for the DLTC (= |1 - q_Dc|)."""
+    m = LOOP.models[joint]
     w = 2 * np.pi * np.array([0.1, 0.2, 0.4, 0.8, 1.6])
     plant = m.g_A().freqresp(w) / m.g_B().freqresp(w)
     sltc = np.abs(1 - plant * m.sltc_gain)
-    dltc = np.abs(1 - plant * loop.transfer_functions(joint)["N_Dc_f"].freqresp(w))
-    q = loop.transfer_functions(joint)["q_Dc"].freqresp(w)
+    dltc = np.abs(1 - plant * LOOP.transfer_functions(joint)["N_Dc_f"].freqresp(w))
+    q = LOOP.transfer_functions(joint)["q_Dc"].freqresp(w)
     np.testing.assert_allclose(dltc, np.abs(1 - q), rtol=1e-6)
     assert np.all(sltc < 0.02)
     assert np.all(dltc > sltc)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from control_testplant import DRIVE_ALONE, TruePlant
+from control_testplant import TruePlant
 from exo4_control.current_loop import CurrentLoop
 from exo4_control.dob import DisturbanceObserver, q_o
 from exo4_control.filterbank import FilterBank
@@ -19,9 +19,7 @@ T_S = RIG.t_s
 
 
 def _loop(**overrides: object) -> CurrentLoop:
-    """rig.yaml's loop, c(s) designed on the drive alone (the test plants are drives)."""
-    values = {**DRIVE_ALONE, **overrides}
-    return CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, **values), t_s=T_S)
+    return CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, **overrides), t_s=T_S)
 
 
 @pytest.mark.parametrize("w", [0.5, 3.0, 40.0])

@@ -16,7 +16,8 @@ from scipy import optimize, signal
 from exo4_description import load_rig
 
 RIG = load_rig()
-LOAD = RIG.current_loop.position_load_inertia
+ARM = dict(RIG.current_loop.arm_design)       # rig.yaml current_loop.arm_design
+LOAD = ARM["position_load_inertia"]
 
 
 def _margins(L, w_lo: float, w_hi: float) -> tuple[float, float]:
@@ -25,16 +26,19 @@ def _margins(L, w_lo: float, w_hi: float) -> tuple[float, float]:
     return w_gc, 180.0 + np.degrees(np.angle(L(w_gc)))
 
 
+@pytest.mark.parametrize("load", [(0.0,) * 4, LOAD], ids=["drive", "arm"])
 @pytest.mark.parametrize(("bandwidth", "pm"), [(62.8, 60.0), (20.0, 45.0), (150.0, 70.0)])
 @pytest.mark.parametrize("joint", [0, 1])
 def test_design_loop_has_the_requested_crossover_and_margin(joint: int, bandwidth: float,
-                                                            pm: float) -> None:
+                                                            pm: float,
+                                                            load: tuple[float, ...]) -> None:
     """L = c g_T g_zoh / s crosses 0 dB at position_bandwidth with the phase margin asked,
-    g_T of the design model (the drive carrying rig.yaml's position_load_inertia)."""
+    g_T of the design model (the drive, or the drive carrying the arm design's link)."""
     loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(
-        RIG, position_bandwidth=bandwidth, position_phase_margin_deg=pm), t_s=RIG.t_s)
+        RIG, position_bandwidth=bandwidth, position_phase_margin_deg=pm,
+        position_load_inertia=load), t_s=RIG.t_s)
     m = loop.position.design_models[joint]
-    assert m.j_n == pytest.approx(loop.models[joint].j_n + LOAD[joint] / m.eta**2)
+    assert m.j_n == pytest.approx(loop.models[joint].j_n + load[joint] / m.eta**2)
     L_tf = (loop.transfer_functions(joint)["c"] * m.g_T() * m.g_zoh()
             / TransferFunction([1.0, 0.0], [1.0]))
 
@@ -48,15 +52,19 @@ def test_design_loop_has_the_requested_crossover_and_margin(joint: int, bandwidt
     assert d.tau_1 == pytest.approx(m.tau_A)
 
 
+@pytest.mark.parametrize("design", ["paper", "arm"])
 @pytest.mark.parametrize("joint", [0, 1])
-def test_discrete_loop_on_the_true_drive_keeps_crossover_and_margin(joint: int) -> None:
+def test_discrete_loop_on_the_true_drive_keeps_crossover_and_margin(joint: int,
+                                                                    design: str) -> None:
     """With the ZOH-exact full drive (test plant) carrying the design's link inertia and
     the Tustin c(z) actually run, the crossover is within 5 % and the phase margin within
     5 deg of the design (the current loop's lag, ~0.6 ms, which the design neglects,
-    costs ~4 deg at 130 rad/s)."""
-    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
+    costs ~4 deg at the arm design's 130 rad/s)."""
+    overrides = ARM if design == "arm" else {}
+    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, **overrides), t_s=RIG.t_s)
     d = RIG.drives[joint]
-    A, B_i, _ = continuous_model(d, link_inertia=LOAD[joint])
+    link = LOAD[joint] if design == "arm" else 0.0
+    A, B_i, _ = continuous_model(d, link_inertia=link)
     C = np.zeros((1, 5))
     C[0, 4] = 1.0  # motor angle theta_m
     Ad, Bd, Cd, Dd, _ = signal.cont2discrete((A, B_i[:, None], C, np.zeros((1, 1))), RIG.t_s)
@@ -86,7 +94,7 @@ def test_impossible_designs_are_refused() -> None:
 
 
 def test_the_load_inertia_is_the_largest_diagonal_of_the_mass_matrix() -> None:
-    """rig.yaml's position_load_inertia is, to 3 %, the largest M(q)_jj over Table C4's
+    """The arm design's position_load_inertia is, to 3 %, the largest M(q)_jj over Table C4's
     joint ranges (20000 uniform samples; it must not be below it, else some pose would get
     a c(s) with too little gain for the link it carries)."""
     model = ExoModel(RIG)

@@ -9,10 +9,6 @@ Mismatch: the nominal model alone makes SLTC almost exact (the current loop, abo
 efficiency on the transmitted torque (0.72 / 0.75: the motor must supply
 tau_L/(eta * efficiency)) and 20 % more inertia than the nominal model.
 
-Design: c(s) on the drive alone, the DLTC at 50 Hz, c(s) at 10 Hz
-(`control_testplant.PAPER_DRIVE_DESIGN`): the paper's drive-level design, which the
-figures below are for; rig.yaml's choices are for the drive carrying the arm.
-
 Disturbance: a load torque on the output shaft, measured exactly by the torque sensor:
 a 2 Nm step, and 2 Nm sines at 0.1, 0.2, 0.4, 0.8 and 1.6 Hz; the reference q_r is
 held at 0.  Response: the output-angle deviation q (rad), as the RMS over 10 s after the
@@ -34,7 +30,7 @@ import functools
 
 import numpy as np
 import pytest
-from control_testplant import PAPER_DRIVE_DESIGN, TruePlant
+from control_testplant import TruePlant
 from exo4_control.current_loop import CurrentLoop
 from exo4_control.params import CurrentLoopParams
 
@@ -74,7 +70,7 @@ def simulate(mode: str, ratio: float | None = None, *,
     else:
         plant = TruePlant(drives, t_s=T_S, efficiency=[d.gear_efficiency for d in drives],
                           inertia_error=INERTIA_ERROR)
-    overrides: dict[str, object] = {**PAPER_DRIVE_DESIGN, "mode": mode}
+    overrides: dict[str, object] = {"mode": mode}
     if ratio is not None:
         overrides["omega_oc_per_omega_n"] = ratio
     loop = CurrentLoop(drives, CurrentLoopParams.from_rig(RIG, **overrides), t_s=T_S)

@@ -11,15 +11,15 @@ Per joint the closed loop of Fig. 5 (no saturation) is assembled in state space 
 
 Two cases:
 
-- The drive alone, with c(s) designed on it (the paper's design, Sec. 4.3.2,
-  `position_load_inertia` 0).  The load torque is an external input (a torque source on
+- The drive alone, with rig.yaml's defaults (c(s) designed on the drive alone, the
+  paper's design, Sec. 4.3.2).  The load torque is an external input (a torque source on
   the output shaft), so the DLTC is a pure feed-forward and adds no closed-loop pole
   (its own poles are checked).
 - The drive with a link rigidly on its shaft (`link_inertia`), the case of the arm:
   the sensed tau_L then holds the link's inertial torque, tau_L = J_L dq', and the
-  DLTC (or SLTC) closes a loop through it.  With rig.yaml's design (c(s) for the drive
-  plus the link, the DLTC cut-off low) that loop is stable; with the paper's design at
-  t_s = 1 ms it is not, nor is the SLTC with either (README "Status").
+  DLTC (or SLTC) closes a loop through it.  With rig.yaml's arm_design (c(s) for the
+  drive plus the link, the DLTC cut-off low) that loop is stable; with the defaults (the
+  paper's design) at t_s = 1 ms it is not, nor is the SLTC with either (README "Status").
 
 A cross-check simulates the real CurrentLoop against the
 same discrete plant and compares with the state-space model, so the poles belong to
@@ -132,20 +132,17 @@ def spectral_radius(loop: CurrentLoop, joint: int, **kw: object) -> float:
 
 
 def _loop(**overrides: object) -> CurrentLoop:
-    """rig.yaml's loop with c(s) designed on the drive alone (unless overridden)."""
-    values: dict[str, object] = {"position_load_inertia": ()}
-    values.update(overrides)
-    return CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, **values), t_s=T_S)
+    return CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, **overrides), t_s=T_S)
 
 
-LOAD = RIG.current_loop.position_load_inertia     # kg m^2, what rig.yaml designs c(s) for
+ARM = dict(RIG.current_loop.arm_design)           # rig.yaml current_loop.arm_design
+LOAD = ARM["position_load_inertia"]               # kg m^2, the link it designs c(s) for
 
 
 @pytest.mark.parametrize("mode", ["dob_dltc", "sltc", "none"])
 @pytest.mark.parametrize("inertia_error", [-0.2, 0.0, 0.2])
 def test_configured_loops_are_stable(mode: str, inertia_error: float) -> None:
-    """All closed-loop poles inside the unit circle for rig.yaml's parameters, c(s) on
-    the drive alone."""
+    """All closed-loop poles inside the unit circle for rig.yaml's parameters."""
     loop = _loop(mode=mode)
     for joint in range(4):
         rho = spectral_radius(loop, joint, inertia_error=inertia_error)
@@ -221,11 +218,11 @@ def test_the_analysis_detects_an_unstable_design(monkeypatch: pytest.MonkeyPatch
 @pytest.mark.parametrize("share", [0.4, 1.0])
 def test_configured_design_is_stable_with_the_link_on_the_shaft(mode: str,
                                                                  share: float) -> None:
-    """rig.yaml's design (c(s) for drive + position_load_inertia, omega_c 30 rad/s) with a
+    """The arm design (c(s) for drive + position_load_inertia, omega_c 30 rad/s) with a
     link of 0.4x and 1x that inertia on each shaft (M(q)'s diagonal ranges over about
     0.4-1 of it on q1), +/-20 % drive inertia error: every pole inside the unit circle,
     the DLTC closing its loop through the sensed link torque."""
-    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, mode=mode), t_s=T_S)
+    loop = _loop(mode=mode, **ARM)
     for joint in range(4):
         for err in (-0.2, 0.0, 0.2):
             rho = spectral_radius(loop, joint, inertia_error=err,
@@ -234,15 +231,16 @@ def test_configured_design_is_stable_with_the_link_on_the_shaft(mode: str,
 
 
 def test_papers_design_is_unstable_with_the_link_on_the_shaft() -> None:
-    """The finding behind rig.yaml's design: c(s) on the drive alone (62.8 rad/s), the
-    DLTC at omega_c = 314 rad/s, q1 carrying its link (1.22 kg m^2 at mid-range): the DLTC
-    cancels the link's inertial torque ~5/omega_c late and the loop has a pole outside
-    the unit circle.  The same link with rig.yaml's design is stable (above)."""
-    loop = _loop(omega_c=314.16, position_bandwidth=62.8)
+    """The finding behind the arm design: rig.yaml's defaults (the paper's design: c(s) on
+    the drive alone at 62.8 rad/s, the DLTC at omega_c = 314 rad/s), q1 carrying its link
+    (1.22 kg m^2 at mid-range): the DLTC cancels the link's inertial torque ~5/omega_c
+    late and the loop has a pole outside the unit circle.  The same link with the arm
+    design is stable (above)."""
+    loop = _loop()
     assert spectral_radius(loop, 0, link_inertia=1.22) > 1.0
 
 
-@pytest.mark.parametrize("load_inertia", [(), tuple(LOAD)])
+@pytest.mark.parametrize("load_inertia", [(), tuple(LOAD)], ids=["paper", "arm"])
 def test_sltc_is_unstable_with_the_link_on_the_shaft(load_inertia: tuple[float, ...]) -> None:
     """The static compensator feeds the link's inertial torque back one sample late, at
     full gain: with q1's link on the shaft the loop is unstable whether c(s) is designed

@@ -167,23 +167,31 @@ planner:
   jacobian_damping: 0.01       # m, damped least squares lambda for J_v_la^+. ASSUMPTION
 current_loop:
   mode: dob_dltc               # dob_dltc | sltc | none [paper Sec. 5, Fig. 11]
-  omega_c: 30.0                # rad/s DLTC filter cut-off of eq. (13). ASSUMPTION, MEASURED: the
-                               # filter's lag (~5/omega_c) must keep the DLTC out of the position
-                               # loop's crossover, where it would cancel the link's own inertial
-                               # torque too late (negative damping); 20-30 rad/s keeps the KUKA
-                               # trial in travel, 50 does not at m_vd 0.5 kg / 620 N/m, 314 never
-                               # (README "Status"). It compensates gravity and the slow load.
+  omega_c: 314.16              # rad/s (50 Hz) DLTC filter cut-off of eq. (13). ASSUMPTION:
+                               # a decade under the 500 Hz Nyquist rate at t_s = 1 ms
   omega_oc_per_omega_n: 0.2    # omega_oc = 0.2 omega_n [paper Sec. 4.3.1]
-  position_bandwidth: 130.0    # rad/s crossover of c(s) eq. (18). ASSUMPTION, MEASURED: above the
-                               # 116 rad/s the impedance law needs at m_vd 0.5 kg, 1245 N/m
-                               # (exo4_control.min_joint_bandwidth); at 62.8 that trial is unstable
+  position_bandwidth: 62.8     # rad/s (10 Hz) crossover of c(s) eq. (18). ASSUMPTION
   position_phase_margin_deg: 60.0   # deg phase margin of c(s). ASSUMPTION
-  position_load_inertia: [1.38, 1.09, 0.52, 0.056]   # kg m^2 at the output: the link inertia
-                               # c(s) is designed for, added to the drive's (Sec. 4.3.2 designs on
-                               # the drive alone, g_f = g_T/s; 0 restores that). ASSUMPTION: the
-                               # largest diagonal of M(q) over Table C4's ranges (sampled; checked
-                               # by exo4_control/test/test_ctl_position_control.py). With the drive
-                               # alone the loop is unstable at t_s = 1 ms (README "Status").
+  position_load_inertia: [0.0, 0.0, 0.0, 0.0]   # kg m^2 at the output, the link inertia c(s)
+                               # is designed for on top of the drive's: none, as in Sec. 4.3.2
+                               # (c(s) designed on g_f = g_T/s)
+  # The defaults above are the paper's design; on this rig model at t_s = 1 ms its KUKA
+  # closed loop is unstable (README "Status").  `arm_design` (overrides of the keys above)
+  # is stable in the KUKA trial at the paper's settings, MEASURED, but after a stop its
+  # re-enable jolts the arm (joint_torque trips), so it is not yet the default: the
+  # fault-injection suite (test/test_faults_graph.py) verifies the defaults only.
+  # `exo4-experiment --design arm` and `exo4-bringup demo` (by default) use it.
+  arm_design:
+    omega_c: 30.0              # rad/s: the DLTC compensates gravity and the slow load only;
+                               # its lag (~5/omega_c) must keep it out of the position loop's
+                               # crossover, where it would cancel the link's own inertial
+                               # torque too late (negative damping). 20-30 keep the KUKA trial
+                               # in travel, 50 not at m_vd 0.5 kg / 620 N/m. ASSUMPTION, MEASURED
+    position_bandwidth: 130.0  # rad/s: above the 116 rad/s the impedance law needs at m_vd
+                               # 0.5 kg, 1245 N/m (exo4_control.min_joint_bandwidth). MEASURED
+    position_load_inertia: [1.38, 1.09, 0.52, 0.056]   # kg m^2: the largest diagonal of M(q)
+                               # over Table C4's ranges (sampled; checked by
+                               # exo4_control/test/test_ctl_position_control.py). ASSUMPTION
 
 # The joint-level loop (plant sampling, drivers, current loop) at a real-time target's rate,
 # the planner staying at control.t_s: a study option of the in-process experiment runner

@@ -208,6 +208,8 @@ class CurrentLoopDefaults:
     position_bandwidth: float
     position_phase_margin_deg: float
     position_load_inertia: Vec   # (4,) kg m^2 at the output: the link inertia c(s) is designed for
+    # (name, value) overrides of the keys above: the design for the arm (rig.yaml comment)
+    arm_design: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         if self.mode not in ("dob_dltc", "sltc", "none"):
@@ -344,6 +346,14 @@ class _Node:
             raise ConfigError(f"{self.where or 'rig'}: unknown key(s) {unknown}")
 
 
+def _arm_design(a: _Node) -> tuple[tuple[str, Any], ...]:
+    a.only({"omega_c", "position_bandwidth", "position_load_inertia"})
+    return (("omega_c", a.number("omega_c")),
+            ("position_bandwidth", a.number("position_bandwidth")),
+            ("position_load_inertia",
+             tuple(a.positive("position_load_inertia", N_JOINTS, allow_zero=True).tolist())))
+
+
 _DRIVE_KEYS = tuple(f for f in DriveParams.__dataclass_fields__ if f != "eta")
 
 
@@ -427,7 +437,8 @@ def _parse(raw: Any, source: str) -> RigConfig:
         omega_oc_per_omega_n=c.number("omega_oc_per_omega_n"),
         position_bandwidth=c.number("position_bandwidth"),
         position_phase_margin_deg=c.number("position_phase_margin_deg"),
-        position_load_inertia=c.positive("position_load_inertia", N_JOINTS, allow_zero=True))
+        position_load_inertia=c.positive("position_load_inertia", N_JOINTS, allow_zero=True),
+        arm_design=_arm_design(c.node("arm_design")))
     j = root.node("joint_loop")
     joint_loop = JointLoopDefaults(t_s=j.number("t_s"), omega_c=j.number("omega_c"))
     return RigConfig(

@@ -52,6 +52,7 @@ from exo4_description.errors import Exo4Error
 from exo4_description.topics import DEFAULT_NAMESPACE
 
 from exo4_description import topics
+from exo4_description.config import load_rig
 
 from .errors import SimError
 from .plant_node import DEFAULT_BARRIER
@@ -164,6 +165,7 @@ class TrialOptions:
     k_hat_s_la: float | None = None         # N/m, the planner's estimate; None = k_s_la
     m_vd: float | None = None               # kg, None = rig.yaml (b_vd follows the ratio)
     compensator: str | None = None          # dob_dltc | sltc | none; None = rig.yaml
+    design: str = "paper"                   # paper (rig.yaml defaults) | arm (arm_design)
     seed: int = 0
     noise: bool = True
     perturbation: str = "default"
@@ -179,6 +181,8 @@ class TrialOptions:
             raise BringupError(f"k_s_la: expected > 0 N/m, got {self.k_s_la}")
         if self.record and self.bag is None:
             raise BringupError("record: a bag path is needed")
+        if self.design not in ("paper", "arm"):
+            raise BringupError(f"design: expected paper or arm, got {self.design!r}")
 
     @property
     def lockstep(self) -> bool:
@@ -204,6 +208,7 @@ class TrialOptions:
                 "compensator": (rig.current_loop.mode if self.compensator is None
                                 else self.compensator),
                 "trial_type": {"kuka": "kuka_circle"}.get(self.trial, self.trial),
+                "design": self.design,
                 "seed": self.seed, "label": self.label, "mode": self.mode,
                 "kuka_turns": self.kuka_turns, "noise": self.noise,
                 "perturbation": self.perturbation}
@@ -240,6 +245,9 @@ def sim_graph(opts: TrialOptions, *,
     if opts.m_vd is not None:
         planner_params["m_vd"] = [float(opts.m_vd)] * 3
     loop_params: dict[str, Any] = dict(clock)
+    if opts.design == "arm":      # rig.yaml current_loop.arm_design as node parameters
+        loop_params.update({name: list(v) if isinstance(v, tuple) else v
+                            for name, v in load_rig().current_loop.arm_design})
     if opts.compensator is not None:
         loop_params["mode"] = opts.compensator
     barrier = DEFAULT_BARRIER if opts.lockstep else ()
@@ -882,6 +890,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="N/m the planner's stiffness estimate, if not k_s_la")
     run.add_argument("--m-vd", type=float, default=None, help="kg desired mass (b = 40 m)")
     run.add_argument("--compensator", choices=("dob_dltc", "sltc", "none"), default=None)
+    run.add_argument("--design", choices=("paper", "arm"), default="paper",
+                     help="current-loop design: rig.yaml's defaults (the paper's) or its "
+                          "current_loop.arm_design (README \"Status\")")
     run.add_argument("--record", action="store_true",
                      help="record a bag with trial_recorder (into the run folder)")
     run.add_argument("--param", action="append", default=[], metavar="NODE:NAME=VALUE",
@@ -893,6 +904,10 @@ def build_parser() -> argparse.ArgumentParser:
                       help="revolutions of the circle per trial")
     demo.add_argument("--stiffness", type=float, nargs="+", default=list(DEMO_STIFFNESS),
                       help="N/m values of k_s_la; the first is the reference")
+    demo.add_argument("--design", choices=("paper", "arm"), default="arm",
+                      help="current-loop design (default arm: rig.yaml current_loop."
+                           "arm_design, stable in this trial; paper: rig.yaml's defaults, "
+                           "unstable here, README \"Status\")")
     return parser
 
 
@@ -913,7 +928,8 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     opts = TrialOptions(
         label=ns.trial, mode=ns.mode, trial=ns.trial, duration=ns.duration,
         kuka_turns=ns.turns, k_s_la=ns.k_s_la, k_hat_s_la=ns.k_hat_s_la, m_vd=ns.m_vd,
-        compensator=ns.compensator, seed=ns.seed, noise=not ns.no_noise, record=ns.record,
+        compensator=ns.compensator, design=ns.design, seed=ns.seed, noise=not ns.no_noise,
+        record=ns.record,
         bag=out / "bag" if ns.record else None, extra=_parse_extra(ns.param))
     result = run_trial(opts, out / "logs", namespace=ns.namespace, domain_id=ns.domain_id,
                        startup_timeout=ns.startup_timeout, quiet=ns.quiet)
@@ -930,9 +946,10 @@ def _cmd_demo(ns: argparse.Namespace) -> int:
     for i, k in enumerate(stiffness):
         label = f"kuka_k{k:g}"
         print(f"== exo4 demo {i + 1}/{len(stiffness)}: KUKA trial, {ns.turns:g} turns, "
-              f"k_s_la = K_hat_s_la = {k:g} N/m, lockstep", file=sys.stderr, flush=True)
+              f"k_s_la = K_hat_s_la = {k:g} N/m, {ns.design} design, lockstep",
+              file=sys.stderr, flush=True)
         opts = TrialOptions(label=label, trial="kuka", kuka_turns=ns.turns, k_s_la=k,
-                            seed=ns.seed, noise=not ns.no_noise, record=True,
+                            design=ns.design, seed=ns.seed, noise=not ns.no_noise, record=True,
                             bag=out / "bags" / label)
         (out / "bags").mkdir(exist_ok=True)
         results.append(run_trial(opts, out / "logs" / label, namespace=ns.namespace,

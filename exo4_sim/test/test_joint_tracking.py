@@ -3,26 +3,25 @@
 The position form of the impedance law (Sec. 4.3, q_r = double integral of ddq_r) assumes
 that the joint position loop (c(s) of eq. 18 around the load-torque-compensated drive)
 makes q follow q_r.  Here the planner is replaced by a fixed reference plus a small sine
-on q2 (5 mrad at 10 rad/s, well inside c(s)'s 62.8 rad/s crossover), the arm held at the
+on q2 (5 mrad at 10 rad/s, well inside c(s)'s 130 rad/s crossover), the arm held at the
 KUKA trial's start pose with both supports on the still human, 1 ms, no supervision.
 
-- With the plant's gear loss removed (gear_efficiency = 1 in the plant only; the
-  controller's nominal model is unchanged) q2 follows: measured |q/q_r| 0.98 (SLTC) and
-  1.09 (DOB-DLTC), 7 and 3 deg of lag.  The loop design is right for a load the torque
-  sensor sees.
-- With the configured gear (efficiency 0.72, modelled in exo4_sim.drives as a Coulomb
-  loss proportional to the transmitted torque) q2 sticks: |q/q_r| 0.03 (strict xfail).
-  The loss while the gear carries the arm's weight (about 0.28 x 23 Nm on q2) is inside
-  the drive, ahead of the output-side torque sensor, so neither the DLTC nor the SLTC
-  compensates it; c(s)'s low-frequency stiffness k_d eta^2 is about 38 Nm/rad at the
-  output (its zero cancels the slow mechanical pole tau_A = 0.21 s), so breaking that
-  friction away takes ~0.17 rad of error; the DOB, at omega_oc = 0.2 omega_n = 0.94 rad/s
-  for q2, is far too slow to act at 10 rad/s.
+Measured with rig.yaml's current_loop.arm_design (c(s) for drive + link, DLTC at
+30 rad/s), |q/q_r| and lag at 10 rad/s:
 
-Not a cure: with the gear loss removed the whole KUKA loop is worse (measured, m_vd
-0.5-5 kg, k_s_la 620-1245 N/m: i_r saturated 85-92 % of the time in every mode), so the
-friction is not what destabilises it; it is what keeps the joints from following the
-planner's reference at small amplitudes.
+  mode       no gear loss      configured gear (efficiency 0.72-0.75)
+  sltc       0.98, -2 deg      0.67, 12 deg
+  dob_dltc   1.03,  3 deg      0.45,  5 deg   (strict xfail below: asks > 0.5)
+  none       0.98, -5 deg      0.88, -3 deg
+
+The gear's loss (a Coulomb loss proportional to the transmitted torque, exo4_sim.drives)
+is ahead of the output-side torque sensor, so no compensator sees it; while q2 carries
+the arm's weight (~23 Nm) it brakes the joint, and the DOB (omega_oc = 0.2 omega_n =
+0.94 rad/s on q2) is far too slow to act at 10 rad/s.  With c(s) designed for the drive
+alone (the paper's g_f, rig.yaml's defaults) q2 sticks completely (0.03, both compensated
+modes); designed for the link it carries,
+c(s) is ~30 times stiffer and q2 half follows.  Compensating the gear loss would need a
+model of it (not in the paper).
 """
 
 from __future__ import annotations
@@ -34,7 +33,7 @@ import numpy as np
 import pytest
 from exo4_sim.experiments import RunSpec
 from exo4_sim.experiments.reference import ReferenceOutput
-from exo4_sim.experiments.runs import build_loop, fit_fundamental
+from exo4_sim.experiments.runs import build_loop, design_overrides, fit_fundamental
 
 from exo4_description.config import load_rig
 from exo4_sim import Plant, PlantPerturbation
@@ -73,7 +72,7 @@ def tracking(mode: str, gear_efficiency: float | None) -> complex:
     """q/q_r of JOINT at OMEGA (least-squares fundamental with offset and drift)."""
     spec = RunSpec(kind="kuka", mode=mode, m_vd=1.0, k_s_la=620.0, k_s_ua=312.0,
                    duration=SETTLE + PERIODS * 2 * math.pi / OMEGA, t_start=100.0,
-                   supervise=False)
+                   supervise=False, current_loop=design_overrides("arm"))
     loop, trial, duration = build_loop(spec)
     if gear_efficiency is not None:
         rig = dataclasses.replace(RIG, drives=tuple(
@@ -95,14 +94,13 @@ def tracking(mode: str, gear_efficiency: float | None) -> complex:
 def test_without_the_gear_loss_the_joint_follows_its_reference(mode: str) -> None:
     g = tracking(mode, gear_efficiency=1.0)
     lag = -math.degrees(math.atan2(g.imag, g.real))
-    assert 0.85 < abs(g) < 1.15 and 0 <= lag < 20, (abs(g), lag)
+    assert 0.85 < abs(g) < 1.15 and -10 < lag < 20, (abs(g), lag)
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "physics: the gear's torque-proportional loss (efficiency 0.72) holds q2 while it "
-    "carries the arm: |q/q_r| = 0.03 at 10 rad/s (measured, SLTC and DOB-DLTC alike); "
-    "the torque sensor is behind it, c(s)'s DC stiffness is ~38 Nm/rad, the DOB too "
-    "slow (module docstring)"))
+    "physics: the gear's torque-proportional loss (efficiency 0.75 on q2) brakes q2 while "
+    "it carries the arm: |q/q_r| = 0.45 at 10 rad/s in DOB-DLTC (measured; SLTC 0.67, "
+    "none 0.88); the torque sensor is behind it and the DOB is too slow (module docstring)"))
 def test_with_the_configured_gear_the_joint_follows_its_reference() -> None:
     g = tracking("dob_dltc", gear_efficiency=None)
     assert abs(g) > 0.5, abs(g)

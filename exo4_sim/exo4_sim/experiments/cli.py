@@ -28,7 +28,7 @@ from ..errors import SimError
 from .catalogue import EXPERIMENTS, NAMES, Options, Report
 from .errors import ExperimentError
 from .results import results_dir, software_versions, write_csv, write_json
-from .runs import nominal_rig
+from .runs import design_overrides, nominal_rig
 from .sweep import default_jobs, run_specs
 
 __all__ = ["main", "run_experiments", "format_table", "parse_overrides"]
@@ -132,6 +132,11 @@ def _parser() -> argparse.ArgumentParser:
                    help="PlannerParams overrides (not m_vd, b_vd, k_hat_s_la, k_f)")
     p.add_argument("--current-loop", nargs="*", default=[], metavar="NAME=VALUE",
                    help="CurrentLoopParams overrides, e.g. omega_c=1000")
+    p.add_argument("--design", choices=("paper", "arm"), default="paper",
+                   help="current-loop design: paper = rig.yaml's defaults (c(s) on the drive "
+                        "alone; unstable in the KUKA trial at 1 ms), arm = rig.yaml "
+                        "current_loop.arm_design (c(s) for drive + link, DLTC at 30 rad/s); "
+                        "--current-loop overrides come on top")
     p.add_argument("--joint-loop", action="store_true",
                    help="run the joint-level loop at rig.yaml joint_loop.t_s (10 kHz) with "
                         "its omega_c, the planner at control.t_s, as a real-time target "
@@ -148,7 +153,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                           supervise=args.supervise, perturbation=args.perturbation,
                           mode=args.mode, step_joint=args.step_joint,
                           planner=parse_overrides(args.planner, "planner"),
-                          current_loop=parse_overrides(args.current_loop, "current-loop"),
+                          current_loop=(*design_overrides(args.design),
+                                        *parse_overrides(args.current_loop, "current-loop")),
                           joint_loop=args.joint_loop)
         out = results_dir(args.name, out=args.out, root=args.results_root)
     except SimError as exc:

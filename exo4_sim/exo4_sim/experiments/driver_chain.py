@@ -130,7 +130,7 @@ class DriverChain:
             s.channel_checks(("ua_x", "ua_y", "ua_z", "la_x", "la_y", "la_z")))
         self.trips: list[Trip] = []
         self._k = -1
-        self._t_prev: float | None = None
+        self._t_prev: int | None = None       # ns, the last sample's stamp
 
     def _force_params(self, name: str, support: SupportParams) -> ForceSensorParams:
         s = self.settings
@@ -160,8 +160,12 @@ class DriverChain:
               support_v: Vec) -> JointSample:
         """One raw sample at time t (s): drive_io's and support_sensing's raw-signal checks
         and conversions, then the supervisor's sample checks and the support-force stops."""
-        dt = None if self._t_prev is None else t - self._t_prev
-        self._t_prev = t
+        # As drive_io does, from integer nanosecond stamps: the same dt to the last bit
+        # (t - t_prev in seconds differs from it by an ulp, which the encoders'
+        # quantisation can turn into a count, and the runs would part).
+        ns = round(t * 1e9)
+        dt = None if self._t_prev is None else (ns - self._t_prev) * 1e-9
+        self._t_prev = ns
         self._k += 1
         raw = self._check_counts(counts) or self.torque_monitor.update(torque_v)
         q, dq = self.encoders.update(counts, dt)
