@@ -167,7 +167,8 @@ class CurrentLoopParams:
     position_bandwidth: float = 62.8       # rad/s crossover of c(s), eq. (18)
     position_phase_margin_deg: float = 60.0  # deg
     # kg m^2 per drive at the output: the link inertia c(s) is designed for, on top of the
-    # drive's own (eq. 18); () = none, the paper's design on g_f = g_T/s alone.
+    # drive's own (eq. 18); () or all zeros = none, the paper's design on g_f = g_T/s alone
+    # (then any number of drives; otherwise one value per drive).
     position_load_inertia: tuple[float, ...] = ()
     # ASSUMPTION (not in rig.yaml): a mode change's step in i_r is faded out over this
     # time constant (bumpless transfer).

@@ -12,7 +12,7 @@ import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import yaml
@@ -210,6 +210,16 @@ class CurrentLoopDefaults:
     position_load_inertia: Vec   # (4,) kg m^2 at the output: the link inertia c(s) is designed for
     # (name, value) overrides of the keys above: the design for the arm (rig.yaml comment)
     arm_design: tuple[tuple[str, Any], ...] = ()
+
+    DESIGNS: ClassVar[tuple[str, ...]] = ("paper", "arm")
+
+    def design(self, name: str) -> tuple[tuple[str, Any], ...]:
+        """(name, value) overrides of a named current-loop design: "paper" none (the
+        defaults above), "arm" `arm_design`."""
+        if name not in self.DESIGNS:
+            raise ConfigError(f"current-loop design: expected one of {self.DESIGNS}, "
+                              f"got {name!r}")
+        return self.arm_design if name == "arm" else ()
 
     def __post_init__(self) -> None:
         if self.mode not in ("dob_dltc", "sltc", "none"):

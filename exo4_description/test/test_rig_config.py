@@ -184,3 +184,16 @@ def test_a_valid_copy_elsewhere_loads(tmp_path: Path, raw: dict[str, Any]) -> No
     rig = load_rig(write(tmp_path, copy.deepcopy(raw)))
     assert rig.source == str((tmp_path / "rig.yaml").resolve())
     np.testing.assert_array_equal(rig.q_0, load_rig().q_0)
+
+
+def test_named_current_loop_designs() -> None:
+    """"paper" is the defaults (no overrides), "arm" is rig.yaml's arm_design; others are
+    refused."""
+    c = load_rig().current_loop
+    assert c.design("paper") == ()
+    arm = dict(c.design("arm"))
+    assert set(arm) == {"omega_c", "position_bandwidth", "position_load_inertia"}
+    assert len(arm["position_load_inertia"]) == 4
+    assert arm["omega_c"] != c.omega_c
+    with pytest.raises(ConfigError, match="design"):
+        c.design("fast")

@@ -52,7 +52,7 @@ from exo4_description.errors import Exo4Error
 from exo4_description.topics import DEFAULT_NAMESPACE
 
 from exo4_description import topics
-from exo4_description.config import load_rig
+from exo4_description.config import CurrentLoopDefaults, load_rig
 
 from .errors import SimError
 from .plant_node import DEFAULT_BARRIER
@@ -181,8 +181,9 @@ class TrialOptions:
             raise BringupError(f"k_s_la: expected > 0 N/m, got {self.k_s_la}")
         if self.record and self.bag is None:
             raise BringupError("record: a bag path is needed")
-        if self.design not in ("paper", "arm"):
-            raise BringupError(f"design: expected paper or arm, got {self.design!r}")
+        if self.design not in CurrentLoopDefaults.DESIGNS:
+            raise BringupError(f"design: expected one of {CurrentLoopDefaults.DESIGNS}, "
+                               f"got {self.design!r}")
 
     @property
     def lockstep(self) -> bool:
@@ -245,9 +246,8 @@ def sim_graph(opts: TrialOptions, *,
     if opts.m_vd is not None:
         planner_params["m_vd"] = [float(opts.m_vd)] * 3
     loop_params: dict[str, Any] = dict(clock)
-    if opts.design == "arm":      # rig.yaml current_loop.arm_design as node parameters
-        loop_params.update({name: list(v) if isinstance(v, tuple) else v
-                            for name, v in load_rig().current_loop.arm_design})
+    loop_params.update({name: list(v) if isinstance(v, tuple) else v   # ROS arrays: lists
+                        for name, v in load_rig().current_loop.design(opts.design)})
     if opts.compensator is not None:
         loop_params["mode"] = opts.compensator
     barrier = DEFAULT_BARRIER if opts.lockstep else ()
@@ -890,7 +890,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="N/m the planner's stiffness estimate, if not k_s_la")
     run.add_argument("--m-vd", type=float, default=None, help="kg desired mass (b = 40 m)")
     run.add_argument("--compensator", choices=("dob_dltc", "sltc", "none"), default=None)
-    run.add_argument("--design", choices=("paper", "arm"), default="paper",
+    run.add_argument("--design", choices=CurrentLoopDefaults.DESIGNS, default="paper",
                      help="current-loop design: rig.yaml's defaults (the paper's) or its "
                           "current_loop.arm_design (README \"Status\")")
     run.add_argument("--record", action="store_true",
@@ -904,7 +904,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="revolutions of the circle per trial")
     demo.add_argument("--stiffness", type=float, nargs="+", default=list(DEMO_STIFFNESS),
                       help="N/m values of k_s_la; the first is the reference")
-    demo.add_argument("--design", choices=("paper", "arm"), default="arm",
+    demo.add_argument("--design", choices=CurrentLoopDefaults.DESIGNS, default="arm",
                       help="current-loop design (default arm: rig.yaml current_loop."
                            "arm_design, stable in this trial; paper: rig.yaml's defaults, "
                            "unstable here, README \"Status\")")

@@ -27,12 +27,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from exo4_sim.experiments import RunSpec, run_specs
-from exo4_sim.experiments.runs import build_loop, design_overrides
+from exo4_sim.experiments.runs import build_loop
 
 from exo4_description.config import load_rig
 
 RIG = load_rig()
-ARM = design_overrides("arm")       # rig.yaml current_loop.arm_design
+ARM = RIG.current_loop.design("arm")       # rig.yaml current_loop.arm_design
 BASE = dict(kind="kuka", mode="dob_dltc", m_vd=1.0, k_s_la=620.0, supervise=False,
             current_loop=ARM)
 

@@ -33,7 +33,7 @@ import numpy as np
 import pytest
 from exo4_sim.experiments import RunSpec
 from exo4_sim.experiments.reference import ReferenceOutput
-from exo4_sim.experiments.runs import build_loop, design_overrides, fit_fundamental
+from exo4_sim.experiments.runs import build_loop, fit_fundamental
 
 from exo4_description.config import load_rig
 from exo4_sim import Plant, PlantPerturbation
@@ -72,7 +72,7 @@ def tracking(mode: str, gear_efficiency: float | None) -> complex:
     """q/q_r of JOINT at OMEGA (least-squares fundamental with offset and drift)."""
     spec = RunSpec(kind="kuka", mode=mode, m_vd=1.0, k_s_la=620.0, k_s_ua=312.0,
                    duration=SETTLE + PERIODS * 2 * math.pi / OMEGA, t_start=100.0,
-                   supervise=False, current_loop=design_overrides("arm"))
+                   supervise=False, current_loop=RIG.current_loop.design("arm"))
     loop, trial, duration = build_loop(spec)
     if gear_efficiency is not None:
         rig = dataclasses.replace(RIG, drives=tuple(

@@ -24,11 +24,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from exo4_description.config import CurrentLoopDefaults
+
 from ..errors import SimError
 from .catalogue import EXPERIMENTS, NAMES, Options, Report
 from .errors import ExperimentError
 from .results import results_dir, software_versions, write_csv, write_json
-from .runs import design_overrides, nominal_rig
+from .runs import nominal_rig
 from .sweep import default_jobs, run_specs
 
 __all__ = ["main", "run_experiments", "format_table", "parse_overrides"]
@@ -132,7 +134,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="PlannerParams overrides (not m_vd, b_vd, k_hat_s_la, k_f)")
     p.add_argument("--current-loop", nargs="*", default=[], metavar="NAME=VALUE",
                    help="CurrentLoopParams overrides, e.g. omega_c=1000")
-    p.add_argument("--design", choices=("paper", "arm"), default="paper",
+    p.add_argument("--design", choices=CurrentLoopDefaults.DESIGNS, default="paper",
                    help="current-loop design: paper = rig.yaml's defaults (c(s) on the drive "
                         "alone; unstable in the KUKA trial at 1 ms), arm = rig.yaml "
                         "current_loop.arm_design (c(s) for drive + link, DLTC at 30 rad/s); "
@@ -153,7 +155,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           supervise=args.supervise, perturbation=args.perturbation,
                           mode=args.mode, step_joint=args.step_joint,
                           planner=parse_overrides(args.planner, "planner"),
-                          current_loop=(*design_overrides(args.design),
+                          current_loop=(*nominal_rig().current_loop.design(args.design),
                                         *parse_overrides(args.current_loop, "current-loop")),
                           joint_loop=args.joint_loop)
         out = results_dir(args.name, out=args.out, root=args.results_root)

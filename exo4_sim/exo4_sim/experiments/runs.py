@@ -58,7 +58,6 @@ from .excitation import SineMotion
 from .reference import JointReferencePlayer, circle_joint_reference
 
 __all__ = ["RunSpec", "RunResult", "execute", "build_trial", "build_loop", "nominal_rig",
-           "design_overrides",
            "nominal_model", "fit_fundamental", "KINDS", "TARE_SAMPLES", "DECIMATE"]
 
 Vec = NDArray[np.float64]
@@ -212,16 +211,6 @@ def sine_window(spec: RunSpec) -> tuple[float, float]:
     start = m.t0 + m.fade + spec.settle
     periods = max(1, math.ceil(1.0 * spec.frequency))
     return start, start + periods / spec.frequency
-
-
-def design_overrides(design: str) -> _Pairs:
-    """The current-loop overrides of a named design: "paper" none (rig.yaml's defaults),
-    "arm" rig.yaml current_loop.arm_design."""
-    if design == "paper":
-        return ()
-    if design == "arm":
-        return nominal_rig().current_loop.arm_design
-    raise ExperimentError(f"design: expected 'paper' or 'arm', got {design!r}")
 
 
 def _planner_params(spec: RunSpec, rig: RigConfig) -> PlannerParams:
