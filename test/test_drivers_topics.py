@@ -162,8 +162,11 @@ def test_lockstep_joint_states_and_drive_command(ros: InProcessRos, tmp_path: Pa
 
 
 # The DDS discovery race this test once had (the first sample lost before the echo
-# controller and drive_io matched, 1 in 6 CI runs) is closed in the echo controller: it
-# announces itself on echo_ready only once both of its endpoints matched drive_io's.
+# controller and drive_io matched, 1 in 6 CI runs) is closed on both sides of each link:
+# the echo controller announces itself on echo_ready only once both of its endpoints
+# matched drive_io's, and the test waits until drive_io's own readers (hw/joint_raw,
+# current_command) report a matched writer on /diagnostics - a writer can see its reader
+# before the reader sees it, and best-effort samples sent in between are lost.
 def test_killed_command_source_trips_the_watchdog(ros: InProcessRos, tmp_path: Path) -> None:
     """With the echo controller SIGKILLed, raw samples keep coming: after watchdog_periods
     (3, from the command line over drivers.yaml) the command is zero, drive_enable goes
@@ -184,6 +187,14 @@ def test_killed_command_source_trips_the_watchdog(ros: InProcessRos, tmp_path: P
                 and dc.subscription.get_publisher_count() > 0, "drive_io on the graph")
         started(ros, echo, lambda: probe.count_publishers("echo_ready") >= 1,
                 "echo_controller matched with drive_io both ways")
+
+        def drive_io_sees(topic: str) -> bool:
+            """drive_io's own reader of `topic` has matched a writer (its /diagnostics)."""
+            return any(kv.key == f"publishers {topic}" and int(kv.value) >= 1
+                       for m in diag.messages for st in m.status for kv in st.values)
+        started(ros, drive, lambda: drive_io_sees(topics.JOINT_RAW)
+                and drive_io_sees(topics.CURRENT_COMMAND),
+                "drive_io's readers matched the probe's and the echo's writers")
         k = 0
         for k in range(20):                                   # closed loop through the echo
             raw.publish(raw_joint(k))

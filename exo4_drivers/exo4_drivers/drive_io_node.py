@@ -260,7 +260,8 @@ class DriveIo(Node):
         self._js.velocity = [0.0] * N_JOINTS
         self._js.effort = [0.0] * N_JOINTS
         self._js_pub = self.create_publisher(JointState, topics.JOINT_STATES, WRITER_QOS)
-        self.create_subscription(JointState, topics.CURRENT_COMMAND, self._on_command, LOOP_QOS)
+        self._cmd_sub = self.create_subscription(JointState, topics.CURRENT_COMMAND,
+                                                 self._on_command, LOOP_QOS)
         self.create_subscription(Bool, topics.EMERGENCY_STOP, self._on_estop, LATCHED_QOS)
         self.create_subscription(String, topics.PROTECTIVE_STOP, self._on_protective,
                                  STOP_EVENT_QOS)
@@ -519,6 +520,11 @@ class DriveIo(Node):
             "soft_wall_duty_total": sup.soft_wall_duty(),
             "watchdog_periods": self._p.supervisor.watchdog_periods,
             "backend": self._backend.name,
+            # DDS matches as this node's readers see them (a writer can see its reader
+            # before the reader sees it, and best-effort samples sent in between are lost).
+            f"publishers {topics.CURRENT_COMMAND}": self._cmd_sub.get_publisher_count(),
+            **({f"publishers {topics.JOINT_RAW}": raw} if (raw := getattr(
+                self._backend, "publisher_count", None)) is not None else {}),
         })
 
     def destroy_node(self) -> None:

@@ -57,6 +57,11 @@ class TopicBackend(HardwareBackend):
         self._sub = self._node.create_subscription(JointState, topics.JOINT_RAW, self._raw,
                                                    LOOP_QOS)
 
+    @property
+    def publisher_count(self) -> int:
+        """Writers of hw/joint_raw matched by this reader (0 before start)."""
+        return 0 if self._sub is None else self._sub.get_publisher_count()
+
     def _raw(self, msg: JointState) -> None:
         if len(msg.position) != N_JOINTS or len(msg.effort) != N_JOINTS or \
                 (msg.name and list(msg.name) != self._names):
