@@ -35,28 +35,30 @@ from exo4_sim import Plant, PlantPerturbation
 RIG = load_rig()
 PRE, STOP, POST = 150, 200, 5      # ticks before, during and after the stop
 DI_R_MAX = 1.0                     # V, as test_faults_graph: no step above 10 % of 10 V
-M_VD = 5.0                         # kg, as test_faults_graph (its module docstring)
+M_VD = 0.5                         # kg, as test_faults_graph: rig.yaml's m_vd
 
 Vec = NDArray[np.float64]
 
 
 def stop_and_re_enable(*, reset: bool, hold: bool = True, stop: int = STOP,
-                       post: int = POST) -> dict[str, Vec]:
+                       post: int = POST, restart_time: float = RIG.planner.restart_time
+                       ) -> dict[str, Vec]:
     """step_q1 trial at rest, drives stopped for `stop` ticks (the controllers keep
     running on the measured state, their commands are not applied, as in the graph),
     then enabled again with or without the nodes' reset; hold: the reset passes the
-    model's gravity torque as tau_hold, as the nodes do."""
+    model's gravity torque as tau_hold, as the nodes do; restart_time: the planner's
+    (rig.yaml's, as the nodes pass it)."""
     model = ExoModel(RIG)
     plant = Plant(RIG, trial=make_trial("step_q1", model=model),
                   perturbation=PlantPerturbation.default(), seed=0, noise=True)
     params = dataclasses.replace(PlannerParams.from_rig(RIG), m_vd=np.full(3, M_VD),
                                  b_vd=np.full(3, 40.0 * M_VD))
-    planner = Planner(ExoModel(RIG), params, t_s=RIG.t_s)
+    planner = Planner(ExoModel(RIG), params, t_s=RIG.t_s, restart_time=restart_time)
     loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
     chain = DriverChain(RIG)
     raw = plant.reset(hold=True)
     q_r = np.zeros(4)
-    cmds = []
+    cmds, taus = [], []
     for k in range(PRE + stop + post):
         s = chain.sense(raw.t, raw.encoder_counts, raw.torque_v, raw.support_v)
         if k == 0 or (reset and k == PRE + stop):
@@ -68,10 +70,11 @@ def stop_and_re_enable(*, reset: bool, hold: bool = True, stop: int = STOP,
         stopped = PRE <= k < PRE + stop
         plant.drive_enabled = not stopped
         cmds.append(i_r.copy())
+        taus.append(s.tau_L.copy())
         raw = plant.step(np.zeros(4) if stopped else np.clip(i_r, -10.0, 10.0))
     c = np.array(cmds)
     return {"before": c[PRE - 1], "wound": c[PRE + stop - 1], "first": c[PRE + stop],
-            "after": c[PRE + stop:]}
+            "after": c[PRE + stop:], "tau_after": np.array(taus)[PRE + stop:]}
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +98,7 @@ def test_re_enable_carries_the_load_the_drives_carried(with_reset: dict[str, Vec
     """The first command after the re-enable is within 20 % of the command before the
     stop on the gravity-loaded joint q2 (the arm at rest both times).  Started from the
     measured tau_L alone, which with the drives off no longer holds the weight (~3 Nm
-    against ~23 Nm held on q2), it is not (measured: -0.3 V against 3.07 V)."""
+    against ~23 Nm held on q2), it is not (measured: -0.27 V against 3.05 V)."""
     before, first = with_reset["before"][1], with_reset["first"][1]
     assert abs(first - before) <= 0.2 * abs(before), (first, before)
     without = stop_and_re_enable(reset=True, hold=False)
@@ -105,14 +108,30 @@ def test_re_enable_carries_the_load_the_drives_carried(with_reset: dict[str, Vec
 def test_short_stop_re_enable_stays_near_the_held_command() -> None:
     """A stop of SHORT ticks (the arm barely moves: < 0.1 deg), then 100 ms running: every
     command stays within DI_R_MAX of the command before the stop.  Without tau_hold the
-    arm's weight is picked up by the position error and the DLTC's feedback, and q2's
-    command overshoots (measured: 3.07 -> 7.8 V)."""
+    arm's weight is picked up by the position error and the DLTC's feedback, and the
+    commands overshoot (measured: q1 1.74 V against 0.48 V before the stop, q2 4.04 V
+    against 3.05 V; with the paper's design q2 reached 7.8 V)."""
     short, window = 10, 100
     held = stop_and_re_enable(reset=True, stop=short, post=window)
     bound = np.abs(held["before"]) + DI_R_MAX
     assert np.all(np.abs(held["after"]) <= bound), (np.abs(held["after"]).max(axis=0), bound)
     plain = stop_and_re_enable(reset=True, hold=False, stop=short, post=window)
     assert np.any(np.abs(plain["after"]) > bound), (np.abs(plain["after"]).max(axis=0), bound)
+
+
+def test_a_falling_arm_is_taken_again_under_the_joint_torque_limit() -> None:
+    """A stop of 20 ticks (the arm falls ~0.6 deg), then 300 ms running: q2's sensed load
+    torque stays under drive_io's joint_torque limit (40 Nm) with the planner's restart
+    fade (rig.yaml planner.restart_time); with restart_time = 0 the impedance's damping
+    brakes the falling arm at once and it does not (measured: 30.7 Nm against 47.0 Nm)."""
+    limit = RIG.joints.tau_rated[1]
+    faded = stop_and_re_enable(reset=True, stop=20, post=300)
+    peak = float(np.abs(faded["tau_after"][:, 1]).max())
+    at_once = stop_and_re_enable(reset=True, stop=20, post=300, restart_time=0.0)
+    peak_at_once = float(np.abs(at_once["tau_after"][:, 1]).max())
+    print(f"q2 load torque after the re-enable: {peak:.1f} Nm with the restart fade, "
+          f"{peak_at_once:.1f} Nm without (limit {limit:g} Nm)")
+    assert peak < limit < peak_at_once
 
 
 def test_non_finite_inputs_never_give_non_finite_outputs() -> None:

@@ -6,13 +6,12 @@ sample, every outcome read back from the bag the trial recorder wrote (lossless:
 message per sample and topic) and from a probe for the live decisions.
 
 Both graphs play the step_q1 trial (human at rest until t = 0.5 s, then a 20 deg step of
-the shoulder joint q_h1 in 0.4 s; both supports attached) with the planner's desired
-mass m_vd = M_VD = 5 kg (b_vd = 40 m_vd): with the configured 0.5 kg the nominal loop
-stops itself ~0.2-0.45 s after the start on this plant, at rest (the DOB-based DLTC
-destabilises q1, exo4_sim's test_experiments_paper; measured in-process: step_q1 with
-hold_at_start trips lower_arm_force at 0.43 s), so an injected fault would not be the
-first stop; with 5 kg (also 20 and 100 kg) the loop holds the arm at rest until the
-human's step.
+the shoulder joint q_h1 in 0.4 s; both supports attached) with rig.yaml's controllers,
+the planner's desired mass m_vd = M_VD = 0.5 kg as configured (b_vd = 40 m_vd; set
+explicitly, with blend_time 0): the loop holds the arm at rest until the human's step
+(measured in-process: no stop before the step at 0.5 s, |f_la| < 0.4 N).  (The paper's
+design, c(s) on the drive alone, stopped itself at rest within 0.2-0.45 s at 0.5 kg; the
+suite used to run at 5 kg for that reason.)
 
 Graph A: a fault injector between the plant and the drivers (the plant's hw/joint_raw
 and hw/support_raw are remapped to plant/*; the injector forwards them, corrupting a
@@ -106,7 +105,7 @@ FIRST_FAULT = 30          # sample of the first fault (graph A), queued before t
 FROZEN_SAMPLES = 20       # drive_io / support_sensing default frozen_samples
 WATCHDOG_PERIODS = 5      # drive_io default
 STEP_SAMPLE = 500         # the step trial's human step starts at t = 0.5 s
-M_VD = 5.0                # kg, the planner's desired mass in these runs (module docstring)
+M_VD = 0.5                # kg, the planner's desired mass in these runs (module docstring)
 # Re-enable (test 8): over the first REENABLE_WINDOW periods after the drives run again
 # (or until the next stop, if sooner):
 REENABLE_WINDOW = 100     # periods (100 ms)

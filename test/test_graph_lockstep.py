@@ -3,9 +3,9 @@
 One graph run (module fixture): plant, drive_io, support_sensing, planner, current_loop
 and trial_recorder as separate processes on an isolated ROS domain (exo4_sim.bringup's
 SimGraph), the KUKA trial for DURATION s of plant time at k_s_la = 1245 N/m, seed 0,
-sensor noise on, the default plant mismatch, with the main job's current-loop design
-(`exo4-bringup demo`: rig.yaml current_loop.arm_design; with the defaults, the paper's
-design, the loop is unstable in this trial, README "Status").  The bag it records is then read with
+sensor noise on, the default plant mismatch, with rig.yaml's current-loop design (c(s)
+for drive + link; with the paper's design the loop is unstable in this trial, README
+"Status").  The bag it records is then read with
 rosbags and checked three ways:
 
 1. closed loop: the lower-arm force stays under FORCE_BOUND (5 N; the protective stop is
@@ -50,7 +50,6 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(240)]
 DURATION = 4.0        # s of plant time: the 0.5 s rest, the 1 s ramp and 2.5 s of circle
 K_S_LA = 1245.0       # N/m
 SEED = 0
-ARM = dict(load_rig().current_loop.arm_design)
 FORCE_BOUND = 5.0     # N; the in-process runner peaks at ~0.5 N (README "Status"), the stop is 160
 CIRCLE_TOL = 0.010    # m, distance of x_hat_h_la to the KUKA circle after the ramp
 GRAPH_TOL = 1e-9      # graph vs in-process runner, absolute (rad, rad/s, Nm, N, V)
@@ -89,8 +88,8 @@ def in_process_run() -> Recording:
     plant = Plant(RIG, trial=trial, k_s_la=[K_S_LA] * 3, k_s_ua=RIG.upper_arm.k_s,
                   perturbation=PlantPerturbation.default(), seed=SEED, noise=True)
     planner = Planner(ExoModel(RIG), PlannerParams.from_rig(RIG, k_hat_s_la=[K_S_LA] * 3),
-                      t_s=RIG.t_s)
-    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, **ARM), t_s=RIG.t_s)
+                      t_s=RIG.t_s, restart_time=RIG.planner.restart_time)
+    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
     return ClosedLoop(plant, planner, loop, DriverChain(RIG)).run(DURATION)
 
 
@@ -99,7 +98,7 @@ def graph_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     base = tmp_path_factory.mktemp("graph_lockstep")
     bag = base / "bag"
     opts = TrialOptions(label="kuka_lockstep", trial="kuka", duration=DURATION,
-                        k_s_la=K_S_LA, design="arm", seed=SEED, noise=True, record=True,
+                        k_s_la=K_S_LA, seed=SEED, noise=True, record=True,
                         bag=bag)
     with SimGraph(sim_graph(opts), run_dir=base / "logs", namespace=NS) as graph:
         graph.wait_connected(90.0)

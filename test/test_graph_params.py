@@ -91,7 +91,8 @@ def runner(k_c: int | None) -> Recording:
     params = PlannerParams.from_rig(RIG)
     new = PlannerParams.from_rig(RIG, m_vd=[M_VD_NEW] * 3,
                                  b_vd=[RIG.planner.b_vd_per_m_vd * M_VD_NEW] * 3)
-    planner = ChangingPlanner(Planner(ExoModel(RIG), params, t_s=RIG.t_s), k_c, new)
+    planner = ChangingPlanner(Planner(ExoModel(RIG), params, t_s=RIG.t_s,
+                                      restart_time=RIG.planner.restart_time), k_c, new)
     loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
     return ClosedLoop(plant, planner, loop, DriverChain(RIG)).run(DURATION)
 
@@ -182,11 +183,6 @@ def test_a_heavier_impedance_takes_effect_exactly_as_in_process(
     assert err <= GRAPH_TOL
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "not the graph: the KUKA closed loop itself is unstable at present - the in-process "
-    "runner (no ROS) stops the drives at 0.44 s (lower_arm_force 169 N > 160 N; with the "
-    "change to m_vd = 5 kg, 0.45-0.49 s), before the 0.5 s blend after the change (at "
-    "0.05-0.17 s) has ended, so there is no window in which to compare the forces"))
 def test_a_heavier_impedance_raises_the_force(changed_run: dict[str, Any]) -> None:
     """Fig. 7's direction: after the blend, and while the drives of both runs are still
     running, a heavier desired impedance gives larger lower-arm forces than the

@@ -37,6 +37,13 @@ model's gravity torque g(q)), and cross-fades it to the measured tau_L::
 Once the drives carry the arm again the measurement agrees with tau_hold, so the fade
 is smooth whether the model's weight is right or not; it is gone after a few
 mode_transfer_time.
+The same reset fades c(z)'s output in, tau_r,used = (1 - w_k) tau_r: the arm may still
+be moving when the drives take it again (it falls for the samples the drives were
+off), and a stiff c(s) (rig.yaml's design for drive + link) would brake it at once, the
+link's inertial torque tripping joint_torque (measured in-process, step_q1 at rest, 10
+samples off: 41.6 Nm on q2 without the fade, 34.3 Nm with it; the planner's own
+restart, `Planner`, does the rest).  With tau_hold the drives carry the weight from the
+first sample, so fading c(z) in lets the arm coast a little, not drop.
 
 Bad input: a non-finite element of tau_L, dq, q_r or q never reaches the filters;
 the joint's last good value is used instead and `input_valid` is False for that
@@ -128,6 +135,7 @@ class CurrentLoop:
         self._hold_w = 0.0                        # its weight in the cross-fade
         self._hold_mask = np.zeros(n, dtype=bool)
         self._hold_step = np.zeros(n)
+        self._c_w = 1.0                           # weight of c(z)'s output (restart fade)
         self._build(params)
 
     # -- construction ---------------------------------------------------------------
@@ -144,7 +152,8 @@ class CurrentLoop:
                                            t_s=self._t_s,
                                            load_inertia=(params.position_load_inertia
                                                          if any(params.position_load_inertia)
-                                                         else None))     # all 0: drive alone
+                                                         else None),     # all 0: drive alone
+                                           rolloff=params.position_rolloff)
         # One bank for everything fed by measurements (N_Dc_f, c, Q_o G_T^-1), run in a
         # single DF2T step; the Q_o on the applied torque is the DOB's own strictly
         # proper bank, updated after the saturation.
@@ -251,6 +260,7 @@ class CurrentLoop:
         self._needs_init = True
         self._transfer_pending = False
         self._has_output = False
+        self._c_w = 0.0 if tau_hold is not None and self._bump_decay > 0.0 else 1.0
 
     def set_mode(self, mode: str) -> None:
         """Switch dob_dltc | sltc | none bumplessly (see the module docstring)."""
@@ -301,6 +311,11 @@ class CurrentLoop:
             self._q_o_bank.set_steady(self._omega * self._inv_k_n)
             self._needs_init = False
         self._bank.step(self._x, self._y)
+        if self._c_w < 1.0:
+            self._tau_r *= self._c_w
+            self._c_w = 1.0 - (1.0 - self._c_w) * self._bump_decay
+            if self._c_w > 1.0 - 1e-9:
+                self._c_w = 1.0
         d = self._d_hat
         np.subtract(self._g_o_omega, self._q_o_bank.output(self._q_o_tau), out=d)  # (15)
         i = self._i_cmd

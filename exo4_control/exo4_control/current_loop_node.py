@@ -104,6 +104,9 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
         ParamSpec("position_load_inertia", tuple(c.position_load_inertia), "link inertia per "
                   "joint at the output that c(s) is designed for on top of the drive's; 0 = "
                   "the drive alone, as in Sec. 4.3.2 [kg m^2]", bounds=(0.0, 10.0)),
+        ParamSpec("position_rolloff", c.position_rolloff, "roll-off pole of c(s) against "
+                  "encoder quantisation; 0 = none (eq. 18 as in the paper), else above "
+                  "position_bandwidth [rad/s]", bounds=(0.0, 3000.0)),
         ParamSpec("mode_transfer_time", c.mode_transfer_time, "time constant over which the "
                   "i_r step of a mode or design change is faded out (bumpless) [s]",
                   bounds=(0.0, 10.0)),
@@ -131,6 +134,7 @@ class CurrentLoopNodeParams:
             position_bandwidth=float(v["position_bandwidth"]),
             position_phase_margin_deg=float(v["position_phase_margin_deg"]),
             position_load_inertia=tuple(float(x) for x in v["position_load_inertia"]),
+            position_rolloff=float(v["position_rolloff"]),
             mode_transfer_time=float(v["mode_transfer_time"]))
         core.validate_for(t_s, omega_n)       # raises ParameterError: the change is refused
         if abs(float(v["t_s"]) - t_s) > 1e-15:
@@ -335,6 +339,7 @@ def _design(core: CurrentLoopParams) -> dict[str, Any]:
             "position_bandwidth": core.position_bandwidth,
             "position_phase_margin_deg": core.position_phase_margin_deg,
             "position_load_inertia": core.position_load_inertia,
+            "position_rolloff": core.position_rolloff,
             "mode_transfer_time": core.mode_transfer_time}
 
 

@@ -170,6 +170,9 @@ class CurrentLoopParams:
     # drive's own (eq. 18); () or all zeros = none, the paper's design on g_f = g_T/s alone
     # (then any number of drives; otherwise one value per drive).
     position_load_inertia: tuple[float, ...] = ()
+    # rad/s roll-off pole of c(s) (exo4_control.position_control), 0 = none as in eq. (18);
+    # otherwise above position_bandwidth and below the Nyquist rate.
+    position_rolloff: float = 0.0
     # ASSUMPTION (not in rig.yaml): a mode change's step in i_r is faded out over this
     # time constant (bumpless transfer).
     mode_transfer_time: float = field(default=0.05)  # s
@@ -213,16 +216,24 @@ class CurrentLoopParams:
         object.__setattr__(self, "mode_transfer_time",
                            _scalar(self.mode_transfer_time, "current_loop.mode_transfer_time",
                                    ">= 0"))
+        object.__setattr__(self, "position_rolloff",
+                           _scalar(self.position_rolloff, "current_loop.position_rolloff",
+                                   ">= 0"))
 
     @classmethod
-    def from_rig(cls, rig: RigConfig, **overrides: Any) -> CurrentLoopParams:
-        """Defaults from rig.yaml `current_loop`, with overrides."""
+    def from_rig(cls, rig: RigConfig, *, design: str | None = None,
+                 **overrides: Any) -> CurrentLoopParams:
+        """Defaults from rig.yaml `current_loop`, or its named `design` ("arm" = the
+        defaults, "paper" = `paper_design`), with overrides."""
         c = rig.current_loop
         values: dict[str, Any] = dict(
             mode=c.mode, omega_c=c.omega_c, omega_oc_per_omega_n=c.omega_oc_per_omega_n,
             position_bandwidth=c.position_bandwidth,
             position_phase_margin_deg=c.position_phase_margin_deg,
-            position_load_inertia=tuple(c.position_load_inertia.tolist()))
+            position_load_inertia=tuple(c.position_load_inertia.tolist()),
+            position_rolloff=c.position_rolloff)
+        if design is not None:
+            values.update(c.design(design))
         known = {f.name for f in fields(cls)}
         unknown = set(overrides) - known
         if unknown:
@@ -238,10 +249,16 @@ class CurrentLoopParams:
         if omega_n is not None:
             w_oc = self.omega_oc_per_omega_n * np.asarray(omega_n, dtype=float)
             cutoffs["omega_oc"] = float(np.max(w_oc))
+        if self.position_rolloff:
+            cutoffs["position_rolloff"] = self.position_rolloff
         for name, value in cutoffs.items():
             if value >= nyq:
                 raise ParameterError(f"current_loop.{name}: {value:g} rad/s is at or above the "
                                      f"Nyquist rate pi/t_s = {nyq:.1f} rad/s")
+        if self.position_rolloff and self.position_rolloff <= self.position_bandwidth:
+            raise ParameterError(
+                f"current_loop.position_rolloff: {self.position_rolloff:g} rad/s must be 0 "
+                f"(none) or above position_bandwidth = {self.position_bandwidth:g} rad/s")
         for name in self.VALID:
             low, high = self.valid_range(name, t_s)
             value = getattr(self, name)

@@ -183,7 +183,8 @@ class PlannerNode(Node):
             on_change=self._swap_params)
         p = self._p = self._pset.value
         self.lockstep = lockstep_from(p.sync, bool(self.get_parameter("use_sim_time").value))
-        self.core = Planner(ExoModel(self._rig), p.core, t_s=t_s)
+        self.core = Planner(ExoModel(self._rig), p.core, t_s=t_s,
+                            restart_time=self._rig.planner.restart_time)
         self._names = list(self._rig.joints.name)
         # Lockstep: stamp -> [joint state, f_ua, f_la] until complete.
         self._slots: dict[int, list[Any]] = {}

@@ -1,4 +1,5 @@
-"""Joint position controller c(s) = k_d (tau_1 s + 1)/(tau_2 s + 1) of eq. (18).
+"""Joint position controller c(s) = k_d (tau_1 s + 1)/(tau_2 s + 1) of eq. (18),
+optionally with a roll-off 1/(tau_f s + 1).
 
 tau_r = c(s) eta (q_r - q) is a motor-side torque.  The lead is designed on the
 nominal forward system g_f = g_T/s (Sec. 4.3.2) including the sample-and-hold of
@@ -11,6 +12,14 @@ gives none):
    arg L(j omega_gc) = -90 deg - atan(omega_gc tau_2) - atan(omega_gc t_s/2)
    = -180 deg + PM, so tau_2 = tan(90 deg - PM - atan(omega_gc t_s/2))/omega_gc.
 3. k_d from |L(j omega_gc)| = 1.
+
+Roll-off (`rolloff` = 1/tau_f rad/s, 0 = none, the paper's first-order lead): with the
+zero at the mechanical pole, c(s) is a filtered PD whose gain above 1/tau_2 is about
+twice its gain at the crossover, so a one-count step of a motor encoder reaches i_r
+whole (measured with the link inertia below on q1: ~0.9 V per count, and i_r toggling
+by ~1 V at rest).  The extra pole joins the lag budget of rule 2, so the crossover and
+margin stay as designed, and its Tustin image puts a zero at z = -1: the per-count step
+falls to ~0.4 V and a count toggling at the Nyquist rate passes not at all.
 
 The design model may carry a link inertia at the output (`load_inertia`, rig.yaml
 current_loop.position_load_inertia): the paper designs on the drive alone, but the DLTC
@@ -52,38 +61,49 @@ class LeadDesign:
     tau_2: float             # s
     omega_gc: float          # rad/s
     phase_margin_deg: float  # deg
+    tau_f: float = 0.0       # s, the roll-off's time constant (0 = none)
 
     def __post_init__(self) -> None:
         for key in ("k_d", "tau_1", "tau_2", "omega_gc"):
             value = getattr(self, key)
             if not (math.isfinite(value) and value > 0):
                 raise ParameterError(f"lead design: {key} must be finite and > 0, got {value}")
+        if not (math.isfinite(self.tau_f) and self.tau_f >= 0):
+            raise ParameterError(f"lead design: tau_f must be finite and >= 0, got {self.tau_f}")
 
     def transfer_function(self) -> TransferFunction:
-        """c(s) = k_d (tau_1 s + 1)/(tau_2 s + 1)."""
-        return TransferFunction([self.k_d * self.tau_1, self.k_d], [self.tau_2, 1.0])
+        """c(s) = k_d (tau_1 s + 1)/((tau_2 s + 1)(tau_f s + 1))."""
+        den = np.polymul([self.tau_2, 1.0], [self.tau_f, 1.0]) if self.tau_f else [self.tau_2, 1.0]
+        return TransferFunction([self.k_d * self.tau_1, self.k_d], den)
 
 
-def design_lead(model: DriveModel, *, bandwidth: float, phase_margin_deg: float) -> LeadDesign:
-    """The lead of eq. (18) for one drive by the rule in the module docstring."""
+def design_lead(model: DriveModel, *, bandwidth: float, phase_margin_deg: float,
+                rolloff: float = 0.0) -> LeadDesign:
+    """The lead of eq. (18) for one drive by the rule in the module docstring
+    (rolloff rad/s, 0 = none)."""
     if not (math.isfinite(bandwidth) and bandwidth > 0):
         raise ParameterError(f"position_bandwidth: expected > 0 rad/s, got {bandwidth}")
     if not (math.isfinite(phase_margin_deg) and 0 < phase_margin_deg < 90):
         raise ParameterError("position_phase_margin_deg: expected 0 < PM < 90 deg, got "
                              f"{phase_margin_deg}")
+    if not (math.isfinite(rolloff) and (rolloff == 0 or rolloff > bandwidth)):
+        raise ParameterError(f"position_rolloff: expected 0 (none) or above the crossover "
+                             f"{bandwidth} rad/s, got {rolloff}")
     w = bandwidth
+    tau_f = 1.0 / rolloff if rolloff else 0.0
     zoh_lag = math.atan(w * model.t_s / 2.0)
-    lag = math.pi / 2 - math.radians(phase_margin_deg) - zoh_lag
+    lag = math.pi / 2 - math.radians(phase_margin_deg) - zoh_lag - math.atan(w * tau_f)
     if lag <= 0:
         raise ParameterError(
             f"position controller: a phase margin of {phase_margin_deg} deg at "
             f"{bandwidth} rad/s leaves no room for the lead's pole after the "
-            f"{math.degrees(zoh_lag):.1f} deg of the sample-and-hold; lower one of them")
+            f"{math.degrees(zoh_lag):.1f} deg of the sample-and-hold and the "
+            f"{math.degrees(math.atan(w * tau_f)):.1f} deg of the roll-off; lower one of them")
     tau_2 = math.tan(lag) / w
     zoh_gain = 1.0 / math.hypot(1.0, w * model.t_s / 2.0)
-    k_d = w * math.hypot(1.0, w * tau_2) / (model.k_n * zoh_gain)
+    k_d = w * math.hypot(1.0, w * tau_2) * math.hypot(1.0, w * tau_f) / (model.k_n * zoh_gain)
     return LeadDesign(k_d=k_d, tau_1=model.tau_A, tau_2=tau_2, omega_gc=w,
-                      phase_margin_deg=float(phase_margin_deg))
+                      phase_margin_deg=float(phase_margin_deg), tau_f=tau_f)
 
 
 def with_load_inertia(model: DriveModel, inertia: float) -> DriveModel:
@@ -98,12 +118,13 @@ class PositionController:
     """The bank of c(z) (Tustin): tau_r = c eta (q_r - q), motor-side Nm.
 
     load_inertia: kg m^2 per drive at the output, the link inertia each c(s) is designed
-    for on top of the drive's (None: none, the design on g_f = g_T/s alone).
+    for on top of the drive's (None: none, the design on g_f = g_T/s alone); rolloff:
+    rad/s, 0 = none (module docstring).
     """
 
     def __init__(self, models: Sequence[DriveModel], *, bandwidth: float,
                  phase_margin_deg: float, t_s: float,
-                 load_inertia: Sequence[float] | None = None):
+                 load_inertia: Sequence[float] | None = None, rolloff: float = 0.0):
         self.models = tuple(models)
         self.t_s = float(t_s)
         loads = [0.0] * len(self.models) if load_inertia is None else list(load_inertia)
@@ -113,7 +134,7 @@ class PositionController:
         self.design_models = tuple(with_load_inertia(m, j) for m, j in zip(self.models, loads,
                                                                            strict=True))
         self.designs = tuple(design_lead(m, bandwidth=bandwidth,
-                                         phase_margin_deg=phase_margin_deg)
+                                         phase_margin_deg=phase_margin_deg, rolloff=rolloff)
                              for m in self.design_models)
         self.continuous = tuple(d.transfer_function() for d in self.designs)
         self.discrete = tuple(tf.bilinear(self.t_s) for tf in self.continuous)

@@ -25,13 +25,21 @@ def _loop(**overrides: object) -> CurrentLoop:
     return CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, **overrides), t_s=T_S)
 
 
+def _n0(loop: CurrentLoop) -> np.ndarray:
+    """(4,) V/Nm, N_Dc_f(1) of the bank that runs: h_c/k_t to the rounding of its 6th-order
+    coefficients (~1e-6 at omega_c = 30 rad/s, test_ctl_dltc), not exactly."""
+    return loop.dltc.bank.dc_gain
+
+
 @pytest.mark.parametrize("mode", ["dob_dltc", "sltc", "none"])
 def test_start_and_restart_have_no_filter_transient(mode: str) -> None:
     """After reset(q), constant inputs give a constant i_r from the first tick: the static
     law (h_c/k_t) tau_L/eta (+ k_d e) of the mode, before and after a restart.
 
     (With the DOB, a standing position error q_r != q with the joint not moving is a real
-    disturbance to the observer, which then acts; there q_r = q.)
+    disturbance to the observer, which then acts; there q_r = q.)  Constant to 1e-5: at
+    rig.yaml's omega_c (30 rad/s) N_Dc_f's steady state is ill-conditioned in one 6th-order
+    section (`_n0`) and its rounding drifts by ~2e-6 relative over the 200 ticks.
     """
     loop = _loop(mode=mode)
     q = np.array([1.0, 4.5, 0.5, 1.2])
@@ -39,11 +47,11 @@ def test_start_and_restart_have_no_filter_transient(mode: str) -> None:
     k_d = np.array([d.k_d for d in loop.designs])
     static = HK * (k_d * ETA * (q_r - q))
     if mode != "none":
-        static = static + HK * TAU_L / ETA
+        static = static + (_n0(loop) if mode == "dob_dltc" else HK) * TAU_L / ETA
     for _ in range(2):
         loop.reset(q)
         out = np.array([loop.step(TAU_L, np.zeros(4), q_r, q) for _ in range(200)])
-        np.testing.assert_allclose(out, np.broadcast_to(static, out.shape), rtol=1e-9,
+        np.testing.assert_allclose(out, np.broadcast_to(static, out.shape), rtol=1e-5,
                                    atol=1e-12)
         # Run it somewhere else for a while so the restart has stale state to forget.
         for _ in range(300):
@@ -57,17 +65,19 @@ def test_restart_with_tau_hold_starts_from_it_and_fades_to_the_measurement(mode:
     measured tau_L), i_r then moves monotonically to the law of the measured tau_L, with
     the fade's time constant mode_transfer_time (T): after T it has covered 1 - 1/e of the
     way (exactly for the SLTC; within 0.2 for the DOB-DLTC, whose N_Dc_f lags ~5/omega_c
-    = 16 ms behind it), after 10 T all of it; a non-finite
+    = 16 ms behind it at the paper's omega_c, which this test runs: at rig.yaml's 30 rad/s
+    the lag, ~170 ms, would hide the fade), after 10 T all of it; a non-finite
     element of tau_hold leaves that joint on its measurement."""
-    loop = _loop(mode=mode)
+    loop = _loop(mode=mode, omega_c=dict(RIG.current_loop.design("paper"))["omega_c"])
     q = np.array([1.0, 4.5, 0.5, 1.2])
     hold = np.array([5.0, 23.0, 2.0, math.nan])
     loop.reset(q, hold)
     T = loop.params.mode_transfer_time
     n = int(round(10 * T / T_S))
     out = np.array([loop.step(TAU_L, np.zeros(4), q, q) for _ in range(n)])
-    start = HK * np.where(np.isfinite(hold), hold, TAU_L) / ETA
-    end = HK * TAU_L / ETA
+    n0 = _n0(loop) if mode == "dob_dltc" else HK
+    start = n0 * np.where(np.isfinite(hold), hold, TAU_L) / ETA
+    end = n0 * TAU_L / ETA
     np.testing.assert_allclose(out[0], start, rtol=1e-9)
     np.testing.assert_allclose(out[-1], end, rtol=1e-4)
     np.testing.assert_allclose(out[:, 3], end[3], rtol=1e-9)     # NaN: measured only
@@ -116,7 +126,7 @@ def test_without_transfer_time_a_mode_switch_steps() -> None:
         last = loop.step(TAU_L, np.zeros(4), q, q)
     loop.set_mode("none")
     first = loop.step(TAU_L, np.zeros(4), q, q)
-    np.testing.assert_allclose(last, HK * TAU_L / ETA, rtol=1e-9)
+    np.testing.assert_allclose(last, _n0(loop) * TAU_L / ETA, rtol=1e-9)
     np.testing.assert_allclose(first, 0.0, atol=1e-12)
 
 
@@ -159,7 +169,9 @@ def test_saturation_is_flagged_and_bounded() -> None:
 
 def test_the_filters_that_run_are_the_ones_reported() -> None:
     """With DOB and position loop idle, i_r - hk tau_r is the reported N_Dc_f(z) applied
-    to tau_L/eta (scipy.signal.lfilter), i.e. the bank runs `discrete_filters`."""
+    to tau_L/eta (scipy.signal.lfilter), i.e. the bank runs `discrete_filters` (to 1e-6 of
+    the largest output: two DF2T runs of a 6th-order section with poles near z = 0.97
+    from two rounded steady states, `_n0`)."""
     loop = _loop(mode="sltc")
     dltc = _loop()
     rng = np.random.default_rng(5)
@@ -175,10 +187,11 @@ def test_the_filters_that_run_are_the_ones_reported() -> None:
     got_arr = np.array(got)
     for j in range(4):
         b, a = dltc.discrete_filters(j)["N_Dc_f"].z_inverse_coefficients()
-        zi = signal.lfiltic(b, a, [HK[j] * tau[0, j] / ETA[j]] * len(a),
+        zi = signal.lfiltic(b, a, [_n0(dltc)[j] * tau[0, j] / ETA[j]] * len(a),
                             [tau[0, j] / ETA[j]] * len(b))
         ref, _ = signal.lfilter(b, a, tau[:, j] / ETA[j], zi=zi)
-        np.testing.assert_allclose(got_arr[:, j], ref, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(got_arr[:, j], ref, rtol=0.0,
+                                   atol=1e-6 * np.max(np.abs(ref)))
 
 
 @pytest.mark.parametrize(("field", "value", "message"), [
@@ -186,7 +199,8 @@ def test_the_filters_that_run_are_the_ones_reported() -> None:
     ("position_bandwidth", 4000.0, "Nyquist"), ("omega_c", -1.0, "> 0"),
     ("omega_oc_per_omega_n", np.nan, "finite"), ("position_bandwidth", 500.0, "verified"),
     ("position_phase_margin_deg", 85.0, "verified"), ("mode", "pid", "mode"),
-    ("mode_transfer_time", -0.1, ">= 0"),
+    ("mode_transfer_time", -0.1, ">= 0"), ("position_rolloff", -1.0, ">= 0"),
+    ("position_rolloff", 100.0, "above position_bandwidth"),
 ])
 def test_bad_current_loop_parameters_raise(field: str, value: object, message: str) -> None:
     """Cut-offs at/above Nyquist, outside the verified ranges, NaN, bad mode -> ControlError."""
@@ -231,3 +245,22 @@ def test_defaults_come_from_rig_yaml() -> None:
                                              c.position_phase_margin_deg)
     loop = CurrentLoop(RIG.drives, p, t_s=T_S)
     np.testing.assert_allclose(loop.omega_oc, 0.2 * np.array([m.omega_n for m in loop.models]))
+
+
+def test_restart_with_tau_hold_fades_the_position_controller_in() -> None:
+    """reset(q, tau_hold) also fades c(z) in: with a standing error (mode none, i_r =
+    (h_c/k_t) tau_r) the tick k's i_r is (1 - exp(-k t_s/T)) times the steady k_d law, T
+    = mode_transfer_time, 0 at the first; reset(q) alone starts it at once."""
+    loop = _loop(mode="none")
+    q = np.array([1.0, 4.5, 0.5, 1.2])
+    q_r = q + np.array([0.001, -0.002, 0.0005, 0.0])
+    k_d = np.array([d.k_d for d in loop.designs])
+    law = HK * k_d * ETA * (q_r - q)
+    T = loop.params.mode_transfer_time
+    loop.reset(q, np.zeros(4))
+    for k in range(5):
+        np.testing.assert_allclose(loop.step(TAU_L, np.zeros(4), q_r, q),
+                                   (1 - math.exp(-k * T_S / T)) * law, rtol=1e-9, atol=1e-12)
+    loop.reset(q)
+    np.testing.assert_allclose(loop.step(TAU_L, np.zeros(4), q_r, q), law, rtol=1e-9,
+                               atol=1e-12)

@@ -10,7 +10,7 @@ from exo4_control.params import CurrentLoopParams
 from exo4_description import load_rig
 
 RIG = load_rig()
-LOOP = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
+LOOP = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, design="paper"), t_s=RIG.t_s)
 OMEGA_C = LOOP.params.omega_c
 
 
@@ -71,6 +71,19 @@ def test_sltc_gain_is_the_dc_gain_of_the_dltc(joint: int) -> None:
     assert LOOP.discrete_filters(joint)["N_Dc_f"].dc_gain == pytest.approx(m.h_c / m.k_t,
                                                                           rel=1e-9)
     assert LOOP.dltc.bank.dc_gain[joint] == pytest.approx(m.h_c / m.k_t, rel=1e-9)
+
+
+@pytest.mark.parametrize("joint", range(4))
+def test_at_the_default_cut_off_the_dc_gain_holds_to_the_coefficients_rounding(joint: int
+                                                                                ) -> None:
+    """rig.yaml's omega_c (30 rad/s) puts N_Dc_f's six poles near z = 0.97: sum(a) is then
+    ~1e-9 while the coefficients are O(10), so their rounding moves the bank's DC gain by
+    ~1e-6 relative (a single DF2T section; second-order sections would keep 1e-12).  It
+    stays within 1e-5 of h_c/k_t."""
+    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
+    m = loop.models[joint]
+    assert loop.params.omega_c < OMEGA_C
+    assert loop.dltc.bank.dc_gain[joint] == pytest.approx(m.h_c / m.k_t, rel=1e-5)
 
 
 @pytest.mark.parametrize("joint", [0, 1])

@@ -19,7 +19,9 @@ T_S = RIG.t_s
 
 
 def _loop(**overrides: object) -> CurrentLoop:
-    return CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, **overrides), t_s=T_S)
+    """The paper's design (rig.yaml paper_design): these tests are of the drive alone."""
+    return CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, design="paper", **overrides),
+                       t_s=T_S)
 
 
 @pytest.mark.parametrize("w", [0.5, 3.0, 40.0])

@@ -41,11 +41,14 @@ def test_the_bound_is_where_the_roots_cross(m: float, k: float, z: float) -> Non
 
 
 def test_the_defaults_need_116_rad_s() -> None:
+    """rig.yaml's c(s) crossover is above what the default impedance needs; the paper's
+    design (paper_design, 62.8 rad/s) is below it."""
     p = RIG.planner
     w = min_joint_bandwidth(p.m_vd[0], p.b_vd_per_m_vd * p.m_vd[0],
                             RIG.lower_arm.k_s[0] + p.k_vd[0], zeta=ZETA)
     assert w == pytest.approx(40 / (2 * ZETA) + 2 * ZETA * 1245 / 20, rel=1e-12)
-    assert w > RIG.current_loop.position_bandwidth
+    assert RIG.current_loop.position_bandwidth > w
+    assert dict(RIG.current_loop.design("paper"))["position_bandwidth"] < w
 
 
 @pytest.mark.parametrize("bad", [dict(m_vd=0.0), dict(b_vd=-1.0), dict(k=-5.0),

@@ -325,3 +325,28 @@ def test_a_planner_never_reset_starts_from_the_first_good_measurement() -> None:
     out = planner.step(q, np.zeros(4), np.zeros(3), np.zeros(3))
     assert out.valid
     assert np.max(np.abs(out.q_r - q)) < 1e-4
+
+
+# -- restart fade ---------------------------------------------------------------------------
+def test_restart_fades_ddq_r_in_with_restart_time() -> None:
+    """With restart_time T, after reset(q, dq) the tick k's ddq_r is (1 - exp(-k t_s/T))
+    times what the law asks for at that tick (its ddq_task + ddq_null), 0 at the first; a
+    second reset starts the fade again; with T = 0 (the default) the law is used at once."""
+    T, t_s = 0.05, RIG.t_s
+    q, dq = MODEL.mid_range(), np.array([0.0, -0.3, 0.0, 0.0])   # the arm still falling
+    f_la = [0.0, 0.0, 5.0]
+    faded = Planner(MODEL, PlannerParams.from_rig(RIG), t_s=t_s, restart_time=T)
+    plain = _planner()
+    for _ in range(2):
+        faded.reset(q, dq)
+        plain.reset(q, dq)
+        for k in range(5):
+            out = faded.step(q, dq, [0.0] * 3, f_la)
+            law = out.ddq_task + out.ddq_null
+            assert np.linalg.norm(law) > 1.0
+            np.testing.assert_allclose(out.ddq_r, (1 - math.exp(-k * t_s / T)) * law,
+                                       rtol=1e-12, atol=1e-12)
+            ref = plain.step(q, dq, [0.0] * 3, f_la)
+            np.testing.assert_allclose(ref.ddq_r, ref.ddq_task + ref.ddq_null)
+    with pytest.raises(ControlError, match="restart_time"):
+        Planner(MODEL, PlannerParams.from_rig(RIG), t_s=t_s, restart_time=-1.0)

@@ -16,8 +16,9 @@ from scipy import optimize, signal
 from exo4_description import load_rig
 
 RIG = load_rig()
-ARM = dict(RIG.current_loop.arm_design)       # rig.yaml current_loop.arm_design
-LOAD = ARM["position_load_inertia"]
+PAPER = dict(RIG.current_loop.design("paper"))   # rig.yaml current_loop.paper_design
+LOAD = tuple(RIG.current_loop.position_load_inertia)   # the link rig.yaml designs c(s) for
+ROLLOFF = RIG.current_loop.position_rolloff
 
 
 def _margins(L, w_lo: float, w_hi: float) -> tuple[float, float]:
@@ -26,17 +27,20 @@ def _margins(L, w_lo: float, w_hi: float) -> tuple[float, float]:
     return w_gc, 180.0 + np.degrees(np.angle(L(w_gc)))
 
 
+@pytest.mark.parametrize("rolloff", [0.0, ROLLOFF])
 @pytest.mark.parametrize("load", [(0.0,) * 4, LOAD], ids=["drive", "arm"])
 @pytest.mark.parametrize(("bandwidth", "pm"), [(62.8, 60.0), (20.0, 45.0), (150.0, 70.0)])
 @pytest.mark.parametrize("joint", [0, 1])
 def test_design_loop_has_the_requested_crossover_and_margin(joint: int, bandwidth: float,
                                                             pm: float,
-                                                            load: tuple[float, ...]) -> None:
+                                                            load: tuple[float, ...],
+                                                            rolloff: float) -> None:
     """L = c g_T g_zoh / s crosses 0 dB at position_bandwidth with the phase margin asked,
-    g_T of the design model (the drive, or the drive carrying the arm design's link)."""
+    g_T of the design model (the drive, or the drive carrying rig.yaml's link), with and
+    without the roll-off."""
     loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(
         RIG, position_bandwidth=bandwidth, position_phase_margin_deg=pm,
-        position_load_inertia=load), t_s=RIG.t_s)
+        position_load_inertia=load, position_rolloff=rolloff), t_s=RIG.t_s)
     m = loop.position.design_models[joint]
     assert m.j_n == pytest.approx(loop.models[joint].j_n + load[joint] / m.eta**2)
     L_tf = (loop.transfer_functions(joint)["c"] * m.g_T() * m.g_zoh()
@@ -60,8 +64,7 @@ def test_discrete_loop_on_the_true_drive_keeps_crossover_and_margin(joint: int,
     the Tustin c(z) actually run, the crossover is within 5 % and the phase margin within
     5 deg of the design (the current loop's lag, ~0.6 ms, which the design neglects,
     costs ~4 deg at the arm design's 130 rad/s)."""
-    overrides = ARM if design == "arm" else {}
-    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, **overrides), t_s=RIG.t_s)
+    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, design=design), t_s=RIG.t_s)
     d = RIG.drives[joint]
     link = LOAD[joint] if design == "arm" else 0.0
     A, B_i, _ = continuous_model(d, link_inertia=link)
@@ -93,8 +96,41 @@ def test_impossible_designs_are_refused() -> None:
         design_lead(m, bandwidth=-1.0, phase_margin_deg=60.0)
 
 
+def _count_step(rolloff: float) -> tuple[float, float]:
+    """(largest per-tick change of q1's i_r, V, after a one-count step of its motor
+    encoder; the gain of c(z) at the Nyquist rate, V per count) with rig.yaml's design."""
+    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, position_rolloff=rolloff),
+                       t_s=RIG.t_s)
+    count = 2 * np.pi / (RIG.joints.encoder_lines[0] * RIG.joints.encoder_quadrature)
+    c, hk = loop.discrete_filters(0)["c"], loop.models[0].sltc_gain
+    b, a = c.z_inverse_coefficients()
+    i_r = hk * signal.lfilter(b, a, np.full(50, count))
+    nyquist = hk * count * abs(complex(c.freqresp(np.array([np.pi / RIG.t_s]))[0]))
+    return float(np.max(np.abs(np.diff(np.r_[0.0, i_r])))), nyquist
+
+
+def test_the_rolloff_tames_the_encoder_count_step() -> None:
+    """rig.yaml's c(s) (drive + link) is a filtered PD: without the roll-off one motor count
+    on q1 moves i_r by ~0.9 V at once and a count toggling at the Nyquist rate by ~1 V;
+    with position_rolloff the step is under half a volt and the toggle passes not at all
+    (Tustin's zero at z = -1).  The margin is kept (the design test above)."""
+    plain, plain_nyq = _count_step(0.0)
+    tamed, tamed_nyq = _count_step(ROLLOFF)
+    assert plain > 0.8 and plain_nyq > 0.9, (plain, plain_nyq)
+    assert tamed < 0.45 and tamed_nyq < 1e-6, (tamed, tamed_nyq)
+
+
+def test_a_rolloff_at_or_under_the_crossover_is_refused() -> None:
+    with pytest.raises(ControlError, match="position_rolloff"):
+        CurrentLoopParams.from_rig(RIG, position_rolloff=100.0).validate_for(RIG.t_s)
+    with pytest.raises(ControlError, match="position_rolloff"):
+        CurrentLoopParams.from_rig(RIG, position_rolloff=-1.0)
+    with pytest.raises(ControlError, match="Nyquist"):
+        CurrentLoopParams.from_rig(RIG, position_rolloff=4000.0).validate_for(RIG.t_s)
+
+
 def test_the_load_inertia_is_the_largest_diagonal_of_the_mass_matrix() -> None:
-    """The arm design's position_load_inertia is, to 3 %, the largest M(q)_jj over Table C4's
+    """rig.yaml's position_load_inertia is, to 3 %, the largest M(q)_jj over Table C4's
     joint ranges (20000 uniform samples; it must not be below it, else some pose would get
     a c(s) with too little gain for the link it carries)."""
     model = ExoModel(RIG)

@@ -73,7 +73,9 @@ def simulate(mode: str, ratio: float | None = None, *,
     overrides: dict[str, object] = {"mode": mode}
     if ratio is not None:
         overrides["omega_oc_per_omega_n"] = ratio
-    loop = CurrentLoop(drives, CurrentLoopParams.from_rig(RIG, **overrides), t_s=T_S)
+    # The paper's design (rig.yaml paper_design): the drive alone, as this test models it.
+    loop = CurrentLoop(drives, CurrentLoopParams.from_rig(RIG, design="paper", **overrides),
+                       t_s=T_S)
     n = int(round(T_END / T_S))
     D = plant.disturbance_effect(_tau, n)
     t_k = np.arange(n) * T_S

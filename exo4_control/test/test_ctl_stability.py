@@ -11,15 +11,19 @@ Per joint the closed loop of Fig. 5 (no saturation) is assembled in state space 
 
 Two cases:
 
-- The drive alone, with rig.yaml's defaults (c(s) designed on the drive alone, the
+- The drive alone, with rig.yaml's paper_design (c(s) designed on the drive alone, the
   paper's design, Sec. 4.3.2).  The load torque is an external input (a torque source on
   the output shaft), so the DLTC is a pure feed-forward and adds no closed-loop pole
   (its own poles are checked).
 - The drive with a link rigidly on its shaft (`link_inertia`), the case of the arm:
   the sensed tau_L then holds the link's inertial torque, tau_L = J_L dq', and the
-  DLTC (or SLTC) closes a loop through it.  With rig.yaml's arm_design (c(s) for the
-  drive plus the link, the DLTC cut-off low) that loop is stable; with the defaults (the
-  paper's design) at t_s = 1 ms it is not, nor is the SLTC with either (README "Status").
+  DLTC (or SLTC) closes a loop through it.  With rig.yaml's defaults (c(s) for the
+  drive plus the link, the DLTC cut-off low) that loop is stable; with the paper's design
+  at t_s = 1 ms it is not, nor is the SLTC with either (README "Status").
+
+`CurrentLoopParams.VALID` is verified on the drive alone, around the paper's design; with
+the link on the shaft the DLTC cut-off must stay low (the defaults' 30 rad/s; 314 rad/s
+is unstable, below), which the ranges do not enforce.
 
 A cross-check simulates the real CurrentLoop against the
 same discrete plant and compares with the state-space model, so the poles belong to
@@ -135,15 +139,16 @@ def _loop(**overrides: object) -> CurrentLoop:
     return CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, **overrides), t_s=T_S)
 
 
-ARM = dict(RIG.current_loop.arm_design)           # rig.yaml current_loop.arm_design
-LOAD = ARM["position_load_inertia"]               # kg m^2, the link it designs c(s) for
+PAPER = dict(RIG.current_loop.design("paper"))     # rig.yaml current_loop.paper_design
+LOAD = RIG.current_loop.position_load_inertia     # kg m^2, the link the defaults design c(s) for
 
 
 @pytest.mark.parametrize("mode", ["dob_dltc", "sltc", "none"])
 @pytest.mark.parametrize("inertia_error", [-0.2, 0.0, 0.2])
-def test_configured_loops_are_stable(mode: str, inertia_error: float) -> None:
-    """All closed-loop poles inside the unit circle for rig.yaml's parameters."""
-    loop = _loop(mode=mode)
+def test_papers_design_is_stable_on_the_drive_alone(mode: str, inertia_error: float) -> None:
+    """All closed-loop poles inside the unit circle for rig.yaml's paper_design on the drive
+    it was designed for (no link)."""
+    loop = _loop(mode=mode, **PAPER)
     for joint in range(4):
         rho = spectral_radius(loop, joint, inertia_error=inertia_error)
         assert rho < 1.0 - 1e-7, (joint, rho)
@@ -160,8 +165,8 @@ def _grid(name: str) -> list[float]:
 def test_loops_are_stable_over_the_declared_ranges(bandwidth: float, phase_margin: float,
                                                    ratio: float) -> None:
     """Corners and centre of the VALID ranges, with +/-20 % inertia error, stay stable."""
-    loop = _loop(position_bandwidth=bandwidth, position_phase_margin_deg=phase_margin,
-                 omega_oc_per_omega_n=ratio)
+    loop = _loop(**{**PAPER, "position_bandwidth": bandwidth,
+                    "position_phase_margin_deg": phase_margin, "omega_oc_per_omega_n": ratio})
     for joint in (0, 1):  # q4 and q3 share these drives
         for err in (-0.2, 0.2):
             rho = spectral_radius(loop, joint, inertia_error=err)
@@ -179,8 +184,9 @@ def test_dltc_filters_are_stable_over_their_range(omega_c: float) -> None:
 
 def test_state_space_model_is_the_code_that_runs() -> None:
     """The real CurrentLoop on the same discrete plant gives the state-space response to
-    an unmeasured load-torque step (to 1e-6 relative), so the poles above are its poles."""
-    loop = _loop()
+    an unmeasured load-torque step (to 1e-6 relative), so the poles above are its poles
+    (the paper's design on the drive alone, with the defaults' c(s) roll-off)."""
+    loop = _loop(**{**PAPER, "position_rolloff": RIG.current_loop.position_rolloff})
     joint = 1
     A, B_d, C = closed_loop(loop, joint)
     Ap, Bp, BL, _ = _plant(joint, 0.0)
@@ -210,7 +216,7 @@ def test_the_analysis_detects_an_unstable_design(monkeypatch: pytest.MonkeyPatch
     neglected current-loop and ZOH lags bite) the same analysis finds a pole outside."""
     monkeypatch.setattr(CurrentLoopParams, "VALID",
                         {k: (0.0, 1e9) for k in CurrentLoopParams.VALID})
-    loop = _loop(position_bandwidth=1000.0, position_phase_margin_deg=30.0)
+    loop = _loop(**{**PAPER, "position_bandwidth": 1000.0, "position_phase_margin_deg": 30.0})
     assert spectral_radius(loop, 0) > 1.0
 
 
@@ -218,11 +224,12 @@ def test_the_analysis_detects_an_unstable_design(monkeypatch: pytest.MonkeyPatch
 @pytest.mark.parametrize("share", [0.4, 1.0])
 def test_configured_design_is_stable_with_the_link_on_the_shaft(mode: str,
                                                                  share: float) -> None:
-    """The arm design (c(s) for drive + position_load_inertia, omega_c 30 rad/s) with a
-    link of 0.4x and 1x that inertia on each shaft (M(q)'s diagonal ranges over about
-    0.4-1 of it on q1), +/-20 % drive inertia error: every pole inside the unit circle,
-    the DLTC closing its loop through the sensed link torque."""
-    loop = _loop(mode=mode, **ARM)
+    """rig.yaml's design (c(s) for drive + position_load_inertia with its roll-off,
+    omega_c 30 rad/s) with a link of 0.4x and 1x that inertia on each shaft (M(q)'s
+    diagonal ranges over about 0.4-1 of it on q1), +/-20 % drive inertia error: every
+    pole inside the unit circle, the DLTC closing its loop through the sensed link
+    torque."""
+    loop = _loop(mode=mode)
     for joint in range(4):
         for err in (-0.2, 0.0, 0.2):
             rho = spectral_radius(loop, joint, inertia_error=err,
@@ -231,19 +238,19 @@ def test_configured_design_is_stable_with_the_link_on_the_shaft(mode: str,
 
 
 def test_papers_design_is_unstable_with_the_link_on_the_shaft() -> None:
-    """The finding behind the arm design: rig.yaml's defaults (the paper's design: c(s) on
+    """The finding behind rig.yaml's design: the paper's design (paper_design: c(s) on
     the drive alone at 62.8 rad/s, the DLTC at omega_c = 314 rad/s), q1 carrying its link
     (1.22 kg m^2 at mid-range): the DLTC cancels the link's inertial torque ~5/omega_c
-    late and the loop has a pole outside the unit circle.  The same link with the arm
+    late and the loop has a pole outside the unit circle.  The same link with rig.yaml's
     design is stable (above)."""
-    loop = _loop()
+    loop = _loop(**PAPER)
     assert spectral_radius(loop, 0, link_inertia=1.22) > 1.0
 
 
-@pytest.mark.parametrize("load_inertia", [(), tuple(LOAD)], ids=["paper", "arm"])
-def test_sltc_is_unstable_with_the_link_on_the_shaft(load_inertia: tuple[float, ...]) -> None:
+@pytest.mark.parametrize("design", ["paper", "arm"])
+def test_sltc_is_unstable_with_the_link_on_the_shaft(design: str) -> None:
     """The static compensator feeds the link's inertial torque back one sample late, at
     full gain: with q1's link on the shaft the loop is unstable whether c(s) is designed
     on the drive alone or on drive + link (Fig. 11's SLTC, README "Status")."""
-    loop = _loop(mode="sltc", position_load_inertia=load_inertia)
+    loop = _loop(mode="sltc", **dict(RIG.current_loop.design(design)))
     assert spectral_radius(loop, 0, link_inertia=1.22) > 1.0

@@ -93,7 +93,8 @@ class Harness:
 
 
 def core(**overrides: Any) -> Planner:
-    return Planner(ExoModel(RIG), PlannerParams.from_rig(RIG, **overrides), t_s=RIG.t_s)
+    return Planner(ExoModel(RIG), PlannerParams.from_rig(RIG, **overrides), t_s=RIG.t_s,
+                   restart_time=RIG.planner.restart_time)
 
 
 def check(msg: JointTrajectory, est: PointStamped, out: Any, k: int) -> None:
@@ -242,10 +243,10 @@ def test_gain_changes_blend_in_and_bad_values_are_refused() -> None:
             assert not result.successful, (name, value)
             assert result.reason
         assert node.core.params.m_vd.tolist() == RIG.planner.m_vd.tolist()
-        m0 = float(RIG.planner.m_vd[0])          # the defaults need ~116 rad/s (warned)
+        m0 = float(RIG.planner.m_vd[0])          # the defaults need ~116 rad/s
         assert node.min_joint_bandwidth == pytest.approx(min_joint_bandwidth(
             m0, RIG.planner.b_vd_per_m_vd * m0, float(RIG.planner.k_hat_s_la[0])))
-        assert node.min_joint_bandwidth > RIG.current_loop.position_bandwidth
+        assert node.min_joint_bandwidth > 100.0
         ok = node.set_parameters([Parameter("m_vd", value=[1.0, 1.0, 1.0]),
                                   Parameter("k_hat_s_la", value=[312.0] * 3)])
         assert all(r.successful for r in ok)

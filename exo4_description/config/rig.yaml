@@ -165,33 +165,50 @@ planner:
   human_acc_cutoff: 62.8       # rad/s (10 Hz) cut-off of the x_hat_h_la acceleration filter.
                                # ASSUMPTION: 2x the 5 Hz human band [paper Sec. 5]
   jacobian_damping: 0.01       # m, damped least squares lambda for J_v_la^+. ASSUMPTION
+  restart_time: 0.05           # s: after a (re)start ddq_r fades in with this time constant, so
+                               # that an arm still moving when the drives take it again is not
+                               # braked at once by the impedance's damping (exo4_control.Planner).
+                               # ASSUMPTION, MEASURED (test/test_faults_cores.py)
 current_loop:
   mode: dob_dltc               # dob_dltc | sltc | none [paper Sec. 5, Fig. 11]
-  omega_c: 314.16              # rad/s (50 Hz) DLTC filter cut-off of eq. (13). ASSUMPTION:
-                               # a decade under the 500 Hz Nyquist rate at t_s = 1 ms
+  # The default design is for the arm, not the paper's (which is `paper_design` below): on
+  # this rig model at t_s = 1 ms the paper's design (c(s) designed on the drive alone,
+  # g_f = g_T/s, Sec. 4.3.2) is unstable once the drive carries its link, because the
+  # sensed tau_L holds the link's inertial torque (~40x the reflected rotor inertia on q1)
+  # and N_Dc_f's eq. (13) filter cancels it ~5/omega_c late, i.e. negative damping (README
+  # "Status", exo4_control/test/test_ctl_stability.py).  MEASURED: this design keeps the
+  # KUKA trial in travel at the paper's m_vd and k_s_la, and passes the fault-injection
+  # suite (test/test_faults_graph.py).
+  omega_c: 30.0                # rad/s DLTC filter cut-off of eq. (13): the DLTC compensates
+                               # gravity and the slow load only; its lag (~5/omega_c) must keep
+                               # it out of the position loop's crossover, where it would cancel
+                               # the link's own inertial torque too late. 20-30 keep the KUKA
+                               # trial in travel, 50 not at m_vd 0.5 kg / 620 N/m.
+                               # ASSUMPTION, MEASURED
   omega_oc_per_omega_n: 0.2    # omega_oc = 0.2 omega_n [paper Sec. 4.3.1]
-  position_bandwidth: 62.8     # rad/s (10 Hz) crossover of c(s) eq. (18). ASSUMPTION
+  position_bandwidth: 130.0    # rad/s crossover of c(s) eq. (18): above the 116 rad/s the
+                               # impedance law needs at m_vd 0.5 kg, 1245 N/m
+                               # (exo4_control.min_joint_bandwidth). MEASURED
   position_phase_margin_deg: 60.0   # deg phase margin of c(s). ASSUMPTION
-  position_load_inertia: [0.0, 0.0, 0.0, 0.0]   # kg m^2 at the output, the link inertia c(s)
-                               # is designed for on top of the drive's: none, as in Sec. 4.3.2
-                               # (c(s) designed on g_f = g_T/s)
-  # The defaults above are the paper's design; on this rig model at t_s = 1 ms its KUKA
-  # closed loop is unstable (README "Status").  `arm_design` (overrides of the keys above)
-  # is stable in the KUKA trial at the paper's settings, MEASURED, but after a stop its
-  # re-enable jolts the arm (joint_torque trips), so it is not yet the default: the
-  # fault-injection suite (test/test_faults_graph.py) verifies the defaults only.
-  # `exo4-experiment --design arm` and `exo4-bringup demo` (by default) use it.
-  arm_design:
-    omega_c: 30.0              # rad/s: the DLTC compensates gravity and the slow load only;
-                               # its lag (~5/omega_c) must keep it out of the position loop's
-                               # crossover, where it would cancel the link's own inertial
-                               # torque too late (negative damping). 20-30 keep the KUKA trial
-                               # in travel, 50 not at m_vd 0.5 kg / 620 N/m. ASSUMPTION, MEASURED
-    position_bandwidth: 130.0  # rad/s: above the 116 rad/s the impedance law needs at m_vd
-                               # 0.5 kg, 1245 N/m (exo4_control.min_joint_bandwidth). MEASURED
-    position_load_inertia: [1.38, 1.09, 0.52, 0.056]   # kg m^2: the largest diagonal of M(q)
-                               # over Table C4's ranges (sampled; checked by
+  position_load_inertia: [1.38, 1.09, 0.52, 0.056]   # kg m^2 at the output, the link inertia
+                               # c(s) is designed for on top of the drive's: the largest
+                               # diagonal of M(q) over Table C4's ranges (sampled; checked by
                                # exo4_control/test/test_ctl_position_control.py). ASSUMPTION
+  position_rolloff: 1000.0     # rad/s roll-off pole of c(s) (0 = none, eq. 18 as printed): c(s)
+                               # for drive + link is a filtered PD whose HF gain is ~1 V per
+                               # motor-encoder count on q1; the roll-off halves that step and
+                               # removes a count toggling at 500 Hz
+                               # (exo4_control.position_control). ASSUMPTION, MEASURED
+  # The paper's design (overrides of the keys above): c(s) on the drive alone.  Kept for
+  # comparison and for the drive-level tests written for it; `exo4-experiment --design
+  # paper`, `exo4-bringup --design paper`.  Unstable in the KUKA trial here (above); NOT
+  # verified by the fault-injection suite: do not run it on the rig.
+  paper_design:
+    omega_c: 314.16            # rad/s (50 Hz). ASSUMPTION: a decade under the 500 Hz Nyquist
+                               # rate at t_s = 1 ms
+    position_bandwidth: 62.8   # rad/s (10 Hz). ASSUMPTION
+    position_load_inertia: [0.0, 0.0, 0.0, 0.0]   # none, as in Sec. 4.3.2
+    position_rolloff: 0.0      # none, as in eq. (18)
 
 # The joint-level loop (plant sampling, drivers, current loop) at a real-time target's rate,
 # the planner staying at control.t_s: a study option of the in-process experiment runner

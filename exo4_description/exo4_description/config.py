@@ -191,6 +191,7 @@ class PlannerDefaults:
     b_xi: Vec               # (4,) Nm s/rad
     human_acc_cutoff: float  # rad/s
     jacobian_damping: float  # m
+    restart_time: float      # s, ddq_r fades in over this time constant after a (re)start
 
     @property
     def b_vd(self) -> Vec:
@@ -208,18 +209,19 @@ class CurrentLoopDefaults:
     position_bandwidth: float
     position_phase_margin_deg: float
     position_load_inertia: Vec   # (4,) kg m^2 at the output: the link inertia c(s) is designed for
-    # (name, value) overrides of the keys above: the design for the arm (rig.yaml comment)
-    arm_design: tuple[tuple[str, Any], ...] = ()
+    position_rolloff: float      # rad/s roll-off pole of c(s), 0 = none
+    # (name, value) overrides of the keys above: the paper's design (rig.yaml comment)
+    paper_design: tuple[tuple[str, Any], ...] = ()
 
-    DESIGNS: ClassVar[tuple[str, ...]] = ("paper", "arm")
+    DESIGNS: ClassVar[tuple[str, ...]] = ("arm", "paper")
 
     def design(self, name: str) -> tuple[tuple[str, Any], ...]:
-        """(name, value) overrides of a named current-loop design: "paper" none (the
-        defaults above), "arm" `arm_design`."""
+        """(name, value) overrides of a named current-loop design: "arm" none (the
+        defaults above, c(s) for drive + link), "paper" `paper_design`."""
         if name not in self.DESIGNS:
             raise ConfigError(f"current-loop design: expected one of {self.DESIGNS}, "
                               f"got {name!r}")
-        return self.arm_design if name == "arm" else ()
+        return self.paper_design if name == "paper" else ()
 
     def __post_init__(self) -> None:
         if self.mode not in ("dob_dltc", "sltc", "none"):
@@ -356,9 +358,10 @@ class _Node:
             raise ConfigError(f"{self.where or 'rig'}: unknown key(s) {unknown}")
 
 
-def _arm_design(a: _Node) -> tuple[tuple[str, Any], ...]:
-    a.only({"omega_c", "position_bandwidth", "position_load_inertia"})
+def _paper_design(a: _Node) -> tuple[tuple[str, Any], ...]:
+    a.only({"omega_c", "position_bandwidth", "position_load_inertia", "position_rolloff"})
     return (("omega_c", a.number("omega_c")),
+            ("position_rolloff", a.number("position_rolloff")),
             ("position_bandwidth", a.number("position_bandwidth")),
             ("position_load_inertia",
              tuple(a.positive("position_load_inertia", N_JOINTS, allow_zero=True).tolist())))
@@ -440,7 +443,8 @@ def _parse(raw: Any, source: str) -> RigConfig:
         m_xi=p.positive("m_xi", N_JOINTS),
         b_xi=p.positive("b_xi", N_JOINTS, allow_zero=True),
         human_acc_cutoff=p.number("human_acc_cutoff"),
-        jacobian_damping=p.number("jacobian_damping"))
+        jacobian_damping=p.number("jacobian_damping"),
+        restart_time=p.number("restart_time"))
     c = root.node("current_loop")
     current = CurrentLoopDefaults(
         mode=c.text("mode"), omega_c=c.number("omega_c"),
@@ -448,7 +452,8 @@ def _parse(raw: Any, source: str) -> RigConfig:
         position_bandwidth=c.number("position_bandwidth"),
         position_phase_margin_deg=c.number("position_phase_margin_deg"),
         position_load_inertia=c.positive("position_load_inertia", N_JOINTS, allow_zero=True),
-        arm_design=_arm_design(c.node("arm_design")))
+        position_rolloff=c.number("position_rolloff"),
+        paper_design=_paper_design(c.node("paper_design")))
     j = root.node("joint_loop")
     joint_loop = JointLoopDefaults(t_s=j.number("t_s"), omega_c=j.number("omega_c"))
     return RigConfig(

@@ -187,13 +187,15 @@ def test_a_valid_copy_elsewhere_loads(tmp_path: Path, raw: dict[str, Any]) -> No
 
 
 def test_named_current_loop_designs() -> None:
-    """"paper" is the defaults (no overrides), "arm" is rig.yaml's arm_design; others are
-    refused."""
+    """"arm" is the defaults (no overrides), "paper" is rig.yaml's paper_design (c(s) on the
+    drive alone, no roll-off, the DLTC faster); others are refused."""
     c = load_rig().current_loop
-    assert c.design("paper") == ()
-    arm = dict(c.design("arm"))
-    assert set(arm) == {"omega_c", "position_bandwidth", "position_load_inertia"}
-    assert len(arm["position_load_inertia"]) == 4
-    assert arm["omega_c"] != c.omega_c
+    assert c.design("arm") == ()
+    paper = dict(c.design("paper"))
+    assert set(paper) == {"omega_c", "position_bandwidth", "position_load_inertia",
+                          "position_rolloff"}
+    assert paper["position_load_inertia"] == (0.0,) * 4
+    assert paper["position_rolloff"] == 0.0
+    assert paper["omega_c"] > c.omega_c
     with pytest.raises(ConfigError, match="design"):
         c.design("fast")

@@ -165,7 +165,7 @@ class TrialOptions:
     k_hat_s_la: float | None = None         # N/m, the planner's estimate; None = k_s_la
     m_vd: float | None = None               # kg, None = rig.yaml (b_vd follows the ratio)
     compensator: str | None = None          # dob_dltc | sltc | none; None = rig.yaml
-    design: str = "paper"                   # paper (rig.yaml defaults) | arm (arm_design)
+    design: str = "arm"                     # arm (rig.yaml defaults) | paper (paper_design)
     seed: int = 0
     noise: bool = True
     perturbation: str = "default"
@@ -890,9 +890,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="N/m the planner's stiffness estimate, if not k_s_la")
     run.add_argument("--m-vd", type=float, default=None, help="kg desired mass (b = 40 m)")
     run.add_argument("--compensator", choices=("dob_dltc", "sltc", "none"), default=None)
-    run.add_argument("--design", choices=CurrentLoopDefaults.DESIGNS, default="paper",
-                     help="current-loop design: rig.yaml's defaults (the paper's) or its "
-                          "current_loop.arm_design (README \"Status\")")
+    run.add_argument("--design", choices=CurrentLoopDefaults.DESIGNS, default="arm",
+                     help="current-loop design: arm = rig.yaml's defaults (c(s) for drive + "
+                          "link), paper = its current_loop.paper_design (c(s) on the drive "
+                          "alone; unstable in the KUKA trial, README \"Status\")")
     run.add_argument("--record", action="store_true",
                      help="record a bag with trial_recorder (into the run folder)")
     run.add_argument("--param", action="append", default=[], metavar="NODE:NAME=VALUE",
@@ -905,9 +906,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--stiffness", type=float, nargs="+", default=list(DEMO_STIFFNESS),
                       help="N/m values of k_s_la; the first is the reference")
     demo.add_argument("--design", choices=CurrentLoopDefaults.DESIGNS, default="arm",
-                      help="current-loop design (default arm: rig.yaml current_loop."
-                           "arm_design, stable in this trial; paper: rig.yaml's defaults, "
-                           "unstable here, README \"Status\")")
+                      help="current-loop design (default arm: rig.yaml's defaults, stable "
+                           "in this trial; paper: current_loop.paper_design, unstable here, "
+                           "README \"Status\")")
     return parser
 
 

@@ -1,6 +1,7 @@
 """The issue's verification tests: the paper's simulation claims, on the quick sweeps.
 
-All runs use the configured controllers (rig.yaml: DOB-based DLTC, m_vd 0.5, ...) on the
+All runs use the configured controllers (rig.yaml: DOB-based DLTC with c(s) designed for
+drive + link, m_vd 0.5, ...) on the
 default plant (documented mismatch), the experiments' own settings (no noise, no trips
 for the Section 5 studies), with --quick sweeps.  A claim is checked only in the regime
 it is about: a run whose lower- or upper-arm spring went past its 10 mm travel into the
@@ -9,19 +10,18 @@ must stay inside the travel (Fig. 11 also asks for no saturation, as the paper s
 
 Where the simulation disagrees with the paper the test is xfail(strict=True) with the
 numbers measured when it was written and the physical reason; the assertion message
-prints the numbers of the current run.  Two causes, both measured (see the report):
+prints the numbers of the current run.  The cause, measured (README "Status"):
 
-1. The DOB-based DLTC destabilises joint q1: on the rigid exoskeleton the sensed load
-   torque contains the link's inertial torque, tau_L = M(q) ddq + ..., which on q1 is
-   ~40 times the drive's reflected inertia (M_11 = 1.22 kg m^2 at mid-range against
-   J_refl = 0.030 kg m^2).  Compensating it through N_Dc_f's sixth-order filter
-   (omega_c = 50 Hz) is delayed positive acceleration feedback, i.e. negative damping
-   ~ M_11 T w^2; an independent single-joint linear model (drive ODE + the real
-   CurrentLoop) is unstable from a load inertia of ~0.2 kg m^2 up (SLTC from ~1.2).
-   The closed loop then saturates and drives the springs into their stops even at rest.
-2. The 20 deg step of all four human joints in 0.4 s asks for more torque than the
+   The 20 deg step of all four human joints in 0.4 s asks for more torque than the
    stand-in drives give (q1: ~14 Nm at i_s_max and 72 % gear efficiency); the support
-   springs pass their 10 mm travel whatever the compensator.
+   springs pass their 10 mm travel whatever the compensator, and in the hard stop (a
+   spring far stiffer than k_s) the impedance loop needs far more joint bandwidth than
+   c(s) has, so the drives then chatter at saturation.
+
+With the paper's own design (rig.yaml paper_design, c(s) on the drive alone) the
+DOB-DLTC loop is unstable even at rest (the sensed tau_L holds the link's inertial
+torque, ~40x the reflected rotor inertia on q1, cancelled ~5/omega_c late); the
+apparent-impedance claim failed with it and holds with rig.yaml's design.
 """
 
 from __future__ import annotations
@@ -55,9 +55,9 @@ def _describe(runs: Mapping[str, RunResult], key: str) -> str:
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "physics (module docstring, causes 1 and 2): every quick Fig. 7 run hits the 10 mm "
-    "hard stop and saturates (peak |f_la| 493-548 N, 63-67 % of the ticks at 10 V); at "
-    "k_s_la = 1245 the m_vd = 0.5 run peaks at 548.5 N against 539.6 N for m_vd = 2"))
+    "physics (module docstring): every quick Fig. 7 run hits the 10 mm hard stop and "
+    "saturates (peak |f_la| 404-519 N, 71-73 % of the ticks at 10 V); at k_s_la = 1245 "
+    "the m_vd = 0.5 run peaks at 459.2 N against 436.3 N for m_vd = 2"))
 def test_fig7_force_falls_with_stiffness_and_desired_mass(results) -> None:  # type: ignore[no-untyped-def]
     """Fig. 7: |f_h_la| falls as k_s_la falls and as m_vd falls (peak over the trial)."""
     lo_k, hi_k = min(QUICK.k_s_la), max(QUICK.k_s_la)
@@ -74,9 +74,9 @@ def test_fig7_force_falls_with_stiffness_and_desired_mass(results) -> None:  # t
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "physics (module docstring, causes 1 and 2): every quick Fig. 9 run hits the hard "
-    "stop (peak |f_ua| 607-813 N); at k_f = 0 the k_s_ua = 312 run peaks at 813.2 N "
-    "against 802.9 N at 1245"))
+    "physics (module docstring): every quick Fig. 9 run hits the hard stop (peak |f_ua| "
+    "216-589 N, 72-73 % saturated); k_f = 2 lowers the peak (251/216 N against 569/589 "
+    "N at k_f = 0) but k_s_ua = 312 is not below 1245 at k_f = 2 (251 against 216 N)"))
 def test_fig9_upper_arm_force_falls_with_k_f_and_lower_stiffness(results) -> None:  # type: ignore[no-untyped-def]
     """Figs. 8, 9: |f_h_ua| falls as k_f rises, and is lower for the lower k_s_ua."""
     lo_k, hi_k = min(QUICK.k_s_ua_fig9), max(QUICK.k_s_ua_fig9)
@@ -93,9 +93,9 @@ def test_fig9_upper_arm_force_falls_with_k_f_and_lower_stiffness(results) -> Non
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "physics (module docstring, causes 1 and 2): with the configured gains no compensator "
-    "keeps the quick step inside the travel without saturating (DOB-DLTC 493/548 N, "
-    "SLTC 522/780 N, none 490/406 N peak at k_s_la 312/1245, all at the hard stop)"))
+    "physics (module docstring): with the configured gains no compensator keeps the "
+    "quick step inside the travel without saturating (at k_s_la 312: DOB-DLTC 404 N, "
+    "SLTC 432 N, none 416 N peak, all at the hard stop, 72-79 % saturated)"))
 def test_fig11_dob_dltc_beats_sltc_beats_none(results) -> None:  # type: ignore[no-untyped-def]
     """Fig. 11: DOB-DLTC gives a lower |f_h_la| than SLTC, SLTC lower than none, at every
     k_s_la, without saturating the actuators."""
@@ -109,10 +109,6 @@ def test_fig11_dob_dltc_beats_sltc_beats_none(results) -> None:  # type: ignore[
         assert peak["dob_dltc"] < peak["sltc"] < peak["none"], text
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "physics (module docstring, cause 1): the DOB-DLTC loop is unstable at k_s_la = 1245 "
-    "N/m; the quick sine runs saturate (73-75 % of the ticks) and measure |z_app,xx| = "
-    "2.93 k_s at 0.5 Hz and 2.87 k_s at 5 Hz"))
 def test_apparent_impedance_stays_below_support_stiffness(results) -> None:  # type: ignore[no-untyped-def]
     """Sec. 8, eq. (29): |z_app| <= k_s_la (5 % tolerance) at every measured frequency."""
     import numpy as np
@@ -128,4 +124,5 @@ def test_apparent_impedance_stays_below_support_stiffness(results) -> None:  # t
                 ratios.append((k, a, f, abs(z) / k, s["sat_fraction"]))
     text = "; ".join(f"k_s {k:g} axis {'xyz'[a]} {f:g} Hz: |z|/k_s {r:.3f} (sat {100 * sf:.0f} %)"
                      for k, a, f, r, sf in ratios)
+    print(text)
     assert all(r <= 1 + IMPEDANCE_TOLERANCE for *_, r, _ in ratios), text

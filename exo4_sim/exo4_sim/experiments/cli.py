@@ -134,10 +134,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="PlannerParams overrides (not m_vd, b_vd, k_hat_s_la, k_f)")
     p.add_argument("--current-loop", nargs="*", default=[], metavar="NAME=VALUE",
                    help="CurrentLoopParams overrides, e.g. omega_c=1000")
-    p.add_argument("--design", choices=CurrentLoopDefaults.DESIGNS, default="paper",
-                   help="current-loop design: paper = rig.yaml's defaults (c(s) on the drive "
-                        "alone; unstable in the KUKA trial at 1 ms), arm = rig.yaml "
-                        "current_loop.arm_design (c(s) for drive + link, DLTC at 30 rad/s); "
+    p.add_argument("--design", choices=CurrentLoopDefaults.DESIGNS, default="arm",
+                   help="current-loop design: arm = rig.yaml's defaults (c(s) for drive + "
+                        "link, DLTC at 30 rad/s), paper = rig.yaml current_loop.paper_design "
+                        "(c(s) on the drive alone; unstable in the KUKA trial at 1 ms); "
                         "--current-loop overrides come on top")
     p.add_argument("--joint-loop", action="store_true",
                    help="run the joint-level loop at rig.yaml joint_loop.t_s (10 kHz) with "

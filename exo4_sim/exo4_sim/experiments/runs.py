@@ -253,7 +253,8 @@ def build_loop(spec: RunSpec) -> tuple[ClosedLoop, Trial, float]:
         reference = circle_joint_reference(model, trial, ticks_for(duration, rig.t_s), rig.t_s)
         planner = JointReferencePlayer(reference)
     else:
-        planner = Planner(model, _planner_params(spec, rig), t_s=rig.t_s)
+        planner = Planner(model, _planner_params(spec, rig), t_s=rig.t_s,
+                          restart_time=rig.planner.restart_time)
     settings = DriverSettings() if spec.supervise else DriverSettings.off()
     if n_plan > 1:      # the same windows in seconds
         settings = dataclasses.replace(settings,
