@@ -37,13 +37,15 @@ model's gravity torque g(q)), and cross-fades it to the measured tau_L::
 Once the drives carry the arm again the measurement agrees with tau_hold, so the fade
 is smooth whether the model's weight is right or not; it is gone after a few
 mode_transfer_time.
+
 The same reset fades c(z)'s output in, tau_r,used = (1 - w_k) tau_r: the arm may still
 be moving when the drives take it again (it falls for the samples the drives were
 off), and a stiff c(s) (rig.yaml's design for drive + link) would brake it at once, the
 link's inertial torque tripping joint_torque (measured in-process, step_q1 at rest, 10
-samples off: 41.6 Nm on q2 without the fade, 34.3 Nm with it; the planner's own
-restart, `Planner`, does the rest).  With tau_hold the drives carry the weight from the
-first sample, so fading c(z) in lets the arm coast a little, not drop.
+samples off, m_vd 5 kg, before the roll-off: 41.6 Nm on q2 without this fade, 34.3 Nm
+with it; the planner's restart fade, `Planner`, does the rest, test/test_faults_cores.py).
+With tau_hold the drives carry the weight from the first sample, so fading c(z) in lets
+the arm coast a little, not drop.
 
 Bad input: a non-finite element of tau_L, dq, q_r or q never reaches the filters;
 the joint's last good value is used instead and `input_valid` is False for that

@@ -29,9 +29,9 @@ restart_time) (the constructor's restart_time, 0 = off; the nodes and the experi
 runner pass rig.yaml planner.restart_time): an arm still moving when the drives take it
 again (it fell for the samples they were off) is then not braked at once by the
 impedance's damping (b_vd/m_vd = 40/s would decelerate it at 40 |dq| from the first
-tick; measured in-process, step_q1 at rest, 20 samples off: 51 Nm on q2 without the
-fades, 30 Nm with this one and the current loop's, against the 40 Nm joint_torque
-limit).  A planner
+tick; measured in-process, step_q1 at rest, 20 samples off: q2's load torque peaks at
+30.7 Nm with this fade and 47.0 Nm without it, against the 40 Nm joint_torque limit,
+test/test_faults_cores.py).  A planner
 that was never reset resets itself at its first good tick; until then its outputs are
 flagged invalid and q_r is meaningless.
 

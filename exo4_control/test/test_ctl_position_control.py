@@ -63,7 +63,7 @@ def test_discrete_loop_on_the_true_drive_keeps_crossover_and_margin(joint: int,
     """With the ZOH-exact full drive (test plant) carrying the design's link inertia and
     the Tustin c(z) actually run, the crossover is within 5 % and the phase margin within
     5 deg of the design (the current loop's lag, ~0.6 ms, which the design neglects,
-    costs ~4 deg at the arm design's 130 rad/s)."""
+    costs ~4 deg at rig.yaml's 130 rad/s)."""
     loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, design=design), t_s=RIG.t_s)
     d = RIG.drives[joint]
     link = LOAD[joint] if design == "arm" else 0.0

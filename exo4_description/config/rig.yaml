@@ -213,11 +213,12 @@ current_loop:
 # The joint-level loop (plant sampling, drivers, current loop) at a real-time target's rate,
 # the planner staying at control.t_s: a study option of the in-process experiment runner
 # (--joint-loop); the ROS graph (Python over DDS) runs everything at control.t_s.
-# Why it exists: at t_s = 1 ms the DOB-DLTC loop is unstable on this rig model (the sensed
-# tau_L holds the link's inertial torque, ~40x the reflected rotor inertia on q1, and
-# N_Dc_f's eq. (13) filter lags ~5/omega_c behind it). MEASURED: 0.1 ms is NOT enough: the
-# support force then stays small but the joints still oscillate (README "Status",
-# exo4_sim/test/test_joint_loop_rate.py).
+# Why it exists: at t_s = 1 ms the paper's design (paper_design) is unstable on this rig
+# model (the sensed tau_L holds the link's inertial torque, ~40x the reflected rotor
+# inertia on q1, and N_Dc_f's eq. (13) filter lags ~5/omega_c behind it); a faster loop
+# was the first remedy tried. MEASURED: 0.1 ms with this fast omega_c is NOT stable with
+# the default design either: the fast DLTC cancels the link inertia c(s) is designed for
+# (README "Status", exo4_sim/test/test_joint_loop_rate.py).
 joint_loop:
   t_s: 1.0e-4                  # s (10 kHz). ASSUMPTION, see above; divides control.t_s
   omega_c: 1.0e+4              # rad/s DLTC cut-off at joint_loop.t_s: 0.32 of its Nyquist

@@ -263,7 +263,10 @@ def test_cli_refuses_bad_overrides(tmp_path, capsys) -> None:  # type: ignore[no
     assert "set per run" in capsys.readouterr().err
     assert cli.main(["fig7", "--quick", "--out", str(tmp_path / "b"),
                      "--current-loop", "omega_c"]) == 2
-    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+    assert cli.main(["fig7", "--quick", "--out", str(tmp_path / "c"),
+                     "--step-deg", "0"]) == 2
+    assert "--step-deg" in capsys.readouterr().err
+    assert not any((tmp_path / n).exists() for n in "abc")
 
 
 def test_circle_reference_is_exact_and_starts_at_the_pose() -> None:

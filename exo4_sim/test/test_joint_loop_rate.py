@@ -5,9 +5,9 @@ The KUKA coupling trial (Sec. 7: the lower-arm contact on a 10 cm circle at 1 ra
 infinitely stiff, from t = 0.5 s) at one of the paper's Table 2 settings, m_vd = 1 kg
 and k_s_la = 620 N/m, with the configured DOB-DLTC, no supervision.
 
-With rig.yaml's defaults (the paper's design) the loop is unstable here at 1 ms (README
+With the paper's design (rig.yaml paper_design) the loop is unstable here at 1 ms (README
 "Status"; exo4_control/test/test_ctl_stability.py).  These checks run rig.yaml's
-current_loop.arm_design, which designs c(s) for the drive plus the link it carries and
+default design, which designs c(s) for the drive plus the link it carries and
 keeps the DLTC's cut-off low (30 rad/s), so the DLTC compensates the slow load and not
 the link's inertial torque.  Measured:
 
@@ -32,9 +32,7 @@ from exo4_sim.experiments.runs import build_loop
 from exo4_description.config import load_rig
 
 RIG = load_rig()
-ARM = RIG.current_loop.design("arm")       # rig.yaml current_loop.arm_design
-BASE = dict(kind="kuka", mode="dob_dltc", m_vd=1.0, k_s_la=620.0, supervise=False,
-            current_loop=ARM)
+BASE = dict(kind="kuka", mode="dob_dltc", m_vd=1.0, k_s_la=620.0, supervise=False)
 
 
 def test_at_1_ms_the_dob_dltc_loop_stays_in_the_travel() -> None:
@@ -50,7 +48,7 @@ def _held(fast: bool) -> tuple[np.ndarray, np.ndarray]:
     extra: dict[str, object] = {}
     if fast:
         extra = {"joint_t_s": RIG.joint_loop.t_s,
-                 "current_loop": (*ARM, ("omega_c", RIG.joint_loop.omega_c))}
+                 "current_loop": (("omega_c", RIG.joint_loop.omega_c),)}
     loop, _, duration = build_loop(RunSpec(**{**BASE, **extra}, duration=0.5))  # type: ignore[arg-type]
     rec = loop.run(duration, hold=True)
     after = rec.t >= 0.1

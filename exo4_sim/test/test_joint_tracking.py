@@ -6,19 +6,19 @@ makes q follow q_r.  Here the planner is replaced by a fixed reference plus a sm
 on q2 (5 mrad at 10 rad/s, well inside c(s)'s 130 rad/s crossover), the arm held at the
 KUKA trial's start pose with both supports on the still human, 1 ms, no supervision.
 
-Measured with rig.yaml's current_loop.arm_design (c(s) for drive + link, DLTC at
-30 rad/s), |q/q_r| and lag at 10 rad/s:
+Measured with rig.yaml's current-loop design (c(s) for drive + link with its roll-off,
+DLTC at 30 rad/s), |q/q_r| and lag at 10 rad/s:
 
   mode       no gear loss      configured gear (efficiency 0.72-0.75)
-  sltc       0.98, -2 deg      0.67, 12 deg
-  dob_dltc   1.03,  3 deg      0.45,  5 deg   (strict xfail below: asks > 0.5)
+  sltc       0.98, -6 deg      0.86,  1 deg
+  dob_dltc   1.04,  4 deg      0.43,  5 deg   (strict xfail below: asks > 0.5)
   none       0.98, -5 deg      0.88, -3 deg
 
 The gear's loss (a Coulomb loss proportional to the transmitted torque, exo4_sim.drives)
 is ahead of the output-side torque sensor, so no compensator sees it; while q2 carries
 the arm's weight (~23 Nm) it brakes the joint, and the DOB (omega_oc = 0.2 omega_n =
 0.94 rad/s on q2) is far too slow to act at 10 rad/s.  With c(s) designed for the drive
-alone (the paper's g_f, rig.yaml's defaults) q2 sticks completely (0.03, both compensated
+alone (the paper's g_f, rig.yaml's paper_design) q2 sticks completely (0.03, both compensated
 modes); designed for the link it carries,
 c(s) is ~30 times stiffer and q2 half follows.  Compensating the gear loss would need a
 model of it (not in the paper).
@@ -72,7 +72,7 @@ def tracking(mode: str, gear_efficiency: float | None) -> complex:
     """q/q_r of JOINT at OMEGA (least-squares fundamental with offset and drift)."""
     spec = RunSpec(kind="kuka", mode=mode, m_vd=1.0, k_s_la=620.0, k_s_ua=312.0,
                    duration=SETTLE + PERIODS * 2 * math.pi / OMEGA, t_start=100.0,
-                   supervise=False, current_loop=RIG.current_loop.design("arm"))
+                   supervise=False)
     loop, trial, duration = build_loop(spec)
     if gear_efficiency is not None:
         rig = dataclasses.replace(RIG, drives=tuple(
@@ -99,7 +99,7 @@ def test_without_the_gear_loss_the_joint_follows_its_reference(mode: str) -> Non
 
 @pytest.mark.xfail(strict=True, reason=(
     "physics: the gear's torque-proportional loss (efficiency 0.75 on q2) brakes q2 while "
-    "it carries the arm: |q/q_r| = 0.45 at 10 rad/s in DOB-DLTC (measured; SLTC 0.67, "
+    "it carries the arm: |q/q_r| = 0.43 at 10 rad/s in DOB-DLTC (measured; SLTC 0.86, "
     "none 0.88); the torque sensor is behind it and the DOB is too slow (module docstring)"))
 def test_with_the_configured_gear_the_joint_follows_its_reference() -> None:
     g = tracking("dob_dltc", gear_efficiency=None)

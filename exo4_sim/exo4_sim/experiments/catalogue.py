@@ -88,7 +88,8 @@ class Options:
 
     noise / supervise: "default" (the experiment's own, module docstring), "on", "off".
     mode: the current-loop mode of the experiments that do not sweep it (default: rig.yaml).
-    step_joint: the human joint of the Section 5 step (-1: all four together, the default).
+    step_joint: the human joint of the Section 5 step (-1: all four together, the default);
+    step_deg: its amplitude (the paper's 20 deg by default).
     planner / current_loop: (name, value) overrides of the controller parameters.
     joint_loop: run the joint-level loop at rig.yaml joint_loop.t_s with its omega_c (the
     real-time target's rate; the planner stays at control.t_s), not at control.t_s as
@@ -102,6 +103,7 @@ class Options:
     perturbation: str = "default"
     mode: str | None = None
     step_joint: int = -1
+    step_deg: float = 20.0
     planner: _Pairs = ()
     current_loop: _Pairs = ()
     joint_loop: bool = False
@@ -110,6 +112,8 @@ class Options:
         if self.step_joint not in (-1, 0, 1, 2, 3):
             raise ExperimentError(f"--step-joint: expected -1 (all) or 0..3, got "
                                   f"{self.step_joint}")
+        if not (math.isfinite(self.step_deg) and 0 < self.step_deg <= 45):
+            raise ExperimentError(f"--step-deg: expected 0 < deg <= 45, got {self.step_deg}")
         swept = {"m_vd", "b_vd", "k_hat_s_la", "k_f"} & {name for name, _ in self.planner}
         if swept:
             raise ExperimentError(f"planner overrides {sorted(swept)}: these are set per run "
@@ -197,7 +201,7 @@ def _step(o: Options, **kw: Any) -> RunSpec:
     base = o.common(noise=False, supervise=False)
     base.update(kw)
     return RunSpec(kind="step", duration=sw.step_duration, t_step=sw.t_step,
-                   step_joint=o.step_joint, **base)
+                   step_joint=o.step_joint, step_deg=o.step_deg, **base)
 
 
 def _run_row(r: RunResult, *first: Any) -> tuple[Any, ...]:
@@ -249,7 +253,8 @@ def _grid_report(name: str, title: str, results: Results, o: Options, out: Path,
 def _fig7_report(results: Results, o: Options, out: Path) -> Report:
     sw = o.sweeps
     return _grid_report(
-        "fig7", "Fig. 7: |f_h_la| against k_s_la for increasing m_vd (20 deg step, stiff human)",
+        "fig7", f"Fig. 7: |f_h_la| against k_s_la for increasing m_vd ({o.step_deg:g} deg step, "
+        "stiff human)",
         results, o, out, lines=sw.m_vd, xs=sw.k_s_la,
         spec=lambda m, k: _step(o, k_s_la=k, m_vd=m), line_label="m_vd kg",
         x_label="k_s_la (N/m)", y_key="f_la", ylabel="peak |f_h_la| (N)",
@@ -300,7 +305,8 @@ def _fig10_report(results: Results, o: Options, out: Path) -> Report:
     peaks = np.array([r.summary["tau_L_peak"] for r in runs])
     rated = [float(v) for v in rig.joints.tau_rated]
     flags = [_flagged(r.summary) for r in runs]
-    title = "Fig. 10: peak joint load torques against k_s_la (20 deg step), rated torques dashed"
+    title = (f"Fig. 10: peak joint load torques against k_s_la ({o.step_deg:g} deg step), rated "
+             "torques dashed")
     png = plots.torque_plot(out / "fig10.png", title=title, k_s=ks, peaks=peaks, rated=rated,
                             flags=flags)
     rows = [(k, *peaks[i].tolist(), bool(np.all(peaks[i] < rated)), _flags(r.summary))

@@ -95,6 +95,7 @@ def run_experiments(name: str, options: Options, *, out: Path, jobs: int | None 
             "quick": options.quick, "seed": options.seed, "noise": options.noise,
             "supervise": options.supervise, "perturbation": options.perturbation,
             "mode": options.mode, "step_joint": options.step_joint,
+            "step_deg": options.step_deg,
             "planner": dict(options.planner),
             "current_loop": dict(options.current_loop_pairs()),
             "joint_t_s": nominal_rig().joint_loop.t_s if options.joint_loop else None},
@@ -130,6 +131,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--step-joint", type=int, default=-1, choices=(-1, 0, 1, 2, 3),
                    help="human joint of the Sec. 5 step: -1 all four together (default), "
                         "0..3 one joint")
+    p.add_argument("--step-deg", type=float, default=20.0,
+                   help="amplitude of the Sec. 5 step in deg (the paper's 20 by default; "
+                        "the stand-in drives saturate at 20, README \"Status\")")
     p.add_argument("--planner", nargs="*", default=[], metavar="NAME=VALUE",
                    help="PlannerParams overrides (not m_vd, b_vd, k_hat_s_la, k_f)")
     p.add_argument("--current-loop", nargs="*", default=[], metavar="NAME=VALUE",
@@ -154,6 +158,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         options = Options(quick=args.quick, seed=args.seed, noise=args.noise,
                           supervise=args.supervise, perturbation=args.perturbation,
                           mode=args.mode, step_joint=args.step_joint,
+                          step_deg=args.step_deg,
                           planner=parse_overrides(args.planner, "planner"),
                           current_loop=(*nominal_rig().current_loop.design(args.design),
                                         *parse_overrides(args.current_loop, "current-loop")),

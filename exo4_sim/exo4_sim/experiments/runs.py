@@ -102,6 +102,7 @@ class RunSpec:
     # step
     step_joint: int = -1         # -1: all four human joints; 0..3 one joint
     t_step: float = 0.5          # s
+    step_deg: float = 20.0       # deg, the step's amplitude (Section 5: 20)
     # kuka / circle
     turns: float = 2.0
     ramp: float = 1.0            # s
@@ -124,6 +125,9 @@ class RunSpec:
         for name in ("k_s_la", "k_s_ua", "m_vd"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ExperimentError(f"RunSpec.{name}: expected > 0, got {getattr(self, name)}")
+        if not (math.isfinite(self.step_deg) and 0 < self.step_deg <= 45):
+            raise ExperimentError(f"RunSpec.step_deg: expected 0 < deg <= 45, got "
+                                  f"{self.step_deg}")
         if not (math.isfinite(self.joint_t_s) and self.joint_t_s >= 0):
             raise ExperimentError(f"RunSpec.joint_t_s: expected >= 0 s, got {self.joint_t_s}")
 
@@ -144,6 +148,8 @@ class RunSpec:
             base += f" joint_t_s={self.joint_t_s * 1e3:g}ms"
         if self.kind == "step":
             base += f" k_s_ua={self.k_s_ua:g} k_f={self.k_f:g}"
+            if self.step_deg != 20.0:
+                base += f" step={self.step_deg:g}deg"
         if self.kind == "sine":
             base += f" axis={'xyz'[self.axis]} f={self.frequency:g} Hz"
         return base
@@ -185,7 +191,8 @@ def build_trial(spec: RunSpec, model: ExoModel) -> Trial:
     """The trial of a spec (registered with the nominal model at its start pose)."""
     if spec.kind == "step":
         joint = None if spec.step_joint < 0 else spec.step_joint
-        kwargs: dict[str, Any] = {"t_step": spec.t_step}
+        kwargs: dict[str, Any] = {"t_step": spec.t_step,
+                                  "amplitude": math.radians(spec.step_deg)}
         if spec.duration > 0:
             kwargs["duration"] = spec.duration
         return step_trial(joint, model=model, **kwargs)
