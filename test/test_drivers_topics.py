@@ -161,6 +161,15 @@ def test_lockstep_joint_states_and_drive_command(ros: InProcessRos, tmp_path: Pa
         assert_clean_exit(drive, drive.stop(), "SIGINT")
 
 
+def readers_matched(diag: MessageLog, node: str, topic: str) -> bool:
+    """`node`'s own reader of `topic` has matched a writer, as its /diagnostics report
+    (`publishers <topic>`): a writer can see its reader before the reader sees it, and
+    samples sent in between are lost."""
+    return any(kv.key == f"publishers {topic}" and int(kv.value) >= 1
+               for m in diag.messages for st in m.status if node in st.name
+               for kv in st.values)
+
+
 # The DDS discovery race this test once had (the first sample lost before the echo
 # controller and drive_io matched, 1 in 6 CI runs) is closed on both sides of each link:
 # the echo controller announces itself on echo_ready only once both of its endpoints
@@ -188,12 +197,8 @@ def test_killed_command_source_trips_the_watchdog(ros: InProcessRos, tmp_path: P
         started(ros, echo, lambda: probe.count_publishers("echo_ready") >= 1,
                 "echo_controller matched with drive_io both ways")
 
-        def drive_io_sees(topic: str) -> bool:
-            """drive_io's own reader of `topic` has matched a writer (its /diagnostics)."""
-            return any(kv.key == f"publishers {topic}" and int(kv.value) >= 1
-                       for m in diag.messages for st in m.status for kv in st.values)
-        started(ros, drive, lambda: drive_io_sees(topics.JOINT_RAW)
-                and drive_io_sees(topics.CURRENT_COMMAND),
+        started(ros, drive, lambda: readers_matched(diag, "drive_io", topics.JOINT_RAW)
+                and readers_matched(diag, "drive_io", topics.CURRENT_COMMAND),
                 "drive_io's readers matched the probe's and the echo's writers")
         k = 0
         for k in range(20):                                   # closed loop through the echo
@@ -272,15 +277,26 @@ def test_support_forces_and_protective_stop_reach_drive_io(ros: InProcessRos,
     js = MessageLog(probe, JointState, topics.JOINT_STATES)
     stops = MessageLog(probe, String, topics.PROTECTIVE_STOP, qos=STOP_EVENT_QOS)
     enable = MessageLog(probe, Bool, topics.DRIVE_ENABLE, qos=LATCHED_QOS)
+    diag = MessageLog(probe, DiagnosticArray, topics.DIAGNOSTICS, qos=DIAGNOSTICS_QOS)
     with NodeProcess("support_sensing", domain_id=ros.domain_id, log_dir=tmp_path,
-                     params={"trip_republish_periods": 5}) as sensing, \
-            NodeProcess("drive_io", domain_id=ros.domain_id, log_dir=tmp_path) as drive:
+                     params={"trip_republish_periods": 5,
+                             "diagnostics_period": 0.1}) as sensing, \
+            NodeProcess("drive_io", domain_id=ros.domain_id, log_dir=tmp_path,
+                        params={"diagnostics_period": 0.1}) as drive:
         started(ros, sensing, lambda: sraw.get_subscription_count() > 0
                 and la.subscription.get_publisher_count() > 0
+                and ua.subscription.get_publisher_count() > 0
                 and stops.subscription.get_publisher_count() > 0, "support_sensing up")
         started(ros, drive, lambda: raw.get_subscription_count() > 0
+                and js.subscription.get_publisher_count() > 0
                 and probe.count_subscribers(topics.PROTECTIVE_STOP) >= 2,
                 "drive_io subscribed to protective_stop")
+        # The first samples are sent once each: wait until both nodes' readers matched the
+        # probe's writers (the race this test lost once in a fresh-clone CI run).
+        started(ros, drive, lambda: readers_matched(diag, "drive_io", topics.JOINT_RAW)
+                and readers_matched(diag, "drive_io", topics.CURRENT_COMMAND)
+                and readers_matched(diag, "support_sensing", topics.SUPPORT_RAW),
+                "drive_io's and support_sensing's readers matched the probe's writers")
         for k in range(3):                                     # drive_io running
             raw.publish(raw_joint(k))
             ros.wait_for(lambda n=k: len(js) > n, 5.0, f"joint_states {k}")

@@ -224,9 +224,10 @@ class SupportSensing(Node):
         self.sensor_stops_sent = 0
         self._stop_msg = String()
         self._stop_pub = self.create_publisher(String, topics.PROTECTIVE_STOP, STOP_EVENT_QOS)
-        self.create_subscription(JointState, topics.SUPPORT_RAW, self._on_raw, LOOP_QOS)
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_state,
-                                 LOOP_QOS)
+        self._raw_sub = self.create_subscription(JointState, topics.SUPPORT_RAW, self._on_raw,
+                                                 LOOP_QOS)
+        self._js_sub = self.create_subscription(JointState, topics.JOINT_STATES,
+                                                self._on_joint_state, LOOP_QOS)
         for ch in self._channels:
             self.create_service(Trigger, f"~/tare_{ch.key}", partial(self._srv_tare, ch))
         self._diag = DiagnosticsPublisher(self, self._health, period=p.diagnostics_period)
@@ -387,6 +388,10 @@ class SupportSensing(Node):
                 "non_finite_samples": self.non_finite_samples,
                 "invalid_samples": self.invalid_samples,
                 "sensor_stops_sent": self.sensor_stops_sent,
+                # DDS matches as this node's readers see them (a writer can see its reader
+                # before the reader sees it, and samples sent in between are lost).
+                f"publishers {topics.SUPPORT_RAW}": self._raw_sub.get_publisher_count(),
+                f"publishers {topics.JOINT_STATES}": self._js_sub.get_publisher_count(),
             })))
         return out
 

@@ -177,6 +177,22 @@ def test_planner_runs_every_nth_tick_and_the_loop_keeps_its_newest_reference() -
     assert rest["x_hat_err_rms"] is None    # ended before the circle starts: at rest only
 
 
+def test_command_delay_applies_the_command_of_an_earlier_tick() -> None:
+    """command_delay = 2: the plant applies at tick k the supervised command of tick k - 2
+    (the first one until there is one that old), as a free-running graph whose commands
+    arrive two samples late; a negative or non-integer delay is refused."""
+    pattern = [np.array([0.1, 0.2, 0.3, 0.4]) * (j + 1) for j in range(5)]
+    rec = ClosedLoop(_plant(), _SpyPlanner(), _SpyLoop(pattern), DriverChain(RIG),
+                     command_delay=2).run(0.008)
+    for k in range(rec.n):
+        np.testing.assert_array_equal(rec.i_r[k], rec.i_r_cmd[max(k - 2, 0)])
+    assert not np.array_equal(rec.i_r[3], rec.i_r_cmd[3])
+    for bad in (-1, 1.5):
+        with pytest.raises(ExperimentError, match="command_delay"):
+            ClosedLoop(_plant(), _SpyPlanner(), _SpyLoop(pattern), DriverChain(RIG),
+                       command_delay=bad)  # type: ignore[arg-type]
+
+
 def test_supervisor_trip_disables_the_plant() -> None:
     """A command the supervisor refuses (non-finite) trips it; the drive-enable line goes
     to the plant and every later command is zero."""

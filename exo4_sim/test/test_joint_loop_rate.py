@@ -112,3 +112,30 @@ def test_with_a_fixed_reference_the_sltc_swings_q1() -> None:
     rated torque (measured: 48.8 Nm peak to peak, rated 18 Nm)."""
     _, tau = _with_a_fixed_reference("sltc")
     assert tau[0] > RIG.joints.tau_rated[0], f"tau_L ptp {tau.round(2).tolist()} Nm"
+
+
+def _late(delay: int) -> tuple[bool, float]:
+    """(the drives stopped, peak |f_la| N) of the KUKA trial (BASE, m_vd 0.5 kg, 1245 N/m,
+    2 s, supervised) with the commands `delay` periods late (ClosedLoop.command_delay)."""
+    spec = RunSpec(**{**BASE, "m_vd": 0.5, "k_s_la": 1245.0, "supervise": True},  # type: ignore[arg-type]
+                   duration=2.0)
+    loop, _, duration = build_loop(spec)
+    loop.command_delay = delay
+    rec = loop.run(duration, hold=True)
+    return (not rec.drive_enabled.all(),
+            float(np.max(np.linalg.norm(rec.f_la, axis=1))))
+
+
+def test_one_late_period_is_tolerated_two_are_not() -> None:
+    """The delay margin of rig.yaml's design, a finding for the free-running rig (where a
+    command that misses its period is applied one period late; bench/README: most periods
+    on this shared machine): with every command one period late the KUKA trial runs on
+    without a stop, the force under 2 N (measured over these 2 s: 0.55 N peak against
+    0.54 N on time; over 4 s with noise q1's load torque peaked at 13.8 Nm against 2.8 Nm:
+    the margin is small); two periods late the loop is unstable and the supervision stops
+    it (measured: at 1.3 s, 445 N)."""
+    on_time, late1, late2 = _late(0), _late(1), _late(2)
+    assert not on_time[0] and on_time[1] < 1.0, on_time
+    assert not late1[0] and late1[1] < 2.0, late1
+    assert late2[0], late2
+

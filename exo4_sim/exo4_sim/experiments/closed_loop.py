@@ -174,11 +174,21 @@ class ClosedLoop:
     One `run` per instance: the drivers' state (encoders, supervisor) is not rewound.
     hold_torque: q -> the current loop's tau_hold at the start (default: the gravity
     torque of the drivers' rig's model, as the current_loop node).
+    command_delay: periods by which the command the plant applies lags the sample it
+    answers: 0 is the lockstep graph (and the rig when every command is on time); 1 is a
+    free-running graph whose commands all arrive after the next sample, the plant applying
+    the one before (bench/README: most periods on this machine); until the first command
+    is that old, the first one is applied.  `Recording.i_r` holds what was applied.
     """
 
     def __init__(self, plant: Plant, planner: PlannerLike, current_loop: CurrentLoopLike,
                  drivers: DriverChain, *, planner_every: int = 1,
-                 hold_torque: Callable[[Vec], Vec] | None = None) -> None:
+                 hold_torque: Callable[[Vec], Vec] | None = None,
+                 command_delay: int = 0) -> None:
+        if not (isinstance(command_delay, int) and command_delay >= 0):
+            raise ExperimentError(f"ClosedLoop.command_delay: expected an integer >= 0, got "
+                                  f"{command_delay!r}")
+        self.command_delay = command_delay
         if not (isinstance(planner_every, int) and planner_every >= 1):
             raise ExperimentError(f"ClosedLoop.planner_every: expected an integer >= 1, got "
                                   f"{planner_every!r}")
@@ -229,6 +239,8 @@ class ClosedLoop:
         q_r = np.zeros(N_JOINTS)
         every = max(1, int(round(1.0 / t_s)))
         n_plan = self.planner_every
+        delay = self.command_delay
+        line = np.zeros((delay + 1, N_JOINTS))  # the last delay + 1 commands, by tick
         out: _PlannerOutputLike | None = None
         for k in range(n):
             s = drivers.sense(raw.t, raw.encoder_counts, raw.torque_v, raw.support_v)
@@ -238,6 +250,9 @@ class ClosedLoop:
                 np.copyto(q_r, s.q)            # no reference yet: hold the first q
             i_cmd = loop.step(s.tau_L, s.dq, q_r, s.q)
             i_out = drivers.command(i_cmd)
+            if delay:
+                line[k % (delay + 1)] = i_out
+                i_out = line[max(k - delay, 0) % (delay + 1)]
             if out is None or k % n_plan == 0:
                 out = planner.step(s.q, s.dq, s.f_e_ua, s.f_e_la)
             tr = raw.truth
