@@ -30,6 +30,7 @@ from exo4_drivers.force_sensing import ForceCalibration, volts_from_force
 from exo4_drivers.torque_sensing import TorqueCalibration, volts_from_tau
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
 from std_srvs.srv import Trigger
@@ -118,6 +119,29 @@ def started(ros: InProcessRos, proc: NodeProcess, check: object, what: str) -> N
         raise WaitTimeoutError(f"{exc}\n--- {proc.target} output ---\n{proc.output()}") from None
 
 
+def readers_matched(diag: MessageLog, node: str, topic: str) -> bool:
+    """`node`'s own reader of `topic` has matched a writer, as its /diagnostics report
+    (`publishers <topic>`): a writer can see its reader before the reader sees it, and
+    samples sent in between are lost."""
+    return any(kv.key == f"publishers {topic}" and int(kv.value) >= 1
+               for m in diag.messages for st in m.status if node in st.name
+               for kv in st.values)
+
+
+def drive_io_matched(ros: InProcessRos, drive: NodeProcess, raw: Publisher, cmd: Publisher,
+                     js: MessageLog, dc: MessageLog, diag: MessageLog) -> None:
+    """Wait until the probe's raw/command writers and drive_io's readers matched both ways
+    and the probe's readers see drive_io's joint_states and hw/drive_command: the tests
+    below send each sample once."""
+    started(ros, drive, lambda: raw.get_subscription_count() > 0
+            and cmd.get_subscription_count() > 0
+            and js.subscription.get_publisher_count() > 0
+            and dc.subscription.get_publisher_count() > 0
+            and readers_matched(diag, "drive_io", topics.JOINT_RAW)
+            and readers_matched(diag, "drive_io", topics.CURRENT_COMMAND),
+            "drive_io and the probe matched both ways")
+
+
 def call(ros: InProcessRos, node: Node, service: str) -> Trigger.Response:
     client = node.create_client(Trigger, service)
     ros.wait_for(client.service_is_ready, UP, f"service {service}")
@@ -141,10 +165,10 @@ def test_lockstep_joint_states_and_drive_command(ros: InProcessRos, tmp_path: Pa
     cmd = probe.create_publisher(JointState, topics.CURRENT_COMMAND, LOOP_QOS)
     js = MessageLog(probe, JointState, topics.JOINT_STATES)
     dc = MessageLog(probe, JointState, topics.DRIVE_COMMAND)
-    with NodeProcess("drive_io", domain_id=ros.domain_id, log_dir=tmp_path) as drive:
-        started(ros, drive, lambda: raw.get_subscription_count() > 0
-                and cmd.get_subscription_count() > 0
-                and dc.subscription.get_publisher_count() > 0, "drive_io on the graph")
+    diag = MessageLog(probe, DiagnosticArray, topics.DIAGNOSTICS, qos=DIAGNOSTICS_QOS)
+    with NodeProcess("drive_io", domain_id=ros.domain_id, log_dir=tmp_path,
+                     params={"diagnostics_period": 0.1}) as drive:
+        drive_io_matched(ros, drive, raw, cmd, js, dc, diag)
         for k in range(50):
             raw.publish(raw_joint(k))
             ros.wait_for(lambda n=k: len(js) > n, 5.0, f"joint_states for sample {k}")
@@ -159,15 +183,6 @@ def test_lockstep_joint_states_and_drive_command(ros: InProcessRos, tmp_path: Pa
         np.testing.assert_array_equal(dc.last.effort, [10.0, -3.0, 0.0, -10.0])
         assert len(dc) == 50                                  # one answer per sample
         assert_clean_exit(drive, drive.stop(), "SIGINT")
-
-
-def readers_matched(diag: MessageLog, node: str, topic: str) -> bool:
-    """`node`'s own reader of `topic` has matched a writer, as its /diagnostics report
-    (`publishers <topic>`): a writer can see its reader before the reader sees it, and
-    samples sent in between are lost."""
-    return any(kv.key == f"publishers {topic}" and int(kv.value) >= 1
-               for m in diag.messages for st in m.status if node in st.name
-               for kv in st.values)
 
 
 # The DDS discovery race this test once had (the first sample lost before the echo
@@ -240,11 +255,10 @@ def test_lockstep_stall_trips_the_wall_clock_backstop(ros: InProcessRos, tmp_pat
     js = MessageLog(probe, JointState, topics.JOINT_STATES)
     dc = MessageLog(probe, JointState, topics.DRIVE_COMMAND)
     enable = MessageLog(probe, Bool, topics.DRIVE_ENABLE, qos=LATCHED_QOS)
+    diag = MessageLog(probe, DiagnosticArray, topics.DIAGNOSTICS, qos=DIAGNOSTICS_QOS)
     with NodeProcess("drive_io", domain_id=ros.domain_id, log_dir=tmp_path,
-                     params={"command_timeout": 0.2}) as drive:
-        started(ros, drive, lambda: raw.get_subscription_count() > 0
-                and cmd.get_subscription_count() > 0
-                and dc.subscription.get_publisher_count() > 0, "drive_io on the graph")
+                     params={"command_timeout": 0.2, "diagnostics_period": 0.1}) as drive:
+        drive_io_matched(ros, drive, raw, cmd, js, dc, diag)
         for k in range(5):
             raw.publish(raw_joint(k))
             ros.wait_for(lambda n=k: len(js) > n, 5.0, f"joint_states {k}")
