@@ -39,7 +39,7 @@ from exo4_sim.experiments.catalogue import IMPEDANCE_TOLERANCE, QUICK, _step
 
 OPT = Options(quick=True)
 # The same Section 5 claims at a 5 deg step: small enough for the stand-in drives (no
-# saturation) and for the upper-arm support's travel (~0.5 mm per degree at k_f = 1:
+# saturation) and for the upper-arm support's travel (~1 mm per degree at k_f = 1:
 # 5.2-5.5 mm at 5 deg, past 10 mm from ~10 deg, measured).
 OPT5 = Options(quick=True, step_deg=5.0)
 _NAMES = ("fig7", "fig9", "fig11", "impedance")
