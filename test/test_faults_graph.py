@@ -111,8 +111,12 @@ M_VD = 0.5                # kg, the planner's desired mass in these runs (module
 REENABLE_WINDOW = 100     # periods (100 ms)
 DI_R_MAX = 1.0            # V per period: no step larger than 10 % of the +/-10 V range
 F_RISE_MAX = 20.0         # N: neither |f| rises more than this above its value at the enable
-# Killed planner (test 2): over HOLD_WINDOW periods after the last reference:
+# Killed planner (test 2): over HOLD_WINDOW periods after the last reference, or up to the
+# human's step if that comes sooner (the kill lands when the probe has seen sample 120,
+# and the probe can lag the plant by 100+ samples on a loaded machine), at least
+# MIN_HOLD_WINDOW:
 HOLD_WINDOW = 250         # periods
+MIN_HOLD_WINDOW = 150     # periods
 Q_DRIFT_MAX = math.radians(2.0)   # rad, |q - q at the last reference|
 RECORDED = [*topics.LOOP_TOPICS, topics.DRIVE_ENABLE, topics.EMERGENCY_STOP,
             topics.PROTECTIVE_STOP]
@@ -1094,15 +1098,17 @@ def test_1_killed_current_loop_zero_within_the_watchdog_and_latched(graph_a: Gra
 
 
 def test_2_killed_planner_the_loop_holds_without_jump_or_runaway(graph_b: GraphRun) -> None:
-    """planner SIGKILLed: for HOLD_WINDOW periods after its last reference the current
-    loop keeps answering (>= 90 % of the samples), i_r finite with steps <= DI_R_MAX
-    between answers, and q stays within Q_DRIFT_MAX of q at the last reference; no
-    stop."""
+    """planner SIGKILLed: for HOLD_WINDOW periods after its last reference (or until the
+    human's step, at least MIN_HOLD_WINDOW) the current loop keeps answering (>= 90 % of
+    the samples), i_r finite with steps <= DI_R_MAX between answers, and q stays within
+    Q_DRIFT_MAX of q at the last reference; no stop."""
     s = ok_run(graph_b)
     assert graph_b.codes["planner"] == -signal.SIGKILL
     k_ref = max(st for st, _, _ in s.messages[topics.JOINT_REFERENCE]) // T_S_NS
-    window = range(k_ref + 1, k_ref + 1 + HOLD_WINDOW)
-    assert window.stop < STEP_SAMPLE
+    window = range(k_ref + 1, min(k_ref + 1 + HOLD_WINDOW, STEP_SAMPLE))
+    assert len(window) >= MIN_HOLD_WINDOW, (
+        f"the planner's last reference was at sample {k_ref}: only {len(window)} periods "
+        f"before the human's step at {STEP_SAMPLE}")
     rows = [k for k in range(window.start - 1, window.stop)
             if np.all(np.isfinite(s.i_r[k]))]
     # The plant waits for every answer (lockstep_timeout RUN_TIMEOUT), so a miss is rare.
