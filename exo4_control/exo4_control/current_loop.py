@@ -38,12 +38,13 @@ Once the drives carry the arm again the measurement agrees with tau_hold, so the
 is smooth whether the model's weight is right or not; it is gone after a few
 mode_transfer_time.
 
-The same reset fades c(z)'s output in, tau_r,used = (1 - w_k) tau_r: the arm may still
-be moving when the drives take it again (it falls for the samples the drives were
-off), and a stiff c(s) (rig.yaml's design for drive + link) would brake it at once, the
-link's inertial torque tripping joint_torque (measured in-process, step_q1 at rest, 10
-samples off, m_vd 5 kg, before the roll-off: 41.6 Nm on q2 without this fade, 34.3 Nm
-with it; the planner's restart fade, `Planner`, does the rest, test/test_faults_cores.py).
+The same reset fades c(z)'s output in with the same weight, tau_r,used = (1 - w_k) tau_r
+(when mode_transfer_time > 0): the arm may still be moving when the drives take it again
+(it falls for the samples the drives were off), and a stiff c(s) (rig.yaml's design for
+drive + link) would brake it at once, the link's inertial torque tripping joint_torque
+(measured in-process, step_q1 at rest, 10 samples off, m_vd 5 kg, before the roll-off:
+41.6 Nm on q2 without this fade, 34.3 Nm with it; the planner's restart fade, `Planner`,
+does the rest, test/test_faults_cores.py).
 With tau_hold the drives carry the weight from the first sample, so fading c(z) in lets
 the arm coast a little, not drop.
 
@@ -137,7 +138,6 @@ class CurrentLoop:
         self._hold_w = 0.0                        # its weight in the cross-fade
         self._hold_mask = np.zeros(n, dtype=bool)
         self._hold_step = np.zeros(n)
-        self._c_w = 1.0                           # weight of c(z)'s output (restart fade)
         self._build(params)
 
     # -- construction ---------------------------------------------------------------
@@ -252,7 +252,7 @@ class CurrentLoop:
             fin = np.isfinite(th)
             self._tau_hold_m[:] = np.where(fin, th, 0.0) * self._inv_eta
             self._hold_mask = fin
-            self._hold_w = 1.0 if fin.any() else 0.0
+            self._hold_w = 1.0       # also fades c(z) in (`step`), even if no joint holds
         np.copyto(self._q, qv, where=np.isfinite(qv))
         np.copyto(self._q_r, self._q)
         self._tau_L.fill(0.0)
@@ -262,7 +262,6 @@ class CurrentLoop:
         self._needs_init = True
         self._transfer_pending = False
         self._has_output = False
-        self._c_w = 0.0 if tau_hold is not None and self._bump_decay > 0.0 else 1.0
 
     def set_mode(self, mode: str) -> None:
         """Switch dob_dltc | sltc | none bumplessly (see the module docstring)."""
@@ -302,22 +301,20 @@ class CurrentLoop:
         np.copyto(good, raw, where=fin)
         np.all(fin, axis=0, out=self._valid)
         np.matmul(self._S, good.ravel(), out=self._x)
-        if self._hold_w > 0.0:
+        w = self._hold_w                     # restart weight: tau_hold in, c(z) out
+        if w > 0.0:
             tau, step = self._tau_Lm, self._hold_step
             np.subtract(self._tau_hold_m, tau, out=step)
-            step *= self._hold_w
+            step *= w
             np.add(tau, step, out=tau, where=self._hold_mask)
-            self._hold_w = 0.0 if self._hold_w < 1e-9 else self._hold_w * self._bump_decay
+            self._hold_w = 0.0 if w < 1e-9 else w * self._bump_decay
         if self._needs_init:
             self._bank.set_steady(self._x)
             self._q_o_bank.set_steady(self._omega * self._inv_k_n)
             self._needs_init = False
         self._bank.step(self._x, self._y)
-        if self._c_w < 1.0:
-            self._tau_r *= self._c_w
-            self._c_w = 1.0 - (1.0 - self._c_w) * self._bump_decay
-            if self._c_w > 1.0 - 1e-9:
-                self._c_w = 1.0
+        if w > 0.0 and self._bump_decay > 0.0:
+            self._tau_r *= 1.0 - w
         d = self._d_hat
         np.subtract(self._g_o_omega, self._q_o_bank.output(self._q_o_tau), out=d)  # (15)
         i = self._i_cmd

@@ -34,7 +34,7 @@ from ..metrics import Circle, attenuation_db, jitter_db
 from . import plots
 from .errors import ExperimentError
 from .impedance import amplitude_for, apparent_impedance, ideal_impedance, series_with_support
-from .runs import RunResult, RunSpec, nominal_rig
+from .runs import RunResult, RunSpec, check_step_deg, nominal_rig
 
 __all__ = ["Options", "Sweeps", "FULL", "QUICK", "Report", "Experiment", "EXPERIMENTS",
            "NAMES", "IMPEDANCE_TOLERANCE"]
@@ -103,7 +103,7 @@ class Options:
     perturbation: str = "default"
     mode: str | None = None
     step_joint: int = -1
-    step_deg: float = 20.0
+    step_deg: float = RunSpec.step_deg
     planner: _Pairs = ()
     current_loop: _Pairs = ()
     joint_loop: bool = False
@@ -112,8 +112,7 @@ class Options:
         if self.step_joint not in (-1, 0, 1, 2, 3):
             raise ExperimentError(f"--step-joint: expected -1 (all) or 0..3, got "
                                   f"{self.step_joint}")
-        if not (math.isfinite(self.step_deg) and 0 < self.step_deg <= 45):
-            raise ExperimentError(f"--step-deg: expected 0 < deg <= 45, got {self.step_deg}")
+        check_step_deg(self.step_deg, "--step-deg")
         swept = {"m_vd", "b_vd", "k_hat_s_la", "k_f"} & {name for name, _ in self.planner}
         if swept:
             raise ExperimentError(f"planner overrides {sorted(swept)}: these are set per run "

@@ -131,7 +131,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--step-joint", type=int, default=-1, choices=(-1, 0, 1, 2, 3),
                    help="human joint of the Sec. 5 step: -1 all four together (default), "
                         "0..3 one joint")
-    p.add_argument("--step-deg", type=float, default=20.0,
+    p.add_argument("--step-deg", type=float, default=Options.step_deg,
                    help="amplitude of the Sec. 5 step in deg (the paper's 20 by default; "
                         "the stand-in drives saturate at 20, README \"Status\")")
     p.add_argument("--planner", nargs="*", default=[], metavar="NAME=VALUE",

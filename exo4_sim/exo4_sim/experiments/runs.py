@@ -50,7 +50,7 @@ from exo4_description.config import JointLoopDefaults, RigConfig, load_rig
 from ..metrics import Circle, circle_distance, saturation_fraction
 from ..perturbation import PlantPerturbation
 from ..plant import Plant
-from ..trials import CircleMotion, Trial, kuka_trial, step_trial, task_circle_trial
+from ..trials import STEP_AMPLITUDE, CircleMotion, Trial, kuka_trial, step_trial, task_circle_trial
 from .closed_loop import ClosedLoop, Recording, ticks_for
 from .driver_chain import DriverChain, DriverSettings
 from .errors import ExperimentError
@@ -67,6 +67,13 @@ DECIMATE = 10        # traces kept for plots: every 10th planner period (100 Hz)
 _SAT_TOL = 0.01      # V (exo4_sim.metrics.SATURATION_TOL)
 _Pairs = tuple[tuple[str, Any], ...]
 _PLANNER_SCALARS = ("human_acc_cutoff", "jacobian_damping")
+
+
+def check_step_deg(deg: float, name: str) -> None:
+    """Refuse a Section 5 step amplitude outside 0 < deg <= 45 (ExperimentError naming
+    `name`)."""
+    if not (math.isfinite(deg) and 0 < deg <= 45):
+        raise ExperimentError(f"{name}: expected 0 < deg <= 45, got {deg}")
 
 
 @dataclass(frozen=True)
@@ -102,7 +109,7 @@ class RunSpec:
     # step
     step_joint: int = -1         # -1: all four human joints; 0..3 one joint
     t_step: float = 0.5          # s
-    step_deg: float = 20.0       # deg, the step's amplitude (Section 5: 20)
+    step_deg: float = math.degrees(STEP_AMPLITUDE)   # deg, the step's amplitude (Sec. 5)
     # kuka / circle
     turns: float = 2.0
     ramp: float = 1.0            # s
@@ -125,9 +132,7 @@ class RunSpec:
         for name in ("k_s_la", "k_s_ua", "m_vd"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ExperimentError(f"RunSpec.{name}: expected > 0, got {getattr(self, name)}")
-        if not (math.isfinite(self.step_deg) and 0 < self.step_deg <= 45):
-            raise ExperimentError(f"RunSpec.step_deg: expected 0 < deg <= 45, got "
-                                  f"{self.step_deg}")
+        check_step_deg(self.step_deg, "RunSpec.step_deg")
         if not (math.isfinite(self.joint_t_s) and self.joint_t_s >= 0):
             raise ExperimentError(f"RunSpec.joint_t_s: expected >= 0 s, got {self.joint_t_s}")
 
@@ -148,7 +153,7 @@ class RunSpec:
             base += f" joint_t_s={self.joint_t_s * 1e3:g}ms"
         if self.kind == "step":
             base += f" k_s_ua={self.k_s_ua:g} k_f={self.k_f:g}"
-            if self.step_deg != 20.0:
+            if self.step_deg != math.degrees(STEP_AMPLITUDE):
                 base += f" step={self.step_deg:g}deg"
         if self.kind == "sine":
             base += f" axis={'xyz'[self.axis]} f={self.frequency:g} Hz"
