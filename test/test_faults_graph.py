@@ -38,7 +38,9 @@ stops, brakes or the wearer hold the arm while the operator clears a stop; in th
 simulation the arm would sag into the supports' hard stops and block every re-enable.
 
 Graph B, without injector: the current loop takes the latest reference (sync
-free_running), as on the free-running rig:
+free_running), as on the free-running rig; the plant's lockstep timeout is HOLD_TIMEOUT
+until the force stop, so that a node stalled by the machine's load is waited for and
+does not count as late periods (which trip drive_io's watchdog, as measured on CI):
 
   2  killed planner: the loop holds the last reference (bounds on the i_r step and the
      drift of q); the plant drops joint_reference from its lockstep barrier (a run-time
@@ -99,6 +101,10 @@ T_S_NS = int(round(RIG.t_s * 1e9))
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 MAX_ATTEMPTS = 4          # per phase, when the loop stops by itself before the fault
 RUN_TIMEOUT = 0.2         # s, graph A's lockstep timeout while a fault is injected
+# s, graph B's lockstep timeout until its force stop: a node that stalls for longer than
+# watchdog_periods timeouts (on a loaded machine, measured on CI: > 1.2 s at 0.2 s) would
+# make the plant run ahead of its commands and trip drive_io's watchdog, not the fault.
+HOLD_TIMEOUT = 2.0
 FROZEN_TIMEOUT = 60.0     # s, graph A's lockstep timeout while the drives are stopped
 LEAD = 2                  # periods between the drives running again and the injection
 FIRST_FAULT = 30          # sample of the first fault (graph A), queued before the start
@@ -506,7 +512,10 @@ class FaultRig:
         after a stop (the plant then waits instead of advancing with zero i_r), RUN_TIMEOUT
         otherwise (a sample nobody answers, e.g. one drive_io refused to publish, costs
         that much wall time)."""
-        value = FROZEN_TIMEOUT if on else RUN_TIMEOUT
+        self.lockstep_timeout(FROZEN_TIMEOUT if on else RUN_TIMEOUT)
+
+    def lockstep_timeout(self, value: float) -> None:
+        """Set the plant's lockstep timeout (s)."""
         (ok, reason), = self.graph.set_parameters("plant", {"lockstep_timeout": value})
         if not ok:
             raise WaitTimeoutError(f"plant refused lockstep_timeout {value}: {reason}")
@@ -922,8 +931,11 @@ def graph_b(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
     base = tmp_path_factory.mktemp("faults_b")
     # command_timeout: on a loaded machine a 0.5 s wall-clock wait for a command happens
     # at start-up; this graph tests the hold, not drive_io's backstop (graph A does).
+    # HOLD_TIMEOUT until the force stop, RUN_TIMEOUT after it (support_sensing then
+    # withholds the out-of-range samples of the arm lying in the hard stops).
     opts = _options(base, current_loop={"sync": "free_running"},
-                    drive_io={"command_timeout": 5.0})
+                    drive_io={"command_timeout": 5.0},
+                    plant={"lockstep_timeout": HOLD_TIMEOUT})
     # The plant also waits for support_sensing's forces: once the planner (which answers
     # after them) is dead, that keeps a force stop of sample k ahead of sample k + 1.
     specs = fault_graph(opts, injector=False, kill_bag=base / "bag_kill",
@@ -959,6 +971,7 @@ def _phases_b(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) ->
     p.k_enable, p.k_fault = extra["k_kill_planner"], STEP_SAMPLE
     p.trip, p.trip_stamp_ns = rig.wait_trip(rig.trip()[1], timeout=120.0)
     phases[p.name] = p
+    rig.lockstep_timeout(RUN_TIMEOUT)
     rig.wait_samples(20)
     # 6: bad parameters on the current loop (dead in graph A by then), graph running.
     extra["params"] = _bad_parameter_burst(rig, ("current_loop",))
@@ -1111,7 +1124,7 @@ def test_2_killed_planner_the_loop_holds_without_jump_or_runaway(graph_b: GraphR
         f"before the human's step at {STEP_SAMPLE}")
     rows = [k for k in range(window.start - 1, window.stop)
             if np.all(np.isfinite(s.i_r[k]))]
-    # The plant waits for every answer (lockstep_timeout RUN_TIMEOUT), so a miss is rare.
+    # The plant waits for every answer (lockstep_timeout HOLD_TIMEOUT), so a miss is rare.
     assert len(rows) >= 0.9 * len(window), f"only {len(rows)} of {len(window)} answered"
     assert not any(s.zero(k) for k in rows), "the drives stopped during the hold"
     i_r = s.i_r[rows]
