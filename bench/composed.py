@@ -11,6 +11,15 @@ module:Class; a module alone means "the one rclpy Node subclass defined in it").
 Global `--ros-args` (namespace, `-p` parameters) apply to every node, as one process's
 arguments do; node-specific parameters go in a `--params-file` with per-node sections.
 
+`--inline` (a prototype of the ros2_control-like layout, for the benchmark only): drive_io
+hands each joint_states message to current_loop's callback directly, and current_loop hands
+its current_command to drive_io's callback directly, *before* either is published over
+DDS for the observers (recorder, planner).  The two loop subscriptions stay (the nodes'
+diagnostics report them): their DDS copies arrive after the answer and are dropped as
+already answered (current_loop `duplicates`, drive_io `late_commands`).  The
+critical path is then hw/joint_raw -> drive_io's sample work -> the current loop ->
+drive_io's command checks -> hw/drive_command, one thread, no DDS in between.
+
 The loop ends on SIGINT (KeyboardInterrupt) or SIGTERM (context shutdown), then the
 nodes are destroyed in reverse order (drive_io last, so it disables the drives last).
 """
@@ -22,11 +31,13 @@ import importlib
 import inspect
 import sys
 from collections.abc import Callable
+from typing import Any
 
 import rclpy
 from exo4_description.ros.spin import make_executor, spin
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from sensor_msgs.msg import JointState
 
 __all__ = ["DEFAULT_NODES", "node_class", "main"]
 
@@ -51,6 +62,25 @@ def node_class(spec: str) -> type[Node]:
     return cls
 
 
+def inline(drive_io: Any, current_loop: Any) -> None:
+    """--inline: call the loop's callbacks directly, then publish for the observers.
+    Reaches into the two nodes' private publishers and callbacks: a benchmark prototype."""
+    js_pub, cmd_pub = drive_io._js_pub, current_loop._pub
+    on_state, on_command = current_loop._on_joint_state, drive_io._on_command
+    publish_state, publish_command = js_pub.publish, cmd_pub.publish
+
+    def state_then_publish(msg: JointState) -> None:
+        on_state(msg)
+        publish_state(msg)
+
+    def command_then_publish(msg: JointState) -> None:
+        on_command(msg)
+        publish_command(msg)
+
+    js_pub.publish = state_then_publish
+    cmd_pub.publish = command_then_publish
+
+
 def main(argv: list[str] | None = None) -> int:
     from rclpy.utilities import remove_ros_args
     full = list(sys.argv if argv is None else argv)
@@ -58,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--nodes", default=",".join(DEFAULT_NODES),
                    help="comma-separated module:Class list, built in this order")
+    p.add_argument("--inline", action="store_true",
+                   help="drive_io calls current_loop directly (the default two nodes only)")
     args = p.parse_args(remove_ros_args(full)[1:])
     classes = [node_class(s) for s in args.nodes.split(",") if s]
     rclpy.init(args=full)
@@ -68,6 +100,10 @@ def main(argv: list[str] | None = None) -> int:
             factory: Callable[[], Node] = cls  # the exo4 nodes take keyword options only
             nodes.append(factory())
             executor.add_node(nodes[-1])
+        if args.inline:
+            if [type(n).__name__ for n in nodes] != ["DriveIo", "CurrentLoopNode"]:
+                raise SystemExit("composed: --inline needs the default --nodes")
+            inline(*nodes)
         spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

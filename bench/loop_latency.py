@@ -1,7 +1,7 @@
 """Benchmark 1: the 1 kHz loop across processes, beside the raw rclpy floor, in one run.
 
     .venv/bin/python bench/loop_latency.py [--duration 60] [--block 20]
-        [--configs floor,separate,composed] [--fifo] [--quick]
+        [--configs floor,separate,composed,inline] [--fifo] [--quick]
 
 What runs: a timing plant (bench/timing_plant.py) free-running at 1 kHz on the wall
 clock plays the rig's side of hw/* (exo4_description.topics) and times the answers.
@@ -15,6 +15,9 @@ What answers it is the configuration:
              -> hw/drive_command.
   composed   the same two node classes in one process on one EventsExecutor
              (bench/composed.py).
+  inline     composed, drive_io calling current_loop's callback directly and the
+             loop's DDS publishes after hw/drive_command (composed.py --inline; a
+             prototype of the ros2_control-like layout, not a product layout).
   standin    drive_io + bench/echo.py --role current_loop (no control law): what the
              extra hops and drive_io cost on their own.
   full       separate + support_sensing + planner (the timing plant also publishes
@@ -150,6 +153,13 @@ CONFIGS: dict[str, LoopConfig] = {
         "composed", "drive_io + current_loop in one process on one EventsExecutor",
         (Proc("composed", _COMPOSED),), _exo4_chain("composed", "composed"),
         requires=(_DRIVE_IO, _CURRENT_LOOP), spacing_of=("composed", topics.JOINT_STATES)),
+    "inline": LoopConfig(
+        "inline", "composed, drive_io calling current_loop directly (prototype, "
+        "composed.py --inline): no DDS hop inside the loop",
+        (Proc("composed", _COMPOSED, ("--inline",)),),
+        (("plant", topics.JOINT_RAW, PUBLISH), ("composed", topics.JOINT_RAW, RECEIVE),
+         ("composed", topics.DRIVE_COMMAND, PUBLISH), ("plant", topics.DRIVE_COMMAND, RECEIVE)),
+        requires=(_DRIVE_IO, _CURRENT_LOOP), spacing_of=("composed", topics.JOINT_STATES)),
     "standin": LoopConfig(
         "standin", "drive_io + a stand-in current_loop that answers at once (no law)",
         (Proc("drive_io", _DRIVE_IO), Proc("echo_cl", _ECHO, ("--role", "current_loop"))),
@@ -189,7 +199,7 @@ CONFIGS: dict[str, LoopConfig] = {
     "udp": LoopConfig("udp", "raw Python UDP ping-pong on localhost, no ROS", (), (),
                       udp=True),
 }
-DEFAULT_CONFIGS = ("floor", "separate", "composed")
+DEFAULT_CONFIGS = ("floor", "separate", "composed", "inline")
 VARIANTS = ("fifo", "gc", "mlock", "pin")
 
 
