@@ -191,10 +191,12 @@ def bringup_speed(run_dir: Path, seconds: float, *, timeout: float) -> dict[str,
               f"{r['startup_s']} s, total {r['wall_s']:.1f} s", file=sys.stderr, flush=True)
     else:
         r["error"] = f"no {result_file}: see the log"
-    # What slowed it, from the nodes' logs: lockstep timeouts and drive stops.
+    # What slowed it: the plant's lockstep timeouts (its own count in result.json; its
+    # log rate-limits the warnings, and its last line says "0 lockstep timeouts") and
+    # drive stops from drive_io's log.
     logs = {p.stem: p.read_text(errors="replace") for p in folder.rglob("*.log")} \
         if folder.exists() else {}
-    r["lockstep_timeouts"] = logs.get("plant", "").count("lockstep timeout")
+    r["lockstep_timeouts"] = r.get("result", {}).get("timeouts")
     r["drive_stops"] = [line.strip()[:300] for line in logs.get("drive_io", "").splitlines()
                         if "drives stopped" in line]
     if r["lockstep_timeouts"] or r["drive_stops"]:
