@@ -5,15 +5,15 @@ i_r in V for every drive::
 
     tau_Lm = tau_L/eta,  omega_m = eta dq,  tau_r = c(z) eta (q_r - q)       (18), (25)
     dob_dltc:  i_r = N_Dc_f(z) tau_Lm + (h_c/k_t) tau_e*,  tau_e* = tau_r - d_hat
-    sltc:      i_r = (h_c/k_t) (tau_Lm + tau_r)       = N_Dc_f(0) tau_Lm + ...
+    sltc:      i_r = (h_c/k_t) (q_Dc(z) tau_Lm + tau_r) = N_Dc_f(0) q_Dc tau_Lm + ...
     none:      i_r = (h_c/k_t) tau_r
     i_r saturated at +/- v_c_max (10 V)
 
 Mode choices:
 
-- `sltc` is the classical static compensator of [34]/Fig. 11 and has no DOB (the
-  lead's suggestion): the comparison DOB-DLTC / SLTC / none then separates the
-  dynamic compensation and the observer from the static one.
+- `sltc` is the static compensator of [34]/Fig. 11: the DLTC's static gain on the
+  same q_Dc-filtered measurement (`dltc`), and no DOB: the comparison DOB-DLTC / SLTC /
+  none then separates the dynamic compensation and the observer from the static one.
 - All filters (DLTC, DOB, c) run in every mode.  The DOB is always fed the torque
   that was applied beyond the DLTC term, tau_e = (i_r,sat - N_Dc_f tau_Lm) k_t/h_c,
   so its estimate is the disturbance left after dynamic compensation whatever the
@@ -124,6 +124,7 @@ class CurrentLoop:
         self._i_dltc, self._tau_r, self._g_o_omega = (self._y[:n], self._y[n:2 * n],
                                                       self._y[2 * n:])
         self._q_o_tau = np.zeros(n)
+        self._tau_Lf = np.zeros(n)                # Nm motor side, q_Dc tau_Lm (SLTC)
         self._d_hat = np.zeros(n)
         self._i_cmd = np.zeros(n)
         self._i_out = np.zeros(n)
@@ -162,6 +163,8 @@ class CurrentLoop:
         self._bank = FilterBank.from_transfer_functions(
             self.dltc.discrete + self.position.discrete + self.dob.g_o_discrete)
         self._q_o_bank = self.dob.torque_bank
+        # --- SLTC (Fig. 11): q_Dc on tau_Lm, for the static gain h_c/k_t (dltc docstring).
+        self._sltc_bank = FilterBank.from_transfer_functions(self.dltc.filter_discrete)
         self._inv_k_n = np.array([1.0 / m.k_n for m in self.models])
         T = params.mode_transfer_time
         self._bump_decay = 0.0 if T == 0 else math.exp(-self._t_s / T)
@@ -232,9 +235,11 @@ class CurrentLoop:
                 "c": self.position.continuous[joint]}
 
     def discrete_filters(self, joint: int) -> dict[str, TransferFunction]:
-        """The discrete filters actually run: N_Dc_f, g_o (Tustin), q_o (ZOH), c (Tustin)."""
+        """The discrete filters actually run: N_Dc_f, g_o (Tustin), q_o (ZOH), c (Tustin),
+        q_Dc (Tustin, the SLTC's input filter)."""
         return {"N_Dc_f": self.dltc.discrete[joint], "g_o": self.dob.g_o_discrete[joint],
-                "q_o": self.dob.q_o_discrete[joint], "c": self.position.discrete[joint]}
+                "q_o": self.dob.q_o_discrete[joint], "c": self.position.discrete[joint],
+                "q_Dc": self.dltc.filter_discrete[joint]}
 
     # -- commands ---------------------------------------------------------------------
     def reset(self, q: ArrayLike, tau_hold: ArrayLike | None = None) -> None:
@@ -311,8 +316,10 @@ class CurrentLoop:
         if self._needs_init:
             self._bank.set_steady(self._x)
             self._q_o_bank.set_steady(self._omega * self._inv_k_n)
+            self._sltc_bank.set_steady(self._tau_Lm)
             self._needs_init = False
         self._bank.step(self._x, self._y)
+        self._sltc_bank.step(self._tau_Lm, self._tau_Lf)
         if w > 0.0 and self._bump_decay > 0.0:
             self._tau_r *= 1.0 - w
         d = self._d_hat
@@ -323,7 +330,7 @@ class CurrentLoop:
             i *= self._hk
             i += self._i_dltc
         elif self._mode == "sltc":
-            np.add(self._tau_r, self._tau_Lm, out=i)
+            np.add(self._tau_r, self._tau_Lf, out=i)
             i *= self._hk
         else:
             np.multiply(self._tau_r, self._hk, out=i)

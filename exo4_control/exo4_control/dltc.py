@@ -9,6 +9,10 @@ dynamics.  It is improper (degree 4), so it is realised with the filter of eq. (
 as N_Dc_f = n_Dc q_Dc (eq. 14): proper, relative degree 1, N_Dc_f(0) = h_c/k_t (the
 static compensator, SLTC).  N_Dc_f is discretised as a whole with Tustin's method
 (discretising n_Dc alone would put four poles at z = -1 that only cancel on paper).
+
+The static load-torque compensator (SLTC, Fig. 11) is this compensator's static gain
+N_Dc_f(0) = h_c/k_t applied to the same filtered measurement, q_Dc(z) tau_Lm: the two
+then differ only in n_Dc's dynamics (docs/section5.md, "The SLTC").
 """
 
 from __future__ import annotations
@@ -55,6 +59,9 @@ class DynamicLoadTorqueCompensator:
         self.discrete = tuple(tf.bilinear(self.t_s) for tf in self.continuous)
         self.bank = FilterBank.from_transfer_functions(self.discrete)
         self.static_gain = np.array([m.sltc_gain for m in self.models])  # (n,) V/Nm
+        # The SLTC's input filter q_Dc (Tustin), one per joint (module docstring).
+        self.filter_discrete = tuple(q_dc(self.omega_c).bilinear(self.t_s)
+                                     for _ in self.models)
 
     def step(self, tau_Lm: Vec, out: Vec | None = None) -> Vec:
         """(n,) V, the DLTC current reference for the motor-side load torques (n,) Nm."""

@@ -1,8 +1,11 @@
 """The human lower-arm contact position, eq. (22), and the filter that differentiates it.
 
-Eq. (22): x_hat_h_la = x_la - K_hat_s_la^-1 R_la f^e_h_la.  It is exact when
-K_hat_s_la = K_s_la, because the support's force on the human is
-f_h_la = K_s_la (x_la - x_h_la) (eq. 20).
+Eq. (22) with K_hat_s_la in the support frame, where the springs are (eq. 19):
+x_hat_h_la = x_la - R_la K_hat_s_la^-1 R_la^T f_h_la = x_la - R_la K_hat_s_la^-1 f^e_h_la.
+It is exact when K_hat_s_la = K_s_la, because the springs give
+f^e_h_la = K_s_la R_la^T (x_la - x_h_la) (eq. 20).  As printed, (22) divides the
+base-frame force by the support-frame stiffnesses; the two agree only for equal
+stiffness on the three axes.
 
 Eqs. (21), (23), (24) need the velocity and acceleration of x_hat_h_la, which is
 measured, not modelled.  `HumanMotionFilter` is a critically damped second-order
@@ -36,8 +39,12 @@ Vec = NDArray[np.float64]
 
 def human_position_estimate(x_la: Vec, R_la: NDArray[np.float64], f_e_la: Vec,
                             k_hat_s_la: Vec) -> Vec:
-    """Eq. (22): (3,) m in base, x_la - K_hat^-1 R_la f^e_h_la (K_hat diagonal, (3,) N/m)."""
-    return np.asarray(x_la - (R_la @ f_e_la) / k_hat_s_la, dtype=np.float64)
+    """Eq. (22): (3,) m in base, x_la - R_la K_hat^-1 f^e_h_la.
+
+    R_la (3, 3) base <- lower_arm_support, f_e_la (3,) N in lower_arm_support,
+    k_hat_s_la (3,) N/m the diagonal of K_hat_s_la, per support axis.
+    """
+    return np.asarray(x_la - R_la @ (f_e_la / k_hat_s_la), dtype=np.float64)
 
 
 class HumanMotionFilter:

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 from exo4_control.current_loop import CurrentLoop
+from exo4_control.filterbank import FilterBank
 from exo4_control.errors import ControlError
 from exo4_control.params import CurrentLoopParams
 from scipy import signal
@@ -29,6 +30,11 @@ def _n0(loop: CurrentLoop) -> np.ndarray:
     """(4,) V/Nm, N_Dc_f(1) of the bank that runs: h_c/k_t to the rounding of its 6th-order
     coefficients (~1e-6 at omega_c = 30 rad/s, test_ctl_dltc), not exactly."""
     return loop.dltc.bank.dc_gain
+
+
+def _q0(loop: CurrentLoop) -> np.ndarray:
+    """(4,) the DC gain of the SLTC's q_Dc bank as it runs (1 to its rounding)."""
+    return FilterBank.from_transfer_functions(loop.dltc.filter_discrete).dc_gain
 
 
 @pytest.mark.parametrize("mode", ["dob_dltc", "sltc", "none"])
@@ -64,9 +70,9 @@ def test_restart_with_tau_hold_starts_from_it_and_fades_to_the_measurement(mode:
     """reset(q, tau_hold): the first i_r is the static law of tau_hold (not of the
     measured tau_L), i_r then moves monotonically to the law of the measured tau_L, with
     the fade's time constant mode_transfer_time (T): after T it has covered 1 - 1/e of the
-    way (exactly for the SLTC; within 0.2 for the DOB-DLTC, whose N_Dc_f lags ~5/omega_c
-    = 16 ms behind it at the paper's omega_c, which this test runs: at rig.yaml's 30 rad/s
-    the lag, ~170 ms, would hide the fade), after 10 T all of it; a non-finite
+    way (within 0.2: N_Dc_f, and the SLTC's q_Dc, lag ~5/omega_c = 16 ms behind it at the
+    paper's omega_c, which this test runs: at rig.yaml's 30 rad/s the lag, ~170 ms, would
+    hide the fade), after 10 T all of it; a non-finite
     element of tau_hold leaves that joint on its measurement."""
     loop = _loop(mode=mode, omega_c=dict(RIG.current_loop.design("paper"))["omega_c"])
     q = np.array([1.0, 4.5, 0.5, 1.2])
@@ -75,7 +81,7 @@ def test_restart_with_tau_hold_starts_from_it_and_fades_to_the_measurement(mode:
     T = loop.params.mode_transfer_time
     n = int(round(10 * T / T_S))
     out = np.array([loop.step(TAU_L, np.zeros(4), q, q) for _ in range(n)])
-    n0 = _n0(loop) if mode == "dob_dltc" else HK
+    n0 = _n0(loop) if mode == "dob_dltc" else HK * _q0(loop)
     start = n0 * np.where(np.isfinite(hold), hold, TAU_L) / ETA
     end = n0 * TAU_L / ETA
     np.testing.assert_allclose(out[0], start, rtol=1e-9)
@@ -85,7 +91,7 @@ def test_restart_with_tau_hold_starts_from_it_and_fades_to_the_measurement(mode:
         steps = np.diff(out[:, j]) * np.sign(end[j] - start[j])
         assert np.all(steps >= -1e-12), j
         covered = (out[int(round(T / T_S)), j] - start[j]) / (end[j] - start[j])
-        tol = 1e-6 if mode == "sltc" else 0.2
+        tol = 0.2
         assert abs(covered - (1 - math.exp(-1))) < tol, (j, covered)
     # Without tau_hold the restart starts from the measurement, as before.
     loop.reset(q)

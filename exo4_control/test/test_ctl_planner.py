@@ -157,13 +157,17 @@ def test_ideal_tracking_with_the_support_spring_and_eq_22() -> None:
 @settings(max_examples=40, deadline=None, derandomize=True)
 @given(u=unit4, offset=st.lists(st.floats(-0.01, 0.01), min_size=3, max_size=3))
 def test_eq22_recovers_the_human_position_exactly(u: list[float], offset: list[float]) -> None:
-    """With K_hat_s = K_s (anisotropic) x_hat_h_la = x_h_la to 1e-12 m; with a wrong K_hat
-    the error is (I - K_hat^-1 K_s)(x_la - x_h) exactly."""
+    """The springs act along the support axes (eq. 19): with an anisotropic K_hat_s = K_s
+    x_hat_h_la = x_h_la to 1e-12 m; with a wrong K_hat the error is
+    R (I - K_hat^-1 K_s) R^T (x_la - x_h) exactly.  A base-frame division by the
+    support-frame stiffnesses (eq. 22 as printed) fails the first check wherever R_la
+    mixes the axes."""
     q = _q_in_range(u)
     k_s = np.array([300.0, 620.0, 1245.0])
     kin = MODEL.kinematics(q)
+    R = kin.R_la
     x_h = kin.x_la - np.asarray(offset)
-    f_e = kin.R_la.T @ (k_s * (kin.x_la - x_h))           # eq. (20) seen in Sigma_la
+    f_e = k_s * (R.T @ (kin.x_la - x_h))                   # eq. (20) in Sigma_la
     planner = _planner(k_hat_s_la=k_s)
     planner.reset(q, np.zeros(4))
     out = planner.step(q, np.zeros(4), np.zeros(3), f_e)
@@ -172,8 +176,26 @@ def test_eq22_recovers_the_human_position_exactly(u: list[float], offset: list[f
     wrong = _planner(k_hat_s_la=k_hat)
     wrong.reset(q, np.zeros(4))
     out_w = wrong.step(q, np.zeros(4), np.zeros(3), f_e)
-    np.testing.assert_allclose(out_w.x_hat_h_la - x_h, (1 - k_s / k_hat) * (kin.x_la - x_h),
-                               atol=1e-12)
+    expected = R @ ((1 - k_s / k_hat) * (R.T @ (kin.x_la - x_h)))
+    np.testing.assert_allclose(out_w.x_hat_h_la - x_h, expected, atol=1e-12)
+
+
+def test_eq22_with_per_axis_stiffness_is_not_the_base_frame_division() -> None:
+    """At a pose where R_la mixes the base axes, the base-frame division (R f^e)/k_hat
+    misses the contact by millimetres for a 5 mm deflection; the support-frame form hits it."""
+    q = MODEL.mid_range()
+    kin = MODEL.kinematics(q)
+    R = kin.R_la
+    assert np.max(np.abs(R - np.diag(np.diag(R)))) > 0.3      # the axes are mixed here
+    k_s = np.array([150.0, 620.0, 2490.0])
+    x_h = kin.x_la - np.array([0.005, -0.004, 0.003])
+    f_e = k_s * (R.T @ (kin.x_la - x_h))
+    planner = _planner(k_hat_s_la=k_s)
+    planner.reset(q, np.zeros(4))
+    x_hat = planner.step(q, np.zeros(4), np.zeros(3), f_e).x_hat_h_la
+    base_division = kin.x_la - (R @ f_e) / k_s
+    np.testing.assert_allclose(x_hat, x_h, atol=1e-12)
+    assert np.linalg.norm(base_division - x_h) > 1e-3
 
 
 # -- test 7: bad input is refused; non-finite input never gives non-finite output ------------

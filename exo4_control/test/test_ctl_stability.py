@@ -19,7 +19,8 @@ Two cases:
   the sensed tau_L then holds the link's inertial torque, tau_L = J_L dq', and the
   DLTC (or SLTC) closes a loop through it.  With rig.yaml's defaults (c(s) for the
   drive plus the link, the DLTC cut-off low) that loop is stable; with the paper's design
-  at t_s = 1 ms it is not, nor is the SLTC with either (README "Status").
+  at t_s = 1 ms it is not; the SLTC (static gain on the same filtered torque) follows
+  the same split (README "Status").
 
 `CurrentLoopParams.VALID` is verified on the drive alone, around the paper's design; with
 the link on the shaft the DLTC cut-off must stay low (the defaults' 30 rad/s; 314 rad/s
@@ -91,10 +92,12 @@ def closed_loop(loop: CurrentLoop, joint: int, *, inertia_error: float = 0.0,
     eta = loop.models[joint].eta
     if mode == "dob_dltc":
         An, Bn, Cn, Dn = _ss(f["N_Dc_f"])
-    else:   # sltc: the static h_c/k_t; none: nothing
-        gain = hk if mode == "sltc" else 0.0
+    elif mode == "sltc":   # the static h_c/k_t on the q_Dc-filtered torque
+        An, Bn, Cn, Dn = _ss(f["q_Dc"])
+        Cn, Dn = hk * Cn, hk * Dn
+    else:   # none: nothing
         An, Bn, Cn, Dn = (np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
-                          np.array([[gain]]))
+                          np.array([[0.0]]))
     n_p, n_c, n_g, n_z, n_n = 5, Ac.shape[0], Ag.shape[0], Az.shape[0], An.shape[0]
     n = n_p + n_c + n_g + n_z + n_n
     sp, sc = slice(0, n_p), slice(n_p, n_p + n_c)
@@ -247,10 +250,13 @@ def test_papers_design_is_unstable_with_the_link_on_the_shaft() -> None:
     assert spectral_radius(loop, 0, link_inertia=1.22) > 1.0
 
 
-@pytest.mark.parametrize("design", ["paper", "arm"])
-def test_sltc_is_unstable_with_the_link_on_the_shaft(design: str) -> None:
-    """The static compensator feeds the link's inertial torque back one sample late, at
-    full gain: with q1's link on the shaft the loop is unstable whether c(s) is designed
-    on the drive alone or on drive + link (Fig. 11's SLTC, README "Status")."""
-    loop = _loop(mode="sltc", **dict(RIG.current_loop.design(design)))
-    assert spectral_radius(loop, 0, link_inertia=1.22) > 1.0
+def test_sltc_with_the_link_on_the_shaft_is_stable_only_with_the_arm_design() -> None:
+    """The SLTC (the DLTC's static gain on the same q_Dc-filtered torque) with q1's link
+    on the shaft: unstable with the paper's design, as the DLTC is (the filtered link
+    torque is cancelled ~5/omega_c late); stable with rig.yaml's design, whose c(s)
+    carries the link and whose omega_c (30 rad/s) keeps the cancellation out of the
+    crossover (spectral radius 0.9996, measured)."""
+    paper = _loop(mode="sltc", **dict(RIG.current_loop.design("paper")))
+    arm = _loop(mode="sltc", **dict(RIG.current_loop.design("arm")))
+    assert spectral_radius(paper, 0, link_inertia=1.22) > 1.0
+    assert spectral_radius(arm, 0, link_inertia=1.22) < 1.0

@@ -223,3 +223,44 @@ joint_loop:
   t_s: 1.0e-4                  # s (10 kHz). ASSUMPTION, see above; divides control.t_s
   omega_c: 1.0e+4              # rad/s DLTC cut-off at joint_loop.t_s: 0.32 of its Nyquist
                                # rate, as 1000 rad/s is at 1 ms. ASSUMPTION
+
+# Plant profiles of the in-process experiment runner (exo4_sim.profiles, exo4-experiment
+# --profile).  `rig` is the plant above as it is (Section 7's rig; the ROS graph always
+# runs it).  `paper` makes the assumptions of the paper's Section 5 Simulink study,
+# which differ from the rig's: changing these keys changes what "paper" means.
+sim_profiles:
+  paper:
+    support_stops: false       # "compliant arm-supports ... modelled as pure stiffness matrices
+                               # K_s using (19)" [paper Sec. 5]: no 10 mm travel, no hard stop
+    gear_loss: false           # "CCDC-drives ... modelled using Eqs. (10) and (11)" [paper Sec. 5]:
+                               # viscous friction f_g only, no torque-proportional gear loss
+    perturbation: nominal      # the Simulink plant is the nominal model [paper Sec. 5]
+    rated_torque_at_v_c_max: true   # drive scaling: i_s_max = tau_rated / (eta k_t), so |i_r| =
+                               # 10 V asks for Table C4's rated output torque (q1, q4: 13.9 A;
+                               # q2, q3: 8.19 A, inside the ESCON's 15 A peak), and k_c scales
+                               # with 1/h_c to keep the current loop's technical optimum.
+                               # ASSUMPTION: the paper says only that 10 V saturates [paper Sec. 7]
+    reference_same_tick: true  # the current loop uses the planner's q_r of the same tick (one
+                               # Simulink model, no transport delay), not the one before. ASSUMPTION
+
+# Imperfections of a real rig the plant can add, each switched on by name (exo4_sim.
+# imperfections, exo4-experiment --imperfections NAME ...).  Off unless asked for: the ROS
+# graph and the figures run without them.  Each value is physics or a stated assumption,
+# never fitted to a result (docs/section5.md, "A rig that lags").
+imperfections:
+  gear_coulomb: [0.41, 0.80, 0.80, 0.41]   # Nm at the output, load-independent gearhead drag:
+                               # ASSUMPTION 2 % of the rated input torque of a GP 42 C / GP 52 C
+                               # (15 / 30 Nm continuous output at 72 / 75 %: 0.48 / 0.49 Nm in)
+  backlash_deg: [1.0, 1.0, 1.0, 1.0]   # deg at the output, full play.  ASSUMPTION: ~1 deg average
+                               # no-load backlash of standard maxon planetary heads (their
+                               # low-backlash GP 32 BZ is sold as 0.15-0.5 deg); not checked
+                               # against the GP 42 C / 52 C sheets
+  drift_tc: 5.0e-4             # 1/K, zero drift of the strain-gauge conditioners, 0.05 %FS/K.
+                               # ASSUMPTION: a usual data-sheet figure for such amplifiers
+  drift_full_scale: 10.0       # V, the conditioners' full scale (rig.yaml sensors: +/-10 V)
+  drift_temperature_rate: 1.7e-3   # K/s (1 K per 10 min) while the electronics warm up. ASSUMPTION
+  mount_stiffness: 2.8e+4      # N/m, base mount in series with each support.  ASSUMPTION: a 1 m
+                               # cantilever of 45 x 45 mm aluminium profile, 3 E I / L^3 with
+                               # E = 70 GPa, I = 13.3 cm^4
+  fine_encoder_factor: 1024    # lines multiplier of the `no_quantization` switch (an encoder so
+                               # fine its counts no longer matter). ASSUMPTION

@@ -35,6 +35,7 @@ but no velocity, torque or force limits beyond the physical saturations.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from dataclasses import dataclass, fields
 from typing import Any
@@ -48,6 +49,7 @@ from exo4_description.config import N_JOINTS, RigConfig, load_rig
 from .drives import DriveBank
 from .errors import SimError
 from .human import HumanImpedance
+from .imperfections import Imperfections
 from .perturbation import PlantPerturbation
 from .rigid_body import ArmDynamics, SupportFrames
 from .sensors import SensorModel
@@ -223,6 +225,10 @@ class Plant:
     friction: False removes all friction and gear losses (energy tests only).
     coulomb: (4,) Nm optional output-side Coulomb friction.
     joint_stops: the mechanical end stops at the range ends.
+    support_stops: False makes the supports pure springs (eq. 19, the paper's Section 5
+    model): no hard stop beyond their travel.
+    imperfections: the real-rig imperfections switched on (exo4_sim.imperfections;
+    no_quantization is the caller's: it changes the rig both sides see).
     """
 
     def __init__(self, rig: RigConfig | None = None, *, trial: Trial,
@@ -231,7 +237,8 @@ class Plant:
                  noise: bool = False, substeps: int = DEFAULT_SUBSTEPS,
                  human: HumanImpedance | None = None, friction: bool = True,
                  coulomb: ArrayLike | None = None, joint_stops: bool = True,
-                 drive_enabled: bool = True) -> None:
+                 drive_enabled: bool = True, support_stops: bool = True,
+                 imperfections: Imperfections | None = None) -> None:
         if not isinstance(trial, Trial):
             raise SimError(f"Plant: trial must be a Trial, got {type(trial).__name__}")
         if not (isinstance(substeps, int) and substeps >= 1):
@@ -248,20 +255,27 @@ class Plant:
         self.noise = bool(noise)
         self.human = human
         self.joint_stops = bool(joint_stops)
+        self.support_stops = bool(support_stops)
+        self.imperfections = imperfections if imperfections is not None else Imperfections()
+        extra = self.imperfections.coulomb()
+        if extra is not None:
+            coulomb = extra if coulomb is None else np.asarray(coulomb, dtype=np.float64) + extra
+        drift = self.imperfections.drift_rates(self.seed)
+        self._drift = None if drift is None else (drift[0].copy(), drift[1].copy())
         self.drives = DriveBank(self.rig.drives, self.h, coulomb=coulomb, friction=friction)
         self.body = ArmDynamics(self.rig, self.drives.J_refl)
-        self.spring_ua = SupportSpring.from_params(
-            self.rig.upper_arm,
-            k_s=None if k_s_ua is None else _stiffness(k_s_ua, "k_s_ua")
+        self.spring_ua = self._spring(
+            "ua", None if k_s_ua is None else _stiffness(k_s_ua, "k_s_ua")
             * (1.0 + self.perturbation.k_s_ua))
-        self.spring_la = SupportSpring.from_params(
-            self.rig.lower_arm,
-            k_s=None if k_s_la is None else _stiffness(k_s_la, "k_s_la")
+        self.spring_la = self._spring(
+            "la", None if k_s_la is None else _stiffness(k_s_la, "k_s_la")
             * (1.0 + self.perturbation.k_s_la))
         self.sensors = SensorModel(self.rig)
         self._J_refl = self.drives.J_refl
         self._eta = self.drives.eta
         self._drive_enabled = bool(drive_enabled)
+        play = self.imperfections.backlash()
+        self._play = None if play is None or not np.any(play > 0) else 0.5 * play
         self.reset()
 
     # -- state -----------------------------------------------------------------------
@@ -285,6 +299,12 @@ class Plant:
         self._sub = 0
         self._period = 0
         self._rng = np.random.Generator(np.random.PCG64(self.seed))
+        # Backlash (imperfections): phi = motor-side angle - q at the output, its rate,
+        # and the flank each gear rests on (+1 / -1, 0 in flight).  Start on the flank
+        # that holds the gravity torque.
+        self._phi = np.zeros(N_JOINTS)
+        self._omega = np.zeros(N_JOINTS)
+        self._flank = np.ones(N_JOINTS)
         x_ua, x_la = self.trial.human_positions(0.0)
         v_ua, v_la = self.trial.human_velocities(0.0)
         if self.human is not None:
@@ -294,6 +314,10 @@ class Plant:
             self._x_c = np.full(6, np.nan)
             self._v_contact = np.full(6, np.nan)
         self._ev = self._evaluate(0.0)
+        if self._play is not None:
+            load = self.body.gravity(q) + self._ev.load
+            self._flank = np.where(load < 0, -1.0, 1.0)
+            self._phi = self._flank * self._play
         if hold and self._drive_enabled:
             d = self.drives
             self._i_r = self.holding_command()
@@ -310,14 +334,19 @@ class Plant:
         the arm blends the value in over several calls.
         """
         if k_s_la is not None:
-            self.spring_la = SupportSpring.from_params(
-                self.rig.lower_arm,
-                k_s=_stiffness(k_s_la, "k_s_la") * (1.0 + self.perturbation.k_s_la))
+            self.spring_la = self._spring(
+                "la", _stiffness(k_s_la, "k_s_la") * (1.0 + self.perturbation.k_s_la))
         if k_s_ua is not None:
-            self.spring_ua = SupportSpring.from_params(
-                self.rig.upper_arm,
-                k_s=_stiffness(k_s_ua, "k_s_ua") * (1.0 + self.perturbation.k_s_ua))
+            self.spring_ua = self._spring(
+                "ua", _stiffness(k_s_ua, "k_s_ua") * (1.0 + self.perturbation.k_s_ua))
         self._ev = self._evaluate(self._sub * self.h)
+
+    def _spring(self, which: str, k_s: Vec | None) -> SupportSpring:
+        params = self.rig.upper_arm if which == "ua" else self.rig.lower_arm
+        spring = SupportSpring.from_params(params, k_s=k_s)
+        k_eff = self.imperfections.series_stiffness(spring.k_s)
+        return dataclasses.replace(spring, k_s=k_eff,
+                                   k_stop=spring.k_stop if self.support_stops else 0.0)
 
     def holding_command(self) -> Vec:
         """(4,) V, the set value whose steady current holds the arm still at the current q.
@@ -349,6 +378,8 @@ class Plant:
 
     def snapshot(self) -> PlantState:
         """Everything that evolves, for `restore` (e.g. to branch a run)."""
+        if self._play is not None:
+            raise SimError("Plant.snapshot: not supported with the backlash imperfection")
         return PlantState(substep=self._sub, period=self._period, q=self._q, dq=self._dq,
                           i_a=self._i_a, v_c=self._v_c, sat=self._sat, i_r=self._i_r,
                           x_c=self._x_c,
@@ -380,15 +411,23 @@ class Plant:
         q, dq = self._q, self._dq
         i_a, v_c, sat = self._i_a, self._v_c, self._sat
         ev = self._ev
+        play = self._play
         for _ in range(self.substeps):
-            i_a, v_c, sat, i_mean = drives.advance(i_a, v_c, sat, cmd, eta * dq, enabled)
-            tau_m = drives.motor_torque(i_mean)
-            tau_f, d_f = drives.friction_torque(dq, tau_m)
-            ddq = body.forward(q, dq, tau_m - tau_f - ev.load, J_refl + h * d_f)
+            if play is None:
+                i_a, v_c, sat, i_mean = drives.advance(i_a, v_c, sat, cmd, eta * dq, enabled)
+                tau_m = drives.motor_torque(i_mean)
+                tau_f, d_f = drives.friction_torque(dq, tau_m)
+                ddq = body.forward(q, dq, tau_m - tau_f - ev.load, J_refl + h * d_f)
+            else:
+                i_a, v_c, sat, i_mean = drives.advance(i_a, v_c, sat, cmd,
+                                                       eta * (dq + self._omega), enabled)
+                ddq = self._backlash_substep(q, dq, drives.motor_torque(i_mean), ev.load, h)
             if self.human is not None:
                 self._step_contacts(ev, h)
             dq = dq + h * ddq
             q = q + h * dq
+            if play is not None:
+                dq = self._backlash_impacts(q, dq)
             self._sub += 1
             self._q, self._dq = q, dq
             ev = self._ev = self._evaluate(self._sub * h)
@@ -407,18 +446,29 @@ class Plant:
         ev = self._ev
         q, dq = self._q, self._dq
         tau_m = self.drives.motor_torque(self._i_a)
-        tau_f, _ = self.drives.friction_torque(dq, tau_m)
-        ddq = self.body.forward(q, dq, tau_m - tau_f - ev.load, self._J_refl)
-        tau_L = tau_m - tau_f - self._J_refl * ddq
+        if self._play is None:
+            tau_f, _ = self.drives.friction_torque(dq, tau_m)
+            ddq = self.body.forward(q, dq, tau_m - tau_f - ev.load, self._J_refl)
+            tau_L = tau_m - tau_f - self._J_refl * ddq
+        else:   # backlash: the shaft carries the gear torque, none in flight
+            free = self._flank == 0
+            tau_f, _ = self.drives.friction_torque(dq + self._omega, tau_m)
+            drive = np.where(free, 0.0, tau_m - tau_f)
+            ddq = self.body.forward(q, dq, drive - ev.load, np.where(free, 0.0, self._J_refl))
+            tau_L = np.where(free, 0.0, drive - self._J_refl * ddq)
         f_e = np.concatenate((ev.f_e_ua, ev.f_e_la))
+        t = self._period * self.t_s
+        n_t: Vec | None = None
+        n_f: Vec | None = None
         if self.noise and draw_noise:
             n = self._rng.standard_normal(self.sensors.n_noise) * self.sensors.noise_std
-            torque_v = self.sensors.torque_voltage(tau_L, n[:N_JOINTS])
-            support_v = self.sensors.force_voltage(f_e, n[N_JOINTS:])
-        else:
-            torque_v = self.sensors.torque_voltage(tau_L)
-            support_v = self.sensors.force_voltage(f_e)
-        t = self._period * self.t_s
+            n_t, n_f = n[:N_JOINTS], n[N_JOINTS:]
+        if self._drift is not None:           # imperfections: sensor_drift
+            n_t = self._drift[0] * t + (0.0 if n_t is None else n_t)
+            n_f = self._drift[1] * t + (0.0 if n_f is None else n_f)
+        torque_v = self.sensors.torque_voltage(tau_L, n_t)
+        support_v = self.sensors.force_voltage(f_e, n_f)
+        q_enc = q if self._play is None else q + self._phi   # backlash: motor-side encoder
         fr = ev.frames
         truth = PlantTruth(
             t=t, q=q.copy(), dq=dq.copy(), ddq=ddq, tau_L=tau_L, i_a=self._i_a.copy(),
@@ -426,8 +476,51 @@ class Plant:
             f_e_ua=ev.f_e_ua, f_e_la=ev.f_e_la, f_ua=ev.f_ua, f_la=ev.f_la,
             x_ua=fr.x_ua, x_la=fr.x_la, x_h_ua=ev.x_h_ua, x_h_la=ev.x_h_la,
             delta_ua=ev.delta_ua, delta_la=ev.delta_la, drive_enabled=self._drive_enabled)
-        return RawSensors(t=t, encoder_counts=self.sensors.encoder_counts(q),
+        return RawSensors(t=t, encoder_counts=self.sensors.encoder_counts(q_enc),
                           torque_v=torque_v, support_v=support_v, truth=truth)
+
+    # -- backlash (exo4_sim.imperfections) ------------------------------------------------
+    def _backlash_substep(self, q: Vec, dq: Vec, tau_m: Vec, load: Vec, h: float) -> Vec:
+        """ddq of the links for one sub-step; advances the rotors in flight (phi, omega).
+
+        On a flank the drive and link are one body (as without backlash); a drive whose
+        gear torque would pull off its flank leaves it.  In flight the link gets no gear
+        torque and the rotor J_refl moves under tau_m - tau_f (friction at its own speed).
+        """
+        J = self._J_refl
+        free = self._flank == 0
+        tau_f, d_f = self.drives.friction_torque(dq + self._omega, tau_m)
+        drive = np.where(free, 0.0, tau_m - tau_f)
+        ddq = self.body.forward(q, dq, drive - load, np.where(free, 0.0, J + h * d_f))
+        gear = drive - (J + h * d_f) * ddq
+        leave = ~free & (self._flank * gear < 0)
+        if free.any():
+            dd_rotor = (tau_m - tau_f) / (J + h * d_f)
+            self._omega = np.where(free, self._omega + h * (dd_rotor - ddq), 0.0)
+            self._phi = np.where(free, self._phi + h * self._omega, self._phi)
+        self._flank = np.where(leave, 0.0, self._flank)
+        return ddq
+
+    def _backlash_impacts(self, q: Vec, dq: Vec) -> Vec:
+        """Rotors in flight that reached a flank: inelastic impact; returns the new dq."""
+        play = self._play
+        assert play is not None
+        hit = (self._flank == 0) & (np.abs(self._phi) >= play) & (self._phi * self._omega > 0)
+        if not hit.any():
+            return dq
+        engaged = self._flank != 0
+        M = self.body.mass_matrix(q) - np.diag(np.where(engaged, 0.0, self._J_refl))
+        Minv = np.linalg.inv(M)
+        out = dq.copy()
+        for j in np.flatnonzero(hit):
+            m_link = 1.0 / Minv[j, j]          # the link's inertia seen at joint j
+            J = self._J_refl[j]
+            v = (J * (dq[j] + self._omega[j]) + m_link * dq[j]) / (J + m_link)
+            out[j] = v
+            self._omega[j] = 0.0
+            self._phi[j] = math.copysign(play[j], self._phi[j])
+            self._flank[j] = math.copysign(1.0, self._phi[j])
+        return out
 
     # -- internals ----------------------------------------------------------------------
     def _contacts(self, t: float) -> tuple[Vec, Vec]:

@@ -15,6 +15,8 @@ Defaults that differ between experiments (each can be overridden, see cli):
   acts);
 - the rig experiments (kuka = Figs. 15, 16 and Table 2, fig17): sensor noise on (the
   jitter of Table 2 needs it) and the full supervisor, as the rig runs them.
+- the plant profile (exo4_sim.profiles, --profile): the Section 5 simulations run the
+  "paper" profile (the Simulink study's assumptions), the rest the "rig" profile.
 Every run tares the support force sensors before the trial (the rig procedure).
 """
 
@@ -31,13 +33,15 @@ from exo4_description.errors import InputError
 from numpy.typing import NDArray
 
 from ..metrics import Circle, attenuation_db, jitter_db
+from ..imperfections import IMPERFECTIONS
+from ..profiles import PROFILES
 from . import plots
 from .errors import ExperimentError
 from .impedance import amplitude_for, apparent_impedance, ideal_impedance, series_with_support
 from .runs import RunResult, RunSpec, check_step_deg, nominal_rig
 
 __all__ = ["Options", "Sweeps", "FULL", "QUICK", "Report", "Experiment", "EXPERIMENTS",
-           "NAMES", "IMPEDANCE_TOLERANCE"]
+           "STUDIES", "NAMES", "IMPEDANCE_TOLERANCE"]
 
 Vec = NDArray[np.float64]
 Results = Mapping[RunSpec, RunResult]
@@ -87,6 +91,8 @@ class Options:
     """What the command line sets for every experiment.
 
     noise / supervise: "default" (the experiment's own, module docstring), "on", "off".
+    profile: "default" (the experiment's own: paper for Section 5, rig otherwise), "rig",
+    "paper"; perturbation: "profile" (the profile's), "default", "nominal".
     mode: the current-loop mode of the experiments that do not sweep it (default: rig.yaml).
     step_joint: the human joint of the Section 5 step (-1: all four together, the default);
     step_deg: its amplitude (the paper's 20 deg by default).
@@ -100,7 +106,9 @@ class Options:
     seed: int = 0
     noise: str = "default"
     supervise: str = "default"
-    perturbation: str = "default"
+    perturbation: str = "profile"
+    profile: str = "default"
+    imperfections: tuple[str, ...] = ()
     mode: str | None = None
     step_joint: int = -1
     step_deg: float = RunSpec.step_deg
@@ -122,6 +130,13 @@ class Options:
             if getattr(self, name) not in ("default", "on", "off"):
                 raise ExperimentError(f"--{name}: expected default, on or off, got "
                                       f"{getattr(self, name)!r}")
+        unknown = sorted(set(self.imperfections) - set(IMPERFECTIONS))
+        if unknown:
+            raise ExperimentError(f"--imperfections: unknown {unknown}; known are "
+                                  f"{IMPERFECTIONS}")
+        if self.profile not in ("default", *PROFILES):
+            raise ExperimentError(f"--profile: expected default or one of {PROFILES}, got "
+                                  f"{self.profile!r}")
         if self.mode is not None and self.mode not in MODES:
             raise ExperimentError(f"--mode: expected one of {MODES}, got {self.mode!r}")
 
@@ -129,7 +144,7 @@ class Options:
     def sweeps(self) -> Sweeps:
         return QUICK if self.quick else FULL
 
-    def common(self, *, noise: bool, supervise: bool) -> dict[str, Any]:
+    def common(self, *, noise: bool, supervise: bool, profile: str = "rig") -> dict[str, Any]:
         """RunSpec fields shared by an experiment's runs, with its defaults."""
         def pick(choice: str, default: bool) -> bool:
             return default if choice == "default" else choice == "on"
@@ -138,6 +153,8 @@ class Options:
                 "k_s_la": float(rig.lower_arm.k_s[0]), "k_s_ua": float(rig.upper_arm.k_s[0]),
                 "m_vd": float(rig.planner.m_vd[0]), "k_f": float(rig.planner.k_f[0]),
                 "supervise": pick(self.supervise, supervise), "perturbation": self.perturbation,
+                "profile": profile if self.profile == "default" else self.profile,
+                "imperfections": tuple(self.imperfections),
                 "mode": self.mode or nominal_rig().current_loop.mode,
                 "planner": self.planner, "current_loop": self.current_loop_pairs(),
                 "joint_t_s": rig.joint_loop.t_s if self.joint_loop else 0.0}
@@ -179,6 +196,8 @@ def _flags(s: Mapping[str, Any]) -> str:
         out.append(f"SAT{100 * s['sat_fraction']:.0f}%")
     if s["hit_stop_la"] or s["hit_stop_ua"]:
         out.append("STOP")
+    if not s.get("settled", True):
+        out.append("OSC")
     if s["trips"]:
         out.append("TRIP")
     return " ".join(out) or "ok"
@@ -186,6 +205,14 @@ def _flags(s: Mapping[str, Any]) -> str:
 
 def _flagged(s: Mapping[str, Any]) -> bool:
     return _flags(s) != "ok"
+
+
+def _status(s: Mapping[str, Any]) -> str:
+    """plots.STATUSES: unstable (not settled, hard stop, trip), saturated (on the way, but
+    settled), ok."""
+    if s["hit_stop_la"] or s["hit_stop_ua"] or s["trips"] or not s.get("settled", True):
+        return plots.UNSTABLE
+    return plots.SATURATED if s["sat_fraction"] > 0 else plots.OK
 
 
 def _get(results: Results, spec: RunSpec) -> RunResult:
@@ -197,7 +224,7 @@ def _get(results: Results, spec: RunSpec) -> RunResult:
 
 def _step(o: Options, **kw: Any) -> RunSpec:
     sw = o.sweeps
-    base = o.common(noise=False, supervise=False)
+    base = o.common(noise=False, supervise=False, profile="paper")
     base.update(kw)
     return RunSpec(kind="step", duration=sw.step_duration, t_step=sw.t_step,
                    step_joint=o.step_joint, step_deg=o.step_deg, **base)
@@ -211,6 +238,8 @@ def _run_row(r: RunResult, *first: Any) -> tuple[Any, ...]:
 
 _RUN_COLS = ("peak|f_la| N", "rms|f_la| N", "peak|f_ua| N", "rms|f_ua| N", "sat %",
              "defl_la mm", "defl_ua mm", "flags")
+# flags: SATn% = share of ticks at 10 V, STOP = into a hard stop, OSC = not settled at the
+# end (saturating or moving over the last runs.TAIL s), TRIP = a supervisor trip.
 
 
 def _runs_json(results: Sequence[RunResult]) -> list[dict[str, Any]]:
@@ -236,13 +265,15 @@ def _grid_report(name: str, title: str, results: Results, o: Options, out: Path,
             used.append(r)
             ys.append(r.summary[f"{y_key}_peak"])
             rms.append(r.summary[f"{y_key}_rms"])
-            flags.append(_flagged(r.summary))
+            flags.append(_status(r.summary))
             rows.append(_run_row(r, ln, x))
         plot_lines[line_fmt(ln)] = (list(xs), ys, flags)
-        data_lines[str(ln)] = {x_label: list(xs), "peak": ys, "rms": rms, "flagged": flags}
+        data_lines[str(ln)] = {x_label: list(xs), "peak": ys, "rms": rms, "status": flags}
+    profiles = sorted({r.spec.profile for r in used})
     png = plots.sweep_plot(out / f"{name}.png", title=title, xlabel=x_label,
                            ylabel=ylabel, lines=plot_lines,
-                           note="peak over the whole trial; x = saturated, hard stop or trip")
+                           note=f"peak over the whole trial; {' + '.join(profiles)} profile; "
+                                f"{o.step_deg:g} deg step")
     return Report(name=name, title=title, header=(line_label, x_label, *_RUN_COLS), rows=rows,
                   data={"scalar": f"peak of |{y_key}| over the trial (N); rms kept beside it",
                         "lines": data_lines, "runs": _runs_json(used)},
@@ -335,10 +366,13 @@ def _fig11_report(results: Results, o: Options, out: Path) -> Report:
 
 
 # -- Figs. 15, 16, Table 2 --------------------------------------------------------------
-def _kuka_spec(o: Options, k: float, m: float) -> RunSpec:
+def _kuka_spec(o: Options, k: float, m: float, imperfections: tuple[str, ...] | None = None
+               ) -> RunSpec:
     sw = o.sweeps
     base = o.common(noise=True, supervise=True)
     base.update(k_s_la=k, m_vd=m)
+    if imperfections is not None:
+        base["imperfections"] = imperfections
     return RunSpec(kind="kuka", turns=sw.kuka_turns, ramp=sw.kuka_ramp, **base)
 
 
@@ -409,6 +443,62 @@ def _kuka_report(results: Results, o: Options, out: Path) -> Report:
                                                   "|f| minus a 2 Hz zero-phase low-pass)",
                                    "runs": _runs_json(used)},
                   files=files, notes=notes)
+
+
+# -- Table 2 with each imperfection of a real rig ------------------------------------------
+def _imperfection_sets(o: Options) -> list[tuple[str, ...]]:
+    """(), each imperfection alone, then all of them (no_quantization is a switch-off and
+    is left out of 'all')."""
+    adding = tuple(n for n in IMPERFECTIONS if n != "no_quantization")
+    return [(), *((n,) for n in IMPERFECTIONS), adding]
+
+
+def _imperfection_cells(o: Options) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(m_vd, k_s_la) of the study: Table 2's m_vd = 0.5 kg rows (where the paper finds the
+    larger effect) with their reference, to keep the 7 sets affordable."""
+    sw = o.sweeps
+    return sw.kuka_m_vd[:1], sw.kuka_k_s
+
+
+def _imperfections_specs(o: Options) -> list[RunSpec]:
+    ms, ks = _imperfection_cells(o)
+    return [_kuka_spec(o, k, m, on) for on in _imperfection_sets(o) for m in ms for k in ks]
+
+
+def _imperfections_report(results: Results, o: Options, out: Path) -> Report:
+    ms, ks = _imperfection_cells(o)
+    fs = 1.0 / nominal_rig().t_s
+    k_ref = ks[0]
+    rows, data, used = [], {}, []
+    for on in _imperfection_sets(o):
+        label = "+".join(on) or "none"
+        for m in ms:
+            ref = _get(results, _kuka_spec(o, k_ref, m, on))
+            for k in ks:
+                r = _get(results, _kuka_spec(o, k, m, on))
+                used.append(r)
+                s = r.summary
+                entry: dict[str, Any] = {"f_rms_meas": s["f_la_meas_rms"],
+                                         "f_rms_true": s["f_la_rms"], "flags": _flags(s)}
+                for tag, key in (("meas", "f_la_meas"), ("true", "f_la")):
+                    try:
+                        entry[f"db_{tag}"] = attenuation_db(r.series[key], ref.series[key])
+                        entry[f"jitter_db_{tag}"] = jitter_db(r.series[key], ref.series[key],
+                                                              fs=fs)
+                    except InputError:
+                        entry[f"db_{tag}"] = entry[f"jitter_db_{tag}"] = math.nan
+                data[f"{label}/{m:g}/{k:g}"] = entry
+                rows.append((label, m, k, entry["f_rms_meas"], entry["f_rms_true"],
+                             entry["db_meas"], entry["db_true"], entry["jitter_db_meas"],
+                             entry["jitter_db_true"], entry["flags"]))
+    title = (f"Table 2 with each real-rig imperfection (exo4_sim.imperfections), dB relative "
+             f"to k_s_la = {k_ref:g} N/m, measured and true force")
+    return Report(name="imperfections", title=title,
+                  header=("imperfections", "m_vd kg", "k_s_la N/m", "rms|f| meas N",
+                          "rms|f| true N", "|f|_dB meas", "|f|_dB true", "jitter_dB meas",
+                          "jitter_dB true", "flags"),
+                  rows=rows, data={"table2": data, "reference_k_s_la": k_ref,
+                                   "runs": _runs_json(used)})
 
 
 # -- Fig. 17 --------------------------------------------------------------------------
@@ -531,5 +621,10 @@ EXPERIMENTS: dict[str, Experiment] = {
     "impedance": Experiment("impedance", "Section 8, eq. (29)", _impedance_specs,
                             _impedance_report),
 }
-NAMES = (*EXPERIMENTS, "all")
+# Studies run by name only, not by `all` (the figure set).
+STUDIES: dict[str, Experiment] = {
+    "imperfections": Experiment("imperfections", "Table 2 per rig imperfection",
+                                _imperfections_specs, _imperfections_report),
+}
+NAMES = (*EXPERIMENTS, *STUDIES, "all")
 

@@ -1,6 +1,7 @@
 """`exo4-experiment NAME`: reproduce the paper's simulation studies in one process.
 
-NAME is one of fig7 fig8 fig9 fig10 fig11 kuka fig17 impedance, or all.  Each
+NAME is one of fig7 fig8 fig9 fig10 fig11 kuka fig17 impedance, or all (those eight);
+the study `imperfections` (Table 2 with each real-rig imperfection) runs by name only.  Each
 invocation makes a NEW results folder (default results/<NAME>-<timestamp>; --out DIR
 must not exist) with PNG plots, a JSON of every number and a CSV table per experiment,
 and a summary.json with the options, the wall time and the software versions.
@@ -27,7 +28,9 @@ from typing import Any
 from exo4_description.config import CurrentLoopDefaults
 
 from ..errors import SimError
-from .catalogue import EXPERIMENTS, NAMES, Options, Report
+from ..imperfections import IMPERFECTIONS
+from ..profiles import PROFILES
+from .catalogue import EXPERIMENTS, NAMES, STUDIES, Options, Report
 from .errors import ExperimentError
 from .results import results_dir, software_versions, write_csv, write_json
 from .runs import nominal_rig
@@ -73,8 +76,9 @@ def run_experiments(name: str, options: Options, *, out: Path, jobs: int | None 
     """Run experiment `name` (or "all") into the existing, empty folder `out`."""
     if name not in NAMES:
         raise ExperimentError(f"unknown experiment {name!r}; choose one of {' '.join(NAMES)}")
+    catalogue = {**EXPERIMENTS, **STUDIES}
     names = list(EXPERIMENTS) if name == "all" else [name]
-    specs = [spec for n in names for spec in EXPERIMENTS[n].specs(options)]
+    specs = [spec for n in names for spec in catalogue[n].specs(options)]
     start = time.perf_counter()
     results = run_specs(specs, jobs=jobs, progress=progress)
     wall = time.perf_counter() - start
@@ -82,7 +86,7 @@ def run_experiments(name: str, options: Options, *, out: Path, jobs: int | None 
     for n in names:
         folder = out if len(names) == 1 else out / n
         folder.mkdir(exist_ok=len(names) == 1)
-        report = EXPERIMENTS[n].report(results, options, folder)
+        report = catalogue[n].report(results, options, folder)
         files = [*report.files,
                  write_json(folder / f"{n}.json", {"experiment": n, "title": report.title,
                                                    "notes": report.notes,
@@ -94,6 +98,7 @@ def run_experiments(name: str, options: Options, *, out: Path, jobs: int | None 
         "experiment": name, "command": sys.argv, "options": {
             "quick": options.quick, "seed": options.seed, "noise": options.noise,
             "supervise": options.supervise, "perturbation": options.perturbation,
+            "profile": options.profile, "imperfections": list(options.imperfections),
             "mode": options.mode, "step_joint": options.step_joint,
             "step_deg": options.step_deg,
             "planner": dict(options.planner),
@@ -124,8 +129,20 @@ def _parser() -> argparse.ArgumentParser:
                    help="sensor noise (default: per experiment)")
     p.add_argument("--supervise", choices=("default", "on", "off"), default="default",
                    help="supervisor trips (default: per experiment; saturation always)")
-    p.add_argument("--perturbation", choices=("default", "nominal"), default="default",
-                   help="the plant's mismatch against rig.yaml (default: the documented one)")
+    p.add_argument("--profile", choices=("default", *PROFILES), default="default",
+                   help="plant profile (rig.yaml sim_profiles, exo4_sim.profiles): paper = the "
+                        "Section 5 Simulink assumptions (pure springs, no gear loss, nominal "
+                        "plant, 10 V = rated torque, same-tick q_r), rig = Section 7's rig; "
+                        "default: paper for fig7-fig11, rig for the others")
+    p.add_argument("--imperfections", nargs="*", default=[], choices=IMPERFECTIONS,
+                   metavar="NAME",
+                   help=f"real-rig imperfections to switch on ({', '.join(IMPERFECTIONS)}; "
+                        "rig.yaml imperfections, exo4_sim.imperfections); the "
+                        "'imperfections' study runs Table 2 with each")
+    p.add_argument("--perturbation", choices=("profile", "default", "nominal"),
+                   default="profile",
+                   help="the plant's mismatch against rig.yaml (default: the profile's; rig: "
+                        "the documented one, paper: none)")
     p.add_argument("--mode", choices=("dob_dltc", "sltc", "none"), default=None,
                    help="current-loop mode where the experiment does not sweep it")
     p.add_argument("--step-joint", type=int, default=-1, choices=(-1, 0, 1, 2, 3),
@@ -157,6 +174,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         options = Options(quick=args.quick, seed=args.seed, noise=args.noise,
                           supervise=args.supervise, perturbation=args.perturbation,
+                          profile=args.profile, imperfections=tuple(args.imperfections),
                           mode=args.mode, step_joint=args.step_joint,
                           step_deg=args.step_deg,
                           planner=parse_overrides(args.planner, "planner"),

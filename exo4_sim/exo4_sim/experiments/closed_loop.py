@@ -19,6 +19,10 @@ every N-th tick (its own period N t_s); between two planner ticks the current lo
 the newest reference, as it would with joint_reference arriving at the planner's rate.
 With N = 1 the order above is exact.
 
+Same-tick reference (`same_tick_reference`, the paper profile): the planner runs before
+the current loop and its q_r(t_k) is used at t_k, as in one Simulink model without a
+transport delay; steps 3 and 5 swap.
+
 The planner and the current loop are reset from the first measured state (q, dq at
 t_0), the current loop with tau_hold = the nominal model's gravity torque g(q), as the
 current_loop node does on every (re)start.  `run` pre-allocates every recorded array and
@@ -179,16 +183,19 @@ class ClosedLoop:
     free-running graph whose commands all arrive after the next sample, the plant applying
     the one before (bench/README: most periods on this machine); until the first command
     is that old, the first one is applied.  `Recording.i_r` holds what was applied.
+    same_tick_reference: the current loop uses the planner's q_r of the same tick (module
+    docstring), not the previous tick's.
     """
 
     def __init__(self, plant: Plant, planner: PlannerLike, current_loop: CurrentLoopLike,
                  drivers: DriverChain, *, planner_every: int = 1,
                  hold_torque: Callable[[Vec], Vec] | None = None,
-                 command_delay: int = 0) -> None:
+                 command_delay: int = 0, same_tick_reference: bool = False) -> None:
         if not (isinstance(command_delay, int) and command_delay >= 0):
             raise ExperimentError(f"ClosedLoop.command_delay: expected an integer >= 0, got "
                                   f"{command_delay!r}")
         self.command_delay = command_delay
+        self.same_tick_reference = bool(same_tick_reference)
         if not (isinstance(planner_every, int) and planner_every >= 1):
             raise ExperimentError(f"ClosedLoop.planner_every: expected an integer >= 1, got "
                                   f"{planner_every!r}")
@@ -240,6 +247,7 @@ class ClosedLoop:
         every = max(1, int(round(1.0 / t_s)))
         n_plan = self.planner_every
         delay = self.command_delay
+        same_tick = self.same_tick_reference
         line = np.zeros((delay + 1, N_JOINTS))  # the last delay + 1 commands, by tick
         out: _PlannerOutputLike | None = None
         for k in range(n):
@@ -248,13 +256,18 @@ class ClosedLoop:
                 planner.reset(s.q, s.dq)
                 loop.reset(s.q, self.hold_torque(s.q))
                 np.copyto(q_r, s.q)            # no reference yet: hold the first q
+            plan_now = out is None or k % n_plan == 0
+            if same_tick and plan_now:
+                out = planner.step(s.q, s.dq, s.f_e_ua, s.f_e_la)
+                np.copyto(q_r, out.q_r)
             i_cmd = loop.step(s.tau_L, s.dq, q_r, s.q)
             i_out = drivers.command(i_cmd)
             if delay:
                 line[k % (delay + 1)] = i_out
                 i_out = line[max(k - delay, 0) % (delay + 1)]
-            if out is None or k % n_plan == 0:
+            if plan_now and not same_tick:
                 out = planner.step(s.q, s.dq, s.f_e_ua, s.f_e_la)
+            assert out is not None
             tr = raw.truth
             r_t[k] = raw.t
             r_q[k] = s.q

@@ -1,9 +1,10 @@
 """Matplotlib figures of the experiments (Agg backend: files only, no display).
 
 Every function takes plain arrays and a path, writes one PNG and returns the path.  Runs
-that saturated the drives, hit a spring's hard stop or tripped the supervisor are drawn
-with an 'x' over their marker, so a reader sees at once which points are not the
-controller's small-signal behaviour.
+that saturated the drives, hit a spring's hard stop, tripped the supervisor or did not
+settle are marked apart (sweep_plot: unstable runs in their own panel, saturated ones
+hollow), so a reader sees at once which points are not the controller's small-signal
+behaviour.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib import ticker  # noqa: E402
 import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
@@ -34,31 +36,85 @@ def _save(fig: plt.Figure, path: Path) -> Path:
     return path
 
 
+OK, SATURATED, UNSTABLE = "ok", "saturated", "unstable"
+STATUSES = (OK, SATURATED, UNSTABLE)
+
+
+def _log_ticks(ax: plt.Axes, axis: str = "y") -> None:
+    """A log axis labelled at 1-2-5 in plain numbers, with no minor labels (which overlap)."""
+    target = ax.yaxis if axis == "y" else ax.xaxis
+    target.set_major_locator(ticker.LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+    target.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    target.set_minor_formatter(ticker.NullFormatter())
+
+
 def sweep_plot(path: Path, *, title: str, xlabel: str, ylabel: str,
-               lines: Mapping[str, tuple[Sequence[float], Sequence[float], Sequence[bool]]],
+               lines: Mapping[str, tuple[Sequence[float], Sequence[float], Sequence[str]]],
                logx: bool = True, note: str = "") -> Path:
-    """One line per key: (x, y, flagged); flagged points get an 'x' overlay."""
-    fig, ax = plt.subplots(figsize=(7.0, 4.6))
-    flagged_any = False
-    for name, (x, y, flags) in lines.items():
+    """One line per key: (x, y, status), status per point one of STATUSES.
+
+    Settled runs are the lines of the main panel (hollow markers where a command
+    saturated on the way); the y axis goes logarithmic when they span more than a
+    decade.  Unstable runs (not settled, hard stop, trip) are left out of the lines and
+    drawn as crosses in a panel of their own above, so they cannot flatten the others.
+    """
+    statuses = {name: [str(v) for v in st] for name, (_, _, st) in lines.items()}
+    for name, st in statuses.items():
+        if set(st) - set(STATUSES):
+            raise ValueError(f"sweep_plot {name}: status must be one of {STATUSES}, got {st}")
+    any_unstable = any(UNSTABLE in st for st in statuses.values())
+    if any_unstable:
+        fig, (top, ax) = plt.subplots(2, 1, figsize=(7.0, 6.0), sharex=True,
+                                      gridspec_kw={"height_ratios": (1, 2.6)})
+    else:
+        fig, ax = plt.subplots(figsize=(7.0, 4.6))
+        top = None
+    stable_y: list[float] = []
+    any_sat = False
+    crosses = ("x", "+", "1", "2", "3", "4")   # distinct, so coinciding runs stay visible
+    for i, (name, (x, y, _)) in enumerate(lines.items()):
         xs, ys = np.asarray(x, float), np.asarray(y, float)
-        (line,) = ax.plot(xs, ys, "o-", label=name)
-        bad = np.asarray(flags, bool)
-        if bad.any():
-            flagged_any = True
-            ax.plot(xs[bad], ys[bad], "x", color="k", markersize=10, mew=2)
-    if flagged_any:
-        ax.plot([], [], "x", color="k", markersize=10, mew=2,
-                label="saturated / hard stop / trip")
+        st = np.array(statuses[name])
+        good = st != UNSTABLE
+        (line,) = ax.plot(xs[good], ys[good], "-", label=name)
+        color = line.get_color()
+        ok, sat = st == OK, st == SATURATED
+        ax.plot(xs[ok], ys[ok], "o", color=color)
+        if sat.any():
+            any_sat = True
+            ax.plot(xs[sat], ys[sat], "o", mfc="none", color=color, mew=1.5)
+        stable_y += ys[good].tolist()
+        if top is not None and (~good).any():
+            top.plot(xs[~good], ys[~good], crosses[i % len(crosses)], color=color,
+                     markersize=11, mew=2, label=name)
+    if not stable_y:
+        ax.text(0.5, 0.5, "no run settled", transform=ax.transAxes, ha="center",
+                va="center", fontsize=12, alpha=0.6)
+        ax.set_yticks([])
+    positive = [v for v in stable_y if v > 0]
+    if positive and max(positive) > 10 * min(positive):
+        ax.set_yscale("log")
+        _log_ticks(ax)
+    if any_sat:
+        ax.plot([], [], "o", mfc="none", color="k", label="saturated on the way, settled")
+    if top is not None:
+        top.set_yscale("log")
+        _log_ticks(top)
+        top.set_ylabel("unstable runs")
+        top.set_title(title, fontsize=10)
+        top.grid(True, which="both", alpha=0.3)
+        top.legend(fontsize=7, title="not settled / stop / trip", title_fontsize=7)
+    else:
+        ax.set_title(title, fontsize=10)
     if logx:
         ax.set_xscale("log")
+        _log_ticks(ax, "x")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     if note:
-        fig.text(0.01, 0.01, note, fontsize=7, alpha=0.7)
+        fig.text(0.01, 0.005, note, fontsize=7, alpha=0.7)
     return _save(fig, path)
 
 

@@ -17,6 +17,10 @@ Run kinds (`RunSpec.kind`):
 - "sine": Section 8, the lower-arm contact oscillating along one base axis
   (`excitation.SineMotion`); the fundamental of force and motion gives z_app(j w).
 
+Plant profiles (`RunSpec.profile`, exo4_sim.profiles): "rig" (default, Section 7's rig)
+or "paper" (Section 5's assumptions: pure springs, no gear loss, nominal plant, 10 V =
+rated torque, same-tick q_r); `perturbation` "profile" takes the profile's.
+
 In every closed-loop run K_hat_s_la = k_s_la (eq. 22) and b_vd = b_vd_per_m_vd m_vd
 (rig.yaml: 40 m_vd, Sec. 5).
 
@@ -26,7 +30,10 @@ whole run, `*_rms` the root mean square over the whole run (ticks are uniform);
 `sat_fraction` is the share of ticks in which any applied |i_r| is within 0.01 V of
 10 V (exo4_sim.metrics.saturation_fraction); `defl_*_peak` is the largest spring
 deflection |delta_i| on any axis and `hit_stop_*` says whether it passed the 10 mm
-travel into the hard stop.
+travel into the hard stop (always False without stops, the paper profile);
+`beyond_travel_*` says whether it passed the rig's 10 mm travel, stop or not;
+`settled`: over the last TAIL s no command saturates and every |dq| < SETTLED_DQ (a run
+that ends in a limit cycle has not).
 """
 
 from __future__ import annotations
@@ -49,7 +56,9 @@ from exo4_description.config import JointLoopDefaults, RigConfig, load_rig
 
 from ..metrics import Circle, circle_distance, saturation_fraction
 from ..perturbation import PlantPerturbation
-from ..plant import Plant
+from ..imperfections import IMPERFECTIONS, Imperfections
+from ..plant import DEFAULT_SUBSTEPS, Plant
+from ..profiles import PROFILES, PlantProfile, profile
 from ..trials import STEP_AMPLITUDE, CircleMotion, Trial, kuka_trial, step_trial, task_circle_trial
 from .closed_loop import ClosedLoop, Recording, ticks_for
 from .driver_chain import DriverChain, DriverSettings
@@ -65,6 +74,9 @@ KINDS = ("step", "kuka", "circle", "sine")
 TARE_SAMPLES = 100   # readings averaged by the pre-trial tare (support_sensing tare_window)
 DECIMATE = 10        # traces kept for plots: every 10th planner period (100 Hz)
 _SAT_TOL = 0.01      # V (exo4_sim.metrics.SATURATION_TOL)
+TAIL = 0.3           # s, the end of a run that `settled` looks at
+SETTLED_DQ = 0.1     # rad/s: a run has settled when no joint moves faster over TAIL (the
+                     # human is still then) and no command saturates there
 _Pairs = tuple[tuple[str, Any], ...]
 _PLANNER_SCALARS = ("human_acc_cutoff", "jacobian_damping")
 
@@ -101,7 +113,9 @@ class RunSpec:
     mode: str = "dob_dltc"       # current-loop mode
     seed: int = 0
     noise: bool = False          # sensor noise (seeded)
-    perturbation: str = "default"  # "default" | "nominal"
+    perturbation: str = "profile"  # "profile" (the profile's) | "default" | "nominal"
+    profile: str = "rig"         # plant profile, exo4_sim.profiles: "rig" | "paper"
+    imperfections: tuple[str, ...] = ()   # exo4_sim.imperfections.IMPERFECTIONS switched on
     supervise: bool = True
     tare: bool = True            # tare the support force sensors before the trial
     hold: bool = True            # start with the drives holding the arm (Plant.reset(hold))
@@ -126,9 +140,16 @@ class RunSpec:
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ExperimentError(f"RunSpec.kind: expected one of {KINDS}, got {self.kind!r}")
-        if self.perturbation not in ("default", "nominal"):
-            raise ExperimentError(f"RunSpec.perturbation: expected 'default' or 'nominal', "
-                                  f"got {self.perturbation!r}")
+        if self.perturbation not in ("profile", "default", "nominal"):
+            raise ExperimentError(f"RunSpec.perturbation: expected 'profile', 'default' or "
+                                  f"'nominal', got {self.perturbation!r}")
+        unknown = sorted(set(self.imperfections) - set(IMPERFECTIONS))
+        if unknown:
+            raise ExperimentError(f"RunSpec.imperfections: unknown {unknown}; known are "
+                                  f"{IMPERFECTIONS}")
+        if self.profile not in PROFILES:
+            raise ExperimentError(f"RunSpec.profile: expected one of {PROFILES}, got "
+                                  f"{self.profile!r}")
         for name in ("k_s_la", "k_s_ua", "m_vd"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ExperimentError(f"RunSpec.{name}: expected > 0, got {getattr(self, name)}")
@@ -149,6 +170,10 @@ class RunSpec:
     def describe(self) -> str:
         """A short label for progress lines."""
         base = f"{self.kind} {self.mode} k_s_la={self.k_s_la:g} m_vd={self.m_vd:g}"
+        if self.profile != "rig":
+            base += f" profile={self.profile}"
+        if self.imperfections:
+            base += f" +{'+'.join(self.imperfections)}"
         if self.joint_t_s:
             base += f" joint_t_s={self.joint_t_s * 1e3:g}ms"
         if self.kind == "step":
@@ -164,6 +189,7 @@ class RunSpec:
         d = asdict(self)
         d["planner"] = dict(self.planner)
         d["current_loop"] = dict(self.current_loop)
+        d["imperfections"] = list(self.imperfections)
         return d
 
 
@@ -242,23 +268,40 @@ def _planner_params(spec: RunSpec, rig: RigConfig) -> PlannerParams:
     return PlannerParams.from_rig(rig, **values)
 
 
+def spec_profile(spec: RunSpec) -> PlantProfile:
+    """The plant profile of a spec."""
+    return profile(spec.profile)
+
+
 def build_loop(spec: RunSpec) -> tuple[ClosedLoop, Trial, float]:
     """(the closed loop, its trial, the duration in s) for a spec."""
-    rig = nominal_rig()
+    prof = spec_profile(spec)
+    imperfections = Imperfections.from_rig_yaml(spec.imperfections)
+    rig = imperfections.rig(prof.controller_rig(nominal_rig()))
     model = nominal_model()
     n_plan = spec.planner_every(rig.t_s)
     loop_params = CurrentLoopParams.from_rig(rig, mode=spec.mode, **dict(spec.current_loop))
+
     # The joint-level loop's rig: the same rig sampled at joint_t_s, whose joint loop is
     # this one (the planner keeps control.t_s).
-    joint_rig = rig if n_plan == 1 else dataclasses.replace(
-        rig, t_s=spec.joint_t_s, joint_loop=JointLoopDefaults(t_s=spec.joint_t_s,
-                                                             omega_c=loop_params.omega_c))
+    def at_joint_rate(r: RigConfig) -> RigConfig:
+        return r if n_plan == 1 else dataclasses.replace(
+            r, t_s=spec.joint_t_s, joint_loop=JointLoopDefaults(t_s=spec.joint_t_s,
+                                                               omega_c=loop_params.omega_c))
+    joint_rig = at_joint_rate(rig)
     trial = build_trial(spec, model)
     duration = spec.duration if spec.duration > 0 else trial.duration
-    perturbation = (PlantPerturbation.default() if spec.perturbation == "default"
+    which = prof.perturbation if spec.perturbation == "profile" else spec.perturbation
+    perturbation = (PlantPerturbation.default() if which == "default"
                     else PlantPerturbation.nominal())
-    plant = Plant(joint_rig, trial=trial, k_s_la=spec.k_s_la, k_s_ua=spec.k_s_ua,
-                  perturbation=perturbation, seed=spec.seed, noise=spec.noise)
+    # The plant's sub-step stays at most control.t_s / DEFAULT_SUBSTEPS (0.25 ms); a faster
+    # joint loop needs no more than one sub-step per tick.
+    substeps = max(1, math.ceil(DEFAULT_SUBSTEPS * joint_rig.t_s / rig.t_s - 1e-9))
+    plant = Plant(at_joint_rate(imperfections.rig(prof.plant_rig(nominal_rig()))),
+                  trial=trial, k_s_la=spec.k_s_la, k_s_ua=spec.k_s_ua,
+                  perturbation=perturbation, seed=spec.seed, noise=spec.noise,
+                  support_stops=prof.support_stops, substeps=substeps,
+                  imperfections=imperfections)
     current_loop = CurrentLoop(rig.drives, loop_params, t_s=joint_rig.t_s)
     planner: Any
     if spec.kind == "circle":
@@ -274,7 +317,8 @@ def build_loop(spec: RunSpec) -> tuple[ClosedLoop, Trial, float]:
                                        frozen_samples=settings.frozen_samples * n_plan)
     drivers = DriverChain(joint_rig, settings)
     return (ClosedLoop(plant, planner, current_loop, drivers, planner_every=n_plan,
-                       hold_torque=model.gravity_torque),
+                       hold_torque=model.gravity_torque,
+                       same_tick_reference=prof.reference_same_tick),
             trial, duration)
 
 
@@ -309,6 +353,7 @@ def summarise(spec: RunSpec, trial: Trial, rec: Recording) -> tuple[dict[str, An
     f_la_meas = _norm(rec.f_e_la)
     i_norm = _norm(rec.i_r)
     travel_la, travel_ua = rig.lower_arm.travel, rig.upper_arm.travel
+    stops = spec_profile(spec).support_stops
     defl_la, defl_ua = _peak_deflection(rec.delta_la), _peak_deflection(rec.delta_ua)
     disabled = np.flatnonzero(~rec.drive_enabled)
     s: dict[str, Any] = {
@@ -323,11 +368,20 @@ def summarise(spec: RunSpec, trial: Trial, rec: Recording) -> tuple[dict[str, An
                                             tol=_SAT_TOL),
         "dq_peak": np.abs(rec.dq_true).max(axis=0).tolist(),
         "defl_la_peak": defl_la, "defl_ua_peak": defl_ua,
-        "hit_stop_la": bool(defl_la > travel_la), "hit_stop_ua": bool(defl_ua > travel_ua),
+        "hit_stop_la": bool(stops and defl_la > travel_la),
+        "hit_stop_ua": bool(stops and defl_ua > travel_ua),
+        "beyond_travel_la": bool(defl_la > travel_la),
+        "beyond_travel_ua": bool(defl_ua > travel_ua),
         "trips": list(rec.trips),
         "t_disabled": float(rec.t[disabled[0]]) if disabled.size else None,
         "planner_invalid_ticks": int(np.sum(~rec.planner_valid)),
     }
+    tail = rec.t >= rec.t[-1] - TAIL
+    s["sat_fraction_tail"] = saturation_fraction(rec.i_r[tail],
+                                                 limit=float(rig.drives[0].v_c_max),
+                                                 tol=_SAT_TOL)
+    s["dq_tail_peak"] = float(np.abs(rec.dq_true[tail]).max())
+    s["settled"] = bool(s["sat_fraction_tail"] == 0 and s["dq_tail_peak"] < SETTLED_DQ)
     series: dict[str, Vec] = {}
     dec = slice(None, None, DECIMATE * spec.planner_every(rig.t_s))
     traces: dict[str, Vec] = {"t": rec.t[dec]}

@@ -1,0 +1,151 @@
+"""Imperfections of a real rig the plant can add, each switched on by name (rig.yaml
+`imperfections`, each value with its source there; docs/section5.md, "A rig that lags").
+
+- `gear_coulomb`: a load-independent Coulomb drag at each gear output (the gear's
+  viscous f_g and torque-proportional loss are always in the rig plant);
+- `backlash`: the gear's play b as a rigid dead zone (`Plant`): on a flank the drive and
+  the link move as one; when the transmitted torque pulls off the flank the rotor (its
+  reflected inertia J_refl, the motor torque and friction) flies across the play while
+  the link gets no gear torque, and the impact on the other flank is inelastic
+  (momentum kept, relative speed lost).  The motor-side encoder reads q + phi, the
+  torque sensor the gear torque (zero in flight).  The gear's own elasticity is not
+  modelled;
+- `sensor_drift`: the torque and force conditioners' zero drifts linearly while the
+  electronics warm up, rate = TC x full scale x dT/dt, with a seeded sign per channel;
+- `mount_compliance`: the base mount as a spring k_m in series with each support's
+  springs (quasi-static; the mount's mass and the coupling of the two supports through
+  the shared base are neglected): k = k_s k_m / (k_s + k_m) per axis;
+- `no_quantization`: the encoders made `fine_encoder_factor` times finer (controller
+  and plant alike), i.e. quantisation switched off; the rig has it on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from exo4_description.config import N_JOINTS, RigConfig, default_rig_path
+
+from .errors import SimError
+
+__all__ = ["IMPERFECTIONS", "Imperfections", "ImperfectionValues", "fine_encoders"]
+
+Vec = NDArray[np.float64]
+IMPERFECTIONS = ("gear_coulomb", "backlash", "sensor_drift", "mount_compliance",
+                 "no_quantization")
+
+
+@dataclass(frozen=True)
+class ImperfectionValues:
+    """rig.yaml `imperfections` (units in the field comments)."""
+
+    gear_coulomb: Vec              # (4,) Nm at the output
+    backlash: Vec                  # (4,) rad full play at the output
+    drift_rate: float              # V/s, |d offset/dt| of every conditioner
+    mount_stiffness: float         # N/m
+    fine_encoder_factor: int
+
+
+@functools.lru_cache(maxsize=4)
+def _values(path: str) -> ImperfectionValues:
+    try:
+        with open(path, encoding="utf-8") as stream:
+            raw = (yaml.safe_load(stream) or {}).get("imperfections")
+    except (OSError, yaml.YAMLError) as exc:
+        raise SimError(f"imperfections: cannot read {path}: {exc}") from exc
+    if not isinstance(raw, dict):
+        raise SimError(f"{path}: no `imperfections` section")
+    try:
+        coulomb = np.array(raw["gear_coulomb"], dtype=np.float64)
+        backlash = np.radians(np.array(raw["backlash_deg"], dtype=np.float64))
+        values = ImperfectionValues(
+            gear_coulomb=coulomb, backlash=backlash,
+            drift_rate=float(raw["drift_tc"]) * float(raw["drift_full_scale"])
+            * float(raw["drift_temperature_rate"]),
+            mount_stiffness=float(raw["mount_stiffness"]),
+            fine_encoder_factor=int(raw["fine_encoder_factor"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise SimError(f"{path}: imperfections: malformed entry ({exc!r})") from exc
+    for name in ("gear_coulomb", "backlash"):
+        arr = getattr(values, name)
+        if arr.shape != (N_JOINTS,) or np.any(arr < 0) or not np.all(np.isfinite(arr)):
+            raise SimError(f"{path}: imperfections.{name}: expected {N_JOINTS} values >= 0")
+    for name in ("drift_rate", "mount_stiffness"):
+        v = getattr(values, name)
+        if not (math.isfinite(v) and v > 0):
+            raise SimError(f"{path}: imperfections.{name}: expected > 0, got {v}")
+    if values.fine_encoder_factor < 1:
+        raise SimError(f"{path}: imperfections.fine_encoder_factor: expected >= 1")
+    return values
+
+
+@dataclass(frozen=True)
+class Imperfections:
+    """The imperfections switched on (names of IMPERFECTIONS) and their values."""
+
+    on: tuple[str, ...] = ()
+    values: ImperfectionValues | None = None
+
+    def __post_init__(self) -> None:
+        unknown = sorted(set(self.on) - set(IMPERFECTIONS))
+        if unknown:
+            raise SimError(f"imperfections: unknown {unknown}; known are {IMPERFECTIONS}")
+        if self.on and self.values is None:
+            raise SimError("imperfections: values needed when any is on")
+
+    @classmethod
+    def from_rig_yaml(cls, on: tuple[str, ...],
+                      path: str | Path | None = None) -> Imperfections:
+        """`on` with rig.yaml's values (default: the installed rig.yaml)."""
+        p = str(Path(path).resolve() if path is not None else default_rig_path())
+        return cls(on=tuple(on), values=_values(p) if on else None)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.on
+
+    def coulomb(self) -> Vec | None:
+        """(4,) Nm output-side Coulomb friction, or None."""
+        return self.values.gear_coulomb if "gear_coulomb" in self and self.values else None
+
+    def backlash(self) -> Vec | None:
+        """(4,) rad full play at the outputs, or None (module docstring)."""
+        if "backlash" not in self or self.values is None:
+            return None
+        return self.values.backlash
+
+    def drift_rates(self, seed: int) -> tuple[Vec, Vec] | None:
+        """((4,), (6,)) V/s zero drift of the torque and force channels, or None."""
+        if "sensor_drift" not in self or self.values is None:
+            return None
+        signs = np.where(np.random.default_rng(seed + 7919).random(N_JOINTS + 6) < 0.5,
+                         -1.0, 1.0)
+        rate = self.values.drift_rate * signs
+        return rate[:N_JOINTS], rate[N_JOINTS:]
+
+    def series_stiffness(self, k_s: Vec) -> Vec:
+        """(3,) N/m, k_s in series with the mount when mount_compliance is on."""
+        if "mount_compliance" not in self or self.values is None:
+            return k_s
+        k_m = self.values.mount_stiffness
+        return np.asarray(k_s * k_m / (k_s + k_m), dtype=np.float64)
+
+    def rig(self, rig: RigConfig) -> RigConfig:
+        """The rig both sides see: finer encoders with no_quantization."""
+        if "no_quantization" not in self or self.values is None:
+            return rig
+        return fine_encoders(rig, self.values.fine_encoder_factor)
+
+
+def fine_encoders(rig: RigConfig, factor: int) -> RigConfig:
+    """`rig` with encoders `factor` times finer."""
+    lines = np.array(rig.joints.encoder_lines) * factor
+    lines.setflags(write=False)
+    return dataclasses.replace(rig, joints=dataclasses.replace(rig.joints,
+                                                               encoder_lines=lines))
