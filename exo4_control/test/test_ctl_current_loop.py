@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 from exo4_control.current_loop import CurrentLoop
-from exo4_control.filterbank import FilterBank
 from exo4_control.errors import ControlError
+from exo4_control.filterbank import FilterBank
 from exo4_control.params import CurrentLoopParams
 from scipy import signal
 

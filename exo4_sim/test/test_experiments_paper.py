@@ -32,6 +32,10 @@ from exo4_sim.experiments.catalogue import IMPEDANCE_TOLERANCE, QUICK, _step
 
 from exo4_description.config import load_rig
 
+# Generous: the module's ~35 quick runs take ~2 min on 2 idle cores, far longer when the
+# machine is shared; the timeout only ends a hung run.
+pytestmark = pytest.mark.timeout(3600)
+
 OPT = Options(quick=True)                 # 20 deg, the paper's step
 OPT5 = Options(quick=True, step_deg=5.0)
 _NAMES = ("fig7", "fig8", "fig9", "fig11")   # fig10's runs are fig7's

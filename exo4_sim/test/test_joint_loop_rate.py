@@ -16,10 +16,13 @@ the link's inertial torque.  Measured:
   ~3 Nm is the coupling from q2/q3 settling, q1 itself moves < 1 encoder count);
 - at the joint_loop rate with omega_c = 1e4 rad/s the DLTC cancels the link's inertia
   inside the crossover again and the held arm oscillates (strict xfail);
-- with the planner replaced by a fixed reference, the DOB-DLTC holds every joint still
-  while the SLTC (static feed-forward of the sensed torque, link inertia included)
-  swings q1 by ~49 Nm: the SLTC is unstable on this arm (as the state-space test
-  exo4_control/test/test_ctl_stability.py finds).
+- with the planner replaced by a fixed reference, the DOB-DLTC and the SLTC (the DLTC's
+  static gain on the same q_Dc-filtered torque) both hold every joint still (as the
+  state-space test exo4_control/test/test_ctl_stability.py finds for this design);
+- the paper's own design (c(s) on the drive alone, no roll-off) with the DLTC cut-off
+  the audit estimates it needs, omega_c = 5 (J_l/J_r) omega_gc on q1 with omega_gc =
+  130 rad/s (above min_joint_bandwidth's 116 rad/s), i.e. ~3.05e4 rad/s, at a 20 us
+  joint loop in the paper profile (slow test): see the test below.
 """
 
 from __future__ import annotations
@@ -58,7 +61,7 @@ def _held(fast: bool) -> tuple[np.ndarray, np.ndarray]:
 def test_at_1_ms_the_arm_at_rest_is_held_steady() -> None:
     """Contact registered at rest, the KUKA point still (t < 0.5 s): after 0.1 s every
     joint drifts less than 2 mrad and its sensed load torque swings less than 20 % of its
-    rated torque (measured: [0.13, 1.39, 0.57, 0.22] mrad, [2.95, 0.59, 0.53, 0.13] Nm)."""
+    rated torque (measured: [0.31, 1.48, 1.27, 0.33] mrad, [2.8, 0.56, 0.59, 0.12] Nm)."""
     drift, ptp = _held(False)
     text = f"drift {(1e3 * drift).round(2).tolist()} mrad, tau_L ptp {ptp.round(2).tolist()} Nm"
     assert np.all(drift < 2e-3), text
@@ -68,7 +71,7 @@ def test_at_1_ms_the_arm_at_rest_is_held_steady() -> None:
 @pytest.mark.xfail(strict=True, reason=(
     "physics: at the joint_loop rate with omega_c = 1e4 rad/s the DLTC cancels the link's "
     "inertial torque inside the position loop's crossover again: tau_L peak to peak "
-    "[48.8, 7.8, 18.4, 2.9] Nm over 0.1-0.5 s (measured); c(s) is designed for the drive "
+    "[50.4, 16.0, 29.1, 5.1] Nm over 0.1-0.5 s (measured); c(s) is designed for the drive "
     "plus the link, which the fast DLTC takes away"))
 def test_at_the_joint_loop_rate_the_arm_at_rest_is_held_steady() -> None:
     drift, ptp = _held(True)
@@ -99,19 +102,48 @@ def _with_a_fixed_reference(mode: str) -> tuple[np.ndarray, np.ndarray]:
     return np.ptp(rec.q_true[late], axis=0), np.ptp(rec.tau_L_true[late], axis=0)
 
 
-def test_with_a_fixed_reference_the_dob_dltc_holds_the_arm() -> None:
-    """Measured over 1.0-1.5 s: q [0.01, 0.87, 0.65, 0.18] mrad, tau_L [2.6, 0.6, 0.6, 0.2] Nm."""
-    q, tau = _with_a_fixed_reference("dob_dltc")
+@pytest.mark.parametrize("mode", ["dob_dltc", "sltc"])
+def test_with_a_fixed_reference_the_compensated_loop_holds_the_arm(mode: str) -> None:
+    """Measured over 1.0-1.5 s: DOB-DLTC q [0.02, 0.9, 0.67, 0.18] mrad, tau_L
+    [2.7, 0.6, 0.5, 0.2] Nm; SLTC q [0.02, 1.05, 0.8, 0.23] mrad, tau_L [2.7, 0.6, 0.6,
+    0.2] Nm.  (An SLTC without the q_Dc filter, the static gain on the raw torque, swung
+    q1 by 48.8 Nm here.)"""
+    q, tau = _with_a_fixed_reference(mode)
     text = f"q ptp {(1e3 * q).round(2).tolist()} mrad, tau_L ptp {tau.round(2).tolist()} Nm"
     assert np.all(q < 2e-3), text
     assert np.all(tau < 0.2 * np.array(RIG.joints.tau_rated)), text
 
 
-def test_with_a_fixed_reference_the_sltc_swings_q1() -> None:
-    """The SLTC's finding (module docstring): q1's load torque swings by more than its
-    rated torque (measured: 48.8 Nm peak to peak, rated 18 Nm)."""
-    _, tau = _with_a_fixed_reference("sltc")
-    assert tau[0] > RIG.joints.tau_rated[0], f"tau_L ptp {tau.round(2).tolist()} Nm"
+def _papers_design_fast(duration: float, **kw: object) -> tuple[np.ndarray, np.ndarray]:
+    """(tau_L peak to peak per 0.1 s window (n, 4) Nm, |i_r| saturation share (4,)) of the
+    paper's design at a 20 us joint loop, omega_c = 5 (J_l/J_r) omega_gc, paper profile."""
+    design = dict(RIG.current_loop.design("paper"))
+    J_refl = RIG.drives[0].j_m * RIG.drives[0].eta ** 2 + RIG.drives[0].j_g
+    J_link = RIG.current_loop.position_load_inertia[0]
+    w_gc = 130.0
+    design.update(position_bandwidth=w_gc, omega_c=5 * (J_link / J_refl) * w_gc)
+    spec = RunSpec(**{**BASE, "profile": "paper", "joint_t_s": 2e-5,  # type: ignore[arg-type]
+                      "current_loop": tuple(design.items()), **kw}, duration=duration)
+    loop, _, d = build_loop(spec)
+    rec = loop.run(d, hold=True)
+    n = int(round(d / 0.1))
+    per = len(rec.t) // n
+    ptp = np.array([np.ptp(rec.tau_L_true[i * per:(i + 1) * per], axis=0) for i in range(n)])
+    return ptp, np.mean(np.abs(rec.i_r) >= 9.99, axis=0)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(3600)   # 30 000 joint-loop ticks: minutes on a shared machine
+def test_papers_design_at_a_20_us_joint_loop_holds_the_arm_at_rest() -> None:
+    """Item 4 of issue 15: at 1 ms the paper's design diverges at rest (q4 first, tau_L
+    30 Nm peak to peak within 0.9 s, measured); at 20 us with omega_c = 3.05e4 rad/s it
+    holds the arm at rest: no saturation, q1's torque swing bounded at ~2 Nm (it grows to
+    ~2.2 Nm by 0.6 s and stays there, measured over 1 s; the encoder's counts at
+    c(s)'s gain)."""
+    ptp, sat = _papers_design_fast(0.6, t_start=5.0)
+    text = f"tau_L ptp per 0.1 s {ptp.round(2).tolist()} Nm, saturated {sat.round(3).tolist()}"
+    assert np.all(sat == 0), text
+    assert np.all(ptp[-1] < 0.2 * np.array(RIG.joints.tau_rated)), text
 
 
 def _late(delay: int) -> tuple[bool, float]:

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from exo4_sim import Plant, PlantPerturbation, kuka_trial
 from exo4_sim.errors import SimError
 from exo4_sim.imperfections import IMPERFECTIONS, Imperfections
 from exo4_sim.profiles import PROFILES, profile, rated_scaling
 
 from exo4_description import ExoModel, load_rig
+from exo4_sim import Plant, PlantPerturbation, kuka_trial
 
 RIG = load_rig()
 MODEL = ExoModel(RIG)

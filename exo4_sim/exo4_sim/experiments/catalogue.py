@@ -32,8 +32,8 @@ import numpy as np
 from exo4_description.errors import InputError
 from numpy.typing import NDArray
 
-from ..metrics import Circle, attenuation_db, jitter_db
 from ..imperfections import IMPERFECTIONS
+from ..metrics import Circle, attenuation_db, jitter_db
 from ..profiles import PROFILES
 from . import plots
 from .errors import ExperimentError

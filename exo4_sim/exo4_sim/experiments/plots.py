@@ -18,8 +18,8 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib import ticker  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib import ticker  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
 __all__ = ["sweep_plot", "torque_plot", "kuka_paths_plot", "kuka_time_plot",
@@ -74,11 +74,11 @@ def sweep_plot(path: Path, *, title: str, xlabel: str, ylabel: str,
     crosses = ("x", "+", "1", "2", "3", "4")   # distinct, so coinciding runs stay visible
     for i, (name, (x, y, _)) in enumerate(lines.items()):
         xs, ys = np.asarray(x, float), np.asarray(y, float)
-        st = np.array(statuses[name])
-        good = st != UNSTABLE
+        status = np.array(statuses[name])
+        good = status != UNSTABLE
         (line,) = ax.plot(xs[good], ys[good], "-", label=name)
         color = line.get_color()
-        ok, sat = st == OK, st == SATURATED
+        ok, sat = status == OK, status == SATURATED
         ax.plot(xs[ok], ys[ok], "o", color=color)
         if sat.any():
             any_sat = True

@@ -54,9 +54,9 @@ from numpy.typing import NDArray
 
 from exo4_description.config import JointLoopDefaults, RigConfig, load_rig
 
+from ..imperfections import IMPERFECTIONS, Imperfections
 from ..metrics import Circle, circle_distance, saturation_fraction
 from ..perturbation import PlantPerturbation
-from ..imperfections import IMPERFECTIONS, Imperfections
 from ..plant import DEFAULT_SUBSTEPS, Plant
 from ..profiles import PROFILES, PlantProfile, profile
 from ..trials import STEP_AMPLITUDE, CircleMotion, Trial, kuka_trial, step_trial, task_circle_trial
