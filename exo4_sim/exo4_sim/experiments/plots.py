@@ -72,17 +72,20 @@ def sweep_plot(path: Path, *, title: str, xlabel: str, ylabel: str,
     stable_y: list[float] = []
     any_sat = False
     crosses = ("x", "+", "1", "2", "3", "4")   # distinct, so coinciding runs stay visible
+    dots = ("o", "s", "^", "D", "v", "P")
     for i, (name, (x, y, _)) in enumerate(lines.items()):
         xs, ys = np.asarray(x, float), np.asarray(y, float)
         status = np.array(statuses[name])
         good = status != UNSTABLE
-        (line,) = ax.plot(xs[good], ys[good], "-", label=name)
+        dot = dots[i % len(dots)]
+        size = 8 - 1.5 * (i % 3)      # shrinking, so coinciding points stay visible
+        (line,) = ax.plot(xs[good], ys[good], "-" + dot, label=name, markersize=size)
         color = line.get_color()
-        ok, sat = status == OK, status == SATURATED
-        ax.plot(xs[ok], ys[ok], "o", color=color)
+        sat = status == SATURATED
         if sat.any():
             any_sat = True
-            ax.plot(xs[sat], ys[sat], "o", mfc="none", color=color, mew=1.5)
+            ax.plot(xs[sat], ys[sat], dot, mfc="white", color=color, mew=1.5,
+                    markersize=size)
         stable_y += ys[good].tolist()
         if top is not None and (~good).any():
             top.plot(xs[~good], ys[~good], crosses[i % len(crosses)], color=color,
