@@ -58,7 +58,7 @@ def _valid(r: RunResult, *, no_saturation: bool = False) -> bool:
 
 
 def _describe(runs: Mapping[str, RunResult], key: str) -> str:
-    return "; ".join(f"{name}: peak {r.summary[key + '_peak']:.2f} N, "
+    return "; ".join(f"{name}: peak {r.summary[key + '_peak']:.4f} N, "
                      f"{'settled' if r.summary['settled'] else 'NOT SETTLED'}, "
                      f"sat {100 * r.summary['sat_fraction']:.0f} %"
                      for name, r in runs.items())
@@ -155,7 +155,8 @@ def test_fig7_at_20_deg(results) -> None:  # type: ignore[no-untyped-def]
     fig7_claim(results, OPT)
 
 
-@pytest.mark.xfail(strict=True, reason=_AT_20)
+@pytest.mark.xfail(strict=True, reason=_AT_20 + "; 11.7/10.8 N at 312 N/m, 32.5/31.7 N at "
+                   "1245 N/m for m_vd 0.5/2")
 def test_fig8_at_20_deg(results) -> None:  # type: ignore[no-untyped-def]
     fig8_claim(results, OPT)
 
@@ -184,6 +185,7 @@ def test_fig7_at_5_deg(results) -> None:  # type: ignore[no-untyped-def]
 
 
 def test_fig8_at_5_deg(results) -> None:  # type: ignore[no-untyped-def]
+    """Measured: peak |f_ua| 2.49/2.72 N at 312 N/m, 7.11/7.89 N at 1245 N/m, m_vd 0.5/2."""
     fig8_claim(results, OPT5)
 
 
@@ -199,8 +201,11 @@ def test_fig10_at_5_deg(results) -> None:  # type: ignore[no-untyped-def]
 
 def test_fig11_at_5_deg(results) -> None:  # type: ignore[no-untyped-def]
     """Measured: none 1.78/5.43 N; the SLTC and the DOB-DLTC within 1 % of each other
-    (1.71/2.06 against 1.71/2.05 N): with rig.yaml's DLTC cut-off of 30 rad/s, n_Dc q_Dc
-    is its static gain across the band, so the two differ by the DOB only."""
+    (1.71/2.06 against 1.71/2.05 N; at 312 N/m the DOB-DLTC is lower in the third
+    decimal only): with rig.yaml's DLTC cut-off of 30 rad/s, n_Dc q_Dc is its static gain
+    across the band, so the two differ by the DOB only.  The margin is that narrow; a
+    change of the design that swaps them is a finding, not noise (the runs are
+    deterministic)."""
     fig11_claim(results, OPT5)
 
 

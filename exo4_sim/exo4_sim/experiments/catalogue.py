@@ -196,7 +196,7 @@ def _flags(s: Mapping[str, Any]) -> str:
         out.append(f"SAT{100 * s['sat_fraction']:.0f}%")
     if s["hit_stop_la"] or s["hit_stop_ua"]:
         out.append("STOP")
-    if not s.get("settled", True):
+    if s.get("settled") is False:
         out.append("OSC")
     if s["trips"]:
         out.append("TRIP")
@@ -210,7 +210,7 @@ def _flagged(s: Mapping[str, Any]) -> bool:
 def _status(s: Mapping[str, Any]) -> str:
     """plots.STATUSES: unstable (not settled, hard stop, trip), saturated (on the way, but
     settled), ok."""
-    if s["hit_stop_la"] or s["hit_stop_ua"] or s["trips"] or not s.get("settled", True):
+    if s["hit_stop_la"] or s["hit_stop_ua"] or s["trips"] or s.get("settled") is False:
         return plots.UNSTABLE
     return plots.SATURATED if s["sat_fraction"] > 0 else plots.OK
 

@@ -32,8 +32,9 @@ whole run, `*_rms` the root mean square over the whole run (ticks are uniform);
 deflection |delta_i| on any axis and `hit_stop_*` says whether it passed the 10 mm
 travel into the hard stop (always False without stops, the paper profile);
 `beyond_travel_*` says whether it passed the rig's 10 mm travel, stop or not;
-`settled`: over the last TAIL s no command saturates and every |dq| < SETTLED_DQ (a run
-that ends in a limit cycle has not).
+`settled` (step runs; None for the others, which end in motion): over the last TAIL s
+no command saturates and every |dq| < SETTLED_DQ (a run that ends in a limit cycle has
+not).
 """
 
 from __future__ import annotations
@@ -381,7 +382,9 @@ def summarise(spec: RunSpec, trial: Trial, rec: Recording) -> tuple[dict[str, An
                                                  limit=float(rig.drives[0].v_c_max),
                                                  tol=_SAT_TOL)
     s["dq_tail_peak"] = float(np.abs(rec.dq_true[tail]).max())
-    s["settled"] = bool(s["sat_fraction_tail"] == 0 and s["dq_tail_peak"] < SETTLED_DQ)
+    # Only the step trials end at rest (the human still); elsewhere "settled" is None.
+    s["settled"] = (bool(s["sat_fraction_tail"] == 0 and s["dq_tail_peak"] < SETTLED_DQ)
+                    if spec.kind == "step" else None)
     series: dict[str, Vec] = {}
     dec = slice(None, None, DECIMATE * spec.planner_every(rig.t_s))
     traces: dict[str, Vec] = {"t": rec.t[dec]}
