@@ -136,3 +136,25 @@ def test_no_quantization_makes_the_encoders_finer_on_both_sides() -> None:
     imp = Imperfections.from_rig_yaml(("no_quantization",))
     fine = imp.rig(RIG)
     np.testing.assert_allclose(fine.joints.counts_per_rad, 1024 * RIG.joints.counts_per_rad)
+
+
+def test_a_paper_profile_run_is_built_with_the_paper_assumptions() -> None:
+    """RunSpec(profile="paper") builds the plant and the loop of the paper profile (no run);
+    the default RunSpec is the rig's; Section 5's experiments default to the paper profile,
+    the others to the rig's, and --profile overrides both."""
+    from exo4_sim.experiments import EXPERIMENTS, Options, RunSpec
+    from exo4_sim.experiments.runs import build_loop
+    loop, _, _ = build_loop(RunSpec(kind="step", profile="paper", duration=1.0, t_step=0.2))
+    plant = loop.plant
+    assert plant.perturbation.is_nominal() and not plant.support_stops
+    assert np.all(plant.drives.loss == 0) and loop.same_tick_reference
+    d = plant.drives           # 10 V asks for i_s_max = v_c_max / h_c: the rated torque
+    np.testing.assert_allclose(d.eta * d.k_t * d.v_c_max / d.h_c, RIG.joints.tau_rated)
+    loop_rig, _, _ = build_loop(RunSpec(kind="step", duration=1.0, t_step=0.2))
+    assert not loop_rig.plant.perturbation.is_nominal() and loop_rig.plant.support_stops
+    assert np.all(loop_rig.plant.drives.loss > 0) and not loop_rig.same_tick_reference
+    for name, want in (("fig7", "paper"), ("fig11", "paper"), ("kuka", "rig"),
+                       ("impedance", "rig")):
+        assert {s.profile for s in EXPERIMENTS[name].specs(Options(quick=True))} == {want}
+    assert {s.profile for s in EXPERIMENTS["kuka"].specs(Options(quick=True, profile="paper"))
+            } == {"paper"}
