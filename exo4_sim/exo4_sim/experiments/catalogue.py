@@ -38,7 +38,7 @@ from ..profiles import PROFILES
 from . import plots
 from .errors import ExperimentError
 from .impedance import amplitude_for, apparent_impedance, ideal_impedance, series_with_support
-from .runs import RunResult, RunSpec, check_step_deg, nominal_rig
+from .runs import RunResult, RunSpec, check_imperfections, check_step_deg, nominal_rig
 
 __all__ = ["Options", "Sweeps", "FULL", "QUICK", "Report", "Experiment", "EXPERIMENTS",
            "STUDIES", "NAMES", "IMPEDANCE_TOLERANCE"]
@@ -130,10 +130,7 @@ class Options:
             if getattr(self, name) not in ("default", "on", "off"):
                 raise ExperimentError(f"--{name}: expected default, on or off, got "
                                       f"{getattr(self, name)!r}")
-        unknown = sorted(set(self.imperfections) - set(IMPERFECTIONS))
-        if unknown:
-            raise ExperimentError(f"--imperfections: unknown {unknown}; known are "
-                                  f"{IMPERFECTIONS}")
+        check_imperfections(self.imperfections, "--imperfections")
         if self.profile not in ("default", *PROFILES):
             raise ExperimentError(f"--profile: expected default or one of {PROFILES}, got "
                                   f"{self.profile!r}")

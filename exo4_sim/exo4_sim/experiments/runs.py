@@ -89,6 +89,14 @@ def check_step_deg(deg: float, name: str) -> None:
         raise ExperimentError(f"{name}: expected 0 < deg <= 45, got {deg}")
 
 
+def check_imperfections(names: tuple[str, ...], name: str) -> None:
+    """Refuse names outside exo4_sim.imperfections.IMPERFECTIONS (ExperimentError naming
+    `name`)."""
+    unknown = sorted(set(names) - set(IMPERFECTIONS))
+    if unknown:
+        raise ExperimentError(f"{name}: unknown {unknown}; known are {IMPERFECTIONS}")
+
+
 @dataclass(frozen=True)
 class RunSpec:
     """Everything that defines one run, as plain values (hashable, picklable).
@@ -144,10 +152,7 @@ class RunSpec:
         if self.perturbation not in ("profile", "default", "nominal"):
             raise ExperimentError(f"RunSpec.perturbation: expected 'profile', 'default' or "
                                   f"'nominal', got {self.perturbation!r}")
-        unknown = sorted(set(self.imperfections) - set(IMPERFECTIONS))
-        if unknown:
-            raise ExperimentError(f"RunSpec.imperfections: unknown {unknown}; known are "
-                                  f"{IMPERFECTIONS}")
+        check_imperfections(self.imperfections, "RunSpec.imperfections")
         if self.profile not in PROFILES:
             raise ExperimentError(f"RunSpec.profile: expected one of {PROFILES}, got "
                                   f"{self.profile!r}")
