@@ -54,68 +54,75 @@ def sweep_plot(path: Path, *, title: str, xlabel: str, ylabel: str,
     """One line per key: (x, y, status), status per point one of STATUSES.
 
     Settled runs are the lines of the main panel (hollow markers where a command
-    saturated on the way); the y axis goes logarithmic when they span more than a
+    saturated on the way); its y axis goes logarithmic when they span more than a
     decade.  Unstable runs (not settled, hard stop, trip) are left out of the lines and
-    drawn as crosses in a panel of their own above, so they cannot flatten the others.
+    drawn as crosses in a panel of their own above, so they cannot flatten the others;
+    when no run settled that panel is the only one.
     """
     statuses = {name: [str(v) for v in st] for name, (_, _, st) in lines.items()}
     for name, st in statuses.items():
         if set(st) - set(STATUSES):
             raise ValueError(f"sweep_plot {name}: status must be one of {STATUSES}, got {st}")
-    any_unstable = any(UNSTABLE in st for st in statuses.values())
-    if any_unstable:
+    flat = [v for st in statuses.values() for v in st]
+    any_unstable, any_stable = UNSTABLE in flat, any(v != UNSTABLE for v in flat)
+    top: plt.Axes | None
+    ax: plt.Axes | None
+    if any_unstable and any_stable:
         fig, (top, ax) = plt.subplots(2, 1, figsize=(7.0, 6.0), sharex=True,
                                       gridspec_kw={"height_ratios": (1, 2.6)})
+    elif any_unstable:
+        fig, top = plt.subplots(figsize=(7.0, 4.6))
+        ax = None
     else:
         fig, ax = plt.subplots(figsize=(7.0, 4.6))
         top = None
+    bottom = ax if ax is not None else top
+    assert bottom is not None
     stable_y: list[float] = []
     any_sat = False
     crosses = ("x", "+", "1", "2", "3", "4")   # distinct, so coinciding runs stay visible
     dots = ("o", "s", "^", "D", "v", "P")
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for i, (name, (x, y, _)) in enumerate(lines.items()):
         xs, ys = np.asarray(x, float), np.asarray(y, float)
         status = np.array(statuses[name])
         good = status != UNSTABLE
-        dot = dots[i % len(dots)]
-        size = 8 - 1.5 * (i % 3)      # shrinking, so coinciding points stay visible
-        (line,) = ax.plot(xs[good], ys[good], "-" + dot, label=name, markersize=size)
-        color = line.get_color()
-        sat = status == SATURATED
-        if sat.any():
-            any_sat = True
-            ax.plot(xs[sat], ys[sat], dot, mfc="white", color=color, mew=1.5,
-                    markersize=size)
-        stable_y += ys[good].tolist()
+        color = colors[i % len(colors)]
+        if ax is not None:
+            dot = dots[i % len(dots)]
+            size = 8 - 1.5 * (i % 3)      # shrinking, so coinciding points stay visible
+            ax.plot(xs[good], ys[good], "-" + dot, color=color, label=name, markersize=size)
+            sat = status == SATURATED
+            if sat.any():
+                any_sat = True
+                ax.plot(xs[sat], ys[sat], dot, mfc="white", color=color, mew=1.5,
+                        markersize=size)
+            stable_y += ys[good].tolist()
         if top is not None and (~good).any():
             top.plot(xs[~good], ys[~good], crosses[i % len(crosses)], color=color,
                      markersize=11, mew=2, label=name)
-    if not stable_y:
-        ax.text(0.5, 0.5, "no run settled", transform=ax.transAxes, ha="center",
-                va="center", fontsize=12, alpha=0.6)
-        ax.set_yticks([])
-    positive = [v for v in stable_y if v > 0]
-    if positive and max(positive) > 10 * min(positive):
-        ax.set_yscale("log")
-        _log_ticks(ax)
-    if any_sat:
-        ax.plot([], [], "o", mfc="none", color="k", label="saturated on the way, settled")
+    if ax is not None:
+        positive = [v for v in stable_y if v > 0]
+        if positive and max(positive) > 10 * min(positive):
+            ax.set_yscale("log")
+            _log_ticks(ax)
+        if any_sat:
+            ax.plot([], [], "o", mfc="none", color="k", label="saturated on the way, settled")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
     if top is not None:
         top.set_yscale("log")
         _log_ticks(top)
-        top.set_ylabel("unstable runs")
-        top.set_title(title, fontsize=10)
+        top.set_ylabel(ylabel if ax is None else "unstable runs")
         top.grid(True, which="both", alpha=0.3)
-        top.legend(fontsize=7, title="not settled / stop / trip", title_fontsize=7)
-    else:
-        ax.set_title(title, fontsize=10)
-    if logx:
-        ax.set_xscale("log")
-        _log_ticks(ax, "x")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+        top.legend(fontsize=7, title="not settled / stop / trip" if ax is not None
+                   else "no run settled: not settled / stop / trip", title_fontsize=7)
+    (top if top is not None else bottom).set_title(title, fontsize=10)
+    if logx and all(v > 0 for x, _, _ in lines.values() for v in x):   # k_f = 0: linear
+        bottom.set_xscale("log")
+        _log_ticks(bottom, "x")
+    bottom.set_xlabel(xlabel)
     if note:
         fig.text(0.01, 0.005, note, fontsize=7, alpha=0.7)
     return _save(fig, path)
@@ -131,9 +138,12 @@ def torque_plot(path: Path, *, title: str, k_s: Sequence[float], peaks: Vec,
         ax.plot(ks, peaks[:, j], "o-", label=f"peak |tau_L{j + 1}|")
         if bad.any():
             ax.plot(ks[bad], peaks[bad, j], "x", color="k", markersize=10, mew=2,
-                    label="saturated / hard stop / trip")
+                    label="saturated / not settled / stop / trip")
         ax.axhline(rated[j], color="r", ls="--", label=f"rated {rated[j]:g} Nm (Table C4)")
         ax.set_xscale("log")
+        _log_ticks(ax, "x")
+        # From zero, so the distance to the rated torque reads true.
+        ax.set_ylim(0.0, 1.15 * max(float(rated[j]), float(np.max(peaks[:, j]))))
         ax.set_title(f"joint q{j + 1}")
         ax.set_ylabel("torque (Nm)")
         ax.set_xlabel("k_s_la (N/m)")
