@@ -113,6 +113,7 @@ def sweep_plot(path: Path, *, title: str, xlabel: str, ylabel: str,
         ax.legend(fontsize=8)
     if top is not None:
         top.set_yscale("log")
+        top.margins(y=0.25)           # crosses at the extremes stay inside the frame
         _log_ticks(top)
         top.set_ylabel(ylabel if ax is None else "unstable runs")
         top.grid(True, which="both", alpha=0.3)
