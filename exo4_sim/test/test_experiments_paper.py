@@ -18,7 +18,8 @@ of all four human joints in 0.4 s (1.75 rad/s peak) saturates q1, the saturated 
 loop falls below the bandwidth the position-form impedance law needs, and the loop
 falls into a ~4 Hz limit cycle (q1 bang-bang at +/-10 V) that outlasts the step.  It
 persists with 1.3x and 2x the rated torque and without the same-tick q_r; at 15 deg
-and below the runs settle.  At 5 deg (OPT5) every claim holds.
+(1245 N/m, m_vd 0.5 kg, the one run checked) and at 10 and 5 deg the runs settle.  At
+5 deg (OPT5) every claim holds.
 """
 
 from __future__ import annotations
