@@ -18,8 +18,8 @@ sines.  Attenuations are in dB relative to no compensation.
 What the numbers say (see the report table, `python control_rejection_table.py`):
 SLTC beats none everywhere; DOB-DLTC beats SLTC for the step and at 0.1 Hz, but with
 the paper's omega_oc = 0.2 omega_n (3.1 rad/s on q1/q4, 0.94 rad/s on q2/q3) the DOB's
-|1 - Q_o| exceeds 1 above about 0.7 omega_oc, and the DLTC's q_Dc lags ~9 deg at 1.6 Hz,
-so above ~0.2-0.4 Hz DOB-DLTC is up to ~2 dB *worse* than SLTC.  That part of the
+|1 - Q_o| exceeds 1 above about 0.7 omega_oc (q_Dc's ~9 deg lag at 1.6 Hz is now on
+the SLTC's input too, docs/section5.md), so above ~0.2-0.4 Hz DOB-DLTC is worse than SLTC.  That part of the
 issue's requirement is recorded as a strict xfail; with omega_oc = 5 omega_n (inside the
 range verified stable) the full requirement holds, which is tested too.
 """
@@ -135,7 +135,7 @@ def test_dob_dltc_beats_sltc_at_the_lowest_frequency(joint: int) -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
     "With omega_oc = 0.2 omega_n (paper) the DOB amplifies above ~0.7 omega_oc "
-    "(|1 - Q_o| up to 1.14) and q_Dc adds lag, so DOB-DLTC is worse than SLTC from "
+    "(|1 - Q_o| up to 1.14), so DOB-DLTC is worse than SLTC from "
     "~0.2-0.4 Hz up; see the module docstring"))
 def test_dob_dltc_beats_sltc_at_every_frequency() -> None:
     """The issue's full requirement: DOB-DLTC better than SLTC at every sine frequency."""
@@ -166,11 +166,10 @@ def test_a_faster_dob_meets_the_full_requirement() -> None:
 @pytest.mark.parametrize("joint", JOINTS)
 def test_on_the_nominal_plant_sltc_is_already_nearly_exact(joint: int) -> None:
     """Why the test plant has a mismatch: on the nominal model SLTC removes the load
-    torque's effect by more than 35 dB everywhere (66-71 dB for the step, ~40 dB at 1.6 Hz),
-    and DOB-DLTC is *worse* than that (q_Dc's lag, test_ctl_dltc), so the nominal model
-    cannot show what the observer is for."""
+    torque's effect by more than 35 dB everywhere, so the nominal model cannot show what
+    the observer is for.  (The SLTC now carries the DLTC's q_Dc on its input, so the two
+    share that filter's lag and differ by n_Dc's dynamics and the DOB only; the SLTC on
+    the raw torque used to beat the DOB-DLTC here by that lag.)"""
     sltc, none = simulate("sltc", nominal=True), simulate("none", nominal=True)
-    dob = simulate("dob_dltc", nominal=True)
     for f in (0.0, *FREQS):
         assert db(sltc[(joint, f)], none[(joint, f)]) < -35.0
-        assert dob[(joint, f)] > sltc[(joint, f)]
