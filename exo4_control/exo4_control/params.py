@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Self
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from exo4_description import RigConfig
+from exo4_description import params as declared
+from exo4_description.params import check_fields, param
 
 from .errors import ParameterError
 
@@ -28,22 +30,6 @@ __all__ = ["PlannerParams", "CurrentLoopParams", "MODES", "blend"]
 
 Vec = NDArray[np.float64]
 MODES = ("dob_dltc", "sltc", "none")
-
-
-def _vector(value: ArrayLike, n: int, name: str, rule: str) -> Vec:
-    try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f"{name}: expected {n} numbers, got {value!r}") from exc
-    if arr.shape != (n,):
-        raise ParameterError(f"{name}: expected shape ({n},), got {arr.shape} ({value!r})")
-    if not np.all(np.isfinite(arr)):
-        raise ParameterError(f"{name}: expected finite values, got {arr.tolist()}")
-    bad = {"> 0": arr <= 0, ">= 0": arr < 0, "any": np.zeros(n, dtype=bool)}[rule]
-    if np.any(bad):
-        raise ParameterError(f"{name}: every value must be {rule}, got {arr.tolist()}")
-    arr.setflags(write=False)
-    return arr
 
 
 def _scalar(value: Any, name: str, rule: str) -> float:
@@ -66,50 +52,50 @@ def _nyquist(t_s: float) -> float:
 
 @dataclass(frozen=True)
 class PlannerParams:
-    """Gains of the planner, eqs. (4), (6), (8), (22)-(24).
+    """Gains of the planner, eqs. (4), (6), (8), (22)-(24), each declared once (`param`).
 
     Vectors are per task axis (3,) in base, or per joint (4,).
     """
 
-    m_vd: Vec                 # (3,) kg desired mass M_vd, > 0
-    b_vd: Vec                 # (3,) N s/m desired damping B_vd, >= 0
-    k_vd: Vec                 # (3,) N/m desired stiffness K_vd, >= 0
-    k_hat_s_la: Vec           # (3,) N/m stiffness estimate K_hat_s_la of eq. (22), > 0
-    k_f: Vec                  # (3,) force-controller gain K_f of eq. (6), >= 0
-    f_hd_ua: Vec              # (3,) N desired upper-arm force in upper_arm_support
-    m_xi: Vec                 # (4,) kg m^2 null-space mass M_xi of eq. (8), > 0
-    b_xi: Vec                 # (4,) N m s/rad null-space damping B_xi, >= 0
-    human_acc_cutoff: float   # rad/s cut-off of the x_hat_h_la filter, > 0
-    jacobian_damping: float   # m, damped-least-squares lambda (and threshold), > 0
-
-    _RULES: ClassVar[dict[str, tuple[int, str]]] = {
-        "m_vd": (3, "> 0"), "b_vd": (3, ">= 0"), "k_vd": (3, ">= 0"),
-        "k_hat_s_la": (3, "> 0"), "k_f": (3, ">= 0"), "f_hd_ua": (3, "any"),
-        "m_xi": (4, "> 0"), "b_xi": (4, ">= 0"),
-        "human_acc_cutoff": (0, "> 0"), "jacobian_damping": (0, "> 0"),
-    }
+    m_vd: Vec = param(shape=3, unit="kg", rig="planner.m_vd", rule="> 0", bounds=(1e-3, 1e3),
+                      runtime=True, description="desired mass M_vd of the lower-arm support "
+                      "impedance, eq. (4), per base axis")
+    b_vd: Vec = param(shape=3, unit="N s/m", rig="planner.b_vd", rule=">= 0",
+                      bounds=(0.0, 1e5), runtime=True, description="desired damping B_vd "
+                      "per base axis, eq. (4) (rig.yaml: b_vd_per_m_vd m_vd)")
+    k_vd: Vec = param(shape=3, unit="N/m", rig="planner.k_vd", rule=">= 0", bounds=(0.0, 1e6),
+                      runtime=True, description="desired stiffness K_vd per base axis, "
+                      "eq. (4)")
+    k_hat_s_la: Vec = param(shape=3, unit="N/m", rig="planner.k_hat_s_la", rule="> 0",
+                            bounds=(1.0, 1e6), runtime=True, description="stiffness estimate "
+                            "K_hat_s_la of the lower-arm support springs, eq. (22), per axis "
+                            "of lower_arm_support")
+    k_f: Vec = param(shape=3, unit="N/N", rig="planner.k_f", rule=">= 0", bounds=(0.0, 1e3),
+                     runtime=True, description="upper-arm force controller gain K_f, eq. (6)")
+    f_hd_ua: Vec = param(shape=3, unit="N", rig="planner.f_hd_ua", bounds=(-500.0, 500.0),
+                         runtime=True, description="desired upper-arm force f_hd_ua, eq. (6), "
+                         "in upper_arm_support")
+    m_xi: Vec = param(shape=4, unit="kg m^2", rig="planner.m_xi", rule="> 0",
+                      bounds=(1e-5, 1e3), runtime=True, description="null-space mass M_xi "
+                      "of eq. (8) per joint")
+    b_xi: Vec = param(shape=4, unit="N m s/rad", rig="planner.b_xi", rule=">= 0",
+                      bounds=(0.0, 1e4), runtime=True, description="null-space damping B_xi "
+                      "of eq. (8) per joint")
+    human_acc_cutoff: float = param(unit="rad/s", rig="planner.human_acc_cutoff", rule="> 0",
+                                    bounds=(0.1, math.inf), below_nyquist=True, runtime=True,
+                                    description="cut-off of the x_hat_h_la velocity/"
+                                    "acceleration filter, eq. (23), below pi/t_s")
+    jacobian_damping: float = param(unit="m", rig="planner.jacobian_damping", rule="> 0",
+                                    bounds=(1e-6, 1.0), runtime=True, description="damped "
+                                    "least-squares lambda of J_v_la^+ near singularities")
 
     def __post_init__(self) -> None:
-        for name, (n, rule) in self._RULES.items():
-            value = getattr(self, name)
-            checked: Any = (_scalar(value, f"planner.{name}", rule) if n == 0
-                            else _vector(value, n, f"planner.{name}", rule))
-            object.__setattr__(self, name, checked)
+        check_fields(self, ParameterError, "planner")
 
     @classmethod
     def from_rig(cls, rig: RigConfig, **overrides: Any) -> PlannerParams:
         """Defaults from rig.yaml `planner` (b_vd = b_vd_per_m_vd m_vd), with overrides."""
-        p = rig.planner
-        values: dict[str, Any] = dict(
-            m_vd=p.m_vd, b_vd=p.b_vd, k_vd=p.k_vd, k_hat_s_la=p.k_hat_s_la, k_f=p.k_f,
-            f_hd_ua=p.f_hd_ua, m_xi=p.m_xi, b_xi=p.b_xi, human_acc_cutoff=p.human_acc_cutoff,
-            jacobian_damping=p.jacobian_damping)
-        unknown = set(overrides) - set(values)
-        if unknown:
-            raise ParameterError(f"planner: unknown parameter(s) {sorted(unknown)}; "
-                                 f"known: {sorted(values)}")
-        values.update(overrides)
-        return cls(**values)
+        return declared.from_rig(cls, rig, ParameterError, "planner", **overrides)
 
     def validate_for(self, t_s: float) -> None:
         """Raise ParameterError if the filter cut-off is at or above the Nyquist rate."""
@@ -123,33 +109,22 @@ class PlannerParams:
     @classmethod
     def layout(cls) -> dict[str, slice]:
         """Where each field sits in `pack()`."""
-        out: dict[str, slice] = {}
-        i = 0
-        for f in fields(cls):
-            n = max(cls._RULES[f.name][0], 1)
-            out[f.name] = slice(i, i + n)
-            i += n
-        return out
+        return declared.layout(cls)
 
     def pack(self) -> Vec:
         """All gains as one flat vector (see `layout`)."""
-        return np.concatenate([np.atleast_1d(np.asarray(getattr(self, f.name), dtype=float))
-                               for f in fields(self)])
+        return declared.pack(self)
 
     @classmethod
-    def unpack(cls, vector: ArrayLike) -> PlannerParams:
+    def unpack(cls, vector: ArrayLike) -> Self:
         """Inverse of `pack` (validates)."""
-        v = np.asarray(vector, dtype=np.float64)
-        values: dict[str, Any] = {}
-        for name, sl in cls.layout().items():
-            values[name] = float(v[sl][0]) if cls._RULES[name][0] == 0 else v[sl].copy()
-        return cls(**values)
+        return declared.unpack(cls, vector)
 
 
 def blend(start: PlannerParams, end: PlannerParams, alpha: float) -> PlannerParams:
     """(1 - alpha) start + alpha end, alpha clipped to [0, 1] (validated result)."""
     a = min(max(float(alpha), 0.0), 1.0)
-    return PlannerParams.unpack((1.0 - a) * start.pack() + a * end.pack())
+    return type(start).unpack((1.0 - a) * start.pack() + a * end.pack())
 
 
 @dataclass(frozen=True)

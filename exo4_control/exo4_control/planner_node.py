@@ -40,7 +40,6 @@ reason and the old value stays in use.
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from collections.abc import Mapping
@@ -50,7 +49,9 @@ from typing import Any
 import numpy as np
 from exo4_description.model import ExoModel
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
-from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
+from exo4_description import params as declared
+from exo4_description.params import check_fields, param
+from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, specs_of
 from exo4_description.ros.qos import LOOP_QOS, STOP_EVENT_QOS, WRITER_QOS
 from exo4_description.ros.restart import RestartTriggers
 from exo4_description.ros.spin import run
@@ -83,86 +84,53 @@ _NAN3.setflags(write=False)
 Vec = NDArray[np.float64]
 
 
-def _t(values: Any) -> tuple[float, ...]:
-    return tuple(float(v) for v in values)
-
-
-def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
-    """The planner's parameters; numeric defaults from rig.yaml `planner`."""
-    rig = rig if rig is not None else load_rig()
-    p = rig.planner
-    nyquist = math.pi / rig.t_s
-    return (
-        ParamSpec("t_s", rig.t_s, "control period, rig.yaml control.t_s [s]",
-                  bounds=(1e-5, 0.1), read_only=True),
-        ParamSpec("sync", "auto", "which inputs make a tick: lockstep = joint state and both "
-                  "forces of the same stamp, free_running = each joint state with the latest "
-                  "forces, auto = lockstep when use_sim_time is true [-]",
-                  choices=SYNC_MODES, read_only=True),
-        ParamSpec("m_vd", _t(p.m_vd), "desired mass M_vd of the lower-arm support "
-                  "impedance, eq. (4), per base axis [kg]", bounds=(1e-3, 1e3)),
-        ParamSpec("b_vd_per_m_vd", float(p.b_vd_per_m_vd), "desired damping as B_vd = "
-                  "b_vd_per_m_vd M_vd (Sec. 5: 40); 0 = use the b_vd array [1/s]",
-                  bounds=(0.0, 1e4)),
-        ParamSpec("b_vd", _t(p.b_vd), "desired damping B_vd per base axis, used only when "
-                  "b_vd_per_m_vd = 0 [N s/m]", bounds=(0.0, 1e5)),
-        ParamSpec("k_vd", _t(p.k_vd), "desired stiffness K_vd per base axis [N/m]",
-                  bounds=(0.0, 1e6)),
-        ParamSpec("k_hat_s_la", _t(p.k_hat_s_la), "stiffness estimate K_hat_s_la of the "
-                  "lower-arm support springs, eq. (22), per axis of lower_arm_support [N/m]",
-                  bounds=(1.0, 1e6)),
-        ParamSpec("k_f", _t(p.k_f), "upper-arm force controller gain K_f of eq. (6) [N/N]",
-                  bounds=(0.0, 1e3)),
-        ParamSpec("f_hd_ua", _t(p.f_hd_ua), "desired upper-arm force f_hd_ua, eq. (6), in "
-                  "upper_arm_support [N]", bounds=(-500.0, 500.0)),
-        ParamSpec("m_xi", _t(p.m_xi), "null-space mass M_xi of eq. (8) per joint [kg m^2]",
-                  bounds=(1e-5, 1e3)),
-        ParamSpec("b_xi", _t(p.b_xi), "null-space damping B_xi of eq. (8) per joint "
-                  "[N m s/rad]", bounds=(0.0, 1e4)),
-        ParamSpec("human_acc_cutoff", float(p.human_acc_cutoff), "cut-off of the x_hat_h_la "
-                  "velocity/acceleration filter, below the Nyquist rate pi/t_s [rad/s]",
-                  bounds=(0.1, nyquist * (1 - 1e-9))),
-        ParamSpec("jacobian_damping", float(p.jacobian_damping), "damped least-squares "
-                  "lambda of J_v_la^+ near singularities [m]", bounds=(1e-6, 1.0)),
-        ParamSpec("input_timeout", 1.0, "lockstep: a joint state whose forces have not come "
-                  "after this wall time (and no sensor fault was announced) is answered "
-                  "holding the last reference; long enough that a loaded machine does not "
-                  "take a late force for a missing one [s]", bounds=(0.001, 60.0)),
-        ParamSpec("blend_time", 0.5, "a gain change is blended in linearly over this time "
-                  "(0 = at once) [s]", bounds=(0.0, 60.0)),
-        ParamSpec("diagnostics_period", 0.5, "period of /diagnostics [s]",
-                  bounds=(0.05, 10.0), read_only=True),
-    )
-
-
 @dataclass(frozen=True)
 class PlannerNodeParams:
-    """The planner's parameters: the core's `PlannerParams` and the ROS-side ones."""
+    """The planner's parameters: the ROS-side ones declared here and the core's
+    `PlannerParams` (`core`, whose fields are declared there)."""
 
-    t_s: float
-    sync: str
-    input_timeout: float
-    blend_time: float
-    diagnostics_period: float
     core: PlannerParams
+    t_s: float = param(unit="s", rig="control.t_s", bounds=(1e-5, 0.1),
+                       description="control period (must equal rig.yaml control.t_s)")
+    sync: str = param(str, unit="-", default="auto", choices=SYNC_MODES, description=(
+        "which inputs make a tick: lockstep = joint state and both forces of the same "
+        "stamp, free_running = each joint state with the latest forces, auto = lockstep "
+        "when use_sim_time is true"))
+    b_vd_per_m_vd: float = param(unit="1/s", rig="planner.b_vd_per_m_vd", bounds=(0.0, 1e4),
+                                 runtime=True, description="desired damping as B_vd = "
+                                 "b_vd_per_m_vd M_vd (Sec. 5); 0 = use the b_vd array")
+    input_timeout: float = param(unit="s", default=1.0, bounds=(0.001, 60.0), runtime=True,
+                                 description="lockstep: a joint state whose forces have not "
+                                 "come after this wall time (and no sensor fault was "
+                                 "announced) is answered holding the last reference")
+    blend_time: float = param(unit="s", default=0.5, bounds=(0.0, 60.0), runtime=True,
+                              description="a gain change is blended in linearly over this "
+                              "time (0 = at once)")
+    diagnostics_period: float = param(unit="s", default=0.5, bounds=(0.05, 10.0),
+                                      description="period of /diagnostics")
+
+    def __post_init__(self) -> None:
+        check_fields(self, ParameterError, "planner")
 
     @classmethod
-    def from_values(cls, values: Mapping[str, ParamValue], *, t_s: float) -> PlannerNodeParams:
-        v: dict[str, Any] = dict(values)
-        m_vd = np.array(v["m_vd"], dtype=np.float64)
-        ratio = float(v["b_vd_per_m_vd"])
-        b_vd = ratio * m_vd if ratio > 0 else np.array(v["b_vd"], dtype=np.float64)
-        core = PlannerParams(
-            m_vd=m_vd, b_vd=b_vd, k_vd=np.array(v["k_vd"]), k_hat_s_la=np.array(v["k_hat_s_la"]),
-            k_f=np.array(v["k_f"]), f_hd_ua=np.array(v["f_hd_ua"]), m_xi=np.array(v["m_xi"]),
-            b_xi=np.array(v["b_xi"]), human_acc_cutoff=float(v["human_acc_cutoff"]),
-            jacobian_damping=float(v["jacobian_damping"]))
+    def from_values(cls, values: Mapping[str, ParamValue], *, t_s: float,
+                    core_type: type[PlannerParams] = PlannerParams) -> PlannerNodeParams:
+        v = dict(values)
+        ratio = float(np.asarray(v["b_vd_per_m_vd"]))
+        if ratio > 0:
+            v["b_vd"] = tuple(ratio * np.array(v["m_vd"], dtype=np.float64))
+        core = declared.from_values(core_type, v)
         core.validate_for(t_s)
-        if abs(float(v["t_s"]) - t_s) > 1e-15:
+        if abs(float(np.asarray(v["t_s"])) - t_s) > 1e-15:
             raise ParameterError(f"t_s must equal rig.yaml control.t_s = {t_s} s")
-        return cls(t_s=float(v["t_s"]), sync=str(v["sync"]),
-                   input_timeout=float(v["input_timeout"]), blend_time=float(v["blend_time"]),
-                   diagnostics_period=float(v["diagnostics_period"]), core=core)
+        return declared.from_values(cls, v, core=core)
+
+
+def parameter_specs(rig: RigConfig | None = None, *,
+                    core_type: type[PlannerParams] = PlannerParams) -> tuple[ParamSpec, ...]:
+    """The planner's parameters (declared on PlannerNodeParams and PlannerParams)."""
+    rig = rig if rig is not None else load_rig()
+    return specs_of(PlannerNodeParams, rig) + specs_of(core_type, rig)
 
 
 def _force(msg: WrenchStamped) -> Vec:
@@ -173,13 +141,17 @@ def _force(msg: WrenchStamped) -> Vec:
 class PlannerNode(Node):
     """The planner node (see the module docstring)."""
 
+    # The core's parameter type (a test may extend it with a throwaway parameter).
+    core_type: type[PlannerParams] = PlannerParams
+
     def __init__(self, *, rig: RigConfig | None = None, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self._rig = rig if rig is not None else load_rig()
-        t_s = self._rig.t_s
+        t_s, core_type = self._rig.t_s, self.core_type
         self._pset = ParameterSet(
-            self, parameter_specs(self._rig),
-            build=lambda values: PlannerNodeParams.from_values(values, t_s=t_s),
+            self, parameter_specs(self._rig, core_type=core_type),
+            build=lambda values: PlannerNodeParams.from_values(values, t_s=t_s,
+                                                               core_type=core_type),
             on_change=self._swap_params)
         p = self._p = self._pset.value
         self.lockstep = lockstep_from(p.sync, bool(self.get_parameter("use_sim_time").value))

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -266,6 +267,9 @@ class RigConfig:
     current_loop: CurrentLoopDefaults
     joint_loop: JointLoopDefaults
     source: str = ""                  # the file it came from
+    # The parsed YAML tree: where a declared parameter's default (exo4_description.params)
+    # is read when the typed fields above do not hold its path.
+    tree: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if not 0 < self.t_s < 0.1:
@@ -464,7 +468,7 @@ def _parse(raw: Any, source: str) -> RigConfig:
         q_0=root.array("q_0", (N_JOINTS,)),
         links=tuple(links), joints=joints, drives=tuple(drives), torque_sensors=torque,
         upper_arm=support("upper_arm"), lower_arm=support("lower_arm"),
-        planner=planner, current_loop=current, source=source)
+        planner=planner, current_loop=current, source=source, tree=raw)
 
 
 @functools.lru_cache(maxsize=8)

@@ -33,7 +33,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any, Generic, TypeVar
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -50,8 +50,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ..errors import ConfigError, Exo4Error
+from ..params import declarations, default_of, nyquist_bounds
 
-__all__ = ["ParamValue", "ParamSpec", "ParameterSet", "format_help", "defaults"]
+if TYPE_CHECKING:
+    from ..config import RigConfig
+
+__all__ = ["ParamValue", "ParamSpec", "ParameterSet", "format_help", "defaults", "specs_of"]
 
 ParamValue = bool | int | float | str | tuple[Any, ...]
 T = TypeVar("T")
@@ -189,6 +193,21 @@ class ParamSpec:
             if self.choices is not None and item not in self.choices:
                 return f"{self.name}: expected one of {list(self.choices)}, got {item!r}"
         return None
+
+
+def specs_of(cls: type, rig: RigConfig, *, exclude: Sequence[str] = ()) -> tuple[ParamSpec, ...]:
+    """The ParamSpecs of the parameters declared on dataclass `cls`
+    (exo4_description.params): defaults from `rig`, read-only unless declared run-time,
+    the upper bound capped under pi/t_s where declared below_nyquist."""
+    out = []
+    for d in declarations(cls):
+        if d.name in exclude:
+            continue
+        default = d.plain(default_of(d, rig))
+        out.append(ParamSpec(
+            d.name, default, d.help_line(), bounds=nyquist_bounds(d, rig.t_s), read_only=not d.runtime,
+            choices=d.choices, any_length=d.shape == -1))
+    return tuple(out)
 
 
 def defaults(specs: Sequence[ParamSpec]) -> dict[str, ParamValue]:
