@@ -18,11 +18,11 @@ from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar, Self
 
 import numpy as np
+from exo4_description.params import check_fields, param
 from numpy.typing import ArrayLike, NDArray
 
 from exo4_description import RigConfig
 from exo4_description import params as declared
-from exo4_description.params import check_fields, param
 
 from .errors import ParameterError
 

@@ -129,7 +129,7 @@ class Planner:
         self._dq_max_list = self._dq_max.tolist()
         self._q_min_list = self._q_min.tolist()
         self._q_max_list = self._q_max.tolist()
-        self._layout = PlannerParams.layout()
+        self._layout = type(params).layout()
         self._target = params
         self._p_from = params.pack()
         self._p_to = self._p_from.copy()

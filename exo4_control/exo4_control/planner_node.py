@@ -48,9 +48,8 @@ from typing import Any
 
 import numpy as np
 from exo4_description.model import ExoModel
-from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
-from exo4_description import params as declared
 from exo4_description.params import check_fields, param
+from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, specs_of
 from exo4_description.ros.qos import LOOP_QOS, STOP_EVENT_QOS, WRITER_QOS
 from exo4_description.ros.restart import RestartTriggers
@@ -64,6 +63,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from exo4_description import params as declared
 from exo4_description import topics
 from exo4_description.config import N_JOINTS, RigConfig, load_rig
 
@@ -400,7 +400,7 @@ class PlannerNode(Node):
 def main(args: list[str] | None = None) -> int:
     """Entry point of the `planner` executable."""
     return run(lambda: PlannerNode(), args, name=NODE_NAME, description=__doc__ or "",
-               parameters=parameter_specs)
+               parameters=lambda: parameter_specs(core_type=PlannerNode.core_type))
 
 
 if __name__ == "__main__":

@@ -11,7 +11,6 @@ docs/parameters.md.  No rclpy here: the cores use this module.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, TypeVar
@@ -153,15 +152,17 @@ def param(kind: type = float, shape: int | None = None, *, unit: str, descriptio
     return dataclasses.field(metadata={_KEY: decl})
 
 
-@functools.cache
+_DECLARED: dict[type, tuple[Param, ...]] = {}
+
+
 def declarations(cls: type) -> tuple[Param, ...]:
     """The declared parameters of a dataclass, in field order, named after the fields."""
-    out = []
-    for f in dataclasses.fields(cls):
-        decl = f.metadata.get(_KEY)
-        if decl is not None:
-            out.append(dataclasses.replace(decl, name=f.name))
-    return tuple(out)
+    found = _DECLARED.get(cls)
+    if found is None:
+        found = _DECLARED[cls] = tuple(
+            dataclasses.replace(f.metadata[_KEY], name=f.name)
+            for f in dataclasses.fields(cls) if _KEY in f.metadata)
+    return found
 
 
 def declaration(cls: type, name: str) -> Param:

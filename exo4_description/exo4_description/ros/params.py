@@ -205,8 +205,8 @@ def specs_of(cls: type, rig: RigConfig, *, exclude: Sequence[str] = ()) -> tuple
             continue
         default = d.plain(default_of(d, rig))
         out.append(ParamSpec(
-            d.name, default, d.help_line(), bounds=nyquist_bounds(d, rig.t_s), read_only=not d.runtime,
-            choices=d.choices, any_length=d.shape == -1))
+            d.name, default, d.help_line(), bounds=nyquist_bounds(d, rig.t_s),
+            read_only=not d.runtime, choices=d.choices, any_length=d.shape == -1))
     return tuple(out)
 
 
