@@ -34,6 +34,7 @@ stable for (`CurrentLoopParams.VALID`), or at/above the Nyquist rate, are refuse
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -41,8 +42,9 @@ from typing import Any
 
 import numpy as np
 from exo4_description.model import ExoModel
+from exo4_description.params import check_fields, param
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
-from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
+from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, specs_of
 from exo4_description.ros.qos import LOOP_QOS, WRITER_QOS
 from exo4_description.ros.restart import RestartTriggers
 from exo4_description.ros.spin import run
@@ -52,13 +54,14 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from exo4_description import params as declared
 from exo4_description import topics
 from exo4_description.config import N_JOINTS, RigConfig, load_rig
 
 from .current_loop import CurrentLoop
 from .drive_model import DriveModel
 from .errors import ParameterError
-from .params import MODES, CurrentLoopParams
+from .params import CurrentLoopParams
 
 __all__ = ["NODE_NAME", "SYNC_MODES", "CurrentLoopNodeParams", "CurrentLoopNode",
            "parameter_specs", "lockstep_from", "main"]
@@ -77,70 +80,41 @@ def lockstep_from(sync: str, use_sim_time: bool) -> bool:
     return use_sim_time if sync == "auto" else sync == "lockstep"
 
 
-def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
-    """current_loop's parameters; the numeric defaults are rig.yaml `current_loop`."""
-    rig = rig if rig is not None else load_rig()
-    c = CurrentLoopParams.from_rig(rig)
-    valid = {name: CurrentLoopParams.valid_range(name, rig.t_s)
-             for name in CurrentLoopParams.VALID}
-    return (
-        ParamSpec("t_s", rig.t_s, "control period, rig.yaml control.t_s [s]",
-                  bounds=(1e-5, 0.1), read_only=True),
-        ParamSpec("sync", "auto", "which reference a tick uses: lockstep = the planner's "
-                  "of the previous tick (waits for it), free_running = the latest, auto = "
-                  "lockstep when use_sim_time is true [-]", choices=SYNC_MODES,
-                  read_only=True),
-        ParamSpec("mode", c.mode, "load compensator: dob_dltc (eq. 25), sltc (static "
-                  "h_c/k_t, no DOB), none (Fig. 11) [-]", choices=MODES),
-        ParamSpec("omega_c", c.omega_c, "DLTC filter cut-off of eq. (13) [rad/s]",
-                  bounds=valid["omega_c"]),
-        ParamSpec("omega_oc_per_omega_n", c.omega_oc_per_omega_n, "DOB filter cut-off "
-                  "omega_oc of eq. (17) as a fraction of each drive's omega_n [-]",
-                  bounds=valid["omega_oc_per_omega_n"]),
-        ParamSpec("position_bandwidth", c.position_bandwidth, "crossover of the position "
-                  "controller c(s) of eq. (18) [rad/s]", bounds=valid["position_bandwidth"]),
-        ParamSpec("position_phase_margin_deg", c.position_phase_margin_deg, "phase margin "
-                  "of c(s) [deg]", bounds=valid["position_phase_margin_deg"]),
-        ParamSpec("position_load_inertia", tuple(c.position_load_inertia), "link inertia per "
-                  "joint at the output that c(s) is designed for on top of the drive's; 0 = "
-                  "the drive alone, as in Sec. 4.3.2 [kg m^2]", bounds=(0.0, 10.0)),
-        ParamSpec("position_rolloff", c.position_rolloff, "roll-off pole of c(s) against "
-                  "encoder quantisation; 0 = none (eq. 18 as in the paper), else above "
-                  "position_bandwidth [rad/s]", bounds=(0.0, 3000.0)),
-        ParamSpec("mode_transfer_time", c.mode_transfer_time, "time constant over which the "
-                  "i_r step of a mode or design change is faded out (bumpless) [s]",
-                  bounds=(0.0, 10.0)),
-        ParamSpec("diagnostics_period", 0.5, "period of /diagnostics [s]",
-                  bounds=(0.05, 10.0), read_only=True),
-    )
-
-
 @dataclass(frozen=True)
 class CurrentLoopNodeParams:
-    """current_loop's parameters: the core's `CurrentLoopParams` and the ROS-side ones."""
+    """current_loop's parameters: the ROS-side ones declared here and the core's
+    `CurrentLoopParams` (`core`, whose fields are declared there)."""
 
-    t_s: float
-    sync: str
-    diagnostics_period: float
     core: CurrentLoopParams
+    t_s: float = param(unit="s", rig="control.t_s", bounds=(1e-5, 0.1),
+                       description="control period (must equal rig.yaml control.t_s)")
+    sync: str = param(str, unit="-", default="auto", choices=SYNC_MODES, description=(
+        "which reference a tick uses: lockstep = the planner's of the previous tick (waits "
+        "for it), free_running = the latest, auto = lockstep when use_sim_time is true"))
+    diagnostics_period: float = param(unit="s", default=0.5, bounds=(0.05, 10.0),
+                                      description="period of /diagnostics")
+
+    def __post_init__(self) -> None:
+        check_fields(self, ParameterError, "current_loop")
 
     @classmethod
     def from_values(cls, values: Mapping[str, ParamValue], *, t_s: float,
                     omega_n: Vec) -> CurrentLoopNodeParams:
-        v: dict[str, Any] = dict(values)
-        core = CurrentLoopParams(
-            mode=str(v["mode"]), omega_c=float(v["omega_c"]),
-            omega_oc_per_omega_n=float(v["omega_oc_per_omega_n"]),
-            position_bandwidth=float(v["position_bandwidth"]),
-            position_phase_margin_deg=float(v["position_phase_margin_deg"]),
-            position_load_inertia=tuple(float(x) for x in v["position_load_inertia"]),
-            position_rolloff=float(v["position_rolloff"]),
-            mode_transfer_time=float(v["mode_transfer_time"]))
+        core = declared.from_values(CurrentLoopParams, values)
         core.validate_for(t_s, omega_n)       # raises ParameterError: the change is refused
-        if abs(float(v["t_s"]) - t_s) > 1e-15:
+        if abs(float(np.asarray(values["t_s"])) - t_s) > 1e-15:
             raise ParameterError(f"t_s must equal rig.yaml control.t_s = {t_s} s")
-        return cls(t_s=float(v["t_s"]), sync=str(v["sync"]),
-                   diagnostics_period=float(v["diagnostics_period"]), core=core)
+        return declared.from_values(cls, values, core=core)
+
+
+def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
+    """current_loop's parameters (declared on CurrentLoopNodeParams and CurrentLoopParams);
+    the core's ROS ranges are the ones verified stable at rig.yaml's t_s (`VALID`)."""
+    rig = rig if rig is not None else load_rig()
+    core = tuple(dataclasses.replace(s, bounds=CurrentLoopParams.valid_range(s.name, rig.t_s))
+                 if s.name in CurrentLoopParams.VALID else s
+                 for s in specs_of(CurrentLoopParams, rig))
+    return specs_of(CurrentLoopNodeParams, rig) + core
 
 
 class CurrentLoopNode(Node):

@@ -14,11 +14,11 @@ vectors over the blend time (`blend`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass
 from typing import Any, ClassVar, Self
 
 import numpy as np
-from exo4_description.params import check_fields, param
+from exo4_description.params import ANY_LENGTH, check_fields, param
 from numpy.typing import ArrayLike, NDArray
 
 from exo4_description import RigConfig
@@ -136,21 +136,36 @@ class CurrentLoopParams:
     them and any cut-off at or above the Nyquist rate.
     """
 
-    mode: str = "dob_dltc"                 # dob_dltc | sltc | none
-    omega_c: float = 314.16                # rad/s DLTC filter cut-off, eq. (13)
-    omega_oc_per_omega_n: float = 0.2      # omega_oc / omega_n, eq. (17), Sec. 4.3.1
-    position_bandwidth: float = 62.8       # rad/s crossover of c(s), eq. (18)
-    position_phase_margin_deg: float = 60.0  # deg
-    # kg m^2 per drive at the output: the link inertia c(s) is designed for, on top of the
-    # drive's own (eq. 18); () or all zeros = none, the paper's design on g_f = g_T/s alone
-    # (then any number of drives; otherwise one value per drive).
-    position_load_inertia: tuple[float, ...] = ()
-    # rad/s roll-off pole of c(s) (exo4_control.position_control), 0 = none as in eq. (18);
-    # otherwise above position_bandwidth and below the Nyquist rate.
-    position_rolloff: float = 0.0
-    # ASSUMPTION (not in rig.yaml): a mode change's step in i_r is faded out over this
-    # time constant (bumpless transfer).
-    mode_transfer_time: float = field(default=0.05)  # s
+    mode: str = param(str, unit="-", rig="current_loop.mode", choices=MODES, runtime=True,
+                      description="load compensator: dob_dltc (eq. 25), sltc (static "
+                      "h_c/k_t, no DOB), none (Fig. 11)")
+    omega_c: float = param(unit="rad/s", rig="current_loop.omega_c", rule="> 0",
+                           runtime=True, description="DLTC filter cut-off of eq. (13)")
+    omega_oc_per_omega_n: float = param(unit="-", rig="current_loop.omega_oc_per_omega_n",
+                                        rule="> 0", runtime=True, description="DOB filter "
+                                        "cut-off omega_oc of eq. (17) as a fraction of each "
+                                        "drive's omega_n")
+    position_bandwidth: float = param(unit="rad/s", rig="current_loop.position_bandwidth",
+                                      rule="> 0", runtime=True, description="crossover of "
+                                      "the position controller c(s) of eq. (18)")
+    position_phase_margin_deg: float = param(unit="deg", rule="> 0", runtime=True,
+                                             rig="current_loop.position_phase_margin_deg",
+                                             description="phase margin of c(s), eq. (18)")
+    position_load_inertia: tuple[float, ...] = param(shape=ANY_LENGTH, unit="kg m^2", rule=">= 0",
+                                       bounds=(0.0, 10.0), runtime=True,
+                                       rig="current_loop.position_load_inertia",
+                                       description="link inertia per joint at the output "
+                                       "that c(s) is designed for on top of the drive's; "
+                                       "all 0 = the drive alone, as in Sec. 4.3.2")
+    position_rolloff: float = param(unit="rad/s", rig="current_loop.position_rolloff",
+                                    rule=">= 0", below_nyquist=True, runtime=True,
+                                    description="roll-off pole of c(s) against encoder "
+                                    "quantisation; 0 = none (eq. 18), else above "
+                                    "position_bandwidth")
+    mode_transfer_time: float = param(unit="s", rig="current_loop.mode_transfer_time",
+                                      rule=">= 0", bounds=(0.0, 10.0), runtime=True,
+                                      description="time constant over which the i_r step "
+                                      "of a mode or design change is faded out (bumpless)")
 
     # Ranges verified by the stability tests (at t_s = 1 ms; fractions of the Nyquist
     # rate where that is what limits them).  (low, high), inclusive.  omega_c's upper
@@ -175,47 +190,19 @@ class CurrentLoopParams:
         return low, high
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ParameterError(f"current_loop.mode: expected one of {MODES}, got {self.mode!r}")
-        for name in ("omega_c", "omega_oc_per_omega_n", "position_bandwidth",
-                     "position_phase_margin_deg"):
-            object.__setattr__(self, name, _scalar(getattr(self, name),
-                                                   f"current_loop.{name}", "> 0"))
-        if isinstance(self.position_load_inertia, str | bytes) or not hasattr(
-                self.position_load_inertia, "__iter__"):
+        if isinstance(self.position_load_inertia, str | bytes | float | int):
             raise ParameterError("current_loop.position_load_inertia: expected one number per "
                                  f"drive, got {self.position_load_inertia!r}")
-        object.__setattr__(self, "position_load_inertia", tuple(
-            _scalar(v, "current_loop.position_load_inertia", ">= 0")
-            for v in self.position_load_inertia))
-        object.__setattr__(self, "mode_transfer_time",
-                           _scalar(self.mode_transfer_time, "current_loop.mode_transfer_time",
-                                   ">= 0"))
-        object.__setattr__(self, "position_rolloff",
-                           _scalar(self.position_rolloff, "current_loop.position_rolloff",
-                                   ">= 0"))
+        check_fields(self, ParameterError, "current_loop")
 
     @classmethod
     def from_rig(cls, rig: RigConfig, *, design: str | None = None,
                  **overrides: Any) -> CurrentLoopParams:
         """Defaults from rig.yaml `current_loop`, or its named `design` ("arm" = the
         defaults, "paper" = `paper_design`), with overrides."""
-        c = rig.current_loop
-        values: dict[str, Any] = dict(
-            mode=c.mode, omega_c=c.omega_c, omega_oc_per_omega_n=c.omega_oc_per_omega_n,
-            position_bandwidth=c.position_bandwidth,
-            position_phase_margin_deg=c.position_phase_margin_deg,
-            position_load_inertia=tuple(c.position_load_inertia.tolist()),
-            position_rolloff=c.position_rolloff)
-        if design is not None:
-            values.update(c.design(design))
-        known = {f.name for f in fields(cls)}
-        unknown = set(overrides) - known
-        if unknown:
-            raise ParameterError(f"current_loop: unknown parameter(s) {sorted(unknown)}; "
-                                 f"known: {sorted(known)}")
+        values = dict(rig.current_loop.design(design)) if design is not None else {}
         values.update(overrides)
-        return cls(**values)
+        return declared.from_rig(cls, rig, ParameterError, "current_loop", **values)
 
     def validate_for(self, t_s: float, omega_n: ArrayLike | None = None) -> None:
         """Raise ParameterError for a cut-off at/above Nyquist or outside `VALID`."""

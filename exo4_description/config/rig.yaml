@@ -199,6 +199,8 @@ current_loop:
                                # motor-encoder count on q1; the roll-off halves that step and
                                # removes a count toggling at 500 Hz
                                # (exo4_control.position_control). ASSUMPTION, MEASURED
+  mode_transfer_time: 0.05     # s: a mode or design change's step in i_r is faded out over this
+                               # time constant (bumpless transfer). ASSUMPTION
   # The paper's design (overrides of the keys above): c(s) on the drive alone.  Kept for
   # comparison and for the drive-level tests written for it; `exo4-experiment --design
   # paper`, `exo4-bringup --design paper`.  Unstable in the KUKA trial here (above); NOT

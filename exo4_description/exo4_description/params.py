@@ -120,10 +120,10 @@ class Param:
 
     def convert(self, value: Any) -> Any:
         """The checked value as the dataclass holds it: a float/int/str/bool, a read-only
-        float64 array for numeric arrays, a tuple for string/bool arrays."""
+        float64 array for fixed-length numeric arrays, else a tuple."""
         if not self.is_array:
             return self.kind(value)
-        if self.kind in (float, int):
+        if self.kind in (float, int) and self.shape != ANY_LENGTH:
             arr = np.array(value, dtype=np.float64)
             arr.setflags(write=False)
             return arr
