@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from exo4_control import planner_node
 from exo4_control.params import PlannerParams, blend
 from exo4_control.planner_node import PlannerNode
 from exo4_description.params import declaration, layout, param, values_of
@@ -20,6 +19,7 @@ from exo4_description.ros.testing import InProcessRos
 from exo4_drivers.recorder_node import ParameterSnapshot
 from rclpy.parameter import Parameter
 
+from exo4_control import planner_node
 from exo4_description.config import default_rig_path, load_rig
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
