@@ -212,6 +212,19 @@ current_loop:
     position_load_inertia: [0.0, 0.0, 0.0, 0.0]   # none, as in Sec. 4.3.2
     position_rolloff: 0.0      # none, as in eq. (18)
 
+# Driver defaults (exo4_drivers drive_io / support_sensing; the in-process runner's
+# DriverSettings).  Run-time ROS parameters start from these.
+drivers:
+  velocity_cutoff: 314.16      # rad/s (50 Hz) first-order low-pass on the encoders' dq
+                               # difference estimate. ASSUMPTION: a decade above the human band
+  watchdog_periods: 5          # control periods without a fresh command before the drives stop.
+                               # ASSUMPTION: 5 ms at t_s = 1 ms, beyond DDS jitter, far below
+                               # the arm's mechanical time constants
+  frozen_samples: 20           # samples a sensor channel may stay bit-identical while another
+                               # changes before sensor_frozen trips. ASSUMPTION
+  analog_range: 10.0           # V, sensor volts at/beyond +/- this trip sensor_out_of_range:
+                               # the conditioned +/-10 V inputs (torque_sensors). ASSUMPTION
+
 # The joint-level loop (plant sampling, drivers, current loop) at a real-time target's rate,
 # the planner staying at control.t_s: a study option of the in-process experiment runner
 # (--joint-loop); the ROS graph (Python over DDS) runs everything at control.t_s.

@@ -24,8 +24,8 @@ if TYPE_CHECKING:
     from .config import RigConfig
 
 __all__ = ["ANY_LENGTH", "Param", "param", "declarations", "declaration", "check_fields",
-           "rig_value", "default_of", "from_rig", "from_values", "values_of", "layout",
-           "pack", "unpack", "table"]
+           "rig_value", "rig_default", "rig_field", "default_of", "nyquist_bounds",
+           "from_rig", "from_values", "values_of", "layout", "pack", "unpack", "table"]
 
 ANY_LENGTH = -1
 _KEY = "exo4.param"
@@ -195,6 +195,8 @@ def rig_value(rig: RigConfig, path: str) -> Any:
             obj = obj[key]
         elif hasattr(obj, key):
             obj = getattr(obj, key)
+        elif isinstance(obj, tuple) and obj and all(hasattr(o, key) for o in obj):
+            obj = [getattr(o, key) for o in obj]     # e.g. drives.v_c_max, one per drive
         else:
             break
     else:
@@ -206,6 +208,25 @@ def rig_value(rig: RigConfig, path: str) -> Any:
                               f"(a declared parameter's default)")
         node = node[key]
     return node
+
+
+def rig_default(path: str, item: int | None = None) -> Any:
+    """The value at `path` of the installed rig.yaml (its element `item` if given), as
+    plain Python: the default of an option that would otherwise restate a rig value."""
+    from .config import load_rig
+    value = rig_value(load_rig(), path)
+    if item is not None:
+        value = value[item]
+    if isinstance(value, np.floating):
+        return float(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def rig_field(path: str, item: int | None = None) -> Any:
+    """A dataclass field whose default is `rig_default(path, item)`."""
+    return dataclasses.field(default_factory=lambda: rig_default(path, item))
 
 
 def default_of(decl: Param, rig: RigConfig) -> Any:

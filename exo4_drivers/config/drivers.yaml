@@ -13,14 +13,10 @@
   ros__parameters:
     backend: topic                 # topic = the simulated rig over hw/*; daq = rig I/O (placeholder)
     auto_enable: true              # the simulated rig starts enabled; false on the rig (call ~/enable)
-    watchdog_periods: 5            # control periods without a fresh command -> drives stopped
     command_timeout: 0.5           # s wall clock a sample may wait for its command (lockstep); 0 = off
     sample_timeout: 0.0            # s without any raw sample -> sensor_stale; 0 = off (sim may pause)
-    velocity_cutoff: 314.16        # rad/s dq low-pass (50 Hz). ASSUMPTION
     checks: [non_finite_sensor, joint_range, joint_velocity, joint_torque, sensor_out_of_range, sensor_frozen, sensor_stale, encoder_invalid]
     range_margin: 0.0              # rad beyond the Table C4 range before joint_range trips
-    frozen_samples: 20             # identical torque-sensor readings (others moving) -> sensor_frozen; 0 = off
-    analog_range: 10.0             # V, torque-sensor volts at/beyond +/- this -> sensor_out_of_range. ASSUMPTION
     enable_settle_periods: 2       # samples answered with zero after ~/enable (controllers see the edge first)
     protective_hold_periods: 100   # periods a protective stop blocks ~/enable
     diagnostics_period: 0.5        # s
@@ -30,8 +26,6 @@
     filter_cutoff: 0.0             # rad/s low-pass on the published forces; 0 = off
     limit_samples: 1               # samples over the |f| limit before the protective stop (1: at once)
     checks: [sensor_out_of_range, sensor_frozen, sensor_stale]
-    frozen_samples: 20             # identical force-sensor readings (others moving) -> sensor_frozen; 0 = off
-    analog_range: 10.0             # V, force-sensor volts at/beyond +/- this -> sensor_out_of_range. ASSUMPTION
     stale_periods: 20              # hw/support_raw this many periods behind joint_states -> sensor_stale
     tare_window: 100               # samples averaged by ~/tare_upper_arm, ~/tare_lower_arm
     trip_republish_periods: 50     # repeat the protective stop while |f| stays over the limit

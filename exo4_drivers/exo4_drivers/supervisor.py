@@ -56,6 +56,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
+from exo4_description.params import rig_value
 from exo4_description.validate import frozen_array
 from numpy.typing import ArrayLike, NDArray
 
@@ -143,18 +144,21 @@ class SupervisorParams:
         object.__setattr__(self, "checks", checks)
 
     @classmethod
-    def from_rig(cls, rig: RigConfig, *, watchdog_periods: int = 5, range_margin: float = 0.0,
+    def from_rig(cls, rig: RigConfig, *, watchdog_periods: int | None = None,
+                 range_margin: float = 0.0,
                  dq_trip: ArrayLike | None = None, tau_trip: ArrayLike | None = None,
                  v_c_max: ArrayLike | None = None, checks: Iterable[str] | None = None,
                  protective_hold_periods: int = 100,
                  soft_wall: float | None = None) -> SupervisorParams:
         """Defaults from rig.yaml: v_c_max of each joint's drive, the Table C4 range,
-        joints.dq_max and tau_rated as the trip levels, joints.soft_wall_deg; every
-        check of ALL_CHECKS."""
+        joints.dq_max and tau_rated as the trip levels, joints.soft_wall_deg,
+        drivers.watchdog_periods; every check of ALL_CHECKS."""
         return cls(
             v_c_max=np.array([d.v_c_max for d in rig.drives]) if v_c_max is None
             else np.asarray(v_c_max, dtype=np.float64),
-            watchdog_periods=watchdog_periods, q_min=rig.joints.q_min, q_max=rig.joints.q_max,
+            watchdog_periods=(rig_value(rig, "drivers.watchdog_periods")
+                              if watchdog_periods is None else watchdog_periods),
+            q_min=rig.joints.q_min, q_max=rig.joints.q_max,
             range_margin=range_margin,
             dq_trip=rig.joints.dq_max if dq_trip is None else np.asarray(dq_trip, float),
             tau_trip=rig.joints.tau_rated if tau_trip is None else np.asarray(tau_trip, float),
@@ -247,8 +251,8 @@ class ChannelCheckParams:
     """Raw-signal checks of one group of analog channels (e.g. the 4 torque sensors)."""
 
     names: tuple[str, ...]       # channel names, for the trip details
-    frozen_samples: int = 20     # N identical readings make a frozen channel; 0 = off
-    analog_range: float = 10.0   # V, |v| >= this is at/beyond the input range; inf = off
+    frozen_samples: int          # N identical readings make a frozen channel; 0 = off
+    analog_range: float          # V, |v| >= this is at/beyond the input range; inf = off
     unit: str = "V"
 
     def __post_init__(self) -> None:

@@ -36,8 +36,16 @@ from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
+from exo4_description.params import rig_value
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
-from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
+from exo4_description.ros.params import (
+    ParameterSet,
+    ParamSpec,
+    ParamValue,
+    integer,
+    number,
+    texts,
+)
 from exo4_description.ros.qos import LOOP_QOS, STOP_EVENT_QOS, WRITER_QOS
 from exo4_description.ros.spin import run
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
@@ -108,12 +116,13 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
         ParamSpec("checks", SENSOR_CHECKS, "enabled sensor checks (trip names); "
                   "non-finite volts are always refused", choices=SENSOR_CHECKS,
                   any_length=True),
-        ParamSpec("frozen_samples", 20, "sensor_frozen: a force channel bit-identical for "
-                  "this many samples while another changes; 0 = off [samples]",
+        ParamSpec("frozen_samples", int(rig_value(rig, "drivers.frozen_samples")),
+                  "sensor_frozen: a force channel bit-identical for this many samples while "
+                  "another changes; 0 = off (rig.yaml drivers.frozen_samples) [samples]",
                   bounds=(0, 100_000)),
-        ParamSpec("analog_range", 10.0, "sensor_out_of_range: force-sensor volts at or "
-                  "beyond +/- this (the conditioned +/-10 V input range, ASSUMPTION of "
-                  "rig.yaml) [V]", bounds=(0.1, 100.0)),
+        ParamSpec("analog_range", float(rig_value(rig, "drivers.analog_range")),
+                  "sensor_out_of_range: force-sensor volts at or "
+                  "beyond +/- this (rig.yaml drivers.analog_range) [V]", bounds=(0.1, 100.0)),
         ParamSpec("stale_periods", 20, "sensor_stale: joint_states running more than this "
                   "many periods ahead of the newest hw/support_raw sample [periods]",
                   bounds=(1, 100_000)),
@@ -148,30 +157,30 @@ class SupportSensingParams:
                 calibration=ForceCalibration(
                     gain=np.asarray(values[f"{key}.force_gain"], dtype=np.float64),
                     offset=np.asarray(values[f"{key}.force_offset"], dtype=np.float64)),
-                limit=float(values[f"{key}.force_limit"]),  # type: ignore[arg-type]
-                limit_samples=int(values["limit_samples"]),  # type: ignore[arg-type]
-                cutoff=float(values["filter_cutoff"]),  # type: ignore[arg-type]
-                tare_window=int(values["tare_window"]))  # type: ignore[arg-type]
-        checks = tuple(values["checks"])  # type: ignore[arg-type]
+                limit=number(values, f"{key}.force_limit"),
+                limit_samples=integer(values, "limit_samples"),
+                cutoff=number(values, "filter_cutoff"),
+                tare_window=integer(values, "tare_window"))
+        checks = texts(values, "checks")
         channel_checks = ChannelCheckParams(
             names=topics.SUPPORT_CHANNELS,
-            frozen_samples=(int(values["frozen_samples"])  # type: ignore[arg-type]
+            frozen_samples=(integer(values, "frozen_samples")
                             if SENSOR_FROZEN in checks else 0),
-            analog_range=(float(values["analog_range"])  # type: ignore[arg-type]
+            analog_range=(number(values, "analog_range")
                           if SENSOR_OUT_OF_RANGE in checks else math.inf))
-        return cls(t_s=float(values["t_s"]),  # type: ignore[arg-type]
+        return cls(t_s=number(values, "t_s"),
                    upper_arm=sensor("upper_arm", UPPER_ARM_FORCE),
                    lower_arm=sensor("lower_arm", LOWER_ARM_FORCE),
-                   trip_republish_periods=int(values["trip_republish_periods"]),  # type: ignore[arg-type]
-                   diagnostics_period=float(values["diagnostics_period"]),  # type: ignore[arg-type]
+                   trip_republish_periods=integer(values, "trip_republish_periods"),
+                   diagnostics_period=number(values, "diagnostics_period"),
                    channel_checks=channel_checks,
-                   stale_periods=(int(values["stale_periods"])  # type: ignore[arg-type]
+                   stale_periods=(integer(values, "stale_periods")
                                   if SENSOR_STALE in checks else 0))
 
 
 def cross_rules(values: Mapping[str, ParamValue]) -> str | None:
     """A protective stop must act within 0.1 s of the force crossing its limit."""
-    delay = int(values["limit_samples"]) * float(values["t_s"])  # type: ignore[arg-type]
+    delay = integer(values, "limit_samples") * number(values, "t_s")
     if delay > 0.1:
         return (f"limit_samples * t_s = {delay:g} s: a protective stop must act within "
                 f"0.1 s of the force crossing its limit")
@@ -255,12 +264,13 @@ class SupportSensing(Node):
             self.bad_samples += 1
             return
         ns = to_nanoseconds(msg.header.stamp)
-        dt = None if self._last_ns is None else (ns - self._last_ns) * 1e-9
-        if dt is not None and dt <= 0:
+        last_ns = self._last_ns
+        dt = None if last_ns is None else (ns - last_ns) * 1e-9
+        if last_ns is not None and dt is not None and dt <= 0:
             self.bad_stamps += 1
             if self._p.stale_periods > 0:
                 self._sensor_fault(Trip(
-                    SENSOR_STALE, (self._last_ns - ns) / self._t_s_ns, "periods",  # type: ignore[operator]
+                    SENSOR_STALE, (last_ns - ns) / self._t_s_ns, "periods",
                     detail=f"support_sensing: hw/support_raw stamp {ns} ns does not "
                            f"advance past {self._last_ns} ns"), ns)
             return

@@ -14,7 +14,8 @@ NODES = {"drive_io": drive_io_node.parameter_specs(),
          "support_sensing": support_sensing_node.parameter_specs()}
 # Defaults that come from rig.yaml stay out of drivers.yaml (one source for rig numbers).
 RIG_DERIVED = {"t_s", "v_c_max", "dq_trip", "tau_trip", "torque_gain", "torque_offset",
-               "soft_wall",
+               "soft_wall", "velocity_cutoff", "watchdog_periods", "frozen_samples",
+               "analog_range",
                "upper_arm.force_gain", "upper_arm.force_offset", "upper_arm.force_limit",
                "lower_arm.force_gain", "lower_arm.force_offset", "lower_arm.force_limit"}
 

@@ -49,6 +49,7 @@ from types import FrameType, TracebackType
 from typing import Any
 
 from exo4_description.errors import Exo4Error
+from exo4_description.params import rig_default, rig_field
 from exo4_description.topics import DEFAULT_NAMESPACE
 
 from exo4_description import topics
@@ -61,7 +62,8 @@ __all__ = ["BringupError", "NodeSpec", "TrialOptions", "TrialResult", "SimGraph"
            "sim_graph", "run_trial", "package_share", "installed_launcher", "installed_share",
            "main"]
 
-DEMO_STIFFNESS = (1245.0, 312.0)   # N/m: the reference and a soft support [paper Table 2]
+# N/m: rig.yaml's (the paper's reference, Table 2) and a soft support [paper Table 2]
+DEMO_STIFFNESS = (rig_default("supports.lower_arm.k_s", 0), 312.0)
 DEMO_TURNS = 3.0
 TRIAL_DONE = "trial/done"
 
@@ -161,7 +163,7 @@ class TrialOptions:
     trial: str = "kuka"
     duration: float = 0.0                   # s, 0 = the trial's own length
     kuka_turns: float = 2.0
-    k_s_la: float = 1245.0                  # N/m, every axis of the lower-arm support
+    k_s_la: float = rig_field("supports.lower_arm.k_s", 0)  # N/m, every axis, rig.yaml's
     k_hat_s_la: float | None = None         # N/m, the planner's estimate; None = k_s_la
     m_vd: float | None = None               # kg, None = rig.yaml (b_vd follows the ratio)
     compensator: str | None = None          # dob_dltc | sltc | none; None = rig.yaml
@@ -884,7 +886,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=float, default=0.0,
                      help="s of plant time; 0 = the trial's own length")
     run.add_argument("--turns", type=float, default=2.0, help="kuka: revolutions")
-    run.add_argument("--k-s-la", type=float, default=1245.0,
+    run.add_argument("--k-s-la", type=float, default=rig_default("supports.lower_arm.k_s", 0),
                      help="N/m lower-arm support stiffness (the planner's estimate too)")
     run.add_argument("--k-hat-s-la", type=float, default=None,
                      help="N/m the planner's stiffness estimate, if not k_s_la")

@@ -24,8 +24,11 @@ from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
 
+from exo4_description.config import load_rig
+
 
 def generate_launch_description() -> LaunchDescription:
+    rig = load_rig()
     namespace = LaunchConfiguration("namespace")
     lockstep = PythonExpression(["'", LaunchConfiguration("mode"), "' == 'lockstep'"])
     k = LaunchConfiguration("k_s_la")
@@ -46,9 +49,9 @@ def generate_launch_description() -> LaunchDescription:
                               description="s of plant time, 0 = the trial's own length"),
         DeclareLaunchArgument("kuka_turns", default_value="2.0",
                               description="revolutions of the KUKA circle"),
-        DeclareLaunchArgument("k_s_la", default_value="1245.0",
+        DeclareLaunchArgument("k_s_la", default_value=repr(float(rig.lower_arm.k_s[0])),
                               description="N/m lower-arm support stiffness and its estimate"),
-        DeclareLaunchArgument("compensator", default_value="dob_dltc",
+        DeclareLaunchArgument("compensator", default_value=rig.current_loop.mode,
                               description="dob_dltc | sltc | none"),
         DeclareLaunchArgument("seed", default_value="0", description="sensor-noise seed"),
         DeclareLaunchArgument("noise", default_value="true", description="sensor noise"),

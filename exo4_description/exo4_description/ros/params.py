@@ -55,7 +55,8 @@ from ..params import declarations, default_of, nyquist_bounds
 if TYPE_CHECKING:
     from ..config import RigConfig
 
-__all__ = ["ParamValue", "ParamSpec", "ParameterSet", "format_help", "defaults", "specs_of"]
+__all__ = ["ParamValue", "ParamSpec", "ParameterSet", "format_help", "defaults", "specs_of",
+           "number", "integer", "texts"]
 
 ParamValue = bool | int | float | str | tuple[Any, ...]
 T = TypeVar("T")
@@ -208,6 +209,30 @@ def specs_of(cls: type, rig: RigConfig, *, exclude: Sequence[str] = ()) -> tuple
             d.name, default, d.help_line(), bounds=nyquist_bounds(d, rig.t_s),
             read_only=not d.runtime, choices=d.choices, any_length=d.shape == -1))
     return tuple(out)
+
+
+def number(values: Mapping[str, ParamValue], name: str) -> float:
+    """values[name] as a float (a ParameterSet has checked its type)."""
+    value = values[name]
+    if isinstance(value, tuple | str):
+        raise ConfigError(f"{name}: expected a number, got {value!r}")
+    return float(value)
+
+
+def integer(values: Mapping[str, ParamValue], name: str) -> int:
+    """values[name] as an int (a ParameterSet has checked its type)."""
+    value = values[name]
+    if isinstance(value, tuple | str | float):
+        raise ConfigError(f"{name}: expected an integer, got {value!r}")
+    return int(value)
+
+
+def texts(values: Mapping[str, ParamValue], name: str) -> tuple[str, ...]:
+    """values[name] as a tuple of strings (a string array parameter)."""
+    value = values[name]
+    if not isinstance(value, tuple):
+        raise ConfigError(f"{name}: expected a list of strings, got {value!r}")
+    return tuple(str(v) for v in value)
 
 
 def defaults(specs: Sequence[ParamSpec]) -> dict[str, ParamValue]:

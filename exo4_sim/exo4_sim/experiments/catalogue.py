@@ -68,6 +68,7 @@ class Sweeps:
     circle_ramp: float               # s
 
 
+# rig-literals: begin. The paper's sweep points (Figs. 7-9, Table 2), not rig defaults.
 FULL = Sweeps(k_s_la=(150.0, 312.0, 620.0, 1245.0, 2490.0, 4980.0),
               m_vd=(0.25, 0.5, 1.0, 2.0), k_s_ua=(150.0, 312.0, 620.0, 1245.0, 2490.0, 4980.0),
               k_f=(0.0, 0.5, 1.0, 2.0, 4.0), k_s_ua_fig9=(312.0, 620.0, 1245.0, 2490.0),
@@ -80,6 +81,7 @@ QUICK = Sweeps(k_s_la=(312.0, 1245.0), m_vd=(0.5, 2.0), k_s_ua=(312.0, 1245.0),
                kuka_m_vd=(0.5,), imp_k_s=(1245.0,), imp_frequency=(0.5, 5.0), imp_axes=(0,),
                step_duration=1.3, t_step=0.3, kuka_turns=0.25, kuka_ramp=0.5,
                circle_turns=0.25, circle_ramp=0.5)
+# rig-literals: end
 
 
 @dataclass(frozen=True)
@@ -257,7 +259,8 @@ def _fig7_report(results: Results, o: Options, out: Path) -> Report:
         results, o, out, lines=sw.m_vd, xs=sw.k_s_la,
         spec=lambda m, k: _step(o, k_s_la=k, m_vd=m), line_label="m_vd kg",
         x_label="k_s_la (N/m)", y_key="f_la", ylabel="peak |f_h_la| (N)",
-        line_fmt=lambda m: f"m_vd = {m:g} kg, b_vd = {40 * m:g} N s/m")
+        line_fmt=lambda m: (f"m_vd = {m:g} kg, "
+                            f"b_vd = {nominal_rig().planner.b_vd_per_m_vd * m:g} N s/m"))
 
 
 # -- Fig. 8 ---------------------------------------------------------------------------

@@ -8,10 +8,11 @@ protective stop when |f| stays above its ISO/TS 15066 limit.  `DriverChain` runs
 same pure cores of exo4_drivers in one process, in that order, from the NOMINAL rig
 (the plant uses the perturbed one, so calibration errors enter exactly as on the rig).
 
-Defaults are the nodes' parameter defaults (drive_io: velocity_cutoff 314.16 rad/s,
-watchdog 5 periods, every check of ALL_CHECKS, soft walls of rig.yaml's width, the
-torque channels' frozen/out-of-range checks; support_sensing: no force filter, the stop
-on the first sample over the force limit, the force channels' checks).  Differences from
+Defaults are the nodes' parameter defaults (drive_io: rig.yaml `drivers` velocity_cutoff,
+watchdog_periods, frozen_samples and analog_range, every check of ALL_CHECKS, soft walls
+of rig.yaml's width, the torque channels' frozen/out-of-range checks; support_sensing:
+no force filter, the stop on the first sample over the force limit, the force channels'
+checks).  Differences from
 the graph, all deliberate and small:
 
 - a support-force stop or a force-channel fault reaches the supervisor at the same tick
@@ -30,6 +31,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from exo4_description.params import rig_field
 from exo4_drivers.encoders import EncoderParams, JointEncoders
 from exo4_drivers.force_sensing import ForceCalibration, ForceSensorParams, SupportForceSensor
 from exo4_drivers.supervisor import (
@@ -69,12 +71,12 @@ class DriverSettings:
     `DriverSettings.off()` keeps only the 10 V saturation (no trips, no soft walls).
     """
 
-    velocity_cutoff: float = 314.16        # rad/s, drive_io velocity_cutoff
-    watchdog_periods: int = 5              # drive_io watchdog_periods
+    velocity_cutoff: float = rig_field("drivers.velocity_cutoff")    # rad/s
+    watchdog_periods: int = rig_field("drivers.watchdog_periods")    # control periods
     checks: tuple[str, ...] = field(default_factory=lambda: tuple(ALL_CHECKS))
     soft_wall: float | None = None         # rad, drive_io soft_wall (None: rig.yaml's)
-    frozen_samples: int = 20               # drive_io / support_sensing frozen_samples
-    analog_range: float = 10.0             # V, drive_io / support_sensing analog_range
+    frozen_samples: int = rig_field("drivers.frozen_samples")    # drive_io / support_sensing
+    analog_range: float = rig_field("drivers.analog_range")      # V, drive_io / support_sensing
     force_cutoff: float = 0.0              # rad/s, support_sensing filter_cutoff (0 = off)
     force_limit_samples: int = 1           # support_sensing limit_samples
     force_limits: bool = True              # raise the protective stop on |f| > limit

@@ -43,6 +43,7 @@ from exo4_control.current_loop import CurrentLoop
 from exo4_control.params import CurrentLoopParams, PlannerParams
 from exo4_control.planner import Planner
 from exo4_description.model import ExoModel
+from exo4_description.params import rig_field
 from numpy.typing import NDArray
 
 from exo4_description.config import JointLoopDefaults, RigConfig, load_rig
@@ -94,11 +95,12 @@ class RunSpec:
     """
 
     kind: str
-    k_s_la: float = 1245.0       # N/m, every axis
-    k_s_ua: float = 1245.0       # N/m, every axis
-    m_vd: float = 0.5            # kg, every axis
-    k_f: float = 1.0             # force-controller gain of eq. (6), every axis
-    mode: str = "dob_dltc"       # current-loop mode
+    # Defaults: rig.yaml's (every axis the same).
+    k_s_la: float = rig_field("supports.lower_arm.k_s", 0)   # N/m
+    k_s_ua: float = rig_field("supports.upper_arm.k_s", 0)   # N/m
+    m_vd: float = rig_field("planner.m_vd", 0)               # kg
+    k_f: float = rig_field("planner.k_f", 0)                 # force-controller gain, eq. (6)
+    mode: str = rig_field("current_loop.mode")               # current-loop mode
     seed: int = 0
     noise: bool = False          # sensor noise (seeded)
     perturbation: str = "default"  # "default" | "nominal"
