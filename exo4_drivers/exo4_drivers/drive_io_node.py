@@ -42,6 +42,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import numpy as np
 from exo4_description.params import ANY_LENGTH, check_fields, param
@@ -249,8 +250,8 @@ class DriveIo(Node):
     """The drive_io node (see the module docstring)."""
 
     def __init__(self, *, rig: RigConfig | None = None, backend: HardwareBackend | None = None,
-                 **node_kwargs: object) -> None:
-        super().__init__(NODE_NAME, **node_kwargs)  # type: ignore[arg-type]
+                 **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
         self._rig = rig if rig is not None else load_rig()
         self._names = tuple(self._rig.joints.name)
         self._pset = ParameterSet(self, parameter_specs(self._rig),
@@ -325,17 +326,18 @@ class DriveIo(Node):
         if sample is None:
             return
         ns = sample.stamp_ns
-        dt = None if self._last_ns is None else (ns - self._last_ns) * 1e-9
-        if dt is not None and dt <= 0:
+        last_ns = self._last_ns
+        dt = None if last_ns is None else (ns - last_ns) * 1e-9
+        if last_ns is not None and dt is not None and dt <= 0:
             # Repeated or out of order: not a new sample, never published.
             self.bad_stamps += 1
             if SENSOR_STALE in self._p.supervisor.checks:
-                periods = (self._last_ns - ns) / (self._p.t_s * 1e9)  # type: ignore[operator]
+                periods = (last_ns - ns) / (self._p.t_s * 1e9)
                 if self._sup.sensor_fault(Trip(
                         SENSOR_STALE, periods, "periods", sample=self._k,
                         detail=f"hw/joint_raw stamp {ns} ns does not advance past "
                                f"{self._last_ns} ns")):
-                    self._stopped(self._sup.trip)  # type: ignore[arg-type]
+                    self._stopped(self._sup.trip)
             return
         k = self._k = self._k + 1
         self._last_ns = ns
@@ -425,9 +427,13 @@ class DriveIo(Node):
             self._backend.write(_ZERO, self._ring[self._k % _RING])
             self._answered_k = self._k
 
-    def _stopped(self, trip: Trip) -> None:
+    def _stopped(self, trip: Trip | None) -> None:
+        """The supervisor stopped the drives because of `trip` (its latched one)."""
         self._backend.disable()
         self._answer_zero()
+        if trip is None:        # cannot happen: a stop always latches its cause
+            self.get_logger().error("drives stopped; call ~/enable to re-arm")
+            return
         self.get_logger().error(f"drives stopped: {trip.describe()} (sample {trip.sample}, "
                                 f"stamp {self.trip_stamp_ns(trip)} ns); call ~/enable to "
                                 f"re-arm once the cause is gone")
@@ -446,7 +452,7 @@ class DriveIo(Node):
 
     def _on_estop(self, msg: Bool) -> None:
         if self._sup.emergency_stop("topic", bool(msg.data)):
-            self._stopped(self._sup.trip)  # type: ignore[arg-type]
+            self._stopped(self._sup.trip)
 
     def _on_protective(self, msg: String) -> None:
         name, rest = parse_protective_stop(msg.data)
@@ -455,7 +461,7 @@ class DriveIo(Node):
         except ValueError:
             value = math.nan
         if self._sup.protective_stop(name, value, detail=msg.data):
-            self._stopped(self._sup.trip)  # type: ignore[arg-type]
+            self._stopped(self._sup.trip)
 
     def _srv_enable(self, request: Trigger.Request, response: Trigger.Response
                     ) -> Trigger.Response:
@@ -481,7 +487,7 @@ class DriveIo(Node):
     def _srv_estop(self, request: Trigger.Request, response: Trigger.Response
                    ) -> Trigger.Response:
         if self._sup.emergency_stop("service", True, hold=False):
-            self._stopped(self._sup.trip)  # type: ignore[arg-type]
+            self._stopped(self._sup.trip)
         response.success = True
         response.message = f"emergency stop latched; state {self._sup.state.value}"
         return response

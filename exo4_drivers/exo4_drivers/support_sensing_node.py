@@ -34,6 +34,7 @@ import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import numpy as np
 from exo4_description.params import rig_value
@@ -204,8 +205,8 @@ class _Channel:
 class SupportSensing(Node):
     """The support_sensing node (see the module docstring)."""
 
-    def __init__(self, *, rig: RigConfig | None = None, **node_kwargs: object) -> None:
-        super().__init__(NODE_NAME, **node_kwargs)  # type: ignore[arg-type]
+    def __init__(self, *, rig: RigConfig | None = None, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
         self._rig = rig if rig is not None else load_rig()
         self._pset = ParameterSet(self, parameter_specs(self._rig),
                                   build=SupportSensingParams.from_values, check=cross_rules,

@@ -201,10 +201,13 @@ class TrialOptions:
             from exo4_description.model import ExoModel
 
             from .plant_node import make_trial
+            from .trials import CircleMotion
             circle = make_trial("kuka", model=ExoModel(rig), kuka_turns=self.kuka_turns).motion
+            if not isinstance(circle, CircleMotion):
+                raise BringupError(f"the kuka trial's motion is not a circle: {circle!r}")
             extra["reference_circle"] = {
-                "center": [float(v) for v in circle.centre],  # type: ignore[union-attr]
-                "radius": float(circle.radius), "plane": "xz"}  # type: ignore[union-attr]
+                "center": [float(v) for v in circle.centre],
+                "radius": float(circle.radius), "plane": "xz"}
         return {**extra, "stiffness": self.k_s_la,
                 "k_hat_s_la": self.k_s_la if self.k_hat_s_la is None else self.k_hat_s_la,
                 "impedance": float(rig.planner.m_vd[0]) if self.m_vd is None else self.m_vd,

@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 from exo4_description.model import ExoModel
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
-from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
+from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, number, texts
 from exo4_description.ros.qos import CLOCK_QOS, LATCHED_QOS, LOOP_QOS, WRITER_QOS
 from exo4_description.ros.spin import run
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
@@ -226,7 +226,7 @@ class PlantNodeParams:
 
 
 def _cross_rules(rig: RigConfig, values: Mapping[str, ParamValue]) -> str | None:
-    if abs(float(values["t_s"]) - rig.t_s) > 1e-15:  # type: ignore[arg-type]
+    if abs(number(values, "t_s") - rig.t_s) > 1e-15:
         return f"t_s must equal rig.yaml control.t_s = {rig.t_s} s"
     return None
 
@@ -343,7 +343,7 @@ class PlantNode(Node):
     def _check_values(self, values: Mapping[str, ParamValue]) -> str | None:
         reason = _cross_rules(self._rig, values)
         if reason is None and self._barrier_start is not None:
-            extra = set(values["barrier_topics"]) - self._barrier_start  # type: ignore[arg-type]
+            extra = set(texts(values, "barrier_topics")) - self._barrier_start
             if extra:
                 reason = (f"barrier_topics may only shrink at run time (to a subset of "
                           f"{sorted(self._barrier_start)}); not subscribed: {sorted(extra)}")

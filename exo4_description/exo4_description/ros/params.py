@@ -100,7 +100,8 @@ def _normalise(value: Any, kind: Parameter.Type) -> ParamValue:
     element = _ELEMENT[kind]
     if kind in _ARRAY_KINDS.values():
         return tuple(element(v) for v in value)
-    return element(value)  # type: ignore[no-any-return]
+    scalar: ParamValue = element(value)
+    return scalar
 
 
 @dataclass(frozen=True)
@@ -128,9 +129,10 @@ class ParamSpec:
         if isinstance(self.default, list):
             object.__setattr__(self, "default", tuple(self.default))
         kind = _kind_of(self.default)
-        object.__setattr__(self, "default", _normalise(self.default, kind))
-        if kind in _ARRAY_KINDS.values() and self.length is None and not self.any_length:
-            object.__setattr__(self, "length", len(self.default))  # type: ignore[arg-type]
+        default = _normalise(self.default, kind)
+        object.__setattr__(self, "default", default)
+        if isinstance(default, tuple) and self.length is None and not self.any_length:
+            object.__setattr__(self, "length", len(default))
         if self.bounds is not None:
             low, high = self.bounds
             if kind not in _NUMERIC or not low <= high:
