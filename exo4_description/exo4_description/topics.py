@@ -1,5 +1,7 @@
 """The exo4 topic and service contract: one place for names, types and meanings.
 
+`TYPES` gives each topic's message type and `QOS` the name of its publishers' QoS
+profile (exo4_description.ros.qos.CONTRACT_QOS turns it into a QoSProfile).
 Names are relative, so every node runs in the robot's namespace (default
 `/exo4`, set with `--ros-args -r __ns:=/<robot>`) and two rigs can share a
 network.  `/diagnostics` and `/clock` are absolute, as ROS tools expect.
@@ -25,6 +27,7 @@ Loop topics (all stamped; in lockstep the stamp is the plant's tick time):
   current_command    sensor_msgs/JointState   current_loop -> drive_io
                      effort = i_r in V; stamp = the joint_states stamp it answers
   trial/human_position     geometry_msgs/PointStamped  plant; true x_h_la (sim only)
+  trial/done         std_msgs/Bool (latched)  plant, True once the trial has ended (sim only)
   /clock             rosgraph_msgs/Clock      plant in lockstep
   /diagnostics       diagnostic_msgs/DiagnosticArray   every node
 """
@@ -35,8 +38,12 @@ __all__ = [
     "JOINT_RAW", "SUPPORT_RAW", "DRIVE_COMMAND", "DRIVE_ENABLE", "JOINT_STATES",
     "UPPER_ARM_FORCE", "LOWER_ARM_FORCE", "JOINT_REFERENCE", "HUMAN_POSITION_ESTIMATE",
     "CURRENT_COMMAND", "TRUE_HUMAN_POSITION", "EMERGENCY_STOP", "PROTECTIVE_STOP",
-    "CLOCK", "DIAGNOSTICS", "SUPPORT_CHANNELS", "DEFAULT_NAMESPACE", "LOOP_TOPICS",
+    "CLOCK", "DIAGNOSTICS", "TRIAL_DONE", "SUPPORT_CHANNELS",
+    "DEFAULT_NAMESPACE", "LOOP_TOPICS", "TYPES", "QOS",
 ]
+
+from collections.abc import Mapping
+from types import MappingProxyType
 
 DEFAULT_NAMESPACE = "/exo4"
 
@@ -55,6 +62,7 @@ EMERGENCY_STOP = "emergency_stop"      # std_msgs/Bool, True = stop now
 PROTECTIVE_STOP = "protective_stop"    # std_msgs/String, a named trip, any node -> drive_io
 CLOCK = "/clock"
 DIAGNOSTICS = "/diagnostics"
+TRIAL_DONE = "trial/done"              # std_msgs/Bool, latched, sim only
 
 # Channel order of hw/support_raw: upper arm x, y, z then lower arm x, y, z.
 SUPPORT_CHANNELS = ("ua_x", "ua_y", "ua_z", "la_x", "la_y", "la_z")
@@ -63,3 +71,31 @@ SUPPORT_CHANNELS = ("ua_x", "ua_y", "ua_z", "la_x", "la_y", "la_z")
 LOOP_TOPICS = (JOINT_RAW, SUPPORT_RAW, DRIVE_COMMAND, JOINT_STATES, UPPER_ARM_FORCE,
                LOWER_ARM_FORCE, JOINT_REFERENCE, HUMAN_POSITION_ESTIMATE, CURRENT_COMMAND,
                TRUE_HUMAN_POSITION, DIAGNOSTICS)
+
+# Message type of every topic of the contract.
+TYPES: Mapping[str, str] = MappingProxyType({
+    JOINT_RAW: "sensor_msgs/msg/JointState",
+    SUPPORT_RAW: "sensor_msgs/msg/JointState",
+    DRIVE_COMMAND: "sensor_msgs/msg/JointState",
+    DRIVE_ENABLE: "std_msgs/msg/Bool",
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    UPPER_ARM_FORCE: "geometry_msgs/msg/WrenchStamped",
+    LOWER_ARM_FORCE: "geometry_msgs/msg/WrenchStamped",
+    JOINT_REFERENCE: "trajectory_msgs/msg/JointTrajectory",
+    HUMAN_POSITION_ESTIMATE: "geometry_msgs/msg/PointStamped",
+    CURRENT_COMMAND: "sensor_msgs/msg/JointState",
+    TRUE_HUMAN_POSITION: "geometry_msgs/msg/PointStamped",
+    EMERGENCY_STOP: "std_msgs/msg/Bool",
+    PROTECTIVE_STOP: "std_msgs/msg/String",
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    TRIAL_DONE: "std_msgs/msg/Bool",
+})
+
+# The publishers' QoS profile of each topic, by name (ros.qos.CONTRACT_QOS): "loop" =
+# LOOP_QOS readers / WRITER_QOS writers, "latched", "stop_event", "clock", "diagnostics".
+QOS: Mapping[str, str] = MappingProxyType({
+    **{topic: "loop" for topic in TYPES},
+    DRIVE_ENABLE: "latched", EMERGENCY_STOP: "latched", TRIAL_DONE: "latched",
+    PROTECTIVE_STOP: "stop_event", CLOCK: "clock", DIAGNOSTICS: "diagnostics",
+})

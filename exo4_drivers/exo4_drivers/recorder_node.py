@@ -52,13 +52,7 @@ import rclpy
 from exo4_description.errors import ConfigError, Exo4Error
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, format_help
-from exo4_description.ros.qos import (
-    CLOCK_QOS,
-    DIAGNOSTICS_QOS,
-    LATCHED_QOS,
-    LOOP_QOS,
-    STOP_EVENT_QOS,
-)
+from exo4_description.ros.qos import CONTRACT_QOS, LATCHED_QOS, LOOP_QOS
 from exo4_description.ros.spin import SPIN_TIMEOUT, help_requested, make_executor
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rcl_interfaces.srv import GetParameters, ListParameters
@@ -82,30 +76,10 @@ NODE_NAME = "trial_recorder"
 
 # The topic contract's types (exo4_description.topics), so that those subscriptions
 # exist before any publisher does and the first samples are not missed.
-CONTRACT_TYPES: Mapping[str, str] = {
-    contract.JOINT_RAW: "sensor_msgs/msg/JointState",
-    contract.SUPPORT_RAW: "sensor_msgs/msg/JointState",
-    contract.DRIVE_COMMAND: "sensor_msgs/msg/JointState",
-    contract.DRIVE_ENABLE: "std_msgs/msg/Bool",
-    contract.JOINT_STATES: "sensor_msgs/msg/JointState",
-    contract.UPPER_ARM_FORCE: "geometry_msgs/msg/WrenchStamped",
-    contract.LOWER_ARM_FORCE: "geometry_msgs/msg/WrenchStamped",
-    contract.JOINT_REFERENCE: "trajectory_msgs/msg/JointTrajectory",
-    contract.HUMAN_POSITION_ESTIMATE: "geometry_msgs/msg/PointStamped",
-    contract.CURRENT_COMMAND: "sensor_msgs/msg/JointState",
-    contract.TRUE_HUMAN_POSITION: "geometry_msgs/msg/PointStamped",
-    contract.EMERGENCY_STOP: "std_msgs/msg/Bool",
-    contract.PROTECTIVE_STOP: "std_msgs/msg/String",
-    contract.CLOCK: "rosgraph_msgs/msg/Clock",
-    contract.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
-}
+CONTRACT_TYPES: Mapping[str, str] = contract.TYPES
 
-# The publishers' QoS of the contract (exo4_description.ros.qos); the default is LOOP_QOS.
-_CONTRACT_QOS: Mapping[str, QoSProfile] = {
-    contract.DRIVE_ENABLE: LATCHED_QOS, contract.EMERGENCY_STOP: LATCHED_QOS,
-    contract.PROTECTIVE_STOP: STOP_EVENT_QOS, contract.CLOCK: CLOCK_QOS,
-    contract.DIAGNOSTICS: DIAGNOSTICS_QOS,
-}
+# The publishers' QoS of the contract (exo4_description.ros.qos).
+_CONTRACT_QOS: Mapping[str, QoSProfile] = CONTRACT_QOS
 
 SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("output", "", "bag directory to create; empty: trial_<UTC date-time> in the "

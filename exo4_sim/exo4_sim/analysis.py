@@ -62,10 +62,8 @@ Vec = NDArray[np.float64]
 
 METADATA_TOPIC = "trial/metadata"
 _TYPES = {
-    topics.LOWER_ARM_FORCE: "geometry_msgs/msg/WrenchStamped",
-    topics.CURRENT_COMMAND: "sensor_msgs/msg/JointState",
-    topics.HUMAN_POSITION_ESTIMATE: "geometry_msgs/msg/PointStamped",
-    topics.TRUE_HUMAN_POSITION: "geometry_msgs/msg/PointStamped",
+    **{t: topics.TYPES[t] for t in (topics.LOWER_ARM_FORCE, topics.CURRENT_COMMAND,
+                                    topics.HUMAN_POSITION_ESTIMATE, topics.TRUE_HUMAN_POSITION)},
     METADATA_TOPIC: "std_msgs/msg/String",
 }
 _PLANES = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}

@@ -65,7 +65,6 @@ __all__ = ["BringupError", "NodeSpec", "TrialOptions", "TrialResult", "SimGraph"
 # N/m: rig.yaml's (the paper's reference, Table 2) and a soft support [paper Table 2]
 DEMO_STIFFNESS = (rig_default("supports.lower_arm.k_s", 0), 312.0)
 DEMO_TURNS = 3.0
-TRIAL_DONE = "trial/done"
 
 
 class BringupError(SimError):
@@ -496,7 +495,7 @@ class SimGraph:
         self._executor.add_node(self._node)
         self._node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS,
                                        self._on_diagnostics, DIAGNOSTICS_QOS)
-        self._node.create_subscription(Bool, TRIAL_DONE, self._on_done, LATCHED_QOS)
+        self._node.create_subscription(Bool, topics.TRIAL_DONE, self._on_done, LATCHED_QOS)
 
     def _on_diagnostics(self, msg: Any) -> None:
         now = time.monotonic()

@@ -85,7 +85,7 @@ NODE_NAME = "plant"
 MODES = ("lockstep", "free_running")
 TRIALS = ("kuka", "step_q1", "step_q2", "step_q3", "step_q4", "step_all", "none")
 PERTURBATIONS = ("default", "nominal")
-TRIAL_DONE = "trial/done"
+TRIAL_DONE = topics.TRIAL_DONE
 # Topics the lockstep plant can wait for, with their types; each carries the stamp of
 # the sample it answers in its header.
 BARRIER_TYPES: Mapping[str, type] = {

@@ -34,15 +34,18 @@ events, so fewer than 3 periods is refused.
 from __future__ import annotations
 
 import copy
+from collections.abc import Mapping
+from types import MappingProxyType
 
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from .. import topics
 from ..errors import ConfigError
 
 __all__ = ["LOOP_DEPTH", "LOOP_QOS", "WRITER_DEPTH", "WRITER_QOS", "LATCHED_QOS",
            "STOP_EVENT_QOS", "DIAGNOSTICS_QOS",
-           "CLOCK_QOS", "MIN_DEADLINE_PERIODS", "with_deadline"]
+           "CLOCK_QOS", "MIN_DEADLINE_PERIODS", "with_deadline", "CONTRACT_QOS"]
 
 LOOP_DEPTH = 5
 MIN_DEADLINE_PERIODS = 3.0
@@ -78,3 +81,10 @@ def with_deadline(profile: QoSProfile, *, t_s: float, periods: float) -> QoSProf
     out = copy.copy(profile)
     out.deadline = Duration(nanoseconds=int(round(periods * t_s * 1e9)))
     return out
+
+
+_BY_NAME = {"loop": LOOP_QOS, "latched": LATCHED_QOS, "stop_event": STOP_EVENT_QOS,
+            "clock": CLOCK_QOS, "diagnostics": DIAGNOSTICS_QOS}
+# The QoS of each topic of the contract (exo4_description.topics.QOS), as a profile.
+CONTRACT_QOS: Mapping[str, QoSProfile] = MappingProxyType(
+    {topic: _BY_NAME[name] for topic, name in topics.QOS.items()})
