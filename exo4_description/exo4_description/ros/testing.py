@@ -1,13 +1,7 @@
 """Helpers for tests that touch DDS (layers 2 and 3 of CONVENTIONS.md).
 
-- Every such test gets its own ROS domain, localhost only: `ros_domain()` /
-  `allocate_domain_id()` hand out an id in 1..100 that no other exo4 test process on
-  this machine holds (an flock'ed file per id under the temp dir; the lock dies with the
-  process, so a crashed run frees its ids).  The search starts at a point derived from
-  the pid and a counter, so consecutive tests do not reuse a domain whose participants
-  may still be going away.
-- `child_env(domain_id)` is the environment for node processes: ROS_DOMAIN_ID,
-  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, unbuffered Python.
+- Every such test gets its own ROS domain, localhost only (`ros_domain()`,
+  `allocate_domain_id()`, `child_env()`: exo4_description.ros.domains, re-exported).
 - `wait_for(predicate, timeout, what)` waits for a condition (spinning an executor if
   given) and fails with "timed out after Xs waiting for <what>" - never a bare sleep.
 - `InProcessRos` is a fresh `rclpy.Context` on its own domain with an EventsExecutor;
@@ -21,9 +15,7 @@
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import itertools
-import json
 import os
 import shutil
 import signal
@@ -31,7 +23,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Generic, TypeVar
@@ -44,6 +36,8 @@ from rclpy.qos import QoSProfile
 
 from ..errors import Exo4Error
 from ..topics import DEFAULT_NAMESPACE
+from .arguments import format_param, ros_arguments
+from .domains import DOMAIN_RANGE, allocate_domain_id, child_env, release_domain_id, ros_domain
 from .qos import LOOP_QOS
 from .spin import make_executor
 
@@ -51,70 +45,13 @@ __all__ = ["WaitTimeoutError", "DOMAIN_RANGE", "allocate_domain_id", "release_do
            "ros_domain", "child_env", "wait_for", "InProcessRos", "MessageLog",
            "NodeProcess", "format_param", "ros_arguments"]
 
-DOMAIN_RANGE = range(1, 101)
-_LOCK_DIR = Path(tempfile.gettempdir()) / "exo4-ros-domains"
-_held: dict[int, int] = {}          # domain id -> fd holding its flock
-_counter = itertools.count()
+_log_counter = itertools.count()
 
 M = TypeVar("M")
 
 
 class WaitTimeoutError(AssertionError):
     """A condition a test waited for did not come true in time."""
-
-
-def allocate_domain_id() -> int:
-    """A ROS domain id in 1..100 held by this process until `release_domain_id`."""
-    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    n = len(DOMAIN_RANGE)
-    start = (os.getpid() * 37 + next(_counter) * 11) % n
-    for i in range(n):
-        domain = DOMAIN_RANGE[(start + i) % n]
-        if domain in _held:
-            continue
-        fd = os.open(_LOCK_DIR / f"{domain}.lock", os.O_CREAT | os.O_RDWR, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            continue
-        _held[domain] = fd
-        return domain
-    raise Exo4Error(f"no free ROS domain in {DOMAIN_RANGE.start}..{DOMAIN_RANGE.stop - 1}: "
-                    f"every one is held by another exo4 test process")
-
-
-def release_domain_id(domain_id: int) -> None:
-    """Give a domain id back (a no-op for one this process does not hold)."""
-    fd = _held.pop(domain_id, None)
-    if fd is not None:
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        os.close(fd)
-
-
-@contextlib.contextmanager
-def ros_domain() -> Iterator[int]:
-    """A private ROS domain id for the duration of the block."""
-    domain = allocate_domain_id()
-    try:
-        yield domain
-    finally:
-        release_domain_id(domain)
-
-
-def child_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str, str]:
-    """The environment of a node process on `domain_id`, discovery limited to localhost."""
-    env = dict(os.environ)
-    for key in ("ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY", "ROS_DISCOVERY_SERVER",
-                "FASTRTPS_DEFAULT_PROFILES_FILE"):
-        env.pop(key, None)
-    env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["PYTHONUNBUFFERED"] = "1"
-    env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
-    if extra:
-        env.update(extra)
-    return env
 
 
 def wait_for(predicate: Callable[[], bool], timeout: float, what: str, *,
@@ -242,43 +179,6 @@ class InProcessRos:
                 release_domain_id(self.domain_id)
 
 
-def format_param(value: Any) -> str:
-    """A value as the YAML text `-p name:=value` expects (strings quoted, bools lowercase)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, float):
-        text = repr(value)
-        return text if any(c in text for c in ".en") else text + ".0"
-    if isinstance(value, int):
-        return str(value)
-    if hasattr(value, "tolist"):
-        value = value.tolist()
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(format_param(v) for v in value) + "]"
-    raise Exo4Error(f"format_param: cannot pass {value!r} on the command line")
-
-
-def ros_arguments(*, namespace: str = DEFAULT_NAMESPACE,
-                  params: Mapping[str, Any] | None = None,
-                  remaps: Mapping[str, str] | None = None,
-                  params_files: Sequence[str | Path] = (),
-                  extra: Sequence[str] = ()) -> list[str]:
-    """`--ros-args -r __ns:=<ns> [-r from:=to] [--params-file f] [-p name:=value] ...`.
-
-    Parameter files come before the -p values because rcl lets the later one win.
-    """
-    out = ["--ros-args", "-r", f"__ns:={namespace}"]
-    for src, dst in (remaps or {}).items():
-        out += ["-r", f"{src}:={dst}"]
-    for path in params_files:
-        out += ["--params-file", str(path)]
-    for name, value in (params or {}).items():
-        out += ["-p", f"{name}:={format_param(value)}"]
-    return out + list(extra)
-
-
 class NodeProcess:
     """A node as a child process: `python -m <module>` or a console script.
 
@@ -315,7 +215,7 @@ class NodeProcess:
             tempfile.mkdtemp(prefix="exo4-node-"))
         log_root.mkdir(parents=True, exist_ok=True)
         self.log_path = log_root / f"{target.rsplit('.', 1)[-1]}-{os.getpid()}-" \
-                                   f"{next(_counter)}.log"
+                                   f"{next(_log_counter)}.log"
         self._env = child_env(domain_id, env)
         self._proc: subprocess.Popen[bytes] | None = None
         self.ended_by: str | None = None   # "exit", "SIGINT", "SIGTERM" or "SIGKILL"

@@ -1,0 +1,7 @@
+"""`python -m exo4_sim.bringup` = `exo4-bringup`."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())
