@@ -23,30 +23,14 @@ Mode choices:
   added back and faded out with the time constant `mode_transfer_time`.
 
 Start and restart: `reset(q)` marks every filter for re-initialisation; at the next
-`step` each bank is put in the steady state of that tick's measured inputs (the DOB
-with d_hat = 0), so enabling the loop gives no filter transient.  After a stop the
-measured tau_L no longer holds the arm's weight (the drives were off; measured on q2:
-~3 Nm against ~23 Nm held), and a loop started from it lets the arm sink until the
-position error and the DLTC's own feedback pick the weight up again, with an overshoot.
-`reset(q, tau_hold=...)` therefore starts the load-torque input of the compensators
-(DLTC and SLTC) at tau_hold, the torque that holds the arm still (the nodes pass the
-model's gravity torque g(q)), and cross-fades it to the measured tau_L::
+`step` each bank is put in the steady state of that tick's measured inputs (the DOB with
+d_hat = 0).  `reset(q, tau_hold=...)` starts the compensators' load-torque input at
+tau_hold (the nodes pass g(q)) and cross-fades it to the measured tau_L, and fades c(z)'s
+output in, both with w_k = exp(-k t_s / mode_transfer_time)::
 
-    tau_L,used = tau_L + w_k (tau_hold - tau_L),   w_k = exp(-k t_s / mode_transfer_time)
+    tau_L,used = tau_L + w_k (tau_hold - tau_L),   tau_r,used = (1 - w_k) tau_r
 
-Once the drives carry the arm again the measurement agrees with tau_hold, so the fade
-is smooth whether the model's weight is right or not; it is gone after a few
-mode_transfer_time.
-
-The same reset fades c(z)'s output in with the same weight, tau_r,used = (1 - w_k) tau_r
-(when mode_transfer_time > 0): the arm may still be moving when the drives take it again
-(it falls for the samples the drives were off), and a stiff c(s) (rig.yaml's design for
-drive + link) would brake it at once, the link's inertial torque tripping joint_torque
-(measured in-process, step_q1 at rest, 10 samples off, m_vd 5 kg, before the roll-off:
-41.6 Nm on q2 without this fade, 34.3 Nm with it; the planner's restart fade, `Planner`,
-does the rest, test/test_faults_cores.py).
-With tau_hold the drives carry the weight from the first sample, so fading c(z) in lets
-the arm coast a little, not drop.
+Why, and what was measured: docs/current-loop-design.md.
 
 Bad input: a non-finite element of tau_L, dq, q_r or q never reaches the filters;
 the joint's last good value is used instead and `input_valid` is False for that

@@ -171,43 +171,24 @@ planner:
                                # ASSUMPTION, MEASURED (test/test_faults_cores.py)
 current_loop:
   mode: dob_dltc               # dob_dltc | sltc | none [paper Sec. 5, Fig. 11]
-  # The default design is for the arm, not the paper's (which is `paper_design` below): on
-  # this rig model at t_s = 1 ms the paper's design (c(s) designed on the drive alone,
-  # g_f = g_T/s, Sec. 4.3.2) is unstable once the drive carries its link, because the
-  # sensed tau_L holds the link's inertial torque (~40x the reflected rotor inertia on q1)
-  # and N_Dc_f's eq. (13) filter cancels it ~5/omega_c late, i.e. negative damping (README
-  # "Status", exo4_control/test/test_ctl_stability.py).  MEASURED: this design keeps the
-  # KUKA trial in travel at the paper's m_vd and k_s_la, and passes the fault-injection
-  # suite (test/test_faults_graph.py).
-  omega_c: 30.0                # rad/s DLTC filter cut-off of eq. (13): the DLTC compensates
-                               # gravity and the slow load only; its lag (~5/omega_c) must keep
-                               # it out of the position loop's crossover, where it would cancel
-                               # the link's own inertial torque too late. 20-30 keep the KUKA
-                               # trial in travel, 50 not at m_vd 0.5 kg / 620 N/m.
-                               # ASSUMPTION, MEASURED
+  # The default design is for the arm (c(s) for drive + link), not the paper's, which is
+  # unstable on this rig model at t_s = 1 ms: docs/current-loop-design.md.
+  omega_c: 30.0                # rad/s DLTC cut-off, eq. (13): gravity and the slow load only,
+                               # its lag kept out of c(s)'s crossover. ASSUMPTION, MEASURED (doc)
   omega_oc_per_omega_n: 0.2    # omega_oc = 0.2 omega_n [paper Sec. 4.3.1]
-  position_bandwidth: 130.0    # rad/s crossover of c(s) eq. (18): above the 116 rad/s the
-                               # impedance law needs at m_vd 0.5 kg, 1245 N/m
-                               # (exo4_control.min_joint_bandwidth). MEASURED
+  position_bandwidth: 130.0    # rad/s crossover of c(s), eq. (18): above what the impedance law
+                               # needs (exo4_control.min_joint_bandwidth). MEASURED (doc)
   position_phase_margin_deg: 60.0   # deg phase margin of c(s). ASSUMPTION
-  position_load_inertia: [1.38, 1.09, 0.52, 0.056]   # kg m^2 at the output, the link inertia
-                               # c(s) is designed for on top of the drive's: the largest
-                               # diagonal of M(q) over Table C4's ranges (sampled; checked by
-                               # exo4_control/test/test_ctl_position_control.py). ASSUMPTION
-  position_rolloff: 1000.0     # rad/s roll-off pole of c(s) (0 = none, eq. 18 as printed): c(s)
-                               # for drive + link is a filtered PD whose HF gain is ~1 V per
-                               # motor-encoder count on q1; the roll-off halves that step and
-                               # removes a count toggling at 500 Hz
-                               # (exo4_control.position_control). ASSUMPTION, MEASURED
+  position_load_inertia: [1.38, 1.09, 0.52, 0.056]   # kg m^2 at the output, the largest diagonal
+                               # of M(q) over Table C4's ranges (test_ctl_position_control). ASSUMPTION
+  position_rolloff: 1000.0     # rad/s roll-off pole of c(s) against encoder quantisation
+                               # (0 = none, eq. 18 as printed). ASSUMPTION, MEASURED (doc)
   mode_transfer_time: 0.05     # s: a mode or design change's step in i_r is faded out over this
                                # time constant (bumpless transfer). ASSUMPTION
-  # The paper's design (overrides of the keys above): c(s) on the drive alone.  Kept for
-  # comparison and for the drive-level tests written for it; `exo4-experiment --design
-  # paper`, `exo4-bringup --design paper`.  Unstable in the KUKA trial here (above); NOT
-  # verified by the fault-injection suite: do not run it on the rig.
+  # The paper's design (overrides of the keys above): c(s) on the drive alone, for
+  # comparison (`--design paper`); NOT verified by the fault-injection suite: not for the rig.
   paper_design:
-    omega_c: 314.16            # rad/s (50 Hz). ASSUMPTION: a decade under the 500 Hz Nyquist
-                               # rate at t_s = 1 ms
+    omega_c: 314.16            # rad/s (50 Hz). ASSUMPTION: a decade under the 500 Hz Nyquist rate
     position_bandwidth: 62.8   # rad/s (10 Hz). ASSUMPTION
     position_load_inertia: [0.0, 0.0, 0.0, 0.0]   # none, as in Sec. 4.3.2
     position_rolloff: 0.0      # none, as in eq. (18)
@@ -226,14 +207,9 @@ drivers:
                                # the conditioned +/-10 V inputs (torque_sensors). ASSUMPTION
 
 # The joint-level loop (plant sampling, drivers, current loop) at a real-time target's rate,
-# the planner staying at control.t_s: a study option of the in-process experiment runner
-# (--joint-loop); the ROS graph (Python over DDS) runs everything at control.t_s.
-# Why it exists: at t_s = 1 ms the paper's design (paper_design) is unstable on this rig
-# model (the sensed tau_L holds the link's inertial torque, ~40x the reflected rotor
-# inertia on q1, and N_Dc_f's eq. (13) filter lags ~5/omega_c behind it); a faster loop
-# was the first remedy tried. MEASURED: 0.1 ms with this fast omega_c is NOT stable with
-# the default design either: the fast DLTC cancels the link inertia c(s) is designed for
-# (README "Status", exo4_sim/test/test_joint_loop_rate.py).
+# the planner staying at control.t_s: a study option of the in-process runner (--joint-loop);
+# the ROS graph runs everything at control.t_s.  Why, and what it showed:
+# docs/current-loop-design.md.
 joint_loop:
   t_s: 1.0e-4                  # s (10 kHz). ASSUMPTION, see above; divides control.t_s
   omega_c: 1.0e+4              # rad/s DLTC cut-off at joint_loop.t_s: 0.32 of its Nyquist

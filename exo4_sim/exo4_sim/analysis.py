@@ -3,33 +3,10 @@
     exo4-analyze BAG [BAG ...] [--reference BAG] [--out DIR] [--namespace NS]
                  [--skip S] [--jitter-cutoff HZ] [--saturation-tol V] [--no-plots]
 
-Reads rosbag2 bags with rosbags alone (no ROS install needed):
-
-- `<ns>/lower_arm_support/force` (geometry_msgs/WrenchStamped): f_h_la, N.  It is in the
-  support frame; |f| does not depend on the frame, and only |f| is used;
-- `<ns>/current_command` (sensor_msgs/JointState, effort = i_r, V);
-- `<ns>/human_position_estimate` (geometry_msgs/PointStamped, x_hat_h_la in base), and
-  `<ns>/trial/human_position` (the true x_h_la, simulation only), both optional;
-- `<ns>/trial/metadata` (std_msgs/String JSON, written by trial_recorder), optional.
-
-For each bag it computes (exo4_sim.metrics defines each number): |f_h_la| RMS, mean,
-peak and jitter RMS; max |i_r_j| and the share of time any |i_r_j| sits at the 10 V
-saturation; the distance of x_hat_h_la to the reference circle (Fig. 15) and, in
-simulation, the estimation error |x_hat_h_la - x_h_la|.  With `--reference` (the paper's
-reference is the k_s_la = 1245 N/m trial) it adds |f_h_la|_dB and |f_h_la|_jitter_dB.
-
-Time axis: the messages' header stamps when they are all set and increasing, else the
-bag's receive times (the JSON says which).  Each signal is resampled linearly onto a
-uniform grid at its median sample rate before means and filters (metrics docstring).
-
-The reference circle comes from the trial metadata's `reference_circle`
-({"center": [x, y, z], "radius": r, "plane": "xz"}) when present, else a least-squares
-fit to the true x_h_la (simulation), else a fit to x_hat_h_la; the JSON says which.
-
-It prints a short table and writes table2.json, table2.txt, fig15_xz.png and
-fig16_force_current.png into a NEW folder (`--out`, refused if it exists; default
-`<first bag>_analysis`, numbered if taken).  Exit status 0, 1 on a bag or topic problem
-(a clear message on stderr), 2 on bad arguments.
+Reads the trial's topics from rosbag2 bags with rosbags alone (no ROS install needed),
+computes the Table 2 numbers per bag (exo4_sim.metrics defines each) and writes
+table2.json, table2.txt and the figures into a NEW folder.  Which topics, the time axis,
+the reference circle and the outputs: docs/analysis.md.
 """
 
 from __future__ import annotations

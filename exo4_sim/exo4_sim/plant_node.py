@@ -1,17 +1,10 @@
 """plant: the virtual rig, a ROS node around the numpy plant (exo4_sim.plant.Plant).
 
-It publishes what the rig's I/O would deliver, stamped with the plant's time
-t_k = k t_s (sample k, from 0):
-
-  hw/joint_raw          sensor_msgs/JointState  names q1..q4, position = encoder counts
-                        (float64), effort = torque-sensor V
-  hw/support_raw        sensor_msgs/JointState  names ua_x..la_z, effort = force-sensor V
-  trial/human_position  geometry_msgs/PointStamped  the true x_h_la in base (sim only)
-  /clock                rosgraph_msgs/Clock     t_k, for use_sim_time
-  trial/done            std_msgs/Bool (latched) True once the trial has ended
-
-and consumes hw/drive_command (effort = i_r V, the sample's stamp) and hw/drive_enable
-(std_msgs/Bool, latched; the amplifiers start disabled until it says True).
+It publishes what the rig's I/O would deliver, stamped with the plant's time t_k = k t_s
+(sample k, from 0): hw/joint_raw (encoder counts, torque-sensor V), hw/support_raw
+(force-sensor V), trial/human_position (the true x_h_la, sim only), /clock and
+trial/done; it consumes hw/drive_command (i_r in V) and hw/drive_enable (the amplifiers
+start disabled).  Types and meanings: exo4_description.topics.
 
 Modes (`mode`, read-only):
 

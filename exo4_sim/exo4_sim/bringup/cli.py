@@ -1,4 +1,12 @@
-"""The `exo4-bringup` command line: `run` (one trial) and `demo` (the main job)."""
+"""exo4-bringup: the simulated exo4 graph as separate processes, and the main job (`demo`).
+
+    exo4-bringup [run] [options]   one trial: plant, drive_io, support_sensing, planner,
+                                   current_loop (+ trial_recorder with --record)
+    exo4-bringup demo [options]    the main job (`make demo`): the KUKA trial at rig.yaml's
+                                   k_s_la and at 312 N/m, both bags, Table 2 summary
+
+What a run does, step by step: docs/bringup.md.
+"""
 
 from __future__ import annotations
 
