@@ -14,7 +14,7 @@ import pytest
 import yaml
 from exo4_control.params import PlannerParams, blend
 from exo4_control.planner_node import PlannerNode
-from exo4_description.params import declaration, layout, param, values_of
+from exo4_description.params import declaration, declarations, layout, param, values_of
 from exo4_description.ros.testing import InProcessRos
 from exo4_drivers.recorder_node import ParameterSnapshot
 from rclpy.parameter import Parameter
@@ -105,3 +105,34 @@ def test_the_node_declares_refuses_blends_and_the_recorder_snapshots_it(
         taken = snap.result()["nodes"][node.get_fully_qualified_name()]
         assert taken["throwaway_gain"] == 3.0
         snap.destroy()
+
+
+def parameter_table() -> str:
+    """The declared parameters of the nodes as Markdown (EXO4_PARAMETER_TABLE=<file> writes
+    it there: generated on demand, so that adding a parameter stays three edits)."""
+    from exo4_control.current_loop_node import CurrentLoopNodeParams
+    from exo4_control.params import CurrentLoopParams
+    from exo4_control.planner_node import PlannerNodeParams
+    from exo4_description.params import table
+    from exo4_drivers.drive_io_node import DriveIoSettings
+    parts = ["# Declared parameters\n", "Generated from the declarations "
+             "(exo4_description.params.table).  Defaults name their rig.yaml path.\n"]
+    for title, cls in (("planner (PlannerNodeParams)", PlannerNodeParams),
+                       ("planner core (PlannerParams)", PlannerParams),
+                       ("current_loop (CurrentLoopNodeParams)", CurrentLoopNodeParams),
+                       ("current_loop core (CurrentLoopParams)", CurrentLoopParams),
+                       ("drive_io (DriveIoSettings)", DriveIoSettings)):
+        parts.append(f"## {title}\n\n{table(cls)}\n")
+    return "\n".join(parts)
+
+
+def test_the_parameter_table_lists_every_declaration() -> None:
+    """The docs table derives from the declarations: every planner parameter is a row,
+    with its unit and rig.yaml path."""
+    import os
+    text = parameter_table()
+    target = os.environ.get("EXO4_PARAMETER_TABLE")
+    if target:
+        Path(target).write_text(text, encoding="utf-8")
+    for decl in declarations(PlannerParams):
+        assert f"| `{decl.name}` | {decl.unit} | rig.yaml `{decl.rig}` |" in text
