@@ -13,6 +13,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -270,6 +271,16 @@ class RigConfig:
     # The parsed YAML tree: where a declared parameter's default (exo4_description.params)
     # is read when the typed fields above do not hold its path.
     tree: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def control(self) -> SimpleNamespace:
+        """rig.yaml `control` as parsed (so that the path control.t_s reads `t_s`)."""
+        return SimpleNamespace(t_s=self.t_s)
+
+    @property
+    def supports(self) -> SimpleNamespace:
+        """rig.yaml `supports` as parsed (upper_arm, lower_arm), e.g. for a perturbed rig."""
+        return SimpleNamespace(upper_arm=self.upper_arm, lower_arm=self.lower_arm)
 
     def __post_init__(self) -> None:
         if not 0 < self.t_s < 0.1:
