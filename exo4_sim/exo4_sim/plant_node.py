@@ -1,17 +1,10 @@
 """plant: the virtual rig, a ROS node around the numpy plant (exo4_sim.plant.Plant).
 
-It publishes what the rig's I/O would deliver, stamped with the plant's time
-t_k = k t_s (sample k, from 0):
-
-  hw/joint_raw          sensor_msgs/JointState  names q1..q4, position = encoder counts
-                        (float64), effort = torque-sensor V
-  hw/support_raw        sensor_msgs/JointState  names ua_x..la_z, effort = force-sensor V
-  trial/human_position  geometry_msgs/PointStamped  the true x_h_la in base (sim only)
-  /clock                rosgraph_msgs/Clock     t_k, for use_sim_time
-  trial/done            std_msgs/Bool (latched) True once the trial has ended
-
-and consumes hw/drive_command (effort = i_r V, the sample's stamp) and hw/drive_enable
-(std_msgs/Bool, latched; the amplifiers start disabled until it says True).
+It publishes what the rig's I/O would deliver, stamped with the plant's time t_k = k t_s
+(sample k, from 0): hw/joint_raw (encoder counts, torque-sensor V), hw/support_raw
+(force-sensor V), trial/human_position (the true x_h_la, sim only), /clock and
+trial/done; it consumes hw/drive_command (i_r in V) and hw/drive_enable (the amplifiers
+start disabled).  Types and meanings: exo4_description.topics.
 
 Modes (`mode`, read-only):
 
@@ -56,7 +49,7 @@ from typing import Any
 import numpy as np
 from exo4_description.model import ExoModel
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
-from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
+from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, number, texts
 from exo4_description.ros.qos import CLOCK_QOS, LATCHED_QOS, LOOP_QOS, WRITER_QOS
 from exo4_description.ros.spin import run
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
@@ -85,7 +78,7 @@ NODE_NAME = "plant"
 MODES = ("lockstep", "free_running")
 TRIALS = ("kuka", "step_q1", "step_q2", "step_q3", "step_q4", "step_all", "none")
 PERTURBATIONS = ("default", "nominal")
-TRIAL_DONE = "trial/done"
+TRIAL_DONE = topics.TRIAL_DONE
 # Topics the lockstep plant can wait for, with their types; each carries the stamp of
 # the sample it answers in its header.
 BARRIER_TYPES: Mapping[str, type] = {
@@ -226,7 +219,7 @@ class PlantNodeParams:
 
 
 def _cross_rules(rig: RigConfig, values: Mapping[str, ParamValue]) -> str | None:
-    if abs(float(values["t_s"]) - rig.t_s) > 1e-15:  # type: ignore[arg-type]
+    if abs(number(values, "t_s") - rig.t_s) > 1e-15:
         return f"t_s must equal rig.yaml control.t_s = {rig.t_s} s"
     return None
 
@@ -343,7 +336,7 @@ class PlantNode(Node):
     def _check_values(self, values: Mapping[str, ParamValue]) -> str | None:
         reason = _cross_rules(self._rig, values)
         if reason is None and self._barrier_start is not None:
-            extra = set(values["barrier_topics"]) - self._barrier_start  # type: ignore[arg-type]
+            extra = set(texts(values, "barrier_topics")) - self._barrier_start
             if extra:
                 reason = (f"barrier_topics may only shrink at run time (to a subset of "
                           f"{sorted(self._barrier_start)}); not subscribed: {sorted(extra)}")
