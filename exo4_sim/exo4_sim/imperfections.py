@@ -22,16 +22,13 @@
 from __future__ import annotations
 
 import dataclasses
-import functools
-import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
-import yaml
+from exo4_description.params import check_fields, from_rig, param
 from numpy.typing import NDArray
 
-from exo4_description.config import N_JOINTS, RigConfig, default_rig_path
+from exo4_description.config import N_JOINTS, RigConfig, load_rig
 
 from .errors import SimError
 
@@ -44,46 +41,41 @@ IMPERFECTIONS = ("gear_coulomb", "backlash", "sensor_drift", "mount_compliance",
 
 @dataclass(frozen=True)
 class ImperfectionValues:
-    """rig.yaml `imperfections` (units in the field comments)."""
+    """rig.yaml `imperfections`, each declared once here (exo4_description.params)."""
 
-    gear_coulomb: Vec              # (4,) Nm at the output
-    backlash: Vec                  # (4,) rad full play at the output
-    drift_rate: float              # V/s, |d offset/dt| of every conditioner
-    mount_stiffness: float         # N/m
-    fine_encoder_factor: int
+    gear_coulomb: Vec = param(shape=N_JOINTS, unit="Nm", rig="imperfections.gear_coulomb",
+                              rule=">= 0", description="load-independent Coulomb drag at "
+                                                       "each gear output")
+    backlash_deg: Vec = param(shape=N_JOINTS, unit="deg", rig="imperfections.backlash_deg",
+                              rule=">= 0", bounds=(0.0, 10.0),
+                              description="full play of each gear at the output")
+    drift_tc: float = param(unit="1/K", rig="imperfections.drift_tc", rule=">= 0",
+                            description="conditioners' zero drift per kelvin, of full scale")
+    drift_full_scale: float = param(unit="V", rig="imperfections.drift_full_scale",
+                                    rule="> 0", description="conditioners' full scale")
+    drift_temperature_rate: float = param(unit="K/s",
+                                          rig="imperfections.drift_temperature_rate",
+                                          rule=">= 0", description="warm-up rate of the "
+                                                                   "electronics")
+    mount_stiffness: float = param(unit="N/m", rig="imperfections.mount_stiffness",
+                                   rule="> 0", description="base mount stiffness, in "
+                                                           "series with each support")
+    fine_encoder_factor: int = param(int, unit="-", rig="imperfections.fine_encoder_factor",
+                                     rule="> 0", description="encoder lines multiplier of "
+                                                             "no_quantization")
 
+    def __post_init__(self) -> None:
+        check_fields(self, SimError, "imperfections")
 
-@functools.lru_cache(maxsize=4)
-def _values(path: str) -> ImperfectionValues:
-    try:
-        with open(path, encoding="utf-8") as stream:
-            raw = (yaml.safe_load(stream) or {}).get("imperfections")
-    except (OSError, yaml.YAMLError) as exc:
-        raise SimError(f"imperfections: cannot read {path}: {exc}") from exc
-    if not isinstance(raw, dict):
-        raise SimError(f"{path}: no `imperfections` section")
-    try:
-        coulomb = np.array(raw["gear_coulomb"], dtype=np.float64)
-        backlash = np.radians(np.array(raw["backlash_deg"], dtype=np.float64))
-        values = ImperfectionValues(
-            gear_coulomb=coulomb, backlash=backlash,
-            drift_rate=float(raw["drift_tc"]) * float(raw["drift_full_scale"])
-            * float(raw["drift_temperature_rate"]),
-            mount_stiffness=float(raw["mount_stiffness"]),
-            fine_encoder_factor=int(raw["fine_encoder_factor"]))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise SimError(f"{path}: imperfections: malformed entry ({exc!r})") from exc
-    for name in ("gear_coulomb", "backlash"):
-        arr = getattr(values, name)
-        if arr.shape != (N_JOINTS,) or np.any(arr < 0) or not np.all(np.isfinite(arr)):
-            raise SimError(f"{path}: imperfections.{name}: expected {N_JOINTS} values >= 0")
-    for name in ("drift_rate", "mount_stiffness"):
-        v = getattr(values, name)
-        if not (math.isfinite(v) and v > 0):
-            raise SimError(f"{path}: imperfections.{name}: expected > 0, got {v}")
-    if values.fine_encoder_factor < 1:
-        raise SimError(f"{path}: imperfections.fine_encoder_factor: expected >= 1")
-    return values
+    @property
+    def backlash(self) -> Vec:
+        """(4,) rad full play at the outputs."""
+        return np.radians(self.backlash_deg)
+
+    @property
+    def drift_rate(self) -> float:
+        """V/s, |d offset / dt| of every conditioner: TC x full scale x dT/dt."""
+        return self.drift_tc * self.drift_full_scale * self.drift_temperature_rate
 
 
 @dataclass(frozen=True)
@@ -101,11 +93,14 @@ class Imperfections:
             raise SimError("imperfections: values needed when any is on")
 
     @classmethod
-    def from_rig_yaml(cls, on: tuple[str, ...],
-                      path: str | Path | None = None) -> Imperfections:
+    def from_rig_yaml(cls, on: tuple[str, ...], rig: RigConfig | None = None
+                      ) -> Imperfections:
         """`on` with rig.yaml's values (default: the installed rig.yaml)."""
-        p = str(Path(path).resolve() if path is not None else default_rig_path())
-        return cls(on=tuple(on), values=_values(p) if on else None)
+        if not on:
+            return cls()
+        values = from_rig(ImperfectionValues, rig if rig is not None else load_rig(),
+                          SimError, "imperfections")
+        return cls(on=tuple(on), values=values)
 
     def __contains__(self, name: object) -> bool:
         return name in self.on

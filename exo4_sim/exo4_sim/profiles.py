@@ -17,39 +17,55 @@ it), `plant_rig` is the true rig's extra (gear loss).  docs/section5.md has the 
 from __future__ import annotations
 
 import dataclasses
-import functools
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
 
-import yaml
+from exo4_description.params import check_fields, from_rig, param
 
-from exo4_description.config import RigConfig, default_rig_path
+from exo4_description.config import RigConfig, load_rig
 
 from .errors import SimError
 
 __all__ = ["PlantProfile", "PROFILES", "profile", "rated_scaling"]
 
 PROFILES = ("rig", "paper")
-_KEYS = {"support_stops", "gear_loss", "perturbation", "rated_torque_at_v_c_max",
-         "reference_same_tick"}
+_PERTURBATIONS = ("default", "nominal")
 
 
 @dataclass(frozen=True)
 class PlantProfile:
-    """One set of modelling assumptions (module docstring); the defaults are the rig's."""
+    """One set of modelling assumptions (module docstring).
 
-    name: str
-    support_stops: bool = True            # the supports' travel ends in a hard stop
-    gear_loss: bool = True                # the gearheads' torque-proportional loss
-    perturbation: str = "default"         # "default" | "nominal" (exo4_sim.perturbation)
-    rated_torque_at_v_c_max: bool = False  # 10 V = Table C4's rated torque (rated_scaling)
-    reference_same_tick: bool = False     # the current loop uses this tick's q_r
+    The declarations' defaults are the paper profile's (rig.yaml sim_profiles.paper);
+    `PlantProfile.rig()` is the rig as rig.yaml describes it (every switch at "no change").
+    """
+
+    support_stops: bool = param(bool, unit="-", rig="sim_profiles.paper.support_stops",
+                                description="the supports' travel ends in a hard stop "
+                                            "(False: pure springs, eq. 19)")
+    gear_loss: bool = param(bool, unit="-", rig="sim_profiles.paper.gear_loss",
+                            description="the gearheads' torque-proportional loss (False: "
+                                        "eqs. 10-11, viscous friction only)")
+    perturbation: str = param(str, unit="-", rig="sim_profiles.paper.perturbation",
+                              choices=_PERTURBATIONS,
+                              description="the plant's mismatch (exo4_sim.perturbation)")
+    rated_torque_at_v_c_max: bool = param(bool, unit="-",
+                                          rig="sim_profiles.paper.rated_torque_at_v_c_max",
+                                          description="10 V asks for Table C4's rated "
+                                                      "torque (rated_scaling)")
+    reference_same_tick: bool = param(bool, unit="-",
+                                      rig="sim_profiles.paper.reference_same_tick",
+                                      description="the current loop uses this tick's q_r")
+    name: str = "paper"
 
     def __post_init__(self) -> None:
-        if self.perturbation not in ("default", "nominal"):
-            raise SimError(f"sim_profiles.{self.name}.perturbation: expected default or "
-                           f"nominal, got {self.perturbation!r}")
+        check_fields(self, SimError, f"sim_profiles.{self.name}")
+
+    @classmethod
+    def rig(cls) -> PlantProfile:
+        """The rig profile: rig.yaml's plant unchanged (stops, gear loss, the documented
+        mismatch, 10 V = i_s_max, q_r one period late as in the ROS graph)."""
+        return cls(name="rig", support_stops=True, gear_loss=True, perturbation="default",
+                   rated_torque_at_v_c_max=False, reference_same_tick=False)
 
     def controller_rig(self, rig: RigConfig) -> RigConfig:
         """The rig both the controller and the plant are built from under this profile."""
@@ -78,41 +94,11 @@ def rated_scaling(rig: RigConfig) -> RigConfig:
     return dataclasses.replace(rig, drives=tuple(drives))
 
 
-def _as_bool(value: Any, where: str) -> bool:
-    if not isinstance(value, bool):
-        raise SimError(f"{where}: expected true or false, got {value!r}")
-    return value
-
-
-@functools.lru_cache(maxsize=4)
-def _load(path: str) -> dict[str, PlantProfile]:
-    try:
-        with open(path, encoding="utf-8") as stream:
-            raw = yaml.safe_load(stream)
-    except (OSError, yaml.YAMLError) as exc:
-        raise SimError(f"sim_profiles: cannot read {path}: {exc}") from exc
-    section = (raw or {}).get("sim_profiles") or {}
-    out = {"rig": PlantProfile("rig")}
-    for name, entry in section.items():
-        if name not in PROFILES or not isinstance(entry, dict):
-            raise SimError(f"{path}: sim_profiles.{name}: expected a mapping named one of "
-                           f"{PROFILES}")
-        unknown = sorted(set(entry) - _KEYS)
-        if unknown:
-            raise SimError(f"{path}: sim_profiles.{name}: unknown key(s) {unknown}")
-        kwargs: dict[str, Any] = {k: _as_bool(v, f"sim_profiles.{name}.{k}")
-                                  for k, v in entry.items() if k != "perturbation"}
-        if "perturbation" in entry:
-            kwargs["perturbation"] = str(entry["perturbation"])
-        out[name] = PlantProfile(name, **kwargs)
-    missing = sorted(set(PROFILES) - set(out))
-    if missing:
-        raise SimError(f"{path}: sim_profiles: missing {missing}")
-    return out
-
-
-def profile(name: str, path: str | Path | None = None) -> PlantProfile:
-    """The named profile of rig.yaml (default: the installed one)."""
+def profile(name: str, rig: RigConfig | None = None) -> PlantProfile:
+    """The named profile, the paper's from `rig` (default: the installed rig.yaml)."""
     if name not in PROFILES:
         raise SimError(f"profile: expected one of {PROFILES}, got {name!r}")
-    return _load(str(Path(path).resolve() if path is not None else default_rig_path()))[name]
+    if name == "rig":
+        return PlantProfile.rig()
+    return from_rig(PlantProfile, rig if rig is not None else load_rig(), SimError,
+                    "sim_profiles.paper")
