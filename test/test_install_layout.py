@@ -8,9 +8,11 @@
    trial_recorder from install/<pkg>/lib/<pkg>/, the YAML files from install/<pkg>/share)
    runs a short lockstep KUKA trial on an isolated domain and every process exits 0 on
    SIGINT - running the installed code, not this source tree.
-2. `launch/sim.launch.py` (launch / launch_ros are not installed here) compiles, and every
-   package / executable / node name and every parameter name it sets is a real one:
-   the console scripts of the packages' setup.py and the parameters the nodes declare.
+2. `launch/sim.launch.py`, run against stand-ins of launch / launch_ros (not installed
+   here), starts the nodes of exo4_description.graph.sim_layout(), and every package /
+   executable / node name, file and parameter name it sets is a real one: the console
+   scripts of the packages' setup.py and the parameters the nodes declare; exo4-bringup
+   starts the same graph for the same arguments.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from pathlib import Path
 import pytest
 from exo4_control.current_loop_node import parameter_specs as current_loop_specs
 from exo4_control.planner_node import parameter_specs as planner_specs
+from exo4_description.params import rig_default
+from exo4_description.ros.launch_stubs import launched_nodes, layout_nodes
 from exo4_drivers.drive_io_node import parameter_specs as drive_io_specs
 from exo4_drivers.recorder_node import SPECS as RECORDER_SPECS
 from exo4_drivers.support_sensing_node import parameter_specs as support_specs
@@ -34,9 +38,12 @@ from exo4_sim.bringup import (
     TrialOptions,
     installed_launcher,
     installed_share,
+    layout_arguments,
     sim_graph,
 )
 from exo4_sim.plant_node import parameter_specs as plant_specs
+
+from exo4_description import graph
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = sorted(p.parent.name for p in REPO.glob("*/package.xml"))
@@ -51,6 +58,8 @@ NODE_PARAMS = {
     "current_loop": {s.name for s in current_loop_specs()},
     "trial_recorder": {s.name for s in RECORDER_SPECS},
 }
+
+ROS_DECLARED = {"use_sim_time"}        # rclpy declares it on every node
 
 
 def console_scripts(setup_py: Path) -> set[str]:
@@ -145,53 +154,61 @@ def test_installed_graph_runs_a_short_trial_and_exits_cleanly(install: Path,
         assert "Traceback" not in child.output(), (name, child.output())
 
 
-# --- the launch file --------------------------------------------------------------------
-def _calls(tree: ast.AST, name: str) -> list[ast.Call]:
-    return [n for n in ast.walk(tree) if isinstance(n, ast.Call)
-            and (getattr(n.func, "id", None) == name or getattr(n.func, "attr", None) == name)]
-
-
-def _kw(call: ast.Call, key: str) -> ast.expr | None:
-    return next((k.value for k in call.keywords if k.arg == key), None)
+# --- the launch files ------------------------------------------------------------------
+def source_share(package: str) -> Path:
+    return REPO / package
 
 
 def test_launch_file_compiles(tmp_path: Path) -> None:
     py_compile.compile(str(LAUNCH), cfile=str(tmp_path / "sim.pyc"), doraise=True)
 
 
-def test_launch_file_names_real_packages_executables_and_parameters() -> None:
-    tree = ast.parse(LAUNCH.read_text(encoding="utf-8"))
-    assert "generate_launch_description" in {n.name for n in tree.body
-                                             if isinstance(n, ast.FunctionDef)}
+SIM_ARGS = [{}, {"mode": "free_running", "k_s_la": "312.0", "compensator": "sltc",
+                 "seed": "7", "noise": "false", "record": "true", "bag": "/tmp/kuka_312"}]
+
+
+@pytest.mark.parametrize("args", SIM_ARGS)
+def test_sim_launch_starts_the_sim_layout_with_real_names(args: dict[str, str]) -> None:
+    """sim.launch.py (run against stand-ins of launch / launch_ros) starts the nodes of
+    graph.sim_layout() with the same files and values; the executables are the packages'
+    console scripts, the files exist, every parameter is one the node declares."""
+    declared, nodes = launched_nodes(LAUNCH, args, share=source_share)
+    layout = graph.sim_layout()
+    assert [a.name for a in declared] == [a.name for a in layout.arguments]
+    assert nodes == layout_nodes(layout, args, share=source_share)
     scripts = {pkg: console_scripts(REPO / pkg / "setup.py") for pkg in PACKAGES}
-    declared_args = {ast.literal_eval(c.args[0]) for c in _calls(tree, "DeclareLaunchArgument")}
-    used_args = {ast.literal_eval(c.args[0]) for c in _calls(tree, "LaunchConfiguration")}
-    assert used_args <= declared_args, used_args - declared_args
-    nodes = _calls(tree, "Node")
-    seen = set()
-    for call in nodes:
-        package = ast.literal_eval(_kw(call, "package"))  # type: ignore[arg-type]
-        executable = ast.literal_eval(_kw(call, "executable"))  # type: ignore[arg-type]
-        name = ast.literal_eval(_kw(call, "name"))  # type: ignore[arg-type]
-        assert executable in scripts[package], f"{package} has no executable {executable}"
-        assert name == executable and name in NODE_PARAMS
-        seen.add(name)
-        params = _kw(call, "parameters")
-        assert isinstance(params, ast.List)
-        for item in params.elts:
-            if isinstance(item, ast.Dict):
-                keys = {ast.literal_eval(k) for k in item.keys if k is not None}
-                assert keys <= NODE_PARAMS[name], (name, keys - NODE_PARAMS[name])
-    assert seen == set(NODE_PARAMS)
-    # The YAML files it loads exist in the packages.
-    for call in _calls(tree, "PathJoinSubstitution"):
-        parts = call.args[0]
-        assert isinstance(parts, ast.List)
-        pkg = ast.literal_eval(parts.elts[0].args[0])  # type: ignore[attr-defined]
-        rel = [ast.literal_eval(e) for e in parts.elts[1:]]
-        assert (REPO / pkg / Path(*rel)).is_file(), (pkg, rel)
-    # The clock variable holds use_sim_time, a parameter every node has.
-    clock = next(n for n in ast.walk(tree) if isinstance(n, ast.Assign)
-                 and getattr(n.targets[0], "id", None) == "clock")
-    assert isinstance(clock.value, ast.Dict)
-    assert [ast.literal_eval(k) for k in clock.value.keys if k] == ["use_sim_time"]
+    expected = set(NODE_PARAMS) - ({"trial_recorder"} if "record" not in args else set())
+    assert {n.name for n in nodes} == expected
+    lockstep = args.get("mode", "lockstep") == "lockstep"
+    k = float(args.get("k_s_la", 0) or rig_default("supports.lower_arm.k_s", 0))
+    for node in nodes:
+        assert node.executable in scripts[node.package], node
+        assert node.name == node.executable and node.name in NODE_PARAMS
+        assert all(f.is_file() for f in node.files), node.files
+        own = NODE_PARAMS[node.name] | ROS_DECLARED
+        assert set(node.params) <= own, (node.name, set(node.params) - own)
+        if node.name != "plant":
+            assert node.params["use_sim_time"] is lockstep, node
+    by_name = {n.name: n for n in nodes}
+    assert by_name["plant"].params["k_s_la"] == [k] * 3
+    assert by_name["planner"].params["k_hat_s_la"] == [k] * 3
+    assert by_name["plant"].params["noise"] is (args.get("noise", "true") == "true")
+
+
+@pytest.mark.parametrize("lockstep", [True, False])
+def test_bringup_runs_the_launch_files_graph(lockstep: bool) -> None:
+    """exo4-bringup's graph is sim.launch.py's for the same arguments: the same nodes,
+    files, and values for every parameter the launch file sets (bringup adds its own)."""
+    opts = TrialOptions(mode="lockstep" if lockstep else "free_running", k_s_la=312.0,
+                        record=True, bag=Path("/tmp/never_written"))
+    args = {k: str(v).lower() if isinstance(v, bool) else str(v)
+            for k, v in layout_arguments(opts, namespace="/exo4").items()}
+    _, launched = launched_nodes(LAUNCH, args, share=source_share)
+    bringup = {s.name: s for s in sim_graph(opts, share=source_share)}
+    assert [n.name for n in launched] == list(bringup)
+    for node in launched:
+        spec = bringup[node.name]
+        assert (spec.package, spec.executable) == (node.package, node.executable)
+        assert spec.params_files == node.files
+        assert {k: spec.params[k] for k in node.params} == node.params, node.name
+        assert set(spec.params) <= NODE_PARAMS[node.name] | ROS_DECLARED

@@ -1,56 +1,20 @@
 """The exo4 graph on the real rig: `ros2 launch exo4_drivers rig.launch.py` (ROS 2 Jazzy).
 
-drive_io with the hardware backend (`backend:=daq`, a PLACEHOLDER that refuses to start
-until a data-acquisition backend is implemented, see exo4_drivers/README.md), the
-drives disabled at start (call `ros2 service call /exo4/drive_io/enable
+The nodes of `exo4_description.graph.rig_layout()`: drive_io with the hardware backend
+(`backend:=...`, see exo4_drivers/README.md; `daq` is a PLACEHOLDER that refuses to
+start), the drives disabled at start (call `ros2 service call /exo4/drive_io/enable
 std_srvs/srv/Trigger` once the operator is ready), a 10 ms stale-sample trip;
 support_sensing; the controllers planner and current_loop; and trial_recorder when
 record:=true.  Free-running on the wall clock (no /clock on the rig).  `launch` and
-`launch_ros` are not in this repository's PyPI wheels, so the file is only compiled by
-the tests here.
+`launch_ros` are not in this repository's PyPI wheels; exo4_drivers/test/test_rig_launch.py
+runs this file against stand-ins and checks the nodes and parameters it starts.
 
     ros2 launch exo4_drivers rig.launch.py namespace:=/exo4 record:=true bag:=/data/run1
 """
 
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
-from launch_ros.actions import Node
-from launch_ros.substitutions import FindPackageShare
+from exo4_description.graph import rig_layout
+from exo4_description.launch_actions import launch_description
 
 
-def generate_launch_description() -> LaunchDescription:
-    namespace = LaunchConfiguration("namespace")
-    drivers_yaml = PathJoinSubstitution([FindPackageShare("exo4_drivers"), "config",
-                                         "drivers.yaml"])
-    control_yaml = PathJoinSubstitution([FindPackageShare("exo4_control"), "config",
-                                         "control.yaml"])
-    args = [
-        DeclareLaunchArgument("namespace", default_value="/exo4", description="robot namespace"),
-        DeclareLaunchArgument("backend", default_value="daq",
-                              description="drive_io backend: daq (rig I/O, placeholder) | topic"),
-        DeclareLaunchArgument("record", default_value="false",
-                              description="start trial_recorder"),
-        DeclareLaunchArgument("bag", default_value="", description="bag directory to create"),
-    ]
-    rig_drive = {
-        "backend": LaunchConfiguration("backend"),
-        "auto_enable": False,        # the operator enables the drives (~/enable)
-        "sample_timeout": 0.01,      # s: 10 periods without a raw sample -> sensor_stale
-        "command_timeout": 0.05,     # s: free-running, a sample waits at most 50 ms
-    }
-    return LaunchDescription(args + [
-        Node(package="exo4_drivers", executable="drive_io", name="drive_io",
-             namespace=namespace, output="screen", parameters=[drivers_yaml, rig_drive]),
-        Node(package="exo4_drivers", executable="support_sensing", name="support_sensing",
-             namespace=namespace, output="screen", parameters=[drivers_yaml]),
-        Node(package="exo4_control", executable="planner", name="planner",
-             namespace=namespace, output="screen", parameters=[control_yaml]),
-        Node(package="exo4_control", executable="current_loop", name="current_loop",
-             namespace=namespace, output="screen", parameters=[control_yaml]),
-        Node(package="exo4_drivers", executable="trial_recorder", name="trial_recorder",
-             namespace=namespace, output="screen", condition=IfCondition(
-                 LaunchConfiguration("record")),
-             parameters=[drivers_yaml, {"output": LaunchConfiguration("bag")}]),
-    ])
+def generate_launch_description():
+    return launch_description(rig_layout())

@@ -18,6 +18,7 @@ from .spec import (
     default_launcher,
     installed_launcher,
     installed_share,
+    layout_arguments,
     package_share,
     sim_graph,
 )
@@ -25,5 +26,5 @@ from .trial import TrialResult, run_trial
 
 __all__ = ["BringupError", "ChildProcess", "DEMO_STIFFNESS", "DEMO_TURNS", "Launcher",
            "NodeSpec", "SimGraph", "TrialOptions", "TrialResult", "build_parser",
-           "default_launcher", "installed_launcher", "installed_share", "main",
+           "default_launcher", "installed_launcher", "installed_share", "layout_arguments", "main",
            "package_share", "run_trial", "sim_graph"]

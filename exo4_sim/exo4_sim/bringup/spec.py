@@ -12,13 +12,13 @@ import math
 import shlex
 import sys
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from exo4_description.params import rig_default, rig_field
 
-from exo4_description import topics
+from exo4_description import graph, topics
 from exo4_description.config import CurrentLoopDefaults, load_rig
 
 from ..errors import SimError
@@ -26,7 +26,7 @@ from ..plant_node import DEFAULT_BARRIER
 
 __all__ = ["BringupError", "DEMO_STIFFNESS", "DEMO_TURNS", "Launcher", "NodeSpec",
            "TrialOptions", "console_script", "default_launcher", "installed_launcher",
-           "installed_share", "package_share", "sim_graph"]
+           "installed_share", "layout_arguments", "package_share", "sim_graph"]
 
 # N/m: rig.yaml's (the paper's reference, Table 2) and a soft support [paper Table 2]
 DEMO_STIFFNESS = (rig_default("supports.lower_arm.k_s", 0), 312.0)
@@ -184,77 +184,63 @@ class TrialOptions:
                 "perturbation": self.perturbation}
 
 
-_LOOP_IN_PLANNER = (topics.JOINT_STATES, topics.UPPER_ARM_FORCE, topics.LOWER_ARM_FORCE,
-                    topics.DRIVE_ENABLE)
-
-
 def installed_share(install_base: Path) -> Callable[[str], Path]:
     """The share directories of a colcon install (install/<pkg>/share/<pkg>)."""
     return lambda package: Path(install_base) / package / "share" / package
 
 
+def layout_arguments(opts: TrialOptions, *, namespace: str) -> dict[str, Any]:
+    """The sim layout's launch arguments (exo4_description.graph) for a trial."""
+    return {"namespace": namespace, "mode": opts.mode, "trial": opts.trial,
+            "duration": float(opts.duration), "kuka_turns": float(opts.kuka_turns),
+            "k_s_la": float(opts.k_s_la),
+            "compensator": (load_rig().current_loop.mode if opts.compensator is None
+                            else opts.compensator),
+            "seed": int(opts.seed), "noise": bool(opts.noise), "record": bool(opts.record),
+            "bag": "" if opts.bag is None else str(opts.bag)}
+
+
 def sim_graph(opts: TrialOptions, *,
               share: Callable[[str], Path] = package_share) -> tuple[NodeSpec, ...]:
-    """The node set of one simulated trial (recorder first when recording); `share`
-    finds each package's share directory (for its config/*.yaml)."""
-    sim = (share("exo4_sim") / "config" / "sim.yaml",)
-    control = (share("exo4_control") / "config" / "control.yaml",)
-    drivers = (share("exo4_drivers") / "config" / "drivers.yaml",)
-    for f in sim + control + drivers:
-        if not f.is_file():
-            raise BringupError(f"missing parameter file {f}")
-    clock = {"use_sim_time": True} if opts.lockstep else {}
-    k3 = [float(opts.k_s_la)] * 3
-    k_hat = [float(opts.k_s_la if opts.k_hat_s_la is None else opts.k_hat_s_la)] * 3
-    plant_params: dict[str, Any] = {
-        "mode": opts.mode, "trial": opts.trial, "duration": float(opts.duration),
-        "kuka_turns": float(opts.kuka_turns), "k_s_la": k3, "seed": int(opts.seed),
-        "noise": bool(opts.noise), "perturbation": opts.perturbation,
-        "lockstep_timeout": float(opts.lockstep_timeout), "autostart": False}
-    planner_params: dict[str, Any] = {**clock, "k_hat_s_la": k_hat}
-    if opts.m_vd is not None:
-        planner_params["m_vd"] = [float(opts.m_vd)] * 3
-    loop_params: dict[str, Any] = dict(clock)
-    loop_params.update({name: list(v) if isinstance(v, tuple) else v   # ROS arrays: lists
-                        for name, v in load_rig().current_loop.design(opts.design)})
-    if opts.compensator is not None:
-        loop_params["mode"] = opts.compensator
+    """The node set of one simulated trial: exo4_description.graph.sim_layout() (what
+    sim.launch.py starts) for the trial's arguments, plus what only bringup sets (the
+    planner's own estimate k_hat_s_la and m_vd, the current-loop design, the plant's
+    perturbation and lockstep barrier, ~/start instead of autostart, the recorder's
+    metadata); `share` finds each package's share directory (for its config/*.yaml)."""
+    layout = graph.sim_layout()
+    args = layout_arguments(opts, namespace=topics.DEFAULT_NAMESPACE)
     barrier = DEFAULT_BARRIER if opts.lockstep else ()
-    nodes = []
-    if opts.record:
-        assert opts.bag is not None
-        nodes.append(NodeSpec(
-            "trial_recorder", "exo4_drivers", "trial_recorder",
-            params={**clock, "output": str(opts.bag),
-                    "trial_metadata": json.dumps(opts.metadata(), sort_keys=True)},
-            subscribes=tuple(t for t in topics.LOOP_TOPICS if t != topics.DIAGNOSTICS)))
-    nodes += [
-        NodeSpec("plant", "exo4_sim", "plant", params=plant_params, params_files=sim,
-                 subscribes=(topics.DRIVE_COMMAND, topics.DRIVE_ENABLE)
-                 + tuple(t for t in barrier if t != topics.DRIVE_COMMAND),
-                 publishes=(topics.JOINT_RAW, topics.SUPPORT_RAW, topics.TRUE_HUMAN_POSITION),
-                 first_output=topics.JOINT_RAW),
-        NodeSpec("drive_io", "exo4_drivers", "drive_io", params=dict(clock),
-                 params_files=drivers, subscribes=(topics.JOINT_RAW, topics.CURRENT_COMMAND),
-                 publishes=(topics.JOINT_STATES, topics.DRIVE_COMMAND, topics.DRIVE_ENABLE),
-                 first_output=topics.DRIVE_COMMAND),
-        NodeSpec("support_sensing", "exo4_drivers", "support_sensing", params=dict(clock),
-                 params_files=drivers, subscribes=(topics.SUPPORT_RAW,),
-                 publishes=(topics.UPPER_ARM_FORCE, topics.LOWER_ARM_FORCE),
-                 first_output=topics.LOWER_ARM_FORCE),
-        NodeSpec("planner", "exo4_control", "planner", params=planner_params,
-                 params_files=control, subscribes=_LOOP_IN_PLANNER,
-                 publishes=(topics.JOINT_REFERENCE, topics.HUMAN_POSITION_ESTIMATE),
-                 first_output=topics.JOINT_REFERENCE),
-        NodeSpec("current_loop", "exo4_control", "current_loop", params=loop_params,
-                 params_files=control,
-                 subscribes=(topics.JOINT_STATES, topics.JOINT_REFERENCE, topics.DRIVE_ENABLE),
-                 publishes=(topics.CURRENT_COMMAND,), first_output=topics.CURRENT_COMMAND),
-    ]
+    k_hat = float(opts.k_s_la if opts.k_hat_s_la is None else opts.k_hat_s_la)
+    design = {name: list(v) if isinstance(v, tuple) else v   # ROS arrays: lists
+              for name, v in load_rig().current_loop.design(opts.design)}
+    if opts.compensator is not None:
+        design["mode"] = opts.compensator
+    additions: dict[str, dict[str, Any]] = {
+        "plant": {"perturbation": opts.perturbation,
+                  "lockstep_timeout": float(opts.lockstep_timeout), "autostart": False},
+        "planner": {"k_hat_s_la": [k_hat] * 3,
+                    **({} if opts.m_vd is None else {"m_vd": [float(opts.m_vd)] * 3})},
+        "current_loop": design,
+        "trial_recorder": ({"trial_metadata": json.dumps(opts.metadata(), sort_keys=True)}
+                           if opts.record else {}),
+    }
     out = []
-    for spec in nodes:
-        extra = opts.extra.get(spec.name, {})
-        out.append(replace(spec, params={**spec.params, **extra}) if extra else spec)
+    for entry in layout.nodes:
+        if entry.when is not None and not args[entry.when]:
+            continue
+        files = tuple(share(f.package).joinpath(*f.path) for f in entry.files)
+        for f in files:
+            if not f.is_file():
+                raise BringupError(f"missing parameter file {f}")
+        subscribes = entry.subscribes
+        if entry.name == "plant":
+            subscribes += tuple(t for t in barrier if t not in subscribes)
+        params = {k: graph.resolve(v, args) for k, v in entry.params.items()}
+        out.append(NodeSpec(entry.name, entry.package, entry.executable,
+                            params={**params, **additions.get(entry.name, {}),
+                                    **opts.extra.get(entry.name, {})},
+                            params_files=files, subscribes=subscribes,
+                            publishes=entry.publishes, first_output=entry.first_output))
     unknown = set(opts.extra) - {s.name for s in out}
     if unknown:
         raise BringupError(f"parameters given for unknown node(s) {sorted(unknown)}; the "
