@@ -5,9 +5,10 @@ nodes each launch file starts."""
 from __future__ import annotations
 
 import pytest
-from exo4_description import graph
 from exo4_description.errors import ConfigError
 from exo4_description.params import rig_default
+
+from exo4_description import graph
 
 
 def test_a_layout_refuses_an_undeclared_argument() -> None:
