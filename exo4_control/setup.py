@@ -28,5 +28,9 @@ setup(
             'planner = exo4_control.planner_node:main',
             'current_loop = exo4_control.current_loop_node:main',
         ],
+        # Control laws drive_io can run in its own thread (its `controller` parameter).
+        'exo4.controllers': [
+            'current_loop = exo4_control.current_loop_plugin:make_current_loop',
+        ],
     },
 )

@@ -46,7 +46,7 @@ from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
 from exo4_description.ros.qos import LOOP_QOS, WRITER_QOS
 from exo4_description.ros.restart import RestartTriggers
 from exo4_description.ros.spin import run
-from exo4_description.ros.stamps import copy_stamp, to_nanoseconds
+from exo4_description.ros.stamps import copy_stamp, set_stamp_ns, to_nanoseconds
 from numpy.typing import NDArray
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -57,7 +57,7 @@ from exo4_description.config import N_JOINTS, RigConfig, load_rig
 
 from .current_loop import CurrentLoop
 from .drive_model import DriveModel
-from .errors import ParameterError
+from .errors import ControlInputError, ParameterError
 from .params import MODES, CurrentLoopParams
 
 __all__ = ["NODE_NAME", "SYNC_MODES", "CurrentLoopNodeParams", "CurrentLoopNode",
@@ -146,8 +146,12 @@ class CurrentLoopNodeParams:
 class CurrentLoopNode(Node):
     """The current_loop node (see the module docstring)."""
 
-    def __init__(self, *, rig: RigConfig | None = None, **node_kwargs: Any) -> None:
+    def __init__(self, *, rig: RigConfig | None = None, hosted: bool = False,
+                 **node_kwargs: Any) -> None:
+        """hosted: the law runs in drive_io's thread (`hosted_update`, exo4_control.
+        current_loop_plugin); no joint_states subscription, free-running references."""
         super().__init__(NODE_NAME, **node_kwargs)
+        self.hosted = hosted
         self._rig = rig if rig is not None else load_rig()
         t_s = self._rig.t_s
         omega_n = np.array([DriveModel.from_params(d, t_s=t_s).omega_n
@@ -158,7 +162,8 @@ class CurrentLoopNode(Node):
                                                                    omega_n=omega_n),
             on_change=self._swap_params)
         p = self._p = self._pset.value
-        self.lockstep = lockstep_from(p.sync, bool(self.get_parameter("use_sim_time").value))
+        self.lockstep = not hosted and lockstep_from(
+            p.sync, bool(self.get_parameter("use_sim_time").value))
         self.core = CurrentLoop(self._rig.drives, p.core, t_s=t_s)
         self._model = ExoModel(self._rig)      # g(q): the torque a (re)start holds
         self._names = list(self._rig.joints.name)
@@ -183,18 +188,20 @@ class CurrentLoopNode(Node):
         self._window_ticks = 0
         self._window_sat = 0
         self._last_i = np.zeros(N_JOINTS)
+        self.ref_age = [0] * 4                 # ticks whose reference was 0, 1, 2, >=3 t_s old
         # Pre-built output.
         self._cmd = JointState()
         self._cmd.name = list(self._names)
         self._cmd.effort = [0.0] * N_JOINTS
         self._pub = self.create_publisher(JointState, topics.CURRENT_COMMAND, WRITER_QOS)
-        self._restart = RestartTriggers(self, self.request_reset)
+        self._restart = RestartTriggers(self, self.request_reset, follow_enable=not hosted)
         self._inputs = {
-            topics.JOINT_STATES: self.create_subscription(
-                JointState, topics.JOINT_STATES, self._on_joint_state, LOOP_QOS),
             topics.JOINT_REFERENCE: self.create_subscription(
-                JointTrajectory, topics.JOINT_REFERENCE, self._on_reference, LOOP_QOS),
-            topics.DRIVE_ENABLE: self._restart.subscription}
+                JointTrajectory, topics.JOINT_REFERENCE, self._on_reference, LOOP_QOS)}
+        if not hosted:
+            self._inputs[topics.JOINT_STATES] = self.create_subscription(
+                JointState, topics.JOINT_STATES, self._on_joint_state, LOOP_QOS)
+            self._inputs[topics.DRIVE_ENABLE] = self._restart.subscription  # type: ignore[assignment]
         self._diag = DiagnosticsPublisher(self, self._health, period=p.diagnostics_period)
         self.get_logger().info(
             f"current_loop up: mode {p.core.mode}, "
@@ -244,10 +251,16 @@ class CurrentLoopNode(Node):
                 return
             self._answer(msg, ns, q_r)
             return
-        if self._latest_ref_ns >= self._reset_ns and self._latest_ref_ns in self._refs:
-            self._answer(msg, ns, self._refs[self._latest_ref_ns])
-        else:
-            self._answer(msg, ns, None)
+        self._answer(msg, ns, self._latest_ref(ns))
+
+    def _latest_ref(self, ns: int) -> Vec | None:
+        """Free-running: the newest reference since the last (re)start, or None."""
+        ref_ns = self._latest_ref_ns
+        if ref_ns < self._reset_ns or ref_ns not in self._refs:
+            return None
+        age = (ns - ref_ns) // self._t_s_ns
+        self.ref_age[min(max(age, 0), 3)] += 1
+        return self._refs[ref_ns]
 
     def _answer(self, msg: JointState, ns: int, q_r: Vec | None) -> None:
         """Compute and publish i_r for one joint state; q_r None = hold the reset q."""
@@ -256,10 +269,22 @@ class CurrentLoopNode(Node):
             self.bad_inputs += 1
             return
         q = np.array(msg.position, dtype=np.float64)
+        i_r = self._compute(ns, q, np.array(msg.velocity, dtype=np.float64),
+                            np.array(msg.effort, dtype=np.float64), q_r)
+        if i_r is None:
+            return
+        cmd = self._cmd
+        copy_stamp(cmd.header.stamp, msg.header.stamp)
+        cmd.effort = i_r.tolist()
+        self._pub.publish(cmd)
+
+    def _compute(self, ns: int, q: Vec, dq: Vec, tau_L: Vec, q_r: Vec | None
+                 ) -> Vec | None:
+        """i_r (4,) V of one tick (None: a (re)start with a non-finite q)."""
         if self._reset_pending:
             if not np.all(np.isfinite(q)):
                 self.bad_inputs += 1
-                return
+                return None
             self.core.reset(q, self._model.gravity_torque(q))
             np.copyto(self._q_hold, q)
             self._reset_ns = ns
@@ -268,18 +293,34 @@ class CurrentLoopNode(Node):
         if q_r is None:
             q_r = self._q_hold
             self.held_ticks += 1
-        i_r = self.core.step(np.array(msg.effort, dtype=np.float64),
-                             np.array(msg.velocity, dtype=np.float64), q_r, q)
-        cmd = self._cmd
-        copy_stamp(cmd.header.stamp, msg.header.stamp)
-        cmd.effort = i_r.tolist()
-        self._pub.publish(cmd)
+        i_r = self.core.step(tau_L, dq, q_r, q)
         self.ticks += 1
         self._window_ticks += 1
         self._last_i = i_r
         if self.core.saturated.any():
             self.saturated_ticks += 1
             self._window_sat += 1
+        return i_r
+
+    # --- hosted in drive_io's thread (exo4_control.current_loop_plugin) ----------------
+    def hosted_update(self, ns: int, q: Vec, dq: Vec, tau_L: Vec) -> Vec:
+        """i_r (4,) V for a sample drive_io has checked (finite q, dq, tau_L)."""
+        if self._prev_ns is not None and ns <= self._prev_ns:
+            raise ControlInputError(f"current_loop: sample stamp {ns} ns does not advance "
+                                 f"past {self._prev_ns} ns")
+        self._prev_ns = ns
+        i_r = self._compute(ns, q, dq, tau_L,
+                            None if self._reset_pending else self._latest_ref(ns))
+        if i_r is None:
+            raise ControlInputError("current_loop: cannot (re)start from a non-finite q")
+        return i_r
+
+    def publish_command(self, ns: int, i_r: Vec) -> None:
+        """The observers' copy of the command drive_io wrote, stamped `ns`."""
+        cmd = self._cmd
+        set_stamp_ns(cmd.header.stamp, ns)
+        cmd.effort = i_r.tolist()
+        self._pub.publish(cmd)
 
     def _on_reference(self, msg: JointTrajectory) -> None:
         if len(msg.points) != 1 or len(msg.points[0].positions) != N_JOINTS:
@@ -320,6 +361,7 @@ class CurrentLoopNode(Node):
             "ticks": self.ticks, "held_ticks": self.held_ticks, "buffered": self.buffered,
             "dropped": self.dropped, "duplicates": self.duplicates,
             "bad_inputs": self.bad_inputs, "resets": self.resets,
+            "hosted": self.hosted, "reference_age_ticks_0_1_2_3plus": list(self.ref_age),
             "saturation_duty": duty, "saturated_ticks": self.saturated_ticks,
             "i_r": self._last_i, "omega_oc": self.core.omega_oc,
             # DDS matches per topic (bringup waits for them before starting the plant).

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
+from exo4_description.controller import JointController
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue
 from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS, STOP_EVENT_QOS, WRITER_QOS
@@ -61,6 +62,7 @@ from exo4_description.config import N_JOINTS, RigConfig, load_rig
 
 from .backend import DaqBackend, HardwareBackend
 from .encoders import EncoderParams, JointEncoders
+from .loop_host import HOST_PARAMETER_SPECS, ControllerHost, HostParams, freeze_gc
 from .supervisor import (
     ALL_CHECKS,
     ChannelCheckParams,
@@ -163,6 +165,7 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
                   read_only=True),
         ParamSpec("diagnostics_period", 0.5, "period of /diagnostics [s]",
                   bounds=(0.05, 10.0), read_only=True),
+        *HOST_PARAMETER_SPECS,      # the in-thread controller (loop_host)
     )
 
 
@@ -181,6 +184,7 @@ class DriveIoParams:
     torque: TorqueCalibration
     supervisor: SupervisorParams
     torque_checks: ChannelCheckParams
+    host: HostParams
 
     @classmethod
     def from_values(cls, values: Mapping[str, ParamValue], *, rig: RigConfig) -> DriveIoParams:
@@ -209,7 +213,8 @@ class DriveIoParams:
                 dq_trip=arr("dq_trip"), tau_trip=arr("tau_trip"), v_c_max=arr("v_c_max"),
                 checks=checks, soft_wall=float(values["soft_wall"]),  # type: ignore[arg-type]
                 protective_hold_periods=int(values["protective_hold_periods"])),  # type: ignore[arg-type]
-            torque_checks=torque_checks)
+            torque_checks=torque_checks,
+            host=HostParams.from_values(values))
 
 
 def cross_rules(values: Mapping[str, ParamValue]) -> str | None:
@@ -227,7 +232,7 @@ class DriveIo(Node):
     """The drive_io node (see the module docstring)."""
 
     def __init__(self, *, rig: RigConfig | None = None, backend: HardwareBackend | None = None,
-                 **node_kwargs: object) -> None:
+                 controller: JointController | None = None, **node_kwargs: object) -> None:
         super().__init__(NODE_NAME, **node_kwargs)  # type: ignore[arg-type]
         self._rig = rig if rig is not None else load_rig()
         self._names = tuple(self._rig.joints.name)
@@ -260,8 +265,15 @@ class DriveIo(Node):
         self._js.velocity = [0.0] * N_JOINTS
         self._js.effort = [0.0] * N_JOINTS
         self._js_pub = self.create_publisher(JointState, topics.JOINT_STATES, WRITER_QOS)
-        self._cmd_sub = self.create_subscription(JointState, topics.CURRENT_COMMAND,
-                                                 self._on_command, LOOP_QOS)
+        # In-thread controller: the law is called from _on_sample, commands from other
+        # nodes are not listened to (a stray current_loop process cannot drive the arm).
+        self._host = ControllerHost(controller, p.host, log_error=self.get_logger().error) \
+            if controller is not None else ControllerHost.load(
+                p.host, context=self.context, namespace=self.get_namespace(), rig=self._rig,
+                log_error=self.get_logger().error) if p.host.controller else None
+        self.hosted_nodes = tuple(self._host.controller.nodes) if self._host else ()
+        self._cmd_sub = None if self._host else self.create_subscription(
+            JointState, topics.CURRENT_COMMAND, self._on_command, LOOP_QOS)
         self.create_subscription(Bool, topics.EMERGENCY_STOP, self._on_estop, LATCHED_QOS)
         self.create_subscription(String, topics.PROTECTIVE_STOP, self._on_protective,
                                  STOP_EVENT_QOS)
@@ -341,6 +353,9 @@ class DriveIo(Node):
             self._backend_estop = estop
             if self._sup.emergency_stop("backend", estop):
                 trip = self._sup.trip
+        if raw is None and self._host is not None:
+            self._hosted_tick(k, ns, q, dq, tau_L, trip)
+            return
         if raw is None:
             js = self._js
             set_stamp_ns(js.header.stamp, ns)
@@ -352,6 +367,31 @@ class DriveIo(Node):
             self._stopped(trip)
         elif not self._sup.enabled or k <= self._settle_until:
             self._answer_zero()
+
+    def _hosted_tick(self, k: int, ns: int, q: Vec, dq: Vec, tau_L: Vec,
+                     trip: Trip | None) -> None:
+        """Law, command checks, write; then joint_states and the law's command."""
+        host = self._host
+        assert host is not None
+        i_r = None
+        if trip is None and self._sup.enabled and k > self._settle_until:
+            i_r, fault = host.tick(k, ns, q, dq, tau_L)
+            if fault is not None and self._sup.trip_now(fault):
+                trip = self._sup.trip
+            elif i_r is not None:
+                self._apply_command(i_r, 0, ns)
+        if trip is not None:
+            self._stopped(trip)
+        elif not self._sup.enabled or k <= self._settle_until:
+            self._answer_zero()
+        js = self._js
+        set_stamp_ns(js.header.stamp, ns)
+        js.position = q.tolist()
+        js.velocity = dq.tolist()
+        js.effort = tau_L.tolist()
+        self._js_pub.publish(js)
+        if i_r is not None:
+            host.publish(ns, i_r)
 
     def _check_counts(self, counts: Vec) -> Trip | None:
         """Non-finite (always) or non-integer (encoder_invalid) encoder counts."""
@@ -388,8 +428,12 @@ class DriveIo(Node):
         if age is not None and self._k - age <= self._answered_k:
             self.late_commands += 1       # that sample has been answered already
             return
+        self._apply_command(np.array(msg.effort, dtype=np.float64), age, ns)
+
+    def _apply_command(self, i_r: Vec, age: int | None, ns: int) -> None:
+        """The command checks of i_r (4,) V answering the sample `age` back; the write."""
         was_enabled = self._sup.enabled
-        out = self._sup.on_command(np.array(msg.effort, dtype=np.float64), age)
+        out = self._sup.on_command(i_r, age)
         if out is None or age is None:
             return
         self._backend.write(out, ns)
@@ -442,6 +486,8 @@ class DriveIo(Node):
         if ok and not was:
             self._settle_until = self._k + self._p.enable_settle_periods
             self._backend.enable()
+            if self._host is not None:
+                self._host.restart()
             self.get_logger().info(f"~/enable: {reason}")
         response.success = ok
         response.message = reason
@@ -467,6 +513,8 @@ class DriveIo(Node):
     def _backstop(self) -> None:
         p = self._p
         now = time.monotonic()
+        if self._host is not None and self._first_sample_seen:
+            self._host.between_ticks()   # the young generations' GC (loop_host)
         if (p.command_timeout > 0 and self._sup.running and self._k > self._answered_k
                 and now - self._arrival > p.command_timeout):
             self._trip(Trip(WATCHDOG, now - self._arrival, "s",
@@ -522,7 +570,9 @@ class DriveIo(Node):
             "backend": self._backend.name,
             # DDS matches as this node's readers see them (a writer can see its reader
             # before the reader sees it, and best-effort samples sent in between are lost).
-            f"publishers {topics.CURRENT_COMMAND}": self._cmd_sub.get_publisher_count(),
+            **({f"publishers {topics.CURRENT_COMMAND}": self._cmd_sub.get_publisher_count()}
+               if self._cmd_sub is not None else {}),
+            **(self._host.health() if self._host is not None else {}),
             **({f"publishers {topics.JOINT_RAW}": raw} if (raw := getattr(
                 self._backend, "publisher_count", None)) is not None else {}),
         })
@@ -534,12 +584,19 @@ class DriveIo(Node):
             self._backend.close()
         except Exception as exc:  # noqa: BLE001 - shutting down: report, do not mask
             print(f"drive_io: backend close failed: {exc}", file=sys.stderr)
+        if self._host is not None:
+            self._host.close()
         super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of the `drive_io` executable."""
-    return run(lambda: DriveIo(), args, name=NODE_NAME, description=__doc__ or "",
+    def started() -> DriveIo:
+        node = DriveIo()
+        if node.hosted_nodes:
+            freeze_gc()     # start-up is over: no GC pass in a tick (loop_host docstring)
+        return node
+    return run(started, args, name=NODE_NAME, description=__doc__ or "",
                parameters=parameter_specs)
 
 

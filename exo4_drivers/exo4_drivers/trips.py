@@ -15,7 +15,8 @@ from .errors import DriversConfigError
 __all__ = ["Trip", "WATCHDOG", "NON_FINITE_COMMAND", "EMERGENCY_STOP", "PROTECTIVE_STOP",
            "NON_FINITE_SENSOR", "JOINT_RANGE", "JOINT_VELOCITY", "JOINT_TORQUE",
            "SENSOR_STALE", "SENSOR_FROZEN", "SENSOR_OUT_OF_RANGE", "ENCODER_INVALID",
-           "UPPER_ARM_FORCE", "LOWER_ARM_FORCE", "parse_protective_stop"]
+           "UPPER_ARM_FORCE", "LOWER_ARM_FORCE", "CONTROLLER_FAULT", "CONTROLLER_OVERRUN",
+           "parse_protective_stop"]
 
 WATCHDOG = "watchdog"                      # no fresh finite i_r within N periods
 NON_FINITE_COMMAND = "non_finite_command"  # NaN/inf in i_r
@@ -34,6 +35,8 @@ SENSOR_OUT_OF_RANGE = "sensor_out_of_range"  # an analog channel at/beyond its i
 ENCODER_INVALID = "encoder_invalid"        # encoder counts that are not integers
 UPPER_ARM_FORCE = "upper_arm_force"        # |f_ua| above its ISO/TS 15066 limit
 LOWER_ARM_FORCE = "lower_arm_force"        # |f_la| above its ISO/TS 15066 limit
+CONTROLLER_FAULT = "controller_fault"      # the in-thread control law raised
+CONTROLLER_OVERRUN = "controller_overrun"  # the in-thread law held the command too long
 
 
 @dataclass(frozen=True)

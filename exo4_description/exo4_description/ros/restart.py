@@ -29,12 +29,15 @@ __all__ = ["RestartTriggers"]
 class RestartTriggers:
     """hw/drive_enable False -> True and ~/reset call `request_reset` (module docstring)."""
 
-    def __init__(self, node: Node, request_reset: Callable[[], None]) -> None:
+    def __init__(self, node: Node, request_reset: Callable[[], None], *,
+                 follow_enable: bool = True) -> None:
+        """follow_enable=False: only ~/reset (a controller hosted by drive_io is told
+        of the enable directly, in order with the samples)."""
         self._node = node
         self._request_reset = request_reset
         self.enabled: bool | None = None      # the last hw/drive_enable seen (None: none)
-        self.subscription = node.create_subscription(Bool, topics.DRIVE_ENABLE,
-                                                     self._on_enable, LATCHED_QOS)
+        self.subscription = node.create_subscription(
+            Bool, topics.DRIVE_ENABLE, self._on_enable, LATCHED_QOS) if follow_enable else None
         node.create_service(Trigger, "~/reset", self._on_reset)
 
     def _on_enable(self, msg: Bool) -> None:

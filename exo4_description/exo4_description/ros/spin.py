@@ -56,6 +56,10 @@ def _executor_for(target: Node | Executor) -> tuple[Executor, Context, bool]:
     if isinstance(target, Node):
         executor = make_executor(context=target.context)
         executor.add_node(target)
+        # Nodes a node hosts in its thread (drive_io's in-thread controller: its
+        # parameters, services and diagnostics run on the same executor).
+        for hosted in getattr(target, "hosted_nodes", ()):
+            executor.add_node(hosted)
         return executor, target.context, True
     context = getattr(target, "context", None)
     if context is None:

@@ -204,8 +204,11 @@ class InProcessRos:
         return self._executor
 
     def add(self, node: Node) -> Node:
-        """Spin `node` in this test's executor; it is destroyed on exit."""
+        """Spin `node` (and the nodes it hosts, `hosted_nodes`) in this test's executor;
+        it is destroyed on exit."""
         self.executor.add_node(node)
+        for hosted in getattr(node, "hosted_nodes", ()):
+            self.executor.add_node(hosted)
         self._nodes.append(node)
         return node
 
@@ -227,6 +230,9 @@ class InProcessRos:
                  tb: TracebackType | None) -> None:
         try:
             for node in reversed(self._nodes):
+                for hosted in getattr(node, "hosted_nodes", ()):
+                    with contextlib.suppress(Exception):
+                        self.executor.remove_node(hosted)
                 with contextlib.suppress(Exception):
                     self.executor.remove_node(node)
                 node.destroy_node()

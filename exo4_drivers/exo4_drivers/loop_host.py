@@ -1,0 +1,183 @@
+"""The controller host of drive_io: the control law called in the drive loop's thread.
+
+With drive_io's `controller` parameter set (e.g. "current_loop"), drive_io loads that
+law by name (exo4_description.controller, entry-point group exo4.controllers) and runs,
+on every raw sample, in one callback: backend read, sample checks, the law
+(`ControllerHost.tick`), the command checks and the backend write; only then are
+joint_states and the law's command published for the observers.  No DDS hop lies in
+the loop; the separate-process layout (`controller` empty) stays for the lockstep
+simulation.
+
+Failures inside the shared thread (docs/safety.md, "The loop in one thread"):
+
+- an exception in the law trips `controller_fault` in the same tick (the drives are
+  disabled before the callback returns; the traceback is logged once);
+- a law call longer than one period means the drives held the previous command for
+  that many periods; held periods are counted, and more than `overrun_periods` in a
+  row (one long call or consecutive late ones) trip `controller_overrun`;
+- a law that never returns, or the process dying, leaves the drives to their own
+  timeouts (the CANopen backend's SYNC/RPDO timeout, or the analog drives' hardware
+  watchdog) and the rated hardware stop: nothing in this process can act then.
+
+GC (`freeze_gc`): after start-up the heap (numpy, pinocchio, rclpy: tens of thousands
+of objects) is frozen out of the collector and automatic collection is disabled, so
+that no collection pass lands inside a tick; the backstop timer collects the young
+generations about once a second, between ticks (`collect_young`).
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import time
+import traceback
+from collections.abc import Callable
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from exo4_description.controller import JointController, load_controller_factory
+from exo4_description.ros.params import ParamSpec, ParamValue
+from numpy.typing import NDArray
+
+from exo4_description.config import RigConfig
+
+from .trips import CONTROLLER_FAULT, CONTROLLER_OVERRUN, Trip
+
+__all__ = ["HOST_PARAMETER_SPECS", "HostParams", "ControllerHost", "freeze_gc",
+           "collect_young"]
+
+Vec = NDArray[np.float64]
+_GC_EVERY = 50            # backstop calls (50 Hz) between two young-generation collections
+
+# drive_io's parameters of the in-thread controller.
+HOST_PARAMETER_SPECS = (
+    ParamSpec("controller", "", "control law run in drive_io's own thread on every "
+              "sample, by its exo4.controllers entry-point name (current_loop: the "
+              "rig's layout); empty = none, commands come on current_command from a "
+              "separate node (the lockstep simulation's layout) [-]", read_only=True),
+    ParamSpec("overrun_periods", 3, "in-thread controller: more than this many periods "
+              "in a row with the previous command held (law calls longer than t_s) "
+              "trip controller_overrun [control periods]", bounds=(0, 1000)),
+)
+
+
+@dataclass(frozen=True)
+class HostParams:
+    """controller name ('' = none), t_s (s), overrun_periods (held periods allowed)."""
+
+    controller: str
+    t_s: float
+    overrun_periods: int
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, ParamValue]) -> HostParams:
+        return cls(controller=str(values["controller"]),
+                   t_s=float(values["t_s"]),  # type: ignore[arg-type]
+                   overrun_periods=int(values["overrun_periods"]))  # type: ignore[arg-type]
+
+
+class ControllerHost:
+    """Calls a `JointController` once per checked sample and guards it (module docstring)."""
+
+    def __init__(self, controller: JointController, params: HostParams, *,
+                 log_error: Callable[[str], None]) -> None:
+        self.controller = controller
+        self.params = params
+        self._log_error = log_error
+        self._period_ns = int(round(params.t_s * 1e9))
+        self.ticks = 0
+        self.faults = 0                # law calls that raised
+        self.overruns = 0              # law calls longer than one period
+        self.held_periods = 0          # periods the drives held the previous command
+        self._held_run = 0             # held periods in the current run of overruns
+        self.law_ns_max = 0
+        self._last_fault = ""
+        self._backstops = 0
+        self.gc_pause_max = 0.0        # s, longest young-generation collection
+
+    @classmethod
+    def load(cls, params: HostParams, *, context: object, namespace: str, rig: RigConfig,
+             log_error: Callable[[str], None]) -> ControllerHost:
+        """Load `params.controller` through its entry point and wrap it."""
+        factory = load_controller_factory(params.controller)
+        return cls(factory(context=context, namespace=namespace, rig=rig), params,
+                   log_error=log_error)
+
+    def tick(self, k: int, stamp_ns: int, q: Vec, dq: Vec, tau_L: Vec
+             ) -> tuple[Vec | None, Trip | None]:
+        """(i_r, None) to check and write, or (None, trip) to stop the drives now."""
+        t0 = time.perf_counter_ns()
+        try:
+            i_r = self.controller.update(stamp_ns, q, dq, tau_L)
+        except Exception as exc:  # noqa: BLE001 - any failure of the law is a trip
+            self.faults += 1
+            text = f"{type(exc).__name__}: {exc}"
+            if text != self._last_fault:
+                self._last_fault = text
+                self._log_error(f"controller {self.controller.name} raised at sample {k}:\n"
+                                f"{traceback.format_exc()}")
+            return None, Trip(CONTROLLER_FAULT, float(self.faults), "calls", sample=k,
+                              detail=f"{self.controller.name}: {text}"[:200])
+        dt = time.perf_counter_ns() - t0
+        self.ticks += 1
+        if dt > self.law_ns_max:
+            self.law_ns_max = dt
+        if dt > self._period_ns:
+            held = dt // self._period_ns
+            self.overruns += 1
+            self.held_periods += held
+            self._held_run += held
+            if self._held_run > self.params.overrun_periods:
+                return None, Trip(CONTROLLER_OVERRUN, float(self._held_run), "periods",
+                                  sample=k, detail=f"{self.controller.name} took "
+                                  f"{dt / 1e6:.3g} ms; more than "
+                                  f"{self.params.overrun_periods} periods held in a row")
+        else:
+            self._held_run = 0
+        return i_r, None
+
+    def restart(self) -> None:
+        """The drives were enabled: the law re-initialises at the next sample."""
+        self._held_run = 0
+        self.controller.restart()
+
+    def publish(self, stamp_ns: int, i_r: Vec) -> None:
+        self.controller.publish(stamp_ns, i_r)
+
+    def between_ticks(self) -> None:
+        """From the 50 Hz backstop timer: collect the young generations every second."""
+        self._backstops += 1
+        if self._backstops % _GC_EVERY == 0 and not gc.isenabled():
+            self.gc_pause_max = max(self.gc_pause_max, collect_young())
+
+    def health(self) -> dict[str, object]:
+        return {"controller": self.controller.name, "controller_ticks": self.ticks,
+                "controller_faults": self.faults, "controller_overruns": self.overruns,
+                "controller_held_periods": self.held_periods,
+                "controller_max_ms": self.law_ns_max / 1e6,
+                "overrun_periods": self.params.overrun_periods,
+                "gc_pause_max_ms": 1e3 * self.gc_pause_max}
+
+    def close(self) -> None:
+        self.controller.close()
+
+
+def freeze_gc() -> int:
+    """Collect, freeze the surviving heap and disable automatic GC; objects frozen."""
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    return gc.get_freeze_count()
+
+
+def collect_young() -> float:
+    """Collect generations 0 and 1 (between ticks); the pause in s."""
+    t0 = time.perf_counter()
+    gc.collect(1)
+    return time.perf_counter() - t0
+
+
+def periods(ns: float, t_s: float) -> float:
+    """ns as a number of periods t_s (for messages)."""
+    return ns / (t_s * 1e9) if t_s > 0 else math.inf
