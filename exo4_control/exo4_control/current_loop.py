@@ -59,6 +59,9 @@ filters the applied torque (strictly proper, see `dob`).  The `dltc`, `dob` and
 and Q_o G_T^-1 of all joints as one `FilterBank` (DF2T, pre-allocated state, in-place
 updates) fed by one matrix product of the measurements, and the DOB's ZOH Q_o as a
 second, strictly proper bank.  The only allocation per tick is the returned copy.
+After the restart tick, `step` runs all of that as one compiled call
+(exo4_control.kernels, numba) unless built with kernel=False; the numpy code is the
+reference it is tested against.
 """
 
 from __future__ import annotations
@@ -76,6 +79,7 @@ from .dob import DisturbanceObserver
 from .drive_model import DriveModel
 from .errors import ControlInputError, ParameterError
 from .filterbank import FilterBank
+from .kernels import COMPILED, MODE_IDS, current_loop_tick
 from .params import MODES, CurrentLoopParams
 from .position_control import LeadDesign, PositionController
 from .transfer_function import TransferFunction
@@ -90,7 +94,9 @@ class CurrentLoop:
     """DOB-based DLTC current loop of eq. (25) for n drives (n = 4 on the rig)."""
 
     def __init__(self, drives: Sequence[DriveParams], params: CurrentLoopParams, *,
-                 t_s: float):
+                 t_s: float, kernel: bool | None = None):
+        """kernel: run ticks as one compiled call (default: when numba is installed);
+        False = the numpy reference path."""
         if not isinstance(params, CurrentLoopParams):
             raise ParameterError(f"expected CurrentLoopParams, got {type(params).__name__}")
         if len(drives) == 0:
@@ -138,6 +144,7 @@ class CurrentLoop:
         self._hold_w = 0.0                        # its weight in the cross-fade
         self._hold_mask = np.zeros(n, dtype=bool)
         self._hold_step = np.zeros(n)
+        self._kernel = COMPILED if kernel is None else bool(kernel and COMPILED)
         self._build(params)
 
     # -- construction ---------------------------------------------------------------
@@ -165,6 +172,8 @@ class CurrentLoop:
         self._inv_k_n = np.array([1.0 / m.k_n for m in self.models])
         T = params.mode_transfer_time
         self._bump_decay = 0.0 if T == 0 else math.exp(-self._t_s / T)
+        b, q = self._bank, self._q_o_bank
+        self._kernel_arrays = (b._b0, b._b1, b._a1, b._z, q._b1, q._a1, q._z)
 
     # -- properties -------------------------------------------------------------------
     @property
@@ -297,6 +306,19 @@ class CurrentLoop:
         raw[1] = self._vector(dq, "dq")
         raw[2] = self._vector(q_r, "q_r")
         raw[3] = self._vector(q, "q")
+        if self._kernel and not self._needs_init:
+            b0, b1, a1, z, qb1, qa1, qz = self._kernel_arrays
+            self._hold_w, bad = current_loop_tick(
+                raw, good, fin, self._valid, self._S, self._x, self._y, self._tau_hold_m,
+                self._hold_mask, self._hold_w, self._bump_decay, b0, b1, a1, z, qb1, qa1, qz,
+                self._d_hat, self._i_cmd, self._i_out, self._tau_app, self._bump,
+                self._saturated, self._hk, self._inv_hk, self._v_max, MODE_IDS[self._mode],
+                self._transfer_pending)
+            if bad:
+                self._needs_init = True
+            self._transfer_pending = False
+            self._has_output = True
+            return self._i_out.copy()
         np.isfinite(raw, out=fin)
         np.copyto(good, raw, where=fin)
         np.all(fin, axis=0, out=self._valid)

@@ -110,6 +110,16 @@ class PlannerOutput:
                                         f"got {value.shape}")
             value.setflags(write=False)
 
+    @classmethod
+    def _of_tick(cls, **fields: object) -> PlannerOutput:
+        """Built by `Planner.step` from arrays of known shapes: the fields are frozen but
+        not re-checked (the per-tick checks cost ~10 % of the planner's tick)."""
+        out = object.__new__(cls)
+        out.__dict__.update(fields)
+        for name in _SHAPES:
+            fields[name].setflags(write=False)  # type: ignore[attr-defined]
+        return out
+
 
 class Planner:
     """Impedance + null-space reference planner (Fig. 4), one `step` per tick."""
@@ -330,7 +340,7 @@ class Planner:
         self._q_r[:] = q_list
         self._dq_r[:] = dq_list
 
-        out = PlannerOutput(
+        out = PlannerOutput._of_tick(
             q_r=q_new, dq_r=dq_new, ddq_r=ddq_r, ddq_task=ddq_task, ddq_null=ddq_null,
             x_hat_h_la=x_hat, dx_hat_h_la=v, ddx_hat_h_la=a, x_la=kin.x_la, x_d_la=x_d, e_la=e,
             de_la=de, xdd_r_la=xdd_r, f_h_la=f_h, tau_xi=tau_xi, sigma_min=sigma_min,

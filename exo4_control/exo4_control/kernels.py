@@ -1,0 +1,135 @@
+"""Compiled kernels of the 1 kHz path (numba), with the numpy code as their reference.
+
+`current_loop_tick` is one `CurrentLoop.step` after the restart tick: the input
+checks, the measurement product, the restart cross-fade, the DF2T bank of N_Dc_f, c
+and Q_o G_T^-1, the DOB (eq. 15), the law of the mode (eq. 25 / SLTC / none), the
+bumpless transfer, the saturation, the non-finite guard and the strictly proper Q_o
+update - the same operations in the same order as the numpy path, element by element.
+One call replaces about forty numpy calls (measured: bench/compute_per_tick.py,
+docs/realtime_loop.md).  The arithmetic is IEEE-identical, and the measurement
+product calls the same BLAS gemv as numpy's matmul, so both paths give bit-identical
+results (exo4_control/test/test_ctl_kernels.py).
+
+numba is pinned in requirements.txt; without it (`COMPILED` False) the cores run the
+numpy path.  Kernels are compiled on first use and cached next to this file.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["COMPILED", "MODE_IDS", "current_loop_tick"]
+
+MODE_IDS = {"dob_dltc": 0, "sltc": 1, "none": 2}
+
+try:
+    from numba import njit
+    COMPILED = True
+except ImportError:  # pragma: no cover - numba is pinned; the numpy path still works
+    COMPILED = False
+
+    def njit(*args, **kwargs):  # type: ignore[no-untyped-def]
+        def wrap(fn):  # type: ignore[no-untyped-def]
+            return fn
+        return wrap
+
+
+@njit(cache=True)
+def _advance(b1, a1, z, x, y):  # type: ignore[no-untyped-def]
+    """DF2T state update of every channel (exo4_control.filterbank._advance)."""
+    n, m = z.shape
+    for j in range(n):
+        xj = x[j]
+        yj = y[j]
+        for i in range(m - 1):
+            z[j, i] = (b1[j, i] * xj - a1[j, i] * yj) + z[j, i + 1]
+        z[j, m - 1] = b1[j, m - 1] * xj - a1[j, m - 1] * yj
+
+
+@njit(cache=True)
+def current_loop_tick(raw, good, fin, valid, S, x, y, hold_m, hold_mask, hold_w,  # type: ignore[no-untyped-def]
+                      bump_decay, b0, b1, a1, z, qb1, qa1, qz, d_hat, i_cmd, i_out,
+                      tau_app, bump, sat, hk, inv_hk, v_max, mode, transfer_pending):
+    """One current-loop tick in place (module docstring); (new hold_w, non-finite out)."""
+    rows, n = raw.shape
+    for r in range(rows):
+        for j in range(n):
+            v = raw[r, j]
+            f = math.isfinite(v)
+            fin[r, j] = f
+            if f:
+                good[r, j] = v
+    for j in range(n):
+        ok = True
+        for r in range(rows):
+            ok = ok and fin[r, j]
+        valid[j] = ok
+    np.dot(S, good.ravel(), x)          # the BLAS gemv numpy's matmul uses
+    w = hold_w
+    if w > 0.0:
+        for j in range(n):
+            if hold_mask[j]:
+                x[j] = x[j] + (hold_m[j] - x[j]) * w
+        hold_w = 0.0 if w < 1e-9 else w * bump_decay
+    for j in range(x.shape[0]):
+        y[j] = b0[j] * x[j] + z[j, 0]
+    _advance(b1, a1, z, x, y)
+    if w > 0.0 and bump_decay > 0.0:
+        for j in range(n):
+            y[n + j] *= 1.0 - w
+    bad = False
+    for j in range(n):
+        tau_Lm = x[j]
+        i_dltc = y[j]
+        tau_r = y[n + j]
+        d = y[2 * n + j] - qz[j, 0]                      # eq. (15)
+        d_hat[j] = d
+        if mode == 0:
+            i = (tau_r - d) * hk[j] + i_dltc
+        elif mode == 1:
+            i = (tau_r + tau_Lm) * hk[j]
+        else:
+            i = tau_r * hk[j]
+        i_cmd[j] = i
+        if transfer_pending:
+            bump[j] = i_out[j] - i
+        if bump_decay > 0.0:
+            i += bump[j]
+            i_cmd[j] = i
+            bump[j] *= bump_decay
+        else:
+            bump[j] = 0.0
+        vmax = v_max[j]
+        o = i if (i != i or i < vmax) else vmax           # np.minimum (NaN propagates)
+        o = o if (o != o or o > -vmax) else -vmax          # np.maximum
+        sat[j] = o != i
+        if not math.isfinite(o):
+            o = 0.0
+            sat[j] = False
+            valid[j] = False
+            bad = True
+        i_out[j] = o
+        tau_app[j] = (o - i_dltc) * inv_hk[j]
+    for j in range(n):
+        y0 = qz[j, 0]
+        m = qz.shape[1]
+        for i in range(m - 1):
+            qz[j, i] = (qb1[j, i] * tau_app[j] - qa1[j, i] * y0) + qz[j, i + 1]
+        qz[j, m - 1] = qb1[j, m - 1] * tau_app[j] - qa1[j, m - 1] * y0
+    return hold_w, bad
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel once, before the loop starts."""
+    n, m = 1, 1
+    f = np.zeros((4, n))
+    b = np.zeros((3 * n, m))
+    q = np.zeros((n, m))
+    v = np.zeros(n)
+    current_loop_tick(f, f.copy(), np.ones((4, n), dtype=np.bool_), np.ones(n, dtype=np.bool_),
+                      np.zeros((3 * n, 4 * n)), np.zeros(3 * n), np.zeros(3 * n), v.copy(),
+                      np.zeros(n, dtype=np.bool_), 0.0, 0.0, np.zeros(3 * n), b, b.copy(),
+                      b.copy(), q, q.copy(), q.copy(), v.copy(), v.copy(), v.copy(), v.copy(),
+                      v.copy(), np.zeros(n, dtype=np.bool_), v + 1, v + 1, v + 1, 0, False)
