@@ -119,6 +119,11 @@ _CURRENT_LOOP = "exo4_control.current_loop_node"
 _PLANNER = "exo4_control.planner_node"
 _SUPPORT = "exo4_drivers.support_sensing_node"
 _PLANT = "exo4_sim.plant_node"
+_RECORDER = "exo4_drivers.recorder_node"
+_HOSTED = (("controller", "current_loop"),)      # drive_io runs the current loop itself
+_HOSTED_CHAIN = (("plant", topics.JOINT_RAW, PUBLISH), ("drive_io", topics.JOINT_RAW, RECEIVE),
+                 ("drive_io", topics.DRIVE_COMMAND, PUBLISH),
+                 ("plant", topics.DRIVE_COMMAND, RECEIVE))
 
 
 def _exo4_chain(dio: str, cl: str) -> tuple[tuple[str, str, int], ...]:
@@ -160,6 +165,19 @@ CONFIGS: dict[str, LoopConfig] = {
         (("plant", topics.JOINT_RAW, PUBLISH), ("composed", topics.JOINT_RAW, RECEIVE),
          ("composed", topics.DRIVE_COMMAND, PUBLISH), ("plant", topics.DRIVE_COMMAND, RECEIVE)),
         requires=(_DRIVE_IO, _CURRENT_LOOP), spacing_of=("composed", topics.JOINT_STATES)),
+    "hosted": LoopConfig(
+        "hosted", "drive_io running the current loop in its own thread (controller:="
+        "current_loop, the rig's layout): read, law, write in one callback",
+        (Proc("drive_io", _DRIVE_IO, params=_HOSTED),), _HOSTED_CHAIN,
+        requires=(_DRIVE_IO, _CURRENT_LOOP), spacing_of=("drive_io", topics.JOINT_STATES)),
+    "rig": LoopConfig(
+        "rig", "hosted + support_sensing + planner + trial_recorder: the rig's whole graph "
+        "(bench/soak.py)",
+        (Proc("drive_io", _DRIVE_IO, params=_HOSTED), Proc("support_sensing", _SUPPORT),
+         Proc("planner", _PLANNER), Proc("recorder", _RECORDER)),
+        _HOSTED_CHAIN, plant_args=("--support",),
+        requires=(_DRIVE_IO, _CURRENT_LOOP, _PLANNER, _SUPPORT, _RECORDER),
+        spacing_of=("drive_io", topics.JOINT_STATES)),
     "standin": LoopConfig(
         "standin", "drive_io + a stand-in current_loop that answers at once (no law)",
         (Proc("drive_io", _DRIVE_IO), Proc("echo_cl", _ECHO, ("--role", "current_loop"))),
@@ -199,7 +217,7 @@ CONFIGS: dict[str, LoopConfig] = {
     "udp": LoopConfig("udp", "raw Python UDP ping-pong on localhost, no ROS", (), (),
                       udp=True),
 }
-DEFAULT_CONFIGS = ("floor", "separate", "composed", "inline")
+DEFAULT_CONFIGS = ("floor", "separate", "hosted", "inline")
 VARIANTS = ("fifo", "gc", "mlock", "pin")
 
 

@@ -79,7 +79,7 @@ from .dob import DisturbanceObserver
 from .drive_model import DriveModel
 from .errors import ControlInputError, ParameterError
 from .filterbank import FilterBank
-from .kernels import COMPILED, MODE_IDS, current_loop_tick
+from .kernels import COMPILED, MODE_IDS, current_loop_tick, warm_up
 from .params import MODES, CurrentLoopParams
 from .position_control import LeadDesign, PositionController
 from .transfer_function import TransferFunction
@@ -145,6 +145,8 @@ class CurrentLoop:
         self._hold_mask = np.zeros(n, dtype=bool)
         self._hold_step = np.zeros(n)
         self._kernel = COMPILED if kernel is None else bool(kernel and COMPILED)
+        if self._kernel:
+            warm_up()        # compile (or load from the cache) now, not in the first tick
         self._build(params)
 
     # -- construction ---------------------------------------------------------------

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-__all__ = ["COMPILED", "MODE_IDS", "current_loop_tick"]
+__all__ = ["COMPILED", "MODE_IDS", "current_loop_tick", "warm_up"]
 
 MODE_IDS = {"dob_dltc": 0, "sltc": 1, "none": 2}
 
@@ -121,8 +121,16 @@ def current_loop_tick(raw, good, fin, valid, S, x, y, hold_m, hold_mask, hold_w,
     return hold_w, bad
 
 
+_warm = False
+
+
 def warm_up() -> None:
-    """Compile (or load from the cache) every kernel once, before the loop starts."""
+    """Compile (or load from the cache) every kernel once, before the loop starts: the
+    argument types are those `CurrentLoop.step` passes, so no tick compiles again."""
+    global _warm
+    if _warm or not COMPILED:
+        return
+    _warm = True
     n, m = 1, 1
     f = np.zeros((4, n))
     b = np.zeros((3 * n, m))

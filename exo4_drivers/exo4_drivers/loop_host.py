@@ -28,7 +28,6 @@ generations about once a second, between ticks (`collect_young`).
 from __future__ import annotations
 
 import gc
-import math
 import time
 import traceback
 from collections.abc import Callable
@@ -81,8 +80,11 @@ class ControllerHost:
     """Calls a `JointController` once per checked sample and guards it (module docstring)."""
 
     def __init__(self, controller: JointController, params: HostParams, *,
-                 log_error: Callable[[str], None]) -> None:
+                 log_error: Callable[[str], None],
+                 clock_ns: Callable[[], int] = time.perf_counter_ns) -> None:
+        """clock_ns: the clock law calls are timed with (tests pass a scripted one)."""
         self.controller = controller
+        self._clock = clock_ns
         self.params = params
         self._log_error = log_error
         self._period_ns = int(round(params.t_s * 1e9))
@@ -107,7 +109,7 @@ class ControllerHost:
     def tick(self, k: int, stamp_ns: int, q: Vec, dq: Vec, tau_L: Vec
              ) -> tuple[Vec | None, Trip | None]:
         """(i_r, None) to check and write, or (None, trip) to stop the drives now."""
-        t0 = time.perf_counter_ns()
+        t0 = self._clock()
         try:
             i_r = self.controller.update(stamp_ns, q, dq, tau_L)
         except Exception as exc:  # noqa: BLE001 - any failure of the law is a trip
@@ -119,7 +121,7 @@ class ControllerHost:
                                 f"{traceback.format_exc()}")
             return None, Trip(CONTROLLER_FAULT, float(self.faults), "calls", sample=k,
                               detail=f"{self.controller.name}: {text}"[:200])
-        dt = time.perf_counter_ns() - t0
+        dt = self._clock() - t0
         self.ticks += 1
         if dt > self.law_ns_max:
             self.law_ns_max = dt
@@ -178,6 +180,3 @@ def collect_young() -> float:
     return time.perf_counter() - t0
 
 
-def periods(ns: float, t_s: float) -> float:
-    """ns as a number of periods t_s (for messages)."""
-    return ns / (t_s * 1e9) if t_s > 0 else math.inf

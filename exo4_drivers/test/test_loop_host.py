@@ -1,0 +1,225 @@
+"""The in-thread controller host: faults and overruns trip, by name, in the same tick."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pytest
+from exo4_description.controller import JointController
+from exo4_drivers.loop_host import ControllerHost, HostParams
+from exo4_drivers.trips import CONTROLLER_FAULT, CONTROLLER_OVERRUN
+
+T_S = 1e-3
+PERIOD = 1_000_000
+Z = np.zeros(4)
+
+
+class FakeLaw:
+    """A law returning a fixed i_r; `fail` makes it raise; records its calls."""
+
+    name = "fake"
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[int, Any]] = []
+        self.fail = False
+        self.restarts = 0
+        self.published: list[tuple[int, list[float]]] = []
+        self.out = np.array([0.1, -0.2, 0.3, -0.4])
+
+    @property
+    def nodes(self) -> Sequence[Any]:
+        return ()
+
+    def update(self, stamp_ns: int, q: Any, dq: Any, tau_L: Any) -> Any:
+        self.calls.append((stamp_ns, np.array(q)))
+        if self.fail:
+            raise ZeroDivisionError("law blew up")
+        return self.out
+
+    def restart(self) -> None:
+        self.restarts += 1
+
+    def publish(self, stamp_ns: int, i_r: Any) -> None:
+        self.published.append((stamp_ns, list(i_r)))
+
+    def close(self) -> None:
+        pass
+
+
+class ScriptedClock:
+    """perf_counter_ns stand-in: each law call lasts the next of `durations` (ns)."""
+
+    def __init__(self, durations: list[int]) -> None:
+        self.t = 0
+        self.durations = list(durations)
+        self._start = True
+
+    def __call__(self) -> int:
+        if not self._start:
+            self.t += self.durations.pop(0)
+        self._start = not self._start
+        return self.t
+
+
+def host(durations: list[int] | None = None, *, overrun_periods: int = 3
+         ) -> tuple[ControllerHost, FakeLaw, list[str]]:
+    law = FakeLaw()
+    errors: list[str] = []
+    clock = ScriptedClock(durations if durations is not None else [10_000] * 100)
+    h = ControllerHost(law, HostParams("fake", T_S, overrun_periods),
+                       log_error=errors.append, clock_ns=clock)
+    return h, law, errors
+
+
+def test_fake_law_is_a_joint_controller() -> None:
+    """The protocol is what the host relies on (runtime-checkable)."""
+    assert isinstance(FakeLaw(), JointController)
+
+
+def test_a_tick_returns_the_laws_command() -> None:
+    """The host hands the checked sample to the law and returns its i_r, no trip."""
+    h, law, errors = host()
+    q = np.array([1.0, 2.0, 3.0, 4.0])
+    i_r, trip = h.tick(7, 123, q, Z, Z)
+    assert trip is None and np.array_equal(i_r, law.out)       # type: ignore[arg-type]
+    assert law.calls[0][0] == 123 and np.array_equal(law.calls[0][1], q)
+    assert h.ticks == 1 and not errors
+
+
+def test_an_exception_in_the_law_is_a_named_trip_in_the_same_tick() -> None:
+    """A raising law gives no command and a controller_fault trip naming the error."""
+    h, law, errors = host()
+    law.fail = True
+    i_r, trip = h.tick(5, 1, Z, Z, Z)
+    assert i_r is None and trip is not None
+    assert trip.name == CONTROLLER_FAULT and trip.sample == 5
+    assert "ZeroDivisionError" in trip.detail and "law blew up" in trip.detail
+    assert len(errors) == 1 and "Traceback" in errors[0]
+    h.tick(6, 2, Z, Z, Z)
+    assert len(errors) == 1, "the same fault is logged once"
+    assert h.faults == 2
+
+
+@pytest.mark.parametrize("overrun_periods", [0, 3])
+def test_one_call_longer_than_n_periods_trips_overrun(overrun_periods: int) -> None:
+    """A call that held the command for more than N periods trips controller_overrun."""
+    h, _law, _ = host([(overrun_periods + 1) * PERIOD + 1], overrun_periods=overrun_periods)
+    i_r, trip = h.tick(0, 1, Z, Z, Z)
+    assert i_r is None and trip is not None and trip.name == CONTROLLER_OVERRUN
+    assert trip.value == overrun_periods + 1 and trip.unit == "periods"
+
+
+def test_consecutive_overruns_add_up_and_an_on_time_call_resets_them() -> None:
+    """Held periods count across consecutive late calls; one call within its period
+    clears the run; N held periods in a row are tolerated, N + 1 trip."""
+    h, _law, _ = host([PERIOD + 5, PERIOD + 5, 10_000, PERIOD + 5, 2 * PERIOD + 5,
+                       PERIOD + 5], overrun_periods=3)
+    trips = [h.tick(k, k + 1, Z, Z, Z)[1] for k in range(6)]
+    assert trips[:5] == [None] * 5            # 1, 2, (reset), 1, 3 held in a row
+    assert trips[5] is not None and trips[5].name == CONTROLLER_OVERRUN
+    assert trips[5].value == 4
+    assert h.overruns == 5 and h.held_periods == 6
+
+
+def test_restart_clears_the_overrun_run_and_restarts_the_law() -> None:
+    """After a re-enable the law re-initialises and earlier held periods are forgotten."""
+    h, law, _ = host([3 * PERIOD + 5, PERIOD + 5], overrun_periods=3)
+    assert h.tick(0, 1, Z, Z, Z)[1] is None
+    h.restart()
+    assert law.restarts == 1
+    assert h.tick(1, 2, Z, Z, Z)[1] is None
+
+
+# --- drive_io hosting a law (in-process node test) ----------------------------------------
+def _drive_io_with(law: FakeLaw, ros: Any) -> Any:
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).parent))
+    import test_drive_io_node as t
+    from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS
+    from exo4_description.ros.testing import MessageLog
+    from exo4_drivers.drive_io_node import DriveIo
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Bool
+
+    from exo4_description import topics
+    h = t.Harness.__new__(t.Harness)
+    h.ros = ros
+    h.node = ros.add(DriveIo(context=ros.context, namespace=ros.namespace, controller=law,
+                             parameter_overrides=[Parameter("controller", value="fake")]))
+    p = h.probe = ros.node("probe")
+    h.raw = p.create_publisher(JointState, topics.JOINT_RAW, LOOP_QOS)
+    h.js = MessageLog(p, JointState, topics.JOINT_STATES)
+    h.dc = MessageLog(p, JointState, topics.DRIVE_COMMAND)
+    h.enable_log = MessageLog(p, Bool, topics.DRIVE_ENABLE, qos=LATCHED_QOS)
+    h.k = 0
+    ros.wait_for(lambda: h.raw.get_subscription_count() > 0
+                 and h.dc.subscription.get_publisher_count() > 0
+                 and h.js.subscription.get_publisher_count() > 0,
+                 10.0, "discovery between the probe and drive_io")
+    return h
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(60)
+def test_drive_io_writes_the_hosted_laws_command_for_each_sample_then_publishes() -> None:
+    """Each raw sample is answered by the hosted law's i_r (supervised), stamped with the
+    sample; the law saw the checked q; joint_states and the observers' copy follow; drive_io
+    does not listen to current_command."""
+    from exo4_description.ros.stamps import to_nanoseconds
+    from exo4_description.ros.testing import InProcessRos
+
+    from exo4_description import topics
+    law = FakeLaw()
+    with InProcessRos() as ros:
+        h = _drive_io_with(law, ros)
+        for _ in range(5):
+            n = len(h.dc)
+            stamp = h.sample()
+            ros.wait_for(lambda n=n: len(h.dc) > n, 5.0, "hw/drive_command")
+            assert to_nanoseconds(h.dc.last.header.stamp) == stamp
+            assert np.allclose(h.dc.last.effort, law.out)
+        assert [s for s, _ in law.calls] == [s for s, _ in law.published]
+        assert np.allclose(law.calls[-1][1], np.asarray(h.js.last.position))
+        assert len(law.calls) == 5
+        assert h.node.count_subscribers(topics.DRIVE_COMMAND) >= 1
+        assert h.node.count_publishers(topics.CURRENT_COMMAND) == 0
+        assert not [s for s in h.node.subscriptions if s.topic_name.endswith(
+            topics.CURRENT_COMMAND)]
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(60)
+def test_a_raising_hosted_law_disables_the_drives_in_that_sample() -> None:
+    """The sample whose law call raised is answered with zero, the enable line drops,
+    the trip is controller_fault; later samples are answered with zero, the law is not
+    called again until ~/enable, which restarts it."""
+    from exo4_description.ros.stamps import to_nanoseconds
+    from exo4_description.ros.testing import InProcessRos
+    from exo4_drivers.supervisor import DriveState
+    law = FakeLaw()
+    with InProcessRos() as ros:
+        h = _drive_io_with(law, ros)
+        h.sample()
+        ros.wait_for(lambda: len(h.dc) >= 1, 5.0, "the first command")
+        law.fail = True
+        n = len(h.dc)
+        stamp = h.sample()
+        ros.wait_for(lambda: len(h.dc) > n, 5.0, "the answer to the failing sample")
+        assert to_nanoseconds(h.dc.last.header.stamp) == stamp
+        assert np.all(np.asarray(h.dc.last.effort) == 0.0)
+        ros.wait_for(lambda: len(h.enable_log) > 0 and not h.enable_log.last.data, 5.0,
+                     "hw/drive_enable False")
+        sup = h.node.supervisor
+        assert sup.state is DriveState.TRIPPED and sup.trip.name == CONTROLLER_FAULT
+        calls = len(law.calls)
+        n = len(h.dc)
+        h.sample()
+        ros.wait_for(lambda: len(h.dc) > n, 5.0, "a zero answer while tripped")
+        assert np.all(np.asarray(h.dc.last.effort) == 0.0) and len(law.calls) == calls
+        law.fail = False
+        assert h.call("enable").success
+        assert law.restarts == 1
