@@ -1,0 +1,123 @@
+"""drive_io running the current loop in its own thread (controller:=current_loop, loaded
+through the exo4.controllers entry point): each raw sample is answered by the law of
+exo4_control's CurrentLoop on the very joint state drive_io publishes, the hosted node keeps
+its run-time parameters, and the drive_io executable runs the layout as a process."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from exo4_control.current_loop import CurrentLoop
+from exo4_control.params import CurrentLoopParams
+from exo4_description.controller import available_controllers
+from exo4_description.ros.qos import LOOP_QOS
+from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
+from exo4_description.ros.testing import InProcessRos, MessageLog, NodeProcess
+from exo4_drivers.drive_io_node import DriveIo
+from exo4_drivers.encoders import counts_from_q_m
+from exo4_drivers.torque_sensing import TorqueCalibration, volts_from_tau
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from exo4_description import ExoModel, topics
+from exo4_description.config import load_rig
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
+
+RIG = load_rig()
+Q0 = np.radians([60.0, 300.0, 40.0, 80.0])
+TAU = np.array([1.5, -6.0, 3.0, 0.25])
+T0 = 1_000_000_000
+
+
+def _raw(k: int) -> JointState:
+    q = Q0 + 0.002 * np.sin(0.05 * k + np.arange(4))
+    m = JointState()
+    m.name = list(RIG.joints.name)
+    set_stamp_ns(m.header.stamp, T0 + k * 1_000_000)
+    m.position = counts_from_q_m(q - RIG.q_0, RIG.joints.counts_per_rad).tolist()
+    m.effort = volts_from_tau(TAU + 0.1 * np.cos(0.07 * k), TorqueCalibration.from_rig(RIG)).tolist()
+    return m
+
+
+def test_the_current_loop_is_registered_as_a_controller() -> None:
+    """exo4_control advertises its law under the entry-point group drive_io loads from."""
+    assert "current_loop" in available_controllers()
+
+
+def test_each_sample_is_answered_by_the_current_loop_in_drive_ios_thread() -> None:
+    """hw/drive_command k = CurrentLoop.step on joint_states k (bit for bit; q_r held at
+    the start pose, no planner), stamped k, for 60 samples, through a mode change on the
+    hosted current_loop node at sample 30; current_command carries the same command."""
+    with InProcessRos() as ros:
+        dio = ros.add(DriveIo(context=ros.context, namespace=ros.namespace,
+                              parameter_overrides=[Parameter("controller",
+                                                             value="current_loop")]))
+        (cl_node,) = dio.hosted_nodes
+        p = ros.node("probe")
+        raw = p.create_publisher(JointState, topics.JOINT_RAW, LOOP_QOS)
+        js = MessageLog(p, JointState, topics.JOINT_STATES)
+        dc = MessageLog(p, JointState, topics.DRIVE_COMMAND)
+        cc = MessageLog(p, JointState, topics.CURRENT_COMMAND)
+        ros.wait_for(lambda: raw.get_subscription_count() > 0 and
+                     all(log.subscription.get_publisher_count() > 0 for log in (js, dc, cc)),
+                     10.0, "discovery of drive_io and its hosted current_loop")
+        core = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s,
+                           kernel=False)
+        model = ExoModel(RIG)
+        q_hold = None
+        for k in range(60):
+            if k == 30:
+                result = cl_node.set_parameters([Parameter("mode", value="none")])
+                assert result[0].successful, result[0].reason
+                core.set_mode("none")
+            n = len(dc)
+            raw.publish(_raw(k))
+            ros.wait_for(lambda n=n: len(dc) > n and len(js) > n and len(cc) > n, 5.0,
+                         f"the answer to sample {k}")
+            state = js.last
+            assert to_nanoseconds(dc.last.header.stamp) == T0 + k * 1_000_000
+            assert to_nanoseconds(state.header.stamp) == T0 + k * 1_000_000
+            q = np.asarray(state.position)
+            if q_hold is None:
+                q_hold = q.copy()
+                core.reset(q, model.gravity_torque(q))
+            expected = core.step(np.asarray(state.effort), np.asarray(state.velocity),
+                                 q_hold, q)
+            np.testing.assert_array_equal(np.asarray(dc.last.effort), expected,
+                                          err_msg=f"sample {k}")
+            np.testing.assert_array_equal(np.asarray(cc.last.effort), expected)
+        assert cl_node.core.mode == "none"
+        assert dio._host is not None and dio._host.ticks == 60
+
+
+def test_drive_io_executable_hosts_the_current_loop(tmp_path: Path) -> None:
+    """The drive_io process with controller:=current_loop answers raw samples with
+    non-zero commands and serves the hosted current_loop's parameters."""
+    from rcl_interfaces.srv import GetParameters
+    with InProcessRos() as ros:
+        p = ros.node("probe")
+        raw = p.create_publisher(JointState, topics.JOINT_RAW, LOOP_QOS)
+        dc = MessageLog(p, JointState, topics.DRIVE_COMMAND)
+        with NodeProcess("drive_io", domain_id=ros.domain_id, log_dir=tmp_path,
+                         params={"controller": "current_loop"}):
+            ros.wait_for(lambda: raw.get_subscription_count() > 0
+                         and dc.subscription.get_publisher_count() > 0, 60.0,
+                         "the drive_io process")
+            for k in range(20):
+                n = len(dc)
+                raw.publish(_raw(k))
+                ros.wait_for(lambda n=n: len(dc) > n, 10.0, f"the answer to sample {k}")
+            assert np.any(np.asarray(dc.last.effort) != 0.0)
+            client = p.create_client(GetParameters, "current_loop/get_parameters")
+            ros.wait_for(client.service_is_ready, 20.0, "current_loop/get_parameters")
+            future = client.call_async(GetParameters.Request(names=["mode"]))
+            ros.wait_for(future.done, 10.0, "the hosted current_loop's parameters")
+            assert future.result().values[0].string_value == "dob_dltc"
+
+
+if __name__ == "__main__":
+    sys.exit(pytest.main([__file__, "-q"]))
