@@ -39,7 +39,8 @@ def _raw(k: int) -> JointState:
     m.name = list(RIG.joints.name)
     set_stamp_ns(m.header.stamp, T0 + k * 1_000_000)
     m.position = counts_from_q_m(q - RIG.q_0, RIG.joints.counts_per_rad).tolist()
-    m.effort = volts_from_tau(TAU + 0.1 * np.cos(0.07 * k), TorqueCalibration.from_rig(RIG)).tolist()
+    cal = TorqueCalibration.from_rig(RIG)
+    m.effort = volts_from_tau(TAU + 0.1 * np.cos(0.07 * k), cal).tolist()
     return m
 
 

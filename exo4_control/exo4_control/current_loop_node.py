@@ -197,11 +197,11 @@ class CurrentLoopNode(Node):
         self._restart = RestartTriggers(self, self.request_reset, follow_enable=not hosted)
         self._inputs = {
             topics.JOINT_REFERENCE: self.create_subscription(
-                JointTrajectory, topics.JOINT_REFERENCE, self._on_reference, LOOP_QOS)}
+                JointTrajectory, topics.JOINT_REFERENCE, self._on_reference, LOOP_QOS),
+            topics.DRIVE_ENABLE: self._restart.subscription}
         if not hosted:
             self._inputs[topics.JOINT_STATES] = self.create_subscription(
                 JointState, topics.JOINT_STATES, self._on_joint_state, LOOP_QOS)
-            self._inputs[topics.DRIVE_ENABLE] = self._restart.subscription  # type: ignore[assignment]
         self._diag = DiagnosticsPublisher(self, self._health, period=p.diagnostics_period)
         self.get_logger().info(
             f"current_loop up: mode {p.core.mode}, "

@@ -30,7 +30,7 @@ try:
 except ImportError:  # pragma: no cover - numba is pinned; the numpy path still works
     COMPILED = False
 
-    def njit(*args, **kwargs):  # type: ignore[no-untyped-def]
+    def njit(*args, **kwargs):  # type: ignore[no-untyped-def,no-redef]
         def wrap(fn):  # type: ignore[no-untyped-def]
             return fn
         return wrap

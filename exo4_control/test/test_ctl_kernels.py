@@ -33,11 +33,12 @@ def _inputs(n: int, seed: int) -> list[tuple[np.ndarray, ...]]:
     out = []
     for k in range(n):
         t = k * RIG.t_s
-        q = q0 + 0.1 * np.sin(2 * np.pi * 0.5 * t + np.arange(4)) + 1e-4 * rng.standard_normal(4)
-        dq = 0.1 * np.pi * np.cos(2 * np.pi * 0.5 * t + np.arange(4)) + 0.01 * rng.standard_normal(4)
+        phase = 2 * np.pi * 0.5 * t + np.arange(4)
+        q = q0 + 0.1 * np.sin(phase) + 1e-4 * rng.standard_normal(4)
+        dq = 0.1 * np.pi * np.cos(phase) + 0.01 * rng.standard_normal(4)
         q_r = q0 + (0.05 if k > n // 3 else 0.0)
         tau = MODEL.gravity_torque(q) + 0.2 * rng.standard_normal(4)
-        out.append((tau, dq, np.full(4, q_r) if np.ndim(q_r) == 0 else q_r, q))
+        out.append((tau, dq, q_r, q))
     return out
 
 

@@ -9,10 +9,11 @@ interface lives here because both sides depend on exo4_description and on nothin
 each other (CONVENTIONS.md: dependencies point one way).
 
 A factory is called once, in drive_io's process, as
-``factory(context=..., namespace=..., rig=...)`` and returns the controller.  The controller may own ROS nodes (its parameters,
-diagnostics and services stay a node of its own); it lists them in `nodes`, and the
-host spins them on its executor, in the loop thread, so a parameter change and a tick
-never run at the same time.  Design and measurements: docs/realtime_loop.md.
+``factory(context=..., namespace=..., rig=...)`` and returns the controller.  The
+controller may own ROS nodes (its parameters, diagnostics and services stay a node of
+its own); it lists them in `nodes`, and the host spins them on its executor, in the
+loop thread, so a parameter change and a tick never run at the same time.  Design and
+measurements: docs/realtime_loop.md.
 """
 
 from __future__ import annotations

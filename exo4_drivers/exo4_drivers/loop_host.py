@@ -30,8 +30,7 @@ from __future__ import annotations
 import gc
 import time
 import traceback
-from collections.abc import Callable
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np

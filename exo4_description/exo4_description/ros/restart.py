@@ -31,18 +31,20 @@ class RestartTriggers:
 
     def __init__(self, node: Node, request_reset: Callable[[], None], *,
                  follow_enable: bool = True) -> None:
-        """follow_enable=False: only ~/reset (a controller hosted by drive_io is told
-        of the enable directly, in order with the samples)."""
+        """follow_enable=False: hw/drive_enable is followed (`enabled`) but does not
+        restart; only ~/reset does (a controller hosted by drive_io is told of the
+        enable directly, in order with the samples)."""
         self._node = node
         self._request_reset = request_reset
+        self._follow = follow_enable
         self.enabled: bool | None = None      # the last hw/drive_enable seen (None: none)
-        self.subscription = node.create_subscription(
-            Bool, topics.DRIVE_ENABLE, self._on_enable, LATCHED_QOS) if follow_enable else None
+        self.subscription = node.create_subscription(Bool, topics.DRIVE_ENABLE,
+                                                     self._on_enable, LATCHED_QOS)
         node.create_service(Trigger, "~/reset", self._on_reset)
 
     def _on_enable(self, msg: Bool) -> None:
         on = bool(msg.data)
-        if on and self.enabled is False:
+        if on and self.enabled is False and self._follow:
             self._node.get_logger().info(
                 "drives re-enabled: re-initialising from the measured state")
             self._request_reset()
