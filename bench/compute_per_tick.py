@@ -6,8 +6,13 @@ Times, per call with time.perf_counter_ns:
 
   planner            exo4_control.Planner.step (eq. 24, pinocchio kinematics inside)
   current_loop:MODE  exo4_control.CurrentLoop.step for dob_dltc, sltc and none (eq. 25)
-  tick               planner + current loop (dob_dltc) of one tick, timed as one call:
-                     the figure the target (<= 100 us at p99) is about
+  tick               planner + current loop (dob_dltc) of one tick, timed as one call
+  tick:numpy         the same with the current loop's numpy reference path (kernel=False)
+  drive_io           drive_io's per-sample cores as its 1 kHz callback runs them: count
+                     and torque-channel checks, encoders, tau_L, the sample checks, the
+                     command checks (ChannelMonitor, JointEncoders, Supervisor)
+  rig_tick           drive_io + current loop + planner of one tick, one call: the
+                     figure the target (<= 100 us at p99) is about
   kinematics         ExoModel.kinematics alone (the planner's pinocchio share)
   drivers            the drivers' cores of one tick (encoders, torque and force sensing,
                      supervisor sample checks and command: exo4_sim.experiments'
@@ -168,10 +173,40 @@ def _items(sig: dict[str, np.ndarray]) -> dict[str, Callable[[int], Any]]:
         tick_loop.step(tau[k], dq[k], q_ref[0], q[k])   # reference of the previous tick
         q_ref[0] = tick_planner.step(q[k], dq[k], fua[k], fla[k]).q_r
 
+    np_planner = Planner(model, PlannerParams.from_rig(rig), t_s=rig.t_s)
+    np_planner.reset(q[0], dq[0])
+    np_loop = CurrentLoop(rig.drives, CurrentLoopParams.from_rig(rig), t_s=rig.t_s,
+                          kernel=False)
+    np_loop.reset(q[0])
+    np_ref = [np.array(q[0])]
+
+    def tick_numpy(i: int) -> None:
+        k = i % m
+        np_loop.step(tau[k], dq[k], np_ref[0], q[k])
+        np_ref[0] = np_planner.step(q[k], dq[k], fua[k], fla[k]).q_r
+
+    dio = _drive_io_sample(rig, sig)
+    dio_alone = _drive_io_sample(rig, sig)
+    ir = list(sig["i_r"])
+    rig_planner = Planner(model, PlannerParams.from_rig(rig), t_s=rig.t_s)
+    rig_planner.reset(q[0], dq[0])
+    rig_loop = CurrentLoop(rig.drives, CurrentLoopParams.from_rig(rig), t_s=rig.t_s)
+    rig_loop.reset(q[0])
+    rig_ref = [np.array(q[0])]
+
+    def rig_tick(i: int) -> None:
+        k = i % m
+        qk, dqk, tk = dio.sample(i)
+        dio.command(rig_loop.step(tk, dqk, rig_ref[0], qk))
+        rig_ref[0] = rig_planner.step(q[k], dq[k], fua[k], fla[k]).q_r
+
     items: dict[str, Callable[[int], Any]] = {
         "empty": lambda i: None,
         "planner": lambda i: planner.step(q[i % m], dq[i % m], fua[i % m], fla[i % m]),
         "tick": tick,
+        "tick:numpy": tick_numpy,
+        "drive_io": lambda i: dio_alone.command((dio_alone.sample(i), ir[i % m])[1]),
+        "rig_tick": rig_tick,
         "kinematics": lambda i: model.kinematics(q[i % m], dq[i % m]),
     }
     def loop_item(lp: CurrentLoop) -> Callable[[int], Any]:
@@ -184,6 +219,46 @@ def _items(sig: dict[str, np.ndarray]) -> dict[str, Callable[[int], Any]]:
     except ImportError as exc:
         print(f"compute_per_tick: drivers/plant items skipped ({exc})", file=sys.stderr)
     return items
+
+
+class _DriveIoSample:
+    """drive_io's per-sample cores in the order of DriveIo._on_sample / _apply_command."""
+
+    def __init__(self, rig: Any, sig: dict[str, np.ndarray]) -> None:
+        from exo4_drivers.drive_io_node import DriveIoParams, parameter_specs
+        from exo4_drivers.encoders import JointEncoders, counts_from_q_m
+        from exo4_drivers.supervisor import ChannelMonitor, Supervisor
+        from exo4_drivers.torque_sensing import tau_from_volts, volts_from_tau
+        values = {s.name: s.default for s in parameter_specs(rig)}
+        self.p = p = DriveIoParams.from_values(values, rig=rig)
+        self.encoders = JointEncoders(p.encoders)
+        self.monitor = ChannelMonitor(p.torque_checks)
+        self.sup = Supervisor(p.supervisor, enabled=True)
+        self.tau_from_volts = tau_from_volts
+        cal = p.torque
+        self.counts = [counts_from_q_m(np.asarray(qq) - rig.q_0, rig.joints.counts_per_rad)
+                       for qq in sig["q"]]
+        self.volts = [volts_from_tau(np.asarray(t), cal) for t in sig["tau_L"]]
+        self.t_s = rig.t_s
+
+    def sample(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        m = len(self.counts)
+        counts, volts = self.counts[i % m], self.volts[i % m]
+        finite = np.isfinite(counts)        # drive_io._check_counts
+        if not finite.all() or (counts != np.floor(counts)).any():
+            raise RuntimeError("compute_per_tick: replayed counts must be valid")
+        cause = self.monitor.update(volts)
+        q, dq = self.encoders.update(counts, self.t_s)
+        tau_L = self.tau_from_volts(volts, self.p.torque)
+        self.sup.on_sample(i, q, dq, tau_L, raw_cause=cause)
+        return q, dq, tau_L
+
+    def command(self, i_r: np.ndarray) -> None:
+        self.sup.on_command(i_r, 0)
+
+
+def _drive_io_sample(rig: Any, sig: dict[str, np.ndarray]) -> _DriveIoSample:
+    return _DriveIoSample(rig, sig)
 
 
 def _sim_items(sig: dict[str, np.ndarray]) -> dict[str, Callable[[int], Any]]:
@@ -258,7 +333,8 @@ def main(argv: list[str] | None = None) -> int:
                          "cpu": distribution(cpu)}
     figures["tick (gc enabled)"] = {"wall": distribution(gc_on[0] / 1e3),
                                     "cpu": distribution(gc_on[1] / 1e3)}
-    tick_wall, tick_cpu = figures["tick"]["wall"]["p99_us"], figures["tick"]["cpu"]["p99_us"]
+    tick_wall = figures["rig_tick"]["wall"]["p99_us"]
+    tick_cpu = figures["rig_tick"]["cpu"]["p99_us"]
     profiles = profile_items(items, tuple(n for n in ("planner", "current_loop:dob_dltc")
                                           if n in items), min(per_rep, 2000)) \
         if args.profile else {}
@@ -288,7 +364,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"profile of {name} (own us per step, cProfile inflates them):")
         for r in prof[:8]:
             print(f"  {r['own_us_per_step']:7.1f}  x{r['calls_per_step']:<5.3g} {r['function']}")
-    print(f"target planner + current loop <= {TARGET_TICK_P99_US:g} us at p99: wall "
+    print(f"target drive_io + current loop + planner (rig_tick) <= {TARGET_TICK_P99_US:g} us "
+          f"at p99: wall "
           f"{'met' if result['target']['met_wall'] else 'MISSED'} ({tick_wall:.1f} us), cpu "
           f"{'met' if result['target']['met_cpu'] else 'MISSED'} ({tick_cpu:.1f} us)")
     print(f"written: {run_dir / 'summary.json'}")

@@ -19,24 +19,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from exo4_description.compiled import COMPILED, njit
 
 __all__ = ["COMPILED", "MODE_IDS", "current_loop_tick", "warm_up"]
 
 MODE_IDS = {"dob_dltc": 0, "sltc": 1, "none": 2}
 
-try:
-    from numba import njit
-    COMPILED = True
-except ImportError:  # pragma: no cover - numba is pinned; the numpy path still works
-    COMPILED = False
 
-    def njit(*args, **kwargs):  # type: ignore[no-untyped-def,no-redef]
-        def wrap(fn):  # type: ignore[no-untyped-def]
-            return fn
-        return wrap
-
-
-@njit(cache=True)
+@njit
 def _advance(b1, a1, z, x, y):  # type: ignore[no-untyped-def]
     """DF2T state update of every channel (exo4_control.filterbank._advance)."""
     n, m = z.shape
@@ -48,7 +38,7 @@ def _advance(b1, a1, z, x, y):  # type: ignore[no-untyped-def]
         z[j, m - 1] = b1[j, m - 1] * xj - a1[j, m - 1] * yj
 
 
-@njit(cache=True)
+@njit
 def current_loop_tick(raw, good, fin, valid, S, x, y, hold_m, hold_mask, hold_w,  # type: ignore[no-untyped-def]
                       bump_decay, b0, b1, a1, z, qb1, qa1, qz, d_hat, i_cmd, i_out,
                       tau_app, bump, sat, hk, inv_hk, v_max, mode, transfer_pending):

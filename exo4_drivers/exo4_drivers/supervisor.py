@@ -61,6 +61,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from exo4_description.config import N_JOINTS, RigConfig
 
+from . import kernels
 from .errors import DriversConfigError
 from .trips import (
     EMERGENCY_STOP,
@@ -273,8 +274,14 @@ class ChannelMonitor:
     does not change the frozen-run state (it is not a reading).
     """
 
-    def __init__(self, params: ChannelCheckParams) -> None:
+    def __init__(self, params: ChannelCheckParams, *, compiled: bool | None = None) -> None:
+        """compiled: run `update` as one compiled call (default: when numba is
+        installed); False = the numpy reference path."""
         n = len(params.names)
+        self._compiled = kernels.COMPILED if compiled is None else bool(
+            compiled and kernels.COMPILED)
+        if self._compiled:
+            kernels.warm_up()
         self._params = params
         self._n = n
         self._last = np.zeros(n)
@@ -303,6 +310,17 @@ class ChannelMonitor:
 
     def update(self, v: Vec) -> Trip | None:
         p = self._params
+        if self._compiled:
+            self._k, code, j = kernels.channel_update(
+                v, self._last, self._same, self._armed, self._changed_k, self._k,
+                p.analog_range, p.frozen_samples)
+            if code == kernels.OK:
+                return None
+            if code == kernels.NON_FINITE:
+                return Trip(NON_FINITE_SENSOR, float(v[j]), p.unit, j, detail=p.names[j])
+            if code == kernels.RAILED:
+                return self._railed(v, j)
+            return self._frozen(v, j)
         finite = np.isfinite(v)
         if not finite.all():
             j = _first(~finite)
@@ -317,21 +335,27 @@ class ChannelMonitor:
         np.copyto(self._last, v)
         railed = np.abs(v) >= p.analog_range
         if railed.any():
-            j = _first(railed)
-            return Trip(SENSOR_OUT_OF_RANGE, float(v[j]), p.unit, j,
-                        detail=f"{p.names[j]}: at or beyond the +/-{p.analog_range:g} "
-                               f"{p.unit} input range")
+            return self._railed(v, _first(railed))
         N = p.frozen_samples
         if N > 0 and k >= N:
             recent = (k - self._changed_k) < N
             others = int(recent.sum()) - recent
             frozen = self._armed & (self._same >= N) & (others > 0)
             if frozen.any():
-                j = _first(frozen)
-                return Trip(SENSOR_FROZEN, float(v[j]), p.unit, j,
-                            detail=f"{p.names[j]}: bit-identical for {int(self._same[j])} "
-                                   f"samples while other channels change")
+                return self._frozen(v, _first(frozen))
         return None
+
+    def _railed(self, v: Vec, j: int) -> Trip:
+        p = self._params
+        return Trip(SENSOR_OUT_OF_RANGE, float(v[j]), p.unit, j,
+                    detail=f"{p.names[j]}: at or beyond the +/-{p.analog_range:g} "
+                           f"{p.unit} input range")
+
+    def _frozen(self, v: Vec, j: int) -> Trip:
+        p = self._params
+        return Trip(SENSOR_FROZEN, float(v[j]), p.unit, j,
+                    detail=f"{p.names[j]}: bit-identical for {int(self._same[j])} "
+                           f"samples while other channels change")
 
 
 class Supervisor:
@@ -342,7 +366,15 @@ class Supervisor:
     the latest one the sample it answers is (0 = the latest; None = unknown).
     """
 
-    def __init__(self, params: SupervisorParams, *, enabled: bool = False) -> None:
+    def __init__(self, params: SupervisorParams, *, enabled: bool = False,
+                 compiled: bool | None = None) -> None:
+        """compiled: pass a sample that meets every check with one compiled call
+        (default: when numba is installed); the named checks run only otherwise."""
+        self._compiled = kernels.COMPILED if compiled is None else bool(
+            compiled and kernels.COMPILED)
+        if self._compiled:
+            kernels.warm_up()
+        self._bounds: tuple[SupervisorParams, Vec, Vec] | None = None
         self._params = params
         self._state = DriveState.WAITING if enabled else DriveState.DISABLED
         self._trip: Trip | None = None
@@ -452,7 +484,7 @@ class Supervisor:
         self._k = k
         p = self._params
         cause = raw_cause
-        if cause is None:
+        if cause is None and not self._all_clear(p, q, dq, tau_L):
             for name, check in SAMPLE_CHECKS.items():
                 if name in p.checks:
                     cause = check(p, q, dq, tau_L)
@@ -472,6 +504,17 @@ class Supervisor:
                                detail=f"no fresh command for more than {p.watchdog_periods}"))
             return self._trip
         return None
+
+    def _all_clear(self, p: SupervisorParams, q: Vec, dq: Vec, tau_L: Vec) -> bool:
+        """Compiled: True when every sample check passes (kernels.sample_all_clear);
+        False means "run the named checks" (always, on the numpy path)."""
+        if not self._compiled:
+            return False
+        b = self._bounds
+        if b is None or b[0] is not p:
+            b = self._bounds = (p, p.q_min - p.range_margin, p.q_max + p.range_margin)
+        return bool(kernels.sample_all_clear(q, dq, tau_L, b[1], b[2], p.dq_trip,
+                                             p.tau_trip))
 
     def on_command(self, i_r: Vec, age: int | None) -> Vec | None:
         """The i_r (4,) V to write for a command answering the sample `age` periods back.

@@ -1,0 +1,86 @@
+"""Compiled kernels of drive_io's per-sample checks (numba), numpy code as reference.
+
+- `channel_update`: one `ChannelMonitor.update` (non-finite, out-of-range and frozen
+  analog channels) with its state updated in place; it returns which check failed and
+  where, and the monitor builds the same Trip as its numpy path.
+- `sample_all_clear`: True when q, dq and tau_L pass every sample check of the
+  supervisor (finite, inside the range + margin, |dq| <= dq_trip, |tau_L| <= tau_trip);
+  only when it is False does `Supervisor.on_sample` run the named checks one by one, so
+  the trip and its order are the numpy path's.
+
+Tests: exo4_drivers/test/test_kernels.py (same results as the numpy path).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from exo4_description.compiled import COMPILED, njit
+
+__all__ = ["COMPILED", "OK", "NON_FINITE", "RAILED", "FROZEN", "channel_update",
+           "sample_all_clear", "warm_up"]
+
+OK, NON_FINITE, RAILED, FROZEN = 0, 1, 2, 3
+
+
+@njit
+def channel_update(v, last, same, armed, changed_k, k, analog_range, frozen_samples):  # type: ignore[no-untyped-def]
+    """(new k, code, channel) of one reading (module docstring; ChannelMonitor.update)."""
+    n = v.shape[0]
+    for j in range(n):
+        if not math.isfinite(v[j]):
+            return k, NON_FINITE, j
+    k += 1
+    if k > 0:
+        for j in range(n):
+            if v[j] != last[j]:
+                same[j] = 0
+                armed[j] = True
+                changed_k[j] = k
+            else:
+                same[j] += 1
+    for j in range(n):
+        last[j] = v[j]
+    for j in range(n):
+        if abs(v[j]) >= analog_range:
+            return k, RAILED, j
+    N = frozen_samples
+    if N > 0 and k >= N:
+        recent = 0
+        for j in range(n):
+            if k - changed_k[j] < N:
+                recent += 1
+        for j in range(n):
+            mine = 1 if k - changed_k[j] < N else 0
+            if armed[j] and same[j] >= N and recent - mine > 0:
+                return k, FROZEN, j
+    return k, OK, -1
+
+
+@njit
+def sample_all_clear(q, dq, tau_L, lo, hi, dq_trip, tau_trip):  # type: ignore[no-untyped-def]
+    """True when every sample check passes (module docstring)."""
+    for j in range(q.shape[0]):
+        if not (math.isfinite(q[j]) and math.isfinite(dq[j]) and math.isfinite(tau_L[j])):
+            return False
+        if q[j] < lo[j] or q[j] > hi[j]:
+            return False
+        if abs(dq[j]) > dq_trip[j] or abs(tau_L[j]) > tau_trip[j]:
+            return False
+    return True
+
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) both kernels before the loop starts."""
+    global _warm
+    if _warm or not COMPILED:
+        return
+    _warm = True
+    v = np.zeros(2)
+    channel_update(v, v.copy(), np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.bool_),
+                   np.zeros(2, dtype=np.int64), -1, 10.0, 20)
+    sample_all_clear(v, v, v, v - 1, v + 1, v + 1, v + 1)

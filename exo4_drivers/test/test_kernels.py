@@ -1,0 +1,81 @@
+"""drive_io's compiled per-sample checks give the numpy path's results, trip for trip."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from exo4_drivers.kernels import COMPILED
+from exo4_drivers.supervisor import (
+    ChannelCheckParams,
+    ChannelMonitor,
+    Supervisor,
+    SupervisorParams,
+)
+
+from exo4_description.config import load_rig
+
+RIG = load_rig()
+pytestmark = pytest.mark.skipif(not COMPILED, reason="numba not installed")
+
+
+def _trip_key(t: object) -> object:
+    return None if t is None else (t.name, repr(t.value), t.unit, t.index, t.detail)  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_channel_monitor_compiled_equals_numpy(seed: int) -> None:
+    """Random readings with NaN, railed values, frozen runs and all-still stretches:
+    the same trip (name, value, channel, detail) or None at every sample, and the same
+    frozen-run state afterwards."""
+    rng = np.random.default_rng(seed)
+    params = ChannelCheckParams(names=("a", "b", "c", "d"), frozen_samples=5,
+                                analog_range=9.0)
+    fast, ref = ChannelMonitor(params, compiled=True), ChannelMonitor(params, compiled=False)
+    v = rng.normal(0.0, 1.0, 4)
+    seen = set()
+    for k in range(4000):
+        r = rng.random()
+        if r < 0.5:
+            v = v.copy()
+            v[rng.integers(4)] = rng.normal(0.0, 3.0)   # some channels change, others stand
+        elif r < 0.52:
+            v = v.copy()
+            v[rng.integers(4)] = np.nan
+        elif r < 0.54:
+            v = v.copy()
+            v[rng.integers(4)] = 9.5 * rng.choice([-1, 1])
+        if 1500 <= k < 1600:
+            v = np.full(4, 0.25)                          # everything still
+        a, b = fast.update(v.copy()), ref.update(v.copy())
+        assert _trip_key(a) == _trip_key(b), f"sample {k}: {a} != {b}"
+        seen.add(None if b is None else b.name)
+        if np.isnan(v).any():
+            v = np.nan_to_num(v)
+    assert {"non_finite_sensor", "sensor_out_of_range", "sensor_frozen", None} <= seen
+    for name in ("_same", "_armed", "_changed_k", "_last", "_k"):
+        assert np.array_equal(getattr(fast, name), getattr(ref, name)), name
+
+
+def test_supervisor_sample_checks_compiled_equal_numpy() -> None:
+    """Samples inside and outside every limit (range with margin, velocity, torque,
+    non-finite), with checks switched off too: the same trip or None at every sample."""
+    rng = np.random.default_rng(7)
+    mid = 0.5 * (RIG.joints.q_min + RIG.joints.q_max)
+    half = 0.5 * (RIG.joints.q_max - RIG.joints.q_min)
+    names = set()
+    for checks in (None, ("joint_range", "joint_torque")):
+        p = SupervisorParams.from_rig(RIG, range_margin=0.01, checks=checks)
+        fast = Supervisor(p, enabled=True, compiled=True)
+        ref = Supervisor(p, enabled=True, compiled=False)
+        for k in range(3000):
+            q = mid + half * rng.uniform(-1.03, 1.03, 4)
+            dq = RIG.joints.dq_max * rng.uniform(-1.05, 1.05, 4)
+            tau = RIG.joints.tau_rated * rng.uniform(-1.05, 1.05, 4)
+            if rng.random() < 0.02:
+                dq[rng.integers(4)] = np.inf
+            a, b = fast.on_sample(k, q, dq, tau), ref.on_sample(k, q, dq, tau)
+            assert _trip_key(a) == _trip_key(b) and _trip_key(fast.cause) == _trip_key(ref.cause)
+            names.add(None if ref.cause is None else ref.cause.name)
+            for s in (fast, ref):
+                s.enable()
+    assert {None, "joint_range", "joint_velocity", "joint_torque", "non_finite_sensor"} <= names
