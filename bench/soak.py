@@ -83,15 +83,20 @@ def bag_figures(bag: Path, ns: str, period_ns: int) -> dict[str, Any]:
     diag_topic = "/diagnostics"
     stamps: dict[str, list[int]] = {t: [] for t in _STAMPED}
     last_diag: dict[str, str] = {}
+    last_cl: dict[str, str] = {}
     with AnyReader([bag]) as reader:
         conns = [c for c in reader.connections if c.topic in wanted or c.topic == diag_topic]
         for conn, _t, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
             if conn.topic == diag_topic:
                 for st in msg.status:
-                    if st.name.startswith("drive_io:") and st.hardware_id == ns:
+                    if st.hardware_id != ns:
+                        continue
+                    if st.name.startswith("drive_io:"):
                         last_diag = {kv.key: kv.value for kv in st.values}
                         last_diag["message"] = st.message
+                    elif st.name.startswith("current_loop:"):
+                        last_cl = {kv.key: kv.value for kv in st.values}
                 continue
             s = msg.header.stamp
             stamps[wanted[conn.topic]].append(s.sec * 1_000_000_000 + s.nanosec)
@@ -105,6 +110,7 @@ def bag_figures(bag: Path, ns: str, period_ns: int) -> dict[str, Any]:
                                 "expected": expected, "lost": expected - int(a.size)}
     out["lost_total"] = sum(v.get("lost", 0) for v in out["topics"].values())
     out["drive_io_diagnostics"] = last_diag
+    out["current_loop_diagnostics"] = last_cl
     return out
 
 
@@ -202,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     figures["law_held_periods"] = diag.get("controller_held_periods")
     figures["law_max_ms"] = diag.get("controller_max_ms")
     figures["drive_io_trip_count"] = diag.get("trip_count")
+    figures["reference_age_ticks_0_1_2_3plus"] = bagf.get(
+        "current_loop_diagnostics", {}).get("reference_age_ticks_0_1_2_3plus")
     misses = []
     if figures["ratio_p50"] > TARGET_RATIO:
         misses.append(f"p50 {figures['ratio_p50']:.2f}x the floor (> {TARGET_RATIO})")
@@ -254,6 +262,8 @@ def _print(f: dict[str, Any], bare: list[dict[str, Any]], floor: dict[str, Any],
           f"{f['law_held_periods']}, longest call {f['law_max_ms']} ms")
     print(f"trips              {f['trips']} (re-armed {f['rearms']}); drive_io trip_count "
           f"{f['drive_io_trip_count']}")
+    print(f"reference age      ticks whose planner reference was 0/1/2/>=3 periods old: "
+          f"{f['reference_age_ticks_0_1_2_3plus']}")
     bag = f["bag"]
     if "error" in bag:
         print(f"bag                {bag['error']}")

@@ -3,9 +3,12 @@
 drive_io with the hardware backend (`backend:=daq`, a PLACEHOLDER that refuses to start
 until a data-acquisition backend is implemented, see exo4_drivers/README.md), the
 drives disabled at start (call `ros2 service call /exo4/drive_io/enable
-std_srvs/srv/Trigger` once the operator is ready), a 10 ms stale-sample trip;
-support_sensing; the controllers planner and current_loop; and trial_recorder when
-record:=true.  Free-running on the wall clock (no /clock on the rig).  `launch` and
+std_srvs/srv/Trigger` once the operator is ready), a 10 ms stale-sample trip, and the
+current loop running inside drive_io's thread (`controller: current_loop`: read, law,
+write in one callback; the hosted node keeps the name current_loop, its parameters from
+control.yaml and its services; docs/realtime_loop.md); support_sensing; the planner;
+and trial_recorder when record:=true.  drive_io gets no `name=`: a `__node` remap would
+rename every node of its process, the hosted current_loop too.  Free-running on the wall clock (no /clock on the rig).  `launch` and
 `launch_ros` are not in this repository's PyPI wheels, so the file is only compiled by
 the tests here.
 
@@ -39,15 +42,15 @@ def generate_launch_description() -> LaunchDescription:
         "auto_enable": False,        # the operator enables the drives (~/enable)
         "sample_timeout": 0.01,      # s: 10 periods without a raw sample -> sensor_stale
         "command_timeout": 0.05,     # s: free-running, a sample waits at most 50 ms
+        "controller": "current_loop",  # the law in drive_io's thread (the rig's layout)
     }
     return LaunchDescription(args + [
-        Node(package="exo4_drivers", executable="drive_io", name="drive_io",
-             namespace=namespace, output="screen", parameters=[drivers_yaml, rig_drive]),
+        Node(package="exo4_drivers", executable="drive_io",
+             namespace=namespace, output="screen",
+             parameters=[drivers_yaml, control_yaml, rig_drive]),
         Node(package="exo4_drivers", executable="support_sensing", name="support_sensing",
              namespace=namespace, output="screen", parameters=[drivers_yaml]),
         Node(package="exo4_control", executable="planner", name="planner",
-             namespace=namespace, output="screen", parameters=[control_yaml]),
-        Node(package="exo4_control", executable="current_loop", name="current_loop",
              namespace=namespace, output="screen", parameters=[control_yaml]),
         Node(package="exo4_drivers", executable="trial_recorder", name="trial_recorder",
              namespace=namespace, output="screen", condition=IfCondition(

@@ -31,4 +31,19 @@ def test_rig_drive_overrides_are_valid_parameters() -> None:
             assert specs[key.value].check(value.value) is None
             values[key.value] = value.value
     assert values["auto_enable"] is False
+    assert values["controller"] == "current_loop"
     assert cross_rules(values) is None
+
+
+def test_rig_runs_the_current_loop_inside_drive_io() -> None:
+    """No separate current_loop process on the rig; drive_io is not renamed (a __node
+    remap would rename the hosted current_loop too) and gets control.yaml for it."""
+    tree = ast.parse(LAUNCH.read_text())
+    nodes = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
+             and getattr(n.func, "id", "") == "Node"]
+    kw = [{k.arg: k.value for k in n.keywords} for n in nodes]
+    executables = [k["executable"].value for k in kw]  # type: ignore[attr-defined]
+    assert "current_loop" not in executables and "drive_io" in executables
+    dio = kw[executables.index("drive_io")]
+    assert "name" not in dio
+    assert "control_yaml" in ast.dump(dio["parameters"])
