@@ -25,6 +25,9 @@ re-initialised) is applied.  Inputs that stop: emergency_stop (std_msgs/Bool, la
 any node), the backend's hardware e-stop line, and the sample checks (non-finite
 sensors, joint range, velocity, torque).  ~/disable disables without a trip.
 
+In-thread controller (`controller`, current_loop on the rig; exo4_drivers.loop_host): the
+law runs in the sample callback between the sample checks and the command checks.
+
 Watchdog: counted in raw samples (a sample more than watchdog_periods after the one the
 last accepted command answered trips it), so it means the same in lockstep (sim time)
 and free-running (t_s), and a paused simulation does not trip it.  A wall-clock
@@ -265,12 +268,8 @@ class DriveIo(Node):
         self._js.velocity = [0.0] * N_JOINTS
         self._js.effort = [0.0] * N_JOINTS
         self._js_pub = self.create_publisher(JointState, topics.JOINT_STATES, WRITER_QOS)
-        # In-thread controller: the law is called from _on_sample, commands from other
-        # nodes are not listened to (a stray current_loop process cannot drive the arm).
-        self._host = ControllerHost(controller, p.host, log_error=self.get_logger().error) \
-            if controller is not None else ControllerHost.load(
-                p.host, context=self.context, namespace=self.get_namespace(), rig=self._rig,
-                log_error=self.get_logger().error) if p.host.controller else None
+        # In-thread controller: current_command is not listened to (loop_host docstring).
+        self._host = ControllerHost.for_node(self, p.host, self._rig, controller)
         self.hosted_nodes = tuple(self._host.controller.nodes) if self._host else ()
         self._cmd_sub = None if self._host else self.create_subscription(
             JointState, topics.CURRENT_COMMAND, self._on_command, LOOP_QOS)
@@ -354,25 +353,26 @@ class DriveIo(Node):
             if self._sup.emergency_stop("backend", estop):
                 trip = self._sup.trip
         if raw is None and self._host is not None:
-            self._hosted_tick(k, ns, q, dq, tau_L, trip)
+            self._hosted_tick(self._host, k, ns, q, dq, tau_L, trip)
             return
         if raw is None:
-            js = self._js
-            set_stamp_ns(js.header.stamp, ns)
-            js.position = q.tolist()
-            js.velocity = dq.tolist()
-            js.effort = tau_L.tolist()
-            self._js_pub.publish(js)
+            self._publish_state(ns, q, dq, tau_L)
         if trip is not None:
             self._stopped(trip)
         elif not self._sup.enabled or k <= self._settle_until:
             self._answer_zero()
 
-    def _hosted_tick(self, k: int, ns: int, q: Vec, dq: Vec, tau_L: Vec,
-                     trip: Trip | None) -> None:
+    def _publish_state(self, ns: int, q: Vec, dq: Vec, tau_L: Vec) -> None:
+        js = self._js
+        set_stamp_ns(js.header.stamp, ns)
+        js.position = q.tolist()
+        js.velocity = dq.tolist()
+        js.effort = tau_L.tolist()
+        self._js_pub.publish(js)
+
+    def _hosted_tick(self, host: ControllerHost, k: int, ns: int, q: Vec, dq: Vec,
+                     tau_L: Vec, trip: Trip | None) -> None:
         """Law, command checks, write; then joint_states and the law's command."""
-        host = self._host
-        assert host is not None
         i_r = None
         if trip is None and self._sup.enabled and k > self._settle_until:
             i_r, fault = host.tick(k, ns, q, dq, tau_L)
@@ -384,12 +384,7 @@ class DriveIo(Node):
             self._stopped(trip)
         elif not self._sup.enabled or k <= self._settle_until:
             self._answer_zero()
-        js = self._js
-        set_stamp_ns(js.header.stamp, ns)
-        js.position = q.tolist()
-        js.velocity = dq.tolist()
-        js.effort = tau_L.tolist()
-        self._js_pub.publish(js)
+        self._publish_state(ns, q, dq, tau_L)
         if i_r is not None:
             host.publish(ns, i_r)
 

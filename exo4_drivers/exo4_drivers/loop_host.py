@@ -32,6 +32,7 @@ import time
 import traceback
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from exo4_description.controller import JointController, load_controller_factory
@@ -96,6 +97,20 @@ class ControllerHost:
         self._last_fault = ""
         self._backstops = 0
         self.gc_pause_max = 0.0        # s, longest young-generation collection
+
+    @classmethod
+    def for_node(cls, node: Any, params: HostParams, rig: RigConfig,
+                 controller: JointController | None) -> ControllerHost | None:
+        """drive_io's host: `controller` if given, else the one `params` names, else None.
+        A stray current_loop process cannot drive the arm: the hosting drive_io does not
+        subscribe to current_command."""
+        log = node.get_logger().error
+        if controller is not None:
+            return cls(controller, params, log_error=log)
+        if not params.controller:
+            return None
+        return cls.load(params, context=node.context, namespace=node.get_namespace(),
+                        rig=rig, log_error=log)
 
     @classmethod
     def load(cls, params: HostParams, *, context: object, namespace: str, rig: RigConfig,

@@ -8,9 +8,9 @@ current loop running inside drive_io's thread (`controller: current_loop`: read,
 write in one callback; the hosted node keeps the name current_loop, its parameters from
 control.yaml and its services; docs/realtime_loop.md); support_sensing; the planner;
 and trial_recorder when record:=true.  drive_io gets no `name=`: a `__node` remap would
-rename every node of its process, the hosted current_loop too.  Free-running on the wall clock (no /clock on the rig).  `launch` and
-`launch_ros` are not in this repository's PyPI wheels, so the file is only compiled by
-the tests here.
+rename every node of its process, the hosted current_loop too.  Free-running on the wall
+clock (no /clock on the rig).  `launch` and `launch_ros` are not in this repository's
+PyPI wheels, so the file is only compiled by the tests here.
 
     ros2 launch exo4_drivers rig.launch.py namespace:=/exo4 record:=true bag:=/data/run1
 """
