@@ -55,17 +55,25 @@ def test_each_sample_is_answered_by_the_current_loop_in_drive_ios_thread() -> No
     hosted current_loop node at sample 30; current_command carries the same command."""
     with InProcessRos() as ros:
         dio = ros.add(DriveIo(context=ros.context, namespace=ros.namespace,
-                              parameter_overrides=[Parameter("controller",
-                                                             value="current_loop")]))
+                              parameter_overrides=[
+                                  Parameter("controller", value="current_loop"),
+                                  # A wall-clock limit: a loaded machine that preempts a
+                                  # call for 4 ms would trip it; not what this tests.
+                                  Parameter("overrun_periods", value=1000)]))
         (cl_node,) = dio.hosted_nodes
         p = ros.node("probe")
         raw = p.create_publisher(JointState, topics.JOINT_RAW, LOOP_QOS)
         js = MessageLog(p, JointState, topics.JOINT_STATES)
         dc = MessageLog(p, JointState, topics.DRIVE_COMMAND)
         cc = MessageLog(p, JointState, topics.CURRENT_COMMAND)
-        ros.wait_for(lambda: raw.get_subscription_count() > 0 and
-                     all(log.subscription.get_publisher_count() > 0 for log in (js, dc, cc)),
-                     10.0, "discovery of drive_io and its hosted current_loop")
+        # Matched on both sides: a writer that has not matched the probe's reader yet
+        # would drop the first samples' messages (reliable QoS only covers matched ones).
+        writers = (dio._js_pub, dio._backend._cmd_pub, cl_node._pub)  # type: ignore[attr-defined]
+        ros.wait_for(lambda: raw.get_subscription_count() > 0
+                     and all(w.get_subscription_count() > 0 for w in writers)
+                     and all(log.subscription.get_publisher_count() > 0
+                             for log in (js, dc, cc)),
+                     30.0, "discovery of drive_io and its hosted current_loop")
         core = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s,
                            kernel=False)
         model = ExoModel(RIG)
@@ -77,7 +85,7 @@ def test_each_sample_is_answered_by_the_current_loop_in_drive_ios_thread() -> No
                 core.set_mode("none")
             n = len(dc)
             raw.publish(_raw(k))
-            ros.wait_for(lambda n=n: len(dc) > n and len(js) > n and len(cc) > n, 5.0,
+            ros.wait_for(lambda n=n: len(dc) > n and len(js) > n and len(cc) > n, 30.0,
                          f"the answer to sample {k}")
             state = js.last
             assert to_nanoseconds(dc.last.header.stamp) == T0 + k * 1_000_000
@@ -104,7 +112,7 @@ def test_drive_io_executable_hosts_the_current_loop(tmp_path: Path) -> None:
         raw = p.create_publisher(JointState, topics.JOINT_RAW, LOOP_QOS)
         dc = MessageLog(p, JointState, topics.DRIVE_COMMAND)
         with NodeProcess("drive_io", domain_id=ros.domain_id, log_dir=tmp_path,
-                         params={"controller": "current_loop"}):
+                         params={"controller": "current_loop", "overrun_periods": 1000}):
             ros.wait_for(lambda: raw.get_subscription_count() > 0
                          and dc.subscription.get_publisher_count() > 0, 60.0,
                          "the drive_io process")

@@ -149,7 +149,8 @@ def _drive_io_with(law: FakeLaw, ros: Any) -> Any:
     h = t.Harness.__new__(t.Harness)
     h.ros = ros
     h.node = ros.add(DriveIo(context=ros.context, namespace=ros.namespace, controller=law,
-                             parameter_overrides=[Parameter("controller", value="fake")]))
+                             parameter_overrides=[Parameter("controller", value="fake"),
+                                                  Parameter("overrun_periods", value=1000)]))
     p = h.probe = ros.node("probe")
     h.raw = p.create_publisher(JointState, topics.JOINT_RAW, LOOP_QOS)
     h.js = MessageLog(p, JointState, topics.JOINT_STATES)
