@@ -175,7 +175,7 @@ CONFIGS: dict[str, LoopConfig] = {
         "(bench/soak.py)",
         (Proc("drive_io", _DRIVE_IO, params=_HOSTED), Proc("support_sensing", _SUPPORT),
          Proc("planner", _PLANNER), Proc("recorder", _RECORDER)),
-        _HOSTED_CHAIN, plant_args=("--support",),
+        _HOSTED_CHAIN, plant_args=("--support", "--wall-end"),
         requires=(_DRIVE_IO, _CURRENT_LOOP, _PLANNER, _SUPPORT, _RECORDER),
         spacing_of=("drive_io", topics.JOINT_STATES)),
     "standin": LoopConfig(

@@ -199,6 +199,7 @@ def main(argv: list[str] | None = None) -> int:
         "trips": rig.get("trips", 0), "rearms": rig.get("rearms", 0),
         "drive_io_spacing_us": rig.get("joint_states_spacing"),
         "plant_spacing_us": st["plant_spacing"],
+        "plant_samples_per_wall_period": _plant_rate(run_dir / "rig" / "plant.npz"),
         "bare_late_fraction": float(np.mean([b["late_fraction"] for b in bare])),
         "bare_lateness_p99_us": max(b["lateness"]["p99_us"] for b in bare),
         "floor_late_fraction": floor["late_fraction"],
@@ -229,6 +230,16 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _plant_rate(npz: Path) -> float | None:
+    """Samples the timing plant sent per 1 ms of wall clock in the window (1 = none
+    skipped; a loaded machine delays its timer)."""
+    if not npz.exists():
+        return None
+    with np.load(npz) as d:
+        wall = int(d["window_wall_ns"]) if "window_wall_ns" in d.files else 0
+        return float(d["send_ns"].size / (wall / 1e6)) if wall > 0 else None
+
+
 def _block_ns(block: dict[str, Any]) -> str:
     from loop_latency import block_namespace
     return block_namespace(str(block["tag"]))
@@ -255,7 +266,8 @@ def _print(f: dict[str, Any], bare: list[dict[str, Any]], floor: dict[str, Any],
               f"{sp['max_us']:.0f} us, gaps > 1.5 T {100 * sp['gap_fraction']:.3f} %")
     ps = f["plant_spacing_us"]
     print(f"plant period       p50 {ps['p50_us']:.0f} us, p99 {ps['p99_us']:.0f} us, max "
-          f"{ps['max_us']:.0f} us")
+          f"{ps['max_us']:.0f} us; samples per wall-clock period "
+          f"{f['plant_samples_per_wall_period']}")
     print(f"late periods       {f['late_periods']} of {f['periods']} "
           f"({100 * f['late_fraction']:.3f} %), answers lost {f['lost_answers']}")
     print(f"in-thread law      overruns {f['law_overruns']}, held periods "

@@ -119,6 +119,9 @@ class TimingPlant(Node):
     # --- the 1 kHz path ------------------------------------------------------------
     def _tick(self) -> None:
         k = self.k + 1
+        if self.args.wall_end and self.k_end >= 0 and \
+                time.monotonic_ns() - self.t_start_ns >= self.args.duration * 1e9:
+            self.k_end = k       # --wall-end: the window is `duration` s of wall clock
         if k >= self.capacity or (self.k_end >= 0 and k >= self.k_end):
             self._finish()
             return
@@ -219,7 +222,9 @@ class TimingPlant(Node):
                  enable_events=events, unmatched=np.int64(self.unmatched),
                  rearms=np.int64(self.rearms), status=np.int64(self.status),
                  measured=np.bool_(self.k_start >= 0), cpu_s=np.float64(time.process_time()),
-                 samples_sent=np.int64(self.k + 1))
+                 samples_sent=np.int64(self.k + 1),
+                 window_wall_ns=np.int64(time.monotonic_ns() - self.t_start_ns
+                                         if self.t_start_ns else 0))
 
 
 def _parse(argv: list[str]) -> argparse.Namespace:
@@ -230,6 +235,10 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--warmup", type=float, default=2.0, help="s after the first answer")
     p.add_argument("--startup-timeout", type=float, default=30.0, help="s")
     p.add_argument("--grace", type=float, default=0.05, help="s to wait for stragglers")
+    p.add_argument("--wall-end", action="store_true",
+                   help="end the window after --duration s of wall clock, not after "
+                        "duration x rate samples (a loaded machine delays the timer; "
+                        "the periods it skipped show in the sample spacing)")
     p.add_argument("--rate", type=float, default=1000.0, help="Hz")
     p.add_argument("--executor", choices=EXECUTORS, default="events")
     p.add_argument("--qos", choices=QOS_CHOICES, default="loop")
