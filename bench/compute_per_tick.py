@@ -8,7 +8,7 @@ Times, per call with time.perf_counter_ns:
   current_loop:MODE  exo4_control.CurrentLoop.step for dob_dltc, sltc and none (eq. 25)
   tick               planner + current loop (dob_dltc) of one tick, timed as one call
   tick:numpy         the same with the current loop's numpy reference path (kernel=False)
-  drive_io           drive_io's per-sample cores as its 1 kHz callback runs them: count
+  drive_io[:numpy]   drive_io's per-sample cores as its 1 kHz callback runs them: count
                      and torque-channel checks, encoders, tau_L, the sample checks, the
                      command checks (ChannelMonitor, JointEncoders, Supervisor)
   rig_tick           drive_io + current loop + planner of one tick, one call: the
@@ -162,37 +162,29 @@ def _items(sig: dict[str, np.ndarray]) -> dict[str, Callable[[int], Any]]:
         loops[mode] = CurrentLoop(rig.drives, CurrentLoopParams.from_rig(rig, mode=mode),
                                   t_s=rig.t_s)
         loops[mode].reset(q[0])
-    tick_planner = Planner(model, PlannerParams.from_rig(rig), t_s=rig.t_s)
-    tick_planner.reset(q[0], dq[0])
-    tick_loop = CurrentLoop(rig.drives, CurrentLoopParams.from_rig(rig), t_s=rig.t_s)
-    tick_loop.reset(q[0])
-    q_ref = [np.array(q[0])]
+    def pair(*, kernel: bool | None = None) -> tuple[Planner, CurrentLoop, list[Any]]:
+        """A fresh planner and current loop of one tick, and the reference between them."""
+        pl = Planner(model, PlannerParams.from_rig(rig), t_s=rig.t_s)
+        pl.reset(q[0], dq[0])
+        lp = CurrentLoop(rig.drives, CurrentLoopParams.from_rig(rig), t_s=rig.t_s,
+                         kernel=kernel)
+        lp.reset(q[0])
+        return pl, lp, [np.array(q[0])]
 
-    def tick(i: int) -> None:
-        k = i % m
-        tick_loop.step(tau[k], dq[k], q_ref[0], q[k])   # reference of the previous tick
-        q_ref[0] = tick_planner.step(q[k], dq[k], fua[k], fla[k]).q_r
+    def tick_of(pl: Planner, lp: CurrentLoop, ref: list[Any]) -> Callable[[int], None]:
+        def tick(i: int) -> None:
+            k = i % m
+            lp.step(tau[k], dq[k], ref[0], q[k])   # the reference of the previous tick
+            ref[0] = pl.step(q[k], dq[k], fua[k], fla[k]).q_r
+        return tick
 
-    np_planner = Planner(model, PlannerParams.from_rig(rig), t_s=rig.t_s)
-    np_planner.reset(q[0], dq[0])
-    np_loop = CurrentLoop(rig.drives, CurrentLoopParams.from_rig(rig), t_s=rig.t_s,
-                          kernel=False)
-    np_loop.reset(q[0])
-    np_ref = [np.array(q[0])]
-
-    def tick_numpy(i: int) -> None:
-        k = i % m
-        np_loop.step(tau[k], dq[k], np_ref[0], q[k])
-        np_ref[0] = np_planner.step(q[k], dq[k], fua[k], fla[k]).q_r
-
+    tick = tick_of(*pair())
+    tick_numpy = tick_of(*pair(kernel=False))
     dio = _drive_io_sample(rig, sig)
     dio_alone = _drive_io_sample(rig, sig)
+    dio_numpy = _drive_io_sample(rig, sig, compiled=False)
     ir = list(sig["i_r"])
-    rig_planner = Planner(model, PlannerParams.from_rig(rig), t_s=rig.t_s)
-    rig_planner.reset(q[0], dq[0])
-    rig_loop = CurrentLoop(rig.drives, CurrentLoopParams.from_rig(rig), t_s=rig.t_s)
-    rig_loop.reset(q[0])
-    rig_ref = [np.array(q[0])]
+    rig_planner, rig_loop, rig_ref = pair()
 
     def rig_tick(i: int) -> None:
         k = i % m
@@ -206,6 +198,7 @@ def _items(sig: dict[str, np.ndarray]) -> dict[str, Callable[[int], Any]]:
         "tick": tick,
         "tick:numpy": tick_numpy,
         "drive_io": lambda i: dio_alone.command((dio_alone.sample(i), ir[i % m])[1]),
+        "drive_io:numpy": lambda i: dio_numpy.command((dio_numpy.sample(i), ir[i % m])[1]),
         "rig_tick": rig_tick,
         "kinematics": lambda i: model.kinematics(q[i % m], dq[i % m]),
     }
@@ -224,7 +217,7 @@ def _items(sig: dict[str, np.ndarray]) -> dict[str, Callable[[int], Any]]:
 class _DriveIoSample:
     """drive_io's per-sample cores in the order of DriveIo._on_sample / _apply_command."""
 
-    def __init__(self, rig: Any, sig: dict[str, np.ndarray]) -> None:
+    def __init__(self, rig: Any, sig: dict[str, np.ndarray], compiled: bool | None) -> None:
         from exo4_drivers.drive_io_node import DriveIoParams, parameter_specs
         from exo4_drivers.encoders import JointEncoders, counts_from_q_m
         from exo4_drivers.supervisor import ChannelMonitor, Supervisor
@@ -232,8 +225,8 @@ class _DriveIoSample:
         values = {s.name: s.default for s in parameter_specs(rig)}
         self.p = p = DriveIoParams.from_values(values, rig=rig)
         self.encoders = JointEncoders(p.encoders)
-        self.monitor = ChannelMonitor(p.torque_checks)
-        self.sup = Supervisor(p.supervisor, enabled=True)
+        self.monitor = ChannelMonitor(p.torque_checks, compiled=compiled)
+        self.sup = Supervisor(p.supervisor, enabled=True, compiled=compiled)
         self.tau_from_volts = tau_from_volts
         cal = p.torque
         self.counts = [counts_from_q_m(np.asarray(qq) - rig.q_0, rig.joints.counts_per_rad)
@@ -257,8 +250,9 @@ class _DriveIoSample:
         self.sup.on_command(i_r, 0)
 
 
-def _drive_io_sample(rig: Any, sig: dict[str, np.ndarray]) -> _DriveIoSample:
-    return _DriveIoSample(rig, sig)
+def _drive_io_sample(rig: Any, sig: dict[str, np.ndarray], *,
+                     compiled: bool | None = None) -> _DriveIoSample:
+    return _DriveIoSample(rig, sig, compiled)
 
 
 def _sim_items(sig: dict[str, np.ndarray]) -> dict[str, Callable[[int], Any]]:
