@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/run_all.py [--quick] [--figures] [--fifo] [--duration 60]
 
-Runs compute_per_tick.py, loop_latency.py (floor, separate, composed, inline; `--duration` s
+Runs compute_per_tick.py, loop_latency.py (floor, separate, hosted, inline; `--duration` s
 each, `--fifo` adds the SCHED_FIFO variants when permitted) and sim_speed.py (with the
 figure-set timing only under `--figures`: it takes minutes), each as its own process so
 that one cannot disturb the next, then writes bench/results/run_all-<time>/ with
