@@ -32,33 +32,43 @@ import time
 import traceback
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from exo4_description.controller import JointController, load_controller_factory
-from exo4_description.ros.params import ParamSpec, ParamValue
+from exo4_description.params import check_fields, from_values, param
+from exo4_description.ros.params import ParamValue, number
 from numpy.typing import NDArray
 
 from exo4_description.config import RigConfig
 
+from .errors import DriversConfigError
+from .supervisor import Supervisor
 from .trips import CONTROLLER_FAULT, CONTROLLER_OVERRUN, Trip
 
-__all__ = ["HOST_PARAMETER_SPECS", "HostParams", "ControllerHost", "freeze_gc",
+__all__ = ["HostSettings", "HostParams", "ControllerHost", "freeze_gc", "frozen_after_start",
            "collect_young"]
 
 Vec = NDArray[np.float64]
 _GC_EVERY = 50            # backstop calls (50 Hz) between two young-generation collections
 
-# drive_io's parameters of the in-thread controller.
-HOST_PARAMETER_SPECS = (
-    ParamSpec("controller", "", "control law run in drive_io's own thread on every "
-              "sample, by its exo4.controllers entry-point name (current_loop: the "
-              "rig's layout); empty = none, commands come on current_command from a "
-              "separate node (the lockstep simulation's layout) [-]", read_only=True),
-    ParamSpec("overrun_periods", 3, "in-thread controller: more than this many periods "
-              "in a row with the previous command held (law calls longer than t_s) "
-              "trip controller_overrun [control periods]", bounds=(0, 1000)),
-)
+
+
+@dataclass(frozen=True)
+class HostSettings:
+    """drive_io's parameters of the in-thread controller, each declared once."""
+
+    controller: str = param(str, unit="-", default="", description=(
+        "control law run in drive_io's own thread on every sample, by its "
+        "exo4.controllers entry-point name (current_loop: the rig's layout); empty = none, "
+        "commands come on current_command from a separate node (the lockstep simulation)"))
+    overrun_periods: int = param(int, unit="control periods", default=3, bounds=(0, 1000),
+                                 description="in-thread controller: more than this many "
+                                 "periods in a row with the previous command held (law calls "
+                                 "longer than t_s, wall clock) trip controller_overrun")
+
+    def __post_init__(self) -> None:
+        check_fields(self, DriversConfigError, "drive_io")
 
 
 @dataclass(frozen=True)
@@ -71,9 +81,9 @@ class HostParams:
 
     @classmethod
     def from_values(cls, values: Mapping[str, ParamValue]) -> HostParams:
-        return cls(controller=str(values["controller"]),
-                   t_s=float(values["t_s"]),  # type: ignore[arg-type]
-                   overrun_periods=int(values["overrun_periods"]))  # type: ignore[arg-type]
+        s = from_values(HostSettings, values)
+        return cls(controller=s.controller, t_s=number(values, "t_s"),
+                   overrun_periods=s.overrun_periods)
 
 
 class ControllerHost:
@@ -153,6 +163,17 @@ class ControllerHost:
             self._held_run = 0
         return i_r, None
 
+    def update(self, sup: Supervisor, k: int, stamp_ns: int, q: Vec, dq: Vec, tau_L: Vec
+               ) -> tuple[Vec | None, Trip | None]:
+        """drive_io's call: the law's i_r while `sup` is enabled, else nothing; a fault or
+        an overrun latched on `sup` comes back as the trip to stop on."""
+        if not sup.enabled:
+            return None, None
+        i_r, fault = self.tick(k, stamp_ns, q, dq, tau_L)
+        if fault is not None:
+            return None, sup.trip if sup.trip_now(fault) else None
+        return i_r, None
+
     def restart(self) -> None:
         """The drives were enabled: the law re-initialises at the next sample."""
         self._held_run = 0
@@ -185,6 +206,17 @@ def freeze_gc() -> int:
     gc.freeze()
     gc.disable()
     return gc.get_freeze_count()
+
+
+N = TypeVar("N")
+
+
+def frozen_after_start(node: N) -> N:
+    """`node` once built; freeze the GC if it hosts a controller (the executable's main:
+    start-up is over, so no collection pass lands in a tick)."""
+    if getattr(node, "hosted_nodes", ()):
+        freeze_gc()
+    return node
 
 
 def collect_young() -> float:
