@@ -5,9 +5,10 @@ The nodes of `exo4_description.graph.rig_layout()`: drive_io with the hardware b
 start), the drives disabled at start (call `ros2 service call /exo4/drive_io/enable
 std_srvs/srv/Trigger` once the operator is ready), a 10 ms stale-sample trip;
 support_sensing; the planner; the current loop inside drive_io's thread (`controller:
-current_loop`, docs/realtime_loop.md); and trial_recorder when record:=true.  Free-running on the wall clock (no /clock on the rig).  `launch` and
-`launch_ros` are not in this repository's PyPI wheels; exo4_drivers/test/test_rig_launch.py
-runs this file against stand-ins and checks the nodes and parameters it starts.
+current_loop`, docs/realtime_loop.md); and trial_recorder when record:=true.
+Free-running on the wall clock (no /clock on the rig).  `launch` and `launch_ros` are not
+in this repository's PyPI wheels; exo4_drivers/test/test_rig_launch.py runs this file
+against stand-ins and checks the nodes and parameters it starts.
 
     ros2 launch exo4_drivers rig.launch.py namespace:=/exo4 record:=true bag:=/data/run1
 """
