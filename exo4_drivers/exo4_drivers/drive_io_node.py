@@ -45,6 +45,7 @@ from functools import partial
 from typing import Any
 
 import numpy as np
+from exo4_description.controller import JointController
 from exo4_description.params import ANY_LENGTH, check_fields, param
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, specs_of
@@ -65,6 +66,7 @@ from exo4_description.config import N_JOINTS, RigConfig, load_rig
 from .backend import DaqBackend, HardwareBackend
 from .encoders import EncoderParams, JointEncoders
 from .errors import DriversConfigError
+from .loop_host import ControllerHost, HostParams, HostSettings, frozen_after_start
 from .supervisor import (
     ALL_CHECKS,
     ChannelCheckParams,
@@ -190,8 +192,9 @@ class DriveIoSettings:
 
 
 def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
-    """drive_io's parameters (declared on DriveIoSettings)."""
-    return specs_of(DriveIoSettings, rig if rig is not None else load_rig())
+    """drive_io's parameters (declared on DriveIoSettings and loop_host.HostSettings)."""
+    rig = rig if rig is not None else load_rig()
+    return specs_of(DriveIoSettings, rig) + specs_of(HostSettings, rig)
 
 
 @dataclass(frozen=True)
@@ -209,6 +212,7 @@ class DriveIoParams:
     torque: TorqueCalibration
     supervisor: SupervisorParams
     torque_checks: ChannelCheckParams
+    host: HostParams
 
     @classmethod
     def from_values(cls, values: Mapping[str, ParamValue], *, rig: RigConfig) -> DriveIoParams:
@@ -231,7 +235,7 @@ class DriveIoParams:
                 rig, watchdog_periods=s.watchdog_periods, range_margin=s.range_margin,
                 dq_trip=s.dq_trip, tau_trip=s.tau_trip, v_c_max=s.v_c_max, checks=s.checks,
                 soft_wall=s.soft_wall, protective_hold_periods=s.protective_hold_periods),
-            torque_checks=torque_checks)
+            torque_checks=torque_checks, host=HostParams.from_values(values))
 
 
 def cross_rules(values: Mapping[str, ParamValue]) -> str | None:
@@ -250,7 +254,7 @@ class DriveIo(Node):
     """The drive_io node (see the module docstring)."""
 
     def __init__(self, *, rig: RigConfig | None = None, backend: HardwareBackend | None = None,
-                 **node_kwargs: Any) -> None:
+                 controller: JointController | None = None, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self._rig = rig if rig is not None else load_rig()
         self._names = tuple(self._rig.joints.name)
@@ -283,8 +287,10 @@ class DriveIo(Node):
         self._js.velocity = [0.0] * N_JOINTS
         self._js.effort = [0.0] * N_JOINTS
         self._js_pub = self.create_publisher(JointState, topics.JOINT_STATES, WRITER_QOS)
-        self._cmd_sub = self.create_subscription(JointState, topics.CURRENT_COMMAND,
-                                                 self._on_command, LOOP_QOS)
+        self._host = ControllerHost.for_node(self, p.host, self._rig, controller)
+        self.hosted_nodes = tuple(self._host.controller.nodes) if self._host else ()
+        self._cmd_sub = None if self._host else self.create_subscription(
+            JointState, topics.CURRENT_COMMAND, self._on_command, LOOP_QOS)
         self.create_subscription(Bool, topics.EMERGENCY_STOP, self._on_estop, LATCHED_QOS)
         self.create_subscription(String, topics.PROTECTIVE_STOP, self._on_protective,
                                  STOP_EVENT_QOS)
@@ -365,6 +371,11 @@ class DriveIo(Node):
             self._backend_estop = estop
             if self._sup.emergency_stop("backend", estop):
                 trip = self._sup.trip
+        host, i_r = self._host, None       # the in-thread controller (loop_host)
+        if host is not None and raw is None and trip is None and k > self._settle_until:
+            i_r, trip = host.update(self._sup, k, ns, q, dq, tau_L)
+            if i_r is not None:
+                self._apply_command(i_r, 0, ns)           # checks + write, then publish
         if raw is None:
             js = self._js
             set_stamp_ns(js.header.stamp, ns)
@@ -372,6 +383,8 @@ class DriveIo(Node):
             js.velocity = dq.tolist()
             js.effort = tau_L.tolist()
             self._js_pub.publish(js)
+        if host is not None and i_r is not None:
+            host.publish(ns, i_r)
         if trip is not None:
             self._stopped(trip)
         elif not self._sup.enabled or k <= self._settle_until:
@@ -412,8 +425,11 @@ class DriveIo(Node):
         if age is not None and self._k - age <= self._answered_k:
             self.late_commands += 1       # that sample has been answered already
             return
+        self._apply_command(np.array(msg.effort, dtype=np.float64), age, ns)
+
+    def _apply_command(self, i_r: Vec, age: int | None, ns: int) -> None:
         was_enabled = self._sup.enabled
-        out = self._sup.on_command(np.array(msg.effort, dtype=np.float64), age)
+        out = self._sup.on_command(i_r, age)
         if out is None or age is None:
             return
         self._backend.write(out, ns)
@@ -470,6 +486,8 @@ class DriveIo(Node):
         if ok and not was:
             self._settle_until = self._k + self._p.enable_settle_periods
             self._backend.enable()
+            if self._host is not None:
+                self._host.restart()
             self.get_logger().info(f"~/enable: {reason}")
         response.success = ok
         response.message = reason
@@ -495,6 +513,8 @@ class DriveIo(Node):
     def _backstop(self) -> None:
         p = self._p
         now = time.monotonic()
+        if self._host is not None and self._first_sample_seen:
+            self._host.between_ticks()   # the young generations' GC (loop_host)
         if (p.command_timeout > 0 and self._sup.running and self._k > self._answered_k
                 and now - self._arrival > p.command_timeout):
             self._trip(Trip(WATCHDOG, now - self._arrival, "s",
@@ -550,7 +570,9 @@ class DriveIo(Node):
             "backend": self._backend.name,
             # DDS matches as this node's readers see them (a writer can see its reader
             # before the reader sees it, and best-effort samples sent in between are lost).
-            f"publishers {topics.CURRENT_COMMAND}": self._cmd_sub.get_publisher_count(),
+            **({f"publishers {topics.CURRENT_COMMAND}": self._cmd_sub.get_publisher_count()}
+               if self._cmd_sub is not None else {}),
+            **(self._host.health() if self._host is not None else {}),
             **({f"publishers {topics.JOINT_RAW}": raw} if (raw := getattr(
                 self._backend, "publisher_count", None)) is not None else {}),
         })
@@ -562,13 +584,15 @@ class DriveIo(Node):
             self._backend.close()
         except Exception as exc:  # noqa: BLE001 - shutting down: report, do not mask
             print(f"drive_io: backend close failed: {exc}", file=sys.stderr)
+        if self._host is not None:
+            self._host.close()
         super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of the `drive_io` executable."""
-    return run(lambda: DriveIo(), args, name=NODE_NAME, description=__doc__ or "",
-               parameters=parameter_specs)
+    return run(lambda: frozen_after_start(DriveIo()), args, name=NODE_NAME,
+               description=__doc__ or "", parameters=parameter_specs)
 
 
 if __name__ == "__main__":
