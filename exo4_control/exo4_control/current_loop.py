@@ -163,6 +163,8 @@ class CurrentLoop:
         self._bump_decay = 0.0 if T == 0 else math.exp(-self._t_s / T)
         b, q = self._bank, self._q_o_bank
         self._kernel_arrays = (b._b0, b._b1, b._a1, b._z, q._b1, q._a1, q._z)
+        sb = self._sltc_bank
+        self._sltc_arrays = (sb._b0, sb._b1, sb._a1, sb._z)
 
     # -- properties -------------------------------------------------------------------
     @property
@@ -304,7 +306,7 @@ class CurrentLoop:
                 self._hold_mask, self._hold_w, self._bump_decay, b0, b1, a1, z, qb1, qa1, qz,
                 self._d_hat, self._i_cmd, self._i_out, self._tau_app, self._bump,
                 self._saturated, self._hk, self._inv_hk, self._v_max, MODE_IDS[self._mode],
-                self._transfer_pending)
+                self._transfer_pending, *self._sltc_arrays, self._tau_Lf)
             if bad:
                 self._needs_init = True
             self._transfer_pending = False

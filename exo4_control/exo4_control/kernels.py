@@ -2,9 +2,10 @@
 
 `current_loop_tick` is one `CurrentLoop.step` after the restart tick: the input
 checks, the measurement product, the restart cross-fade, the DF2T bank of N_Dc_f, c
-and Q_o G_T^-1, the DOB (eq. 15), the law of the mode (eq. 25 / SLTC / none), the
-bumpless transfer, the saturation, the non-finite guard and the strictly proper Q_o
-update - the same operations in the same order as the numpy path, element by element.
+and Q_o G_T^-1, the SLTC's q_Dc bank, the DOB (eq. 15), the law of the mode (eq. 25 /
+SLTC / none), the bumpless transfer, the saturation, the non-finite guard and the
+strictly proper Q_o update - the same operations in the same order as the numpy path,
+element by element.
 One call replaces about forty numpy calls (measured: bench/compute_per_tick.py,
 docs/realtime_loop.md).  The arithmetic is IEEE-identical, and the measurement
 product calls the same BLAS gemv as numpy's matmul, so both paths give bit-identical
@@ -41,7 +42,8 @@ def _advance(b1, a1, z, x, y):  # type: ignore[no-untyped-def]
 @njit
 def current_loop_tick(raw, good, fin, valid, S, x, y, hold_m, hold_mask, hold_w,  # type: ignore[no-untyped-def]
                       bump_decay, b0, b1, a1, z, qb1, qa1, qz, d_hat, i_cmd, i_out,
-                      tau_app, bump, sat, hk, inv_hk, v_max, mode, transfer_pending):
+                      tau_app, bump, sat, hk, inv_hk, v_max, mode, transfer_pending,
+                      sb0, sb1, sa1, sz, tau_Lf):
     """One current-loop tick in place (module docstring); (new hold_w, non-finite out)."""
     rows, n = raw.shape
     for r in range(rows):
@@ -66,12 +68,14 @@ def current_loop_tick(raw, good, fin, valid, S, x, y, hold_m, hold_mask, hold_w,
     for j in range(x.shape[0]):
         y[j] = b0[j] * x[j] + z[j, 0]
     _advance(b1, a1, z, x, y)
+    for j in range(n):                                   # the SLTC's q_Dc on tau_Lm
+        tau_Lf[j] = sb0[j] * x[j] + sz[j, 0]
+    _advance(sb1, sa1, sz, x[:n], tau_Lf)
     if w > 0.0 and bump_decay > 0.0:
         for j in range(n):
             y[n + j] *= 1.0 - w
     bad = False
     for j in range(n):
-        tau_Lm = x[j]
         i_dltc = y[j]
         tau_r = y[n + j]
         d = y[2 * n + j] - qz[j, 0]                      # eq. (15)
@@ -79,7 +83,7 @@ def current_loop_tick(raw, good, fin, valid, S, x, y, hold_m, hold_mask, hold_w,
         if mode == 0:
             i = (tau_r - d) * hk[j] + i_dltc
         elif mode == 1:
-            i = (tau_r + tau_Lm) * hk[j]
+            i = (tau_r + tau_Lf[j]) * hk[j]
         else:
             i = tau_r * hk[j]
         i_cmd[j] = i
@@ -130,4 +134,5 @@ def warm_up() -> None:
                       np.zeros((3 * n, 4 * n)), np.zeros(3 * n), np.zeros(3 * n), v.copy(),
                       np.zeros(n, dtype=np.bool_), 0.0, 0.0, np.zeros(3 * n), b, b.copy(),
                       b.copy(), q, q.copy(), q.copy(), v.copy(), v.copy(), v.copy(), v.copy(),
-                      v.copy(), np.zeros(n, dtype=np.bool_), v + 1, v + 1, v + 1, 0, False)
+                      v.copy(), np.zeros(n, dtype=np.bool_), v + 1, v + 1, v + 1, 0, False,
+                      v.copy(), q.copy(), q.copy(), q.copy(), v.copy())
