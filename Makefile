@@ -13,8 +13,9 @@ BIN    := $(VENV)/bin
 PKGS   := exo4_description exo4_drivers exo4_control exo4_sim
 STAMP  := $(VENV)/.exo4-installed
 PKG_METADATA := $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
-# Type-check every package's Python package that exists (others may still be being written).
-MYPY_TARGETS := $(wildcard $(foreach p,$(PKGS),$(p)/$(p)))
+# Type-check every package's Python package that exists (others may still be being written),
+# and the graph tests' harness (its injector runs as a node process).
+MYPY_TARGETS := $(wildcard $(foreach p,$(PKGS),$(p)/$(p))) test/fault_harness
 PYTEST_ARGS ?=
 
 .PHONY: help venv lint test test-fast demo figures bench clean

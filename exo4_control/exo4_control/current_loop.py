@@ -46,7 +46,12 @@ drive + link) would brake it at once, the link's inertial torque tripping joint_
 41.6 Nm on q2 without this fade, 34.3 Nm with it; the planner's restart fade, `Planner`,
 does the rest, test/test_faults_cores.py).
 With tau_hold the drives carry the weight from the first sample, so fading c(z) in lets
-the arm coast a little, not drop.
+the arm coast a little, not drop.  A soft restart (`reset(..., soft=True)`, the nodes'
+every reset after their first: a re-enable after a stop) runs this fade with the
+constructor's soft_start_time instead (rig.yaml planner.soft_start_time): after a long
+stop the arm may be dragged by the wearer through a support resting in its hard stop,
+and a stiff c(z) that takes the arm within 50 ms fights that motion up to the torque
+limits (docs/safety.md "Re-enable").
 
 Bad input: a non-finite element of tau_L, dq, q_r or q never reaches the filters;
 the joint's last good value is used instead and `input_valid` is False for that
@@ -90,12 +95,17 @@ class CurrentLoop:
     """DOB-based DLTC current loop of eq. (25) for n drives (n = 4 on the rig)."""
 
     def __init__(self, drives: Sequence[DriveParams], params: CurrentLoopParams, *,
-                 t_s: float):
+                 t_s: float, soft_start_time: float = 0.0):
         if not isinstance(params, CurrentLoopParams):
             raise ParameterError(f"expected CurrentLoopParams, got {type(params).__name__}")
         if len(drives) == 0:
             raise ParameterError("CurrentLoop: need at least one drive")
         self._t_s = float(t_s)
+        if not (math.isfinite(soft_start_time) and soft_start_time >= 0):
+            raise ParameterError(f"soft_start_time: expected a finite value >= 0 s, got "
+                                 f"{soft_start_time}")
+        self._soft_decay = 0.0 if soft_start_time == 0 else \
+            math.exp(-self._t_s / soft_start_time)
         self.models = tuple(DriveModel.from_params(d, t_s=self._t_s) for d in drives)
         n = len(self.models)
         self._n = n
@@ -165,6 +175,7 @@ class CurrentLoop:
         self._inv_k_n = np.array([1.0 / m.k_n for m in self.models])
         T = params.mode_transfer_time
         self._bump_decay = 0.0 if T == 0 else math.exp(-self._t_s / T)
+        self._restart_decay = self._bump_decay   # of the running restart fade
 
     # -- properties -------------------------------------------------------------------
     @property
@@ -237,14 +248,19 @@ class CurrentLoop:
                 "q_o": self.dob.q_o_discrete[joint], "c": self.position.discrete[joint]}
 
     # -- commands ---------------------------------------------------------------------
-    def reset(self, q: ArrayLike, tau_hold: ArrayLike | None = None) -> None:
+    def reset(self, q: ArrayLike, tau_hold: ArrayLike | None = None, *,
+              soft: bool = False) -> None:
         """Re-initialise from the measured state: filters start in steady state next step.
 
         tau_hold (n,) Nm at the output shaft, optional: the load torque the compensators
         start from instead of the measured one, cross-faded to the measurement (module
         docstring).  A non-finite element is ignored (that joint starts from tau_L).
+        soft: a restart after a stop; the fade runs with soft_start_time instead of
+        mode_transfer_time (when the constructor was given one).
         """
         qv = self._vector(q, "q")
+        self._restart_decay = self._soft_decay if soft and self._soft_decay > 0.0 \
+            else self._bump_decay
         if tau_hold is None:
             self._hold_w = 0.0
         else:
@@ -307,13 +323,13 @@ class CurrentLoop:
             np.subtract(self._tau_hold_m, tau, out=step)
             step *= w
             np.add(tau, step, out=tau, where=self._hold_mask)
-            self._hold_w = 0.0 if w < 1e-9 else w * self._bump_decay
+            self._hold_w = 0.0 if w < 1e-9 else w * self._restart_decay
         if self._needs_init:
             self._bank.set_steady(self._x)
             self._q_o_bank.set_steady(self._omega * self._inv_k_n)
             self._needs_init = False
         self._bank.step(self._x, self._y)
-        if w > 0.0 and self._bump_decay > 0.0:
+        if w > 0.0 and self._restart_decay > 0.0:
             self._tau_r *= 1.0 - w
         d = self._d_hat
         np.subtract(self._g_o_omega, self._q_o_bank.output(self._q_o_tau), out=d)  # (15)

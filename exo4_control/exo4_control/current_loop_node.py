@@ -159,7 +159,8 @@ class CurrentLoopNode(Node):
             on_change=self._swap_params)
         p = self._p = self._pset.value
         self.lockstep = lockstep_from(p.sync, bool(self.get_parameter("use_sim_time").value))
-        self.core = CurrentLoop(self._rig.drives, p.core, t_s=t_s)
+        self.core = CurrentLoop(self._rig.drives, p.core, t_s=t_s,
+                                soft_start_time=self._rig.planner.soft_start_time)
         self._model = ExoModel(self._rig)      # g(q): the torque a (re)start holds
         self._names = list(self._rig.joints.name)
         # Tick state.
@@ -260,7 +261,8 @@ class CurrentLoopNode(Node):
             if not np.all(np.isfinite(q)):
                 self.bad_inputs += 1
                 return
-            self.core.reset(q, self._model.gravity_torque(q))
+            # Every reset after the first is a restart after a stop: a soft start.
+            self.core.reset(q, self._model.gravity_torque(q), soft=self.resets > 0)
             np.copyto(self._q_hold, q)
             self._reset_ns = ns
             self._reset_pending = False

@@ -35,6 +35,16 @@ test/test_faults_cores.py).  A planner
 that was never reset resets itself at its first good tick; until then its outputs are
 flagged invalid and q_r is meaningless.
 
+Soft start (the constructor's soft_start_mass m_s and soft_start_time T_s, 0 = off;
+the nodes pass rig.yaml's planner values): a soft reset (`reset(..., soft=True)`, the
+nodes' every reset after their first) puts the desired mass at m_s (and
+b_vd at the same b_vd/m_vd) and blends it linearly to the set gains over T_s.  After a
+stop the support may rest in its hard stop (the arm sagged or was dragged while the
+drives were off), i.e. the admittance of eq. (24) meets a stiffness of k_stop instead
+of k_s_la; at m_vd that loop is unstable (sqrt(k_stop/m_vd) far above the position
+loop's bandwidth), at m_s it is not, and the arm is brought back to the human slowly
+(docs/safety.md "Re-enable").
+
 The filtered estimate p (not the raw x_hat_h_la) is used in x_d so that x_d, dx_d and
 xdd_d are exact derivatives of one another; with ideal tracking the error then obeys
 M_vd e'' + B_vd e' + K_vd e = f_h_la exactly (verified in the tests).  The raw
@@ -115,7 +125,8 @@ class Planner:
     """Impedance + null-space reference planner (Fig. 4), one `step` per tick."""
 
     def __init__(self, model: ExoModel, params: PlannerParams, *, t_s: float,
-                 restart_time: float = 0.0):
+                 restart_time: float = 0.0, soft_start_mass: float = 0.0,
+                 soft_start_time: float = 0.0):
         if not isinstance(params, PlannerParams):
             raise ParameterError(f"expected PlannerParams, got {type(params).__name__}")
         if not (math.isfinite(t_s) and t_s > 0):
@@ -159,6 +170,12 @@ class Planner:
             raise ParameterError(f"restart_time: expected >= 0 s, got {restart_time}")
         self._restart_decay = math.exp(-self._t_s / restart_time) if restart_time > 0 else 0.0
         self._acc_w = 1.0                      # weight of ddq_r (restart fade)
+        for name, value in (("soft_start_mass", soft_start_mass),
+                            ("soft_start_time", soft_start_time)):
+            if not (math.isfinite(value) and value >= 0):
+                raise ParameterError(f"{name}: expected a finite value >= 0, got {value}")
+        self._soft_mass = float(soft_start_mass)
+        self._soft_ticks = int(math.ceil(soft_start_time / self._t_s))
 
     # -- properties -------------------------------------------------------------------
     @property
@@ -192,8 +209,10 @@ class Planner:
         return self._dq_r.copy()
 
     # -- commands ---------------------------------------------------------------------
-    def reset(self, q: ArrayLike, dq: ArrayLike) -> None:
-        """Start (or restart) from the measured state: q_r = q, dq_r = dq (clamped)."""
+    def reset(self, q: ArrayLike, dq: ArrayLike, *, soft: bool = False) -> None:
+        """Start (or restart) from the measured state: q_r = q, dq_r = dq (clamped).
+
+        soft: a restart after a stop, with the soft start (module docstring)."""
         qv = _vector(q, 4, "q")
         dqv = _vector(dq, 4, "dq")
         if not (np.all(np.isfinite(qv)) and np.all(np.isfinite(dqv))):
@@ -205,6 +224,24 @@ class Planner:
         self._needs_init = True
         self._last = None
         self._acc_w = 0.0 if self._restart_decay > 0.0 else 1.0
+        if soft and self._soft_mass > 0.0 and self._soft_ticks > 0:
+            self._soft_start()
+
+    def _soft_start(self) -> None:
+        """Desired mass at soft_start_mass (b_vd/m_vd kept), blended to the target."""
+        g = self._layout
+        target = self._target.pack()
+        start = target.copy()
+        m_t = target[g["m_vd"]]
+        scale = np.maximum(self._soft_mass / m_t, 1.0)      # never lighter than set
+        start[g["m_vd"]] = m_t * scale
+        start[g["b_vd"]] = target[g["b_vd"]] * scale
+        np.copyto(self._p, start)
+        np.copyto(self._p_from, start)
+        self._p_to = target
+        np.subtract(self._p_to, self._p_from, out=self._dp)
+        self._blend_ticks = self._soft_ticks
+        self._blend_k = 0
 
     def set_params(self, params: PlannerParams, *, blend_time: float) -> None:
         """Move every gain linearly to `params` over blend_time seconds (0 = at once)."""

@@ -184,7 +184,9 @@ class PlannerNode(Node):
         p = self._p = self._pset.value
         self.lockstep = lockstep_from(p.sync, bool(self.get_parameter("use_sim_time").value))
         self.core = Planner(ExoModel(self._rig), p.core, t_s=t_s,
-                            restart_time=self._rig.planner.restart_time)
+                            restart_time=self._rig.planner.restart_time,
+                            soft_start_mass=self._rig.planner.soft_start_mass,
+                            soft_start_time=self._rig.planner.soft_start_time)
         self._names = list(self._rig.joints.name)
         # Lockstep: stamp -> [joint state, f_ua, f_la] until complete.
         self._slots: dict[int, list[Any]] = {}
@@ -363,7 +365,8 @@ class PlannerNode(Node):
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
                 self.bad_inputs += 1
                 return
-            self.core.reset(q, dq)
+            # Every reset after the first is a restart after a stop: a soft start.
+            self.core.reset(q, dq, soft=self.resets > 0)
             self._reset_pending = False
             self.resets += 1
         out = self.core.step(q, dq, f_ua, f_la)

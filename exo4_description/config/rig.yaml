@@ -75,6 +75,14 @@ joints:
   dq_max: [2.0, 2.0, 2.0, 2.0]               # rad/s, output joint velocity limit. ASSUMPTION: safety
                                              # supervision limit, ~3x the KUKA trial's joint rates
   soft_wall_deg: 5.0                         # deg ahead of each range end where soft walls act. ASSUMPTION
+  # Recovery enable (exo4_drivers.supervisor): a joint that came to rest at most this far outside
+  # its range while the drives were off may be driven back in, at limited command and speed.
+  recovery_margin_deg: 3.0                   # deg. ASSUMPTION: the arm sags ~0.5 deg past q2's end
+                                             # in the KUKA trial (issue 16); 3 deg leaves the end stops
+  recovery_fraction: 0.5                     # of v_c_max: |i_r| of a joint in recovery. ASSUMPTION: q2
+                                             # holds the arm's weight at ~3.1 V of 10 V (docs/safety.md)
+  recovery_dq: 1.0                           # rad/s, |dq| of a joint in recovery. ASSUMPTION: dq_max/2;
+                                             # the wearer moves the arm at up to ~0.9 rad/s (KUKA trial)
 
 # Drives: one motor type per joint, Tables C1 (independent), C3 (converter).
 # The dependent parameters of Table C2 are computed in exo4_control.drive_model.
@@ -169,6 +177,15 @@ planner:
                                # that an arm still moving when the drives take it again is not
                                # braked at once by the impedance's damping (exo4_control.Planner).
                                # ASSUMPTION, MEASURED (test/test_faults_cores.py)
+  # Soft start after a stop (every reset of the planner and current_loop nodes after their
+  # first, i.e. a re-enable): the planner's desired mass starts at soft_start_mass and blends
+  # linearly to m_vd over soft_start_time, and current_loop fades c(s) in (and tau_hold out) with
+  # that time constant instead of mode_transfer_time.  After a long stop the lower-arm support
+  # may rest in its hard stop (k_stop = 1e5 N/m) while the wearer drags the arm: at m_vd = 0.5 kg
+  # that admittance is unstable (sqrt(k_stop/m_vd) = 450 rad/s, far above c(s)'s 130 rad/s), at
+  # 50 kg it is not, and a c(s) back within 50 ms fights the wearer up to the torque limits.
+  soft_start_mass: 50.0        # kg. ASSUMPTION, MEASURED in the KUKA trial (docs/safety.md)
+  soft_start_time: 1.0         # s. ASSUMPTION, MEASURED in the KUKA trial (docs/safety.md)
 current_loop:
   mode: dob_dltc               # dob_dltc | sltc | none [paper Sec. 5, Fig. 11]
   # The default design is for the arm, not the paper's (which is `paper_design` below): on

@@ -83,6 +83,9 @@ class JointParams:
     encoder_quadrature: int
     dq_max: Vec            # (4,) rad/s
     soft_wall: float       # rad
+    recovery_margin: float     # rad outside the range a recovery enable accepts
+    recovery_fraction: float   # of v_c_max, |i_r| of a joint in recovery
+    recovery_dq: float         # rad/s, |dq| limit of a joint in recovery
 
     def __post_init__(self) -> None:
         if len(self.name) != N_JOINTS or len(set(self.name)) != N_JOINTS:
@@ -192,6 +195,8 @@ class PlannerDefaults:
     human_acc_cutoff: float  # rad/s
     jacobian_damping: float  # m
     restart_time: float      # s, ddq_r fades in over this time constant after a (re)start
+    soft_start_mass: float   # kg, desired mass right after a restart after a stop
+    soft_start_time: float   # s, its blend to m_vd; current_loop's c(s) fade-in
 
     @property
     def b_vd(self) -> Vec:
@@ -404,6 +409,9 @@ def _parse(raw: Any, source: str) -> RigConfig:
         encoder_quadrature=quadrature,
         dq_max=j.positive("dq_max", N_JOINTS),
         soft_wall=math.radians(j.number("soft_wall_deg")),
+        recovery_margin=math.radians(j.number("recovery_margin_deg")),
+        recovery_fraction=j.number("recovery_fraction"),
+        recovery_dq=j.number("recovery_dq"),
     )
     types = root.node("drive_types")
     drive_of_joint = root.get("drive_of_joint")
@@ -444,7 +452,9 @@ def _parse(raw: Any, source: str) -> RigConfig:
         b_xi=p.positive("b_xi", N_JOINTS, allow_zero=True),
         human_acc_cutoff=p.number("human_acc_cutoff"),
         jacobian_damping=p.number("jacobian_damping"),
-        restart_time=p.number("restart_time"))
+        restart_time=p.number("restart_time"),
+        soft_start_mass=p.number("soft_start_mass"),
+        soft_start_time=p.number("soft_start_time"))
     c = root.node("current_loop")
     current = CurrentLoopDefaults(
         mode=c.text("mode"), omega_c=c.number("omega_c"),

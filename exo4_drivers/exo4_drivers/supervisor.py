@@ -40,7 +40,16 @@ channels are quieter than 1 LSB must raise frozen_samples or turn the check off.
 
 A trip is latched: the drives stay disabled and every command is zero until `enable()`,
 which re-arms only if the cause is gone (no e-stop input held, the latest sample passes
-every enabled check, no protective stop within `protective_hold_periods`).
+every enabled check, no protective stop within `protective_hold_periods`); a refusal
+says what the operator must do (`OPERATOR_ACTION`).
+
+Recovery enable: a joint resting at most `recovery_margin` rad outside its range (the
+arm sagged there while the drives were off) does not lock the rig out.  If that is the
+only cause, `enable()` re-arms in recovery: while such a joint is outside its range its
+i_r may only push it back in, at most `recovery_fraction` v_c_max, its joint_velocity
+limit is `recovery_dq`, and it trips joint_range if it goes further than
+`recovery_margin` out; once every joint is back in range the normal checks hold again
+(as an industrial controller lets an operator jog out of a soft limit).
 
 The watchdog counts raw samples, not seconds: in lockstep the samples come in sim time
 and in free-running at t_s, so N periods mean the same in both, and a paused simulation
@@ -50,6 +59,7 @@ for its command, which is what a dead controller looks like in lockstep.)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -78,7 +88,7 @@ from .trips import (
 )
 
 __all__ = ["DriveState", "SupervisorParams", "Supervisor", "SampleCheck", "SAMPLE_CHECKS",
-           "RAW_CHECKS", "ALL_CHECKS", "saturate", "soft_wall_limit", "ChannelCheckParams",
+           "RAW_CHECKS", "ALL_CHECKS", "OPERATOR_ACTION", "operator_action", "saturate", "soft_wall_limit", "ChannelCheckParams",
            "ChannelMonitor"]
 
 Vec = NDArray[np.float64]
@@ -110,6 +120,9 @@ class SupervisorParams:
     checks: frozenset[str]       # enabled checks (names in ALL_CHECKS)
     protective_hold_periods: int  # periods a protective stop blocks re-enable
     soft_wall: float = 0.0       # rad, command-limiting zone ahead of each range end; 0 = off
+    recovery_margin: float = 0.0  # rad outside the range a recovery enable accepts; 0 = off
+    recovery_fraction: float = 1.0  # of v_c_max: |i_r| of a joint in recovery (1 = v_c_max)
+    recovery_dq: float = math.inf  # rad/s, joint_velocity limit in recovery (inf = dq_trip)
 
     def __post_init__(self) -> None:
         for key in ("v_c_max", "q_min", "q_max", "dq_trip", "tau_trip"):
@@ -135,6 +148,15 @@ class SupervisorParams:
         if not (math.isfinite(self.soft_wall) and 0 <= self.soft_wall < 0.5 * width):
             raise DriversConfigError(f"soft_wall: expected 0 <= soft_wall < half the narrowest "
                                      f"joint range ({0.5 * width:.4f} rad), got {self.soft_wall}")
+        if not (math.isfinite(self.recovery_margin) and 0 <= self.recovery_margin <= 0.5):
+            raise DriversConfigError(f"recovery_margin: expected 0 <= value <= 0.5 rad, got "
+                                     f"{self.recovery_margin}")
+        if not (0 < self.recovery_fraction <= 1):
+            raise DriversConfigError(f"recovery_fraction: expected 0 < value <= 1, got "
+                                     f"{self.recovery_fraction}")
+        if not self.recovery_dq > 0:
+            raise DriversConfigError(f"recovery_dq: expected a value > 0 rad/s, got "
+                                     f"{self.recovery_dq}")
         checks = frozenset(self.checks)
         unknown = checks - set(ALL_CHECKS)
         if unknown:
@@ -147,10 +169,12 @@ class SupervisorParams:
                  dq_trip: ArrayLike | None = None, tau_trip: ArrayLike | None = None,
                  v_c_max: ArrayLike | None = None, checks: Iterable[str] | None = None,
                  protective_hold_periods: int = 100,
-                 soft_wall: float | None = None) -> SupervisorParams:
+                 soft_wall: float | None = None,
+                 recovery_margin: float | None = None) -> SupervisorParams:
         """Defaults from rig.yaml: v_c_max of each joint's drive, the Table C4 range,
-        joints.dq_max and tau_rated as the trip levels, joints.soft_wall_deg; every
-        check of ALL_CHECKS."""
+        joints.dq_max and tau_rated as the trip levels, joints.soft_wall_deg, the
+        joints.recovery_* limits; every check of ALL_CHECKS."""
+        rec = rig.joints
         return cls(
             v_c_max=np.array([d.v_c_max for d in rig.drives]) if v_c_max is None
             else np.asarray(v_c_max, dtype=np.float64),
@@ -160,10 +184,23 @@ class SupervisorParams:
             tau_trip=rig.joints.tau_rated if tau_trip is None else np.asarray(tau_trip, float),
             checks=frozenset(ALL_CHECKS if checks is None else checks),
             protective_hold_periods=protective_hold_periods,
-            soft_wall=float(rig.joints.soft_wall if soft_wall is None else soft_wall))
+            soft_wall=float(rig.joints.soft_wall if soft_wall is None else soft_wall),
+            recovery_margin=float(rec.recovery_margin if recovery_margin is None
+                                  else recovery_margin),
+            recovery_fraction=float(rec.recovery_fraction), recovery_dq=float(rec.recovery_dq))
 
 
 SampleCheck = Callable[[SupervisorParams, Vec, Vec, Vec], Trip | None]
+
+
+def _run_checks(p: SupervisorParams, q: Vec, dq: Vec, tau_L: Vec) -> Trip | None:
+    """The first failing enabled sample check (SAMPLE_CHECKS order), or None."""
+    for name, check in SAMPLE_CHECKS.items():
+        if name in p.checks:
+            cause = check(p, q, dq, tau_L)
+            if cause is not None:
+                return cause
+    return None
 
 
 def _first(mask: NDArray[np.bool_]) -> int:
@@ -218,6 +255,33 @@ SAMPLE_CHECKS: Mapping[str, SampleCheck] = {
 # supervisor as `raw_cause` or `sensor_fault`.  NON_FINITE_SENSOR is always on.
 RAW_CHECKS = (SENSOR_OUT_OF_RANGE, SENSOR_FROZEN, SENSOR_STALE, ENCODER_INVALID)
 ALL_CHECKS = (*SAMPLE_CHECKS, *RAW_CHECKS)
+
+
+# What the operator must do before the next ~/enable, by the cause that refuses it.
+OPERATOR_ACTION: Mapping[str, str] = {
+    EMERGENCY_STOP: "release the emergency stop (button, or emergency_stop False), then "
+                    "call ~/enable",
+    JOINT_RANGE: "with the drives off, move the joint back towards its range by hand "
+                 "(a recovery enable takes it from up to recovery_margin outside), then "
+                 "call ~/enable",
+    JOINT_VELOCITY: "the arm is still moving: wait until it is at rest, then call ~/enable",
+    JOINT_TORQUE: "a joint is loaded beyond its rated torque: relieve it (the wearer's "
+                  "push, an obstacle, the arm resting on an end stop), then call ~/enable",
+    NON_FINITE_SENSOR: "check the sensor and its cabling; ~/enable once its readings are "
+                       "valid",
+    SENSOR_OUT_OF_RANGE: "check the sensor and its cabling (or relieve an overloaded "
+                         "support); ~/enable once its readings are in range",
+    SENSOR_FROZEN: "check the sensor and its cabling; ~/enable once it reads again",
+    SENSOR_STALE: "check the data acquisition (samples do not advance); ~/enable once "
+                  "they do",
+    ENCODER_INVALID: "check the encoder and its cabling; ~/enable once the counts are "
+                     "valid",
+}
+
+
+def operator_action(name: str) -> str:
+    """What to do about a cause named `name` before calling ~/enable again."""
+    return OPERATOR_ACTION.get(name, "remove the cause, then call ~/enable")
 
 
 def saturate(i_r: Vec, v_c_max: Vec) -> tuple[Vec, NDArray[np.bool_]]:
@@ -363,6 +427,12 @@ class Supervisor:
         self._wall_total = np.zeros(N_JOINTS, dtype=np.int64)
         self._wall_window = np.zeros(N_JOINTS, dtype=np.int64)
         self._n_wall_window = 0
+        # Recovery (module docstring): the joints outside their range, the limits then.
+        self._recovery: NDArray[np.bool_] | None = None
+        self._recovery_params: SupervisorParams | None = None
+        self._recovery_cause: Trip | None = None   # the latest sample under those limits
+        self._recovery_mask = np.zeros(N_JOINTS, dtype=bool)
+        self._recovery_out = np.zeros(N_JOINTS, dtype=bool)  # outside at the enable
 
     # --- state ---------------------------------------------------------------------
     @property
@@ -391,6 +461,11 @@ class Supervisor:
     def trip(self) -> Trip | None:
         """The latched trip (the first cause since the last enable), or None."""
         return self._trip
+
+    @property
+    def recovering(self) -> bool:
+        """True while a recovery enable drives joints back into their range."""
+        return self._recovery is not None
 
     @property
     def trip_count(self) -> int:
@@ -439,6 +514,7 @@ class Supervisor:
             trip = Trip(trip.name, trip.value, trip.unit, trip.index, self._k, trip.detail)
         self._trip = trip
         self._state = DriveState.TRIPPED
+        self._recovery = self._recovery_params = None
         return was_enabled
 
     def on_sample(self, k: int, q: Vec, dq: Vec, tau_L: Vec, *,
@@ -450,14 +526,27 @@ class Supervisor:
         it lasts.
         """
         self._k = k
-        p = self._params
+        if self._recovery is not None and np.all(np.isfinite(q)):
+            back = self._recovery & ~self._near_end(q)
+            inside = self._recovery_out & ~self._outside(q)
+            if back.any() or inside.any():  # margin inside its range again: normal checks
+                self._recovery = self._recovery & ~back
+                self._recovery_out = self._recovery_out & ~inside & self._recovery
+                self._recovery_params = self._recovery_limits(self._recovery,
+                                                              self._recovery_out)
+                if not self._recovery.any():
+                    self._recovery = self._recovery_params = None
+        p = self._params if self._recovery_params is None else self._recovery_params
         cause = raw_cause
         if cause is None:
-            for name, check in SAMPLE_CHECKS.items():
-                if name in p.checks:
-                    cause = check(p, q, dq, tau_L)
-                    if cause is not None:
-                        break
+            cause = _run_checks(p, q, dq, tau_L)
+        self._recovery_cause = None
+        if cause is not None and cause.name == JOINT_RANGE and raw_cause is None \
+                and self._params.recovery_margin > 0:
+            # Would a recovery enable be allowed? (the joints out of range, their limits)
+            self._recovery_mask = self._near_end(q)
+            self._recovery_cause = _run_checks(
+                self._recovery_limits(self._recovery_mask, self._outside(q)), q, dq, tau_L)
         self._cause = cause
         if cause is None or cause.name not in (NON_FINITE_SENSOR, *RAW_CHECKS):
             if np.isfinite(q).all():
@@ -492,6 +581,14 @@ class Supervisor:
             return _ZERO
         if not self.enabled:
             return _ZERO
+        if self._recovery is not None and self._q is not None:
+            # Only back into the range, at most recovery_fraction v_c_max.
+            lim = p.recovery_fraction * p.v_c_max
+            below, above = self._q < p.q_min, self._q > p.q_max
+            out_ = self._recovery_out & (below | above)
+            i_r = np.where(out_, np.clip(i_r, -lim, lim), i_r)
+            i_r = np.where(out_ & below, np.maximum(i_r, 0.0), i_r)
+            i_r = np.where(out_ & above, np.minimum(i_r, 0.0), i_r)
         self._state = DriveState.RUNNING
         self._k_fresh = self._k - age
         self.commands += 1
@@ -534,24 +631,76 @@ class Supervisor:
         return self.trip_now(Trip(name, value, "", detail=detail or "protective_stop"))
 
     def enable(self) -> tuple[bool, str]:
-        """Re-enable after a stop if its cause is gone: (done, reason)."""
+        """Re-enable after a stop if its cause is gone: (done, reason).  A refusal says
+        what the operator must do; a joint just outside its range gives a recovery enable
+        (module docstring)."""
         held = [s for s, on in self._estop_inputs.items() if on]
         if held:
-            return False, f"emergency stop still active ({', '.join(sorted(held))})"
+            return False, (f"emergency stop still active ({', '.join(sorted(held))}): "
+                           f"{operator_action(EMERGENCY_STOP)}")
+        if self.enabled:
+            return True, f"already {self._state.value}"
+        recovery = False
+        if self._cause is None and self._params.recovery_margin > 0 and self._q is not None:
+            near = self._near_end(self._q)
+            if near.any():                 # at a range end: it may sag past it at once
+                self._recovery_mask = near
+                recovery = True
         if self._cause is not None:
-            return False, f"cause still present: {self._cause.describe()}"
+            if self._cause.name != JOINT_RANGE or self._params.recovery_margin <= 0:
+                return False, (f"cause still present: {self._cause.describe()}; "
+                               f"{operator_action(self._cause.name)}")
+            rc = self._recovery_cause
+            if rc is not None:
+                action = (f"{operator_action(rc.name)}" if rc.name != JOINT_RANGE else
+                          f"it is more than recovery_margin {self._params.recovery_margin:g} "
+                          f"rad outside; {operator_action(JOINT_RANGE)}")
+                return False, (f"cause still present: {self._cause.describe()}, no recovery "
+                               f"enable ({rc.describe()}): {action}")
+            recovery = True
         hold = self._params.protective_hold_periods
         if self._k_protective is not None and self._k - self._k_protective < hold:
             return False, (f"a protective stop arrived {self._k - self._k_protective} periods "
-                           f"ago (< {hold}); its cause may still be present")
-        if self.enabled:
-            return True, f"already {self._state.value}"
+                           f"ago (< {hold}); its cause may still be present: wait until it "
+                           f"is gone (e.g. relieve the support), then call ~/enable")
         cleared = self._trip
         self._trip = None
         self._state = DriveState.WAITING
+        if recovery:
+            self._recovery = self._recovery_mask.copy()
+            self._recovery_out = self._recovery & (self._outside(self._q) if self._q is not None
+                                                   else self._recovery)
+            self._recovery_params = self._recovery_limits(self._recovery, self._recovery_out)
+            joints = ", ".join(str(int(j)) for j in np.flatnonzero(self._recovery))
+            return True, (f"recovery enable: joint(s) {joints} outside the range may only be "
+                          f"driven back in (|i_r| <= {self._params.recovery_fraction:g} v_c_max, "
+                          f"|dq| <= {self._params.recovery_dq:g} rad/s)"
+                          + (f", cleared {cleared.describe()}" if cleared else ""))
         return True, "enabled" + (f", cleared {cleared.describe()}" if cleared else "")
+
+    def _near_end(self, q: Vec) -> NDArray[np.bool_]:
+        """Joints outside their range or less than recovery_margin inside it."""
+        p = self._params
+        m = p.recovery_margin
+        return (q < p.q_min + m) | (q > p.q_max - m)
+
+    def _outside(self, q: Vec) -> NDArray[np.bool_]:
+        p = self._params
+        return (q < p.q_min) | (q > p.q_max)
+
+    def _recovery_limits(self, mask: NDArray[np.bool_], out: NDArray[np.bool_]
+                         ) -> SupervisorParams:
+        """The sample-check limits of a recovery enable: the range widened by
+        recovery_margin for the joints in `mask`, |dq| <= recovery_dq for those `out`."""
+        p = self._params
+        m = p.recovery_margin
+        return dataclasses.replace(
+            p, q_min=np.where(mask, p.q_min - m, p.q_min),
+            q_max=np.where(mask, p.q_max + m, p.q_max),
+            dq_trip=np.where(out, np.minimum(p.dq_trip, p.recovery_dq), p.dq_trip))
 
     def disable(self) -> None:
         """Disable on request (not a trip; `enable()` re-enables)."""
         if self._state is not DriveState.TRIPPED:
             self._state = DriveState.DISABLED
+        self._recovery = self._recovery_params = None
