@@ -41,20 +41,24 @@ Vec = NDArray[np.float64]
 
 
 def stop_and_re_enable(*, reset: bool, hold: bool = True, stop: int = STOP,
-                       post: int = POST, restart_time: float = RIG.planner.restart_time
-                       ) -> dict[str, Vec]:
+                       post: int = POST, restart_time: float = RIG.planner.restart_time,
+                       soft: bool = True) -> dict[str, Vec]:
     """step_q1 trial at rest, drives stopped for `stop` ticks (the controllers keep
     running on the measured state, their commands are not applied, as in the graph),
     then enabled again with or without the nodes' reset; hold: the reset passes the
     model's gravity torque as tau_hold, as the nodes do; restart_time: the planner's
-    (rig.yaml's, as the nodes pass it)."""
+    (rig.yaml's, as the nodes pass it); soft: the re-enable's reset is a soft start, as
+    the nodes' every reset after their first."""
     model = ExoModel(RIG)
     plant = Plant(RIG, trial=make_trial("step_q1", model=model),
                   perturbation=PlantPerturbation.default(), seed=0, noise=True)
     params = dataclasses.replace(PlannerParams.from_rig(RIG), m_vd=np.full(3, M_VD),
                                  b_vd=np.full(3, 40.0 * M_VD))
-    planner = Planner(ExoModel(RIG), params, t_s=RIG.t_s, restart_time=restart_time)
-    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
+    planner = Planner(ExoModel(RIG), params, t_s=RIG.t_s, restart_time=restart_time,
+                      soft_start_mass=RIG.planner.soft_start_mass,
+                      soft_start_time=RIG.planner.soft_start_time)
+    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s,
+                       soft_start_time=RIG.planner.soft_start_time)
     chain = DriverChain(RIG)
     raw = plant.reset(hold=True)
     q_r = np.zeros(4)
@@ -62,8 +66,9 @@ def stop_and_re_enable(*, reset: bool, hold: bool = True, stop: int = STOP,
     for k in range(PRE + stop + post):
         s = chain.sense(raw.t, raw.encoder_counts, raw.torque_v, raw.support_v)
         if k == 0 or (reset and k == PRE + stop):
-            planner.reset(s.q, s.dq)
-            loop.reset(s.q, model.gravity_torque(s.q) if hold else None)
+            # The nodes' every reset after the first is a soft start.
+            planner.reset(s.q, s.dq, soft=soft and k > 0)
+            loop.reset(s.q, model.gravity_torque(s.q) if hold else None, soft=soft and k > 0)
             q_r = s.q.copy()
         i_r = loop.step(s.tau_L, s.dq, q_r, s.q)
         q_r = planner.step(s.q, s.dq, s.f_e_ua, s.f_e_la).q_r
@@ -121,16 +126,18 @@ def test_short_stop_re_enable_stays_near_the_held_command() -> None:
 
 def test_a_falling_arm_is_taken_again_under_the_joint_torque_limit() -> None:
     """A stop of 20 ticks (the arm falls ~0.6 deg), then 300 ms running: q2's sensed load
-    torque stays under drive_io's joint_torque limit (40 Nm) with the planner's restart
-    fade (rig.yaml planner.restart_time); with restart_time = 0 the impedance's damping
-    brakes the falling arm at once and it does not (measured: 30.7 Nm against 47.0 Nm)."""
+    torque stays under drive_io's joint_torque limit (40 Nm) with the nodes' restart
+    (the soft start of rig.yaml planner.soft_start_*, and the planner's restart fade);
+    with a plain reset (no soft start, restart_time = 0) the impedance's damping and a
+    stiff c(s) brake the falling arm at once and it does not (measured: 29.5 Nm against
+    47 Nm)."""
     limit = RIG.joints.tau_rated[1]
     faded = stop_and_re_enable(reset=True, stop=20, post=300)
     peak = float(np.abs(faded["tau_after"][:, 1]).max())
-    at_once = stop_and_re_enable(reset=True, stop=20, post=300, restart_time=0.0)
+    at_once = stop_and_re_enable(reset=True, stop=20, post=300, restart_time=0.0, soft=False)
     peak_at_once = float(np.abs(at_once["tau_after"][:, 1]).max())
-    print(f"q2 load torque after the re-enable: {peak:.1f} Nm with the restart fade, "
-          f"{peak_at_once:.1f} Nm without (limit {limit:g} Nm)")
+    print(f"q2 load torque after the re-enable: {peak:.1f} Nm with the soft start and the "
+          f"restart fade, {peak_at_once:.1f} Nm with a plain reset (limit {limit:g} Nm)")
     assert peak < limit < peak_at_once
 
 

@@ -176,6 +176,7 @@ class CurrentLoop:
         T = params.mode_transfer_time
         self._bump_decay = 0.0 if T == 0 else math.exp(-self._t_s / T)
         self._restart_decay = self._bump_decay   # of the running restart fade
+        self._soft_fade_dob = False
 
     # -- properties -------------------------------------------------------------------
     @property
@@ -261,6 +262,7 @@ class CurrentLoop:
         qv = self._vector(q, "q")
         self._restart_decay = self._soft_decay if soft and self._soft_decay > 0.0 \
             else self._bump_decay
+        self._soft_fade_dob = soft and self._soft_decay > 0.0
         if tau_hold is None:
             self._hold_w = 0.0
         else:
@@ -333,6 +335,8 @@ class CurrentLoop:
             self._tau_r *= 1.0 - w
         d = self._d_hat
         np.subtract(self._g_o_omega, self._q_o_bank.output(self._q_o_tau), out=d)  # (15)
+        if w > 0.0 and self._restart_decay > 0.0 and self._soft_fade_dob:
+            d *= 1.0 - w
         i = self._i_cmd
         if self._mode == "dob_dltc":
             np.subtract(self._tau_r, d, out=i)

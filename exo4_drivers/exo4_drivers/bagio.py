@@ -1,33 +1,38 @@
 """Trial bags on disk: a crash-tolerant rosbag2 writer and the recovery of a killed bag.
 
-No rclpy here (the recorder node feeds it serialized CDR bytes); only rosbags and sqlite3.
+No rclpy here (the recorder node feeds it serialized CDR bytes); only rosbags, sqlite3
+and the MCAP records of `mcap_bag`.
 
-Format: rosbag2 metadata version 9 (Jazzy), storage `sqlite3`.  Both storage plugins of
-Jazzy read either format; sqlite3 is chosen because its transactions make "what survives
-a SIGKILL" a plain statement:
+Format: rosbag2 metadata version 9 (Jazzy).  Storage `mcap` by default, as Jazzy's
+rosbag2 records (Foxglove and PlotJuggler open it directly), or `sqlite3`:
 
-- Messages go into one open sqlite transaction as they arrive and are *committed* by
-  `flush()` every `FlushPolicy.period` s (the node's timer) or every
-  `FlushPolicy.max_messages` messages (checked on each write), whichever comes first.
-- The database runs in WAL mode with synchronous=NORMAL (rosbag2's own "resilient"
-  preset): a commit appends to the -wal file without an fsync, so it survives the
-  death of the process (the data is in the OS page cache) though not a power cut.
-- After a SIGKILL everything committed is on disk; what was received after the last
-  commit is lost: at most `max_messages` messages or `period` s of data (plus a timer
-  that is late because the executor is busy, which the message bound still caps).
-- A killed bag has no metadata.yaml, and its newest data may sit in the -wal file, which
-  rosbags' reader (it opens the database `immutable`) does not see.  `reindex_bag()`
-  replays the WAL into the database, switches it back to a rollback journal (a
-  single-file database that a read-only reader can open), and writes metadata.yaml from
-  the database's contents, the trial metadata and the parameter snapshot included.
-  ros2 CLI equivalent on a full ROS install: `ros2 bag reindex BAG` (metadata only).
+- mcap: the `ros2` profile with every message definition as a schema (`ros2msg`), each
+  channel's `offered_qos_profiles` and `topic_type_hash` (RIHS01) and the `rosbag2`
+  serialized-metadata record, as rosbag2 Jazzy writes them (`mcap_bag`); `flush()`
+  closes the open chunk and flushes the file.
+- sqlite3: messages go into one open transaction and `flush()` commits it; WAL mode with
+  synchronous=NORMAL (rosbag2's "resilient" preset).
 
-A closed bag is a normal rosbags/rosbag2 bag: `ros2 bag info`, `ros2 bag play` and
-`rosbags.rosbag2.Reader` open it.  Trial metadata and parameter snapshots are
-std_msgs/String JSON messages on `<ns>/trial/metadata` and `<ns>/trial/parameters`.
-metadata.yaml's `custom_data` holds the last trial metadata under `exo4.trial` and, under
-`exo4.parameters`, all parameter snapshots merged (`merge_parameter_snapshots`: each
-node's newest parameters, and the list of snapshots taken).
+Either way `flush()` runs every `FlushPolicy.period` s (the node's timer) or every
+`FlushPolicy.max_messages` messages, whichever comes first, and what it wrote survives
+the death of the process (it is in the OS page cache; not a power cut): after a SIGKILL
+at most `max_messages` messages or `period` s of data are lost.
+
+A killed bag has no metadata.yaml (an MCAP file also lacks its summary and footer; a
+sqlite3 database may hold its newest data in the -wal file, which rosbags' reader does
+not see).  `reindex_bag()` recovers it: an MCAP file is rewritten from its complete
+chunks, a database has its WAL replayed and goes back to a rollback journal; then
+metadata.yaml is written from the contents, the trial metadata and the parameter
+snapshot included.  ros2 CLI equivalent on a full ROS install: `ros2 bag reindex BAG`
+(metadata only).
+
+A closed bag is a normal rosbag2 bag: `ros2 bag info`, `ros2 bag play`,
+`rosbags.rosbag2.Reader` and, for mcap, the MCAP project's own readers open it.  Trial
+metadata and parameter snapshots are std_msgs/String JSON messages on
+`<ns>/trial/metadata` and `<ns>/trial/parameters`.  metadata.yaml's `custom_data` holds
+the last trial metadata under `exo4.trial` and, under `exo4.parameters`, all parameter
+snapshots merged (`merge_parameter_snapshots`: each node's newest parameters, and the
+list of snapshots taken).
 """
 
 from __future__ import annotations
@@ -51,22 +56,25 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import Writer, WriterError
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
+from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
+from . import mcap_bag
 from .errors import DriversError
 
 __all__ = [
-    "BAG_VERSION", "STORAGE_ID", "STRING_TYPE", "CUSTOM_TRIAL", "CUSTOM_PARAMETERS",
+    "BAG_VERSION", "STORAGE_ID", "STORAGE_IDS", "STRING_TYPE", "CUSTOM_TRIAL", "CUSTOM_PARAMETERS",
     "METADATA_TOPIC", "PARAMETERS_TOPIC", "BagError", "FlushPolicy", "TrialBagWriter",
     "fresh_bag_path", "qos", "jazzy_typestore", "reindex_bag", "merge_parameter_snapshots",
 ]
 
 BAG_VERSION: Final[Literal[9]] = 9  # rosbag2 metadata version of Jazzy
-STORAGE_ID = "sqlite3"
+STORAGE_ID = "mcap"                 # the default storage, as Jazzy's rosbag2
+STORAGE_IDS = ("mcap", "sqlite3")
 STRING_TYPE = "std_msgs/msg/String"
 CUSTOM_TRIAL = "exo4.trial"         # custom_data key: the trial metadata JSON
 CUSTOM_PARAMETERS = "exo4.parameters"   # custom_data key: the last parameter snapshot JSON
@@ -78,6 +86,13 @@ _CUSTOM_KEY_OF_TOPIC = {METADATA_TOPIC: CUSTOM_TRIAL, PARAMETERS_TOPIC: CUSTOM_P
 
 class BagError(DriversError):
     """A bag cannot be created, written, closed or recovered as asked."""
+
+
+class _Writer(Writer):
+    """rosbags' Writer with rosbag2 Jazzy's MCAP records (`mcap_bag`)."""
+
+    STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS,
+                       StoragePlugin.MCAP: mcap_bag.Rosbag2McapWriter}
 
 
 def jazzy_typestore() -> Typestore:
@@ -139,7 +154,8 @@ def fresh_bag_path(path: str | Path, *, numbered: bool = False) -> Path:
 
 
 class TrialBagWriter:
-    """A rosbag2 writer (sqlite3, version 9) from serialized messages, committed periodically.
+    """A rosbag2 writer (version 9, mcap or sqlite3) from serialized messages, flushed
+    periodically.
 
     Use from one thread (sqlite3 connections are bound to their thread).  Usage::
 
@@ -151,14 +167,17 @@ class TrialBagWriter:
     """
 
     def __init__(self, path: str | Path, *, flush: FlushPolicy | None = None,
-                 typestore: Typestore | None = None) -> None:
+                 typestore: Typestore | None = None, storage: str = STORAGE_ID) -> None:
         self._path = Path(path)
         if self._path.exists():
             raise BagError(f"{self._path} exists already; refusing to overwrite a bag")
+        if storage not in STORAGE_IDS:
+            raise BagError(f"storage {storage!r}: expected one of {list(STORAGE_IDS)}")
+        self._storage_id = storage
         self._policy = flush if flush is not None else FlushPolicy()
         self._typestore = typestore if typestore is not None else jazzy_typestore()
         self._writer: Writer | None = None
-        self._storage: Sqlite3Writer | None = None
+        self._storage: Sqlite3Writer | McapWriter | None = None
         self._connections: list[Connection] = []
         self._counts: list[int] = []
         self._committed: list[int] = []
@@ -179,6 +198,11 @@ class TrialBagWriter:
     def policy(self) -> FlushPolicy:
         """The commit policy (and SIGKILL loss bound)."""
         return self._policy
+
+    @property
+    def storage_id(self) -> str:
+        """"mcap" or "sqlite3"."""
+        return self._storage_id
 
     @property
     def is_open(self) -> bool:
@@ -209,20 +233,27 @@ class TrialBagWriter:
         """Create the bag directory and database (BagError if the path exists)."""
         if self._writer is not None or self._closed:
             raise BagError(f"{self._path}: open() called twice")
-        writer = Writer(self._path, version=BAG_VERSION)
+        mcap = self._storage_id == "mcap"
+        writer = _Writer(self._path, version=BAG_VERSION,
+                         storage_plugin=StoragePlugin.MCAP if mcap else StoragePlugin.SQLITE3)
         try:
             writer.open()
-        except WriterError as exc:
+        except (WriterError, FileExistsError) as exc:
             raise BagError(f"{self._path}: {exc} (refusing to overwrite a bag)") from exc
         storage = writer.storage
-        if not isinstance(storage, Sqlite3Writer) or not hasattr(storage, "conn"):
-            writer.abort()
-            raise BagError("rosbags' sqlite3 storage changed (no .conn); periodic commits "
-                           "need rosbags 0.11.x")
-        storage.conn.commit()
-        # WAL + NORMAL: commits append without fsync, a killed process loses no commit.
-        storage.conn.execute("PRAGMA journal_mode=WAL")
-        storage.conn.execute("PRAGMA synchronous=NORMAL")
+        if mcap:
+            if not isinstance(storage, mcap_bag.Rosbag2McapWriter):
+                writer.abort()
+                raise BagError("rosbags' MCAP storage changed; exo4 needs rosbags 0.11.x")
+        else:
+            if not isinstance(storage, Sqlite3Writer) or not hasattr(storage, "conn"):
+                writer.abort()
+                raise BagError("rosbags' sqlite3 storage changed (no .conn); periodic "
+                               "commits need rosbags 0.11.x")
+            storage.conn.commit()
+            # WAL + NORMAL: commits append without fsync, a killed process loses no commit.
+            storage.conn.execute("PRAGMA journal_mode=WAL")
+            storage.conn.execute("PRAGMA synchronous=NORMAL")
         self._writer, self._storage = writer, storage
 
     def add_topic(self, topic: str, msgtype: str, *, offered_qos: tuple[Qos, ...] = (),
@@ -303,8 +334,9 @@ class TrialBagWriter:
         writer = self._require_open()
         assert self._storage is not None
         self._commit()
-        # Back to a rollback journal: one self-contained file that read-only readers open.
-        self._storage.conn.execute("PRAGMA journal_mode=DELETE")
+        if isinstance(self._storage, Sqlite3Writer):
+            # Back to a rollback journal: one self-contained file read-only readers open.
+            self._storage.conn.execute("PRAGMA journal_mode=DELETE")
         for key, value in self._custom.items():
             writer.set_custom_data(key, value)
         writer.close()
@@ -345,7 +377,10 @@ class TrialBagWriter:
 
     def _commit(self) -> None:
         assert self._storage is not None
-        self._storage.conn.commit()
+        if isinstance(self._storage, Sqlite3Writer):
+            self._storage.conn.commit()
+        else:
+            mcap_bag.flush(self._storage)
         self._committed = list(self._counts)
         self._pending = 0
 
@@ -400,12 +435,15 @@ def reindex_bag(path: str | Path, *, typestore: Typestore | None = None) -> Path
     if meta.exists():
         raise BagError(f"{bag} has a metadata.yaml already: it was closed properly, "
                        f"there is nothing to recover")
+    ts = typestore if typestore is not None else jazzy_typestore()
+    mcaps = sorted(bag.glob("*.mcap"))
+    if mcaps:
+        return _reindex_mcap(bag, mcaps, ts)
     dbs = sorted(bag.glob("*.db3"))
     if len(dbs) != 1:
-        raise BagError(f"{bag}: expected exactly one .db3 file, found "
+        raise BagError(f"{bag}: expected exactly one .mcap or .db3 file, found "
                        f"{[d.name for d in dbs]}")
     db = dbs[0]
-    ts = typestore if typestore is not None else jazzy_typestore()
     try:
         # A read-write connection replays a -wal file (or rolls back a hot journal).
         conn = sqlite3.connect(db)
@@ -452,6 +490,50 @@ def reindex_bag(path: str | Path, *, typestore: Typestore | None = None) -> Path
     tmp.write_text(yaml.safe_dump(info, default_flow_style=False), "utf8")
     tmp.replace(meta)
     return meta
+
+
+def _reindex_mcap(bag: Path, files: list[Path], ts: Typestore) -> Path:
+    """Rewrite a killed MCAP bag from its complete chunks (module docstring)."""
+    if len(files) != 1:
+        raise BagError(f"{bag}: expected exactly one .mcap file, found "
+                       f"{[f.name for f in files]}")
+    src = files[0]
+    try:
+        content = mcap_bag.read_records(src)
+    except (OSError, mcap_bag.McapBagError) as exc:
+        raise BagError(f"{src}: cannot recover: {exc}") from exc
+    work = bag.parent / f".{bag.name}.reindex"
+    if work.exists():
+        raise BagError(f"{work} exists: an earlier reindex did not finish; remove it")
+    work.mkdir()
+    out_path = work / bag.name
+    try:
+        with TrialBagWriter(out_path, storage="mcap", typestore=ts) as out:
+            handles: dict[int, int] = {}
+            for cid, ch in content.channels.items():
+                qos = parse_qos(ch.metadata.get("offered_qos_profiles", "") or "[]")
+                handles[cid] = out.add_topic(ch.topic, ch.msgtype, offered_qos=tuple(qos))
+            for cid, stamp, data in content.messages:
+                if cid not in handles:
+                    continue
+                ch = content.channels[cid]
+                if ch.msgtype == STRING_TYPE and _custom_key(ch.topic) is not None:
+                    text = str(ts.deserialize_cdr(data, STRING_TYPE).data)  # type: ignore
+                    out.write_text(handles[cid], stamp, text)
+                else:
+                    out.write(handles[cid], stamp, data)
+        written = out_path / f"{bag.name}.mcap"
+        written.replace(bag / written.name)
+        if src.name != written.name:
+            src.unlink()
+        (out_path / "metadata.yaml").replace(bag / "metadata.yaml")
+    except (BagError, OSError, KeyError) as exc:
+        raise BagError(f"{bag}: cannot rewrite the recovered bag: {exc}") from exc
+    finally:
+        for leftover in sorted(work.rglob("*"), reverse=True):
+            leftover.unlink() if leftover.is_file() else leftover.rmdir()
+        work.rmdir()
+    return bag / "metadata.yaml"
 
 
 def _metadata(db_name: str, topics: list[tuple[Any, ...]], counts: Mapping[int, int],

@@ -1,6 +1,7 @@
 """trial_recorder: records a trial's topics, parameter snapshots and metadata into a bag.
 
-What it writes (a rosbag2 directory, sqlite3, version 9, see exo4_drivers.bagio):
+What it writes (a rosbag2 directory, version 9, storage `storage`: mcap by default, see
+exo4_drivers.bagio):
 
 - every topic of `topics` (default: topics.LOOP_TOPICS, relative to the namespace) with
   its real message type, from the serialized messages as received (raw subscriptions:
@@ -36,8 +37,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.metadata
-import json
-import math
 import signal
 import sys
 import time
@@ -61,19 +60,17 @@ from exo4_description.ros.qos import (
 )
 from exo4_description.ros.spin import SPIN_TIMEOUT, help_requested, make_executor
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
-from rcl_interfaces.srv import GetParameters, ListParameters
-from rclpy.client import Client
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor
 from rclpy.node import Node
-from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
 from rosbags.interfaces import Qos
 
 from exo4_description import topics as contract
 from exo4_drivers import bagio
+from exo4_drivers.parameter_snapshot import ParameterSnapshot, nodes_in_namespace
+from exo4_drivers.trial_metadata import trial_metadata
 
 __all__ = ["NODE_NAME", "CONTRACT_TYPES", "SPECS", "RecorderParams", "TrialRecorder",
            "ParameterSnapshot", "nodes_in_namespace", "trial_metadata", "main"]
@@ -110,6 +107,9 @@ _CONTRACT_QOS: Mapping[str, QoSProfile] = {
 SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("output", "", "bag directory to create; empty: trial_<UTC date-time> in the "
               "working directory [path]", read_only=True),
+    ParamSpec("storage", bagio.STORAGE_ID, "bag storage: mcap (Jazzy's default, read by "
+              "Foxglove and PlotJuggler) or sqlite3", choices=bagio.STORAGE_IDS,
+              read_only=True),
     ParamSpec("numbered", False, "when `output` exists, record into output_1, output_2, ... "
               "instead of refusing [bool]", read_only=True),
     ParamSpec("queue_depth", 1000, "subscription queue per topic: 1 s of a 1 kHz topic "
@@ -149,18 +149,12 @@ SPECS: tuple[ParamSpec, ...] = (
 # A node that has not answered this many snapshots is left to the stop snapshot.
 _MAX_ATTEMPTS = 3
 
-# Parameters that are trial metadata, with the value meaning "not given".
-_META_UNSET: Mapping[str, ParamValue] = {
-    "stiffness": 0.0, "impedance": 0.0, "compensator": "", "trial_type": "", "seed": -1,
-    "software_version": "",
-}
-
-
 @dataclass(frozen=True)
 class RecorderParams:
     """The recorder's parameters (all read-only: they shape the bag)."""
 
     output: str
+    storage: str               # bagio.STORAGE_IDS
     numbered: bool
     queue_depth: int
     flush: bagio.FlushPolicy
@@ -179,55 +173,14 @@ class RecorderParams:
                                       max_messages=int(v["flush_messages"]))
         except bagio.BagError as exc:
             raise ConfigError(str(exc)) from exc
-        return cls(output=str(v["output"]), numbered=bool(v["numbered"]),
+        return cls(output=str(v["output"]), storage=str(v["storage"]),
+                   numbered=bool(v["numbered"]),
                    queue_depth=int(v["queue_depth"]), flush=flush,
                    snapshot_delay=float(v["snapshot_delay"]),
                    snapshot_timeout=float(v["snapshot_timeout"]),
                    drain_timeout=float(v["drain_timeout"]),
                    discovery_period=float(v["discovery_period"]),
                    metadata=trial_metadata(values))
-
-
-def trial_metadata(values: Mapping[str, ParamValue]) -> dict[str, Any]:
-    """The trial metadata: `trial_metadata` JSON merged with the metadata parameters.
-
-    A parameter left at its "not given" value adds nothing; one that is given must agree
-    with the same key in the JSON (ConfigError otherwise).  `software_version` defaults
-    to the installed exo4 package versions.
-    """
-    text = str(values.get("trial_metadata", ""))
-    meta: dict[str, Any] = {}
-    if text.strip():
-        try:
-            parsed = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ConfigError(f"trial_metadata: not valid JSON ({exc}); expected an object "
-                              f"such as '{{\"trial_type\": \"kuka_circle\"}}'") from exc
-        if not isinstance(parsed, dict):
-            raise ConfigError(f"trial_metadata: expected a JSON object, got {text!r}")
-        meta.update(parsed)
-    for key, unset in _META_UNSET.items():
-        value = values.get(key, unset)
-        if value == unset:
-            continue
-        if key in meta and meta[key] != value:
-            raise ConfigError(f"trial metadata {key!r}: the parameter says {value!r} but "
-                              f"trial_metadata says {meta[key]!r}; give it once")
-        meta[key] = value
-    if "software_version" not in meta:
-        meta["software_version"] = _software_version()
-    return meta
-
-
-def _software_version() -> str:
-    """`exo4_description 0.1.0, exo4_drivers 0.1.0, ...` of what is installed."""
-    found = []
-    for pkg in ("exo4_description", "exo4_control", "exo4_drivers", "exo4_sim"):
-        try:
-            found.append(f"{pkg} {importlib.metadata.version(pkg)}")
-        except importlib.metadata.PackageNotFoundError:
-            continue
-    return ", ".join(found) or "unknown"
 
 
 def _to_bag_qos(profile: QoSProfile) -> Qos:
@@ -250,115 +203,6 @@ def _message_class(msgtype: str) -> Any:
         return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
     except (ValueError, ImportError, AttributeError) as exc:
         raise ConfigError(f"message type {msgtype!r} is not installed for Python") from exc
-
-
-def _jsonable(value: Any) -> Any:
-    """A parameter value as plain JSON (arrays as lists, bytes as ints)."""
-    if isinstance(value, bytes | bytearray):
-        return list(value)
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    if isinstance(value, list | tuple) or hasattr(value, "tolist"):
-        seq = value.tolist() if hasattr(value, "tolist") else value
-        return [_jsonable(v) for v in seq]
-    return value
-
-
-def nodes_in_namespace(node: Node, namespace: str) -> list[str]:
-    """Fully qualified names of the visible nodes in `namespace` and below (sorted)."""
-    found = set()
-    inner = namespace.rstrip("/") + "/"
-    for name, ns in node.get_node_names_and_namespaces():
-        if name.startswith("_") or not (ns == namespace or ns.startswith(inner)):
-            continue
-        found.add((ns.rstrip("/") + "/" + name) if ns != "/" else "/" + name)
-    return sorted(found)
-
-
-class ParameterSnapshot:
-    """The parameters of the given nodes, fetched asynchronously with a deadline.
-
-    `poll()` (from a timer, or from the stop loop) calls each node's list_parameters and
-    get_parameters services once they are discovered; `done` once every node answered or
-    the deadline passed.  The recorder's own parameters are read directly.
-    """
-
-    def __init__(self, node: Node, nodes: Sequence[str], *, when: str,
-                 timeout: float) -> None:
-        self._node = node
-        self.when = when
-        self.stamp_ns = node.get_clock().now().nanoseconds
-        self._deadline = time.monotonic() + timeout
-        self._clients: dict[str, tuple[Client, Client]] = {}
-        self._pending: dict[str, Future] = {}
-        self._state: dict[str, str] = {}        # node -> waiting | listing | getting | ok
-        self._names: dict[str, list[str]] = {}
-        self.nodes: dict[str, dict[str, Any]] = {}
-        own = node.get_fully_qualified_name()
-        for full in nodes:
-            if full == own:
-                own_params: Mapping[str, Any] = node.get_parameters_by_prefix("")
-                self.nodes[full] = {key: _jsonable(param.value)
-                                    for key, param in sorted(own_params.items())}
-                continue
-            if full in self._clients:
-                continue
-            self._clients[full] = (
-                node.create_client(ListParameters, f"{full}/list_parameters"),
-                node.create_client(GetParameters, f"{full}/get_parameters"))
-            self._state[full] = "waiting"
-
-    @property
-    def done(self) -> bool:
-        """Every node answered, or the deadline passed."""
-        return all(s == "ok" for s in self._state.values()) or \
-            time.monotonic() >= self._deadline
-
-    def poll(self) -> None:
-        """Advance each node's query (non-blocking)."""
-        if time.monotonic() >= self._deadline:
-            return
-        for full, (lister, getter) in self._clients.items():
-            state = self._state[full]
-            if state == "waiting" and lister.service_is_ready():
-                self._pending[full] = lister.call_async(ListParameters.Request(depth=0))
-                self._state[full] = "listing"
-            elif state == "listing" and self._pending[full].done():
-                result = self._pending[full].result()
-                names = list(result.result.names) if result is not None else []
-                self._names[full] = names
-                if not names:
-                    self.nodes[full] = {}
-                    self._state[full] = "ok"
-                elif getter.service_is_ready():
-                    self._pending[full] = getter.call_async(GetParameters.Request(names=names))
-                    self._state[full] = "getting"
-            elif state == "getting" and self._pending[full].done():
-                reply = self._pending[full].result()
-                values = list(reply.values) if reply is not None else []
-                self.nodes[full] = {
-                    n: _jsonable(parameter_value_to_python(v))
-                    for n, v in zip(self._names[full], values, strict=False)
-                    if v.type != ParameterType.PARAMETER_NOT_SET}
-                self._state[full] = "ok"
-
-    @property
-    def unreachable(self) -> list[str]:
-        """The nodes that have not (yet) answered."""
-        return sorted(k for k, st in self._state.items() if st != "ok")
-
-    def result(self) -> dict[str, Any]:
-        """The snapshot as JSON-ready data."""
-        return {"when": self.when, "stamp_ns": self.stamp_ns,
-                "nodes": {k: self.nodes[k] for k in sorted(self.nodes)},
-                "unreachable": self.unreachable}
-
-    def destroy(self) -> None:
-        """Drop the service clients."""
-        for lister, getter in self._clients.values():
-            self._node.destroy_client(lister)
-            self._node.destroy_client(getter)
-        self._clients.clear()
 
 
 class TrialRecorder(Node):
@@ -386,7 +230,7 @@ class TrialRecorder(Node):
                 from exc
 
         path = self._output_path(p)
-        self._bag = bagio.TrialBagWriter(path, flush=p.flush)
+        self._bag = bagio.TrialBagWriter(path, flush=p.flush, storage=p.storage)
         self._bag.open()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._handles: dict[str, int] = {}           # absolute topic -> bag handle

@@ -88,8 +88,8 @@ from .trips import (
 )
 
 __all__ = ["DriveState", "SupervisorParams", "Supervisor", "SampleCheck", "SAMPLE_CHECKS",
-           "RAW_CHECKS", "ALL_CHECKS", "OPERATOR_ACTION", "operator_action", "saturate", "soft_wall_limit", "ChannelCheckParams",
-           "ChannelMonitor"]
+           "RAW_CHECKS", "ALL_CHECKS", "OPERATOR_ACTION", "operator_action", "saturate",
+           "soft_wall_limit", "ChannelCheckParams", "ChannelMonitor"]
 
 Vec = NDArray[np.float64]
 _ZERO = np.zeros(N_JOINTS)

@@ -219,6 +219,7 @@ class FaultRig:
         self.fault_id = 0
         self.spontaneous: list[str] = []
         self.frozen_plant = False            # freeze the plant during stops (graph A)
+        self.enable_reason = ""              # drive_io's answer to the last accepted enable
 
     # -- waiting (never a bare sleep: every wait has a timeout and says what it awaits) --
     def wait(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
@@ -343,6 +344,7 @@ class FaultRig:
             ok, reason = self.graph.call_trigger("drive_io/enable", WAIT)
             k_ok = self.probe.k_now()
             if ok:
+                self.enable_reason = reason
                 break
             if phase is not None:
                 phase.refusals.append(reason)

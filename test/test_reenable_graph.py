@@ -1,0 +1,200 @@
+"""Layer 3: re-enable after stops of any length, in the lockstep graph (issue 16).
+
+One lockstep graph of real node processes (test/fault_harness, the injector between the
+plant and the drivers) plays the KUKA trial (the lower-arm contact, infinitely stiff,
+moves on its circle and drags the arm; the upper-arm support is not attached) with
+rig.yaml's controllers.  Each case stops the drives with drive_io's ~/emergency_stop
+service and lets the plant run on, drives off, for exactly N plant periods (the injector
+holds the samples from the N-th after the stop on, and the plant waits), then calls
+drive_io/enable - again, one released sample at a time, while it is refused, as an
+operator would - and lets the loop run WINDOW periods:
+
+- `range`: stopped at sample 128 for 2 s; the arm comes to rest past q2's range end
+  (issue 16), so only a recovery enable can bring it back;
+- `0.2 s`, `2 s`, `10 s`: stops of 200, 2000 and 10000 periods during the trial.
+
+While the drives are off only drive_io's answer (zero) matters to the plant, so the plant
+waits for hw/drive_command alone (barrier_topics) until the enable, and for the whole
+loop again from then on.  Everything counts in plant samples; the timeouts only end a
+hung run.
+
+What each case must show, from the recorded bag: no stop in the WINDOW periods after
+the drives run again; the first command no larger than the last one before the stop +
+DI_R_MAX, and no step above DI_R_MAX per period afterwards (test_faults_graph's bound);
+|f| on either support never above its value at the re-enable + F_RISE_MAX
+(test_faults_graph's bound) nor above its limit.  The refusals before the enable are
+reported and must each say what the operator must do.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pytest
+from exo4_description.ros.testing import WaitTimeoutError
+from exo4_sim.plant_node import DEFAULT_BARRIER
+from fault_harness.graph import (
+    RIG,
+    T_S_NS,
+    WAIT,
+    FaultRig,
+    GraphRun,
+    Phase,
+    Series,
+    fault_graph,
+    run_graph,
+    trial_options,
+)
+
+from exo4_description import topics
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(3600)]
+
+WINDOW = 2000             # periods (2 s) the loop must run after each re-enable
+DI_R_MAX = 1.0            # V per period, test_faults_graph's bound
+F_RISE_MAX = 20.0         # N, test_faults_graph's bound
+# (name, the sample the stop is called at (at least), its length in periods)
+CASES = (("range", 128, 2000), ("0.2 s", 0, 200), ("2 s", 0, 2000), ("10 s", 0, 10000))
+GAP = 500                 # periods between a case's window and the next stop
+STOPPED_BARRIER = [topics.DRIVE_COMMAND]
+# Words of an operator action in every refusal (exo4_drivers.supervisor.OPERATOR_ACTION).
+ACTION_WORDS = ("then call ~/enable", "~/enable once")
+
+
+@dataclass
+class Case:
+    """One stop and its re-enable."""
+
+    name: str
+    periods: int
+    k_stop: int = -1             # the sample the stop latched at
+    k_enable: int = -1           # newest answered sample when the enable was accepted
+    enable_reason: str = ""
+    refusals: list[str] = field(default_factory=list)
+    trip_after: str = ""         # a stop within WINDOW after the enable ("" = none)
+    error: str = ""
+
+
+def _stop_and_re_enable(rig: FaultRig, case: Case) -> None:
+    graph, probe = rig.graph, rig.probe
+    rig.frozen_plant = False
+    previous = rig.trip()[1]
+    rig._command({"kind": "hold", "on": True, "after_stop": case.periods},
+                 "the injector to hold after the stop")
+    (ok, reason), = graph.set_parameters("plant", {"barrier_topics": STOPPED_BARRIER})
+    assert ok, reason
+    ok, reason = graph.call_trigger("drive_io/emergency_stop", WAIT)
+    assert ok, reason
+    _, stamp = rig.wait_trip(previous)
+    case.k_stop = stamp // T_S_NS
+    # The plant runs on, drives off, until the injector holds the sample after k + N.
+    rig.wait(lambda: rig.held_after(case.k_stop + case.periods), WAIT * 10,
+             f"the plant to run {case.periods} periods with the drives off")
+    rig.frozen_plant = True
+    rig.freeze(True)
+    phase = Phase(case.name, ())
+    k_on = rig.ensure_running(phase, timeout=WAIT * 5)
+    case.refusals = list(phase.refusals)
+    case.k_enable = k_on
+    (ok, reason), = graph.set_parameters("plant", {"barrier_topics": list(DEFAULT_BARRIER)})
+    assert ok, reason
+    case.enable_reason = rig.enable_reason
+    rig.wait(lambda: probe.k_now() >= k_on + WINDOW or rig.stopped(), WAIT * 5,
+             f"{WINDOW} periods after the enable at {k_on}")
+    if rig.stopped():
+        case.trip_after = rig.trip()[0]
+        rig.ensure_running(timeout=WAIT * 5)
+
+
+def _phases(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) -> None:
+    cases: list[Case] = []
+    extra["cases"] = cases
+    rig._command({"kind": "hold", "on": False}, "the injector not to hold")
+    for name, k_at, periods in CASES:
+        case = Case(name, periods)
+        cases.append(case)
+        k_next = max(k_at, rig.probe.k_now() + (GAP if cases[:-1] else 0))
+        rig.wait(lambda k=k_next: rig.probe.k_now() >= k, WAIT * 5, f"sample {k_next}")
+        try:
+            _stop_and_re_enable(rig, case)
+        except (WaitTimeoutError, AssertionError) as exc:
+            case.error = str(exc)
+            return
+
+
+@pytest.fixture(scope="module")
+def reenable_run(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
+    base = tmp_path_factory.mktemp("reenable")
+    opts = trial_options(base, trial="kuka",
+                         drive_io={"command_timeout": 10.0, "diagnostics_period": 0.1})
+    specs = fault_graph(opts, injector=True)
+    return run_graph(base, specs, _phases)
+
+
+def _window(s: Series, case: Case) -> dict[str, Any]:
+    """The figures of a case's WINDOW periods after the drives ran again."""
+    k_on = s.running_from(case.k_enable)
+    assert k_on is not None, f"{case.name}: the drives never ran again"
+    end = min(s.n, k_on + WINDOW)
+    stops = [j for j in range(k_on, end) if s.zero(j)]
+    rows = [j for j in range(k_on, stops[0] if stops else end) if np.all(np.isfinite(s.i_r[j]))]
+    pre = max(j for j in range(case.k_stop + 1) if np.all(np.isfinite(s.i_r[j]))
+              and not s.zero(j))
+    f = np.fmax(s.f_ua, s.f_la)
+    f_on = float(np.nanmax(f[k_on:k_on + 3]))
+    return {
+        "k_stop": case.k_stop, "k_on": k_on, "stopped_periods": k_on - case.k_stop,
+        "first_stop_after": stops[0] - k_on if stops else None,
+        "first": float(np.max(np.abs(s.i_r[rows[0]]))),
+        "i_pre": float(np.max(np.abs(s.i_r[pre]))),
+        "max_step": float(np.max(np.abs(np.diff(s.i_r[rows], axis=0)))),
+        "f_on": f_on, "f_max": float(np.nanmax(f[k_on:end])),
+        "q_at_enable_deg": np.degrees(s.q[k_on]).round(2).tolist(),
+        "refusals": len(case.refusals), "trip_after": case.trip_after,
+    }
+
+
+@pytest.mark.parametrize("name", [c[0] for c in CASES])
+def test_re_enable_after_a_stop_brings_the_arm_back(reenable_run: GraphRun, name: str
+                                                    ) -> None:
+    """After the stop the enable is taken (refusals say what to do), then for WINDOW
+    periods: no stop, no step above DI_R_MAX, the force within F_RISE_MAX of its value at
+    the re-enable (module docstring)."""
+    run = reenable_run
+    assert run.series is not None, f"no bag: {run.error}"
+    cases = {c.name: c for c in run.extra.get("cases", [])}
+    assert name in cases, f"case {name} did not run: {run.error}"
+    case = cases[name]
+    assert not case.error, f"{name}: {case.error}"
+    for reason in case.refusals:
+        assert any(w in reason for w in ACTION_WORDS), f"{name}: refusal without an " \
+            f"operator action: {reason}"
+    fig = _window(run.series, case)
+    print(f"\nre-enable {name}: {json.dumps(fig)}")
+    assert fig["first_stop_after"] is None and not case.trip_after, (name, fig)
+    assert fig["first"] <= fig["i_pre"] + DI_R_MAX, (name, fig)
+    assert fig["max_step"] <= DI_R_MAX, (name, fig)
+    assert fig["f_max"] <= fig["f_on"] + F_RISE_MAX, (name, fig)
+    assert fig["f_max"] < min(RIG.upper_arm.force_limit, RIG.lower_arm.force_limit), fig
+
+
+def test_a_joint_outside_its_range_gets_a_recovery_enable(reenable_run: GraphRun) -> None:
+    """The early stop leaves q2 past its range end: the enable that brings it back is a
+    recovery enable (drive_io's answer says so), not a refusal."""
+    cases = {c.name: c for c in reenable_run.extra.get("cases", [])}
+    assert "range" in cases, reenable_run.error
+    case = cases["range"]
+    assert not case.error, case.error
+    s = reenable_run.series
+    assert s is not None
+    k_on = s.running_from(case.k_enable)
+    assert k_on is not None
+    q = s.q[k_on - 1] if np.all(np.isfinite(s.q[k_on - 1])) else s.q[k_on]
+    out = (q < RIG.joints.q_min) | (q > RIG.joints.q_max)
+    print(f"\nrange case: q at the enable {np.degrees(q).round(3).tolist()} deg, outside "
+          f"{np.flatnonzero(out).tolist()}, refusals {case.refusals[-2:]}")
+    assert out.any(), "the stop did not leave a joint outside its range"
+    assert case.enable_reason.startswith("recovery enable"), case.enable_reason
