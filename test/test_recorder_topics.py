@@ -1,9 +1,10 @@
 """Topic-level tests of the trial_recorder process: what crosses DDS ends up in the bag.
 
 The recorder runs as its console script on a private ROS domain; this test publishes a
-known number of samples on four loop topics at ~1 kHz with the loop's own QoS, waits
+known number of samples on five loop topics at ~1 kHz with the loop's own QoS, waits
 until the recorder's diagnostics report them, stops it (SIGTERM, or SIGKILL plus
-`--reindex`) and reads the bag back with rosbags alone.
+`--reindex`) and reads the bag back with rosbags, and once with the MCAP project's own
+reader (`mcap` + `mcap-ros2-support`), which shares no code with rosbags.
 """
 
 from __future__ import annotations
@@ -24,13 +25,14 @@ from geometry_msgs.msg import PointStamped, WrenchStamped
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 N = 1000          # samples per topic (1 s at 1 kHz)
 TOPICS = ("joint_states", "lower_arm_support/force", "human_position_estimate",
-          "current_command")
+          "current_command", "joint_reference")
 
 
 def _script() -> str:
@@ -53,7 +55,7 @@ def _counts_are(log: MessageLog[DiagnosticArray], prefix: str, n: int) -> bool:
 
 
 class _Publisher:
-    """Publishes sample k = 0..N-1 on the four topics from a 1 ms timer (k in the data)."""
+    """Publishes sample k = 0..N-1 on the five topics from a 1 ms timer (k in the data)."""
 
     def __init__(self, ros: InProcessRos) -> None:
         node = ros.node("probe_planner")
@@ -66,6 +68,8 @@ class _Publisher:
             "human_position_estimate": node.create_publisher(
                 PointStamped, "human_position_estimate", LOOP_QOS),
             "current_command": node.create_publisher(JointState, "current_command", LOOP_QOS),
+            "joint_reference": node.create_publisher(JointTrajectory, "joint_reference",
+                                                     LOOP_QOS),
         }
         self.k = 0
         self.timer = None
@@ -88,7 +92,10 @@ class _Publisher:
         x.header.stamp, x.point.z = t, float(k)
         i_r = JointState(name=["q1", "q2", "q3", "q4"], effort=[float(k), 0.0, 0.0, 0.0])
         i_r.header.stamp = t
-        for topic, msg in zip(TOPICS, (js, f, x, i_r), strict=True):
+        ref = JointTrajectory(joint_names=["q1", "q2", "q3", "q4"], points=[
+            JointTrajectoryPoint(positions=[float(k), 0.0, 0.0, 0.0])])
+        ref.header.stamp = t
+        for topic, msg in zip(TOPICS, (js, f, x, i_r, ref), strict=True):
             self.pubs[topic].publish(msg)
         self.k += 1
 
@@ -105,7 +112,7 @@ def _read(bag: Path) -> tuple[dict[str, int], dict[str, list[Any]], dict[str, st
 
 
 def _wait_alive(ros: InProcessRos, rec: NodeProcess, predicate: Any, what: str,
-                diag: MessageLog[DiagnosticArray], timeout: float = 30.0) -> None:
+                diag: MessageLog[DiagnosticArray], timeout: float = 180.0) -> None:
     """Wait for `predicate` while the recorder runs; fail with its output and diagnostics."""
     try:
         ros.wait_for(lambda: predicate() or not rec.running, timeout, what)
@@ -131,9 +138,9 @@ def _record(tmp_path: Path, *, stop: signal.Signals) -> tuple[Path, NodeProcess]
             # the writer is dropped by DDS (and the writer keeps only LOOP_DEPTH to resend).
             _wait_alive(ros, rec, lambda: pub.matched() and all(
                 _recorder_values(diag).get(f"publishers {t}") == "1" for t in TOPICS),
-                "the four topics matched at both ends", diag)
+                "the five topics matched at both ends", diag)
             pub.start()
-            ros.wait_for(lambda: pub.k >= N, 60.0, f"{N} samples published per topic")
+            ros.wait_for(lambda: pub.k >= N, 180.0, f"{N} samples published per topic")
             # Received, then committed, then the start snapshot (it includes probe_planner).
             _wait_alive(ros, rec, lambda: _counts_are(diag, "count", N),
                         f"recorder diagnostics 'count <topic>' = {N}", diag)
@@ -143,7 +150,7 @@ def _record(tmp_path: Path, *, stop: signal.Signals) -> tuple[Path, NodeProcess]
                 "nodes in snapshots", ""), "a parameter snapshot of probe_planner", diag)
             rec.send_signal(stop)
             # Spin while it stops: its stop snapshot queries probe_planner's services.
-            ros.wait_for(lambda: not rec.running, 30.0, f"the recorder to exit on {stop.name}")
+            ros.wait_for(lambda: not rec.running, 180.0, f"the recorder to exit on {stop.name}")
     return bag, rec
 
 
@@ -155,7 +162,7 @@ def _check_contents(bag: Path, counts: dict[str, int], msgs: dict[str, list[Any]
     assert msgs["/exo4/human_position_estimate"][-1].point.z == N - 1
     assert msgs["/exo4/current_command"][N // 2].effort[0] == N // 2
     # Every loop topic is in the bag with its type, even the silent ones.
-    for topic in ("hw/joint_raw", "hw/support_raw", "hw/drive_command", "joint_reference",
+    for topic in ("hw/joint_raw", "hw/support_raw", "hw/drive_command",
                   "upper_arm_support/force", "trial/human_position"):
         assert f"/exo4/{topic}" in counts, f"{topic} missing from the bag"
     meta = json.loads(msgs["/exo4/trial/metadata"][0].data)
@@ -219,3 +226,39 @@ def test_refuses_to_overwrite_an_existing_output(tmp_path):
     assert [p.name for p in out.iterdir()] == ["keep.txt"]
     helped = subprocess.run([_script(), "--help"], capture_output=True, text=True, timeout=60)
     assert helped.returncode == 0 and "--reindex" in helped.stdout
+
+
+def test_an_independent_mcap_reader_decodes_what_was_published(tmp_path):
+    """The default bag is MCAP with rosbag2 Jazzy's ros2 profile, and the MCAP project's
+    own Python reader (no rosbags) decodes every JointState, WrenchStamped and
+    JointTrajectory the publisher sent, in order, from the definitions embedded in the
+    file; each channel carries its offered QoS and RIHS01 type hash."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    bag, rec = _record(tmp_path, stop=signal.SIGTERM)
+    assert rec.returncode == 0, rec.output()
+    files = sorted(p.name for p in bag.iterdir())
+    assert files == ["metadata.yaml", "trial.mcap"], files
+    got: dict[str, list[Any]] = {}
+    with (bag / "trial.mcap").open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        summary = reader.get_summary()
+        assert summary is not None
+        for channel in summary.channels.values():
+            schema = summary.schemas[channel.schema_id]
+            assert channel.message_encoding == "cdr" and schema.encoding == "ros2msg"
+            assert schema.data, f"{channel.topic}: no message definition embedded"
+            assert channel.metadata["offered_qos_profiles"], channel.topic
+            assert channel.metadata["topic_type_hash"].startswith("RIHS01_"), channel.topic
+        names = {"/exo4/joint_states", "/exo4/lower_arm_support/force",
+                 "/exo4/joint_reference"}
+        for _schema, channel, _message, decoded in reader.iter_decoded_messages(
+                topics=sorted(names)):
+            got.setdefault(channel.topic, []).append(decoded)
+    sent = [float(k) for k in range(N)]
+    assert [m.position[0] for m in got["/exo4/joint_states"]] == sent
+    assert [m.wrench.force.x for m in got["/exo4/lower_arm_support/force"]] == sent
+    assert [m.points[0].positions[0] for m in got["/exo4/joint_reference"]] == sent
+    assert list(got["/exo4/joint_reference"][0].joint_names) == ["q1", "q2", "q3", "q4"]

@@ -545,7 +545,7 @@ def _metadata(db_name: str, topics: list[tuple[Any, ...]], counts: Mapping[int, 
     return {
         "rosbag2_bagfile_information": {
             "version": BAG_VERSION,
-            "storage_identifier": STORAGE_ID,
+            "storage_identifier": "sqlite3",   # the layout of a recovered database
             "relative_file_paths": [db_name],
             "duration": {"nanoseconds": duration},
             "starting_time": {"nanoseconds_since_epoch": start},

@@ -50,10 +50,11 @@ def _read(bag: Path) -> tuple[dict[str, list], dict[str, str]]:
     return out, dict(custom or {})
 
 
-def test_round_trip_counts_types_contents_and_custom_data(tmp_path):
+@pytest.mark.parametrize("storage", bagio.STORAGE_IDS)
+def test_round_trip_counts_types_contents_and_custom_data(tmp_path, storage):
     """Messages, types, QoS, metadata and the parameter snapshot read back with rosbags."""
     path = tmp_path / "trial"
-    with bagio.TrialBagWriter(path) as bag:
+    with bagio.TrialBagWriter(path, storage=storage) as bag:
         hj = bag.add_topic("/exo4/joint_states", JS, offered_qos=(bagio.qos(depth=1000),))
         hp = bag.add_topic("/exo4/human_position_estimate", PS)
         hm = bag.add_topic("/exo4/trial/metadata", bagio.STRING_TYPE)
@@ -87,9 +88,10 @@ def test_round_trip_counts_types_contents_and_custom_data(tmp_path):
     assert [s["when"] for s in merged["snapshots"]] == ["start", "stop"]
     assert merged["nodes"] == {"/exo4/planner": {"a": 2}}   # the newest value wins
     meta = (path / "metadata.yaml").read_text()
-    assert "version: 9" in meta and "storage_identifier: sqlite3" in meta
-    # A closed bag is one self-contained database: no WAL left behind.
-    assert sorted(p.name for p in path.iterdir()) == ["metadata.yaml", "trial.db3"]
+    assert "version: 9" in meta and f"storage_identifier: {storage}" in meta
+    # A closed bag is one self-contained file (no WAL left behind) and metadata.yaml.
+    suffix = {"mcap": "mcap", "sqlite3": "db3"}[storage]
+    assert sorted(p.name for p in path.iterdir()) == ["metadata.yaml", f"trial.{suffix}"]
 
 
 def test_never_overwrites_an_existing_path(tmp_path):
@@ -155,16 +157,17 @@ _KILLED_WRITER = textwrap.dedent("""
     from exo4_drivers import bagio
     from test_recorder_bagio import _joint_state
     bag = bagio.TrialBagWriter({bag!r}, flush=bagio.FlushPolicy(period=60.0,
-                               max_messages=10**9))
+                               max_messages=10**9), storage={storage!r})
     bag.open()
     hm = bag.add_topic("/exo4/trial/metadata", bagio.STRING_TYPE)
     h = bag.add_topic("/exo4/joint_states", "sensor_msgs/msg/JointState")
     bag.write_json(hm, 0, {{"trial_type": "kuka_circle", "seed": 3}})
-    pad = b"x" * 4000
+    # sqlite3: large enough to spill pages into the -wal file; mcap: below a chunk (1 MiB).
+    pad = b"x" * 4000 if {storage!r} == "sqlite3" else b""
     for k in range({committed}):
         bag.write(h, 1000 + k, _joint_state(k))
     bag.flush()
-    # Uncommitted: large enough to spill pages into the -wal file before the kill.
+    # Not flushed before the kill.
     for k in range({lost}):
         bag.write(h, 10**9 + k, _joint_state(k) + pad)
     print("ready", flush=True)
@@ -172,13 +175,15 @@ _KILLED_WRITER = textwrap.dedent("""
 """)
 
 
-def test_sigkill_keeps_every_committed_message_and_reindex_recovers_it(tmp_path):
-    """Kill -9 after a commit plus 2000 uncommitted writes: the reindexed bag holds exactly
-    the committed messages and the trial metadata; a second reindex is refused."""
+@pytest.mark.parametrize("storage", bagio.STORAGE_IDS)
+def test_sigkill_keeps_every_committed_message_and_reindex_recovers_it(tmp_path, storage):
+    """Kill -9 after a flush plus 2000 unflushed writes: the reindexed bag holds exactly
+    the flushed messages and the trial metadata; a second reindex is refused."""
     bag_path = tmp_path / "killed"
+    suffix = {"mcap": "mcap", "sqlite3": "db3"}[storage]
     script = _KILLED_WRITER.format(
         paths=[str(Path(__file__).parent)] + sys.path, bag=str(bag_path),
-        committed=1500, lost=2000)
+        committed=1500, lost=2000, storage=storage)
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
                             text=True)
     try:
@@ -191,8 +196,9 @@ def test_sigkill_keeps_every_committed_message_and_reindex_recovers_it(tmp_path)
             proc.kill()
             proc.wait(timeout=30)
     assert not (bag_path / "metadata.yaml").exists()
-    # The committed messages sit in the write-ahead log, which only a replay makes visible.
-    assert (bag_path / "killed.db3-wal").stat().st_size > 0
+    if storage == "sqlite3":
+        # The committed messages sit in the write-ahead log, which only a replay shows.
+        assert (bag_path / "killed.db3-wal").stat().st_size > 0
     with pytest.raises(FileNotFoundError):
         Reader(bag_path)
     meta = bagio.reindex_bag(bag_path)
@@ -205,7 +211,7 @@ def test_sigkill_keeps_every_committed_message_and_reindex_recovers_it(tmp_path)
     with Reader(bag_path) as reader:
         assert reader.message_count == 1501
     assert json.loads(custom[bagio.CUSTOM_TRIAL])["seed"] == 3
-    assert sorted(p.name for p in bag_path.iterdir()) == ["killed.db3", "metadata.yaml"]
+    assert sorted(p.name for p in bag_path.iterdir()) == [f"killed.{suffix}", "metadata.yaml"]
     with pytest.raises(bagio.BagError, match="closed properly"):
         bagio.reindex_bag(bag_path)
 
@@ -224,9 +230,14 @@ def test_merge_parameter_snapshots_keeps_each_nodes_newest_parameters():
 
 
 def test_reindex_rejects_what_is_no_bag(tmp_path):
-    """A missing path and a directory without a .db3 are BagErrors with the reason."""
+    """A missing path, a directory without a bag file and a file that is no MCAP are
+    BagErrors with the reason."""
     with pytest.raises(bagio.BagError, match="bag directory"):
         bagio.reindex_bag(tmp_path / "nope")
     (tmp_path / "empty").mkdir()
-    with pytest.raises(bagio.BagError, match="exactly one .db3"):
+    with pytest.raises(bagio.BagError, match="exactly one .mcap or .db3"):
         bagio.reindex_bag(tmp_path / "empty")
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "junk.mcap").write_bytes(b"not an mcap file")
+    with pytest.raises(bagio.BagError, match="not an MCAP file"):
+        bagio.reindex_bag(tmp_path / "junk")
