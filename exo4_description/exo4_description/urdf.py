@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from .config import RigConfig, load_rig
-from .errors import ConfigError
+from .errors import ConfigError, Exo4Error
 
 __all__ = ["build_urdf", "main", "BASE_FRAME", "UPPER_ARM_FRAME", "LOWER_ARM_FRAME"]
 
@@ -128,11 +128,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--output", "-o", default="-",
                         help="file to write, or - for stdout (default)")
     args = parser.parse_args(argv)
-    text = build_urdf(load_rig(args.config))
-    if args.output == "-":
-        sys.stdout.write(text)
-    else:
-        Path(args.output).write_text(text, encoding="utf-8")
+    try:
+        text = build_urdf(load_rig(args.config))
+        if args.output == "-":
+            sys.stdout.write(text)
+        else:
+            Path(args.output).write_text(text, encoding="utf-8")
+    except Exo4Error as exc:
+        print(f"generate_urdf: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f"generate_urdf: cannot write {args.output}: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 

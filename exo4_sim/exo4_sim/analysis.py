@@ -160,11 +160,12 @@ def _open_reader(bag: Path) -> Reader:
         raise AnalysisError(
             f"{bag} has no metadata.yaml: the recording was not closed (was the recorder "
             f"killed?).  Recover it first with `trial_recorder --reindex {bag}`")
-    reader = Reader(bag)
     try:
+        reader = Reader(bag)
         reader.open()
     except Exception as exc:  # rosbags raises ReaderError, OSError, sqlite errors, ...
-        raise AnalysisError(f"{bag}: cannot read the bag: {exc}") from exc
+        raise AnalysisError(f"{bag}: not a readable rosbag2 bag (a directory with "
+                            f"metadata.yaml and an .mcap or .db3 file): {exc}") from exc
     return reader
 
 

@@ -167,11 +167,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SimError as exc:
         print(f"exo4-experiment: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:       # e.g. a results folder that cannot be created
+        print(f"exo4-experiment: cannot create the results folder: {exc}", file=sys.stderr)
+        return 2
     print(f"exo4-experiment {args.name}: results in {out}", file=sys.stderr)
     start = time.perf_counter()
     try:
         reports = run_experiments(args.name, options, out=out, jobs=args.jobs)
-    except SimError as exc:
+    except (SimError, OSError) as exc:
         print(f"exo4-experiment: {exc}", file=sys.stderr)
         return 1
     for report in reports.values():
