@@ -3,8 +3,9 @@
 One lockstep graph of real node processes (test/fault_harness, the injector between the
 plant and the drivers) plays the KUKA trial (the lower-arm contact, infinitely stiff,
 moves on its circle and drags the arm; the upper-arm support is not attached) with
-rig.yaml's controllers.  Each case stops the drives with drive_io's ~/emergency_stop
-service and lets the plant run on, drives off, for exactly N plant periods (the injector
+rig.yaml's controllers.  Each case stops the drives with the emergency_stop topic at
+a known sample (sent by the injector, True before it and False after it) and lets the
+plant run on, drives off, for exactly N plant periods (the injector
 holds the samples from the N-th after the stop on, and the plant waits), then calls
 drive_io/enable - again, one released sample at a time, while it is refused, as an
 operator would - and lets the loop run WINDOW periods:
@@ -13,10 +14,9 @@ operator would - and lets the loop run WINDOW periods:
   (issue 16), so only a recovery enable can bring it back;
 - `0.2 s`, `2 s`, `10 s`: stops of 200, 2000 and 10000 periods during the trial.
 
-While the drives are off only drive_io's answer (zero) matters to the plant, so the plant
-waits for hw/drive_command alone (barrier_topics) until the enable, and for the whole
-loop again from then on.  Everything counts in plant samples; the timeouts only end a
-hung run.
+The plant waits for the whole loop on every sample, drives off or on, so the controllers
+are never behind the plant.  Everything counts in plant samples; the timeouts only end
+a hung run.
 
 What each case must show, from the recorded bag: no stop in the WINDOW periods after
 the drives run again; the first command no larger than the last one before the stop +
@@ -35,7 +35,6 @@ from typing import Any
 import numpy as np
 import pytest
 from exo4_description.ros.testing import WaitTimeoutError
-from exo4_sim.plant_node import DEFAULT_BARRIER
 from fault_harness.graph import (
     RIG,
     T_S_NS,
@@ -49,8 +48,6 @@ from fault_harness.graph import (
     trial_options,
 )
 
-from exo4_description import topics
-
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(3600)]
 
 WINDOW = 2000             # periods (2 s) the loop must run after each re-enable
@@ -58,8 +55,7 @@ DI_R_MAX = 1.0            # V per period, test_faults_graph's bound
 F_RISE_MAX = 20.0         # N, test_faults_graph's bound
 # (name, the sample the stop is called at (at least), its length in periods)
 CASES = (("range", 128, 2000), ("0.2 s", 0, 200), ("2 s", 0, 2000), ("10 s", 0, 10000))
-GAP = 500                 # periods between a case's window and the next stop
-STOPPED_BARRIER = [topics.DRIVE_COMMAND]
+GAP = 500                 # periods at least between a case's window and the next stop
 # Words of an operator action in every refusal (exo4_drivers.supervisor.OPERATOR_ACTION).
 ACTION_WORDS = ("then call ~/enable", "~/enable once")
 
@@ -78,20 +74,20 @@ class Case:
     error: str = ""
 
 
-def _stop_and_re_enable(rig: FaultRig, case: Case) -> None:
-    graph, probe = rig.graph, rig.probe
+def _stop_and_re_enable(rig: FaultRig, case: Case, k_at: int) -> None:
+    probe = rig.probe
     rig.frozen_plant = False
     previous = rig.trip()[1]
     rig._command({"kind": "hold", "on": True, "after_stop": case.periods},
                  "the injector to hold after the stop")
-    (ok, reason), = graph.set_parameters("plant", {"barrier_topics": STOPPED_BARRIER})
-    assert ok, reason
-    ok, reason = graph.call_trigger("drive_io/emergency_stop", WAIT)
-    assert ok, reason
+    # The e-stop topic, True right before sample k_at and False right after it: the stop
+    # latches at a known sample (the injector has drive_io acknowledge it first).
+    rig.inject("estop_on", start=k_at)
+    rig.inject("estop_off", start=k_at + 1)
     _, stamp = rig.wait_trip(previous)
     case.k_stop = stamp // T_S_NS
     # The plant runs on, drives off, until the injector holds the sample after k + N.
-    rig.wait(lambda: rig.held_after(case.k_stop + case.periods), WAIT * 10,
+    rig.wait(lambda: rig.held_after(case.k_stop + case.periods), WAIT * 20,
              f"the plant to run {case.periods} periods with the drives off")
     rig.frozen_plant = True
     rig.freeze(True)
@@ -99,8 +95,6 @@ def _stop_and_re_enable(rig: FaultRig, case: Case) -> None:
     k_on = rig.ensure_running(phase, timeout=WAIT * 5)
     case.refusals = list(phase.refusals)
     case.k_enable = k_on
-    (ok, reason), = graph.set_parameters("plant", {"barrier_topics": list(DEFAULT_BARRIER)})
-    assert ok, reason
     case.enable_reason = rig.enable_reason
     rig.wait(lambda: probe.k_now() >= k_on + WINDOW or rig.stopped(), WAIT * 5,
              f"{WINDOW} periods after the enable at {k_on}")
@@ -116,10 +110,9 @@ def _phases(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) -> N
     for name, k_at, periods in CASES:
         case = Case(name, periods)
         cases.append(case)
-        k_next = max(k_at, rig.probe.k_now() + (GAP if cases[:-1] else 0))
-        rig.wait(lambda k=k_next: rig.probe.k_now() >= k, WAIT * 5, f"sample {k_next}")
+        k_next = max(k_at, rig.probe.k_now() + GAP)
         try:
-            _stop_and_re_enable(rig, case)
+            _stop_and_re_enable(rig, case, k_next)
         except (WaitTimeoutError, AssertionError) as exc:
             case.error = str(exc)
             return

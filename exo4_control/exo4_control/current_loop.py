@@ -48,10 +48,11 @@ does the rest, test/test_faults_cores.py).
 With tau_hold the drives carry the weight from the first sample, so fading c(z) in lets
 the arm coast a little, not drop.  A soft restart (`reset(..., soft=True)`, the nodes'
 every reset after their first: a re-enable after a stop) runs this fade with the
-constructor's soft_start_time instead (rig.yaml planner.soft_start_time): after a long
+constructor's soft_start_time instead (rig.yaml planner.soft_start_time) and fades the
+DOB's estimate d_hat in with it too: after a long
 stop the arm may be dragged by the wearer through a support resting in its hard stop,
 and a stiff c(z) that takes the arm within 50 ms fights that motion up to the torque
-limits (docs/safety.md "Re-enable").
+limits (docs/safety.md "Soft start after a stop").
 
 Bad input: a non-finite element of tau_L, dq, q_r or q never reaches the filters;
 the joint's last good value is used instead and `input_valid` is False for that

@@ -43,7 +43,7 @@ stop the support may rest in its hard stop (the arm sagged or was dragged while 
 drives were off), i.e. the admittance of eq. (24) meets a stiffness of k_stop instead
 of k_s_la; at m_vd that loop is unstable (sqrt(k_stop/m_vd) far above the position
 loop's bandwidth), at m_s it is not, and the arm is brought back to the human slowly
-(docs/safety.md "Re-enable").
+(docs/safety.md "Soft start after a stop").
 
 The filtered estimate p (not the raw x_hat_h_la) is used in x_d so that x_d, dx_d and
 xdd_d are exact derivatives of one another; with ideal tracking the error then obeys

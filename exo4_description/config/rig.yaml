@@ -184,8 +184,8 @@ planner:
   # may rest in its hard stop (k_stop = 1e5 N/m) while the wearer drags the arm: at m_vd = 0.5 kg
   # that admittance is unstable (sqrt(k_stop/m_vd) = 450 rad/s, far above c(s)'s 130 rad/s), at
   # 50 kg it is not, and a c(s) back within 50 ms fights the wearer up to the torque limits.
-  soft_start_mass: 50.0        # kg. ASSUMPTION, MEASURED in the KUKA trial (docs/safety.md)
-  soft_start_time: 1.0         # s. ASSUMPTION, MEASURED in the KUKA trial (docs/safety.md)
+  soft_start_mass: 50.0        # kg. ASSUMPTION, MEASURED in the KUKA trial (docs/safety.md "Soft start")
+  soft_start_time: 1.0         # s. ASSUMPTION, MEASURED in the KUKA trial (docs/safety.md "Soft start")
 current_loop:
   mode: dob_dltc               # dob_dltc | sltc | none [paper Sec. 5, Fig. 11]
   # The default design is for the arm, not the paper's (which is `paper_design` below): on

@@ -388,3 +388,45 @@ def test_raw_cause_trips_and_blocks_re_enable_until_a_clean_sample() -> None:
     assert not sup.enable()[0]
     sup.on_sample(4, Q_MID, Z, Z)
     assert sup.enable()[0]
+
+
+def test_recovery_enable_for_a_joint_just_outside_its_range() -> None:
+    """q2 resting 1 deg below its range (within recovery_margin): the enable is a recovery
+    enable; i_r pushing q2 further out is zeroed, pushing it in is limited to
+    recovery_fraction v_c_max; q2 moving out by more than the margin trips joint_range;
+    back in range (margin inside) the normal limits hold again.  3 deg + 1 deg out: the
+    enable is refused with what the operator must do."""
+    p = SupervisorParams.from_rig(RIG)
+    assert p.recovery_margin == pytest.approx(np.radians(3.0))
+    out = Q_MID.copy()
+    out[1] = RIG.joints.q_min[1] - np.radians(1.0)
+    sup = make()
+    step(sup, 0, np.ones(4))
+    trip, _ = step(sup, 1, q=out)
+    assert trip is not None and trip.name == JOINT_RANGE
+    ok, reason = sup.enable()
+    assert ok and reason.startswith("recovery enable"), reason
+    assert sup.recovering
+    _, cmd = step(sup, 2, i_r=[1.0, -3.0, 1.0, 1.0], q=out)
+    assert cmd is not None and cmd[1] == 0.0            # further out: not driven
+    _, cmd = step(sup, 3, i_r=[1.0, 9.0, 1.0, 1.0], q=out)
+    assert cmd is not None and cmd[1] == pytest.approx(p.recovery_fraction * p.v_c_max[1])
+    fast = np.zeros(4)
+    fast[1] = 1.5 * p.recovery_dq
+    trip, _ = step(sup, 4, q=out, dq=fast)
+    assert trip is not None and trip.name == JOINT_VELOCITY
+    # Far out: refused, and the refusal says what to do.
+    far = Q_MID.copy()
+    far[1] = RIG.joints.q_min[1] - np.radians(4.0)
+    sup = make()
+    step(sup, 0, np.ones(4))
+    step(sup, 1, q=far)
+    ok, reason = sup.enable()
+    assert not ok and "recovery_margin" in reason and "by hand" in reason, reason
+    # Back in range (margin inside): recovery ends.
+    sup = make()
+    step(sup, 0, np.ones(4))
+    step(sup, 1, q=out)
+    assert sup.enable()[0] and sup.recovering
+    step(sup, 2, np.ones(4), q=Q_MID)
+    assert not sup.recovering
