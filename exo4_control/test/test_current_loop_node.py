@@ -86,7 +86,9 @@ class Loop:
 
 
 def core() -> CurrentLoop:
-    return CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
+    """The node's core (its soft start after a stop included)."""
+    return CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s,
+                       soft_start_time=RIG.planner.soft_start_time)
 
 
 def i_r(loop: CurrentLoop, k: int, q_r: np.ndarray) -> np.ndarray:
@@ -149,13 +151,14 @@ def test_free_running_uses_the_latest_reference() -> None:
 
 def test_re_enable_re_initialises_from_the_measured_state() -> None:
     """drives disabled then enabled: the next tick resets the filters and holds its own q
-    (no jump), exactly as a freshly reset core started from the model's g(q) (tau_hold);
-    older references are not used."""
+    (no jump), exactly as a freshly (soft) reset core started from the model's g(q)
+    (tau_hold); older references are not used."""
     ref = core()
     ref.reset(STATES[0][0], MODEL.gravity_torque(STATES[0][0]))
     first = i_r(ref, 0, STATES[0][0])
     fresh = core()
-    fresh.reset(STATES[2][0], MODEL.gravity_torque(STATES[2][0]))
+    # A reset after the node's first is a soft start (docs/safety.md).
+    fresh.reset(STATES[2][0], MODEL.gravity_torque(STATES[2][0]), soft=True)
     after = i_r(fresh, 2, STATES[2][0])
     with InProcessRos() as ros:
         loop = Loop(ros, sync="lockstep")

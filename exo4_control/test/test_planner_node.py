@@ -93,8 +93,11 @@ class Harness:
 
 
 def core(**overrides: Any) -> Planner:
+    """The node's core (its soft start after a stop included)."""
     return Planner(ExoModel(RIG), PlannerParams.from_rig(RIG, **overrides), t_s=RIG.t_s,
-                   restart_time=RIG.planner.restart_time)
+                   restart_time=RIG.planner.restart_time,
+                   soft_start_mass=RIG.planner.soft_start_mass,
+                   soft_start_time=RIG.planner.soft_start_time)
 
 
 def check(msg: JointTrajectory, est: PointStamped, out: Any, k: int) -> None:
@@ -224,7 +227,7 @@ def test_reset_service_restarts_from_the_measured_state() -> None:
         h.force("la", 2)
         h.wait_refs(3, "the reference after the reset")
     ref = core()
-    ref.reset(*STATES[2])
+    ref.reset(*STATES[2], soft=True)     # a reset after the node's first: a soft start
     check(h.ref.messages[2], h.est.messages[2], ref.step(*STATES[2], F_UA[2], F_LA[2]), 2)
     assert h.node.resets == 2
 
