@@ -33,7 +33,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any, Generic, TypeVar
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -50,8 +50,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ..errors import ConfigError, Exo4Error
+from ..params import declarations, default_of, nyquist_bounds
 
-__all__ = ["ParamValue", "ParamSpec", "ParameterSet", "format_help", "defaults"]
+if TYPE_CHECKING:
+    from ..config import RigConfig
+
+__all__ = ["ParamValue", "ParamSpec", "ParameterSet", "format_help", "defaults", "specs_of",
+           "number", "integer", "texts"]
 
 ParamValue = bool | int | float | str | tuple[Any, ...]
 T = TypeVar("T")
@@ -95,7 +100,8 @@ def _normalise(value: Any, kind: Parameter.Type) -> ParamValue:
     element = _ELEMENT[kind]
     if kind in _ARRAY_KINDS.values():
         return tuple(element(v) for v in value)
-    return element(value)  # type: ignore[no-any-return]
+    scalar: ParamValue = element(value)
+    return scalar
 
 
 @dataclass(frozen=True)
@@ -123,9 +129,10 @@ class ParamSpec:
         if isinstance(self.default, list):
             object.__setattr__(self, "default", tuple(self.default))
         kind = _kind_of(self.default)
-        object.__setattr__(self, "default", _normalise(self.default, kind))
-        if kind in _ARRAY_KINDS.values() and self.length is None and not self.any_length:
-            object.__setattr__(self, "length", len(self.default))  # type: ignore[arg-type]
+        default = _normalise(self.default, kind)
+        object.__setattr__(self, "default", default)
+        if isinstance(default, tuple) and self.length is None and not self.any_length:
+            object.__setattr__(self, "length", len(default))
         if self.bounds is not None:
             low, high = self.bounds
             if kind not in _NUMERIC or not low <= high:
@@ -189,6 +196,45 @@ class ParamSpec:
             if self.choices is not None and item not in self.choices:
                 return f"{self.name}: expected one of {list(self.choices)}, got {item!r}"
         return None
+
+
+def specs_of(cls: type, rig: RigConfig, *, exclude: Sequence[str] = ()) -> tuple[ParamSpec, ...]:
+    """The ParamSpecs of the parameters declared on dataclass `cls`
+    (exo4_description.params): defaults from `rig`, read-only unless declared run-time,
+    the upper bound capped under pi/t_s where declared below_nyquist."""
+    out = []
+    for d in declarations(cls):
+        if d.name in exclude:
+            continue
+        default = d.plain(default_of(d, rig))
+        out.append(ParamSpec(
+            d.name, default, d.help_line(), bounds=nyquist_bounds(d, rig.t_s),
+            read_only=not d.runtime, choices=d.choices, any_length=d.shape == -1))
+    return tuple(out)
+
+
+def number(values: Mapping[str, ParamValue], name: str) -> float:
+    """values[name] as a float (a ParameterSet has checked its type)."""
+    value = values[name]
+    if isinstance(value, tuple | str):
+        raise ConfigError(f"{name}: expected a number, got {value!r}")
+    return float(value)
+
+
+def integer(values: Mapping[str, ParamValue], name: str) -> int:
+    """values[name] as an int (a ParameterSet has checked its type)."""
+    value = values[name]
+    if isinstance(value, tuple | str | float):
+        raise ConfigError(f"{name}: expected an integer, got {value!r}")
+    return int(value)
+
+
+def texts(values: Mapping[str, ParamValue], name: str) -> tuple[str, ...]:
+    """values[name] as a tuple of strings (a string array parameter)."""
+    value = values[name]
+    if not isinstance(value, tuple):
+        raise ConfigError(f"{name}: expected a list of strings, got {value!r}")
+    return tuple(str(v) for v in value)
 
 
 def defaults(specs: Sequence[ParamSpec]) -> dict[str, ParamValue]:
