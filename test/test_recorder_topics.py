@@ -19,7 +19,7 @@ from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from exo4_description.ros.qos import DIAGNOSTICS_QOS, LOOP_QOS
+from exo4_description.ros.qos import DIAGNOSTICS_QOS, WRITER_QOS
 from exo4_description.ros.testing import InProcessRos, MessageLog, NodeProcess, ros_domain
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from rosbags.rosbag2 import Reader
@@ -58,18 +58,20 @@ class _Publisher:
     """Publishes sample k = 0..N-1 on the five topics from a 1 ms timer (k in the data)."""
 
     def __init__(self, ros: InProcessRos) -> None:
+        # WRITER_QOS as the graph's 1 kHz publishers: a deep writer history, so that a
+        # recorder slowed down by a loaded machine is resent what it missed.
         node = ros.node("probe_planner")
         node.declare_parameter("k_s_la", [312.0, 312.0, 312.0])
         self.node = node
         self.pubs = {
-            "joint_states": node.create_publisher(JointState, "joint_states", LOOP_QOS),
+            "joint_states": node.create_publisher(JointState, "joint_states", WRITER_QOS),
             "lower_arm_support/force": node.create_publisher(
-                WrenchStamped, "lower_arm_support/force", LOOP_QOS),
+                WrenchStamped, "lower_arm_support/force", WRITER_QOS),
             "human_position_estimate": node.create_publisher(
-                PointStamped, "human_position_estimate", LOOP_QOS),
-            "current_command": node.create_publisher(JointState, "current_command", LOOP_QOS),
+                PointStamped, "human_position_estimate", WRITER_QOS),
+            "current_command": node.create_publisher(JointState, "current_command", WRITER_QOS),
             "joint_reference": node.create_publisher(JointTrajectory, "joint_reference",
-                                                     LOOP_QOS),
+                                                     WRITER_QOS),
         }
         self.k = 0
         self.timer = None
