@@ -30,6 +30,11 @@ output in, both with w_k = exp(-k t_s / mode_transfer_time)::
 
     tau_L,used = tau_L + w_k (tau_hold - tau_L),   tau_r,used = (1 - w_k) tau_r
 
+A soft restart (`reset(..., soft=True)`, the nodes' every reset after their first: a
+re-enable after a stop) runs this fade with the constructor's soft_start_time instead
+(rig.yaml planner.soft_start_time) and fades the DOB's estimate d_hat in with it too
+(docs/safety.md "Soft start after a stop").
+
 Why, and what was measured: docs/current-loop-design.md.
 
 Bad input: a non-finite element of tau_L, dq, q_r or q never reaches the filters;
@@ -78,7 +83,7 @@ class CurrentLoop:
     """DOB-based DLTC current loop of eq. (25) for n drives (n = 4 on the rig)."""
 
     def __init__(self, drives: Sequence[DriveParams], params: CurrentLoopParams, *,
-                 t_s: float, kernel: bool | None = None):
+                 t_s: float, soft_start_time: float = 0.0, kernel: bool | None = None):
         """kernel: run ticks as one compiled call (default: when numba is installed);
         False = the numpy reference path."""
         if not isinstance(params, CurrentLoopParams):
@@ -86,6 +91,11 @@ class CurrentLoop:
         if len(drives) == 0:
             raise ParameterError("CurrentLoop: need at least one drive")
         self._t_s = float(t_s)
+        if not (math.isfinite(soft_start_time) and soft_start_time >= 0):
+            raise ParameterError(f"soft_start_time: expected a finite value >= 0 s, got "
+                                 f"{soft_start_time}")
+        self._soft_decay = 0.0 if soft_start_time == 0 else \
+            math.exp(-self._t_s / soft_start_time)
         self.models = tuple(DriveModel.from_params(d, t_s=self._t_s) for d in drives)
         n = len(self.models)
         self._n = n
@@ -161,6 +171,8 @@ class CurrentLoop:
         self._inv_k_n = np.array([1.0 / m.k_n for m in self.models])
         T = params.mode_transfer_time
         self._bump_decay = 0.0 if T == 0 else math.exp(-self._t_s / T)
+        self._restart_decay = self._bump_decay   # of the running restart fade
+        self._soft_fade_dob = False
         b, q = self._bank, self._q_o_bank
         self._kernel_arrays = (b._b0, b._b1, b._a1, b._z, q._b1, q._a1, q._z)
         sb = self._sltc_bank
@@ -239,14 +251,20 @@ class CurrentLoop:
                 "q_Dc": self.dltc.filter_discrete[joint]}
 
     # -- commands ---------------------------------------------------------------------
-    def reset(self, q: ArrayLike, tau_hold: ArrayLike | None = None) -> None:
+    def reset(self, q: ArrayLike, tau_hold: ArrayLike | None = None, *,
+              soft: bool = False) -> None:
         """Re-initialise from the measured state: filters start in steady state next step.
 
         tau_hold (n,) Nm at the output shaft, optional: the load torque the compensators
         start from instead of the measured one, cross-faded to the measurement (module
         docstring).  A non-finite element is ignored (that joint starts from tau_L).
+        soft: a restart after a stop; the fade runs with soft_start_time instead of
+        mode_transfer_time (when the constructor was given one).
         """
         qv = self._vector(q, "q")
+        self._restart_decay = self._soft_decay if soft and self._soft_decay > 0.0 \
+            else self._bump_decay
+        self._soft_fade_dob = soft and self._soft_decay > 0.0
         if tau_hold is None:
             self._hold_w = 0.0
         else:
@@ -306,7 +324,8 @@ class CurrentLoop:
                 self._hold_mask, self._hold_w, self._bump_decay, b0, b1, a1, z, qb1, qa1, qz,
                 self._d_hat, self._i_cmd, self._i_out, self._tau_app, self._bump,
                 self._saturated, self._hk, self._inv_hk, self._v_max, MODE_IDS[self._mode],
-                self._transfer_pending, *self._sltc_arrays, self._tau_Lf)
+                self._transfer_pending, *self._sltc_arrays, self._tau_Lf, self._restart_decay,
+                self._soft_fade_dob)
             if bad:
                 self._needs_init = True
             self._transfer_pending = False
@@ -322,7 +341,7 @@ class CurrentLoop:
             np.subtract(self._tau_hold_m, tau, out=step)
             step *= w
             np.add(tau, step, out=tau, where=self._hold_mask)
-            self._hold_w = 0.0 if w < 1e-9 else w * self._bump_decay
+            self._hold_w = 0.0 if w < 1e-9 else w * self._restart_decay
         if self._needs_init:
             self._bank.set_steady(self._x)
             self._q_o_bank.set_steady(self._omega * self._inv_k_n)
@@ -330,10 +349,12 @@ class CurrentLoop:
             self._needs_init = False
         self._bank.step(self._x, self._y)
         self._sltc_bank.step(self._tau_Lm, self._tau_Lf)
-        if w > 0.0 and self._bump_decay > 0.0:
+        if w > 0.0 and self._restart_decay > 0.0:
             self._tau_r *= 1.0 - w
         d = self._d_hat
         np.subtract(self._g_o_omega, self._q_o_bank.output(self._q_o_tau), out=d)  # (15)
+        if w > 0.0 and self._restart_decay > 0.0 and self._soft_fade_dob:
+            d *= 1.0 - w
         i = self._i_cmd
         if self._mode == "dob_dltc":
             np.subtract(self._tau_r, d, out=i)
