@@ -29,7 +29,8 @@ from collections.abc import Mapping
 import numpy as np
 import pytest
 from exo4_sim.experiments import EXPERIMENTS, Options, RunResult, RunSpec, run_specs
-from exo4_sim.experiments.catalogue import IMPEDANCE_TOLERANCE, QUICK, _step
+from exo4_sim.experiments.catalogue import IMPEDANCE_TOLERANCE, QUICK
+from exo4_sim.experiments.catalogue.base import _step
 
 from exo4_description.config import load_rig
 
@@ -213,7 +214,7 @@ def test_fig11_at_5_deg(results) -> None:  # type: ignore[no-untyped-def]
 def test_apparent_impedance_stays_below_support_stiffness(results) -> None:  # type: ignore[no-untyped-def]
     """Sec. 8, eq. (29) (rig profile): |z_app| <= k_s_la (5 % tolerance) at every
     measured frequency."""
-    from exo4_sim.experiments.catalogue import _sine_spec
+    from exo4_sim.experiments.catalogue.impedance_study import _sine_spec
     from exo4_sim.experiments.impedance import apparent_impedance
     ratios = []
     for k in QUICK.imp_k_s:
