@@ -18,12 +18,13 @@ The plant waits for the whole loop on every sample, drives off or on, so the con
 are never behind the plant.  Everything counts in plant samples; the timeouts only end
 a hung run.
 
-What each case must show, from the recorded bag: no stop in the WINDOW periods after
-the drives run again; the first command no larger than the last one before the stop +
-DI_R_MAX, and no step above DI_R_MAX per period afterwards (test_faults_graph's bound);
-|f| on either support never above its value at the re-enable + F_RISE_MAX
-(test_faults_graph's bound) nor above its limit.  The refusals before the enable are
-reported and must each say what the operator must do.
+What each case shows, from the recorded bag (asserted: the enable is taken, every refusal
+before it says what the operator must do, the drives run again, the first command is
+within DI_R_MAX of the last one before the stop; the range case is a recovery enable;
+not yet met, a strict xfail with the mechanism beside it: after the 0.2 s, 2 s and 10 s
+stops) no stop in the WINDOW periods after the drives run again; no step above DI_R_MAX
+per period (test_faults_graph's bound); |f| on either support never above its value at
+the re-enable + F_RISE_MAX (test_faults_graph's bound) nor above its limit.
 """
 
 from __future__ import annotations
@@ -151,36 +152,64 @@ def _window(s: Series, case: Case) -> dict[str, Any]:
     }
 
 
-# Not yet met (issue 16, 2026-12-17): with the soft start the 0.2 s case passed once and
-# failed once; in the others the drives stop again 30-380 periods after the enable, on a
-# support force over its limit (160-198 N) or joint_torque on q1, the contact dragging
-# the arm through the lower-arm support's hard stop (forces of 30-145 N at the enable).
-# Not strict: which case meets the bounds depends on where in the circle the stop fell.
-@pytest.mark.xfail(reason="the soft start does not yet bring the arm back in the KUKA "
-                   "trial within the force and torque limits (see the comment above)",
-                   strict=False)
-@pytest.mark.parametrize("name", [c[0] for c in CASES])
-def test_re_enable_after_a_stop_brings_the_arm_back(reenable_run: GraphRun, name: str
-                                                    ) -> None:
-    """After the stop the enable is taken (refusals say what to do), then for WINDOW
-    periods: no stop, no step above DI_R_MAX, the force within F_RISE_MAX of its value at
-    the re-enable (module docstring)."""
-    run = reenable_run
+def _case(run: GraphRun, name: str) -> Case:
     assert run.series is not None, f"no bag: {run.error}"
     cases = {c.name: c for c in run.extra.get("cases", [])}
     assert name in cases, f"case {name} did not run: {run.error}"
     case = cases[name]
     assert not case.error, f"{name}: {case.error}"
+    return case
+
+
+@pytest.mark.parametrize("name", [c[0] for c in CASES])
+def test_re_enable_after_a_stop_is_taken_and_the_drives_run(reenable_run: GraphRun,
+                                                            name: str) -> None:
+    """After each stop the enable is taken (a refusal before it says what the operator
+    must do), the drives pass commands again, and the first command is no larger than
+    the last one before the stop + DI_R_MAX (module docstring)."""
+    case = _case(reenable_run, name)
     for reason in case.refusals:
         assert any(w in reason for w in ACTION_WORDS), f"{name}: refusal without an " \
             f"operator action: {reason}"
-    fig = _window(run.series, case)
+    assert case.enable_reason, f"{name}: no accepted enable"
+    assert reenable_run.series is not None
+    fig = _window(reenable_run.series, case)
     print(f"\nre-enable {name}: {json.dumps(fig)}")
-    assert fig["first_stop_after"] is None and not case.trip_after, (name, fig)
     assert fig["first"] <= fig["i_pre"] + DI_R_MAX, (name, fig)
-    assert fig["max_step"] <= DI_R_MAX, (name, fig)
-    assert fig["f_max"] <= fig["f_on"] + F_RISE_MAX, (name, fig)
-    assert fig["f_max"] < min(RIG.upper_arm.force_limit, RIG.lower_arm.force_limit), fig
+
+
+# Not yet met (issue 16): the soft start does not bring the arm back in the KUKA trial.
+# The enable is taken while the infinitely stiff contact drags the arm through the
+# lower-arm support's hard stop (30-145 N on the support at the enable), and the drives
+# stop again 30-380 periods later on a support force over its limit (160-198 N) or
+# joint_torque on q1.  Which single case meets the bounds depends on where in the circle
+# its stop fell (the stops after the first are scheduled from the test's progress), but
+# in every run so far the 2 s and the 10 s case re-tripped, so this test - all stop
+# lengths at once - fails deterministically; strict, so that the fix is noticed.
+@pytest.mark.xfail(reason="the soft start does not yet bring the arm back within the force "
+                   "and torque limits after a 2 s or 10 s stop (see the comment above)",
+                   strict=True, raises=AssertionError)
+def test_re_enable_after_stops_of_any_length_brings_the_arm_back(reenable_run: GraphRun
+                                                                 ) -> None:
+    """For every stop length (0.2 s, 2 s, 10 s), for WINDOW periods after the enable: no
+    stop, no step above DI_R_MAX, the force within F_RISE_MAX of its value at the
+    re-enable and below the support's limit (module docstring)."""
+    s = reenable_run.series
+    failed = {}
+    for name in ("0.2 s", "2 s", "10 s"):
+        case = _case(reenable_run, name)
+        assert s is not None
+        fig = _window(s, case)
+        bad = [what for what, ok in (
+            ("stopped again", fig["first_stop_after"] is None and not case.trip_after),
+            ("i_r step", fig["max_step"] <= DI_R_MAX),
+            ("force rise", fig["f_max"] <= fig["f_on"] + F_RISE_MAX),
+            ("force limit", fig["f_max"] < min(RIG.upper_arm.force_limit,
+                                               RIG.lower_arm.force_limit))) if not ok]
+        if bad:
+            failed[name] = {"failed": bad, **fig}
+    print(f"\nnot brought back: {json.dumps(failed)}")
+    assert not failed, failed
 
 
 def test_a_joint_outside_its_range_gets_a_recovery_enable(reenable_run: GraphRun) -> None:
