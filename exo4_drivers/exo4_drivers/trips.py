@@ -15,7 +15,9 @@ from .errors import DriversConfigError
 __all__ = ["Trip", "WATCHDOG", "NON_FINITE_COMMAND", "EMERGENCY_STOP", "PROTECTIVE_STOP",
            "NON_FINITE_SENSOR", "JOINT_RANGE", "JOINT_VELOCITY", "JOINT_TORQUE",
            "SENSOR_STALE", "SENSOR_FROZEN", "SENSOR_OUT_OF_RANGE", "ENCODER_INVALID",
-           "UPPER_ARM_FORCE", "LOWER_ARM_FORCE", "parse_protective_stop"]
+           "UPPER_ARM_FORCE", "LOWER_ARM_FORCE", "CAN_EMCY", "CAN_HEARTBEAT_LOST",
+           "CAN_NMT_STATE", "CAN_PDO_MALFORMED", "CAN_ERROR_PASSIVE", "CAN_BUS_OFF",
+           "CAN_SEND_FAILED", "DRIVE_FAULT", "parse_protective_stop"]
 
 WATCHDOG = "watchdog"                      # no fresh finite i_r within N periods
 NON_FINITE_COMMAND = "non_finite_command"  # NaN/inf in i_r
@@ -34,6 +36,15 @@ SENSOR_OUT_OF_RANGE = "sensor_out_of_range"  # an analog channel at/beyond its i
 ENCODER_INVALID = "encoder_invalid"        # encoder counts that are not integers
 UPPER_ARM_FORCE = "upper_arm_force"        # |f_ua| above its ISO/TS 15066 limit
 LOWER_ARM_FORCE = "lower_arm_force"        # |f_la| above its ISO/TS 15066 limit
+# CANopen backend (exo4_drivers.canopen); a missing TPDO is sensor_stale.
+CAN_EMCY = "can_emcy"                      # an EMCY frame from a drive or the I/O module
+CAN_HEARTBEAT_LOST = "can_heartbeat_lost"  # a device silent longer than its heartbeat timeout
+CAN_NMT_STATE = "can_nmt_state"            # a device left OPERATIONAL (e.g. it rebooted)
+CAN_PDO_MALFORMED = "can_pdo_malformed"    # a TPDO whose length is not its verified mapping's
+CAN_ERROR_PASSIVE = "can_error_passive"    # a CAN controller went error passive
+CAN_BUS_OFF = "can_bus_off"                # bus-off, or the bus stopped receiving
+CAN_SEND_FAILED = "can_send_failed"        # a frame could not be sent
+DRIVE_FAULT = "drive_fault"                # a CiA 402 drive in FAULT (statusword)
 
 
 @dataclass(frozen=True)

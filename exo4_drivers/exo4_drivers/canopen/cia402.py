@@ -1,0 +1,62 @@
+"""The CiA 402 power state machine, one step per control period, without waiting.
+
+python-canopen's `BaseNode402.state` setter walks the machine by blocking on the
+statusword; a 1 kHz loop cannot block, so this module only uses its tables
+(`State402.SW_MASK`, `TRANSITIONTABLE`, `next_state_indirect`) and answers, for the
+latest statusword and the wanted state, the controlword to send in this period.
+
+Disable is DISABLE VOLTAGE (controlword 0x0000, transitions 7/9/10/12): the power stage
+switches off at once and the motor produces no torque, which is what the backend contract
+asks (the ESCON's enable line low).  Quick stop was not chosen: it keeps the power stage on
+and brakes under the drive's own control, i.e. it produces torque after a fault whose cause
+may be a wrong sensor, on an arm a person wears.  The arm's weight is then held by the
+mechanics/brakes behind the software (docs/safety.md).
+"""
+
+from __future__ import annotations
+
+from canopen.profiles.p402 import State402
+
+__all__ = ["state_of", "controlword_for", "OPERATION_ENABLED", "FAULT", "FAULT_RESET",
+           "DISABLE_VOLTAGE"]
+
+OPERATION_ENABLED = "OPERATION ENABLED"
+FAULT = "FAULT"
+FAULT_REACTION = "FAULT REACTION ACTIVE"
+SWITCH_ON_DISABLED = "SWITCH ON DISABLED"
+DISABLE_VOLTAGE = State402.CW_DISABLE_VOLTAGE
+FAULT_RESET = State402.CW_SWITCH_ON_DISABLED      # bit 7, acts on its rising edge
+UNKNOWN = "UNKNOWN"
+
+
+def state_of(statusword: int) -> str:
+    """The CiA 402 state name of a statusword (python-canopen's names)."""
+    for name, (mask, value) in State402.SW_MASK.items():
+        if statusword & mask == value:
+            return name
+    return UNKNOWN
+
+
+def controlword_for(statusword: int, *, enable: bool, reset_fault: bool,
+                    previous: int) -> int:
+    """The controlword for this period.
+
+    enable: walk towards OPERATION ENABLED (shutdown, switch on, enable operation), one
+    transition per period; False: DISABLE VOLTAGE.  reset_fault: in FAULT, send the
+    fault-reset edge (0x00 then 0x80 on the next period); without it a fault stays.
+    previous: the controlword sent last period (for the edge).
+    """
+    state = state_of(statusword)
+    if state in (FAULT, FAULT_REACTION):
+        if reset_fault and state == FAULT:
+            return FAULT_RESET if previous != FAULT_RESET else DISABLE_VOLTAGE
+        return DISABLE_VOLTAGE
+    if not enable:
+        return DISABLE_VOLTAGE
+    if state == OPERATION_ENABLED:
+        return State402.CW_OPERATION_ENABLED
+    target = State402.next_state_indirect(state)
+    if target is None:
+        return DISABLE_VOLTAGE
+    cw = State402.TRANSITIONTABLE.get((state, target))
+    return DISABLE_VOLTAGE if cw is None else int(cw)
