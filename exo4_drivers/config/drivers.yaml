@@ -11,7 +11,9 @@
 
 /**/drive_io:
   ros__parameters:
-    backend: topic                 # topic = the simulated rig over hw/*; daq = rig I/O (placeholder)
+    backend: topic                 # topic = the simulated rig over hw/*; daq = rig I/O (placeholder);
+                                   # canopen = CiA 402 drives + CiA 401 module (README)
+    canopen_config: ""             # canopen: '' = the installed config/canopen.yaml
     auto_enable: true              # the simulated rig starts enabled; false on the rig (call ~/enable)
     watchdog_periods: 5            # control periods without a fresh command -> drives stopped
     command_timeout: 0.5           # s wall clock a sample may wait for its command (lockstep); 0 = off

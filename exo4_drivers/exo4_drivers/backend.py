@@ -18,6 +18,9 @@ node, the supervisor and every topic stay as they are.  Contract:
 - `estop_active()`: the state of a hardware emergency-stop line (True = pressed).  It is
   polled on every sample; the hardware e-stop must *also* cut the drives' power or enable
   in hardware - this input only lets the software latch and report it (README).
+- `fault()`: a fault the backend found on its own (a fieldbus EMCY, a lost device), as a
+  named `Trip`, or None; polled on every sample and by the backstop timer, latched by the
+  supervisor like any trip.  The backend has already disabled the drives itself.
 - `close()`: release the hardware; leave the drives disabled.
 """
 
@@ -33,6 +36,7 @@ from numpy.typing import NDArray
 from exo4_description.config import N_JOINTS
 
 from .errors import BackendError, SampleError
+from .trips import Trip
 
 __all__ = ["RawJointSample", "HardwareBackend", "DaqBackend"]
 
@@ -81,6 +85,10 @@ class HardwareBackend(ABC):
     @abstractmethod
     def estop_active(self) -> bool:
         """True while the hardware emergency stop is pressed."""
+
+    def fault(self) -> Trip | None:
+        """A named fault found by the backend itself, once; None if none (the default)."""
+        return None
 
     def close(self) -> None:
         """Release the hardware; the default just disables the drives."""

@@ -91,7 +91,15 @@ Vec = NDArray[np.float64]
 BACKENDS: dict[str, Callable[[Node, tuple[str, ...]], HardwareBackend]] = {
     "topic": lambda node, names: TopicBackend(node, joint_names=names),
     "daq": lambda node, names: DaqBackend(),
+    "canopen": lambda node, names: _canopen_backend(node, names),
 }
+
+
+def _canopen_backend(node: Node, names: tuple[str, ...]) -> HardwareBackend:
+    """The CANopen backend (free-running SYNC) configured by the canopen_config file."""
+    from .canopen.ros import make_canopen_backend   # python-canopen only when asked for
+    p: DriveIoParams = node.params  # type: ignore[attr-defined]
+    return make_canopen_backend(node, names, t_s=p.t_s, config=p.canopen_config or None)
 
 _RING = 1024            # recent sample stamps kept to match commands (> max watchdog_periods)
 _BACKSTOP_PERIOD = 0.02  # s, steady clock: the wall-clock checks, outside the 1 kHz path
@@ -110,7 +118,12 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
                   bounds=(1e-5, 0.1), read_only=True),
         ParamSpec("backend", "topic", "hardware backend: 'topic' = the simulated rig over "
                   "hw/joint_raw, hw/drive_command, hw/drive_enable; 'daq' = the rig's I/O "
-                  "(placeholder, refuses to start)", choices=tuple(BACKENDS), read_only=True),
+                  "(placeholder, refuses to start); 'canopen' = CiA 402 drives and a CiA 401 "
+                  "module (canopen_config; it publishes hw/support_raw)",
+                  choices=tuple(BACKENDS), read_only=True),
+        ParamSpec("canopen_config", "", "backend canopen: its configuration file (buses, "
+                  "node IDs, EDS, objects, scalings); '' = the installed "
+                  "config/canopen.yaml [path]", read_only=True),
         ParamSpec("auto_enable", True, "enable the drives at start-up (the watchdog arms on "
                   "the first command); false on the rig, where ~/enable is called "
                   "[bool]", read_only=True),
@@ -172,6 +185,7 @@ class DriveIoParams:
 
     t_s: float
     backend: str
+    canopen_config: str
     auto_enable: bool
     enable_settle_periods: int
     command_timeout: float
@@ -195,7 +209,8 @@ class DriveIoParams:
                           if SENSOR_OUT_OF_RANGE in checks else math.inf))
         return cls(
             t_s=float(values["t_s"]),  # type: ignore[arg-type]
-            backend=str(values["backend"]), auto_enable=bool(values["auto_enable"]),
+            backend=str(values["backend"]), canopen_config=str(values["canopen_config"]),
+            auto_enable=bool(values["auto_enable"]),
             enable_settle_periods=int(values["enable_settle_periods"]),  # type: ignore[arg-type]
             command_timeout=float(values["command_timeout"]),  # type: ignore[arg-type]
             sample_timeout=float(values["sample_timeout"]),  # type: ignore[arg-type]
@@ -341,6 +356,7 @@ class DriveIo(Node):
             self._backend_estop = estop
             if self._sup.emergency_stop("backend", estop):
                 trip = self._sup.trip
+        trip = self._poll_backend_fault() or trip
         if raw is None:
             js = self._js
             set_stamp_ns(js.header.stamp, ns)
@@ -352,6 +368,13 @@ class DriveIo(Node):
             self._stopped(trip)
         elif not self._sup.enabled or k <= self._settle_until:
             self._answer_zero()
+
+    def _poll_backend_fault(self) -> Trip | None:
+        """A fault the backend found itself (e.g. a CANopen EMCY), latched as a trip."""
+        fault = self._backend.fault()
+        if fault is not None and self._sup.trip_now(fault):
+            return self._sup.trip
+        return None
 
     def _check_counts(self, counts: Vec) -> Trip | None:
         """Non-finite (always) or non-integer (encoder_invalid) encoder counts."""
@@ -466,6 +489,9 @@ class DriveIo(Node):
 
     def _backstop(self) -> None:
         p = self._p
+        trip = self._poll_backend_fault()   # also when no sample comes (a dead device)
+        if trip is not None:
+            self._stopped(trip)
         now = time.monotonic()
         if (p.command_timeout > 0 and self._sup.running and self._k > self._answered_k
                 and now - self._arrival > p.command_timeout):

@@ -49,7 +49,12 @@ from .boot import BootError, DeviceSetup, PdoLayout, boot_device
 from .busload import BusLoad, check_bus_load
 from .config import N_SUPPORT_CHANNELS, CanopenConfig, ObjectRef
 
-__all__ = ["CanopenBackend", "SYNC_ID", "CAN_ERR_BUSOFF", "CAN_ERR_CRTL"]
+__all__ = ["CanopenBackend", "MODES", "SYNC_ID", "CAN_ERR_BUSOFF", "CAN_ERR_CRTL"]
+
+# free_running: the backend's thread sends SYNC every t_s (the rig); lockstep: SYNC n+1
+# once sample n is answered (and the gate agrees; the simulated rig); external: the
+# caller calls cycle() (protocol tests, bench).
+MODES = ("free_running", "lockstep", "external")
 
 Vec = NDArray[np.float64]
 SYNC_ID = 0x80
@@ -80,6 +85,7 @@ class _ErrorListener(can.Listener):
         self._bus = bus
 
     def on_message_received(self, msg: can.Message) -> None:
+        self._backend.rx_frames += 1
         if msg.is_error_frame:
             self._backend._on_error_frame(self._bus, msg)
 
@@ -94,9 +100,11 @@ class CanopenBackend(HardwareBackend):
     name = "canopen"
 
     def __init__(self, cfg: CanopenConfig, *, t_s: float, joint_names: tuple[str, ...],
-                 lockstep: bool = False, log: Callable[[str], None] = print,
+                 mode: str = "free_running", log: Callable[[str], None] = print,
                  on_support: Callable[[Vec, int], None] | None = None,
-                 sync_gate: Callable[[int], bool] | None = None) -> None:
+                 sync_gate: Callable[[int], bool] | None = None,
+                 wakeup: Callable[[Callable[[], None]], Callable[[], None]] | None = None
+                 ) -> None:
         if tuple(d.joint for d in cfg.drives) != tuple(joint_names):
             raise BackendError(f"canopen: {cfg.path} drives {[d.joint for d in cfg.drives]} "
                                f"do not match the joints {list(joint_names)}")
@@ -104,10 +112,15 @@ class CanopenBackend(HardwareBackend):
         self.cfg = cfg
         self.t_s = t_s
         self._t_s_ns = int(round(t_s * 1e9))
-        self.lockstep = lockstep
+        if mode not in MODES:
+            raise BackendError(f"canopen: mode must be one of {MODES}, got {mode!r}")
+        self.mode = mode
+        self.lockstep = mode == "lockstep"
+        self.rx_frames = 0                 # every frame received, all buses
         self._log = log
         self._on_support = on_support
         self._sync_gate = sync_gate
+        self._wakeup = wakeup
         self._lock = threading.RLock()
         self._networks: dict[str, canopen.Network] = {}
         self._on_sample: Callable[[], None] | None = None
@@ -120,7 +133,10 @@ class CanopenBackend(HardwareBackend):
         self._complete_n = -1
         self._answered_n = -1
         self._rx: dict[int, bytes] = {}
-        self._ready: tuple[Vec, Vec, Vec, int] | None = None
+        # Samples not yet read: the newest complete one, behind a repeated (stale) one that
+        # has not been read yet - a stale marker is never overwritten unseen.
+        self._ready: list[tuple[Vec, Vec, Vec, int]] = []
+        self._stale_pending = False
         self._last: tuple[Vec, Vec, Vec, int] | None = None
         self._sync_at = 0.0
         self._stop = threading.Event()
@@ -325,7 +341,8 @@ class CanopenBackend(HardwareBackend):
         support = np.array(a.unpack(rx[a.cob_id]) + b.unpack(rx[b.cob_id]),
                            dtype=np.float64) * vpc
         sample = (counts.copy(), volts.copy(), support, self._n * self._t_s_ns)
-        self._ready = self._last = sample
+        self._ready = [self._ready[0], sample] if self._stale_pending else [sample]
+        self._last = sample
         self._complete_n = self._n
         self._missing_logged = False
 
@@ -343,7 +360,8 @@ class CanopenBackend(HardwareBackend):
                     self._log(f"canopen: cycle {n}: no TPDO from {', '.join(missing)}; "
                               f"the previous sample is repeated (sensor_stale)")
                 if self._last is not None:
-                    self._ready = self._last
+                    self._ready = [self._last]
+                    self._stale_pending = True
                     wake = True
             for nid in self._hb_age:
                 self._hb_age[nid] += 1
@@ -409,13 +427,16 @@ class CanopenBackend(HardwareBackend):
 
     # --- the HardwareBackend contract ---------------------------------------------------
     def start(self, on_sample: Callable[[], None]) -> None:
-        self._on_sample = on_sample
+        # Without `wakeup`, on_sample runs on the bus's receive thread (tests, bench).
+        self._on_sample = on_sample if self._wakeup is None else self._wakeup(on_sample)
         self._send_rpdos(np.zeros(N_JOINTS))
-        self._thread = threading.Thread(
-            target=self._watch if self.lockstep else self._tick, name="canopen-cycle",
-            daemon=True)
+        if self.mode != "external":
+            self._thread = threading.Thread(
+                target=self._watch if self.lockstep else self._tick, name="canopen-cycle",
+                daemon=True)
         self.cycle()
-        self._thread.start()
+        if self._thread is not None:
+            self._thread.start()
 
     def _tick(self) -> None:
         """free_running: SYNC every t_s on absolute deadlines (steady clock)."""
@@ -441,9 +462,10 @@ class CanopenBackend(HardwareBackend):
 
     def read(self) -> RawJointSample | None:
         with self._lock:
-            sample, self._ready = self._ready, None
-        if sample is None:
-            return None
+            if not self._ready:
+                return None
+            sample = self._ready.pop(0)
+            self._stale_pending = False
         counts, volts, support, stamp = sample
         if self._on_support is not None:
             self._on_support(support, stamp)

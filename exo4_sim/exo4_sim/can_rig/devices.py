@@ -334,6 +334,7 @@ class SimRig:
         self._send_lock = threading.Lock()
         for name, channel in buses.items():
             bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+            bus.send = self._counting(bus.send)   # type: ignore[method-assign]
             net = canopen.Network(bus)
             self._buses[name] = bus
             self._nets[name] = net
@@ -349,6 +350,13 @@ class SimRig:
         self._stop = False
         self._worker = threading.Thread(target=self._run, name="can-rig", daemon=True)
         self._worker.start()
+
+    def _counting(self, send: Any) -> Any:
+        """Every frame the devices send (SDO answers included) counts in `sent`."""
+        def counted(msg: can.Message, timeout: float | None = None) -> None:
+            send(msg, timeout)
+            self.sent += 1
+        return counted
 
     # --- the worker ---------------------------------------------------------------
     def _run(self) -> None:
@@ -368,7 +376,6 @@ class SimRig:
         with self._send_lock:
             self._buses[bus].send(can.Message(arbitration_id=can_id, data=data,
                                               is_extended_id=False))
-            self.sent += 1
 
     def error_frame(self, bus: str, arbitration_id: int, data: bytes = b"") -> None:
         """Put an error frame on `bus` as SocketCAN reports one (python-can Message)."""
