@@ -13,7 +13,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from canopen_harness import NAMES, RIG, Harness, Sniffer, base_config
-from exo4_drivers.canopen import BootError, CanopenBackend
+from exo4_drivers.canopen import BootError, BusLoadError, CanopenBackend
 from exo4_drivers.canopen.backend import CAN_ERR_BUSOFF, CAN_ERR_CRTL
 from exo4_drivers.errors import BackendError
 from exo4_drivers.trips import (
@@ -250,7 +250,8 @@ def test_bus_load_refused_before_anything_is_sent() -> None:
                   analog=replace(cfg.analog, bus="can0"))
     sniff = Sniffer(one)
     try:
-        with pytest.raises(BackendError, match=r"bus can0: 1209\.0 bits per period of 1000"):
+        with pytest.raises(BusLoadError, match=r"bus can0: 1209\.5 bits per period of 1000 "
+                           r"at 1000000 bit/s = 121\.0 %"):
             CanopenBackend(one, t_s=RIG.t_s, joint_names=NAMES, mode="external")
         assert sniff.frames == []
     finally:
