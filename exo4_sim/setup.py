@@ -26,6 +26,7 @@ setup(
     entry_points={
         'console_scripts': [
             'plant = exo4_sim.plant_node:main',
+            'can_rig = exo4_sim.can_rig.runner:main',
             'exo4-experiment = exo4_sim.experiments.cli:main',
             'exo4-bringup = exo4_sim.bringup:main',
             'exo4-analyze = exo4_sim.analysis:main',

@@ -1,7 +1,7 @@
 """`CanopenBackend`: drive_io's backend for CiA 402 drives (CST) and a CiA 401 analog module.
 
 The loop owns the order of a period (python-canopen #285, #400): the TPDOs of SYNC n are
-collected; when all are in, sample n goes to drive_io (guard condition); drive_io's answer
+collected; when all are in, sample n goes to drive_io (a task on its executor); drive_io's answer
 is written at once as RPDOs (synchronous type 1: the drives apply them on the next SYNC);
 then SYNC n+1 is sent by this backend itself - by its own period thread (`free_running`,
 the rig) or as soon as sample n is answered and the optional gate agrees (`lockstep`, the
@@ -103,8 +103,9 @@ class CanopenBackend(HardwareBackend):
                  mode: str = "free_running", log: Callable[[str], None] = print,
                  on_support: Callable[[Vec, int], None] | None = None,
                  sync_gate: Callable[[int], bool] | None = None,
-                 wakeup: Callable[[Callable[[], None]], Callable[[], None]] | None = None
-                 ) -> None:
+                 wakeup: Callable[[Callable[[], None]], Callable[[], None]] | None = None,
+                 on_enable: Callable[[bool], None] | None = None,
+                 on_write: Callable[[Vec, int], None] | None = None) -> None:
         if tuple(d.joint for d in cfg.drives) != tuple(joint_names):
             raise BackendError(f"canopen: {cfg.path} drives {[d.joint for d in cfg.drives]} "
                                f"do not match the joints {list(joint_names)}")
@@ -121,6 +122,8 @@ class CanopenBackend(HardwareBackend):
         self._on_support = on_support
         self._sync_gate = sync_gate
         self._wakeup = wakeup
+        self._on_enable = on_enable
+        self._on_write = on_write
         self._lock = threading.RLock()
         self._networks: dict[str, canopen.Network] = {}
         self._on_sample: Callable[[], None] | None = None
@@ -392,6 +395,8 @@ class CanopenBackend(HardwareBackend):
         return self._analog_label
 
     def _send_rpdos(self, i_r: Vec) -> None:
+        if not self._networks:
+            return                      # closed
         with self._lock:
             on = self._want_enable
             reset = self._reset_fault
@@ -419,9 +424,9 @@ class CanopenBackend(HardwareBackend):
     def try_advance(self) -> None:
         """Lockstep: send SYNC n+1 once sample n is answered and the gate agrees."""
         with self._lock:
-            ready = (self._n >= 0 and self._answered_n >= self._n
-                     and self._complete_n >= self._n
-                     and (self._sync_gate is None or self._sync_gate(self._n)))
+            answered = self._n < 0 or (self._answered_n >= self._n
+                                       and self._complete_n >= self._n)
+            ready = answered and (self._sync_gate is None or self._sync_gate(self._n))
         if ready:
             self.cycle()
 
@@ -434,7 +439,10 @@ class CanopenBackend(HardwareBackend):
             self._thread = threading.Thread(
                 target=self._watch if self.lockstep else self._tick, name="canopen-cycle",
                 daemon=True)
-        self.cycle()
+        if self.lockstep and self._sync_gate is not None:
+            self.try_advance()          # SYNC 0 once the gate opens (the graph is up)
+        else:
+            self.cycle()
         if self._thread is not None:
             self._thread.start()
 
@@ -473,6 +481,8 @@ class CanopenBackend(HardwareBackend):
 
     def write(self, i_r: Vec, stamp_ns: int) -> None:
         self._send_rpdos(i_r)
+        if self._on_write is not None:
+            self._on_write(i_r, stamp_ns)
         n = stamp_ns // self._t_s_ns
         with self._lock:
             self._answered_n = max(self._answered_n, n)
@@ -488,13 +498,17 @@ class CanopenBackend(HardwareBackend):
             self._want_enable = True
             self._reset_fault = True
             self._hb_age = dict.fromkeys(self._hb_age, 0)
+        if self._on_enable is not None:
+            self._on_enable(True)
 
     def disable(self) -> None:
         with self._lock:
             self._want_enable = False
             self._reset_fault = False
-        if self._n >= 0:
+        if self._n >= 0 and self._networks:
             self._send_rpdos(np.zeros(N_JOINTS))
+        if self._on_enable is not None:
+            self._on_enable(False)
 
     def estop_active(self) -> bool:
         return False
@@ -505,14 +519,17 @@ class CanopenBackend(HardwareBackend):
         return tuple(cia402.state_of(dr.statusword) for dr in self._drives)
 
     def close(self) -> None:
+        """Stop the cycle, leave the drives disabled (DISABLE VOLTAGE), close the buses."""
         self._stop.set()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=1.0)
+        notify, self._on_enable = self._on_enable, None
         try:
             self.disable()
         finally:
             self._shutdown_networks()
-
-
-
-
+        if notify is not None:
+            try:
+                notify(False)
+            except Exception as exc:  # noqa: BLE001 - e.g. the ROS context is already down
+                self._log(f"canopen: closed; hw/drive_enable False not published: {exc}")

@@ -1,0 +1,119 @@
+"""Layer 3: the KUKA trial over the virtual CAN bus, against the topic backend's run.
+
+The graph of test_graph_lockstep with `plant` and `drive_io` replaced by one `can_rig`
+process (exo4_sim.can_rig.runner): drive_io with the canopen backend in lockstep, the
+simulated CiA 402 drives and CiA 401 module around the same plant; support_sensing,
+planner, current_loop and trial_recorder as separate processes on an isolated ROS domain.
+The SYNC paces the plant, so the run is in lockstep and counted in periods.
+
+It is compared with exo4_sim.experiments.closed_loop.ClosedLoop with the same trial, seed
+and parameters, which test_graph_lockstep shows equal to the topic backend's graph
+(within 1e-9, bit-identical in practice).  What the bus adds is quantisation: the target
+torque in 1/1000 of rated torque (i_r in steps of 1/250 V = 4 mV), the torque-sensor
+inputs in 1 mV, the force inputs in 10 V / 32768; and the CiA 402 enable sequence, which
+keeps the plant's amplifiers off for the first 2 steps (shutdown, switch on, enable
+operation act on SYNC 1..3).  The tolerances below bound what these do to the closed loop
+over the trial (measured values in the test's print).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from exo4_sim.bringup import NodeSpec, SimGraph, TrialOptions, package_share, sim_graph
+from exo4_sim.experiments.closed_loop import Recording
+from test_graph_lockstep import by_tick, in_process_run, read_bag
+
+from exo4_description import topics
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(300)]
+
+DURATION = 4.0         # s of plant time, as test_graph_lockstep
+K_S_LA = 1245.0        # N/m
+SEED = 0
+NS = "/exo4"
+TOL = {                # graph over CAN vs the topic backend's (in-process) run, max abs
+    "q": 2e-3,         # rad
+    "dq": 0.05,        # rad/s
+    "tau_L": 0.5,      # Nm
+    "f_e_la": 1.0,     # N
+    "f_e_ua": 1.0,     # N
+    "i_r_cmd": 0.5,    # V
+    "i_r": 0.5,        # V
+    "x_hat_h_la": 2e-3,  # m
+}
+
+
+def can_graph(opts: TrialOptions) -> tuple[NodeSpec, ...]:
+    """sim_graph(opts) with plant + drive_io replaced by the can_rig process."""
+    specs = {s.name: s for s in sim_graph(opts)}
+    plant, drive_io = specs.pop("plant"), specs.pop("drive_io")
+    rig = NodeSpec(
+        "plant", "exo4_sim", "can_rig", params={**plant.params, **drive_io.params},
+        params_files=(*plant.params_files,
+                      package_share("exo4_drivers") / "config" / "drivers.yaml"),
+        subscribes=(topics.JOINT_REFERENCE, topics.CURRENT_COMMAND),
+        publishes=(topics.JOINT_STATES, topics.SUPPORT_RAW, topics.TRUE_HUMAN_POSITION,
+                   topics.DRIVE_ENABLE, topics.DRIVE_COMMAND),
+        first_output=topics.JOINT_STATES)
+    return (rig, *specs.values())
+
+
+@pytest.fixture(scope="module")
+def can_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    base = tmp_path_factory.mktemp("canopen_graph")
+    bag = base / "bag"
+    opts = TrialOptions(label="kuka_can", trial="kuka", duration=DURATION, k_s_la=K_S_LA,
+                        seed=SEED, noise=True, record=True, bag=bag)
+    with SimGraph(can_graph(opts), run_dir=base / "logs", namespace=NS) as graph:
+        graph.wait_connected(90.0)
+        graph.start_plant(20.0)
+        graph.wait_outputs(30.0)
+        graph.wait_done(timeout=250.0)
+        status = dict(graph.plant_status())
+        codes = graph.stop()
+        logs = {name: child.output() for name, child in graph.children.items()}
+    assert all(code == 0 for code in codes.values()), (codes, logs)
+    return {"bag": bag, "status": status, "messages": read_bag(Path(bag)), "logs": logs}
+
+
+def test_kuka_trial_over_can_agrees_with_the_topic_backend(can_run: dict[str, Any]) -> None:
+    """Every sample of the trial crosses the bus (one joint_states per SYNC, none missing),
+    no trip, and the loop's signals agree with the topic backend's run within TOL."""
+    runner: Recording = in_process_run()
+    msgs = can_run["messages"]
+    n = runner.n
+    js = msgs[f"{NS}/{topics.JOINT_STATES}"]
+    assert sorted(by_tick(js, lambda m: m.position)) == list(range(n)), "ticks missing"
+    assert can_run["status"]["missing_cycles"] == "0", can_run["status"]
+    assert not any("drives stopped" in log for log in can_run["logs"].values())
+    pairs = {
+        "q": (by_tick(js, lambda m: m.position), runner.q),
+        "dq": (by_tick(js, lambda m: m.velocity), runner.dq),
+        "tau_L": (by_tick(js, lambda m: m.effort), runner.tau_L),
+        "f_e_la": (by_tick(msgs[f"{NS}/{topics.LOWER_ARM_FORCE}"],
+                           lambda m: (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z)),
+                   runner.f_e_la),
+        "f_e_ua": (by_tick(msgs[f"{NS}/{topics.UPPER_ARM_FORCE}"],
+                           lambda m: (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z)),
+                   runner.f_e_ua),
+        "i_r_cmd": (by_tick(msgs[f"{NS}/{topics.CURRENT_COMMAND}"], lambda m: m.effort),
+                    runner.i_r_cmd),
+        "i_r": (by_tick(msgs[f"{NS}/{topics.DRIVE_COMMAND}"], lambda m: m.effort), runner.i_r),
+        "x_hat_h_la": (by_tick(msgs[f"{NS}/{topics.HUMAN_POSITION_ESTIMATE}"],
+                               lambda m: (m.point.x, m.point.y, m.point.z)),
+                       runner.x_hat_h_la),
+    }
+    worst = {}
+    for name, (graph, expected) in pairs.items():
+        ticks = sorted(k for k in graph if k < n)
+        got = np.array([graph[k] for k in ticks])
+        worst[name] = float(np.max(np.abs(got - expected[ticks])))
+    print("CAN graph vs topic backend (in-process) over", n, "ticks, max abs difference:",
+          worst)
+    assert all(worst[k] <= TOL[k] for k in TOL), (worst, TOL)
+
+
