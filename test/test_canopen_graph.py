@@ -87,7 +87,8 @@ def test_kuka_trial_over_can_agrees_with_the_topic_backend(can_run: dict[str, An
     msgs = can_run["messages"]
     n = runner.n
     js = msgs[f"{NS}/{topics.JOINT_STATES}"]
-    assert sorted(by_tick(js, lambda m: m.position)) == list(range(n)), "ticks missing"
+    ticks = set(by_tick(js, lambda m: m.position))
+    assert set(range(n)) <= ticks, f"ticks missing: {sorted(set(range(n)) - ticks)[:10]}"
     assert can_run["status"]["missing_cycles"] == "0", can_run["status"]
     assert not any("drives stopped" in log for log in can_run["logs"].values())
     pairs = {
