@@ -117,7 +117,8 @@ def run(samples: int) -> dict[str, Any]:
     sent = np.array(sends) * us
     return {"virtual_send_cpu_us": distribution(sent),
             "loop_cpu_without_send_us": distribution(loop_c - sent),
-            "total_cpu_without_send_us": distribution(loop_c - sent + rx),"samples": samples, "drive_states": states,
+            "total_cpu_without_send_us": distribution(loop_c - sent + rx),
+            "samples": samples, "drive_states": states,
             "loop_wall_us": distribution(np.array(loop_wall) * us),
             "loop_cpu_us": distribution(loop_c), "rx_cpu_us": distribution(rx),
             "total_cpu_us": distribution(loop_c + rx), "machine": machine_state()}

@@ -45,6 +45,7 @@ TOL = {                # graph over CAN vs the topic backend's (in-process) run,
     "i_r": 0.5,        # V
     "x_hat_h_la": 2e-3,  # m
 }
+RMS_TOL: dict[str, float] = {}
 
 
 def can_graph(opts: TrialOptions) -> tuple[NodeSpec, ...]:
@@ -108,13 +109,14 @@ def test_kuka_trial_over_can_agrees_with_the_topic_backend(can_run: dict[str, An
                                lambda m: (m.point.x, m.point.y, m.point.z)),
                        runner.x_hat_h_la),
     }
-    worst = {}
+    worst, rms, where = {}, {}, {}
     for name, (graph, expected) in pairs.items():
         ticks = sorted(k for k in graph if k < n)
-        got = np.array([graph[k] for k in ticks])
-        worst[name] = float(np.max(np.abs(got - expected[ticks])))
-    print("CAN graph vs topic backend (in-process) over", n, "ticks, max abs difference:",
-          worst)
+        diff = np.abs(np.array([graph[k] for k in ticks]) - expected[ticks])
+        worst[name] = float(diff.max())
+        rms[name] = float(np.sqrt(np.mean(diff ** 2)))
+        where[name] = ticks[int(np.argmax(diff.max(axis=1)))]
+    print("CAN graph vs topic backend (in-process) over", n, "ticks: max abs", worst,
+          "rms", rms, "worst tick", where)
     assert all(worst[k] <= TOL[k] for k in TOL), (worst, TOL)
-
-
+    assert all(rms[k] <= RMS_TOL[k] for k in RMS_TOL), (rms, RMS_TOL)

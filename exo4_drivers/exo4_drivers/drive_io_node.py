@@ -97,7 +97,7 @@ BACKENDS: dict[str, Callable[[Node, tuple[str, ...]], HardwareBackend]] = {
 
 def _canopen_backend(node: Node, names: tuple[str, ...]) -> HardwareBackend:
     """The CANopen backend (free-running SYNC) configured by the canopen_config file."""
-    from .canopen.ros import make_canopen_backend   # python-canopen only when asked for
+    from .canopen.ros import make_canopen_backend  # python-canopen only when asked for
     p: DriveIoParams = node.params  # type: ignore[attr-defined]
     return make_canopen_backend(node, names, t_s=p.t_s, config=p.canopen_config or None)
 

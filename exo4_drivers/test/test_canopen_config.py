@@ -6,7 +6,6 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from exo4_drivers.canopen import CanopenConfigError, bus_loads, frame_bits, load_canopen_config
 from exo4_drivers.canopen.cia402 import controlword_for, state_of
 from exo4_drivers.canopen.config import default_config_path

@@ -45,7 +45,7 @@ from ..trips import (
     Trip,
 )
 from . import cia402
-from .boot import BootError, DeviceSetup, PdoLayout, boot_device
+from .boot import DeviceSetup, PdoLayout, boot_device
 from .busload import BusLoad, check_bus_load
 from .config import N_SUPPORT_CHANNELS, CanopenConfig, ObjectRef
 
@@ -167,7 +167,7 @@ class CanopenBackend(HardwareBackend):
     # --- start-up -----------------------------------------------------------------
     def _open(self, b: Any) -> None:
         net = canopen.Network()
-        net.listeners.append(_ErrorListener(self, b.name))
+        net.listeners.append(_ErrorListener(self, b.name))  # type: ignore[arg-type]
         try:
             net.connect(interface=b.interface, channel=b.channel, bitrate=b.bitrate)
         except Exception as exc:  # noqa: BLE001 - python-can raises many kinds: one line

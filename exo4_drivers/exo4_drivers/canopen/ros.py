@@ -70,7 +70,11 @@ def make_canopen_backend(node: Node, joint_names: tuple[str, ...], *, t_s: float
     logger = node.get_logger()
 
     def log(line: str) -> None:
-        (logger.error if "disabled" in line or "no TPDO" in line else logger.info)(line)
+        # Two call sites: rclpy refuses one call site logging at two severities.
+        if "disabled" in line or "no TPDO" in line:
+            logger.error(line)
+        else:
+            logger.info(line)
 
     def wakeup(callback: Callable[[], None]) -> Callable[[], None]:
         # The bus's receive thread hands the sample to the executor's thread.  A task, not

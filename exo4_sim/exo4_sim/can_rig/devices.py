@@ -22,6 +22,7 @@ import struct
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -86,7 +87,7 @@ class _Device:
     def __init__(self, rig: SimRig, node_id: int, bus: str, eds: Path) -> None:
         self.rig = rig
         self.bus = bus
-        self.node = canopen.LocalNode(node_id, str(eds))
+        self.node: Any = canopen.LocalNode(node_id, str(eds))
         # The heartbeat is produced on the rig's SYNC-counted time, not python-can's
         # wall-clock periodic task.
         self.node._write_callbacks.remove(self.node.nmt.on_write)
@@ -338,7 +339,7 @@ class SimRig:
             net = canopen.Network(bus)
             self._buses[name] = bus
             self._nets[name] = net
-            net.subscribe(0x80, lambda cid, data, ts, b=name: self._on_sync(b))
+            net.subscribe(0x80, partial(self._sync_frame, name))
             self._notifiers.append(can.Notifier(bus, [_Feed(self._q, name)], 0.1))
         self.drives = [SimDrive(self, d, fault_at_start=d.node_id in fault_at_start)
                        for d in drives]
@@ -382,6 +383,9 @@ class SimRig:
         with self._send_lock:
             self._buses[bus].send(can.Message(arbitration_id=arbitration_id, data=data,
                                               is_error_frame=True, is_extended_id=False))
+
+    def _sync_frame(self, bus: str, can_id: int, data: bytearray, timestamp: float) -> None:
+        self._on_sync(bus)
 
     def _on_sync(self, bus: str) -> None:
         self._sync_count[bus] += 1
