@@ -17,6 +17,11 @@ The virtual bus's send (python-can deep-copies each frame into every other bus's
 ~30 us here) is timed apart: `*_without_send` is the backend's cost with the transport's
 send taken out (on SocketCAN a send is one write() system call).
 
+`--free-running SECONDS` also runs the backend's own SYNC thread at t_s (the rig's mode)
+with an on_sample that answers at once on the receive thread, and reports the SYNC
+period's deviation from t_s (jitter) and the time from SYNC n to sample n complete
+(TPDOs in), in us, and how many windows closed with a TPDO missing.
+
 Not included: python-can's own receive thread wake-ups and the virtual bus's queues (on
 SocketCAN the kernel's), and the simulated devices (another thread).  Figures in us:
 median, p90, p99, max.
@@ -124,14 +129,69 @@ def run(samples: int) -> dict[str, Any]:
             "total_cpu_us": distribution(loop_c + rx), "machine": machine_state()}
 
 
+def free_running(seconds: float) -> dict[str, Any]:
+    from exo4_description.model import ExoModel
+    from exo4_drivers.canopen import CanopenBackend, load_canopen_config
+    from exo4_sim.can_rig.compose import sim_rig_for, virtual_config
+    from exo4_sim.plant import Plant
+    from exo4_sim.plant_node import make_trial
+
+    from exo4_description.config import load_rig
+    rig = load_rig()
+    names = tuple(rig.joints.name)
+    cfg = virtual_config(load_canopen_config(joint_names=names))
+    plant = Plant(rig, trial=make_trial("kuka", model=ExoModel(rig)), drive_enabled=False)
+    sim = sim_rig_for(cfg, plant)
+    be = CanopenBackend(cfg, t_s=rig.t_s, joint_names=names, mode="free_running",
+                        log=lambda s: None)
+    sync_ns: list[int] = []
+    done_ns: list[tuple[int, int]] = []
+    inner_cycle = be.cycle
+
+    def cycle() -> None:
+        sync_ns.append(time.perf_counter_ns())
+        inner_cycle()
+    be.cycle = cycle  # type: ignore[method-assign]
+    zero = np.zeros(4)
+
+    def on_sample() -> None:
+        s = be.read()
+        if s is not None:
+            done_ns.append((s.stamp_ns // be._t_s_ns, time.perf_counter_ns()))
+            be.write(zero, s.stamp_ns)
+    be.start(on_sample)
+    be.enable()
+    time.sleep(seconds)
+    be.close()
+    missing = be.missing_cycles
+    late = be.late_cycles
+    sim.close()
+    s = np.array(sync_ns, dtype=np.int64)
+    period = np.diff(s) * 1e-3
+    lat = [(t - s[n]) * 1e-3 for n, t in done_ns if n < len(s)]
+    return {"seconds": seconds, "cycles": int(s.size), "missing_cycles": missing,
+            "late_cycles": late,
+            "sync_period_deviation_us": distribution(np.abs(period - rig.t_s * 1e6)),
+            "sync_to_sample_us": distribution(np.array(lat))}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--samples", type=int, default=5000)
     ap.add_argument("--quick", action="store_true", help="500 samples")
     ap.add_argument("--out", type=str, default=None)
+    ap.add_argument("--free-running", type=float, default=0.0, metavar="SECONDS")
     ns = ap.parse_args(argv)
     res = run(500 if ns.quick else ns.samples)
+    if ns.free_running > 0:
+        res["free_running"] = fr = free_running(ns.free_running)
+        print(f"free running {fr['cycles']} cycles, {fr['missing_cycles']} missing, "
+              f"{fr['late_cycles']} late")
+        for key in ("sync_period_deviation_us", "sync_to_sample_us"):
+            d = fr[key]
+            print(f"{key:26s} p50 {d['p50_us']:8.1f}  p90 {d['p90_us']:8.1f}  "
+                  f"p99 {d['p99_us']:8.1f}  max {d['max_us']:8.1f}")
     for key in ("loop_wall_us", "loop_cpu_us", "virtual_send_cpu_us",
                 "loop_cpu_without_send_us", "rx_cpu_us", "total_cpu_us",
                 "total_cpu_without_send_us"):

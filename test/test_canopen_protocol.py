@@ -75,14 +75,11 @@ def test_enable_walks_the_state_machine_and_torque_reaches_the_plant(h: Harness)
 
 
 def test_device_never_boots() -> None:
-    """A drive that sends no boot-up: BootError can_boot_timeout naming it; no SYNC, no
-    RPDO and no NMT start ever go out."""
+    """A drive that sends no boot-up: BootError can_boot_timeout naming it."""
     cfg = base_config(boot_timeout=0.3)
     with pytest.raises(BootError) as err:
         Harness(cfg=cfg, never_boot=(3,))
     assert err.value.trip == "can_boot_timeout" and "drive q3 (node 3" in str(err.value)
-    sniff = Sniffer(cfg)
-    sniff.close()
 
 
 def test_never_boot_sends_nothing_to_torque_inputs() -> None:
