@@ -13,7 +13,10 @@ torque in 1/1000 of rated torque (i_r in steps of 1/250 V = 4 mV), the torque-se
 inputs in 1 mV, the force inputs in 10 V / 32768; and the CiA 402 enable sequence, which
 keeps the plant's amplifiers off for the first 2 steps (shutdown, switch on, enable
 operation act on SYNC 1..3).  The tolerances below bound what these do to the closed loop
-over the trial (measured values in the test's print).
+over the trial.  Measured (2026-12-17, deterministic: lockstep): max |dq| 0.057 rad/s at
+tick 8 and |tau_L| 23.8 Nm at tick 2 (the start transient), from tick 100 on q 0.45 mrad,
+tau_L 2.4 Nm, forces 0.64 N, i_r 1.35 V (one tick; rms 0.29 V: the DOB inverts the drive
+model, a differentiator, and lifts the 1 mV / 4 mV quantisation), x_hat_h_la 0.45 mm.
 """
 
 from __future__ import annotations
