@@ -13,6 +13,9 @@ a slow i_r).  Per sample it times, with perf_counter_ns and thread_time_ns:
          summed per sample;
   total  loop + rx.
 
+`loop_no_transport` repeats the loop calls with bus.send a no-op and the last sample
+handed over again: the backend's own Python alone.
+
 The virtual bus's send (python-can deep-copies each frame into every other bus's queue,
 ~30 us here) is timed apart: `*_without_send` is the backend's cost with the transport's
 send taken out (on SocketCAN a send is one write() system call).
@@ -114,13 +117,31 @@ def run(samples: int) -> dict[str, Any]:
             rx_per.append(rx_sum)
             sends.append(send_ns[0])
     states = be.drive_states
+    # The same calls with the transport taken out (bus.send a no-op, the last sample
+    # handed over again): the backend's own Python, without the virtual bus's copies and
+    # the thread wake-ups they cause.
+    for net in be._networks.values():
+        net.bus.send = lambda msg, timeout=None: None
+    bare = []
+    for k in range(samples):
+        with be._lock:
+            be._complete_n = be._n
+            be._ready = [be._last] if be._last is not None else []
+        gc.disable()
+        t0c = time.thread_time_ns()
+        s = be.read()
+        be.write(i_r, s.stamp_ns if s is not None else 0)
+        be.cycle()
+        bare.append(time.thread_time_ns() - t0c)
+        gc.enable()
     be.close()
     sim.close()
     us = 1e-3
     loop_c = np.array(loop_cpu) * us
     rx = np.array(rx_per) * us
     sent = np.array(sends) * us
-    return {"virtual_send_cpu_us": distribution(sent),
+    return {"loop_cpu_no_transport_us": distribution(np.array(bare) * us),
+            "virtual_send_cpu_us": distribution(sent),
             "loop_cpu_without_send_us": distribution(loop_c - sent),
             "total_cpu_without_send_us": distribution(loop_c - sent + rx),
             "samples": samples, "drive_states": states,
@@ -192,7 +213,8 @@ def main(argv: list[str] | None = None) -> int:
             d = fr[key]
             print(f"{key:26s} p50 {d['p50_us']:8.1f}  p90 {d['p90_us']:8.1f}  "
                   f"p99 {d['p99_us']:8.1f}  max {d['max_us']:8.1f}")
-    for key in ("loop_wall_us", "loop_cpu_us", "virtual_send_cpu_us",
+    for key in ("loop_wall_us", "loop_cpu_us", "loop_cpu_no_transport_us",
+                "virtual_send_cpu_us",
                 "loop_cpu_without_send_us", "rx_cpu_us", "total_cpu_us",
                 "total_cpu_without_send_us"):
         d = res[key]

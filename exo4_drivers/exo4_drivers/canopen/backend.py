@@ -230,15 +230,15 @@ class CanopenBackend(HardwareBackend):
         for dr in self._drives:
             assert dr.tpdo is not None
             self._expected[dr.tpdo.cob_id] = (dr.label, dr.tpdo.size)
-            self._subscribe(dr.bus, dr.tpdo.cob_id)
+            self._subscribe(dr.bus, dr.tpdo.cob_id, dr.node.tpdo[1])
             self._monitor(dr.node, dr.label)
             if cia402.state_of(dr.statusword) in (cia402.FAULT, cia402.FAULT_REACTION):
                 self._fault(Trip(DRIVE_FAULT, float(dr.statusword), "statusword", dr.index,
                                  detail=f"{dr.label} is in FAULT at start (statusword "
                                         f"0x{dr.statusword:04X}); reset it with ~/enable"))
-        for lay in self._analog_tpdo:
+        for num, lay in enumerate(self._analog_tpdo, start=1):
             self._expected[lay.cob_id] = (self._analog_label, lay.size)
-            self._subscribe(a.bus, lay.cob_id)
+            self._subscribe(a.bus, lay.cob_id, self._analog.tpdo[num])
         self._monitor(self._analog, self._analog_label)
         for dr in self._drives:
             dr.node.nmt.send_command(0x01)
@@ -246,8 +246,13 @@ class CanopenBackend(HardwareBackend):
         self._expected_set = frozenset(self._expected)
         self._log("canopen: " + "; ".join(b.describe() for b in self.loads))
 
-    def _subscribe(self, bus: str, cob_id: int) -> None:
-        self._networks[bus].subscribe(cob_id, self._on_tpdo)
+    def _subscribe(self, bus: str, cob_id: int, pdo_map: Any) -> None:
+        net = self._networks[bus]
+        # python-canopen's own PdoMap callback (subscribed by save()) would decode every
+        # frame a second time on the receive thread; this backend decodes the verified map.
+        while pdo_map.on_message in net.subscribers.get(cob_id, []):
+            net.unsubscribe(cob_id, pdo_map.on_message)
+        net.subscribe(cob_id, self._on_tpdo)
 
     def _monitor(self, node: Any, label: str) -> None:
         nid = int(node.id)

@@ -15,6 +15,8 @@ mechanics/brakes behind the software (docs/safety.md).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 from canopen.profiles.p402 import State402
 
 __all__ = ["state_of", "controlword_for", "OPERATION_ENABLED", "FAULT", "FAULT_RESET",
@@ -29,6 +31,7 @@ FAULT_RESET = State402.CW_SWITCH_ON_DISABLED      # bit 7, acts on its rising ed
 UNKNOWN = "UNKNOWN"
 
 
+@lru_cache(maxsize=1024)
 def state_of(statusword: int) -> str:
     """The CiA 402 state name of a statusword (python-canopen's names)."""
     for name, (mask, value) in State402.SW_MASK.items():
@@ -37,6 +40,7 @@ def state_of(statusword: int) -> str:
     return UNKNOWN
 
 
+@lru_cache(maxsize=4096)
 def controlword_for(statusword: int, *, enable: bool, reset_fault: bool,
                     previous: int) -> int:
     """The controlword for this period.

@@ -22,6 +22,7 @@ the bus's quantisation (torque set value 1/1000 of rated torque, analog inputs 1
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -31,9 +32,9 @@ from typing import Any
 import rclpy
 from exo4_description.model import ExoModel
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
-from exo4_description.ros.params import ParameterSet, ParamSpec
+from exo4_description.ros.params import ParameterSet, ParamSpec, format_help
 from exo4_description.ros.qos import CLOCK_QOS, LATCHED_QOS, LOOP_QOS, WRITER_QOS
-from exo4_description.ros.spin import make_executor, spin
+from exo4_description.ros.spin import help_requested, make_executor, spin
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
 from exo4_drivers.canopen import load_canopen_config
 from exo4_drivers.canopen.ros import make_canopen_backend
@@ -188,7 +189,18 @@ class CanRigNode(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Entry point of the `can_rig` executable."""
+    """Entry point of the `can_rig` executable (--help: this text and the parameters)."""
+    wants_help, extra = help_requested(args)
+    if wants_help:
+        try:
+            print(format_help(NODE_NAME, __doc__ or "", parameter_specs()), flush=True)
+        except BrokenPipeError:     # `can_rig --help | head`: the reader left
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    if extra:
+        print(f"can_rig: unknown arguments {extra}; parameters go after --ros-args",
+              file=sys.stderr)
+        return 2
     rclpy.init(args=None if args is None else list(args))
     nodes: list[Node] = []
     status = 0
