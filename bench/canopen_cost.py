@@ -123,7 +123,7 @@ def run(samples: int) -> dict[str, Any]:
     for net in be._networks.values():
         net.bus.send = lambda msg, timeout=None: None
     bare = []
-    for k in range(samples):
+    for _ in range(samples):
         with be._lock:
             be._complete_n = be._n
             be._ready = [be._last] if be._last is not None else []

@@ -13,7 +13,6 @@ import pytest
 from canopen_harness import NAMES, RIG, base_config
 from exo4_description.model import ExoModel
 from exo4_description.ros.qos import LOOP_QOS
-from exo4_description.ros.stamps import set_stamp_ns
 from exo4_description.ros.testing import InProcessRos, MessageLog
 from exo4_drivers.canopen.ros import make_canopen_backend
 from exo4_drivers.drive_io_node import DriveIo
