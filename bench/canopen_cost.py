@@ -53,7 +53,8 @@ def _wait(pred: Any, what: str) -> None:
         time.sleep(0.0001)
 
 
-def run(samples: int) -> dict[str, Any]:
+def _rig(mode: str) -> tuple[Any, Any, Any]:
+    """(rig.yaml, simulated CAN rig, backend in `mode`) on fresh virtual buses."""
     from exo4_description.model import ExoModel
     from exo4_drivers.canopen import CanopenBackend, load_canopen_config
     from exo4_sim.can_rig.compose import sim_rig_for, virtual_config
@@ -66,8 +67,12 @@ def run(samples: int) -> dict[str, Any]:
     cfg = virtual_config(load_canopen_config(joint_names=names))
     plant = Plant(rig, trial=make_trial("kuka", model=ExoModel(rig)), drive_enabled=False)
     sim = sim_rig_for(cfg, plant)
-    be = CanopenBackend(cfg, t_s=rig.t_s, joint_names=names, mode="external",
-                        log=lambda s: None)
+    be = CanopenBackend(cfg, t_s=rig.t_s, joint_names=names, mode=mode, log=lambda s: None)
+    return rig, sim, be
+
+
+def run(samples: int) -> dict[str, Any]:
+    rig, sim, be = _rig("external")
     rx_ns: list[int] = []
     inner = be._on_tpdo
 
@@ -151,20 +156,7 @@ def run(samples: int) -> dict[str, Any]:
 
 
 def free_running(seconds: float) -> dict[str, Any]:
-    from exo4_description.model import ExoModel
-    from exo4_drivers.canopen import CanopenBackend, load_canopen_config
-    from exo4_sim.can_rig.compose import sim_rig_for, virtual_config
-    from exo4_sim.plant import Plant
-    from exo4_sim.plant_node import make_trial
-
-    from exo4_description.config import load_rig
-    rig = load_rig()
-    names = tuple(rig.joints.name)
-    cfg = virtual_config(load_canopen_config(joint_names=names))
-    plant = Plant(rig, trial=make_trial("kuka", model=ExoModel(rig)), drive_enabled=False)
-    sim = sim_rig_for(cfg, plant)
-    be = CanopenBackend(cfg, t_s=rig.t_s, joint_names=names, mode="free_running",
-                        log=lambda s: None)
+    rig, sim, be = _rig("free_running")
     sync_ns: list[int] = []
     done_ns: list[tuple[int, int]] = []
     inner_cycle = be.cycle

@@ -253,3 +253,17 @@ def test_bus_load_refused_before_anything_is_sent() -> None:
         assert sniff.frames == []
     finally:
         sniff.close()
+
+
+def test_device_reboot_leaves_operational(h: Harness) -> None:
+    """A device that reboots (its boot-up frame, NMT state 0 in the heartbeat COB-ID):
+    can_nmt_state naming it; the drives off within 1 period."""
+    h.enable()
+    h.period()
+    h.sim_call(lambda: h.sim.send("can0", 0x700 + 10, b"\x00"))
+    trips: list = []
+    assert h.periods_to_safe(on_fault=trips.append) <= 1
+    trips.append(h.backend.fault())
+    assert any(t is not None and t.name == "can_nmt_state" and "analog input" in t.detail
+               for t in trips)
+    one_line(h.log, "can_nmt_state")

@@ -83,6 +83,15 @@ def _layout(pdo_map: Any, node: Any, refs: tuple[ObjectRef, ...]) -> PdoLayout:
                      size=struct.calcsize(fmt))
 
 
+def _sdo_var(node: Any, ref: ObjectRef) -> Any:
+    """The SDO variable of `ref` (a sub-object of a record/array, or a plain variable)."""
+    var = node.sdo[ref.index]
+    if ref.subindex or not isinstance(node.object_dictionary[ref.index],
+                                      canopen.objectdictionary.ODVariable):
+        var = var[ref.subindex]
+    return var
+
+
 def read_back_map(pdo_map: Any) -> tuple[int, int, tuple[ObjectRef, ...]]:
     """(COB-ID with flags, transmission type, mapped objects) as read by SDO now."""
     cob = int(pdo_map.com_record[1].raw)
@@ -118,11 +127,7 @@ def boot_device(node: Any, setup: DeviceSetup, *, boot_timeout: float,
             raise BootError("can_wrong_device", f"{label}: device type 0x{dtype:08X} is not "
                             f"a CiA {setup.device_type} device")
         for ref, value in setup.sdo:
-            var = node.sdo[ref.index]
-            if ref.subindex or not isinstance(
-                    node.object_dictionary[ref.index], canopen.objectdictionary.ODVariable):
-                var = var[ref.subindex]
-            var.raw = value
+            _sdo_var(node, ref).raw = value
         tl: dict[int, PdoLayout] = {}
         rl: dict[int, PdoLayout] = {}
         for maps, spec, out, base in ((node.tpdo, setup.tpdo, tl, 0x180),
@@ -158,10 +163,7 @@ def boot_device(node: Any, setup: DeviceSetup, *, boot_timeout: float,
                                         f"reads back {got} ms, wrote "
                                         f"{setup.rpdo_deadline_ms} ms")
         for ref, value in setup.sdo:
-            var = node.sdo[ref.index]
-            if ref.subindex or not isinstance(
-                    node.object_dictionary[ref.index], canopen.objectdictionary.ODVariable):
-                var = var[ref.subindex]
+            var = _sdo_var(node, ref)
             if int(var.raw) != value:
                 raise BootError("can_config_readback", f"{label}: {ref} reads back "
                                 f"{int(var.raw)}, wrote {value}")
