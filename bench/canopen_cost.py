@@ -97,7 +97,7 @@ def run(samples: int) -> dict[str, Any]:
 
     def fence() -> None:
         n = be._n
-        _wait(lambda: sim.syncs >= n + 1, "the simulated rig")
+        _wait(lambda: sim.handled >= n + 1, "the simulated rig")
         _wait(lambda: be.rx_frames >= sim.sent, "the master's receive thread")
     fence()
     be.enable()

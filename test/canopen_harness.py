@@ -55,6 +55,8 @@ class Sniffer:
 
 
 def base_config(**timing: float) -> CanopenConfig:
+    """canopen.yaml on fresh virtual buses (virtual_config raises the SDO and boot-up
+    timeouts for the in-process devices; a test may set them)."""
     cfg = virtual_config(load_canopen_config(joint_names=NAMES))
     return replace(cfg, timing=replace(cfg.timing, **timing)) if timing else cfg
 
@@ -89,7 +91,7 @@ class Harness:
     def fence(self) -> None:
         be, sim = self.backend, self.sim
         n = be._n
-        wait_for(lambda: sim.syncs >= n + 1, f"the simulated rig to handle SYNC {n}")
+        wait_for(lambda: sim.handled >= n + 1, f"the simulated rig to handle SYNC {n}")
         wait_for(lambda: be.rx_frames >= sim.sent, "the master to receive the rig's frames")
 
     def period(self, i_r: np.ndarray | None = None) -> Any:

@@ -13,6 +13,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from canopen_harness import NAMES, RIG, Harness, Sniffer, base_config
+from exo4_description.model import ExoModel
 from exo4_drivers.canopen import BootError, BusLoadError, CanopenBackend
 from exo4_drivers.canopen.backend import CAN_ERR_BUSOFF, CAN_ERR_CRTL
 from exo4_drivers.errors import BackendError
@@ -24,6 +25,9 @@ from exo4_drivers.trips import (
     CAN_PDO_MALFORMED,
     DRIVE_FAULT,
 )
+from exo4_sim.can_rig.compose import sim_rig_for
+from exo4_sim.plant import Plant
+from exo4_sim.plant_node import make_trial
 
 RPDO_IDS = {0x200 + n for n in (1, 2, 3, 4)}
 
@@ -78,23 +82,30 @@ def test_device_never_boots() -> None:
     """A drive that sends no boot-up: BootError can_boot_timeout naming it."""
     cfg = base_config(boot_timeout=0.3)
     with pytest.raises(BootError) as err:
-        Harness(cfg=cfg, never_boot=(3,))
-    assert err.value.trip == "can_boot_timeout" and "drive q3 (node 3" in str(err.value)
+        Harness(cfg=cfg, never_boot=(1,))       # the first booted: no other can time out
+    assert err.value.trip == "can_boot_timeout" and "drive q1 (node 1" in str(err.value)
 
 
 def test_never_boot_sends_nothing_to_torque_inputs() -> None:
-    """The same, sniffed: only NMT reset and SDO go out before the failure."""
-    cfg = base_config(boot_timeout=0.3)
+    """Drive q3 never boots after q1 and q2 were configured: sniffed, only NMT reset
+    communication and SDO went out - no RPDO, no SYNC, no NMT start.  (2 s: the rig's
+    boot timeout, ample for the healthy simulated devices on a loaded machine.)"""
+    cfg = base_config(boot_timeout=2.0)
+    plant = Plant(RIG, trial=make_trial("kuka", model=ExoModel(RIG)), drive_enabled=False)
+    sim = sim_rig_for(cfg, plant, never_boot=(3,))
     sniff = Sniffer(cfg)
     try:
-        with pytest.raises(BootError):
+        with pytest.raises(BootError) as err:
             CanopenBackend(cfg, t_s=RIG.t_s, joint_names=NAMES, mode="external",
                            log=lambda s: None)
+        assert err.value.trip == "can_boot_timeout"
         ids = sniff.ids()
+        assert 0x601 in ids and 0x602 in ids          # q1 and q2 were configured by SDO
         assert not ids & RPDO_IDS and 0x80 not in ids
         assert all(m.data[0] != 0x01 for m in sniff.frames if m.arbitration_id == 0)
     finally:
         sniff.close()
+        sim.close()
 
 
 def test_pdo_mapping_reads_back_wrong() -> None:

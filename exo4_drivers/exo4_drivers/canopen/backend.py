@@ -83,9 +83,10 @@ class _ErrorListener(can.Listener):
     def __init__(self, backend: CanopenBackend, bus: str) -> None:
         self._backend = backend
         self._bus = bus
+        self.frames = 0            # every frame this bus received (one thread writes it)
 
     def on_message_received(self, msg: can.Message) -> None:
-        self._backend.rx_frames += 1
+        self.frames += 1
         if msg.is_error_frame:
             self._backend._on_error_frame(self._bus, msg)
 
@@ -117,7 +118,7 @@ class CanopenBackend(HardwareBackend):
             raise BackendError(f"canopen: mode must be one of {MODES}, got {mode!r}")
         self.mode = mode
         self.lockstep = mode == "lockstep"
-        self.rx_frames = 0                 # every frame received, all buses
+        self._listeners: list[_ErrorListener] = []
         self._log = log
         self._on_support = on_support
         self._sync_gate = sync_gate
@@ -167,7 +168,9 @@ class CanopenBackend(HardwareBackend):
     # --- start-up -----------------------------------------------------------------
     def _open(self, b: Any) -> None:
         net = canopen.Network()
-        net.listeners.append(_ErrorListener(self, b.name))  # type: ignore[arg-type]
+        listener = _ErrorListener(self, b.name)
+        self._listeners.append(listener)
+        net.listeners.append(listener)  # type: ignore[arg-type]
         try:
             net.connect(interface=b.interface, channel=b.channel, bitrate=b.bitrate)
         except Exception as exc:  # noqa: BLE001 - python-can raises many kinds: one line
@@ -517,6 +520,11 @@ class CanopenBackend(HardwareBackend):
 
     def estop_active(self) -> bool:
         return False
+
+    @property
+    def rx_frames(self) -> int:
+        """Frames received on all buses so far (after python-canopen handled each)."""
+        return sum(li.frames for li in self._listeners)
 
     @property
     def drive_states(self) -> tuple[str, ...]:

@@ -22,11 +22,20 @@ __all__ = ["virtual_config", "sim_rig_for"]
 _count = itertools.count()
 
 
-def virtual_config(cfg: CanopenConfig, *, tag: str | None = None) -> CanopenConfig:
-    """cfg on python-can virtual channels unique to this process and call."""
+def virtual_config(cfg: CanopenConfig, *, tag: str | None = None,
+                   sdo_timeout: float = 5.0, boot_timeout: float = 10.0) -> CanopenConfig:
+    """cfg on python-can virtual channels unique to this process and call.
+
+    The SDO and boot-up timeouts are raised to at least these: the simulated devices
+    answer from a thread of this process, which a loaded machine may not run for longer
+    than a real device's 0.3 s.
+    """
     tag = tag if tag is not None else f"{os.getpid()}_{next(_count)}"
-    return cfg.with_buses(tuple(replace(b, interface="virtual", channel=f"exo4_{b.name}_{tag}")
-                                for b in cfg.buses))
+    timing = replace(cfg.timing, sdo_timeout=max(cfg.timing.sdo_timeout, sdo_timeout),
+                     boot_timeout=max(cfg.timing.boot_timeout, boot_timeout))
+    return replace(cfg.with_buses(tuple(replace(b, interface="virtual",
+                                                channel=f"exo4_{b.name}_{tag}")
+                                        for b in cfg.buses)), timing=timing)
 
 
 def sim_rig_for(cfg: CanopenConfig, plant: Plant, *, never_boot: Sequence[int] = (),

@@ -322,7 +322,8 @@ class SimRig:
         self.t_s = t_s
         self.master_node_id = master_node_id
         self.t = 0.0
-        self.syncs = 0                # SYNCs handled (on every bus)
+        self.syncs = 0                # SYNCs seen (on every bus)
+        self.handled = 0              # SYNCs whose frames have all been sent
         self.steps = 0
         self.sent = 0                 # frames sent by the devices
         self.sample: RawSensors = plant.sample()
@@ -333,6 +334,7 @@ class SimRig:
         self._buses: dict[str, can.BusABC] = {}
         self._notifiers = []
         self._send_lock = threading.Lock()
+        self._count_lock = threading.Lock()
         for name, channel in buses.items():
             bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
             bus.send = self._counting(bus.send)   # type: ignore[method-assign]
@@ -355,8 +357,9 @@ class SimRig:
     def _counting(self, send: Any) -> Any:
         """Every frame the devices send (SDO answers included) counts in `sent`."""
         def counted(msg: can.Message, timeout: float | None = None) -> None:
-            send(msg, timeout)
-            self.sent += 1
+            with self._count_lock:           # the worker and a test's thread both send
+                send(msg, timeout)
+                self.sent += 1
         return counted
 
     # --- the worker ---------------------------------------------------------------
@@ -411,6 +414,7 @@ class SimRig:
             dev.send_tpdos()
         for dev in [*self.drives, self.analog]:
             dev.heartbeat(self.t, hb)
+        self.handled = n              # everything of this SYNC has been sent
 
     def _publish(self, raw: RawSensors) -> None:
         for d in self.drives:
