@@ -63,8 +63,9 @@ class Rig:
 
 @pytest.mark.parametrize("fault", ["emcy", "missing_tpdo"])
 def test_bus_fault_becomes_drive_io_trip(fault: str) -> None:
-    """EMCY -> can_emcy; a TPDO that does not come -> sensor_stale (the repeated stamp);
-    drive_io latches it and every simulated drive is off at the next SYNC."""
+    """EMCY -> can_emcy, every simulated drive off at the next SYNC; a TPDO that does not
+    come -> sensor_stale (the repeated stamp), off 2 SYNCs after the window that missed
+    (1 after drive_io's trip)."""
     with InProcessRos() as ros:
         rig = Rig(ros)
         try:
@@ -81,10 +82,13 @@ def test_bus_fault_becomes_drive_io_trip(fault: str) -> None:
                 name = "sensor_stale"
             rig.run_until(lambda: sup.trip is not None, f"drive_io's {name} trip")
             assert sup.trip is not None and sup.trip.name == name, sup.trip
-            k_trip = rig.sim.syncs
-            rig.run_until(lambda: not any(d.enabled for d in rig.sim.drives),
-                          "the simulated drives off")
-            assert rig.sim.syncs - k_trip <= 1
+            rig.run_until(lambda: rig.sim.off_at >= 0, "the simulated drives off")
+            n_trip = rig.node.trip_stamp_ns() // round(RIG.t_s * 1e9)   # newest good sample
+            # EMCY: the backend disables at once, off at the next SYNC.  A missing TPDO in
+            # window n = n_trip + 1: closing it sends SYNC n+1 with the repeated sample,
+            # drive_io's disable acts on SYNC n+2.
+            late = rig.sim.off_at - n_trip if fault == "emcy" else rig.sim.off_at - n_trip - 1
+            assert late <= (1 if fault == "emcy" else 2), (rig.sim.off_at, n_trip)
             assert not rig.plant.drive_enabled
             assert np.all(np.asarray(rig.sim.i_r_log[-1]) == 0)
         finally:

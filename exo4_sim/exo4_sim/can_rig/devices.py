@@ -324,6 +324,8 @@ class SimRig:
         self.t = 0.0
         self.syncs = 0                # SYNCs seen (on every bus)
         self.handled = 0              # SYNCs whose frames have all been sent
+        self.off_at = -1              # SYNC index at which the outputs last all went off
+        self._any_on = False
         self.steps = 0
         self.sent = 0                 # frames sent by the devices
         self.sample: RawSensors = plant.sample()
@@ -402,6 +404,10 @@ class SimRig:
             d.apply_sync()
         for d in self.drives:
             d.check_timeouts(self.t)
+        on = any(d.enabled for d in self.drives)
+        if self._any_on and not on:
+            self.off_at = n - 1       # the SYNC index at which every drive's output went off
+        self._any_on = on
         if n > 1:
             i_r = np.array([d.i_r() for d in self.drives])
             self.plant.drive_enabled = all(d.enabled for d in self.drives)
