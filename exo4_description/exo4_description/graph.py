@@ -27,7 +27,7 @@ __all__ = ["Arg", "ArgEquals", "ArgVector", "Argument", "CANOPEN_BACKEND", "CONT
 # Gates for parameters that drive_io may not declare yet: an override of an undeclared
 # parameter makes a node fail at start.  exo4_drivers/test/test_rig_launch.py fails when
 # a gate disagrees with what drive_io declares.
-CANOPEN_BACKEND = False           # drive_io has backend 'canopen' and canopen_config
+CANOPEN_BACKEND = True            # drive_io has backend 'canopen' and canopen_config
 CURRENT_LOOP_IN_DRIVE_IO = False  # drive_io has `controller` (the law in its thread)
 
 
