@@ -1,0 +1,104 @@
+"""Plant profiles: which modelling assumptions a simulated run makes (rig.yaml `sim_profiles`).
+
+- `rig`: the plant as rig.yaml describes the rig of Section 7 (10 mm spring travel with a
+  hard stop, the gearheads' torque-proportional loss, the documented mismatch, the
+  ESCON's +/-10 V = +/-15 A scaling, q_r one period late as in the ROS graph).  The graph
+  always runs it.
+- `paper`: the assumptions of the paper's Section 5 Simulink study (rig.yaml
+  `sim_profiles.paper`, each key with its reason there): pure springs (eq. 19), the
+  drives of eqs. (10)-(11) without gear loss, the nominal plant, a drive scaling that
+  makes Table C4's rated torque reachable at 10 V, and q_r used in the same tick.
+
+A profile changes the rig in two places: `controller_rig` is what both the controller
+and the plant see (the amplifier scaling is part of the drive, so the nominal model knows
+it), `plant_rig` is the true rig's extra (gear loss).  docs/section5.md has the reasoning.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from exo4_description.params import check_fields, from_rig, param
+
+from exo4_description.config import RigConfig, load_rig
+
+from .errors import SimError
+
+__all__ = ["PlantProfile", "PROFILES", "profile", "rated_scaling"]
+
+PROFILES = ("rig", "paper")
+_PERTURBATIONS = ("default", "nominal")
+
+
+@dataclass(frozen=True)
+class PlantProfile:
+    """One set of modelling assumptions (module docstring).
+
+    The declarations' defaults are the paper profile's (rig.yaml sim_profiles.paper);
+    `PlantProfile.rig()` is the rig as rig.yaml describes it (every switch at "no change").
+    """
+
+    support_stops: bool = param(bool, unit="-", rig="sim_profiles.paper.support_stops",
+                                description="the supports' travel ends in a hard stop "
+                                            "(False: pure springs, eq. 19)")
+    gear_loss: bool = param(bool, unit="-", rig="sim_profiles.paper.gear_loss",
+                            description="the gearheads' torque-proportional loss (False: "
+                                        "eqs. 10-11, viscous friction only)")
+    perturbation: str = param(str, unit="-", rig="sim_profiles.paper.perturbation",
+                              choices=_PERTURBATIONS,
+                              description="the plant's mismatch (exo4_sim.perturbation)")
+    rated_torque_at_v_c_max: bool = param(bool, unit="-",
+                                          rig="sim_profiles.paper.rated_torque_at_v_c_max",
+                                          description="10 V asks for Table C4's rated "
+                                                      "torque (rated_scaling)")
+    reference_same_tick: bool = param(bool, unit="-",
+                                      rig="sim_profiles.paper.reference_same_tick",
+                                      description="the current loop uses this tick's q_r")
+    name: str = "paper"
+
+    def __post_init__(self) -> None:
+        check_fields(self, SimError, f"sim_profiles.{self.name}")
+
+    @classmethod
+    def rig(cls) -> PlantProfile:
+        """The rig profile: rig.yaml's plant unchanged (stops, gear loss, the documented
+        mismatch, 10 V = i_s_max, q_r one period late as in the ROS graph)."""
+        return cls(name="rig", support_stops=True, gear_loss=True, perturbation="default",
+                   rated_torque_at_v_c_max=False, reference_same_tick=False)
+
+    def controller_rig(self, rig: RigConfig) -> RigConfig:
+        """The rig both the controller and the plant are built from under this profile."""
+        return rated_scaling(rig) if self.rated_torque_at_v_c_max else rig
+
+    def plant_rig(self, rig: RigConfig) -> RigConfig:
+        """The nominal rig the plant perturbs: `controller_rig` plus the plant-only changes."""
+        out = self.controller_rig(rig)
+        if not self.gear_loss:
+            out = dataclasses.replace(out, drives=tuple(
+                dataclasses.replace(d, gear_efficiency=1.0) for d in out.drives))
+        return out
+
+
+def rated_scaling(rig: RigConfig) -> RigConfig:
+    """The drives scaled so that i_r = v_c_max asks for the rated output torque.
+
+    i_s_max = tau_rated / (eta k_t) (h_c = v_c_max / i_s_max), and k_c scaled by the
+    inverse of h_c's change so h_c k_c, and with it the current loop's dynamics
+    (rig.yaml: the technical optimum), stay as they were.
+    """
+    drives = []
+    for d, tau in zip(rig.drives, rig.joints.tau_rated, strict=True):
+        i_s = float(tau) / (d.eta * d.k_t)
+        drives.append(dataclasses.replace(d, i_s_max=i_s, k_c=d.k_c * i_s / d.i_s_max))
+    return dataclasses.replace(rig, drives=tuple(drives))
+
+
+def profile(name: str, rig: RigConfig | None = None) -> PlantProfile:
+    """The named profile, the paper's from `rig` (default: the installed rig.yaml)."""
+    if name not in PROFILES:
+        raise SimError(f"profile: expected one of {PROFILES}, got {name!r}")
+    if name == "rig":
+        return PlantProfile.rig()
+    return from_rig(PlantProfile, rig if rig is not None else load_rig(), SimError,
+                    "sim_profiles.paper")
