@@ -17,7 +17,8 @@ __all__ = ["Trip", "WATCHDOG", "NON_FINITE_COMMAND", "EMERGENCY_STOP", "PROTECTI
            "SENSOR_STALE", "SENSOR_FROZEN", "SENSOR_OUT_OF_RANGE", "ENCODER_INVALID",
            "UPPER_ARM_FORCE", "LOWER_ARM_FORCE", "CAN_EMCY", "CAN_HEARTBEAT_LOST",
            "CAN_NMT_STATE", "CAN_PDO_MALFORMED", "CAN_ERROR_PASSIVE", "CAN_BUS_OFF",
-           "CAN_SEND_FAILED", "DRIVE_FAULT", "parse_protective_stop"]
+           "CAN_SEND_FAILED", "DRIVE_FAULT", "CONTROLLER_FAULT", "CONTROLLER_OVERRUN",
+           "parse_protective_stop"]
 
 WATCHDOG = "watchdog"                      # no fresh finite i_r within N periods
 NON_FINITE_COMMAND = "non_finite_command"  # NaN/inf in i_r
@@ -45,6 +46,8 @@ CAN_ERROR_PASSIVE = "can_error_passive"    # a CAN controller went error passive
 CAN_BUS_OFF = "can_bus_off"                # bus-off, or the bus stopped receiving
 CAN_SEND_FAILED = "can_send_failed"        # a frame could not be sent
 DRIVE_FAULT = "drive_fault"                # a CiA 402 drive in FAULT (statusword)
+CONTROLLER_FAULT = "controller_fault"      # the in-thread control law raised
+CONTROLLER_OVERRUN = "controller_overrun"  # the in-thread law held the command too long
 
 
 @dataclass(frozen=True)
