@@ -43,7 +43,7 @@ def _advance(b1, a1, z, x, y):  # type: ignore[no-untyped-def]
 def current_loop_tick(raw, good, fin, valid, S, x, y, hold_m, hold_mask, hold_w,  # type: ignore[no-untyped-def]
                       bump_decay, b0, b1, a1, z, qb1, qa1, qz, d_hat, i_cmd, i_out,
                       tau_app, bump, sat, hk, inv_hk, v_max, mode, transfer_pending,
-                      sb0, sb1, sa1, sz, tau_Lf):
+                      sb0, sb1, sa1, sz, tau_Lf, restart_decay, soft_fade_dob):
     """One current-loop tick in place (module docstring); (new hold_w, non-finite out)."""
     rows, n = raw.shape
     for r in range(rows):
@@ -64,14 +64,14 @@ def current_loop_tick(raw, good, fin, valid, S, x, y, hold_m, hold_mask, hold_w,
         for j in range(n):
             if hold_mask[j]:
                 x[j] = x[j] + (hold_m[j] - x[j]) * w
-        hold_w = 0.0 if w < 1e-9 else w * bump_decay
+        hold_w = 0.0 if w < 1e-9 else w * restart_decay
     for j in range(x.shape[0]):
         y[j] = b0[j] * x[j] + z[j, 0]
     _advance(b1, a1, z, x, y)
     for j in range(n):                                   # the SLTC's q_Dc on tau_Lm
         tau_Lf[j] = sb0[j] * x[j] + sz[j, 0]
     _advance(sb1, sa1, sz, x[:n], tau_Lf)
-    if w > 0.0 and bump_decay > 0.0:
+    if w > 0.0 and restart_decay > 0.0:
         for j in range(n):
             y[n + j] *= 1.0 - w
     bad = False
@@ -79,6 +79,8 @@ def current_loop_tick(raw, good, fin, valid, S, x, y, hold_m, hold_mask, hold_w,
         i_dltc = y[j]
         tau_r = y[n + j]
         d = y[2 * n + j] - qz[j, 0]                      # eq. (15)
+        if w > 0.0 and restart_decay > 0.0 and soft_fade_dob:
+            d *= 1.0 - w                                 # a soft start fades d_hat in
         d_hat[j] = d
         if mode == 0:
             i = (tau_r - d) * hk[j] + i_dltc
@@ -135,4 +137,4 @@ def warm_up() -> None:
                       np.zeros(n, dtype=np.bool_), 0.0, 0.0, np.zeros(3 * n), b, b.copy(),
                       b.copy(), q, q.copy(), q.copy(), v.copy(), v.copy(), v.copy(), v.copy(),
                       v.copy(), np.zeros(n, dtype=np.bool_), v + 1, v + 1, v + 1, 0, False,
-                      v.copy(), q.copy(), q.copy(), q.copy(), v.copy())
+                      v.copy(), q.copy(), q.copy(), q.copy(), v.copy(), 0.0, False)
