@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -392,6 +393,6 @@ class CurrentLoop:
         return out.copy()
 
 
-def _replace(params: CurrentLoopParams, **changes: object) -> CurrentLoopParams:
+def _replace(params: CurrentLoopParams, **changes: Any) -> CurrentLoopParams:
     from dataclasses import replace
-    return replace(params, **changes)  # type: ignore[arg-type]
+    return replace(params, **changes)

@@ -28,7 +28,7 @@ MODE_IDS = {"dob_dltc": 0, "sltc": 1, "none": 2}
 
 
 @njit
-def _advance(b1, a1, z, x, y):  # type: ignore[no-untyped-def]
+def _advance(b1, a1, z, x, y):
     """DF2T state update of every channel (exo4_control.filterbank._advance)."""
     n, m = z.shape
     for j in range(n):
@@ -40,7 +40,7 @@ def _advance(b1, a1, z, x, y):  # type: ignore[no-untyped-def]
 
 
 @njit
-def current_loop_tick(raw, good, fin, valid, S, x, y, hold_m, hold_mask, hold_w,  # type: ignore[no-untyped-def]
+def current_loop_tick(raw, good, fin, valid, S, x, y, hold_m, hold_mask, hold_w,
                       bump_decay, b0, b1, a1, z, qb1, qa1, qz, d_hat, i_cmd, i_out,
                       tau_app, bump, sat, hk, inv_hk, v_max, mode, transfer_pending,
                       sb0, sb1, sa1, sz, tau_Lf, restart_decay, soft_fade_dob):

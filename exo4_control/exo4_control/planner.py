@@ -65,6 +65,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from exo4_description.errors import Exo4Error
@@ -121,13 +122,13 @@ class PlannerOutput:
             value.setflags(write=False)
 
     @classmethod
-    def _of_tick(cls, **fields: object) -> PlannerOutput:
+    def _of_tick(cls, **fields: Any) -> PlannerOutput:
         """Built by `Planner.step` from arrays of known shapes: the fields are frozen but
         not re-checked (the per-tick checks cost ~10 % of the planner's tick)."""
         out = object.__new__(cls)
         out.__dict__.update(fields)
         for name in _SHAPES:
-            fields[name].setflags(write=False)  # type: ignore[attr-defined]
+            fields[name].setflags(write=False)
         return out
 
 

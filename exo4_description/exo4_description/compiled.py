@@ -12,16 +12,18 @@ from typing import Any
 
 __all__ = ["COMPILED", "njit"]
 
+_numba_njit: Callable[..., Any] | None = None
 try:
-    from numba import njit as _numba_njit
-    COMPILED = True
+    from numba import njit as _numba_import
+    _numba_njit = _numba_import
 except ImportError:  # pragma: no cover - numba is pinned
-    _numba_njit = None  # type: ignore[assignment]
-    COMPILED = False
+    pass
+COMPILED = _numba_njit is not None
 
 
 def njit(fn: Callable[..., Any]) -> Callable[..., Any]:
     """numba.njit(cache=True) when available (compiled on first call, cached on disk)."""
     if _numba_njit is None:  # pragma: no cover
         return fn
-    return _numba_njit(cache=True)(fn)  # type: ignore[no-any-return]
+    compiled: Callable[..., Any] = _numba_njit(cache=True)(fn)
+    return compiled

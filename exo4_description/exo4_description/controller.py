@@ -84,4 +84,4 @@ def load_controller_factory(name: str) -> ControllerFactory:
     factory = found[0].load()
     if not callable(factory):
         raise ConfigError(f"controller {name!r}: entry point {found[0].value} is not callable")
-    return factory  # type: ignore[no-any-return]
+    return factory

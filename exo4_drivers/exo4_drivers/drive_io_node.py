@@ -70,6 +70,7 @@ from .drive_io_params import (
     parameter_specs,
 )
 from .encoders import JointEncoders
+from .errors import DriversConfigError
 from .loop_host import ControllerHost, frozen_after_start
 from .supervisor import (
     ChannelMonitor,
@@ -106,7 +107,9 @@ assert tuple(BACKENDS) == BACKEND_NAMES, "drive_io_params.BACKEND_NAMES names ev
 def _canopen_backend(node: Node, names: tuple[str, ...]) -> HardwareBackend:
     """The CANopen backend (free-running SYNC) configured by the canopen_config file."""
     from .canopen.ros import make_canopen_backend  # python-canopen only when asked for
-    p: DriveIoParams = node.params  # type: ignore[attr-defined]
+    if not isinstance(node, DriveIo):
+        raise DriversConfigError("the canopen backend is built by drive_io's node")
+    p = node.params
     return make_canopen_backend(node, names, t_s=p.t_s, config=p.canopen_config or None)
 
 

@@ -170,13 +170,14 @@ class CanopenBackend(HardwareBackend):
         net = canopen.Network()
         listener = _ErrorListener(self, b.name)
         self._listeners.append(listener)
-        net.listeners.append(listener)  # type: ignore[arg-type]
         try:
             net.connect(interface=b.interface, channel=b.channel, bitrate=b.bitrate)
         except Exception as exc:  # noqa: BLE001 - python-can raises many kinds: one line
             self._shutdown_networks()
             raise BackendError(f"canopen: bus {b.name} ({b.interface} {b.channel}, "
                                f"{b.bitrate} bit/s) cannot be opened: {exc}") from None
+        if net.notifier is not None:       # made by connect(), before any SYNC is sent
+            net.notifier.add_listener(listener)
         self._networks[b.name] = net
 
     def _shutdown_networks(self) -> None:

@@ -29,6 +29,7 @@ from typing import Any
 import can
 import canopen
 import numpy as np
+from can.interfaces.virtual import VirtualBus
 from numpy.typing import NDArray
 
 from ..plant import Plant, RawSensors
@@ -338,8 +339,7 @@ class SimRig:
         self._send_lock = threading.Lock()
         self._count_lock = threading.Lock()
         for name, channel in buses.items():
-            bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-            bus.send = self._counting(bus.send)   # type: ignore[method-assign]
+            bus = _CountingBus(self, channel=channel, receive_own_messages=False)
             net = canopen.Network(bus)
             self._buses[name] = bus
             self._nets[name] = net
@@ -355,14 +355,6 @@ class SimRig:
         self._stop = False
         self._worker = threading.Thread(target=self._run, name="can-rig", daemon=True)
         self._worker.start()
-
-    def _counting(self, send: Any) -> Any:
-        """Every frame the devices send (SDO answers included) counts in `sent`."""
-        def counted(msg: can.Message, timeout: float | None = None) -> None:
-            with self._count_lock:           # the worker and a test's thread both send
-                send(msg, timeout)
-                self.sent += 1
-        return counted
 
     # --- the worker ---------------------------------------------------------------
     def _run(self) -> None:
@@ -438,7 +430,7 @@ class SimRig:
                 d.check_timeouts(self.t)
             self.plant.drive_enabled = all(d.enabled for d in self.drives)
             done.set()
-        self._q.put(("__call__", _Call(run)))  # type: ignore[arg-type]
+        self._q.put(("__call__", _Call(run)))
         done.wait(10.0)
 
     def call(self, fn: Any) -> None:
@@ -448,7 +440,7 @@ class SimRig:
         def run() -> None:
             fn()
             done.set()
-        self._q.put(("__call__", _Call(run)))  # type: ignore[arg-type]
+        self._q.put(("__call__", _Call(run)))
         done.wait(10.0)
 
     def close(self) -> None:
@@ -458,6 +450,20 @@ class SimRig:
         self._worker.join(timeout=2.0)
         for bus in self._buses.values():
             bus.shutdown()
+
+
+class _CountingBus(VirtualBus):
+    """python-can's virtual bus; every frame the devices send (SDO answers included)
+    counts in the rig's `sent`."""
+
+    def __init__(self, rig: Any, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._rig = rig
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        with self._rig._count_lock:          # the worker and a test's thread both send
+            super().send(msg, timeout)
+            self._rig.sent += 1
 
 
 class _Call(can.Message):
