@@ -24,7 +24,8 @@ from canopen.sdo.exceptions import SdoError
 from ..errors import BackendError
 from .config import ObjectRef
 
-__all__ = ["BootError", "PdoLayout", "DeviceSetup", "boot_device", "read_back_map"]
+__all__ = ["BootError", "PdoLayout", "DeviceSetup", "boot_device", "read_back_map",
+           "struct_code"]
 
 PDO_NOT_VALID = 1 << 31
 
@@ -72,13 +73,18 @@ class DeviceSetup:
     statusword: ObjectRef | None = None          # read at the end (a drive in fault)
 
 
+def struct_code(od: Any) -> str:
+    """The little-endian struct code of a mapped integer object (its bits and sign)."""
+    return _FMT[(len(od), od.data_type in _SIGNED)]
+
+
 def _layout(pdo_map: Any, node: Any, refs: tuple[ObjectRef, ...]) -> PdoLayout:
     fmt = "<"
     for r in refs:
         od = node.object_dictionary[r.index]
         if not isinstance(od, canopen.objectdictionary.ODVariable):
             od = od[r.subindex]
-        fmt += _FMT[(len(od), od.data_type in _SIGNED)]
+        fmt += struct_code(od)
     return PdoLayout(cob_id=int(pdo_map.cob_id), objects=refs, fmt=fmt,
                      size=struct.calcsize(fmt))
 

@@ -30,6 +30,7 @@ import can
 import canopen
 import numpy as np
 from can.interfaces.virtual import VirtualBus
+from exo4_drivers.canopen.boot import struct_code
 from numpy.typing import NDArray
 
 from ..plant import Plant, RawSensors
@@ -43,10 +44,6 @@ STATUS = {"SWITCH ON DISABLED": 0x0040, "READY TO SWITCH ON": 0x0021,
           "SWITCHED ON": 0x0023, "OPERATION ENABLED": 0x0027, "FAULT": 0x0008}
 EMCY_RPDO_TIMEOUT = 0x8250       # CiA 301: RPDO timeout
 EMCY_HEARTBEAT = 0x8130          # CiA 301: life guard / heartbeat error
-_FMT = {(8, True): "b", (8, False): "B", (16, True): "h", (16, False): "H",
-        (32, True): "i", (32, False): "I"}
-_SIGNED = {canopen.objectdictionary.INTEGER8, canopen.objectdictionary.INTEGER16,
-           canopen.objectdictionary.INTEGER32}
 
 
 @dataclass(frozen=True)
@@ -77,7 +74,7 @@ def _codec(node: Any, pdo_map: Any) -> tuple[str, tuple[tuple[int, int], ...]]:
     fmt, refs = "<", []
     for var in pdo_map.map:
         od = var.od
-        fmt += _FMT[(len(od), od.data_type in _SIGNED)]
+        fmt += struct_code(od)
         refs.append((var.index, var.subindex))
     return fmt, tuple(refs)
 
