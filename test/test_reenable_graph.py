@@ -178,14 +178,18 @@ def test_re_enable_after_a_stop_is_taken_and_the_drives_run(reenable_run: GraphR
     assert fig["first"] <= fig["i_pre"] + DI_R_MAX, (name, fig)
 
 
-# Not yet met (issue 16): the soft start does not bring the arm back in the KUKA trial.
-# The enable is taken while the infinitely stiff contact drags the arm through the
-# lower-arm support's hard stop (30-145 N on the support at the enable), and the drives
-# stop again 30-380 periods later on a support force over its limit (160-198 N) or
-# joint_torque on q1.  Which single case meets the bounds depends on where in the circle
-# its stop fell (the stops after the first are scheduled from the test's progress), but
-# in every run so far the 2 s and the 10 s case re-tripped, so this test - all stop
-# lengths at once - fails deterministically; strict, so that the fix is noticed.
+# Not yet met (issue 16): the soft start does not bring the arm back after every stop in
+# the KUKA trial.  The enable is taken while the infinitely stiff contact, which went on
+# along its circle, drags the arm into the lower-arm support's hard stop, and the drives
+# stop again on a support force over its limit or joint_torque on q1.  Measured
+# (2026-12-17, load ~8 on 2 cores): 0.2 s stop - enable after 221 periods with 161 N on
+# the lower-arm support (limit 160 N), stopped again 2 periods later, 208 N; 2 s - no stop
+# in WINDOW, |f| <= 19.5 N; 10 s - 34 N at the enable, stopped again 230 periods later,
+# 106 N, i_r step 0.96 V.  Earlier runs: 30-145 N at the enable, stops 30-380 periods
+# after it.  Which single case meets the bounds depends on where in the circle its stop
+# falls (the stops after the first are scheduled from the test's progress, not at fixed
+# samples), so the cases are not asserted one by one; all three at once failed in every
+# run (3 of 3, the 10 s case in each), and strict makes a fix (or a lucky pass) visible.
 @pytest.mark.xfail(reason="the soft start does not yet bring the arm back within the force "
                    "and torque limits after a 2 s or 10 s stop (see the comment above)",
                    strict=True, raises=AssertionError)
