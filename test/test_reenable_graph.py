@@ -182,8 +182,9 @@ def test_re_enable_after_a_stop_is_taken_and_the_drives_run(reenable_run: GraphR
 # the KUKA trial.  The enable is taken while the infinitely stiff contact, which went on
 # along its circle, drags the arm into the lower-arm support's hard stop, and the drives
 # stop again on a support force over its limit or joint_torque on q1.  Measured
-# (2026-12-17, load ~8 on 2 cores): 0.2 s stop - enable after 221 periods with 161 N on
-# the lower-arm support (limit 160 N), stopped again 2 periods later, 208 N; 2 s - no stop
+# (2026-12-17, load ~8 on 2 cores; |f| over the 3 periods from the enable): 0.2 s stop -
+# enable after 221 periods with 161 N on the lower-arm support (limit 160 N), stopped
+# again 2 periods later, 208 N; 2 s - no stop
 # in WINDOW, |f| <= 19.5 N; 10 s - 34 N at the enable, stopped again 230 periods later,
 # 106 N, i_r step 0.96 V.  Earlier runs: 30-145 N at the enable, stops 30-380 periods
 # after it.  Which single case meets the bounds depends on where in the circle its stop
