@@ -184,14 +184,15 @@ def test_re_enable_after_a_stop_is_taken_and_the_drives_run(reenable_run: GraphR
 # stop again on a support force over its limit or joint_torque on q1.  Measured
 # (2026-12-17, load ~8 on 2 cores; |f| over the 3 periods from the enable): 0.2 s stop -
 # enable after 221 periods with 161 N on the lower-arm support (limit 160 N), stopped
-# again 2 periods later, 208 N; 2 s - no stop
-# in WINDOW, |f| <= 19.5 N; 10 s - 34 N at the enable, stopped again 230 periods later,
-# 106 N, i_r step 0.96 V; a second run within 10 samples of the same stops: 147 N and a
-# stop 4 periods after the 0.2 s enable, 233 periods after the 10 s one, the 2 s case
-# back again.  Earlier runs: 30-145 N at the enable, stops 30-380 periods after it.  Which single case meets the bounds depends on where in the circle its stop
-# falls (the stops after the first are scheduled from the test's progress, not at fixed
-# samples), so the cases are not asserted one by one; all three at once failed in every
-# run (3 of 3, the 10 s case in each), and strict makes a fix (or a lucky pass) visible.
+# again 2 periods later, 208 N; 2 s - no stop in WINDOW, |f| <= 19.5 N; 10 s - 34 N at
+# the enable, stopped again 230 periods later, 106 N, i_r step 0.96 V.  A second run, its
+# stops within 10 samples of the same: 147 N and a stop 4 periods after the 0.2 s enable,
+# 233 periods after the 10 s one, the 2 s case back again.  Earlier runs: 30-145 N at the
+# enable, stops 30-380 periods after it.  Which single case meets the bounds depends on
+# where in the circle its stop falls (the stops after the first are scheduled from the
+# test's progress, not at fixed samples), so the cases are not asserted one by one; all
+# three at once failed in every run (4 of 4, the 10 s case in each), and strict makes a
+# fix (or a lucky pass) visible.
 @pytest.mark.xfail(reason="the soft start does not yet bring the arm back within the force "
                    "and torque limits after a 2 s or 10 s stop (see the comment above)",
                    strict=True, raises=AssertionError)
