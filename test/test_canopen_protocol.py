@@ -266,15 +266,39 @@ def test_bus_load_refused_before_anything_is_sent() -> None:
         sniff.close()
 
 
-def test_device_reboot_leaves_operational(h: Harness) -> None:
-    """A device that reboots (its boot-up frame, NMT state 0 in the heartbeat COB-ID):
-    can_nmt_state naming it; the drives off within 1 period."""
+@pytest.mark.parametrize("state", [b"\x00", b"\x7f"], ids=["boot-up", "pre-operational"])
+def test_device_reboot_leaves_operational(h: Harness, state: bytes) -> None:
+    """A device that reboots (its boot-up frame, NMT state 0 in the heartbeat COB-ID) or
+    drops to PRE-OPERATIONAL after it was OPERATIONAL: can_nmt_state naming it; the
+    drives off within 1 period."""
     h.enable()
     h.period()
-    h.sim_call(lambda: h.sim.send("can0", 0x700 + 10, b"\x00"))
+    h.sim_call(lambda: h.sim.send("can0", 0x700 + 10, state))
     trips: list = []
     assert h.periods_to_safe(on_fault=trips.append) <= 1
     trips.append(h.backend.fault())
     assert any(t is not None and t.name == "can_nmt_state" and "analog input" in t.detail
                for t in trips)
     one_line(h.log, "can_nmt_state")
+
+
+def test_preoperational_heartbeat_before_operational_then_start_up_check() -> None:
+    """A PRE-OPERATIONAL heartbeat that arrives after the first SYNC, sent before the node
+    acted on NMT start, is no fault; a node that reports no OPERATIONAL heartbeat in the
+    heartbeat timeout (250 periods) after start trips can_nmt_state naming it."""
+    h = Harness(before_boot=lambda sim: setattr(sim.drives[0], "silence_heartbeat", True))
+    try:
+        limit = h.backend._hb_limit
+        h.period()
+        h.sim_call(lambda: h.sim.send("can0", 0x701, b"\x7f"))
+        trip = None
+        while trip is None and h.backend._n <= limit + 1:
+            h.period()
+            trip = h.backend.fault()
+            if trip is not None:
+                assert h.backend._n == limit + 1, (h.backend._n, trip)
+        assert trip is not None and trip.name == "can_nmt_state", trip
+        assert "q1" in trip.detail and "no OPERATIONAL" in trip.detail, trip.detail
+        one_line(h.log, "can_nmt_state")
+    finally:
+        h.close()

@@ -155,6 +155,7 @@ class CanopenBackend(HardwareBackend):
         self._hb_limit = max(1, math.ceil(tm.device_heartbeat_timeout / t_s))
         self._master_hb_every = max(1, round(cfg.master_heartbeat_period / t_s))
         self._hb_age: dict[int, int] = {}
+        self._operational: set[int] = set()  # nodes that reported OPERATIONAL since start
         self._counts = np.zeros(N_JOINTS)
         self._volts = np.zeros(N_JOINTS)
         for b in cfg.buses:
@@ -265,7 +266,13 @@ class CanopenBackend(HardwareBackend):
         def heartbeat(state: int) -> None:
             with self._lock:
                 self._hb_age[nid] = 0
-            if state != NMT_OPERATIONAL and self._n >= 0:
+                if state == NMT_OPERATIONAL:
+                    self._operational.add(nid)
+                # A PRE-OPERATIONAL heartbeat sent before the node acted on NMT start may
+                # arrive after the first SYNC; until its first OPERATIONAL one, the cycle's
+                # start-up check (_hb_limit periods) covers a node that never gets there.
+                left = state != NMT_OPERATIONAL and (nid in self._operational or state == 0)
+            if left and self._n >= 0:
                 self._fault(Trip(CAN_NMT_STATE, float(state), "", detail=f"{label} reports "
                                  f"NMT state 0x{state:02X}, not OPERATIONAL"))
 
@@ -378,10 +385,16 @@ class CanopenBackend(HardwareBackend):
             for nid in self._hb_age:
                 self._hb_age[nid] += 1
             lost = [nid for nid, age in self._hb_age.items() if age == self._hb_limit + 1]
+            never = [] if n != self._hb_limit else \
+                [nid for nid in self._hb_age if nid not in self._operational]
             self._n = n + 1
             self._rx = {}
             self.cycles += 1
             send_hb = self._n % self._master_hb_every == 0
+        for nid in never:
+            self._fault(Trip(CAN_NMT_STATE, float(self._hb_limit), "", detail=(
+                f"{self._label_of(nid)} reported no OPERATIONAL heartbeat in the "
+                f"{self._hb_limit} periods after NMT start")))
         for nid in lost:
             self._fault(Trip(CAN_HEARTBEAT_LOST, self._hb_limit * self.t_s, "s", detail=(
                 f"{self._label_of(nid)}: no heartbeat for more than "

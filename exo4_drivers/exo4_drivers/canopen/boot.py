@@ -14,6 +14,7 @@ drive's firmware manual).
 from __future__ import annotations
 
 import struct
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -110,6 +111,27 @@ def read_back_map(pdo_map: Any) -> tuple[int, int, tuple[ObjectRef, ...]]:
     return cob, trans, tuple(objs)
 
 
+def _reset_and_wait_for_bootup(node: Any, timeout: float) -> bool:
+    """NMT reset communication, then True once the node's boot-up frame arrived.
+
+    The listener is subscribed before the command goes out: a device that answers at
+    once (python-canopen's wait_for_bootup only listens from its call on) is not missed.
+    """
+    booted = threading.Event()
+    cob_id = 0x700 + int(node.id)
+
+    def on_frame(can_id: int, data: bytearray, timestamp: float) -> None:
+        if len(data) >= 1 and data[0] & 0x7F == 0:
+            booted.set()
+
+    node.network.subscribe(cob_id, on_frame)
+    try:
+        node.nmt.send_command(0x82)
+        return booted.wait(timeout)
+    finally:
+        node.network.unsubscribe(cob_id, on_frame)
+
+
 def boot_device(node: Any, setup: DeviceSetup, *, boot_timeout: float,
                 log: Callable[[str], None]) -> tuple[dict[int, PdoLayout], dict[int, PdoLayout],
                                                      int]:
@@ -120,13 +142,10 @@ def boot_device(node: Any, setup: DeviceSetup, *, boot_timeout: float,
     devices together once every one verified).
     """
     label = setup.label
-    node.nmt.send_command(0x82)           # reset communication
-    try:
-        node.nmt.wait_for_bootup(boot_timeout)
-    except canopen.nmt.NmtError:
+    if not _reset_and_wait_for_bootup(node, boot_timeout):
         raise BootError("can_boot_timeout", f"{label} sent no boot-up frame within "
                         f"{boot_timeout:g} s of NMT reset communication (power, wiring, "
-                        f"node ID, bit rate?)") from None
+                        f"node ID, bit rate?)")
     try:
         dtype = int(node.sdo[0x1000].raw)
         if dtype & 0xFFFF != setup.device_type:
