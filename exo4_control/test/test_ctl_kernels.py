@@ -79,7 +79,8 @@ def test_compiled_tick_is_bit_identical_to_numpy(mode: str) -> None:
 
 def test_compiled_tick_does_not_grow_the_heap() -> None:
     """After warm-up, 5000 compiled ticks leave no Python objects or memory behind
-    (each tick's temporaries are freed by reference counting; no GC needed)."""
+    (each tick's temporaries are freed by reference counting; no GC needed).  Only what
+    the loop's own files allocated counts: threads of earlier tests may still run."""
     fast, _ref = _pair()
     inputs = _inputs(200, seed=5)
     fast.reset(inputs[0][3])
@@ -88,7 +89,6 @@ def test_compiled_tick_does_not_grow_the_heap() -> None:
     gc.collect()
     gc.disable()
     try:
-        n_objects = len(gc.get_objects())
         tracemalloc.start()
         before = tracemalloc.take_snapshot()
         for k in range(5000):
@@ -96,9 +96,11 @@ def test_compiled_tick_does_not_grow_the_heap() -> None:
             fast.step(tau, dq, q_r, q)
         after = tracemalloc.take_snapshot()
         tracemalloc.stop()
-        grown = sum(s.size_diff for s in after.compare_to(before, "filename")
-                    if "current_loop" in str(s.traceback) or "kernels" in str(s.traceback))
+        own = [s for s in after.compare_to(before, "filename")
+               if "current_loop" in str(s.traceback) or "kernels" in str(s.traceback)]
+        grown = sum(s.size_diff for s in own)
+        kept = sum(s.count_diff for s in own)
         assert grown < 1024, f"{grown} bytes kept by the tick"
-        assert len(gc.get_objects()) - n_objects < 50
+        assert kept < 50, f"{kept} allocations kept by the tick"
     finally:
         gc.enable()
