@@ -171,3 +171,37 @@ def test_one_late_period_is_tolerated_two_are_not() -> None:
     assert not late1[0] and late1[1] < 2.0, late1
     assert late2[0], late2
 
+
+
+def _stale(age: int, duration: float = 0.05) -> tuple[bool, float, object]:
+    """(the drives stopped, peak |f_la| N, the recording) of the KUKA trial as `_late`,
+    with the current loop using the planner's reference `age` periods old
+    (ClosedLoop.reference_delay; 1 = the lockstep graph)."""
+    spec = RunSpec(**{**BASE, "m_vd": 0.5, "k_s_la": 1245.0, "supervise": True},  # type: ignore[arg-type]
+                   duration=duration)
+    loop, _, d = build_loop(spec)
+    loop.reference_delay = age
+    rec = loop.run(d, hold=True)
+    return (not rec.drive_enabled.all(), float(np.max(np.linalg.norm(rec.f_la, axis=1))), rec)
+
+
+def test_reference_delay_uses_the_planners_output_of_that_many_ticks_before() -> None:
+    """With reference_delay d the current loop's q_r at tick k is the planner's output of
+    tick k - d, and the first q until there is one."""
+    _, _, rec = _stale(3)
+    q_r, q_r_next = rec.q_r, rec.q_r_next  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(q_r[3:], q_r_next[:-3])
+    np.testing.assert_array_equal(q_r[:3], np.repeat(rec.q[:1], 3, axis=0))  # type: ignore[attr-defined]
+
+
+def test_a_reference_three_periods_old_is_tolerated_six_are_not() -> None:
+    """The reference-age margin of rig.yaml's design, behind reference_max_age (3): the
+    KUKA trial of `_late` over 2 s with the planner's reference `age` periods old.
+    Measured (2026-12-21) over 2 s: age 1 (lockstep) 0.54 N, 2 0.55 N, 3 0.57 N, 4 0.58 N,
+    no stop; 5 1.70 N, no stop but q1's load torque peak up from 2.1 to 8.7 Nm; 6 461 N,
+    stopped by joint_torque at 1.58 s; 8 811 N, stopped at 0.71 s.  Over 4 s: 3 0.61 N;
+    4 4.12 N (q1 11.7 Nm, growing); 5 678 N, stopped at 3.00 s."""
+    lockstep, age3, age6 = (_stale(a, 2.0)[:2] for a in (1, 3, 6))
+    assert not lockstep[0] and lockstep[1] < 1.0, lockstep
+    assert not age3[0] and age3[1] < 1.0, age3
+    assert age6[0] and age6[1] > 100.0, age6

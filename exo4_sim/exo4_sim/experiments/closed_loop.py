@@ -185,16 +185,28 @@ class ClosedLoop:
     is that old, the first one is applied.  `Recording.i_r` holds what was applied.
     same_tick_reference: the current loop uses the planner's q_r of the same tick (module
     docstring), not the previous tick's.
+    reference_delay: the age, in periods, of the planner reference the current loop uses:
+    1 is the lockstep graph (tick k uses the planner's output of tick k-1); d > 1 is a
+    planner steadily d-1 periods behind (tick k uses the output of tick k-d; until there
+    is one, the first q is held).  Only 1 with same_tick_reference.
     """
 
     def __init__(self, plant: Plant, planner: PlannerLike, current_loop: CurrentLoopLike,
                  drivers: DriverChain, *, planner_every: int = 1,
                  hold_torque: Callable[[Vec], Vec] | None = None,
-                 command_delay: int = 0, same_tick_reference: bool = False) -> None:
+                 command_delay: int = 0, same_tick_reference: bool = False,
+                 reference_delay: int = 1) -> None:
         if not (isinstance(command_delay, int) and command_delay >= 0):
             raise ExperimentError(f"ClosedLoop.command_delay: expected an integer >= 0, got "
                                   f"{command_delay!r}")
         self.command_delay = command_delay
+        if not (isinstance(reference_delay, int) and reference_delay >= 1):
+            raise ExperimentError(f"ClosedLoop.reference_delay: expected an integer >= 1, "
+                                  f"got {reference_delay!r}")
+        if same_tick_reference and reference_delay != 1:
+            raise ExperimentError("ClosedLoop: same_tick_reference uses the reference of the "
+                                  f"same tick; reference_delay must be 1, got {reference_delay}")
+        self.reference_delay = reference_delay
         self.same_tick_reference = bool(same_tick_reference)
         if not (isinstance(planner_every, int) and planner_every >= 1):
             raise ExperimentError(f"ClosedLoop.planner_every: expected an integer >= 1, got "
@@ -249,6 +261,8 @@ class ClosedLoop:
         delay = self.command_delay
         same_tick = self.same_tick_reference
         line = np.zeros((delay + 1, N_JOINTS))  # the last delay + 1 commands, by tick
+        ref_delay = self.reference_delay
+        refs = np.zeros((ref_delay, N_JOINTS))  # the planner's last ref_delay outputs, by tick
         out: _PlannerOutputLike | None = None
         for k in range(n):
             s = drivers.sense(raw.t, raw.encoder_counts, raw.torque_v, raw.support_v)
@@ -293,7 +307,10 @@ class ClosedLoop:
             r_xhla[k] = tr.x_h_la
             r_dua[k] = tr.delta_ua
             r_dla[k] = tr.delta_la
-            np.copyto(q_r, out.q_r)            # joint_reference for tick k+1
+            # joint_reference for tick k+1: the planner's output of tick k+1-ref_delay.
+            refs[k % ref_delay] = out.q_r
+            if k + 1 >= ref_delay:
+                np.copyto(q_r, refs[(k + 1 - ref_delay) % ref_delay])
             if plant.drive_enabled != drivers.enabled:
                 plant.drive_enabled = drivers.enabled   # hw/drive_enable
             raw = plant.step(i_out)
