@@ -16,6 +16,13 @@ Which reference (parameter `sync`; auto = lockstep when use_sim_time is true):
   `dropped`).
 - free_running: the latest reference received, whatever its stamp.
 
+Hosted in drive_io's thread (free-running), the age of the reference each tick uses is
+counted in periods from the reference's stamp to the sample's (`ReferenceAge`; the held q
+of a (re)start counts as stamped at the restart's sample): more than
+`reference_stale_ticks` ticks in a row on one more than `reference_max_age` periods old
+raise `ControllerStop(reference_stale)`, which drive_io latches in that tick (a planner
+that died or fell behind; docs/safety.md).
+
 Before any reference, and after every (re)start, it holds q_r = the measured q of the
 tick it (re)started at, until a reference computed at or after that tick arrives.
 (Re)start = the first joint state, the drives being re-enabled (hw/drive_enable going
@@ -41,6 +48,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from exo4_description.controller import REFERENCE_STALE, ControllerStop
 from exo4_description.model import ExoModel
 from exo4_description.params import check_fields, param
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
@@ -62,6 +70,7 @@ from .current_loop import CurrentLoop
 from .drive_model import DriveModel
 from .errors import ControlInputError, ParameterError
 from .params import CurrentLoopParams
+from .reference_age import ReferenceAge
 
 __all__ = ["NODE_NAME", "SYNC_MODES", "CurrentLoopNodeParams", "CurrentLoopNode",
            "parameter_specs", "lockstep_from", "main"]
@@ -93,6 +102,15 @@ class CurrentLoopNodeParams:
         "for it), free_running = the latest, auto = lockstep when use_sim_time is true"))
     diagnostics_period: float = param(unit="s", default=0.5, bounds=(0.05, 10.0),
                                       description="period of /diagnostics")
+    reference_max_age: int = param(int, unit="control periods",
+                                   rig="current_loop.reference_max_age", bounds=(1, 1000),
+                                   description="hosted: a planner reference older than this "
+                                   "(its stamp against the sample's) counts as stale")
+    reference_stale_ticks: int = param(int, unit="ticks",
+                                       rig="current_loop.reference_stale_ticks",
+                                       bounds=(0, 100000), description="hosted: more than "
+                                       "this many ticks in a row on a stale planner reference "
+                                       "trip reference_stale")
 
     def __post_init__(self) -> None:
         check_fields(self, ParameterError, "current_loop")
@@ -164,6 +182,8 @@ class CurrentLoopNode(Node):
         self._window_sat = 0
         self._last_i = np.zeros(N_JOINTS)
         self.ref_age = [0] * 4                 # ticks whose reference was 0, 1, 2, >=3 t_s old
+        self._staleness = ReferenceAge(t_s_ns=self._t_s_ns, max_age=p.reference_max_age,
+                                       stale_ticks=p.reference_stale_ticks)
         # Pre-built output.
         self._cmd = JointState()
         self._cmd.name = list(self._names)
@@ -285,10 +305,21 @@ class CurrentLoopNode(Node):
             raise ControlInputError(f"current_loop: sample stamp {ns} ns does not advance "
                                  f"past {self._prev_ns} ns")
         self._prev_ns = ns
-        i_r = self._compute(ns, q, dq, tau_L,
-                            None if self._reset_pending else self._latest_ref(ns))
+        restart = self._reset_pending
+        q_r = None if restart else self._latest_ref(ns)
+        i_r = self._compute(ns, q, dq, tau_L, q_r)
         if i_r is None:
             raise ControlInputError("current_loop: cannot (re)start from a non-finite q")
+        staleness = self._staleness
+        if restart:
+            staleness.restart()
+        ref_ns = self._reset_ns if q_r is None else self._latest_ref_ns
+        if staleness.update(ns, ref_ns):
+            raise ControllerStop(REFERENCE_STALE, float(staleness.age), "periods", (
+                f"{staleness.run} ticks in a row on a planner reference more than "
+                f"{staleness.max_age} periods old (joint_reference stamped {ref_ns} ns"
+                f"{', none since the (re)start' if q_r is None else ''}): is the planner "
+                f"running?"))
         return i_r
 
     def publish_command(self, ns: int, i_r: Vec) -> None:
@@ -338,6 +369,7 @@ class CurrentLoopNode(Node):
             "dropped": self.dropped, "duplicates": self.duplicates,
             "bad_inputs": self.bad_inputs, "resets": self.resets,
             "hosted": self.hosted, "reference_age_ticks_0_1_2_3plus": list(self.ref_age),
+            "reference_stale_run": self._staleness.run,
             "saturation_duty": duty, "saturated_ticks": self.saturated_ticks,
             "i_r": self._last_i, "omega_oc": self.core.omega_oc,
             # DDS matches per topic (bringup waits for them before starting the plant).

@@ -202,6 +202,11 @@ current_loop:
                                # (0 = none, eq. 18 as printed). ASSUMPTION, MEASURED (doc)
   mode_transfer_time: 0.05     # s: a mode or design change's step in i_r is faded out over this
                                # time constant (bumpless transfer). ASSUMPTION
+  # In drive_io's thread (controller: current_loop): more than reference_stale_ticks ticks in a
+  # row on a planner reference more than reference_max_age periods old trip reference_stale.
+  reference_max_age: 3         # control periods (stamps): 3 tolerated, 5-6 unstable in the KUKA
+                               # trial. MEASURED (docs/safety.md, test_joint_loop_rate)
+  reference_stale_ticks: 50    # ticks: a planner hiccup of < 50 ms rides through. ASSUMPTION
   # The paper's design (overrides of the keys above): c(s) on the drive alone, for
   # comparison (`--design paper`); NOT verified by the fault-injection suite: not for the rig.
   paper_design:

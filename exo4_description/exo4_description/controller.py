@@ -12,8 +12,10 @@ A factory is called once, in drive_io's process, as
 ``factory(context=..., namespace=..., rig=...)`` and returns the controller.  The
 controller may own ROS nodes (its parameters, diagnostics and services stay a node of
 its own); it lists them in `nodes`, and the host spins them on its executor, in the
-loop thread, so a parameter change and a tick never run at the same time.  Design and
-measurements: docs/realtime_loop.md.
+loop thread, so a parameter change and a tick never run at the same time.  A controller
+that finds the drives must stop (e.g. its planner reference is stale) raises
+`ControllerStop` from `update`; the host latches it as the trip it names, in that tick.
+Design and measurements: docs/realtime_loop.md.
 """
 
 from __future__ import annotations
@@ -25,12 +27,28 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import ConfigError
+from .errors import ConfigError, Exo4Error
 
-__all__ = ["CONTROLLER_GROUP", "JointController", "ControllerFactory",
-           "available_controllers", "load_controller_factory"]
+__all__ = ["CONTROLLER_GROUP", "REFERENCE_STALE", "ControllerStop", "JointController",
+           "ControllerFactory", "available_controllers", "load_controller_factory"]
 
 CONTROLLER_GROUP = "exo4.controllers"
+REFERENCE_STALE = "reference_stale"   # the hosted law's planner reference is too old
+
+
+class ControllerStop(Exo4Error):  # noqa: N818 - a stop the law asks for, not its error
+    """Raised by `JointController.update`: stop the drives with the trip `trip`
+    (a name without spaces), its `value` in `unit`, and a `detail` for the log."""
+
+    def __init__(self, trip: str, value: float, unit: str = "", detail: str = "") -> None:
+        if not trip or any(c.isspace() for c in trip):
+            raise ConfigError(f"ControllerStop: a trip name without spaces expected, got "
+                              f"{trip!r}")
+        super().__init__(f"{trip}: {value:g} {unit} ({detail})")
+        self.trip = trip
+        self.value = value
+        self.unit = unit
+        self.detail = detail
 
 Vec = NDArray[np.float64]
 
@@ -48,7 +66,8 @@ class JointController(Protocol):
 
     def update(self, stamp_ns: int, q: Vec, dq: Vec, tau_L: Vec) -> Vec:
         """(4,) V i_r for the checked sample stamped `stamp_ns`: q rad, dq rad/s,
-        tau_L Nm.  May return an internal buffer, valid until the next call."""
+        tau_L Nm.  May return an internal buffer, valid until the next call.  Raises
+        `ControllerStop` when the drives must stop (any other exception is a fault)."""
         ...
 
     def restart(self) -> None:

@@ -12,6 +12,8 @@ Failures inside the shared thread (docs/safety.md, "The loop in one thread"):
 
 - an exception in the law trips `controller_fault` in the same tick (the drives are
   disabled before the callback returns; the traceback is logged once);
+- a law that raises `ControllerStop` (exo4_description.controller) trips the trip it
+  names, in the same tick (the hosted current loop's `reference_stale`);
 - a law call longer than one period means the drives held the previous command for
   that many periods; held periods are counted, and more than `overrun_periods` in a
   row (one long call or consecutive late ones) trip `controller_overrun`;
@@ -35,7 +37,7 @@ from dataclasses import dataclass
 from typing import Any, TypeVar
 
 import numpy as np
-from exo4_description.controller import JointController, load_controller_factory
+from exo4_description.controller import ControllerStop, JointController, load_controller_factory
 from exo4_description.params import check_fields, from_values, param
 from exo4_description.ros.params import ParamValue, number
 from numpy.typing import NDArray
@@ -100,6 +102,7 @@ class ControllerHost:
         self._period_ns = int(round(params.t_s * 1e9))
         self.ticks = 0
         self.faults = 0                # law calls that raised
+        self.stops = 0                 # law calls that asked for a stop (ControllerStop)
         self.overruns = 0              # law calls longer than one period
         self.held_periods = 0          # periods the drives held the previous command
         self._held_run = 0             # held periods in the current run of overruns
@@ -136,6 +139,10 @@ class ControllerHost:
         t0 = self._clock()
         try:
             i_r = self.controller.update(stamp_ns, q, dq, tau_L)
+        except ControllerStop as stop:
+            self.stops += 1
+            return None, Trip(stop.trip, float(stop.value), stop.unit, sample=k,
+                              detail=f"{self.controller.name}: {stop.detail}"[:200])
         except Exception as exc:  # noqa: BLE001 - any failure of the law is a trip
             self.faults += 1
             text = f"{type(exc).__name__}: {exc}"
@@ -190,7 +197,8 @@ class ControllerHost:
 
     def health(self) -> dict[str, object]:
         return {"controller": self.controller.name, "controller_ticks": self.ticks,
-                "controller_faults": self.faults, "controller_overruns": self.overruns,
+                "controller_faults": self.faults, "controller_stops": self.stops,
+                "controller_overruns": self.overruns,
                 "controller_held_periods": self.held_periods,
                 "controller_max_ms": self.law_ns_max / 1e6,
                 "overrun_periods": self.params.overrun_periods,

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from exo4_description.controller import REFERENCE_STALE  # the hosted law's own stop
+
 from .errors import DriversConfigError
 
 __all__ = ["Trip", "WATCHDOG", "NON_FINITE_COMMAND", "EMERGENCY_STOP", "PROTECTIVE_STOP",
@@ -18,6 +20,7 @@ __all__ = ["Trip", "WATCHDOG", "NON_FINITE_COMMAND", "EMERGENCY_STOP", "PROTECTI
            "UPPER_ARM_FORCE", "LOWER_ARM_FORCE", "CAN_EMCY", "CAN_HEARTBEAT_LOST",
            "CAN_NMT_STATE", "CAN_PDO_MALFORMED", "CAN_ERROR_PASSIVE", "CAN_BUS_OFF",
            "CAN_SEND_FAILED", "DRIVE_FAULT", "CONTROLLER_FAULT", "CONTROLLER_OVERRUN",
+           "REFERENCE_STALE",
            "parse_protective_stop"]
 
 WATCHDOG = "watchdog"                      # no fresh finite i_r within N periods

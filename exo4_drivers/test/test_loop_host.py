@@ -1,4 +1,5 @@
-"""The in-thread controller host: faults and overruns trip, by name, in the same tick."""
+"""The in-thread controller host: faults, overruns and the law's own stops trip, by name,
+in the same tick."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from exo4_description.controller import JointController
+from exo4_description.controller import REFERENCE_STALE, ControllerStop, JointController
 from exo4_drivers.loop_host import ControllerHost, HostParams
 from exo4_drivers.trips import CONTROLLER_FAULT, CONTROLLER_OVERRUN
 
@@ -24,6 +25,7 @@ class FakeLaw:
     def __init__(self) -> None:
         self.calls: list[tuple[int, Any]] = []
         self.fail = False
+        self.stop: ControllerStop | None = None
         self.restarts = 0
         self.published: list[tuple[int, list[float]]] = []
         self.out = np.array([0.1, -0.2, 0.3, -0.4])
@@ -36,6 +38,8 @@ class FakeLaw:
         self.calls.append((stamp_ns, np.array(q)))
         if self.fail:
             raise ZeroDivisionError("law blew up")
+        if self.stop is not None:
+            raise self.stop
         return self.out
 
     def restart(self) -> None:
@@ -100,6 +104,26 @@ def test_an_exception_in_the_law_is_a_named_trip_in_the_same_tick() -> None:
     h.tick(6, 2, Z, Z, Z)
     assert len(errors) == 1, "the same fault is logged once"
     assert h.faults == 2
+
+
+def test_a_law_that_asks_for_a_stop_trips_the_trip_it_names() -> None:
+    """ControllerStop from the law: no command, the named trip with its value and unit,
+    counted as a stop, not as a fault, and no traceback logged."""
+    h, law, errors = host()
+    law.stop = ControllerStop(REFERENCE_STALE, 54.0, "periods", "planner gone")
+    i_r, trip = h.tick(9, 1, Z, Z, Z)
+    assert i_r is None and trip is not None
+    assert (trip.name, trip.value, trip.unit, trip.sample) == (REFERENCE_STALE, 54.0,
+                                                               "periods", 9)
+    assert "planner gone" in trip.detail
+    assert h.stops == 1 and h.faults == 0 and not errors
+
+
+def test_a_stop_with_a_bad_trip_name_is_refused() -> None:
+    """A trip name with a space cannot be built (the law would then fault instead)."""
+    from exo4_description.errors import ConfigError
+    with pytest.raises(ConfigError, match="without spaces"):
+        ControllerStop("reference stale", 1.0)
 
 
 @pytest.mark.parametrize("overrun_periods", [0, 3])
@@ -224,3 +248,30 @@ def test_a_raising_hosted_law_disables_the_drives_in_that_sample() -> None:
         law.fail = False
         assert h.call("enable").success
         assert law.restarts == 1
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(60)
+def test_a_hosted_law_that_asks_for_a_stop_disables_the_drives_in_that_sample() -> None:
+    """The sample whose law call raised ControllerStop(reference_stale) is answered with
+    zero and the enable line drops; the latched trip is reference_stale at that sample."""
+    from exo4_description.ros.stamps import to_nanoseconds
+    from exo4_description.ros.testing import InProcessRos
+    from exo4_drivers.supervisor import DriveState
+    law = FakeLaw()
+    with InProcessRos() as ros:
+        h = _drive_io_with(law, ros)
+        h.sample()
+        ros.wait_for(lambda: len(h.dc) >= 1, 5.0, "the first command")
+        assert np.allclose(h.dc.last.effort, law.out)
+        law.stop = ControllerStop(REFERENCE_STALE, 54.0, "periods", "planner gone")
+        n = len(h.dc)
+        stamp = h.sample()
+        ros.wait_for(lambda: len(h.dc) > n, 5.0, "the answer to the stopping sample")
+        assert to_nanoseconds(h.dc.last.header.stamp) == stamp
+        assert np.all(np.asarray(h.dc.last.effort) == 0.0)
+        ros.wait_for(lambda: len(h.enable_log) > 0 and not h.enable_log.last.data, 5.0,
+                     "hw/drive_enable False")
+        sup = h.node.supervisor
+        assert sup.state is DriveState.TRIPPED and sup.trip.name == REFERENCE_STALE
+        assert sup.trip.sample == len(law.calls) - 1
