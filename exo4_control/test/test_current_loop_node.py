@@ -4,7 +4,8 @@ A probe plays drive_io (joint_states, hw/drive_enable) and the planner (joint_re
 Each check compares the published i_r with a `CurrentLoop` core driven by hand with the
 inputs the node should have used: lockstep uses the reference of the previous tick and
 waits for it, free-running the latest; before any reference and after a re-enable it
-holds the measured q; parameter changes take effect, bad ones are refused.
+holds the measured q; parameter changes take effect, bad ones are refused.  Hosted (the
+call drive_io makes), a reference too old for too long raises ControllerStop.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import pytest
 from exo4_control.current_loop import CurrentLoop
 from exo4_control.current_loop_node import CurrentLoopNode, lockstep_from, parameter_specs
 from exo4_control.params import CurrentLoopParams
+from exo4_description.controller import REFERENCE_STALE, ControllerStop
 from exo4_description.model import ExoModel
 from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
@@ -204,6 +206,57 @@ def test_parameters_change_at_run_time_and_bad_values_are_refused() -> None:
         assert np.all(np.isfinite(loop.cmd.last.effort))
 
 
+def test_hosted_a_planner_that_stops_trips_reference_stale_counted_in_samples() -> None:
+    """Hosted (drive_io's call), reference_stale_ticks 5, reference_max_age 3 (rig.yaml):
+    ticks 0-9 use the planner's reference of the tick before (age 1); the planner stops
+    after its reference stamped 9, so ticks 10-17 still answer (ages 1-8, five of them
+    over 3) and tick 18 raises ControllerStop(reference_stale, 9 periods).  A restart
+    clears the count; with no reference since, the held q counts from the restart's
+    sample (30): tick 39 raises again."""
+    max_age = RIG.tree["current_loop"]["reference_max_age"]
+    assert max_age == 3, "the tick numbers below are for rig.yaml's reference_max_age"
+    with InProcessRos() as ros:
+        node: CurrentLoopNode = ros.add(CurrentLoopNode(  # type: ignore[assignment]
+            hosted=True, context=ros.context, namespace=ros.namespace,
+            parameter_overrides=[Parameter("reference_stale_ticks", value=5)]))
+        ref = ros.node("probe").create_publisher(JointTrajectory, topics.JOINT_REFERENCE,
+                                                 LOOP_QOS)
+        ros.wait_for(lambda: ref.get_subscription_count() > 0, 10.0,
+                     "discovery of the hosted current_loop's joint_reference")
+
+        def reference(k: int) -> None:
+            m = JointTrajectory()
+            set_stamp_ns(m.header.stamp, k * MS)
+            m.joint_names = list(RIG.joints.name)
+            m.points = [JointTrajectoryPoint(positions=REFS[k % 8].tolist())]
+            ref.publish(m)
+            ros.wait_for(lambda: node._latest_ref_ns == k * MS, 5.0,   # noqa: SLF001
+                         f"the reference stamped {k}")
+
+        def tick(k: int) -> np.ndarray:
+            return node.hosted_update(k * MS, *STATES[k % 8])
+
+        for k in range(10):
+            if k > 0:
+                reference(k - 1)
+            assert np.all(np.isfinite(tick(k)))
+        reference(9)
+        for k in range(10, 18):
+            assert np.all(np.isfinite(tick(k))), f"tick {k}"
+        with pytest.raises(ControllerStop) as stop:
+            tick(18)
+        assert (stop.value.trip, stop.value.value, stop.value.unit) == (
+            REFERENCE_STALE, 9.0, "periods")
+        assert "planner" in stop.value.detail
+        assert node.ref_age[1] == 10, "ticks 1-10 used a reference one period old"
+        node.request_reset()
+        for k in range(30, 39):
+            assert np.all(np.isfinite(tick(k))), f"tick {k} after the restart"
+        with pytest.raises(ControllerStop, match="none since the") as stop:
+            tick(39)
+        assert stop.value.value == 9.0
+
+
 def test_sync_auto_follows_use_sim_time() -> None:
     assert lockstep_from("auto", True) and not lockstep_from("auto", False)
     assert lockstep_from("lockstep", False) and not lockstep_from("free_running", True)
@@ -217,3 +270,6 @@ def test_defaults_come_from_rig_yaml() -> None:
     assert specs["position_bandwidth"] == c.position_bandwidth
     assert specs["position_phase_margin_deg"] == c.position_phase_margin_deg
     assert specs["t_s"] == RIG.t_s
+    tree = RIG.tree["current_loop"]
+    assert specs["reference_max_age"] == tree["reference_max_age"]
+    assert specs["reference_stale_ticks"] == tree["reference_stale_ticks"]
