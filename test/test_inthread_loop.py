@@ -1,7 +1,9 @@
 """drive_io running the current loop in its own thread (controller:=current_loop, loaded
 through the exo4.controllers entry point): each raw sample is answered by the law of
 exo4_control's CurrentLoop on the very joint state drive_io publishes, the hosted node keeps
-its run-time parameters, and the drive_io executable runs the layout as a process."""
+its run-time parameters, a planner that stops publishing makes drive_io trip
+reference_stale a counted number of samples after its last reference, and the drive_io
+executable runs the layout as a process."""
 
 from __future__ import annotations
 
@@ -13,14 +15,18 @@ import pytest
 from exo4_control.current_loop import CurrentLoop
 from exo4_control.params import CurrentLoopParams
 from exo4_description.controller import available_controllers
-from exo4_description.ros.qos import LOOP_QOS
+from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
 from exo4_description.ros.testing import InProcessRos, MessageLog, NodeProcess
 from exo4_drivers.drive_io_node import DriveIo
 from exo4_drivers.encoders import counts_from_q_m
+from exo4_drivers.supervisor import DriveState
 from exo4_drivers.torque_sensing import TorqueCalibration, volts_from_tau
+from exo4_drivers.trips import REFERENCE_STALE
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from exo4_description import ExoModel, topics
 from exo4_description.config import load_rig
@@ -51,8 +57,10 @@ def test_the_current_loop_is_registered_as_a_controller() -> None:
 
 def test_each_sample_is_answered_by_the_current_loop_in_drive_ios_thread() -> None:
     """hw/drive_command k = CurrentLoop.step on joint_states k (bit for bit; q_r held at
-    the start pose, no planner), stamped k, for 60 samples, through a mode change on the
-    hosted current_loop node at sample 30; current_command carries the same command."""
+    the start pose, no planner), stamped k, for as many samples as the held start pose
+    may stand in for a planner reference (54 with rig.yaml's reference_max_age 3 and
+    reference_stale_ticks 50), through a mode change on the hosted current_loop node at
+    sample 30; current_command carries the same command."""
     with InProcessRos() as ros:
         dio = ros.add(DriveIo(context=ros.context, namespace=ros.namespace,
                               parameter_overrides=[
@@ -78,7 +86,10 @@ def test_each_sample_is_answered_by_the_current_loop_in_drive_ios_thread() -> No
                            kernel=False)
         model = ExoModel(RIG)
         q_hold = None
-        for k in range(60):
+        p_cl = cl_node.params
+        n_samples = p_cl.reference_max_age + p_cl.reference_stale_ticks + 1
+        assert n_samples > 30
+        for k in range(n_samples):
             if k == 30:
                 result = cl_node.set_parameters([Parameter("mode", value="none")])
                 assert result[0].successful, result[0].reason
@@ -100,7 +111,61 @@ def test_each_sample_is_answered_by_the_current_loop_in_drive_ios_thread() -> No
                                           err_msg=f"sample {k}")
             np.testing.assert_array_equal(np.asarray(cc.last.effort), expected)
         assert cl_node.core.mode == "none"
-        assert dio._host is not None and dio._host.ticks == 60
+        assert dio._host is not None and dio._host.ticks == n_samples
+        assert dio.supervisor.enabled
+
+
+def test_a_planner_that_stops_trips_reference_stale_in_drive_io_counted_in_samples() -> None:
+    """A probe plays the planner (the reference of sample k-1 reaches the hosted
+    current_loop before sample k) up to its reference of sample 19, then stops.  drive_io
+    answers every sample with the law's command up to sample 19 + reference_max_age +
+    reference_stale_ticks (72 with rig.yaml's 3 and 50) and the next one, 73, with zero;
+    the drives are disabled and the latched trip is reference_stale at sample 73."""
+    with InProcessRos() as ros:
+        dio = ros.add(DriveIo(context=ros.context, namespace=ros.namespace,
+                              parameter_overrides=[
+                                  Parameter("controller", value="current_loop"),
+                                  Parameter("overrun_periods", value=1000)]))
+        (cl_node,) = dio.hosted_nodes
+        p = ros.node("probe")
+        raw = p.create_publisher(JointState, topics.JOINT_RAW, LOOP_QOS)
+        ref = p.create_publisher(JointTrajectory, topics.JOINT_REFERENCE, LOOP_QOS)
+        dc = MessageLog(p, JointState, topics.DRIVE_COMMAND)
+        enable = MessageLog(p, Bool, topics.DRIVE_ENABLE, qos=LATCHED_QOS)
+        ros.wait_for(lambda: raw.get_subscription_count() > 0
+                     and ref.get_subscription_count() > 0
+                     and dio._backend._cmd_pub.get_subscription_count() > 0  # type: ignore[attr-defined]
+                     and dc.subscription.get_publisher_count() > 0, 30.0,
+                     "discovery of drive_io and its hosted current_loop")
+        last_ref = 19
+        p_cl = cl_node.params
+        trip_at = last_ref + p_cl.reference_max_age + p_cl.reference_stale_ticks + 1
+        q_r = Q0 + 0.001
+        for k in range(trip_at + 1):
+            if 0 < k <= last_ref + 1:
+                stamp = T0 + (k - 1) * 1_000_000
+                m = JointTrajectory()
+                set_stamp_ns(m.header.stamp, stamp)
+                m.joint_names = list(RIG.joints.name)
+                m.points = [JointTrajectoryPoint(positions=q_r.tolist())]
+                ref.publish(m)
+                ros.wait_for(lambda s=stamp: cl_node._latest_ref_ns == s, 30.0,  # noqa: SLF001
+                             f"the reference of sample {k - 1} at the hosted current_loop")
+            n = len(dc)
+            raw.publish(_raw(k))
+            ros.wait_for(lambda n=n: len(dc) > n, 30.0, f"the answer to sample {k}")
+            assert to_nanoseconds(dc.last.header.stamp) == T0 + k * 1_000_000
+            if k < trip_at:
+                assert dio.supervisor.enabled, f"stopped at sample {k}: {dio.supervisor.trip}"
+                assert np.any(np.asarray(dc.last.effort) != 0.0), f"sample {k}"
+        assert np.all(np.asarray(dc.last.effort) == 0.0), "the stale sample answered with 0"
+        sup = dio.supervisor
+        assert sup.state is DriveState.TRIPPED and sup.trip is not None
+        assert (sup.trip.name, sup.trip.sample) == (REFERENCE_STALE, trip_at)
+        assert sup.trip.value == trip_at - last_ref
+        ros.wait_for(lambda: len(enable) > 0 and not enable.last.data, 30.0,
+                     "hw/drive_enable False")
+        assert cl_node.ref_age[1] == last_ref + 1
 
 
 def test_drive_io_executable_hosts_the_current_loop(tmp_path: Path) -> None:
