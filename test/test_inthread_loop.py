@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -55,6 +56,18 @@ def test_the_current_loop_is_registered_as_a_controller() -> None:
     assert "current_loop" in available_controllers()
 
 
+def _hosted_drive_io(ros: InProcessRos) -> tuple[DriveIo, Any]:
+    """drive_io with controller:=current_loop in `ros`, and its hosted current_loop node."""
+    dio = ros.add(DriveIo(context=ros.context, namespace=ros.namespace,
+                          parameter_overrides=[
+                              Parameter("controller", value="current_loop"),
+                              # A wall-clock limit: a loaded machine that preempts a
+                              # call for 4 ms would trip it; not what these test.
+                              Parameter("overrun_periods", value=1000)]))
+    (cl_node,) = dio.hosted_nodes
+    return dio, cl_node
+
+
 def test_each_sample_is_answered_by_the_current_loop_in_drive_ios_thread() -> None:
     """hw/drive_command k = CurrentLoop.step on joint_states k (bit for bit; q_r held at
     the start pose, no planner), stamped k, for as many samples as the held start pose
@@ -62,13 +75,7 @@ def test_each_sample_is_answered_by_the_current_loop_in_drive_ios_thread() -> No
     reference_stale_ticks 50), through a mode change on the hosted current_loop node at
     sample 30; current_command carries the same command."""
     with InProcessRos() as ros:
-        dio = ros.add(DriveIo(context=ros.context, namespace=ros.namespace,
-                              parameter_overrides=[
-                                  Parameter("controller", value="current_loop"),
-                                  # A wall-clock limit: a loaded machine that preempts a
-                                  # call for 4 ms would trip it; not what this tests.
-                                  Parameter("overrun_periods", value=1000)]))
-        (cl_node,) = dio.hosted_nodes
+        dio, cl_node = _hosted_drive_io(ros)
         p = ros.node("probe")
         raw = p.create_publisher(JointState, topics.JOINT_RAW, LOOP_QOS)
         js = MessageLog(p, JointState, topics.JOINT_STATES)
@@ -122,11 +129,7 @@ def test_a_planner_that_stops_trips_reference_stale_in_drive_io_counted_in_sampl
     reference_stale_ticks (72 with rig.yaml's 3 and 50) and the next one, 73, with zero;
     the drives are disabled and the latched trip is reference_stale at sample 73."""
     with InProcessRos() as ros:
-        dio = ros.add(DriveIo(context=ros.context, namespace=ros.namespace,
-                              parameter_overrides=[
-                                  Parameter("controller", value="current_loop"),
-                                  Parameter("overrun_periods", value=1000)]))
-        (cl_node,) = dio.hosted_nodes
+        dio, cl_node = _hosted_drive_io(ros)
         p = ros.node("probe")
         raw = p.create_publisher(JointState, topics.JOINT_RAW, LOOP_QOS)
         ref = p.create_publisher(JointTrajectory, topics.JOINT_REFERENCE, LOOP_QOS)

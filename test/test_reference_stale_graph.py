@@ -75,7 +75,7 @@ def graph(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
     opts = trial_options(base, drive_io={"controller": "current_loop",
                                          # Wall-clock overruns of a loaded machine are
                                          # test_loop_host's, not this test's.
-                                         "overrun_periods": 100000,
+                                         "overrun_periods": 1000,
                                          "command_timeout": COMMAND_TIMEOUT},
                          plant={"lockstep_timeout": HOLD_TIMEOUT})
     specs = hosted(fault_graph(opts, injector=False, barrier=(

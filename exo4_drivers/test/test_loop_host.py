@@ -216,30 +216,38 @@ def test_drive_io_writes_the_hosted_laws_command_for_each_sample_then_publishes(
             topics.CURRENT_COMMAND)]
 
 
+def _stopped_in_the_next_sample(h: Any, ros: Any) -> Any:
+    """One more sample: it is answered with zero, hw/drive_enable goes False and the
+    supervisor is tripped; the supervisor."""
+    from exo4_description.ros.stamps import to_nanoseconds
+    from exo4_drivers.supervisor import DriveState
+    n = len(h.dc)
+    stamp = h.sample()
+    ros.wait_for(lambda: len(h.dc) > n, 5.0, "the answer to the stopping sample")
+    assert to_nanoseconds(h.dc.last.header.stamp) == stamp
+    assert np.all(np.asarray(h.dc.last.effort) == 0.0)
+    ros.wait_for(lambda: len(h.enable_log) > 0 and not h.enable_log.last.data, 5.0,
+                 "hw/drive_enable False")
+    sup = h.node.supervisor
+    assert sup.state is DriveState.TRIPPED
+    return sup
+
+
 @pytest.mark.ros
 @pytest.mark.timeout(60)
 def test_a_raising_hosted_law_disables_the_drives_in_that_sample() -> None:
     """The sample whose law call raised is answered with zero, the enable line drops,
     the trip is controller_fault; later samples are answered with zero, the law is not
     called again until ~/enable, which restarts it."""
-    from exo4_description.ros.stamps import to_nanoseconds
     from exo4_description.ros.testing import InProcessRos
-    from exo4_drivers.supervisor import DriveState
     law = FakeLaw()
     with InProcessRos() as ros:
         h = _drive_io_with(law, ros)
         h.sample()
         ros.wait_for(lambda: len(h.dc) >= 1, 5.0, "the first command")
         law.fail = True
-        n = len(h.dc)
-        stamp = h.sample()
-        ros.wait_for(lambda: len(h.dc) > n, 5.0, "the answer to the failing sample")
-        assert to_nanoseconds(h.dc.last.header.stamp) == stamp
-        assert np.all(np.asarray(h.dc.last.effort) == 0.0)
-        ros.wait_for(lambda: len(h.enable_log) > 0 and not h.enable_log.last.data, 5.0,
-                     "hw/drive_enable False")
-        sup = h.node.supervisor
-        assert sup.state is DriveState.TRIPPED and sup.trip.name == CONTROLLER_FAULT
+        sup = _stopped_in_the_next_sample(h, ros)
+        assert sup.trip.name == CONTROLLER_FAULT
         calls = len(law.calls)
         n = len(h.dc)
         h.sample()
@@ -255,9 +263,7 @@ def test_a_raising_hosted_law_disables_the_drives_in_that_sample() -> None:
 def test_a_hosted_law_that_asks_for_a_stop_disables_the_drives_in_that_sample() -> None:
     """The sample whose law call raised ControllerStop(reference_stale) is answered with
     zero and the enable line drops; the latched trip is reference_stale at that sample."""
-    from exo4_description.ros.stamps import to_nanoseconds
     from exo4_description.ros.testing import InProcessRos
-    from exo4_drivers.supervisor import DriveState
     law = FakeLaw()
     with InProcessRos() as ros:
         h = _drive_io_with(law, ros)
@@ -265,13 +271,6 @@ def test_a_hosted_law_that_asks_for_a_stop_disables_the_drives_in_that_sample() 
         ros.wait_for(lambda: len(h.dc) >= 1, 5.0, "the first command")
         assert np.allclose(h.dc.last.effort, law.out)
         law.stop = ControllerStop(REFERENCE_STALE, 54.0, "periods", "planner gone")
-        n = len(h.dc)
-        stamp = h.sample()
-        ros.wait_for(lambda: len(h.dc) > n, 5.0, "the answer to the stopping sample")
-        assert to_nanoseconds(h.dc.last.header.stamp) == stamp
-        assert np.all(np.asarray(h.dc.last.effort) == 0.0)
-        ros.wait_for(lambda: len(h.enable_log) > 0 and not h.enable_log.last.data, 5.0,
-                     "hw/drive_enable False")
-        sup = h.node.supervisor
-        assert sup.state is DriveState.TRIPPED and sup.trip.name == REFERENCE_STALE
+        sup = _stopped_in_the_next_sample(h, ros)
+        assert sup.trip.name == REFERENCE_STALE
         assert sup.trip.sample == len(law.calls) - 1
