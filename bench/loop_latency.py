@@ -168,7 +168,10 @@ CONFIGS: dict[str, LoopConfig] = {
     "hosted": LoopConfig(
         "hosted", "drive_io running the current loop in its own thread (controller:="
         "current_loop, the rig's layout): read, law, write in one callback",
-        (Proc("drive_io", _DRIVE_IO, params=_HOSTED),), _HOSTED_CHAIN,
+        # No planner here: the hosted law holds the start pose, which reference_stale
+        # (docs/safety.md) would stop after 54 samples; the largest count it accepts.
+        (Proc("drive_io", _DRIVE_IO, params=(*_HOSTED, ("reference_stale_ticks", 100000))),),
+        _HOSTED_CHAIN,
         requires=(_DRIVE_IO, _CURRENT_LOOP), spacing_of=("drive_io", topics.JOINT_STATES)),
     "rig": LoopConfig(
         "rig", "hosted + support_sensing + planner + trial_recorder: the rig's whole graph "
