@@ -5,7 +5,9 @@ drive_io's process and wraps it as an exo4_description.controller.JointControlle
 drive_io calls `update` on every checked sample, in its own thread, and spins the node
 (parameters, ~/reset, /diagnostics, the joint_reference subscription) on the same
 executor, so a parameter change is applied between two ticks, never during one.  The
-node publishes current_command after drive_io's write, for the observers.
+node publishes current_command after drive_io's write, for the observers.  `update`
+raises ControllerStop(reference_stale) when the planner's reference has been too old for
+too long (exo4_control.reference_age); drive_io latches that trip in the same tick.
 """
 
 from __future__ import annotations
