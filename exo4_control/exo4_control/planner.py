@@ -68,6 +68,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from exo4_description.chain import SupportChain
+from exo4_description.compiled import COMPILED
 from exo4_description.errors import Exo4Error
 from exo4_description.model import ExoModel
 from numpy.typing import ArrayLike, NDArray
@@ -137,13 +139,17 @@ class Planner:
 
     def __init__(self, model: ExoModel, params: PlannerParams, *, t_s: float,
                  restart_time: float = 0.0, soft_start_mass: float = 0.0,
-                 soft_start_time: float = 0.0):
+                 soft_start_time: float = 0.0, kernel: bool | None = None):
+        """kernel: the kinematics from the compiled `SupportChain` (default: when numba
+        is installed); False: from pinocchio (`ExoModel.kinematics`), the reference."""
         if not isinstance(params, PlannerParams):
             raise ParameterError(f"expected PlannerParams, got {type(params).__name__}")
         if not (math.isfinite(t_s) and t_s > 0):
             raise ParameterError(f"t_s: expected a sampling time > 0 s, got {t_s}")
         params.validate_for(t_s)
         self.model = model
+        use_chain = COMPILED if kernel is None else bool(kernel and COMPILED)
+        self._chain = SupportChain(model) if use_chain else None
         self._t_s = float(t_s)
         self._q_min = np.array(model.q_min)
         self._q_max = np.array(model.q_max)
@@ -299,17 +305,23 @@ class Planner:
         xe = self._zero3 if x_ext_la is None else _vector(x_ext_la, 3, "x_ext_la")
         dxe = self._zero3 if dx_ext_la is None else _vector(dx_ext_la, 3, "dx_ext_la")
         ddxe = self._zero3 if ddx_ext_la is None else _vector(ddx_ext_la, 3, "ddx_ext_la")
-        # Non-finite q or dq make the kinematics raise; v.v is finite exactly when every
-        # element of v is (and squares cannot produce inf - inf).
-        if not math.isfinite(float(fua @ fua) + float(fla @ fla) + float(xe @ xe)
-                             + float(dxe @ dxe) + float(ddxe @ ddxe)):
+        # v.v is finite exactly when every element of v is (squares cannot give inf - inf).
+        if not math.isfinite(float(qv @ qv) + float(dqv @ dqv) + float(fua @ fua)
+                             + float(fla @ fla) + float(xe @ xe) + float(dxe @ dxe)
+                             + float(ddxe @ ddxe)):
             return self._hold()
-        try:
-            kin = self.model.kinematics(qv, dqv)
-        except Exo4Error:
-            return self._hold()
-        R = kin.R_la
-        J = kin.J_v_la
+        chain = self._chain
+        if chain is not None:
+            chain.update(qv, dqv)
+            x_la, R, J, dJdq_la, Je_v_ua = (chain.x[1], chain.R[1], chain.J_v[1],
+                                            chain.dJdq[1], chain.Je_v[0])
+        else:
+            try:
+                kin = self.model.kinematics(qv, dqv)
+            except Exo4Error:
+                return self._hold()
+            x_la, R, J, dJdq_la, Je_v_ua = (kin.x_la, kin.R_la, kin.J_v_la, kin.dJdq_la,
+                                            kin.Je_v_ua)
         if not _is_rotation(R):
             return self._hold()
         if not self._started:
@@ -320,7 +332,7 @@ class Planner:
 
         # Eq. (22) and the x_hat_h filter.
         f_h = R @ fla                                        # (3,) N in base
-        x_hat = human_position_estimate(kin.x_la, R, fla, self._k_hat)
+        x_hat = human_position_estimate(x_la, R, fla, self._k_hat)
         if not math.isfinite(float(x_hat @ x_hat)):
             return self._hold()
         dx_la = J @ dqv
@@ -331,18 +343,18 @@ class Planner:
 
         # Eqs. (21), (23), (24): impedance law in the linear task space.
         x_d = desired_position(xe, p)
-        e = x_d - kin.x_la
+        e = x_d - x_la
         de = dxe + v - dx_la
         xdd_r = reference_task_acceleration(ddxe + a, f_h, e, de, self._m_vd, self._b_vd,
                                             self._k_vd)
 
         # Eqs. (6), (8): upper-arm force control in the null space.
-        tau_xi = null_space_torque(kin.Je_v_ua, self._k_f, self._f_hd, fua)
+        tau_xi = null_space_torque(Je_v_ua, self._k_f, self._f_hd, fua)
         xi = null_space_acceleration(tau_xi, dqv, self._m_xi, self._b_xi)
 
         # Eq. (24): resolution with the exact projector (see nullspace.resolve).
         lam = float(self._p[self._i_lam])
-        ddq_task, ddq_null, sigma_min = resolve_acceleration(J, xdd_r - kin.dJdq_la, xi,
+        ddq_task, ddq_null, sigma_min = resolve_acceleration(J, xdd_r - dJdq_la, xi,
                                                              damping=lam)
         ddq_r = ddq_task + ddq_null
         if not math.isfinite(float(ddq_r @ ddq_r)):
@@ -380,7 +392,7 @@ class Planner:
 
         out = PlannerOutput._of_tick(
             q_r=q_new, dq_r=dq_new, ddq_r=ddq_r, ddq_task=ddq_task, ddq_null=ddq_null,
-            x_hat_h_la=x_hat, dx_hat_h_la=v, ddx_hat_h_la=a, x_la=kin.x_la, x_d_la=x_d, e_la=e,
+            x_hat_h_la=x_hat, dx_hat_h_la=v, ddx_hat_h_la=a, x_la=x_la.copy(), x_d_la=x_d, e_la=e,
             de_la=de, xdd_r_la=xdd_r, f_h_la=f_h, tau_xi=tau_xi, sigma_min=sigma_min,
             damped=bool(sigma_min < 2.0 * lam), clamped=clamped, valid=True)
         self._last = out

@@ -1,0 +1,87 @@
+"""The planner's compiled path (kernel=True) against its numpy/pinocchio reference
+(kernel=False): equal outputs tick by tick."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from exo4_control.params import PlannerParams
+from exo4_control.planner import Planner, PlannerOutput
+from exo4_description.compiled import COMPILED
+
+from exo4_description import ExoModel, load_rig
+
+RIG = load_rig()
+MODEL = ExoModel(RIG)
+pytestmark = pytest.mark.skipif(not COMPILED, reason="numba not installed")
+FIELDS = [f.name for f in dataclasses.fields(PlannerOutput)]
+
+
+def _pair() -> tuple[Planner, Planner]:
+    kw = {"t_s": RIG.t_s, "restart_time": RIG.planner.restart_time,
+          "soft_start_mass": RIG.planner.soft_start_mass,
+          "soft_start_time": RIG.planner.soft_start_time}
+    p = PlannerParams.from_rig(RIG)
+    return Planner(MODEL, p, kernel=True, **kw), Planner(MODEL, p, kernel=False, **kw)
+
+
+def _inputs(n: int, seed: int) -> list[tuple[np.ndarray, ...]]:
+    """A slow noisy motion about mid-range, with forces on both supports; from 40 % of
+    the run the lower-arm force grows until q_r runs into its limits (the clamps)."""
+    rng = np.random.default_rng(seed)
+    mid = MODEL.mid_range()
+    out = []
+    for k in range(n):
+        phase = 2 * np.pi * 0.5 * k * RIG.t_s + np.arange(4)
+        q = mid + 0.3 * np.sin(phase) + 1e-4 * rng.standard_normal(4)
+        dq = 0.3 * np.pi * np.cos(phase) + 0.01 * rng.standard_normal(4)
+        push = 0.0 if k < 0.4 * n else 200.0 * (k - 0.4 * n) / n
+        f_ua = 5.0 * np.sin(phase[:3]) + rng.standard_normal(3)
+        f_la = 5.0 * np.cos(phase[:3]) + rng.standard_normal(3) + push
+        out.append((q, dq, f_ua, f_la))
+    return out
+
+
+def _assert_equal(fast: PlannerOutput, ref: PlannerOutput, k: int) -> None:
+    for name in FIELDS:
+        a, b = getattr(fast, name), getattr(ref, name)
+        if isinstance(b, float) or (isinstance(b, np.ndarray) and b.dtype != np.bool_):
+            np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9, err_msg=f"{name}, tick {k}")
+        else:
+            assert np.array_equal(a, b), f"{name}, tick {k}: {a} != {b}"
+
+
+def test_compiled_planner_equals_the_reference() -> None:
+    """Every output field equal to 1e-9 (absolute or relative; flags exactly) over 3000
+    ticks through a soft reset, a gain blend, non-finite inputs, the elbow singularity
+    (damped branch) and the q_r clamps; both branches are seen."""
+    fast, ref = _pair()
+    inputs = _inputs(3000, seed=7)
+    for pl in (fast, ref):
+        pl.reset(inputs[0][0], inputs[0][1])
+    damped = clamped = invalid = 0
+    for k, (q, dq, f_ua, f_la) in enumerate(inputs):
+        if k == 500:
+            for pl in (fast, ref):
+                pl.reset(q, dq, soft=True)
+        if k == 900:
+            stiffer = PlannerParams.from_rig(RIG, k_vd=RIG.planner.k_vd + 50.0)
+            for pl in (fast, ref):
+                pl.set_params(stiffer, blend_time=0.1)
+        if k in (1100, 1101):
+            f_la = f_la.copy()
+            f_la[0] = np.nan
+        if k == 1102:
+            q = q.copy()
+            q[2] = np.inf
+        if 1200 <= k < 1300:
+            q = q.copy()
+            q[3] = 1e-4                              # the elbow singularity, q4 = 0
+        out_f, out_r = fast.step(q, dq, f_ua, f_la), ref.step(q, dq, f_ua, f_la)
+        _assert_equal(out_f, out_r, k)
+        damped += out_r.damped
+        clamped += bool(out_r.clamped.any())
+        invalid += not out_r.valid
+    assert damped > 0 and clamped > 0 and invalid == 3
