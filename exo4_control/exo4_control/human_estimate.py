@@ -67,6 +67,11 @@ class HumanMotionFilter:
         """rad/s."""
         return self._w
 
+    @property
+    def coefficients(self) -> tuple[float, ...]:
+        """(f11, f12, f21, f22, g1, g2, w): the ZOH step p, v <- F (p, v) + G u, and w."""
+        return (*self._F, *self._G, self._w)
+
     def set_cutoff(self, cutoff: float) -> None:
         """Change w (rad/s, below the Nyquist rate); the state is kept."""
         w = float(cutoff)

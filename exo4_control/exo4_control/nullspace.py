@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from exo4_description.compiled import njit
 from numpy.typing import NDArray
 
 __all__ = ["null_space_torque", "null_space_acceleration", "TaskResolution", "damped_inverse",
@@ -64,6 +65,7 @@ class TaskResolution:
             raise ValueError("TaskResolution: expected J_pinv (4, 3), N (4, 4), sigma (3,)")
 
 
+@njit  # also called by planner_kernel
 def damped_inverse(sigma: float, damping: float) -> float:
     """Selectively damped inverse of one singular value (threshold 2 lambda)."""
     eps = 2.0 * damping
@@ -83,12 +85,14 @@ def resolve(J: Mat, *, damping: float) -> TaskResolution:
                           damped=bool(s[-1] < 2.0 * damping))
 
 
-def _det3(a: float, b: float, c: float, d: float, e: float, f: float, g: float, h: float,
+@njit  # also called by planner_kernel
+def det3(a: float, b: float, c: float, d: float, e: float, f: float, g: float, h: float,
           i: float) -> float:
     return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
-def _sym3_min_eigenvalue(a00: float, a01: float, a02: float, a11: float, a12: float,
+@njit  # also called by planner_kernel
+def sym3_min_eigenvalue(a00: float, a01: float, a02: float, a11: float, a12: float,
                          a22: float) -> float:
     """Smallest eigenvalue of a symmetric 3 x 3 matrix (closed form, trigonometric)."""
     q = (a00 + a11 + a22) / 3.0
@@ -97,7 +101,7 @@ def _sym3_min_eigenvalue(a00: float, a01: float, a02: float, a11: float, a12: fl
     if p2 <= 0.0:
         return q
     p = math.sqrt(p2)
-    r = _det3(b00, a01, a02, a01, b11, a12, a02, a12, b22) / (2.0 * p2 * p)
+    r = det3(b00, a01, a02, a01, b11, a12, a02, a12, b22) / (2.0 * p2 * p)
     r = min(1.0, max(-1.0, r))
     return q + 2.0 * p * math.cos(math.acos(r) / 3.0 + 2.0 * math.pi / 3.0)
 
@@ -119,12 +123,12 @@ def resolve_acceleration(J: Mat, xdd: Vec, xi: Vec, *, damping: float) -> tuple[
     s11 = e * e + f * f + g * g + h * h
     s12 = e * i + f * j + g * k + h * m
     s22 = i * i + j * j + k * k + m * m
-    lam_min = _sym3_min_eigenvalue(s00, s01, s02, s11, s12, s22)
+    lam_min = sym3_min_eigenvalue(s00, s01, s02, s11, s12, s22)
     sigma_min = math.sqrt(lam_min) if lam_min > 0.0 else 0.0
     if sigma_min < 2.0 * damping:
         return _resolve_acceleration_svd(J, xdd, xi, damping=damping)
-    n0, n1 = _det3(b, c, d, f, g, h, j, k, m), -_det3(a, c, d, e, g, h, i, k, m)
-    n2, n3 = _det3(a, b, d, e, f, h, i, j, m), -_det3(a, b, c, e, f, g, i, j, k)
+    n0, n1 = det3(b, c, d, f, g, h, j, k, m), -det3(a, c, d, e, g, h, i, k, m)
+    n2, n3 = det3(a, b, d, e, f, h, i, j, m), -det3(a, b, c, e, f, g, i, j, k)
     # y = (J J^T)^-1 xdd by the adjugate (J J^T is symmetric positive definite here).
     x0, x1, x2 = xdd.tolist()
     c00 = s11 * s22 - s12 * s12

@@ -79,6 +79,15 @@ from .human_estimate import HumanMotionFilter, human_position_estimate
 from .impedance import desired_position, reference_task_acceleration
 from .nullspace import null_space_acceleration, null_space_torque, resolve_acceleration
 from .params import PlannerParams
+from .planner_kernel import (
+    CONST_SIZE,
+    HELD_AFTER,
+    OUT_LAYOUT,
+    OUT_SIZE,
+    STATE_SIZE,
+    is_rotation,
+    planner_tick,
+)
 
 __all__ = ["Planner", "PlannerOutput"]
 
@@ -133,6 +142,17 @@ class PlannerOutput:
             fields[name].setflags(write=False)
         return out
 
+    @classmethod
+    def _of_buffer(cls, buf: Vec, clamped: BoolVec, **scalars: Any) -> PlannerOutput:
+        """Built by `Planner.step` from planner_tick's packed output: the vector fields are
+        views of `buf` (OUT_LAYOUT), frozen once with it."""
+        buf.setflags(write=False)
+        clamped.setflags(write=False)
+        out = object.__new__(cls)
+        out.__dict__.update({name: buf[sl] for name, sl in OUT_LAYOUT.items()}, **scalars)
+        out.__dict__["clamped"] = clamped
+        return out
+
 
 class Planner:
     """Impedance + null-space reference planner (Fig. 4), one `step` per tick."""
@@ -140,16 +160,16 @@ class Planner:
     def __init__(self, model: ExoModel, params: PlannerParams, *, t_s: float,
                  restart_time: float = 0.0, soft_start_mass: float = 0.0,
                  soft_start_time: float = 0.0, kernel: bool | None = None):
-        """kernel: the kinematics from the compiled `SupportChain` (default: when numba
-        is installed); False: from pinocchio (`ExoModel.kinematics`), the reference."""
+        """kernel: each tick as one compiled call, `planner_kernel` (default: when numba
+        is installed); False: the numpy code with pinocchio kinematics, its reference."""
         if not isinstance(params, PlannerParams):
             raise ParameterError(f"expected PlannerParams, got {type(params).__name__}")
         if not (math.isfinite(t_s) and t_s > 0):
             raise ParameterError(f"t_s: expected a sampling time > 0 s, got {t_s}")
         params.validate_for(t_s)
         self.model = model
-        use_chain = COMPILED if kernel is None else bool(kernel and COMPILED)
-        self._chain = SupportChain(model) if use_chain else None
+        use_kernel = COMPILED if kernel is None else bool(kernel and COMPILED)
+        self._chain = SupportChain(model) if use_kernel else None
         self._t_s = float(t_s)
         self._q_min = np.array(model.q_min)
         self._q_max = np.array(model.q_max)
@@ -176,10 +196,18 @@ class Planner:
         self._b_xi = self._p[g["b_xi"]]
         self._i_cut = g["human_acc_cutoff"].start
         self._i_lam = g["jacobian_damping"].start
+        self._gidx = np.array([g[name].start for name in (
+            "m_vd", "b_vd", "k_vd", "k_hat_s_la", "k_f", "f_hd_ua", "m_xi", "b_xi",
+            "jacobian_damping")], dtype=np.int64)
         self._filter = HumanMotionFilter(params.human_acc_cutoff, t_s=self._t_s)
         self._zero3 = np.zeros(3)
-        self._q_r = model.mid_range()
-        self._dq_r = np.zeros(4)
+        self._zero9 = np.zeros(9)
+        # The kernel's packed state and constants (planner_kernel): q_r and dq_r are views.
+        self._state = np.zeros(STATE_SIZE)
+        self._q_r = self._state[0:4]
+        self._dq_r = self._state[4:8]
+        self._q_r[:] = model.mid_range()
+        self._const = np.zeros(CONST_SIZE)
         self._started = False                  # the first good tick resets from it
         self._needs_init = True
         self._last: PlannerOutput | None = None
@@ -193,6 +221,14 @@ class Planner:
                 raise ParameterError(f"{name}: expected a finite value >= 0, got {value}")
         self._soft_mass = float(soft_start_mass)
         self._soft_ticks = int(math.ceil(soft_start_time / self._t_s))
+        self._const[:13] = [*self._q_min, *self._q_max, *self._dq_max, self._t_s]
+        self._const[13] = self._restart_decay
+        self._const[14:] = self._filter.coefficients
+        self._unused_out = np.zeros(OUT_SIZE)
+        self._unused_clamped = np.zeros(4, dtype=np.bool_)
+        if self._chain is not None:                  # compile (or load) the kernel now
+            z4 = np.zeros(4)
+            self._check_compiled(z4, z4, self._zero3, self._zero3, self._zero9)
 
     # -- properties -------------------------------------------------------------------
     @property
@@ -275,7 +311,7 @@ class Planner:
         self._blend_k = 0
         if self._blend_ticks == 0:
             np.copyto(self._p, self._p_to)
-            self._filter.set_cutoff(float(self._p[self._i_cut]))
+            self._set_cutoff()
 
     def _advance_blend(self) -> None:
         self._blend_k += 1
@@ -285,7 +321,11 @@ class Planner:
         if alpha >= 1.0:
             np.copyto(self._p, self._p_to)
         if self._dp[self._i_cut] != 0.0:
-            self._filter.set_cutoff(float(self._p[self._i_cut]))
+            self._set_cutoff()
+
+    def _set_cutoff(self) -> None:
+        self._filter.set_cutoff(float(self._p[self._i_cut]))
+        self._const[14:] = self._filter.coefficients
 
     # -- the tick ---------------------------------------------------------------------
     def step(self, q: ArrayLike, dq: ArrayLike, f_e_ua: ArrayLike, f_e_la: ArrayLike, *,
@@ -305,24 +345,22 @@ class Planner:
         xe = self._zero3 if x_ext_la is None else _vector(x_ext_la, 3, "x_ext_la")
         dxe = self._zero3 if dx_ext_la is None else _vector(dx_ext_la, 3, "dx_ext_la")
         ddxe = self._zero3 if ddx_ext_la is None else _vector(ddx_ext_la, 3, "ddx_ext_la")
+        if self._chain is not None:
+            ext = self._zero9 if x_ext_la is None and dx_ext_la is None \
+                and ddx_ext_la is None else np.concatenate((xe, dxe, ddxe))
+            return self._step_compiled(qv, dqv, fua, fla, ext)
         # v.v is finite exactly when every element of v is (squares cannot give inf - inf).
         if not math.isfinite(float(qv @ qv) + float(dqv @ dqv) + float(fua @ fua)
                              + float(fla @ fla) + float(xe @ xe) + float(dxe @ dxe)
                              + float(ddxe @ ddxe)):
             return self._hold()
-        chain = self._chain
-        if chain is not None:
-            chain.update(qv, dqv)
-            x_la, R, J, dJdq_la, Je_v_ua = (chain.x[1], chain.R[1], chain.J_v[1],
-                                            chain.dJdq[1], chain.Je_v[0])
-        else:
-            try:
-                kin = self.model.kinematics(qv, dqv)
-            except Exo4Error:
-                return self._hold()
-            x_la, R, J, dJdq_la, Je_v_ua = (kin.x_la, kin.R_la, kin.J_v_la, kin.dJdq_la,
-                                            kin.Je_v_ua)
-        if not _is_rotation(R):
+        try:
+            kin = self.model.kinematics(qv, dqv)
+        except Exo4Error:
+            return self._hold()
+        x_la, R, J, dJdq_la, Je_v_ua = (kin.x_la, kin.R_la, kin.J_v_la, kin.dJdq_la,
+                                        kin.Je_v_ua)
+        if not is_rotation(R):
             return self._hold()
         if not self._started:
             # Never reset: start from this measured state rather than from mid-range.
@@ -392,11 +430,49 @@ class Planner:
 
         out = PlannerOutput._of_tick(
             q_r=q_new, dq_r=dq_new, ddq_r=ddq_r, ddq_task=ddq_task, ddq_null=ddq_null,
-            x_hat_h_la=x_hat, dx_hat_h_la=v, ddx_hat_h_la=a, x_la=x_la.copy(), x_d_la=x_d, e_la=e,
+            x_hat_h_la=x_hat, dx_hat_h_la=v, ddx_hat_h_la=a, x_la=x_la, x_d_la=x_d, e_la=e,
             de_la=de, xdd_r_la=xdd_r, f_h_la=f_h, tau_xi=tau_xi, sigma_min=sigma_min,
             damped=bool(sigma_min < 2.0 * lam), clamped=clamped, valid=True)
         self._last = out
         return out
+
+    def _step_compiled(self, q: Vec, dq: Vec, f_ua: Vec, f_la: Vec, ext: Vec) -> PlannerOutput:
+        """`step` as one `planner_tick` (a check-only call first while resetting or
+        blending, which stay here, so that both happen only on a good tick)."""
+        ch = self._chain
+        assert ch is not None
+        if not self._started or self.blending:
+            if not self._check_compiled(q, dq, f_ua, f_la, ext):
+                return self._hold()
+            if not self._started:
+                self.reset(q, dq)
+            if self.blending:
+                self._advance_blend()
+        out = np.empty(OUT_SIZE)
+        clamped = np.empty(4, dtype=np.bool_)
+        code, sigma_min, acc_w = planner_tick(
+            q, dq, f_ua, f_la, ext, ch.const, ch.frame_joint, ch.work, self._p, self._gidx,
+            self._const, self._state, out, clamped, self._needs_init, self._acc_w, False)
+        if code:
+            if code == HELD_AFTER:
+                self._needs_init = False
+            return self._hold()
+        self._needs_init = False
+        self._acc_w = acc_w
+        result = PlannerOutput._of_buffer(
+            out, clamped, sigma_min=sigma_min,
+            damped=bool(sigma_min < 2.0 * self._p[self._i_lam]), valid=True)
+        self._last = result
+        return result
+
+    def _check_compiled(self, q: Vec, dq: Vec, f_ua: Vec, f_la: Vec, ext: Vec) -> bool:
+        """True when `planner_tick` would not hold before changing anything."""
+        ch = self._chain
+        assert ch is not None
+        code, _, _ = planner_tick(q, dq, f_ua, f_la, ext, ch.const, ch.frame_joint, ch.work,
+                                  self._p, self._gidx, self._const, self._state,
+                                  self._unused_out, self._unused_clamped, False, 1.0, True)
+        return code == 0
 
     def _hold(self) -> PlannerOutput:
         """The last good reference, at rest, flagged invalid."""
@@ -415,16 +491,6 @@ class Planner:
             de_la=z3.copy(), xdd_r_la=z3.copy(), f_h_la=z3.copy(), tau_xi=z4.copy(),
             sigma_min=sigma, damped=damped, clamped=np.zeros(4, dtype=bool), valid=False,
             **x3)
-
-
-def _is_rotation(R: NDArray[np.float64], tol: float = 1e-6) -> bool:
-    """True for a finite R with unit columns and det R = 1 (then it is orthonormal)."""
-    a, b, c, d, e, f, g, h, i = R.ravel().tolist()
-    if not math.isfinite(a + b + c + d + e + f + g + h + i):
-        return False
-    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-    return (abs(det - 1.0) < tol and abs(a * a + d * d + g * g - 1.0) < tol
-            and abs(b * b + e * e + h * h - 1.0) < tol and abs(c * c + f * f + i * i - 1.0) < tol)
 
 
 def _vector(value: ArrayLike, n: int, name: str) -> Vec:

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from exo4_control.params import PlannerParams
 from exo4_control.planner import Planner, PlannerOutput
-from exo4_description.compiled import COMPILED
+from exo4_control.planner_kernel import OUT_SIZE, planner_tick
+from exo4_description.compiled import COMPILED, njit
 
 from exo4_description import ExoModel, load_rig
 
@@ -85,3 +86,46 @@ def test_compiled_planner_equals_the_reference() -> None:
         clamped += bool(out_r.clamped.any())
         invalid += not out_r.valid
     assert damped > 0 and clamped > 0 and invalid == 3
+
+
+@njit
+def _no_op(*args: object) -> int:
+    return 0
+
+
+def test_compiled_tick_allocates_nothing_inside_the_kernel() -> None:
+    """Away from the damped band planner_tick makes as many NRT allocations as a no-op
+    kernel given the same arguments (numba wraps each argument array): its body, the chain
+    kinematics included, allocates nothing."""
+    nrt = pytest.importorskip("numba.core.runtime._nrt_python")
+    planner = Planner(MODEL, PlannerParams.from_rig(RIG), t_s=RIG.t_s, kernel=True)
+    inputs = _inputs(50, seed=8)
+    planner.reset(inputs[0][0], inputs[0][1])
+    ch = planner._chain                                   # noqa: SLF001
+    assert ch is not None
+
+    def args(k: int) -> tuple[object, ...]:
+        q, dq, f_ua, f_la = inputs[k]
+        return (q, dq, f_ua, f_la, np.zeros(9), ch.const, ch.frame_joint, ch.work,
+                planner._p, planner._gidx, planner._const, planner._state,  # noqa: SLF001
+                np.empty(OUT_SIZE), np.empty(4, dtype=np.bool_), False, 1.0, False)
+
+    def allocations(fn: object, k: int) -> int:
+        a = args(k)
+        before = nrt.memsys_get_stats_alloc()
+        code = fn(*a)                                     # type: ignore[operator]
+        assert code == 0 or code[0] == 0
+        return int(nrt.memsys_get_stats_alloc() - before)
+
+    was_enabled = nrt.memsys_stats_enabled()
+    nrt.memsys_enable_stats()
+    try:
+        allocations(planner_tick, 1)                      # compiled already; warm anyway
+        assert allocations(_no_op, 1) >= 10          # the count does see the arguments
+        for k in range(2, 50):
+            got, floor = allocations(planner_tick, k), allocations(_no_op, k)
+            assert got == floor, f"tick {k}: {got} NRT allocations, {floor} for a no-op"
+            assert not planner.step(*inputs[k]).damped
+    finally:
+        if not was_enabled:
+            nrt.memsys_disable_stats()

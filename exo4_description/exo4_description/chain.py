@@ -29,7 +29,7 @@ from .model import ExoModel, SupportKinematics
 from .urdf import LOWER_ARM_FRAME, UPPER_ARM_FRAME
 from .validate import as_vector
 
-__all__ = ["SupportChain", "chain_kinematics"]
+__all__ = ["SupportChain", "chain_kinematics", "chain_update", "chain_views"]
 
 Vec = NDArray[np.float64]
 
@@ -115,6 +115,36 @@ def _cross_add(a0, a1, a2, b0, b1, b2, s, out):
     out[2] += s * (a0 * b1 - a1 * b0)
 
 
+@njit
+def chain_views(const, work, n, m):
+    """The arrays of `chain_kinematics` packed in `const` (the chain's constants) and
+    `work` (its scratch and outputs): joint_R, joint_p, frame_R, frame_p, oR, o, w, vo,
+    x, R, J, Je, dJdq, as views (SupportChain's layout, one place for it)."""
+    joint_R = const[:9 * n].reshape((n, 3, 3))
+    joint_p = const[9 * n:12 * n].reshape((n, 3))
+    frame_R = const[12 * n:12 * n + 9 * m].reshape((m, 3, 3))
+    frame_p = const[12 * n + 9 * m:12 * n + 12 * m].reshape((m, 3))
+    oR = work[:9 * n].reshape((n, 3, 3))
+    o = work[9 * n:12 * n].reshape((n, 3))
+    w = work[12 * n:15 * n].reshape((n, 3))
+    vo = work[15 * n:18 * n].reshape((n, 3))
+    k = 18 * n
+    x = work[k:k + 3 * m].reshape((m, 3))
+    R = work[k + 3 * m:k + 12 * m].reshape((m, 3, 3))
+    J = work[k + 12 * m:k + 12 * m + 3 * m * n].reshape((m, 3, n))
+    Je = work[k + 12 * m + 3 * m * n:k + 12 * m + 6 * m * n].reshape((m, 3, n))
+    dJdq = work[k + 12 * m + 6 * m * n:k + 15 * m + 6 * m * n].reshape((m, 3))
+    return joint_R, joint_p, frame_R, frame_p, oR, o, w, vo, x, R, J, Je, dJdq
+
+
+@njit
+def chain_update(q, dq, const, frame_joint, work):
+    """`chain_kinematics` on the packed arrays (`chain_views`), in place."""
+    jR, jp, fR, fp, oR, o, w, vo, x, R, J, Je, dJdq = chain_views(
+        const, work, q.shape[0], frame_joint.shape[0])
+    chain_kinematics(q, dq, jR, jp, frame_joint, fR, fp, oR, o, w, vo, x, R, J, Je, dJdq)
+
+
 class SupportChain:
     """Kinematics of `model`'s supports by `chain_kinematics`, into buffers it owns.
 
@@ -141,26 +171,27 @@ class SupportChain:
             if pm.joints[i].shortname() != "JointModelRZ":
                 raise InputError(f"SupportChain: joint {pm.names[i]} is "
                                  f"{pm.joints[i].shortname()}, expected a revolute about z")
-        self._joint_R = np.array([pm.jointPlacements[i].rotation for i in range(1, n + 1)])
-        self._joint_p = np.array([pm.jointPlacements[i].translation for i in range(1, n + 1)])
         frames = [pm.frames[pm.getFrameId(name)] for name in self.FRAMES]
-        self._frame_joint = np.array([f.parentJoint - 1 for f in frames], dtype=np.int64)
-        self._frame_R = np.array([f.placement.rotation for f in frames])
-        self._frame_p = np.array([f.placement.translation for f in frames])
         m = len(frames)
-        self._scratch = (np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, 3)),
-                         np.zeros((n, 3)))
-        self._out = (np.zeros((m, 3)), np.zeros((m, 3, 3)), np.zeros((m, 3, n)),
-                     np.zeros((m, 3, n)), np.zeros((m, 3)))
-        # Read-only views for the readers; the kernel writes the arrays themselves.
-        self.x, self.R, self.J_v, self.Je_v, self.dJdq = (_read_only(a) for a in self._out)
+        self.frame_joint = np.array([f.parentJoint - 1 for f in frames], dtype=np.int64)
+        self.const = np.concatenate(
+            [np.ravel([pm.jointPlacements[i].rotation for i in range(1, n + 1)]),
+             np.ravel([pm.jointPlacements[i].translation for i in range(1, n + 1)]),
+             np.ravel([f.placement.rotation for f in frames]),
+             np.ravel([f.placement.translation for f in frames])])
+        self.work = np.zeros(18 * n + 15 * m + 6 * m * n)
+        views = chain_views(self.const, self.work, n, m)
+        if not all(np.shares_memory(v, self.work) for v in views[4:]):  # pragma: no cover
+            raise InputError("SupportChain: the packed views do not share the buffer")
+        # Read-only views for the readers; the kernel writes `work` itself.
+        self.x, self.R, self.J_v, self.Je_v, self.dJdq = (_read_only(a) for a in views[8:])
+        self.const.setflags(write=False)
         self.update(np.zeros(n), np.zeros(n))       # compiles (or loads) the kernel now
 
     def update(self, q: Vec, dq: Vec) -> None:
         """Fill the buffers at q (4,) rad, dq (4,) rad/s: float64 arrays, unchecked
         (a non-finite input gives non-finite outputs)."""
-        chain_kinematics(q, dq, self._joint_R, self._joint_p, self._frame_joint,
-                         self._frame_R, self._frame_p, *self._scratch, *self._out)
+        chain_update(q, dq, self.const, self.frame_joint, self.work)
 
     def kinematics(self, q: ArrayLike, dq: ArrayLike | None = None) -> SupportKinematics:
         """What `ExoModel.kinematics` returns, from the compiled chain (checked inputs)."""
