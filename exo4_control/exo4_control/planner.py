@@ -59,6 +59,10 @@ held q_r.  Near-singular J_v_la is handled by `nullspace.resolve`.
 
 Run-time gain changes: `set_params(params, blend_time=T)` moves every gain
 linearly from its present value to the new one over T seconds (no step).
+
+Each tick runs as one compiled call (`planner_kernel`, kinematics from
+`exo4_description.chain`) when numba is installed; `Planner(kernel=False)` runs the
+numpy code below with pinocchio's kinematics, the reference the kernel is tested against.
 """
 
 from __future__ import annotations

@@ -6,6 +6,7 @@ against pinocchio's forward kinematics, Jacobians and classical acceleration.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -73,3 +74,21 @@ def test_non_finite_input_gives_non_finite_output() -> None:
     q[1] = math.nan
     chain.update(q, np.zeros(4))
     assert not np.all(np.isfinite(chain.x[1]))
+
+
+def test_follows_the_rig_configuration() -> None:
+    """The chain's constants come from the rig (through the URDF's pinocchio model): a
+    rig with other D-H lengths and beta gives another chain, still equal to pinocchio."""
+    rig = MODEL.rig
+    dh = tuple(dataclasses.replace(row, a=row.a + 0.03, d=row.d - 0.02) for row in rig.dh)
+    other = ExoModel(dataclasses.replace(rig, dh=dh, beta=rig.beta + 0.1))
+    chain = SupportChain(other)
+    rng = np.random.default_rng(RNG_SEED + 2)
+    for _ in range(50):
+        q, dq = rng.uniform(-np.pi, np.pi, 4), rng.uniform(-3.0, 3.0, 4)
+        ref, got = other.kinematics(q, dq), chain.kinematics(q, dq)
+        for name in FIELDS:
+            np.testing.assert_allclose(getattr(got, name), getattr(ref, name), rtol=0,
+                                       atol=1e-12, err_msg=name)
+    q = MODEL.mid_range()
+    assert np.linalg.norm(chain.kinematics(q).x_la - CHAIN.kinematics(q).x_la) > 0.01
