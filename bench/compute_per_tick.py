@@ -4,7 +4,8 @@
 
 Times, per call with time.perf_counter_ns:
 
-  planner            exo4_control.Planner.step (eq. 24, pinocchio kinematics inside)
+  planner            exo4_control.Planner.step (eq. 24; one compiled call with numba)
+  planner:numpy      the same with its numpy + pinocchio reference path (kernel=False)
   current_loop:MODE  exo4_control.CurrentLoop.step for dob_dltc, sltc and none (eq. 25)
   tick               planner + current loop (dob_dltc) of one tick, timed as one call
   tick:numpy         the same with the current loop's numpy reference path (kernel=False)
@@ -13,7 +14,8 @@ Times, per call with time.perf_counter_ns:
                      command checks (ChannelMonitor, JointEncoders, Supervisor)
   rig_tick           drive_io + current loop + planner of one tick, one call: the
                      figure the target (<= 100 us at p99) is about
-  kinematics         ExoModel.kinematics alone (the planner's pinocchio share)
+  kinematics         ExoModel.kinematics alone (pinocchio: the planner's reference path)
+  kinematics:chain   exo4_description.chain.SupportChain.update (the compiled chain)
   drivers            the drivers' cores of one tick (encoders, torque and force sensing,
                      supervisor sample checks and command: exo4_sim.experiments'
                      DriverChain.sense + command) - what drive_io and support_sensing
@@ -146,6 +148,7 @@ def _items(sig: dict[str, np.ndarray]) -> dict[str, Callable[[int], Any]]:
     from exo4_control.current_loop import CurrentLoop
     from exo4_control.params import CurrentLoopParams, PlannerParams
     from exo4_control.planner import Planner
+    from exo4_description.chain import SupportChain
     from exo4_description.model import ExoModel
 
     from exo4_description.config import load_rig
@@ -157,6 +160,9 @@ def _items(sig: dict[str, np.ndarray]) -> dict[str, Callable[[int], Any]]:
                                                         "f_e_la", "q_r"))
     planner = Planner(model, PlannerParams.from_rig(rig), t_s=rig.t_s)
     planner.reset(q[0], dq[0])
+    planner_numpy = Planner(model, PlannerParams.from_rig(rig), t_s=rig.t_s, kernel=False)
+    planner_numpy.reset(q[0], dq[0])
+    chain = SupportChain(model)
     loops = {}
     for mode in ("dob_dltc", "sltc", "none"):
         loops[mode] = CurrentLoop(rig.drives, CurrentLoopParams.from_rig(rig, mode=mode),
@@ -195,12 +201,15 @@ def _items(sig: dict[str, np.ndarray]) -> dict[str, Callable[[int], Any]]:
     items: dict[str, Callable[[int], Any]] = {
         "empty": lambda i: None,
         "planner": lambda i: planner.step(q[i % m], dq[i % m], fua[i % m], fla[i % m]),
+        "planner:numpy": lambda i: planner_numpy.step(q[i % m], dq[i % m], fua[i % m],
+                                                      fla[i % m]),
         "tick": tick,
         "tick:numpy": tick_numpy,
         "drive_io": lambda i: dio_alone.command((dio_alone.sample(i), ir[i % m])[1]),
         "drive_io:numpy": lambda i: dio_numpy.command((dio_numpy.sample(i), ir[i % m])[1]),
         "rig_tick": rig_tick,
         "kinematics": lambda i: model.kinematics(q[i % m], dq[i % m]),
+        "kinematics:chain": lambda i: chain.update(q[i % m], dq[i % m]),
     }
     def loop_item(lp: CurrentLoop) -> Callable[[int], Any]:
         return lambda i: lp.step(tau[i % m], dq[i % m], qr[i % m], q[i % m])
