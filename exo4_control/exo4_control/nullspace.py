@@ -65,7 +65,7 @@ class TaskResolution:
             raise ValueError("TaskResolution: expected J_pinv (4, 3), N (4, 4), sigma (3,)")
 
 
-@njit  # also called by planner_kernel
+@njit  # called by the compiled resolve_into
 def damped_inverse(sigma: float, damping: float) -> float:
     """Selectively damped inverse of one singular value (threshold 2 lambda)."""
     eps = 2.0 * damping
@@ -91,7 +91,7 @@ def det3(a: float, b: float, c: float, d: float, e: float, f: float, g: float, h
     return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
-@njit  # also called by planner_kernel
+@njit  # called by the compiled resolve_into
 def sym3_min_eigenvalue(a00: float, a01: float, a02: float, a11: float, a12: float,
                          a22: float) -> float:
     """Smallest eigenvalue of a symmetric 3 x 3 matrix (closed form, trigonometric)."""
@@ -116,7 +116,19 @@ def resolve_acceleration(J: Mat, xdd: Vec, xi: Vec, *, damping: float) -> tuple[
     dotted with it is a determinant with a repeated row, so J v_4 = 0), normalised.
     In the damped band it falls back to the SVD of `resolve`.
     """
-    (a, b, c, d), (e, f, g, h), (i, j, k, m) = J.tolist()
+    ddq_task = np.empty(4)
+    ddq_null = np.empty(4)
+    sigma_min = resolve_into(J, xdd, xi, damping, ddq_task, ddq_null)
+    return ddq_task, ddq_null, sigma_min
+
+
+@njit  # also called by planner_kernel
+def resolve_into(J, xdd, xi, damping, task, null):
+    """`resolve_acceleration` into task, null (4,) in place; returns sigma_min.  The SVD
+    of the damped band allocates; the closed form does not."""
+    a, b, c, d = J[0, 0], J[0, 1], J[0, 2], J[0, 3]
+    e, f, g, h = J[1, 0], J[1, 1], J[1, 2], J[1, 3]
+    i, j, k, m = J[2, 0], J[2, 1], J[2, 2], J[2, 3]
     s00 = a * a + b * b + c * c + d * d
     s01 = a * e + b * f + c * g + d * h
     s02 = a * i + b * j + c * k + d * m
@@ -126,11 +138,23 @@ def resolve_acceleration(J: Mat, xdd: Vec, xi: Vec, *, damping: float) -> tuple[
     lam_min = sym3_min_eigenvalue(s00, s01, s02, s11, s12, s22)
     sigma_min = math.sqrt(lam_min) if lam_min > 0.0 else 0.0
     if sigma_min < 2.0 * damping:
-        return _resolve_acceleration_svd(J, xdd, xi, damping=damping)
+        # The SVD of `resolve`: J^+ xdd = V S_damped^-1 U^T xdd, N xi = v_4 (v_4 . xi).
+        U, sv, Vt = np.linalg.svd(np.ascontiguousarray(J))
+        for col in range(4):
+            task[col] = 0.0
+        for r in range(3):
+            t = damped_inverse(sv[r], damping) * (U[0, r] * xdd[0] + U[1, r] * xdd[1]
+                                                  + U[2, r] * xdd[2])
+            for col in range(4):
+                task[col] += Vt[r, col] * t
+        dot = Vt[3, 0] * xi[0] + Vt[3, 1] * xi[1] + Vt[3, 2] * xi[2] + Vt[3, 3] * xi[3]
+        for col in range(4):
+            null[col] = Vt[3, col] * dot
+        return sv[2]
     n0, n1 = det3(b, c, d, f, g, h, j, k, m), -det3(a, c, d, e, g, h, i, k, m)
     n2, n3 = det3(a, b, d, e, f, h, i, j, m), -det3(a, b, c, e, f, g, i, j, k)
     # y = (J J^T)^-1 xdd by the adjugate (J J^T is symmetric positive definite here).
-    x0, x1, x2 = xdd.tolist()
+    x0, x1, x2 = xdd[0], xdd[1], xdd[2]
     c00 = s11 * s22 - s12 * s12
     c01 = s02 * s12 - s01 * s22
     c02 = s01 * s12 - s02 * s11
@@ -141,21 +165,14 @@ def resolve_acceleration(J: Mat, xdd: Vec, xi: Vec, *, damping: float) -> tuple[
     y0 = (c00 * x0 + c01 * x1 + c02 * x2) / det
     y1 = (c01 * x0 + c11 * x1 + c12 * x2) / det
     y2 = (c02 * x0 + c12 * x1 + c22 * x2) / det
-    ddq_task = np.array([a * y0 + e * y1 + i * y2, b * y0 + f * y1 + j * y2,
-                         c * y0 + g * y1 + k * y2, d * y0 + h * y1 + m * y2])
-    w0, w1, w2, w3 = xi.tolist()
-    scale = (n0 * w0 + n1 * w1 + n2 * w2 + n3 * w3) / (n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3)
-    ddq_null = np.array([n0 * scale, n1 * scale, n2 * scale, n3 * scale])
-    return ddq_task, ddq_null, sigma_min
-
-
-def _resolve_acceleration_svd(J: Mat, xdd: Vec, xi: Vec, *,
-                              damping: float) -> tuple[Vec, Vec, float]:
-    U, s, Vt = np.linalg.svd(J, full_matrices=True)
-    s0, s1, s2 = s.tolist()
-    s_inv = np.array([damped_inverse(s0, damping), damped_inverse(s1, damping),
-                      damped_inverse(s2, damping)])
-    ddq_task = Vt[:3].T @ (s_inv * (U.T @ xdd))
-    v4 = Vt[3]
-    ddq_null = v4 * float(v4 @ xi)
-    return ddq_task, ddq_null, s2
+    task[0] = a * y0 + e * y1 + i * y2
+    task[1] = b * y0 + f * y1 + j * y2
+    task[2] = c * y0 + g * y1 + k * y2
+    task[3] = d * y0 + h * y1 + m * y2
+    scale = (n0 * xi[0] + n1 * xi[1] + n2 * xi[2] + n3 * xi[3]) / (
+        n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3)
+    null[0] = n0 * scale
+    null[1] = n1 * scale
+    null[2] = n2 * scale
+    null[3] = n3 * scale
+    return sigma_min

@@ -4,8 +4,8 @@ reference: eqs. (6), (8), (21)-(24) and the clamped integration of `planner`.
 `planner_tick` runs, for one tick and in place, what `Planner.step` does after its
 input conversion: the finiteness check, the chain kinematics (`exo4_description.chain`),
 the rotation check, eq. (22), the x_hat_h filter, eqs. (21), (23), (24), eqs. (6),
-(8), the resolution of `nullspace.resolve_acceleration` (closed form, the SVD in the
-damped band), the restart fade and the clamped semi-implicit Euler.  The gain blend
+(8), the resolution (`nullspace.resolve_into`, which the numpy path shares), the restart
+fade and the clamped semi-implicit Euler.  The gain blend
 and the first reset stay in `Planner` (a check-only call comes first while they run).
 One call replaces about sixty numpy calls and Python lines; the test holding it equal
 to the reference is exo4_control/test/test_ctl_planner_kernel.py.  It allocates
@@ -16,11 +16,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from exo4_description.chain import chain_kinematics, chain_views
 from exo4_description.compiled import njit
 
-from .nullspace import damped_inverse, det3, sym3_min_eigenvalue
+from .nullspace import det3, resolve_into
 
 __all__ = ["OUT_LAYOUT", "OUT_SIZE", "CONST_SIZE", "STATE_SIZE", "HELD_BEFORE",
            "HELD_AFTER", "is_rotation", "planner_tick"]
@@ -63,59 +62,6 @@ def is_rotation(R, tol=1e-6):
         if abs(R[0, c] * R[0, c] + R[1, c] * R[1, c] + R[2, c] * R[2, c] - 1.0) >= tol:
             return False
     return True
-
-
-@njit
-def _resolve(J, xdd, xi, lam, task, null):
-    """`nullspace.resolve_acceleration` into task, null (4,); returns sigma_min."""
-    a, b, c, d = J[0, 0], J[0, 1], J[0, 2], J[0, 3]
-    e, f, g, h = J[1, 0], J[1, 1], J[1, 2], J[1, 3]
-    i, j, k, m = J[2, 0], J[2, 1], J[2, 2], J[2, 3]
-    s00 = a * a + b * b + c * c + d * d
-    s01 = a * e + b * f + c * g + d * h
-    s02 = a * i + b * j + c * k + d * m
-    s11 = e * e + f * f + g * g + h * h
-    s12 = e * i + f * j + g * k + h * m
-    s22 = i * i + j * j + k * k + m * m
-    lam_min = sym3_min_eigenvalue(s00, s01, s02, s11, s12, s22)
-    sigma_min = math.sqrt(lam_min) if lam_min > 0.0 else 0.0
-    if sigma_min < 2.0 * lam:
-        U, sv, Vt = np.linalg.svd(np.ascontiguousarray(J))      # the damped band only
-        for col in range(4):
-            task[col] = 0.0
-        for r in range(3):
-            t = damped_inverse(sv[r], lam) * (U[0, r] * xdd[0] + U[1, r] * xdd[1]
-                                              + U[2, r] * xdd[2])
-            for col in range(4):
-                task[col] += Vt[r, col] * t
-        dot = Vt[3, 0] * xi[0] + Vt[3, 1] * xi[1] + Vt[3, 2] * xi[2] + Vt[3, 3] * xi[3]
-        for col in range(4):
-            null[col] = Vt[3, col] * dot
-        return sv[2]
-    n0, n1 = det3(b, c, d, f, g, h, j, k, m), -det3(a, c, d, e, g, h, i, k, m)
-    n2, n3 = det3(a, b, d, e, f, h, i, j, m), -det3(a, b, c, e, f, g, i, j, k)
-    x0, x1, x2 = xdd[0], xdd[1], xdd[2]
-    c00 = s11 * s22 - s12 * s12
-    c01 = s02 * s12 - s01 * s22
-    c02 = s01 * s12 - s02 * s11
-    c11 = s00 * s22 - s02 * s02
-    c12 = s01 * s02 - s00 * s12
-    c22 = s00 * s11 - s01 * s01
-    det = s00 * c00 + s01 * c01 + s02 * c02
-    y0 = (c00 * x0 + c01 * x1 + c02 * x2) / det
-    y1 = (c01 * x0 + c11 * x1 + c12 * x2) / det
-    y2 = (c02 * x0 + c12 * x1 + c22 * x2) / det
-    task[0] = a * y0 + e * y1 + i * y2
-    task[1] = b * y0 + f * y1 + j * y2
-    task[2] = c * y0 + g * y1 + k * y2
-    task[3] = d * y0 + h * y1 + m * y2
-    scale = (n0 * xi[0] + n1 * xi[1] + n2 * xi[2] + n3 * xi[3]) / (
-        n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3)
-    null[0] = n0 * scale
-    null[1] = n1 * scale
-    null[2] = n2 * scale
-    null[3] = n3 * scale
-    return sigma_min
 
 
 @njit
@@ -197,7 +143,7 @@ def planner_tick(q, dq, f_ua, f_la, ext, chain_const, frame_joint, chain_work, g
     for r in range(3):
         xdd[r] = xdd_r[r] - dJdq[1, r]
     task, null = out[_TASK:_TASK + 4], out[_NULL:_NULL + 4]
-    sigma_min = _resolve(J_la, xdd, xi, gains[i_lam], task, null)
+    sigma_min = resolve_into(J_la, xdd, xi, gains[i_lam], task, null)
     ddq_r = out[_DDQ_R:_DDQ_R + 4]
     s = 0.0
     for c in range(4):
