@@ -59,6 +59,10 @@ held q_r.  Near-singular J_v_la is handled by `nullspace.resolve`.
 
 Run-time gain changes: `set_params(params, blend_time=T)` moves every gain
 linearly from its present value to the new one over T seconds (no step).
+
+Each tick runs as one compiled call (`planner_kernel`, kinematics from
+`exo4_description.chain`) when numba is installed; `Planner(kernel=False)` runs the
+numpy code below with pinocchio's kinematics, the reference the kernel is tested against.
 """
 
 from __future__ import annotations
@@ -68,6 +72,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from exo4_description.chain import SupportChain
+from exo4_description.compiled import COMPILED
 from exo4_description.errors import Exo4Error
 from exo4_description.model import ExoModel
 from numpy.typing import ArrayLike, NDArray
@@ -77,6 +83,15 @@ from .human_estimate import HumanMotionFilter, human_position_estimate
 from .impedance import desired_position, reference_task_acceleration
 from .nullspace import null_space_acceleration, null_space_torque, resolve_acceleration
 from .params import PlannerParams
+from .planner_kernel import (
+    CONST_SIZE,
+    HELD_AFTER,
+    OUT_LAYOUT,
+    OUT_SIZE,
+    STATE_SIZE,
+    is_rotation,
+    planner_tick,
+)
 
 __all__ = ["Planner", "PlannerOutput"]
 
@@ -131,19 +146,34 @@ class PlannerOutput:
             fields[name].setflags(write=False)
         return out
 
+    @classmethod
+    def _of_buffer(cls, buf: Vec, clamped: BoolVec, **scalars: Any) -> PlannerOutput:
+        """Built by `Planner.step` from planner_tick's packed output: the vector fields are
+        views of `buf` (OUT_LAYOUT), frozen once with it."""
+        buf.setflags(write=False)
+        clamped.setflags(write=False)
+        out = object.__new__(cls)
+        out.__dict__.update({name: buf[sl] for name, sl in OUT_LAYOUT.items()}, **scalars)
+        out.__dict__["clamped"] = clamped
+        return out
+
 
 class Planner:
     """Impedance + null-space reference planner (Fig. 4), one `step` per tick."""
 
     def __init__(self, model: ExoModel, params: PlannerParams, *, t_s: float,
                  restart_time: float = 0.0, soft_start_mass: float = 0.0,
-                 soft_start_time: float = 0.0):
+                 soft_start_time: float = 0.0, kernel: bool | None = None):
+        """kernel: each tick as one compiled call, `planner_kernel` (default: when numba
+        is installed); False: the numpy code with pinocchio kinematics, its reference."""
         if not isinstance(params, PlannerParams):
             raise ParameterError(f"expected PlannerParams, got {type(params).__name__}")
         if not (math.isfinite(t_s) and t_s > 0):
             raise ParameterError(f"t_s: expected a sampling time > 0 s, got {t_s}")
         params.validate_for(t_s)
         self.model = model
+        use_kernel = COMPILED if kernel is None else bool(kernel and COMPILED)
+        self._chain = SupportChain(model) if use_kernel else None
         self._t_s = float(t_s)
         self._q_min = np.array(model.q_min)
         self._q_max = np.array(model.q_max)
@@ -170,10 +200,18 @@ class Planner:
         self._b_xi = self._p[g["b_xi"]]
         self._i_cut = g["human_acc_cutoff"].start
         self._i_lam = g["jacobian_damping"].start
+        self._gidx = np.array([g[name].start for name in (
+            "m_vd", "b_vd", "k_vd", "k_hat_s_la", "k_f", "f_hd_ua", "m_xi", "b_xi",
+            "jacobian_damping")], dtype=np.int64)
         self._filter = HumanMotionFilter(params.human_acc_cutoff, t_s=self._t_s)
         self._zero3 = np.zeros(3)
-        self._q_r = model.mid_range()
-        self._dq_r = np.zeros(4)
+        self._zero9 = np.zeros(9)
+        # The kernel's packed state and constants (planner_kernel): q_r and dq_r are views.
+        self._state = np.zeros(STATE_SIZE)
+        self._q_r = self._state[0:4]
+        self._dq_r = self._state[4:8]
+        self._q_r[:] = model.mid_range()
+        self._const = np.zeros(CONST_SIZE)
         self._started = False                  # the first good tick resets from it
         self._needs_init = True
         self._last: PlannerOutput | None = None
@@ -187,6 +225,14 @@ class Planner:
                 raise ParameterError(f"{name}: expected a finite value >= 0, got {value}")
         self._soft_mass = float(soft_start_mass)
         self._soft_ticks = int(math.ceil(soft_start_time / self._t_s))
+        self._const[:13] = [*self._q_min, *self._q_max, *self._dq_max, self._t_s]
+        self._const[13] = self._restart_decay
+        self._const[14:] = self._filter.coefficients
+        self._unused_out = np.zeros(OUT_SIZE)
+        self._unused_clamped = np.zeros(4, dtype=np.bool_)
+        if self._chain is not None:                  # compile (or load) the kernel now
+            z4 = np.zeros(4)
+            self._check_compiled(z4, z4, self._zero3, self._zero3, self._zero9)
 
     # -- properties -------------------------------------------------------------------
     @property
@@ -269,7 +315,7 @@ class Planner:
         self._blend_k = 0
         if self._blend_ticks == 0:
             np.copyto(self._p, self._p_to)
-            self._filter.set_cutoff(float(self._p[self._i_cut]))
+            self._set_cutoff()
 
     def _advance_blend(self) -> None:
         self._blend_k += 1
@@ -279,7 +325,11 @@ class Planner:
         if alpha >= 1.0:
             np.copyto(self._p, self._p_to)
         if self._dp[self._i_cut] != 0.0:
-            self._filter.set_cutoff(float(self._p[self._i_cut]))
+            self._set_cutoff()
+
+    def _set_cutoff(self) -> None:
+        self._filter.set_cutoff(float(self._p[self._i_cut]))
+        self._const[14:] = self._filter.coefficients
 
     # -- the tick ---------------------------------------------------------------------
     def step(self, q: ArrayLike, dq: ArrayLike, f_e_ua: ArrayLike, f_e_la: ArrayLike, *,
@@ -299,18 +349,22 @@ class Planner:
         xe = self._zero3 if x_ext_la is None else _vector(x_ext_la, 3, "x_ext_la")
         dxe = self._zero3 if dx_ext_la is None else _vector(dx_ext_la, 3, "dx_ext_la")
         ddxe = self._zero3 if ddx_ext_la is None else _vector(ddx_ext_la, 3, "ddx_ext_la")
-        # Non-finite q or dq make the kinematics raise; v.v is finite exactly when every
-        # element of v is (and squares cannot produce inf - inf).
-        if not math.isfinite(float(fua @ fua) + float(fla @ fla) + float(xe @ xe)
-                             + float(dxe @ dxe) + float(ddxe @ ddxe)):
+        if self._chain is not None:
+            ext = self._zero9 if x_ext_la is None and dx_ext_la is None \
+                and ddx_ext_la is None else np.concatenate((xe, dxe, ddxe))
+            return self._step_compiled(qv, dqv, fua, fla, ext)
+        # v.v is finite exactly when every element of v is (squares cannot give inf - inf).
+        if not math.isfinite(float(qv @ qv) + float(dqv @ dqv) + float(fua @ fua)
+                             + float(fla @ fla) + float(xe @ xe) + float(dxe @ dxe)
+                             + float(ddxe @ ddxe)):
             return self._hold()
         try:
             kin = self.model.kinematics(qv, dqv)
         except Exo4Error:
             return self._hold()
-        R = kin.R_la
-        J = kin.J_v_la
-        if not _is_rotation(R):
+        x_la, R, J, dJdq_la, Je_v_ua = (kin.x_la, kin.R_la, kin.J_v_la, kin.dJdq_la,
+                                        kin.Je_v_ua)
+        if not is_rotation(R):
             return self._hold()
         if not self._started:
             # Never reset: start from this measured state rather than from mid-range.
@@ -320,7 +374,7 @@ class Planner:
 
         # Eq. (22) and the x_hat_h filter.
         f_h = R @ fla                                        # (3,) N in base
-        x_hat = human_position_estimate(kin.x_la, R, fla, self._k_hat)
+        x_hat = human_position_estimate(x_la, R, fla, self._k_hat)
         if not math.isfinite(float(x_hat @ x_hat)):
             return self._hold()
         dx_la = J @ dqv
@@ -331,18 +385,18 @@ class Planner:
 
         # Eqs. (21), (23), (24): impedance law in the linear task space.
         x_d = desired_position(xe, p)
-        e = x_d - kin.x_la
+        e = x_d - x_la
         de = dxe + v - dx_la
         xdd_r = reference_task_acceleration(ddxe + a, f_h, e, de, self._m_vd, self._b_vd,
                                             self._k_vd)
 
         # Eqs. (6), (8): upper-arm force control in the null space.
-        tau_xi = null_space_torque(kin.Je_v_ua, self._k_f, self._f_hd, fua)
+        tau_xi = null_space_torque(Je_v_ua, self._k_f, self._f_hd, fua)
         xi = null_space_acceleration(tau_xi, dqv, self._m_xi, self._b_xi)
 
         # Eq. (24): resolution with the exact projector (see nullspace.resolve).
         lam = float(self._p[self._i_lam])
-        ddq_task, ddq_null, sigma_min = resolve_acceleration(J, xdd_r - kin.dJdq_la, xi,
+        ddq_task, ddq_null, sigma_min = resolve_acceleration(J, xdd_r - dJdq_la, xi,
                                                              damping=lam)
         ddq_r = ddq_task + ddq_null
         if not math.isfinite(float(ddq_r @ ddq_r)):
@@ -380,11 +434,49 @@ class Planner:
 
         out = PlannerOutput._of_tick(
             q_r=q_new, dq_r=dq_new, ddq_r=ddq_r, ddq_task=ddq_task, ddq_null=ddq_null,
-            x_hat_h_la=x_hat, dx_hat_h_la=v, ddx_hat_h_la=a, x_la=kin.x_la, x_d_la=x_d, e_la=e,
+            x_hat_h_la=x_hat, dx_hat_h_la=v, ddx_hat_h_la=a, x_la=x_la, x_d_la=x_d, e_la=e,
             de_la=de, xdd_r_la=xdd_r, f_h_la=f_h, tau_xi=tau_xi, sigma_min=sigma_min,
             damped=bool(sigma_min < 2.0 * lam), clamped=clamped, valid=True)
         self._last = out
         return out
+
+    def _step_compiled(self, q: Vec, dq: Vec, f_ua: Vec, f_la: Vec, ext: Vec) -> PlannerOutput:
+        """`step` as one `planner_tick` (a check-only call first while resetting or
+        blending, which stay here, so that both happen only on a good tick)."""
+        ch = self._chain
+        assert ch is not None
+        if not self._started or self.blending:
+            if not self._check_compiled(q, dq, f_ua, f_la, ext):
+                return self._hold()
+            if not self._started:
+                self.reset(q, dq)
+            if self.blending:
+                self._advance_blend()
+        out = np.empty(OUT_SIZE)
+        clamped = np.empty(4, dtype=np.bool_)
+        code, sigma_min, acc_w = planner_tick(
+            q, dq, f_ua, f_la, ext, ch.const, ch.frame_joint, ch.work, self._p, self._gidx,
+            self._const, self._state, out, clamped, self._needs_init, self._acc_w, False)
+        if code:
+            if code == HELD_AFTER:
+                self._needs_init = False
+            return self._hold()
+        self._needs_init = False
+        self._acc_w = acc_w
+        result = PlannerOutput._of_buffer(
+            out, clamped, sigma_min=sigma_min,
+            damped=bool(sigma_min < 2.0 * self._p[self._i_lam]), valid=True)
+        self._last = result
+        return result
+
+    def _check_compiled(self, q: Vec, dq: Vec, f_ua: Vec, f_la: Vec, ext: Vec) -> bool:
+        """True when `planner_tick` would not hold before changing anything."""
+        ch = self._chain
+        assert ch is not None
+        code, _, _ = planner_tick(q, dq, f_ua, f_la, ext, ch.const, ch.frame_joint, ch.work,
+                                  self._p, self._gidx, self._const, self._state,
+                                  self._unused_out, self._unused_clamped, False, 1.0, True)
+        return code == 0
 
     def _hold(self) -> PlannerOutput:
         """The last good reference, at rest, flagged invalid."""
@@ -403,16 +495,6 @@ class Planner:
             de_la=z3.copy(), xdd_r_la=z3.copy(), f_h_la=z3.copy(), tau_xi=z4.copy(),
             sigma_min=sigma, damped=damped, clamped=np.zeros(4, dtype=bool), valid=False,
             **x3)
-
-
-def _is_rotation(R: NDArray[np.float64], tol: float = 1e-6) -> bool:
-    """True for a finite R with unit columns and det R = 1 (then it is orthonormal)."""
-    a, b, c, d, e, f, g, h, i = R.ravel().tolist()
-    if not math.isfinite(a + b + c + d + e + f + g + h + i):
-        return False
-    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-    return (abs(det - 1.0) < tol and abs(a * a + d * d + g * g - 1.0) < tol
-            and abs(b * b + e * e + h * h - 1.0) < tol and abs(c * c + f * f + i * i - 1.0) < tol)
 
 
 def _vector(value: ArrayLike, n: int, name: str) -> Vec:
