@@ -84,7 +84,8 @@ class Harness:
         (self.ua if which == "ua" else self.la).publish(m)
 
     def wait_refs(self, n: int, what: str) -> None:
-        self.ros.wait_for(lambda: len(self.ref) >= n and len(self.est) >= n, 10.0, what)
+        # Only ends a hung test: lockstep answers come in order, however slow the machine.
+        self.ros.wait_for(lambda: len(self.ref) >= n and len(self.est) >= n, 60.0, what)
 
     def quiet(self) -> None:
         before = len(self.ref)
