@@ -31,5 +31,9 @@ setup(
             'exo4-bringup = exo4_sim.bringup:main',
             'exo4-analyze = exo4_sim.analysis:main',
         ],
+        # python-can opens `interface: exo4_udp` (canopen.yaml) through this group.
+        'can.interface': [
+            'exo4_udp = exo4_sim.can_rig.udp_bus:UdpBus',
+        ],
     },
 )

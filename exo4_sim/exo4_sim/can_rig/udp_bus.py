@@ -1,0 +1,141 @@
+"""A python-can bus between two processes on this host: CAN frames as UDP datagrams on 127/8.
+
+A simulation transport only (the simulated rig in its own process, drive_io in another):
+python-can's `virtual` bus works inside one process.  Channel "127.0.0.1:<local>:<peer>":
+the bus binds the local port and sends each frame to the peer port on the same address;
+the other end opens the mirrored channel (`peer_channel`).  One datagram a frame, `FRAME`:
+arbitration id (u32), flags (extended, remote, error), dlc, 8 data bytes.  Registered as
+python-can's interface `exo4_udp` (exo4_sim's `can.interface` entry point), so drive_io's
+canopen.yaml names it like any other interface.
+
+Loopback only: an address outside 127.0.0.0/8 is refused.  Datagrams from any other
+sender, or not one frame long, are dropped.  Like a CAN bus with no other node awake, a
+frame sent while the peer is not listening is lost without an error.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import select
+import socket
+import struct
+import time
+from typing import Any
+
+import can
+
+__all__ = ["INTERFACE", "FRAME", "UdpBus", "parse_channel", "peer_channel"]
+
+INTERFACE = "exo4_udp"            # the name in exo4_sim's can.interface entry point
+FRAME = struct.Struct("<IBB8s")   # arbitration id, flags, dlc, data (zero-padded)
+_EXTENDED, _REMOTE, _ERROR = 0x01, 0x02, 0x04
+_LOOPBACK = ipaddress.ip_network("127.0.0.0/8")
+
+
+def parse_channel(channel: Any) -> tuple[str, int, int]:
+    """"127.0.0.1:<local port>:<peer port>" -> (address, local, peer); CanInitializationError
+    naming what is wrong otherwise."""
+    expected = "expected '127.x.y.z:<local port>:<peer port>'"
+    parts = str(channel).split(":")
+    if len(parts) != 3:
+        raise can.CanInitializationError(f"{INTERFACE}: channel {channel!r}: {expected}")
+    host = parts[0]
+    try:
+        addr = ipaddress.ip_address(host)
+        local, peer = int(parts[1]), int(parts[2])
+    except ValueError:
+        raise can.CanInitializationError(f"{INTERFACE}: channel {channel!r}: {expected}"
+                                         ) from None
+    if addr.version != 4 or addr not in _LOOPBACK:
+        raise can.CanInitializationError(f"{INTERFACE}: channel {channel!r}: the address "
+                                         f"must be in 127.0.0.0/8 (this host only)")
+    if not (1 <= local <= 65535 and 1 <= peer <= 65535) or local == peer:
+        raise can.CanInitializationError(f"{INTERFACE}: channel {channel!r}: ports must be "
+                                         f"two different numbers in 1..65535")
+    return host, local, peer
+
+
+def peer_channel(channel: str) -> str:
+    """The channel the other end of `channel` opens (local and peer ports swapped)."""
+    host, local, peer = parse_channel(channel)
+    return f"{host}:{peer}:{local}"
+
+
+def pack(msg: can.Message) -> bytes:
+    """One frame as its datagram; CanOperationError for what a classic CAN frame cannot be."""
+    limit = 0x1FFFFFFF if msg.is_extended_id else 0x7FF
+    if msg.is_fd or msg.dlc > 8 or len(msg.data) > 8 or not 0 <= msg.arbitration_id <= limit:
+        raise can.CanOperationError(f"{INTERFACE}: not a classic CAN frame: {msg}")
+    flags = ((_EXTENDED if msg.is_extended_id else 0) | (_REMOTE if msg.is_remote_frame else 0)
+             | (_ERROR if msg.is_error_frame else 0))
+    return FRAME.pack(msg.arbitration_id, flags, msg.dlc, bytes(msg.data))
+
+
+def unpack(data: bytes, *, channel: str) -> can.Message | None:
+    """The frame in a datagram, or None if it is not one."""
+    if len(data) != FRAME.size:
+        return None
+    can_id, flags, dlc, payload = FRAME.unpack(data)
+    if dlc > 8 or flags & ~(_EXTENDED | _REMOTE | _ERROR):
+        return None
+    remote = bool(flags & _REMOTE)
+    return can.Message(timestamp=time.time(), arbitration_id=can_id,
+                       is_extended_id=bool(flags & _EXTENDED), is_remote_frame=remote,
+                       is_error_frame=bool(flags & _ERROR), dlc=dlc,
+                       data=b"" if remote else payload[:dlc], channel=channel)
+
+
+class UdpBus(can.BusABC):
+    """One end of a two-process CAN bus over UDP on 127/8 (module docstring)."""
+
+    def __init__(self, channel: str, can_filters: Any = None, **kwargs: Any) -> None:
+        host, local, peer = parse_channel(channel)
+        self.channel_info = f"{INTERFACE} {channel}"
+        self._channel = str(channel)
+        self._peer = (host, peer)
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._sock.bind((host, local))
+        except OSError as exc:
+            self._sock.close()
+            raise can.CanInitializationError(f"{INTERFACE}: channel {channel!r}: cannot "
+                                             f"bind {host}:{local}: {exc}") from None
+        self.dropped = 0      # datagrams that were not a frame from the peer
+        super().__init__(channel=channel, can_filters=can_filters, **kwargs)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        data = pack(msg)
+        try:
+            self._sock.sendto(data, self._peer)
+        except ConnectionRefusedError:
+            pass               # nobody listening: the frame is lost (module docstring)
+        except OSError as exc:
+            raise can.CanOperationError(f"{INTERFACE} {self._channel}: send failed: {exc}"
+                                        ) from None
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        try:
+            ready, _, _ = select.select([self._sock], [], [], timeout)
+            if not ready:
+                return None, False
+            data, sender = self._sock.recvfrom(64)
+        except ConnectionRefusedError:
+            return None, False     # an ICMP error of an earlier send: not a frame
+        except (OSError, ValueError) as exc:     # ValueError: select on a closed socket
+            raise can.CanOperationError(f"{INTERFACE} {self._channel}: receive failed: "
+                                        f"{exc}") from None
+        msg = unpack(data, channel=self._channel) if sender == self._peer else None
+        if msg is None:
+            self.dropped += 1
+        return msg, False
+
+    def fileno(self) -> int:
+        return self._sock.fileno()
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        self._sock.close()
+
+    @staticmethod
+    def _detect_available_configs() -> list[Any]:
+        return []              # the ports are chosen by whoever starts the two ends
