@@ -27,6 +27,7 @@ setup(
         'console_scripts': [
             'plant = exo4_sim.plant_node:main',
             'can_rig = exo4_sim.can_rig.runner:main',
+            'can_devices = exo4_sim.can_rig.devices_process:main',
             'exo4-experiment = exo4_sim.experiments.cli:main',
             'exo4-bringup = exo4_sim.bringup:main',
             'exo4-analyze = exo4_sim.analysis:main',

@@ -238,7 +238,8 @@ def test_host_stops_sync_drive_disables_itself(h: Harness) -> None:
         assert k <= 10, [d.state for d in h.sim.drives]
         h.sim.idle(RIG.t_s)
     assert k == 5
-    assert all(d.reactions == ["RPDO deadline 0.005 s"] for d in h.sim.drives)
+    assert all([r.why for r in d.reactions] == ["RPDO deadline 0.005 s"]
+               for d in h.sim.drives)
 
 
 def test_bus_cannot_be_opened() -> None:

@@ -2,7 +2,8 @@
 
 This is where exo4_drivers' configuration meets exo4_sim's devices (the devices
 themselves take plain specs): the same canopen.yaml, the same EDS files, its buses moved
-to python-can's in-process `virtual` interface.
+to python-can's in-process `virtual` interface, or on exo4_udp (udp_bus) when the devices
+run in a process of their own (devices_process).
 """
 
 from __future__ import annotations
@@ -14,8 +15,11 @@ from dataclasses import replace
 
 from exo4_drivers.canopen.config import CanopenConfig
 
+from ..errors import SimError
 from ..plant import Plant
 from .devices import AnalogSpec, DriveSpec, SimRig
+from .udp_bus import INTERFACE as UDP_INTERFACE
+from .udp_bus import peer_channel
 
 __all__ = ["virtual_config", "sim_rig_for"]
 
@@ -40,13 +44,25 @@ def virtual_config(cfg: CanopenConfig, *, tag: str | None = None,
 
 def sim_rig_for(cfg: CanopenConfig, plant: Plant, *, never_boot: Sequence[int] = (),
                 fault_at_start: Sequence[int] = ()) -> SimRig:
-    """The simulated devices of `cfg` (its buses must be virtual) around `plant`."""
+    """The simulated devices of the master's configuration `cfg` around `plant`.
+
+    Its buses are all `virtual` (shared channels, one process) or all exo4_udp (the
+    devices open the peer end of each channel); SimError otherwise.
+    """
     o = cfg.drive_objects["torque_sensor"]
     drives = [DriveSpec(d.node_id, d.bus, cfg.drive_eds, i, d.target_torque_per_volt,
                         d.sensor_volts_per_count, (o.index, o.subindex))
               for i, d in enumerate(cfg.drives)]
     a = cfg.analog
-    return SimRig(plant, buses={b.name: b.channel for b in cfg.buses}, drives=drives,
+    kinds = {b.interface for b in cfg.buses}
+    if kinds == {"virtual"}:
+        buses = {b.name: b.channel for b in cfg.buses}
+    elif kinds == {UDP_INTERFACE}:
+        buses = {b.name: peer_channel(b.channel) for b in cfg.buses}
+    else:
+        raise SimError(f"{cfg.path}: the simulated devices need every bus on interface "
+                       f"virtual or every bus on {UDP_INTERFACE}, got {sorted(kinds)}")
+    return SimRig(plant, buses=buses, interface=kinds.pop(), drives=drives,
                   analog=AnalogSpec(a.node_id, a.bus, a.eds, a.inputs, a.volts_per_count),
                   master_node_id=cfg.master_node_id, t_s=plant.t_s, never_boot=never_boot,
                   fault_at_start=fault_at_start)

@@ -1,4 +1,4 @@
-"""Simulated CiA 402 drives and a CiA 401 analog module on python-can `virtual` buses.
+"""Simulated CiA 402 drives and a CiA 401 analog module on python-can buses.
 
 Each device is a python-canopen `LocalNode` built from the same EDS file the master uses
 (its SDO server, NMT state and EMCY producer); its PDOs are packed from the mapping the
@@ -6,9 +6,11 @@ master wrote into its object dictionary.  The physics is exo4_sim's `Plant`: on 
 SYNC (once it has come on every bus) the rig applies the RPDOs received before it
 (synchronous RPDOs act on the next SYNC), steps the plant one t_s, and sends the TPDOs of
 the new sample.  Everything runs on one worker thread fed by the buses in arrival order,
-so a run is deterministic.  The devices' time is the SYNC count times t_s plus `idle()`:
-heartbeats and the drives' own timeouts (RPDO deadline 0x1400:05, consumer heartbeat
-0x1016, reaction 0x6007) count in it, never in wall time.
+so a run is deterministic.  The devices' time is the SYNC count times t_s plus what
+`idle()` / `advance()` add (the host stopped): heartbeats and the drives' own timeouts
+(RPDO deadline 0x1400:05, consumer heartbeat 0x1016, reaction 0x6007) count in it, never
+in wall time.  The buses are python-can's `virtual` ones (one process) or any interface
+python-can opens by name, e.g. exo4_udp (udp_bus, the devices in their own process).
 
 Fault injection (tests): `SimDrive.fault_at_start`, `SimRig.never_boot`, `emcy()`,
 `silence_heartbeat`, `drop_tpdo`, `late_tpdo`, `short_tpdo`, `wrong_mapping_readback`,
@@ -20,22 +22,23 @@ from __future__ import annotations
 import queue
 import struct
 import threading
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import can
 import canopen
 import numpy as np
-from can.interfaces.virtual import VirtualBus
 from exo4_drivers.canopen.boot import struct_code
 from numpy.typing import NDArray
 
 from ..plant import Plant, RawSensors
 
-__all__ = ["DriveSpec", "AnalogSpec", "SimDrive", "SimAnalog", "SimRig", "STATUS"]
+__all__ = ["DriveSpec", "AnalogSpec", "Reaction", "SimDrive", "SimAnalog", "SimRig",
+           "STATUS", "EMCY_RPDO_TIMEOUT", "EMCY_HEARTBEAT"]
 
 Vec = NDArray[np.float64]
 
@@ -44,6 +47,19 @@ STATUS = {"SWITCH ON DISABLED": 0x0040, "READY TO SWITCH ON": 0x0021,
           "SWITCHED ON": 0x0023, "OPERATION ENABLED": 0x0027, "FAULT": 0x0008}
 EMCY_RPDO_TIMEOUT = 0x8250       # CiA 301: RPDO timeout
 EMCY_HEARTBEAT = 0x8130          # CiA 301: life guard / heartbeat error
+
+
+class Reaction(NamedTuple):
+    """A drive stopping on its own: why, its EMCY code, the states it went from and to,
+    and when in device time (s)."""
+
+    why: str
+    emcy: int
+    was: str
+    state: str
+    t: float
+    last_rpdo_t: float        # the newest RPDO before it
+    last_sync_t: float        # the newest SYNC before it
 
 
 @dataclass(frozen=True)
@@ -186,7 +202,7 @@ class SimDrive(_Device):
         self.last_rpdo_t = 0.0
         self.last_master_hb_t = 0.0
         self.timeouts_armed = False
-        self.reactions: list[str] = []   # why the drive stopped on its own
+        self.reactions: list[Reaction] = []   # the drive stopped on its own
         self._rpdo: tuple[int, str, tuple[tuple[int, int], ...]] | None = None
         self._set_status()
 
@@ -240,12 +256,14 @@ class SimDrive(_Device):
         if why is None:
             return
         option = self._param(0x6007)
-        self.reactions.append(why)
+        was = self.state
         if option in (2, 3):           # disable voltage (3 = quick stop, ends disabled here)
             self.state = "SWITCH ON DISABLED"
         elif option == 1:
             self.state = "FAULT"
         self._set_status()
+        self.reactions.append(Reaction(why, code, was, self.state, t, self.last_rpdo_t,
+                                       self.rig.sync_t))
         self.emcy(code)
 
     def apply_sync(self) -> None:
@@ -310,16 +328,19 @@ class SimAnalog(_Device):
 class SimRig:
     """The simulated CAN rig: devices on virtual buses around one `Plant` (module doc).
 
-    buses: bus name -> python-can virtual channel.  t_s: the control period (s).
+    buses: bus name -> python-can channel of `interface`.  t_s: the control period (s).
     """
 
     def __init__(self, plant: Plant, *, buses: dict[str, str], drives: Sequence[DriveSpec],
                  analog: AnalogSpec, master_node_id: int, t_s: float,
-                 never_boot: Sequence[int] = (), fault_at_start: Sequence[int] = ()) -> None:
+                 interface: str = "virtual", never_boot: Sequence[int] = (),
+                 fault_at_start: Sequence[int] = ()) -> None:
         self.plant = plant
         self.t_s = t_s
         self.master_node_id = master_node_id
         self.t = 0.0
+        self.sync_t = 0.0             # device time of the newest SYNC
+        self.sync_wall = 0.0          # time.monotonic() when it was handled
         self.syncs = 0                # SYNCs seen (on every bus)
         self.handled = 0              # SYNCs whose frames have all been sent
         self.off_at = -1              # SYNC index at which the outputs last all went off
@@ -336,7 +357,7 @@ class SimRig:
         self._send_lock = threading.Lock()
         self._count_lock = threading.Lock()
         for name, channel in buses.items():
-            bus = _CountingBus(self, channel=channel, receive_own_messages=False)
+            bus = _CountingBus(self, interface, channel)
             net = canopen.Network(bus)
             self._buses[name] = bus
             self._nets[name] = net
@@ -389,6 +410,8 @@ class SimRig:
         self.syncs = n
         if n > 1:          # SYNC 0 samples the start state; each later one steps
             self.t += self.t_s
+        self.sync_t = self.t
+        self.sync_wall = time.monotonic()
         for d in self.drives:
             d.apply_sync()
         for d in self.drives:
@@ -419,16 +442,14 @@ class SimRig:
     def idle(self, seconds: float) -> None:
         """Device time passes without a SYNC (the host stopped): the drives' own checks
         run on the worker thread; returns once they have."""
-        done = threading.Event()
+        self.call(lambda: self.advance(seconds))
 
-        def run() -> None:
-            self.t += seconds
-            for d in self.drives:
-                d.check_timeouts(self.t)
-            self.plant.drive_enabled = all(d.enabled for d in self.drives)
-            done.set()
-        self._q.put(("__call__", _Call(run)))
-        done.wait(10.0)
+    def advance(self, seconds: float) -> None:
+        """Device time passes without a SYNC; on the worker thread only (`call`)."""
+        self.t += seconds
+        for d in self.drives:
+            d.check_timeouts(self.t)
+        self.plant.drive_enabled = all(d.enabled for d in self.drives)
 
     def call(self, fn: Any) -> None:
         """Run fn() on the worker thread, after every frame received so far."""
@@ -449,18 +470,27 @@ class SimRig:
             bus.shutdown()
 
 
-class _CountingBus(VirtualBus):
-    """python-can's virtual bus; every frame the devices send (SDO answers included)
-    counts in the rig's `sent`."""
+class _CountingBus(can.BusABC):
+    """A python-can bus of `interface`; every frame the devices send (SDO answers
+    included) counts in the rig's `sent`."""
 
-    def __init__(self, rig: Any, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
+    def __init__(self, rig: Any, interface: str, channel: str) -> None:
+        self._inner = can.Bus(interface=interface, channel=channel,
+                              receive_own_messages=False)
         self._rig = rig
+        super().__init__(channel=channel)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        return self._inner.recv(timeout), True
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         with self._rig._count_lock:          # the worker and a test's thread both send
-            super().send(msg, timeout)
+            self._inner.send(msg, timeout)
             self._rig.sent += 1
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        self._inner.shutdown()
 
 
 class _Call(can.Message):
