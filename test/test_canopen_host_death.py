@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import re
 import signal
-import socket
 from pathlib import Path
 
 import pytest
@@ -37,7 +36,7 @@ from exo4_description.ros.testing import InProcessRos, MessageLog, NodeProcess, 
 from exo4_drivers.canopen.config import default_config_path
 from exo4_drivers.trips import ENCODER_INVALID, SENSOR_OUT_OF_RANGE
 from exo4_sim.can_rig.devices import EMCY_RPDO_TIMEOUT
-from exo4_sim.can_rig.udp_bus import INTERFACE
+from exo4_sim.can_rig.udp_bus import INTERFACE, free_ports
 from sensor_msgs.msg import JointState
 from test_drivers_topics import call, readers_matched
 
@@ -55,17 +54,6 @@ REACTION = re.compile(r"can_devices: drive (\d+): (.+?): (.+?) -> (.+?), EMCY 0x
                       r"off (\d+) periods after its last RPDO, (\d+) after the last SYNC")
 CHECKS = (SENSOR_OUT_OF_RANGE, ENCODER_INVALID)   # drive_io's (module docstring)
 ENABLED = "every drive OPERATION ENABLED with a target torque"
-
-
-def free_ports(n: int) -> list[int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
 
 
 def udp_config(tmp: Path) -> Path:

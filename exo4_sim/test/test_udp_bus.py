@@ -9,20 +9,16 @@ from collections.abc import Iterator
 
 import can
 import pytest
-from exo4_sim.can_rig.udp_bus import FRAME, INTERFACE, UdpBus, parse_channel, peer_channel
+from exo4_sim.can_rig.udp_bus import (
+    FRAME,
+    INTERFACE,
+    UdpBus,
+    free_ports,
+    parse_channel,
+    peer_channel,
+)
 
 WAIT = 10.0      # s, only ends a hung test
-
-
-def free_ports(n: int) -> list[int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
 
 
 @pytest.fixture

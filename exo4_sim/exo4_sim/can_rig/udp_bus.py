@@ -24,7 +24,7 @@ from typing import Any
 
 import can
 
-__all__ = ["INTERFACE", "FRAME", "UdpBus", "parse_channel", "peer_channel"]
+__all__ = ["INTERFACE", "FRAME", "UdpBus", "parse_channel", "peer_channel", "free_ports"]
 
 INTERFACE = "exo4_udp"            # the name in exo4_sim's can.interface entry point
 FRAME = struct.Struct("<IBB8s")   # arbitration id, flags, dlc, data (zero-padded)
@@ -59,6 +59,19 @@ def peer_channel(channel: str) -> str:
     """The channel the other end of `channel` opens (local and peer ports swapped)."""
     host, local, peer = parse_channel(channel)
     return f"{host}:{peer}:{local}"
+
+
+def free_ports(n: int, host: str = "127.0.0.1") -> list[int]:
+    """n UDP ports on `host` that are free now, for the channels of a test or a launch
+    (another process may still take one before the bus binds it: the bus then refuses)."""
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind((parse_channel(f"{host}:1:2")[0], 0))   # refuses a host off 127/8
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
 
 
 def pack(msg: can.Message) -> bytes:
