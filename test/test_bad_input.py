@@ -13,6 +13,7 @@ import pytest
 pytestmark = [pytest.mark.slow]
 
 BIN = Path(sys.executable).parent
+CANOPEN_YAML = Path(__file__).resolve().parents[1] / "exo4_drivers" / "config" / "canopen.yaml"
 
 
 def _cases(tmp: Path) -> list[tuple[list[str], str]]:
@@ -47,6 +48,13 @@ def _cases(tmp: Path) -> list[tuple[list[str], str]]:
         (["planner", "--ros-args", "-p", "m_vd:=heavy"], "double_array"),
         (["current_loop", "--ros-args", "-p", "mode:=bogus"], "expected one of"),
         (["plant", "--ros-args", "-p", "trial:=nosuch"], "expected one of"),
+        (["can_devices", "--canopen-config", missing + ".yaml"], "does not exist"),
+        (["can_devices", "--canopen-config", str(CANOPEN_YAML)],
+         "every bus must be on interface exo4_udp"),
+        (["can_devices", "--canopen-config", str(CANOPEN_YAML), "--t-s", "abc"],
+         "invalid float value"),
+        (["can_devices", "--canopen-config", str(CANOPEN_YAML), "--t-s", "0.0105"],
+         "expected a multiple of rig.yaml control.t_s"),
     ]
 
 
