@@ -1,5 +1,5 @@
-"""Layer 3: drive_io dies (SIGKILL) or stops (SIGSTOP); each simulated drive switches itself
-off by its own RPDO deadline.
+"""Layer 3: drive_io dies (SIGKILL), stops (SIGSTOP) or its loop hangs; each simulated drive
+switches itself off by its own RPDO deadline.
 
 Three processes on a private, localhost-only ROS domain: `can_devices` (the simulated
 CiA 402 drives and CiA 401 module, exo4_sim.can_rig.devices_process), the real `drive_io`
@@ -8,13 +8,17 @@ joint_states with a small current_command.  The two buses are exo4_udp (UDP unic
 127.0.0.1).  drive_io configures the drives over SDO at boot (RPDO deadline 0x1400:05,
 consumer heartbeat 0x1016, 0x6007 = disable voltage); once every drive is OPERATION
 ENABLED with the probe's torque, drive_io gets the signal and sends nothing more, not
-even a disable.  The devices' time is the SYNC count; with no SYNC it follows the wall
-clock one period at a time, so the bounds below are in device periods.
+even a disable; or only its loop thread hangs (SIGUSR1 and a test hook: the main thread,
+which spins drive_io's executor, blocks for ever), and the backend's cycle thread goes on
+sending SYNC and the master's heartbeat, but no RPDO.  The devices' time is the SYNC
+count; with no SYNC it follows the wall clock one period at a time, so the bounds below
+are in device periods.
 
 Caveat, said plainly: t_s is 10 ms and the RPDO deadline 50 periods (0.5 s), not the rig's
 1 ms and 5 periods.  Three Python processes on this 2-core machine miss most 1 kHz TPDO
-windows (drive_io's sensor_stale trips before the drives are enabled).  The test proves
-the mechanism and that the host configures it, not the rig's 1 ms timing.  The consumer
+windows (an earlier measurement: sensor_stale trips before the drives are enabled).  The
+test proves the mechanism and that the host configures it, not the rig's 1 ms timing.
+The consumer
 heartbeat is set longer than the deadline here (1 s), so the RPDO deadline is the one
 that acts.  Even at 10 ms a TPDO window is missed now and then on this shared machine,
 and with 0.05 V the arm sags onto its stops, so drive_io's sensor_stale, sensor_frozen
@@ -24,8 +28,10 @@ and motion checks are off, its watchdog is 30 periods and the devices' heartbeat
 
 from __future__ import annotations
 
+import os
 import re
 import signal
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -49,10 +55,23 @@ DEADLINE_PERIODS = 50       # the drives' RPDO deadline, 0x1400:05 = 500 ms
 UP = 90.0                   # s, only ends a hung start-up (imports on a loaded machine)
 WAIT = 60.0                 # s, only ends a hung test
 ENABLE_TRIES = 10
+HUNG_SYNC_GAP = 5           # periods: a SYNC late on a loaded machine, far below the deadline
 I_R = 0.05                  # V, the probe's current command (12 per mille of rated torque)
 REACTION = re.compile(r"can_devices: drive (\d+): (.+?): (.+?) -> (.+?), EMCY 0x([0-9A-F]{4}); "
                       r"off (\d+) periods after its last RPDO, (\d+) after the last SYNC")
 CHECKS = (SENSOR_OUT_OF_RANGE, ENCODER_INVALID)   # drive_io's (module docstring)
+# Loaded into drive_io by PYTHONPATH for the hung_loop case: SIGUSR1's handler runs in the
+# main thread, the one that spins the executor, and never returns.
+HANG_HOOK = textwrap.dedent("""
+    import signal
+    import threading
+
+    def _hang(signum, frame):
+        threading.Event().wait()
+
+    signal.signal(signal.SIGUSR1, _hang)
+""")
+CASES = {"SIGKILL": signal.SIGKILL, "SIGSTOP": signal.SIGSTOP, "hung_loop": signal.SIGUSR1}
 ENABLED = "every drive OPERATION ENABLED with a target torque"
 
 
@@ -75,14 +94,20 @@ def udp_config(tmp: Path) -> Path:
     return path
 
 
-@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGSTOP], ids=["SIGKILL", "SIGSTOP"])
-def test_host_death_each_drive_switches_itself_off(how: signal.Signals,
-                                                   tmp_path: Path) -> None:
-    """After the signal no SYNC or RPDO comes: every drive goes from OPERATION ENABLED to
-    SWITCH ON DISABLED by its RPDO deadline alone (EMCY 0x8250, no other reaction),
-    exactly DEADLINE_PERIODS + 1 device periods after its last RPDO (the first whole
-    period past the deadline) and DEADLINE_PERIODS - 1 .. + 1 after the last SYNC."""
+@pytest.mark.parametrize("case", list(CASES))
+def test_host_death_each_drive_switches_itself_off(case: str, tmp_path: Path) -> None:
+    """After the signal no RPDO comes: every drive goes from OPERATION ENABLED to SWITCH ON
+    DISABLED by its RPDO deadline alone (EMCY 0x8250, no other reaction), exactly
+    DEADLINE_PERIODS + 1 device periods after its last RPDO (the first whole period past
+    the deadline).  Killed or stopped: no SYNC either, DEADLINE_PERIODS - 1 .. + 1 periods
+    after the last one; hung loop: the SYNC went on (at most a few periods before)."""
+    how = CASES[case]
     cfg = udp_config(tmp_path)
+    hook = tmp_path / "hang_hook"
+    hook.mkdir()
+    (hook / "sitecustomize.py").write_text(HANG_HOOK)
+    env = {"PYTHONPATH": os.pathsep.join(p for p in (str(hook), os.environ.get("PYTHONPATH"))
+                                         if p)} if case == "hung_loop" else None
     with ros_domain() as domain, InProcessRos(domain_id=domain) as ros, \
             NodeProcess("can_devices", ros=False, domain_id=domain, log_dir=tmp_path,
                         args=["--canopen-config", str(cfg), "--t-s", str(T_S)]) as dev:
@@ -102,7 +127,7 @@ def test_host_death_each_drive_switches_itself_off(how: signal.Signals,
                 "backend": "canopen", "canopen_config": str(cfg), "t_s": T_S,
                 "auto_enable": False, "diagnostics_period": 0.1, "watchdog_periods": 30,
                 "command_timeout": 1.0,
-                "checks": list(CHECKS)}) as drive:
+                "checks": list(CHECKS)}, env=env) as drive:
             try:
                 ros.wait_for(lambda: not drive.running or (
                     cmd.get_subscription_count() > 0 and joint_states.get_publisher_count() > 0
@@ -132,14 +157,14 @@ def test_host_death_each_drive_switches_itself_off(how: signal.Signals,
                 ros.wait_for(lambda: len(REACTION.findall(dev.output())) >= 4, WAIT,
                              "every simulated drive to switch itself off")
             finally:
-                if how == signal.SIGSTOP:
-                    assert drive.running, "SIGSTOP ended drive_io"
+                if how != signal.SIGKILL:
+                    assert drive.running, f"{case} ended drive_io\n{drive.output()}"
                     drive.send_signal(signal.SIGKILL)
                 assert drive.wait(10.0) is not None, "drive_io survived SIGKILL"
         out = dev.output()
     assert not REACTION.search(out[:killed_at]), f"a drive stopped before the signal\n{out}"
     reactions = REACTION.findall(out)
-    print(f"{how.name}: " + "; ".join(f"drive {r[0]} off {r[5]} periods after its last "
+    print(f"{case}: " + "; ".join(f"drive {r[0]} off {r[5]} periods after its last "
                                       f"RPDO, {r[6]} after the last SYNC" for r in reactions))
     assert sorted(int(r[0]) for r in reactions) == [1, 2, 3, 4], out
     for _, why, was, state, emcy, after_rpdo, after_sync in reactions:
@@ -147,4 +172,7 @@ def test_host_death_each_drive_switches_itself_off(how: signal.Signals,
         assert (was, state) == ("OPERATION ENABLED", "SWITCH ON DISABLED"), out
         assert int(emcy, 16) == EMCY_RPDO_TIMEOUT, out
         assert int(after_rpdo) == DEADLINE_PERIODS + 1, out
-        assert DEADLINE_PERIODS - 1 <= int(after_sync) <= DEADLINE_PERIODS + 1, out
+        if case == "hung_loop":
+            assert int(after_sync) <= HUNG_SYNC_GAP, out
+        else:
+            assert DEADLINE_PERIODS - 1 <= int(after_sync) <= DEADLINE_PERIODS + 1, out
