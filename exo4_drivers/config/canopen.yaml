@@ -29,8 +29,10 @@ timing:
   device_heartbeat_timeout: 0.25 # s, the master trips heartbeat_lost after this silence
   drive_heartbeat_timeout: 0.12  # s, the drives' consumer time for the master's heartbeat
                                  # (0x1016); > 2 master heartbeat periods.  The RPDO deadline
-                                 # below is the fast host-death detection; this one also
-                                 # covers a host that sends RPDOs but whose loop is stuck
+                                 # below is the fast host-death detection, and the one for a
+                                 # hung loop thread (the backend's cycle thread still sends
+                                 # SYNC and this heartbeat); this one is the second line
+                                 # (docs/safety.md, "The loop in one thread")
   rpdo_timeout: 0.005        # s, the drives' RPDO deadline (0x1400:05 event timer), 5 periods
   tpdo_timeout: 0.5          # s, lockstep only: a cycle whose TPDOs are not all in after this
                              # wall time is closed as missing (free-running closes it at the
