@@ -27,9 +27,14 @@ setup(
         'console_scripts': [
             'plant = exo4_sim.plant_node:main',
             'can_rig = exo4_sim.can_rig.runner:main',
+            'can_devices = exo4_sim.can_rig.devices_process:main',
             'exo4-experiment = exo4_sim.experiments.cli:main',
             'exo4-bringup = exo4_sim.bringup:main',
             'exo4-analyze = exo4_sim.analysis:main',
+        ],
+        # python-can opens `interface: exo4_udp` (canopen.yaml) through this group.
+        'can.interface': [
+            'exo4_udp = exo4_sim.can_rig.udp_bus:UdpBus',
         ],
     },
 )
