@@ -26,9 +26,16 @@ import pytest
 from exo4_description.model import ExoModel
 from exo4_sim.experiments.driver_chain import DriverChain
 from exo4_sim.plant_node import make_trial
+from exo4_sim.supports import SupportSpring
 from numpy.typing import NDArray
 
-from exo4_control import CurrentLoop, CurrentLoopParams, Planner, PlannerParams
+from exo4_control import (
+    CurrentLoop,
+    CurrentLoopParams,
+    Planner,
+    PlannerParams,
+    support_deflection,
+)
 from exo4_description.config import load_rig
 from exo4_sim import Plant, PlantPerturbation
 
@@ -169,3 +176,26 @@ def test_non_finite_inputs_never_give_non_finite_outputs() -> None:
             assert np.all(np.isfinite(getattr(out, name))), (k, name)
         invalid += not out.valid
     assert invalid > 0
+
+
+def test_the_planner_inverts_the_plants_support_springs() -> None:
+    """The planner's eq. (22) with rig.yaml's stop inverts the plant's lower-arm support
+    (exo4_sim SupportSpring, the force sensor in series with the stop): x_hat_h_la is
+    the contact to 1e-9 m for deflections inside the travel and up to 5 mm into the stop."""
+    spring = SupportSpring.from_params(RIG.lower_arm)
+    params = PlannerParams.from_rig(RIG)
+    model = ExoModel(RIG)
+    rng = np.random.default_rng(16)
+    for delta in rng.uniform(-1.5 * RIG.lower_arm.travel, 1.5 * RIG.lower_arm.travel,
+                             (200, 3)):
+        f = spring.force(delta)
+        got = support_deflection(f, params.k_hat_s_la, travel=params.travel_la,
+                                 k_stop=params.k_stop_la)
+        np.testing.assert_allclose(got, delta, rtol=0, atol=1e-9)
+    q = model.mid_range()
+    kin = model.kinematics(q)
+    delta = np.array([0.013, -0.002, -0.011])
+    planner = Planner(model, params, t_s=RIG.t_s)
+    planner.reset(q, np.zeros(4))
+    out = planner.step(q, np.zeros(4), np.zeros(3), spring.force(delta))
+    np.testing.assert_allclose(out.x_hat_h_la, kin.x_la - kin.R_la @ delta, atol=1e-9)

@@ -15,7 +15,7 @@ from .dob import DisturbanceObserver, q_o
 from .drive_model import DriveModel
 from .errors import ControlError, ControlInputError, ParameterError
 from .filterbank import FilterBank
-from .human_estimate import HumanMotionFilter, human_position_estimate
+from .human_estimate import HumanMotionFilter, human_position_estimate, support_deflection
 from .impedance import desired_position, min_joint_bandwidth, reference_task_acceleration
 from .nullspace import (
     TaskResolution,
@@ -34,7 +34,8 @@ __all__ = [
     "CurrentLoop", "CurrentLoopParams", "MODES", "Planner", "PlannerOutput", "PlannerParams",
     "blend", "DriveModel", "FilterBank", "TransferFunction", "DynamicLoadTorqueCompensator",
     "n_dc_f", "q_dc", "DisturbanceObserver", "q_o", "LeadDesign", "PositionController",
-    "design_lead", "HumanMotionFilter", "human_position_estimate", "desired_position",
+    "design_lead", "HumanMotionFilter", "human_position_estimate", "support_deflection",
+    "desired_position",
     "reference_task_acceleration", "min_joint_bandwidth", "TaskResolution", "damped_inverse",
     "null_space_acceleration",
     "null_space_torque", "resolve", "resolve_acceleration", "ControlError", "ControlInputError",

@@ -7,6 +7,12 @@ f^e_h_la = K_s_la R_la^T (x_la - x_h_la) (eq. 20).  As printed, (22) divides the
 base-frame force by the support-frame stiffnesses; the two agree only for equal
 stiffness on the three axes.
 
+The rig's support ends its travel in a hard stop (rig.yaml supports.lower_arm: per axis
+f = k delta inside |delta| <= travel, plus k_stop (|delta| - travel) sign(delta) beyond).
+There K^-1 f overstates the deflection (at 34 N by 17 mm for k = 1245 N/m, travel 10 mm,
+k_stop 1e5 N/m), so `support_deflection` inverts the law with the stop in it.  With
+k_stop = 0 (the paper's pure springs, Sec. 5) it is K^-1 f, eq. (22) as printed.
+
 Eqs. (21), (23), (24) need the velocity and acceleration of x_hat_h_la, which is
 measured, not modelled.  `HumanMotionFilter` is a critically damped second-order
 state-variable filter per axis (cut-off w = human_acc_cutoff)::
@@ -32,19 +38,37 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import ParameterError
 
-__all__ = ["human_position_estimate", "HumanMotionFilter"]
+__all__ = ["human_position_estimate", "support_deflection", "HumanMotionFilter"]
 
 Vec = NDArray[np.float64]
 
 
+def support_deflection(f_e: Vec, k: Vec, *, travel: float, k_stop: float) -> Vec:
+    """(3,) m, the deflection delta of a support whose springs give f_e (3,) N.
+
+    Per axis the inverse of f = k delta + k_stop max(|delta| - travel, 0) sign(delta):
+    f / k for |f| <= k travel, else sign(f) (travel + (|f| - k travel) / (k + k_stop)).
+    k (3,) N/m, travel m, k_stop N/m added beyond the travel (0: f / k everywhere).
+    """
+    d = f_e / k
+    d0, d1, d2 = d.tolist()       # scalar tests: far cheaper than numpy reductions
+    if -travel <= d0 <= travel and -travel <= d1 <= travel and -travel <= d2 <= travel:
+        return d
+    over = np.maximum(np.abs(f_e) - k * travel, 0.0) * (1.0 / (k + k_stop) - 1.0 / k)
+    return np.asarray(d + over * np.sign(f_e), dtype=np.float64)
+
+
 def human_position_estimate(x_la: Vec, R_la: NDArray[np.float64], f_e_la: Vec,
-                            k_hat_s_la: Vec) -> Vec:
-    """Eq. (22): (3,) m in base, x_la - R_la K_hat^-1 f^e_h_la.
+                            k_hat_s_la: Vec, *, travel: float, k_stop: float) -> Vec:
+    """Eq. (22): (3,) m in base, x_la - R_la delta(f^e_h_la), delta = K_hat^-1 f^e_h_la
+    inside the travel (`support_deflection`).
 
     R_la (3, 3) base <- lower_arm_support, f_e_la (3,) N in lower_arm_support,
-    k_hat_s_la (3,) N/m the diagonal of K_hat_s_la, per support axis.
+    k_hat_s_la (3,) N/m the diagonal of K_hat_s_la, per support axis; travel m and
+    k_stop N/m of the support's hard stop (k_stop = 0: eq. 22 as printed).
     """
-    return np.asarray(x_la - R_la @ (f_e_la / k_hat_s_la), dtype=np.float64)
+    delta = support_deflection(f_e_la, k_hat_s_la, travel=travel, k_stop=k_stop)
+    return np.asarray(x_la - R_la @ delta, dtype=np.float64)
 
 
 class HumanMotionFilter:

@@ -70,6 +70,14 @@ class PlannerParams:
                             bounds=(1.0, 1e6), runtime=True, description="stiffness estimate "
                             "K_hat_s_la of the lower-arm support springs, eq. (22), per axis "
                             "of lower_arm_support")
+    travel_la: float = param(unit="m", rig="supports.lower_arm.travel", rule="> 0",
+                             bounds=(1e-4, 1.0), description="spring travel of the lower-arm "
+                             "support before its hard stop, each way, in the inversion of "
+                             "eq. (22)")
+    k_stop_la: float = param(unit="N/m", rig="supports.lower_arm.k_stop", rule=">= 0",
+                             bounds=(0.0, 1e8), description="stiffness the lower-arm "
+                             "support's hard stop adds beyond travel_la, in the inversion of "
+                             "eq. (22); 0 = no stop, eq. (22) as printed")
     k_f: Vec = param(shape=3, unit="N/N", rig="planner.k_f", rule=">= 0", bounds=(0.0, 1e3),
                      runtime=True, description="upper-arm force controller gain K_f, eq. (6)")
     f_hd_ua: Vec = param(shape=3, unit="N", rig="planner.f_hd_ua", bounds=(-500.0, 500.0),

@@ -3,7 +3,9 @@
 Per tick, from the measured q, dq and the support forces (on the human, in the
 support frames)::
 
-    x_hat_h_la = x_la - K_hat_s_la^-1 R_la f^e_h_la                    (22)
+    x_hat_h_la = x_la - R_la delta(f^e_h_la)                         (22)
+                 delta = K_hat_s_la^-1 f^e_h_la inside the support's travel, the
+                 inverse of the springs with their hard stop beyond (human_estimate)
     (p, v, a)  = HumanMotionFilter(x_hat_h_la)      position, velocity, acceleration
     x_d = x''_d + p,  dx_d = dx''_d + v,  xdd_d = xdd'_d + a           (21), (23)
     e = x_d - x_la,   de = dx_d - J_v_la dq
@@ -164,6 +166,8 @@ class Planner:
         self._b_vd = self._p[g["b_vd"]]
         self._k_vd = self._p[g["k_vd"]]
         self._k_hat = self._p[g["k_hat_s_la"]]
+        self._i_travel = g["travel_la"].start
+        self._i_k_stop = g["k_stop_la"].start
         self._k_f = self._p[g["k_f"]]
         self._f_hd = self._p[g["f_hd_ua"]]
         self._m_xi = self._p[g["m_xi"]]
@@ -320,7 +324,9 @@ class Planner:
 
         # Eq. (22) and the x_hat_h filter.
         f_h = R @ fla                                        # (3,) N in base
-        x_hat = human_position_estimate(kin.x_la, R, fla, self._k_hat)
+        x_hat = human_position_estimate(kin.x_la, R, fla, self._k_hat,
+                                        travel=float(self._p[self._i_travel]),
+                                        k_stop=float(self._p[self._i_k_stop]))
         if not math.isfinite(float(x_hat @ x_hat)):
             return self._hold()
         dx_la = J @ dqv

@@ -157,8 +157,9 @@ def test_ideal_tracking_with_the_support_spring_and_eq_22() -> None:
 @settings(max_examples=40, deadline=None, derandomize=True)
 @given(u=unit4, offset=st.lists(st.floats(-0.01, 0.01), min_size=3, max_size=3))
 def test_eq22_recovers_the_human_position_exactly(u: list[float], offset: list[float]) -> None:
-    """The springs act along the support axes (eq. 19): with an anisotropic K_hat_s = K_s
-    x_hat_h_la = x_h_la to 1e-12 m; with a wrong K_hat the error is
+    """The springs act along the support axes (eq. 19; pure springs, eq. 20, so the
+    planner's k_stop_la is 0 - the stop is test_ctl_human_estimate's): with an
+    anisotropic K_hat_s = K_s x_hat_h_la = x_h_la to 1e-12 m; with a wrong K_hat the error is
     R (I - K_hat^-1 K_s) R^T (x_la - x_h) exactly.  A base-frame division by the
     support-frame stiffnesses (eq. 22 as printed) fails the first check wherever R_la
     mixes the axes."""
@@ -168,12 +169,12 @@ def test_eq22_recovers_the_human_position_exactly(u: list[float], offset: list[f
     R = kin.R_la
     x_h = kin.x_la - np.asarray(offset)
     f_e = k_s * (R.T @ (kin.x_la - x_h))                   # eq. (20) in Sigma_la
-    planner = _planner(k_hat_s_la=k_s)
+    planner = _planner(k_hat_s_la=k_s, k_stop_la=0.0)
     planner.reset(q, np.zeros(4))
     out = planner.step(q, np.zeros(4), np.zeros(3), f_e)
     np.testing.assert_allclose(out.x_hat_h_la, x_h, atol=1e-12)
     k_hat = np.array([350.0, 600.0, 1000.0])
-    wrong = _planner(k_hat_s_la=k_hat)
+    wrong = _planner(k_hat_s_la=k_hat, k_stop_la=0.0)
     wrong.reset(q, np.zeros(4))
     out_w = wrong.step(q, np.zeros(4), np.zeros(3), f_e)
     expected = R @ ((1 - k_s / k_hat) * (R.T @ (kin.x_la - x_h)))

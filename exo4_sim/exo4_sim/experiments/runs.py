@@ -51,7 +51,7 @@ from exo4_control.current_loop import CurrentLoop
 from exo4_control.params import CurrentLoopParams, PlannerParams
 from exo4_control.planner import Planner
 from exo4_description.model import ExoModel
-from exo4_description.params import rig_field
+from exo4_description.params import declarations, rig_field
 from numpy.typing import NDArray
 
 from exo4_description.config import JointLoopDefaults, RigConfig, load_rig
@@ -80,7 +80,7 @@ TAIL = 0.3           # s, the end of a run that `settled` looks at
 SETTLED_DQ = 0.1     # rad/s: a run has settled when no joint moves faster over TAIL (the
                      # human is still then) and no command saturates there
 _Pairs = tuple[tuple[str, Any], ...]
-_PLANNER_SCALARS = ("human_acc_cutoff", "jacobian_damping")
+_PLANNER_SCALARS = tuple(d.name for d in declarations(PlannerParams) if d.shape is None)
 
 
 def check_step_deg(deg: float, name: str) -> None:
@@ -264,6 +264,8 @@ def _planner_params(spec: RunSpec, rig: RigConfig) -> PlannerParams:
     values: dict[str, Any] = {
         "m_vd": spec.m_vd * three, "b_vd": rig.planner.b_vd_per_m_vd * spec.m_vd * three,
         "k_hat_s_la": spec.k_s_la * three, "k_f": spec.k_f * three}
+    if not spec_profile(spec).support_stops:
+        values["k_stop_la"] = 0.0     # the plant's pure springs: eq. (22) as printed
     layout = PlannerParams.layout()
     for name, value in spec.planner:
         if name not in layout:
