@@ -55,6 +55,7 @@ class SimGraph:
         self.status_stamp: dict[str, float] = {}        # name -> monotonic arrival
         self.first_seen: dict[str, float] = {}          # topic -> monotonic arrival
         self._first_subs: dict[str, Any] = {}
+        self._clients: dict[tuple[Any, str], Any] = {}   # (type, service) -> its one client
         self.done = False
         self.t_launch = 0.0
         self.t_started = 0.0
@@ -247,15 +248,23 @@ class SimGraph:
     def call_trigger(self, service: str, timeout: float) -> tuple[bool, str]:
         """Call a std_srvs/Trigger service (relative names are in the namespace)."""
         from std_srvs.srv import Trigger
-        client = self._node.create_client(Trigger, self.topic(service))
-        try:
-            self.wait(client.service_is_ready, timeout, f"service {self.topic(service)}")
-            future = client.call_async(Trigger.Request())
-            self.wait(future.done, timeout, f"the answer of {self.topic(service)}")
-            result = future.result()
-            return bool(result.success), str(result.message)
-        finally:
-            self._node.destroy_client(client)
+        client = self._client(Trigger, self.topic(service))
+        self.wait(client.service_is_ready, timeout, f"service {self.topic(service)}")
+        future = client.call_async(Trigger.Request())
+        self.wait(future.done, timeout, f"the answer of {self.topic(service)}")
+        result = future.result()
+        return bool(result.success), str(result.message)
+
+    def _client(self, srv_type: Any, service: str) -> Any:
+        """The one client of `service`, made at its first call and kept until `stop`: a
+        client made just before its call can lose the answer on a loaded machine (the
+        server sees the request before its reply writer has matched the new client's
+        reader; an enable answer was lost so for 120 s)."""
+        key = (srv_type, service)
+        client = self._clients.get(key)
+        if client is None:
+            client = self._clients[key] = self._node.create_client(srv_type, service)
+        return client
 
     def start_plant(self, timeout: float) -> None:
         """Call plant/start until it starts (it answers what it still misses)."""
@@ -349,32 +358,26 @@ class SimGraph:
         """Set parameters of one node (all at once); [(successful, reason)] per value."""
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
-        client = self._node.create_client(SetParameters, self.topic(f"{node}/set_parameters"))
-        try:
-            self.wait(client.service_is_ready, timeout, f"{node}/set_parameters")
-            request = SetParameters.Request()
-            request.parameters = [Parameter(k, value=v).to_parameter_msg()
-                                  for k, v in values.items()]
-            future = client.call_async(request)
-            self.wait(future.done, timeout, f"the answer of {node}/set_parameters")
-            return [(bool(r.successful), str(r.reason)) for r in future.result().results]
-        finally:
-            self._node.destroy_client(client)
+        client = self._client(SetParameters, self.topic(f"{node}/set_parameters"))
+        self.wait(client.service_is_ready, timeout, f"{node}/set_parameters")
+        request = SetParameters.Request()
+        request.parameters = [Parameter(k, value=v).to_parameter_msg()
+                              for k, v in values.items()]
+        future = client.call_async(request)
+        self.wait(future.done, timeout, f"the answer of {node}/set_parameters")
+        return [(bool(r.successful), str(r.reason)) for r in future.result().results]
 
     def get_parameters(self, node: str, names: Sequence[str], *,
                        timeout: float = 10.0) -> dict[str, Any]:
         """Current values of some parameters of one node."""
         from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import parameter_value_to_python
-        client = self._node.create_client(GetParameters, self.topic(f"{node}/get_parameters"))
-        try:
-            self.wait(client.service_is_ready, timeout, f"{node}/get_parameters")
-            future = client.call_async(GetParameters.Request(names=list(names)))
-            self.wait(future.done, timeout, f"the answer of {node}/get_parameters")
-            return {n: parameter_value_to_python(v)
-                    for n, v in zip(names, future.result().values, strict=True)}
-        finally:
-            self._node.destroy_client(client)
+        client = self._client(GetParameters, self.topic(f"{node}/get_parameters"))
+        self.wait(client.service_is_ready, timeout, f"{node}/get_parameters")
+        future = client.call_async(GetParameters.Request(names=list(names)))
+        self.wait(future.done, timeout, f"the answer of {node}/get_parameters")
+        return {n: parameter_value_to_python(v)
+                for n, v in zip(names, future.result().values, strict=True)}
 
     def stop(self) -> dict[str, int | None]:
         """Stop every child (recorder first), the monitor; exit codes by node name."""
@@ -396,6 +399,7 @@ class SimGraph:
             finally:
                 self._ctx.try_shutdown()
                 self._ctx = self._node = self._executor = None
+                self._clients.clear()
         if self._held_domain:
             from exo4_description.ros.domains import release_domain_id
             release_domain_id(self.domain_id)
