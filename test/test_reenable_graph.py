@@ -55,8 +55,12 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(3600)]
 WINDOW = 2000             # periods (2 s) the loop must run after each re-enable
 DI_R_MAX = 1.0            # V per period, test_faults_graph's bound
 F_RISE_MAX = 20.0         # N, test_faults_graph's bound
-# (name, the sample the stop is called at (at least), its length in periods)
-CASES = (("range", 128, 2000), ("0.2 s", 0, 200), ("2 s", 0, 2000), ("10 s", 0, 10000))
+# (name, the sample the stop latches at, its length in periods): fixed samples, so every
+# run is the same trial (the contact at the same point of its circle at each stop).  Each
+# fits after the previous case's stop, refusals and WINDOW with GAP to spare, and the last
+# window ends before the trial's 30 s (trial_options).
+CASES = (("range", 128, 2000), ("0.2 s", 6000, 200), ("2 s", 9500, 2000),
+         ("10 s", 14500, 10000))
 GAP = 500                 # periods at least between a case's window and the next stop
 # Words of an operator action in every refusal (exo4_drivers.supervisor.OPERATOR_ACTION).
 ACTION_WORDS = ("then call ~/enable", "~/enable once")
@@ -67,6 +71,7 @@ class Case:
     """One stop and its re-enable."""
 
     name: str
+    k_at: int                    # the sample the stop is to latch at
     periods: int
     k_stop: int = -1             # the sample the stop latched at
     k_enable: int = -1           # newest answered sample when the enable was accepted
@@ -76,7 +81,8 @@ class Case:
     error: str = ""
 
 
-def _stop_and_re_enable(rig: FaultRig, case: Case, k_at: int) -> None:
+def _stop_and_re_enable(rig: FaultRig, case: Case) -> None:
+    k_at = case.k_at
     probe = rig.probe
     rig.frozen_plant = False
     previous = rig.trip()[1]
@@ -110,11 +116,15 @@ def _phases(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) -> N
     extra["cases"] = cases
     rig._command({"kind": "hold", "on": False}, "the injector not to hold")
     for name, k_at, periods in CASES:
-        case = Case(name, periods)
+        case = Case(name, k_at, periods)
         cases.append(case)
-        k_next = max(k_at, rig.probe.k_now() + (GAP if len(cases) > 1 else LEAD))
+        k_now = rig.probe.k_now()
+        if k_at < k_now + (GAP if len(cases) > 1 else LEAD):
+            case.error = (f"the stop at sample {k_at} is less than {GAP} periods after the "
+                          f"previous case's end at {k_now}: move CASES' stops")
+            return
         try:
-            _stop_and_re_enable(rig, case, k_next)
+            _stop_and_re_enable(rig, case)
         except (WaitTimeoutError, AssertionError) as exc:
             case.error = str(exc)
             return
@@ -172,6 +182,8 @@ def test_re_enable_after_a_stop_is_taken_and_the_drives_run(reenable_run: GraphR
         assert any(w in reason for w in ACTION_WORDS), f"{name}: refusal without an " \
             f"operator action: {reason}"
     assert case.enable_reason, f"{name}: no accepted enable"
+    assert case.k_stop == case.k_at, f"{name}: the stop latched at {case.k_stop}, not at " \
+        f"its sample {case.k_at}"
     assert reenable_run.series is not None
     fig = _window(reenable_run.series, case)
     print(f"\nre-enable {name}: {json.dumps(fig)}")
