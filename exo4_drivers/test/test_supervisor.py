@@ -430,3 +430,41 @@ def test_recovery_enable_for_a_joint_just_outside_its_range() -> None:
     assert sup.enable()[0] and sup.recovering
     step(sup, 2, np.ones(4), q=Q_MID)
     assert not sup.recovering
+
+
+def test_support_gate_refuses_while_a_support_bounces_in_its_stop() -> None:
+    """The gate refuses, with an operator action, while a support was in its hard stop
+    within the window and |f| varied by more than min(k_s) travel; a support resting
+    steadily in its stop, one bouncing inside its travel, or a bounce older than the
+    window does not refuse.  The supervisor gives its own causes first."""
+    from exo4_drivers.supervisor import SupportGate, SupportGateParams
+    params = SupportGateParams.from_rig(RIG, periods=100)
+    f_travel = params.f_travel[1]
+    assert f_travel == pytest.approx(min(RIG.lower_arm.k_s) * RIG.lower_arm.travel)
+    gate = SupportGate(params)
+    x = np.array([1.0, 0.0, 0.0])
+    for k in range(200):                          # at rest in the stop, steady
+        gate.update(1, k, (3 * f_travel + 0.1 * (k % 2)) * x)
+    assert gate.refusal(199) is None
+    gate.update(1, 200, 8 * f_travel * x)        # an impact
+    reason = gate.refusal(200)
+    assert reason is not None and "then call ~/enable" in reason, reason
+    for k in range(201, 300):                     # at rest again
+        gate.update(1, k, 3 * f_travel * x)
+    assert gate.refusal(299) is not None
+    gate.update(1, 300, 3 * f_travel * x)
+    assert gate.refusal(300) is None              # the impact left the window
+    inside = SupportGate(params)
+    for k in range(100):                          # inside the travel, however unsteady
+        inside.update(0, k, (0.99 * params.f_travel[0] * (k % 2)) * x)
+    assert inside.refusal(99) is None
+    assert SupportGate(SupportGateParams.from_rig(RIG, periods=0)).refusal(5) is None
+
+    sup = Supervisor(SupervisorParams.from_rig(RIG, watchdog_periods=5), enabled=False)
+    sup.on_sample(0, Q_MID, Z, Z)
+    sup.emergency_stop("topic", True)
+    ok, why = sup.enable(blocked="gate says no")
+    assert not ok and why.startswith("emergency stop still active"), why
+    sup.emergency_stop("topic", False)
+    assert sup.enable(blocked="gate says no") == (False, "gate says no")
+    assert sup.enable()[0]
