@@ -88,10 +88,11 @@ def _stop_and_re_enable(rig: FaultRig, case: Case) -> None:
     previous = rig.trip()[1]
     rig._command({"kind": "hold", "on": True, "after_stop": case.periods},
                  "the injector to hold after the stop")
-    # The e-stop topic, True right before sample k_at and False right after it: the stop
-    # latches at a known sample (the injector has drive_io acknowledge it first).
-    rig.inject("estop_on", start=k_at)
-    rig.inject("estop_off", start=k_at + 1)
+    # The e-stop topic, True right before sample k_at + 1 and False right after it: the
+    # stop latches at sample k_at, the newest drive_io has then (the injector has drive_io
+    # acknowledge it before it forwards k_at + 1).
+    rig.inject("estop_on", start=k_at + 1)
+    rig.inject("estop_off", start=k_at + 2)
     _, stamp = rig.wait_trip(previous)
     case.k_stop = stamp // T_S_NS
     # The plant runs on, drives off, until the injector holds the sample after k + N.
