@@ -19,6 +19,7 @@ import math
 from exo4_description.chain import chain_kinematics, chain_views
 from exo4_description.compiled import njit
 
+from .human_estimate import support_deflection_axis
 from .nullspace import det3, resolve_into
 
 __all__ = ["OUT_LAYOUT", "OUT_SIZE", "CONST_SIZE", "STATE_SIZE", "HELD_BEFORE",
@@ -71,8 +72,9 @@ def planner_tick(q, dq, f_ua, f_la, ext, chain_const, frame_joint, chain_work, g
 
     code 0: out (OUT_LAYOUT) and clamped (4,) hold the tick and state is advanced;
     HELD_BEFORE / HELD_AFTER: the planner holds.  ext (9,): x''_d, dx''_d, xdd'_d.
-    gidx: the starts of m_vd, b_vd, k_vd, k_hat_s_la, k_f, f_hd_ua, m_xi, b_xi and
-    jacobian_damping in gains.  check_only: stop after the input and rotation checks.
+    gidx: the starts of m_vd, b_vd, k_vd, k_hat_s_la, k_f, f_hd_ua, m_xi, b_xi,
+    jacobian_damping, travel_la and k_stop_la in gains.  check_only: stop after the
+    input and rotation checks.
     """
     s = 0.0
     for r in range(4):
@@ -98,7 +100,10 @@ def planner_tick(q, dq, f_ua, f_la, ext, chain_const, frame_joint, chain_work, g
     # Eq. (22) and the x_hat_h filter.
     f_h = out[_F_H:_F_H + 3]
     x_hat = out[_X_HAT:_X_HAT + 3]
-    fe0, fe1, fe2 = f_la[0] / gains[i_kh], f_la[1] / gains[i_kh + 1], f_la[2] / gains[i_kh + 2]
+    travel, k_stop = gains[gidx[9]], gains[gidx[10]]
+    fe0 = support_deflection_axis(f_la[0], gains[i_kh], travel, k_stop)
+    fe1 = support_deflection_axis(f_la[1], gains[i_kh + 1], travel, k_stop)
+    fe2 = support_deflection_axis(f_la[2], gains[i_kh + 2], travel, k_stop)
     s = 0.0
     for r in range(3):
         f_h[r] = R_la[r, 0] * f_la[0] + R_la[r, 1] * f_la[1] + R_la[r, 2] * f_la[2]

@@ -57,13 +57,17 @@ def _assert_equal(fast: PlannerOutput, ref: PlannerOutput, k: int) -> None:
 def test_compiled_planner_equals_the_reference() -> None:
     """Every output field equal to 1e-9 (absolute or relative; flags exactly) over 3000
     ticks through a soft reset, a gain blend, non-finite inputs, the elbow singularity
-    (damped branch) and the q_r clamps; both branches are seen."""
+    (damped branch), the q_r clamps and the lower-arm support past its travel (eq. 22
+    with the hard stop); both branches of each are seen."""
     fast, ref = _pair()
     inputs = _inputs(3000, seed=7)
+    p = ref.params
+    f_travel = np.asarray(p.k_hat_s_la) * p.travel_la      # (3,) N at the end of travel
     for pl in (fast, ref):
         pl.reset(inputs[0][0], inputs[0][1])
-    damped = clamped = invalid = 0
+    damped = clamped = invalid = beyond = 0
     for k, (q, dq, f_ua, f_la) in enumerate(inputs):
+        beyond += bool(np.any(np.abs(f_la) > f_travel))
         if k == 500:
             for pl in (fast, ref):
                 pl.reset(q, dq, soft=True)
@@ -86,6 +90,7 @@ def test_compiled_planner_equals_the_reference() -> None:
         clamped += bool(out_r.clamped.any())
         invalid += not out_r.valid
     assert damped > 0 and clamped > 0 and invalid == 3
+    assert 0 < beyond < len(inputs), beyond
 
 
 @njit
