@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -134,3 +135,12 @@ def test_compiled_tick_allocates_nothing_inside_the_kernel() -> None:
     finally:
         if not was_enabled:
             nrt.memsys_disable_stats()
+
+
+def test_the_kernel_cache_follows_its_callees_files() -> None:
+    """The planner kernel's disk cache is stamped with the chain's, the null space's and
+    eq. (22)'s files too (exo4_description.compiled), so a change there recompiles it."""
+    from exo4_control.planner_kernel import planner_tick
+    from exo4_description.compiled import kernel_sources
+    names = {Path(p).name for p in kernel_sources(planner_tick.py_func)}
+    assert {"planner_kernel.py", "chain.py", "nullspace.py", "human_estimate.py"} <= names
