@@ -18,8 +18,8 @@ Loop topics (all stamped; in lockstep the stamp is the plant's tick time):
   hw/drive_enable    std_msgs/Bool            drive_io -> plant|rig (latched)
   joint_states       sensor_msgs/JointState   drive_io -> planner, current_loop
                      position = q (rad, D-H, eq. 1), velocity = dq (rad/s), effort = tau_L (Nm)
-  upper_arm_support/force  geometry_msgs/WrenchStamped  support_sensing -> planner, drive_io
-  lower_arm_support/force  geometry_msgs/WrenchStamped  support_sensing -> planner, drive_io
+  upper_arm_support/force  geometry_msgs/WrenchStamped  support_sensing -> planner
+  lower_arm_support/force  geometry_msgs/WrenchStamped  support_sensing -> planner
                      force = f^e_h on the human, N, in the support frame; torque = 0
   joint_reference    trajectory_msgs/JointTrajectory   planner -> current_loop
                      one point: positions q_r, velocities dq_r, accelerations ddq_r
