@@ -166,8 +166,7 @@ _RECORDED = tuple(t for t in topics.LOOP_TOPICS if t != topics.DIAGNOSTICS)
 def _drive_io(files: tuple[ConfigFile, ...], params: Mapping[str, Value], *,
               rename: bool = True) -> NodeEntry:
     return NodeEntry("drive_io", "exo4_drivers", "drive_io", files, params, rename=rename,
-                     subscribes=(topics.JOINT_RAW, topics.CURRENT_COMMAND,
-                                 topics.UPPER_ARM_FORCE, topics.LOWER_ARM_FORCE),
+                     subscribes=(topics.JOINT_RAW, topics.CURRENT_COMMAND),
                      publishes=(topics.JOINT_STATES, topics.DRIVE_COMMAND, topics.DRIVE_ENABLE),
                      first_output=topics.DRIVE_COMMAND)
 

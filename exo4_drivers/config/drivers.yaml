@@ -21,7 +21,6 @@
     range_margin: 0.0              # rad beyond the Table C4 range before joint_range trips
     enable_settle_periods: 2       # samples answered with zero after ~/enable (controllers see the edge first)
     protective_hold_periods: 100   # periods a protective stop blocks ~/enable
-    support_steady_periods: 100    # ~/enable refused while a support bounced in its hard stop within these periods
     diagnostics_period: 0.5        # s
     controller: ""                 # control law in drive_io's thread (current_loop on the rig); "" = separate node
     overrun_periods: 3             # held periods in a row (law calls > t_s) -> controller_overrun

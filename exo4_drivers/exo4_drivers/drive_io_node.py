@@ -23,9 +23,7 @@ no command computed before the controllers saw hw/drive_enable go True (and
 re-initialised) is applied.  Inputs that stop: emergency_stop (std_msgs/Bool, latched, True = stop),
 ~/emergency_stop (Trigger), protective_stop (std_msgs/String "name: value ..." from
 any node), the backend's hardware e-stop line, and the sample checks (non-finite
-sensors, joint range, velocity, torque).  ~/disable disables without a trip.  ~/enable is
-also refused while a support bounces in its hard stop (upper_arm_support/force and
-lower_arm_support/force, `supervisor.SupportGate`, support_steady_periods).
+sensors, joint range, velocity, torque).  ~/disable disables without a trip.
 
 Watchdog: counted in raw samples (a sample more than watchdog_periods after the one the
 last accepted command answered trips it), so it means the same in lockstep (sim time)
@@ -52,7 +50,6 @@ from exo4_description.ros.params import ParameterSet
 from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS, STOP_EVENT_QOS, WRITER_QOS
 from exo4_description.ros.spin import run
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
-from geometry_msgs.msg import WrenchStamped
 from numpy.typing import NDArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -79,7 +76,6 @@ from .supervisor import (
     ChannelMonitor,
     DriveState,
     Supervisor,
-    SupportGate,
 )
 from .topic_backend import TopicBackend
 from .torque_sensing import tau_from_volts
@@ -140,7 +136,6 @@ class DriveIo(Node):
         self._encoders = JointEncoders(p.encoders)
         self._torque_monitor = ChannelMonitor(p.torque_checks)
         self._sup = Supervisor(p.supervisor, enabled=p.auto_enable)
-        self._support_gate = SupportGate(p.support_gate)
         self._ring = [-1] * _RING          # stamp (ns) of sample k at k % _RING
         self._k = -1
         self._last_ns: int | None = None
@@ -170,9 +165,6 @@ class DriveIo(Node):
         self.create_subscription(Bool, topics.EMERGENCY_STOP, self._on_estop, LATCHED_QOS)
         self.create_subscription(String, topics.PROTECTIVE_STOP, self._on_protective,
                                  STOP_EVENT_QOS)
-        for i, topic in enumerate((topics.UPPER_ARM_FORCE, topics.LOWER_ARM_FORCE)):
-            self.create_subscription(WrenchStamped, topic,
-                                     partial(self._on_support_force, i), LOOP_QOS)
         self.create_service(Trigger, "~/enable", self._srv_enable)
         self.create_service(Trigger, "~/disable", self._srv_disable)
         self.create_service(Trigger, "~/emergency_stop", self._srv_estop)
@@ -204,8 +196,6 @@ class DriveIo(Node):
         self._encoders.params = new.encoders
         self._sup.params = new.supervisor
         self._torque_monitor.params = new.torque_checks
-        if new.support_gate != old.support_gate:
-            self._support_gate = SupportGate(new.support_gate)
 
     # --- the 1 kHz path ------------------------------------------------------------
     def _on_sample(self) -> None:
@@ -368,20 +358,10 @@ class DriveIo(Node):
         if self._sup.protective_stop(name, value, detail=msg.data):
             self._stopped(self._sup.trip)
 
-    def _on_support_force(self, support: int, msg: WrenchStamped) -> None:
-        f = msg.wrench.force
-        k = round(to_nanoseconds(msg.header.stamp) / (self._p.t_s * 1e9))
-        self._support_gate.update(support, k, (f.x, f.y, f.z))
-
     def _srv_enable(self, request: Trigger.Request, response: Trigger.Response
                     ) -> Trigger.Response:
         was = self._sup.enabled
-        # Judged up to the sample before the newest raw one: its forces are in whatever
-        # the order of the topics (in lockstep the plant sent the newest after them).
-        k_last = -1 if self._last_ns is None else \
-            round(self._last_ns / (self._p.t_s * 1e9)) - 1
-        ok, reason = self._sup.enable(blocked=None if was else
-                                      self._support_gate.refusal(k_last))
+        ok, reason = self._sup.enable()
         if ok and not was:
             self._settle_until = self._k + self._p.enable_settle_periods
             self._backend.enable()

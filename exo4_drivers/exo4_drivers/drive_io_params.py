@@ -18,7 +18,7 @@ from exo4_description.config import N_JOINTS, RigConfig, load_rig
 from .encoders import EncoderParams
 from .errors import DriversConfigError
 from .loop_host import HostParams, HostSettings
-from .supervisor import ALL_CHECKS, ChannelCheckParams, SupervisorParams, SupportGateParams
+from .supervisor import ALL_CHECKS, ChannelCheckParams, SupervisorParams
 from .torque_sensing import TorqueCalibration
 from .trips import SENSOR_FROZEN, SENSOR_OUT_OF_RANGE
 
@@ -103,13 +103,6 @@ class DriveIoSettings:
                                              "a protective stop blocks re-enable for this many "
                                              "periods (its sender repeats it while the cause "
                                              "lasts)"))
-    support_steady_periods: int = param(int, unit="control periods", default=100,
-                                        bounds=(0, 100_000), runtime=True, description=(
-                                            "~/enable is refused while a support was in "
-                                            "its hard stop within this many periods and "
-                                            "its |f| varied by more than min(k_s) travel "
-                                            "over them (the arm bouncing in the stop); "
-                                            "0 = off"))
     torque_gain: Vec = param(shape=N_JOINTS, unit="Nm/V", rig="torque_sensors.gain",
                              bounds=(1e-6, 1.0e4), description="torque sensor gain, "
                              "tau_L = gain (v - offset)")
@@ -145,7 +138,6 @@ class DriveIoParams:
     torque: TorqueCalibration
     supervisor: SupervisorParams
     torque_checks: ChannelCheckParams
-    support_gate: SupportGateParams
     host: HostParams
 
     @classmethod
@@ -170,9 +162,7 @@ class DriveIoParams:
                 rig, watchdog_periods=s.watchdog_periods, range_margin=s.range_margin,
                 dq_trip=s.dq_trip, tau_trip=s.tau_trip, v_c_max=s.v_c_max, checks=s.checks,
                 soft_wall=s.soft_wall, protective_hold_periods=s.protective_hold_periods),
-            torque_checks=torque_checks,
-            support_gate=SupportGateParams.from_rig(rig, periods=s.support_steady_periods),
-            host=HostParams.from_values(values))
+            torque_checks=torque_checks, host=HostParams.from_values(values))
 
 
 def cross_rules(values: Mapping[str, ParamValue]) -> str | None:

@@ -27,11 +27,10 @@ ISO/TS 15066 limit) trip too.
 Modules by role: `params` (SupervisorParams), `checks` (the sample checks, RAW_CHECKS,
 OPERATOR_ACTION), `command_limits` (saturation, soft walls), `channels` (ChannelMonitor:
 frozen and out-of-range analog channels), `recovery` (the limits of a recovery enable
-for a joint just outside its range), `support_gate` (no enable while a support bounces in
-its hard stop), `machine` (the Supervisor state machine: latching, watchdog, enable).
-The watchdog counts raw samples, not seconds: in lockstep the samples come in sim time
-and in free-running at t_s, so N periods mean the same in both, and a paused simulation
-does not trip it.  (The drive node adds a wall-clock backstop
+for a joint just outside its range), `machine` (the Supervisor state machine: latching,
+watchdog, enable).  The watchdog counts raw samples, not seconds: in lockstep the
+samples come in sim time and in free-running at t_s, so N periods mean the same in both,
+and a paused simulation does not trip it.  (The drive node adds a wall-clock backstop
 for a sample that waits for its command, which is what a dead controller looks like in
 lockstep.)
 """
@@ -48,9 +47,7 @@ from .checks import (
 from .command_limits import saturate, soft_wall_limit
 from .machine import DriveState, Supervisor
 from .params import SupervisorParams
-from .support_gate import SupportGate, SupportGateParams
 
 __all__ = ["DriveState", "SupervisorParams", "Supervisor", "SampleCheck", "SAMPLE_CHECKS",
            "RAW_CHECKS", "ALL_CHECKS", "OPERATOR_ACTION", "operator_action", "saturate",
-           "soft_wall_limit", "ChannelCheckParams", "ChannelMonitor", "SupportGate",
-           "SupportGateParams"]
+           "soft_wall_limit", "ChannelCheckParams", "ChannelMonitor"]

@@ -292,11 +292,10 @@ class Supervisor:
         self._k_protective = self._k
         return self.trip_now(Trip(name, value, "", detail=detail or "protective_stop"))
 
-    def enable(self, *, blocked: str | None = None) -> tuple[bool, str]:
+    def enable(self) -> tuple[bool, str]:
         """Re-enable after a stop if its cause is gone: (done, reason).  A refusal says
         what the operator must do; a joint just outside its range gives a recovery enable
-        (module docstring).  blocked: a refusal from outside the supervisor (the node's
-        `SupportGate`), given when the supervisor's own causes are gone."""
+        (module docstring)."""
         held = [s for s, on in self._estop_inputs.items() if on]
         if held:
             return False, (f"emergency stop still active ({', '.join(sorted(held))}): "
@@ -326,8 +325,6 @@ class Supervisor:
             return False, (f"a protective stop arrived {self._k - self._k_protective} periods "
                            f"ago (< {hold}); its cause may still be present: wait until it "
                            f"is gone (e.g. relieve the support), then call ~/enable")
-        if blocked is not None:
-            return False, blocked
         cleared = self._trip
         self._trip = None
         self._state = DriveState.WAITING
