@@ -233,7 +233,8 @@ class _DriveIoSample:
         from exo4_drivers.torque_sensing import tau_from_volts, volts_from_tau
         values = {s.name: s.default for s in parameter_specs(rig)}
         self.p = p = DriveIoParams.from_values(values, rig=rig)
-        self.encoders = JointEncoders(p.encoders)
+        self.encoders = JointEncoders(p.encoders, compiled=compiled)
+        self.est = (np.zeros(4), np.zeros(4))
         self.monitor = ChannelMonitor(p.torque_checks, compiled=compiled)
         self.sup = Supervisor(p.supervisor, enabled=True, compiled=compiled)
         self.tau_from_volts = tau_from_volts
@@ -250,7 +251,7 @@ class _DriveIoSample:
         if not finite.all() or (counts != np.floor(counts)).any():
             raise RuntimeError("compute_per_tick: replayed counts must be valid")
         cause = self.monitor.update(volts)
-        q, dq = self.encoders.update(counts, self.t_s)
+        q, dq = self.encoders.update(counts, self.t_s, out=self.est)
         tau_L = self.tau_from_volts(volts, self.p.torque)
         self.sup.on_sample(i, q, dq, tau_L, raw_cause=cause)
         return q, dq, tau_L

@@ -138,6 +138,7 @@ class DriveIo(Node):
                                   check=cross_rules, on_change=self._swap_params)
         p = self._p = self._pset.value
         self._encoders = JointEncoders(p.encoders)
+        self._est = (np.zeros(N_JOINTS), np.zeros(N_JOINTS))   # q, dq, filled per sample
         self._torque_monitor = ChannelMonitor(p.torque_checks)
         self._sup = Supervisor(p.supervisor, enabled=p.auto_enable)
         self._support_gate = SupportGate(p.support_gate)
@@ -236,7 +237,7 @@ class DriveIo(Node):
         volts_cause = self._torque_monitor.update(sample.volts)
         raw = raw or volts_cause
         if counts_ok:
-            q, dq = self._encoders.update(sample.counts, dt)
+            q, dq = self._encoders.update(sample.counts, dt, out=self._est)
         else:
             self._encoders.reset()
             q = dq = _NAN

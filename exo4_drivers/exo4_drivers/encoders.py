@@ -12,6 +12,10 @@ Velocity: the backward difference of q over the actual sample interval, low-pass
 first-order filter with cut-off `velocity_cutoff` (exo4_drivers.lowpass).  The raw
 difference is quantised at 1 count / t_s = 0.036 rad/s on q1 at t_s = 1 ms, which the
 filter smooths; its lag is 1 / velocity_cutoff.
+
+`JointEncoders(compiled=True)` (the default with numba) runs an update as one compiled
+call (exo4_drivers.kernels.encoder_update), bit-identical to the numpy reference path
+(compiled=False); with `out` it allocates nothing.
 """
 
 from __future__ import annotations
@@ -26,8 +30,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from exo4_description.config import N_JOINTS, RigConfig
 
+from . import kernels
 from .errors import DriversConfigError, SampleError
-from .lowpass import FirstOrderLowPass
+from .lowpass import FirstOrderLowPass, smoothing_factor
 
 __all__ = ["EncoderParams", "JointEstimate", "JointEncoders", "q_m_from_counts",
            "counts_from_q_m", "q_from_counts"]
@@ -87,10 +92,20 @@ def q_from_counts(counts: ArrayLike, params: EncoderParams) -> Vec:
 class JointEncoders:
     """The four joint encoders with their velocity estimator (state: last q, filter)."""
 
-    def __init__(self, params: EncoderParams) -> None:
+    def __init__(self, params: EncoderParams, *, compiled: bool | None = None) -> None:
+        """compiled: one compiled call per update (default: when numba is installed);
+        False = the numpy reference path."""
+        self._compiled = kernels.COMPILED if compiled is None else bool(
+            compiled and kernels.COMPILED)
+        if self._compiled:
+            kernels.warm_up()
         self._params = params
         self._filter = FirstOrderLowPass(params.velocity_cutoff, N_JOINTS)
         self._q_prev: Vec | None = None
+        # The compiled path's state: the last q and the filter output, in place.
+        self._qp = np.zeros(N_JOINTS)
+        self._y = np.zeros(N_JOINTS)
+        self._have_prev = False
 
     @property
     def params(self) -> EncoderParams:
@@ -109,13 +124,44 @@ class JointEncoders:
         """Forget the history: the next sample gives dq = 0."""
         self._q_prev = None
         self._filter.reset()
+        self._have_prev = False
 
-    def update(self, counts: ArrayLike, dt: float | None) -> JointEstimate:
+    def update(self, counts: ArrayLike, dt: float | None, *,
+               out: tuple[Vec, Vec] | None = None) -> JointEstimate:
         """One sample: counts (4,) taken `dt` s after the previous one (None: first one).
 
-        Raises SampleError when dt is not > 0 (a repeated or out-of-order stamp); the
-        state is then unchanged.
+        out: (q, dq) float64 (4,) arrays to write the estimate into (and return); else
+        new arrays.  Raises SampleError when dt is not > 0 (a repeated or out-of-order
+        stamp), InputError for counts that are not 4 finite numbers; the state is then
+        unchanged.
         """
+        if self._compiled:
+            return self._update_compiled(counts, dt, out)
+        est = self._update_numpy(counts, dt)
+        if out is None:
+            return est
+        np.copyto(out[0], est.q)
+        np.copyto(out[1], est.dq)
+        return JointEstimate(*out)
+
+    def _update_compiled(self, counts: ArrayLike, dt: float | None,
+                         out: tuple[Vec, Vec] | None) -> JointEstimate:
+        c = counts
+        if not (type(c) is np.ndarray and c.dtype == np.float64 and c.shape == (N_JOINTS,)):
+            c = as_vector(counts, N_JOINTS, "encoder counts")
+        first = not self._have_prev or dt is None
+        if not first and not (math.isfinite(dt) and dt > 0):  # type: ignore[arg-type]
+            raise SampleError(f"encoders: the sample interval must be > 0 s, got {dt}")
+        step = 1.0 if first else float(dt)  # type: ignore[arg-type]
+        q, dq = (np.empty(N_JOINTS), np.empty(N_JOINTS)) if out is None else out
+        p = self._params
+        if not kernels.encoder_update(c, p.counts_per_rad, p.q_0, self._qp, self._y, first,
+                                      step, smoothing_factor(self._filter.omega, step), q, dq):
+            as_vector(c, N_JOINTS, "encoder counts")   # raises the numpy path's InputError
+        self._have_prev = True
+        return JointEstimate(q, dq)
+
+    def _update_numpy(self, counts: ArrayLike, dt: float | None) -> JointEstimate:
         q = q_from_counts(counts, self._params)
         if self._q_prev is None or dt is None:
             self._filter.reset()

@@ -7,6 +7,10 @@
   supervisor (finite, inside the range + margin, |dq| <= dq_trip, |tau_L| <= tau_trip);
   only when it is False does `Supervisor.on_sample` run the named checks one by one, so
   the trip and its order are the numpy path's.
+- `encoder_update`: one `JointEncoders.update` (eq. 1 and the low-passed backward
+  difference) into the caller's q, dq, with the encoder state updated in place; False
+  (nothing changed) when a count is not finite, and the encoders raise as their numpy
+  path does.
 
 Tests: exo4_drivers/test/test_kernels.py (same results as the numpy path).
 """
@@ -19,7 +23,7 @@ import numpy as np
 from exo4_description.compiled import COMPILED, njit
 
 __all__ = ["COMPILED", "OK", "NON_FINITE", "RAILED", "FROZEN", "channel_update",
-           "sample_all_clear", "warm_up"]
+           "sample_all_clear", "encoder_update", "warm_up"]
 
 OK, NON_FINITE, RAILED, FROZEN = 0, 1, 2, 3
 
@@ -71,11 +75,34 @@ def sample_all_clear(q, dq, tau_L, lo, hi, dq_trip, tau_trip):
     return True
 
 
+@njit
+def encoder_update(counts, counts_per_rad, q_0, q_prev, y, first, dt, alpha, q, dq):
+    """True after writing q, dq and the state q_prev, y; False if a count is not finite.
+
+    first: no previous sample (dq = 0, the filter restarts); else the filter's step
+    y += alpha ((q - q_prev) / dt - y), in the numpy path's operation order.
+    """
+    n = counts.shape[0]
+    for j in range(n):
+        if not math.isfinite(counts[j]):
+            return False
+    for j in range(n):
+        qj = counts[j] / counts_per_rad[j] + q_0[j]
+        if first:
+            y[j] = 0.0
+        else:
+            y[j] += alpha * ((qj - q_prev[j]) / dt - y[j])
+        q_prev[j] = qj
+        q[j] = qj
+        dq[j] = y[j]
+    return True
+
+
 _warm = False
 
 
 def warm_up() -> None:
-    """Compile (or load from the cache) both kernels before the loop starts."""
+    """Compile (or load from the cache) the kernels before the loop starts."""
     global _warm
     if _warm or not COMPILED:
         return
@@ -84,3 +111,4 @@ def warm_up() -> None:
     channel_update(v, v.copy(), np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.bool_),
                    np.zeros(2, dtype=np.int64), -1, 10.0, 20)
     sample_all_clear(v, v, v, v - 1, v + 1, v + 1, v + 1)
+    encoder_update(v, v + 1, v, v.copy(), v.copy(), True, 1.0, 1.0, v.copy(), v.copy())

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from exo4_description.errors import Exo4Error
+from exo4_drivers.encoders import EncoderParams, JointEncoders, counts_from_q_m
 from exo4_drivers.kernels import COMPILED
 from exo4_drivers.supervisor import (
     ChannelCheckParams,
@@ -15,6 +17,7 @@ from exo4_drivers.supervisor import (
 from exo4_description.config import load_rig
 
 RIG = load_rig()
+T_S = RIG.t_s
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba not installed")
 
 
@@ -79,3 +82,61 @@ def test_supervisor_sample_checks_compiled_equal_numpy() -> None:
             for s in (fast, ref):
                 s.enable()
     assert {None, "joint_range", "joint_velocity", "joint_torque", "non_finite_sensor"} <= names
+
+
+def _encoder_run(enc: JointEncoders, seed: int, out: tuple[np.ndarray, np.ndarray] | None
+                 ) -> list[object]:
+    """Every result of a random encoder run: (q, dq) bytes, or the error's type and text."""
+    rng = np.random.default_rng(seed)
+    cpr = RIG.joints.counts_per_rad
+    q_m = rng.uniform(-1.0, 1.0, 4)
+    got: list[object] = []
+    for _k in range(3000):
+        q_m = q_m + rng.normal(0.0, 2e-3, 4)
+        counts = counts_from_q_m(q_m, cpr)
+        dt: float | None = T_S * rng.choice([1.0, 1.0, 1.0, 2.0, 0.5])
+        r = rng.random()
+        if r < 0.01:
+            dt = None
+        elif r < 0.02:
+            dt = -T_S if rng.random() < 0.5 else 0.0
+        elif r < 0.03:
+            counts = counts.copy()
+            counts[rng.integers(4)] = rng.choice([np.nan, np.inf])
+        elif r < 0.035:
+            enc.reset()
+        elif r < 0.04:
+            enc.params = EncoderParams.from_rig(RIG, velocity_cutoff=float(rng.choice(
+                [0.0, 50.0, 300.0])))
+        try:
+            q, dq = enc.update(counts, dt, out=out)
+            got.append((q.tobytes(), dq.tobytes()))
+        except Exo4Error as exc:
+            got.append((type(exc).__name__, str(exc)))
+    return got
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_encoders_compiled_equal_numpy(seed: int) -> None:
+    """Random counts, intervals (late, early, repeated, none), non-finite counts, resets
+    and cut-off changes: bit-identical q and dq, and the same error at the same sample,
+    with and without caller-owned output arrays."""
+    runs = []
+    for compiled in (True, False):
+        for out in (None, (np.empty(4), np.empty(4))):
+            enc = JointEncoders(EncoderParams.from_rig(RIG, velocity_cutoff=100.0),
+                                compiled=compiled)
+            runs.append(_encoder_run(enc, seed, out))
+    assert runs[0] == runs[2] and runs[1] == runs[2] and runs[3] == runs[2]
+    kinds = {r[0] for r in runs[2] if isinstance(r[0], str)}
+    assert {"SampleError", "InputError"} <= kinds
+
+
+def test_encoders_compiled_with_out_allocates_no_array() -> None:
+    """The compiled update writes into the caller's arrays and returns them."""
+    enc = JointEncoders(EncoderParams.from_rig(RIG, velocity_cutoff=100.0), compiled=True)
+    out = (np.empty(4), np.empty(4))
+    counts = counts_from_q_m(np.full(4, 0.1), RIG.joints.counts_per_rad)
+    for dt in (None, T_S):
+        q, dq = enc.update(counts, dt, out=out)
+        assert q is out[0] and dq is out[1]
