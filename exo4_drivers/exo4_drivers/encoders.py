@@ -150,9 +150,9 @@ class JointEncoders:
         if not (type(c) is np.ndarray and c.dtype == np.float64 and c.shape == (N_JOINTS,)):
             c = as_vector(counts, N_JOINTS, "encoder counts")
         first = not self._have_prev or dt is None
-        if not first and not (math.isfinite(dt) and dt > 0):  # type: ignore[arg-type]
+        step = 1.0 if dt is None or first else dt
+        if not (math.isfinite(step) and step > 0):
             raise SampleError(f"encoders: the sample interval must be > 0 s, got {dt}")
-        step = 1.0 if first else float(dt)  # type: ignore[arg-type]
         q, dq = (np.empty(N_JOINTS), np.empty(N_JOINTS)) if out is None else out
         p = self._params
         if not kernels.encoder_update(c, p.counts_per_rad, p.q_0, self._qp, self._y, first,
