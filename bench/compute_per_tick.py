@@ -235,6 +235,7 @@ class _DriveIoSample:
         self.p = p = DriveIoParams.from_values(values, rig=rig)
         self.encoders = JointEncoders(p.encoders, compiled=compiled)
         self.est = (np.zeros(4), np.zeros(4))
+        self.i_r_out = np.zeros(4)
         self.monitor = ChannelMonitor(p.torque_checks, compiled=compiled)
         self.sup = Supervisor(p.supervisor, enabled=True, compiled=compiled)
         self.tau_from_volts = tau_from_volts
@@ -257,7 +258,7 @@ class _DriveIoSample:
         return q, dq, tau_L
 
     def command(self, i_r: np.ndarray) -> None:
-        self.sup.on_command(i_r, 0)
+        self.sup.on_command(i_r, 0, out=self.i_r_out)
 
 
 def _drive_io_sample(rig: Any, sig: dict[str, np.ndarray], *,

@@ -139,6 +139,7 @@ class DriveIo(Node):
         p = self._p = self._pset.value
         self._encoders = JointEncoders(p.encoders)
         self._est = (np.zeros(N_JOINTS), np.zeros(N_JOINTS))   # q, dq, filled per sample
+        self._i_r_out = np.zeros(N_JOINTS)  # the checked command, filled per command
         self._torque_monitor = ChannelMonitor(p.torque_checks)
         self._sup = Supervisor(p.supervisor, enabled=p.auto_enable)
         self._support_gate = SupportGate(p.support_gate)
@@ -319,7 +320,7 @@ class DriveIo(Node):
 
     def _apply_command(self, i_r: Vec, age: int | None, ns: int) -> None:
         was_enabled = self._sup.enabled
-        out = self._sup.on_command(i_r, age)
+        out = self._sup.on_command(i_r, age, out=self._i_r_out)
         if out is None or age is None:
             return
         self._backend.write(out, ns)

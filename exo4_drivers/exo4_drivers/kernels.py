@@ -11,6 +11,9 @@
   difference) into the caller's q, dq, with the encoder state updated in place; False
   (nothing changed) when a count is not finite, and the encoders raise as their numpy
   path does.
+- `first_non_finite` and `command_limits`: `Supervisor.on_command`'s non-finite check,
+  and its saturation at v_c_max and soft walls (supervisor.command_limits) into the
+  caller's array, with the clipped / walled counters updated in place.
 
 Tests: exo4_drivers/test/test_kernels.py (same results as the numpy path).
 """
@@ -23,7 +26,8 @@ import numpy as np
 from exo4_description.compiled import COMPILED, njit
 
 __all__ = ["COMPILED", "OK", "NON_FINITE", "RAILED", "FROZEN", "channel_update",
-           "sample_all_clear", "encoder_update", "warm_up"]
+           "sample_all_clear", "encoder_update", "first_non_finite", "command_limits",
+           "warm_up"]
 
 OK, NON_FINITE, RAILED, FROZEN = 0, 1, 2, 3
 
@@ -98,6 +102,39 @@ def encoder_update(counts, counts_per_rad, q_0, q_prev, y, first, dt, alpha, q, 
     return True
 
 
+@njit
+def first_non_finite(v):
+    """Index of the first non-finite element of v, or -1."""
+    for j in range(v.shape[0]):
+        if not math.isfinite(v[j]):
+            return j
+    return -1
+
+
+@njit
+def command_limits(i_r, v_c_max, q, q_min, q_max, width, out, sat_total, sat_window,
+                   wall_total, wall_window):
+    """out = soft_wall_limit(saturate(i_r)) (soft walls only for width > 0); the
+    counters of the clipped and of the walled joints += 1."""
+    for j in range(i_r.shape[0]):
+        x = i_r[j]
+        v = v_c_max[j]
+        s = min(max(x, -v), v)
+        if abs(x) > v:
+            sat_total[j] += 1
+            sat_window[j] += 1
+        if width > 0:
+            if s > 0:
+                o = s * min(max((q_max[j] - q[j]) / width, 0.0), 1.0)
+            else:
+                o = s * min(max((q[j] - q_min[j]) / width, 0.0), 1.0)
+            if o != s:
+                wall_total[j] += 1
+                wall_window[j] += 1
+            s = o
+        out[j] = s
+
+
 _warm = False
 
 
@@ -112,3 +149,6 @@ def warm_up() -> None:
                    np.zeros(2, dtype=np.int64), -1, 10.0, 20)
     sample_all_clear(v, v, v, v - 1, v + 1, v + 1, v + 1)
     encoder_update(v, v + 1, v, v.copy(), v.copy(), True, 1.0, 1.0, v.copy(), v.copy())
+    first_non_finite(v)
+    n = np.zeros(2, dtype=np.int64)
+    command_limits(v, v + 1, v, v - 1, v + 1, 0.1, v.copy(), n, n.copy(), n.copy(), n.copy())

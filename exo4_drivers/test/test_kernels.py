@@ -140,3 +140,51 @@ def test_encoders_compiled_with_out_allocates_no_array() -> None:
     for dt in (None, T_S):
         q, dq = enc.update(counts, dt, out=out)
         assert q is out[0] and dq is out[1]
+
+
+def _command_run(sup: Supervisor, seed: int, out: np.ndarray | None) -> list[object]:
+    """Every observable of a random sample/command run: trips, the written i_r's bytes,
+    state and counters (a trip is followed by an enable)."""
+    rng = np.random.default_rng(seed)
+    lo, hi = RIG.joints.q_min, RIG.joints.q_max
+    got: list[object] = []
+    for k in range(3000):
+        # Mostly inside the range, often in the soft-wall zone, sometimes just outside.
+        u = rng.choice([rng.uniform(0, 1), rng.uniform(0, 0.04), rng.uniform(0.96, 1.0),
+                        rng.uniform(-0.02, 0.0), rng.uniform(1.0, 1.02)], 4)
+        q = lo + u * (hi - lo)
+        a = sup.on_sample(k, q, np.zeros(4), np.zeros(4))
+        i_r = rng.normal(0.0, 8.0, 4)
+        r = rng.random()
+        if r < 0.03:
+            i_r[rng.integers(4)] = rng.choice([np.nan, np.inf, -np.inf])
+        elif r < 0.05:
+            i_r[rng.integers(4)] = 0.0
+        age = int(rng.choice([0, 0, 0, 1, -1, 10 ** 6]))
+        res = sup.on_command(i_r, age, out=out)
+        got.append((_trip_key(a), None if res is None else res.tobytes(), sup.state.value,
+                    _trip_key(sup.trip), sup.non_finite_commands, sup.stale_commands,
+                    sup.commands, sup.recovering))
+        if k % 97 == 0:
+            got.append((sup.take_window_saturation_duty().tobytes(),
+                        sup.take_window_soft_wall_duty().tobytes()))
+        if sup.trip is not None:
+            got.append(sup.enable())
+    got.append((sup.saturation_duty().tobytes(), sup.soft_wall_duty().tobytes()))
+    return got
+
+
+@pytest.mark.parametrize("soft_wall", [None, 0.0])
+def test_supervisor_commands_compiled_equal_numpy(soft_wall: float | None) -> None:
+    """Random commands (non-finite, saturated, zero, stale ages) on samples in the soft
+    walls and just outside the range (recovery enables): the same written i_r to the
+    bit, trips, states and saturation / soft-wall counters, with and without `out`."""
+    p = SupervisorParams.from_rig(RIG, soft_wall=soft_wall)
+    runs = [_command_run(Supervisor(p, enabled=True, compiled=c), 3, out)
+            for c in (True, False) for out in (None, np.empty(4))]
+    assert runs[0] == runs[2] and runs[1] == runs[2] and runs[3] == runs[2]
+    flat = [x for r in runs[2] if isinstance(r, tuple) and len(r) == 8 for x in (r[3],)]
+    assert any(t is not None and t[0] == "non_finite_command" for t in flat)
+    assert any(r[-1] for r in runs[2] if isinstance(r, tuple) and len(r) == 8)  # recovery
+    sat, wall = runs[2][-1]
+    assert np.frombuffer(sat).all() and np.frombuffer(wall).any() == (soft_wall is None)

@@ -36,6 +36,12 @@ _ZERO = np.zeros(N_JOINTS)
 _ZERO.setflags(write=False)
 
 
+def _first_non_finite(v: Vec) -> int:
+    """Index of the first non-finite element of v, or -1 (the numpy path)."""
+    finite = np.isfinite(v)
+    return -1 if finite.all() else first(~finite)
+
+
 class DriveState(StrEnum):
     """DISABLED: not enabled (start-up or on request); WAITING: enabled, no command yet,
     watchdog not armed; RUNNING: commands pass; TRIPPED: latched stop."""
@@ -56,8 +62,9 @@ class Supervisor:
 
     def __init__(self, params: SupervisorParams, *, enabled: bool = False,
                  compiled: bool | None = None) -> None:
-        """compiled: pass a sample that meets every check with one compiled call
-        (default: when numba is installed); the named checks run only otherwise."""
+        """compiled: pass a sample that meets every check with one compiled call (the
+        named checks run only otherwise), and check and limit a command with two
+        (default: when numba is installed); False = the numpy reference path."""
         self._compiled = kernels.COMPILED if compiled is None else bool(
             compiled and kernels.COMPILED)
         if self._compiled:
@@ -207,7 +214,10 @@ class Supervisor:
         self._cause = cause
         if cause is None or cause.name not in (NON_FINITE_SENSOR, *RAW_CHECKS):
             if np.isfinite(q).all():
-                self._q = q.copy()
+                if self._q is None:
+                    self._q = q.copy()
+                else:
+                    np.copyto(self._q, q)
         if not self.enabled:
             return None
         if cause is not None:
@@ -230,20 +240,24 @@ class Supervisor:
         return bool(kernels.sample_all_clear(q, dq, tau_L, b[1], b[2], p.dq_trip,
                                              p.tau_trip))
 
-    def on_command(self, i_r: Vec, age: int | None) -> Vec | None:
+    def on_command(self, i_r: Vec, age: int | None, *, out: Vec | None = None
+                   ) -> Vec | None:
         """The i_r (4,) V to write for a command answering the sample `age` periods back.
 
         None: the command is stale (older than the watchdog window, or answering an
-        unknown sample) and must not be written.  Zeros unless running.
+        unknown sample) and must not be written.  Zeros (a shared read-only array) unless
+        running.  out: a float64 (4,) array to write a passed command into (and return);
+        else a new array.
         """
         p = self._params
         if age is None or age < 0 or age >= p.watchdog_periods:
             self.stale_commands += 1
             return None
-        finite = np.isfinite(i_r)
-        if not finite.all():
+        fast = self._compiled and type(i_r) is np.ndarray and i_r.dtype == np.float64 \
+            and i_r.shape == (N_JOINTS,)
+        j = kernels.first_non_finite(i_r) if fast else _first_non_finite(i_r)
+        if j >= 0:
             self.non_finite_commands += 1
-            j = first(~finite)
             if self.enabled:
                 self.trip_now(Trip(NON_FINITE_COMMAND, float(i_r[j]), "V", j))
             return _ZERO
@@ -254,16 +268,28 @@ class Supervisor:
         self._state = DriveState.RUNNING
         self._k_fresh = self._k - age
         self.commands += 1
-        out, clipped = saturate(i_r, p.v_c_max)
-        self._sat_total += clipped
-        self._sat_window += clipped
         self._n_total += 1
         self._n_window += 1
         self._n_wall_window += 1
-        if p.soft_wall > 0 and self._q is not None:
-            out, walled = soft_wall_limit(out, self._q, p.q_min, p.q_max, p.soft_wall)
+        q = self._q
+        walls = p.soft_wall > 0 and q is not None
+        if fast:
+            res = np.empty(N_JOINTS) if out is None else out
+            kernels.command_limits(i_r, p.v_c_max, _ZERO if q is None else q, p.q_min,
+                                   p.q_max, p.soft_wall if walls else 0.0, res,
+                                   self._sat_total, self._sat_window, self._wall_total,
+                                   self._wall_window)
+            return res
+        limited, clipped = saturate(i_r, p.v_c_max)
+        self._sat_total += clipped
+        self._sat_window += clipped
+        if walls and q is not None:
+            limited, walled = soft_wall_limit(limited, q, p.q_min, p.q_max, p.soft_wall)
             self._wall_total += walled
             self._wall_window += walled
+        if out is None:
+            return limited
+        np.copyto(out, limited)
         return out
 
     def sensor_fault(self, trip: Trip) -> bool:
