@@ -236,6 +236,9 @@ class _DriveIoSample:
         self.encoders = JointEncoders(p.encoders, compiled=compiled)
         self.est = (np.zeros(4), np.zeros(4))
         self.i_r_out = np.zeros(4)
+        self.tau_L = np.zeros(4)
+        from exo4_drivers.kernels import COMPILED
+        self.compiled = COMPILED if compiled is None else bool(compiled and COMPILED)
         self.monitor = ChannelMonitor(p.torque_checks, compiled=compiled)
         self.sup = Supervisor(p.supervisor, enabled=True, compiled=compiled)
         self.tau_from_volts = tau_from_volts
@@ -248,12 +251,12 @@ class _DriveIoSample:
     def sample(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         m = len(self.counts)
         counts, volts = self.counts[i % m], self.volts[i % m]
-        finite = np.isfinite(counts)        # drive_io._check_counts
-        if not finite.all() or (counts != np.floor(counts)).any():
+        if self.encoders.check_counts(counts, integers=True) is not None:  # drive_io's
             raise RuntimeError("compute_per_tick: replayed counts must be valid")
         cause = self.monitor.update(volts)
         q, dq = self.encoders.update(counts, self.t_s, out=self.est)
-        tau_L = self.tau_from_volts(volts, self.p.torque)
+        tau_L = self.tau_from_volts(volts, self.p.torque, out=self.tau_L,
+                                    compiled=self.compiled)
         self.sup.on_sample(i, q, dq, tau_L, raw_cause=cause)
         return q, dq, tau_L
 

@@ -63,6 +63,7 @@ from std_srvs.srv import Trigger
 from exo4_description import topics
 from exo4_description.config import N_JOINTS, RigConfig, load_rig
 
+from . import kernels
 from .backend import DaqBackend, HardwareBackend
 from .drive_io_params import (
     BACKEND_NAMES,
@@ -140,6 +141,7 @@ class DriveIo(Node):
         self._encoders = JointEncoders(p.encoders)
         self._est = (np.zeros(N_JOINTS), np.zeros(N_JOINTS))   # q, dq, filled per sample
         self._i_r_out = np.zeros(N_JOINTS)  # the checked command, filled per command
+        self._tau_L = np.zeros(N_JOINTS)    # tau_L, filled per sample
         self._torque_monitor = ChannelMonitor(p.torque_checks)
         self._sup = Supervisor(p.supervisor, enabled=p.auto_enable)
         self._support_gate = SupportGate(p.support_gate)
@@ -242,7 +244,8 @@ class DriveIo(Node):
         else:
             self._encoders.reset()
             q = dq = _NAN
-        tau_L = tau_from_volts(sample.volts, self._p.torque) \
+        tau_L = tau_from_volts(sample.volts, self._p.torque, out=self._tau_L,
+                               compiled=kernels.COMPILED) \
             if volts_cause is None or volts_cause.name != NON_FINITE_SENSOR else _NAN
         if raw is not None:
             self.invalid_samples += 1
@@ -283,18 +286,13 @@ class DriveIo(Node):
 
     def _check_counts(self, counts: Vec) -> Trip | None:
         """Non-finite (always) or non-integer (encoder_invalid) encoder counts."""
-        finite = np.isfinite(counts)
-        if not finite.all():
-            j = int(np.argmax(~finite))
-            return Trip(NON_FINITE_SENSOR, float(counts[j]), "counts", j,
-                        detail=f"encoder {self._names[j]}")
-        if ENCODER_INVALID in self._p.supervisor.checks:
-            bad = counts != np.floor(counts)
-            if bad.any():
-                j = int(np.argmax(bad))
-                return Trip(ENCODER_INVALID, float(counts[j]), "counts", j,
-                            detail=f"encoder {self._names[j]}: counts must be integers")
-        return None
+        bad = self._encoders.check_counts(
+            counts, integers=ENCODER_INVALID in self._p.supervisor.checks)
+        if bad is None:
+            return None
+        name, j = bad
+        return Trip(name, float(counts[j]), "counts", j, detail=f"encoder {self._names[j]}"
+                    + (": counts must be integers" if name == ENCODER_INVALID else ""))
 
     def _on_command(self, msg: JointState) -> None:
         if len(msg.effort) != N_JOINTS or (msg.name and list(msg.name) != list(self._names)):

@@ -33,6 +33,7 @@ from exo4_description.config import N_JOINTS, RigConfig
 from . import kernels
 from .errors import DriversConfigError, SampleError
 from .lowpass import FirstOrderLowPass, smoothing_factor
+from .trips import ENCODER_INVALID, NON_FINITE_SENSOR
 
 __all__ = ["EncoderParams", "JointEstimate", "JointEncoders", "q_m_from_counts",
            "counts_from_q_m", "q_from_counts"]
@@ -125,6 +126,25 @@ class JointEncoders:
         self._q_prev = None
         self._filter.reset()
         self._have_prev = False
+
+    def check_counts(self, counts: Vec, *, integers: bool) -> tuple[str, int] | None:
+        """drive_io's raw count checks: (NON_FINITE_SENSOR, joint) of the first non-finite
+        count, else, with `integers`, (ENCODER_INVALID, joint) of the first non-integer
+        one, else None."""
+        if self._compiled and type(counts) is np.ndarray and counts.dtype == np.float64 \
+                and counts.ndim == 1:
+            code, j = kernels.count_check(counts, integers)
+            if code == kernels.OK:
+                return None
+            return (NON_FINITE_SENSOR if code == kernels.NON_FINITE else ENCODER_INVALID), j
+        finite = np.isfinite(counts)
+        if not finite.all():
+            return NON_FINITE_SENSOR, int(np.argmax(~finite))
+        if integers:
+            bad = counts != np.floor(counts)
+            if bad.any():
+                return ENCODER_INVALID, int(np.argmax(bad))
+        return None
 
     def update(self, counts: ArrayLike, dt: float | None, *,
                out: tuple[Vec, Vec] | None = None) -> JointEstimate:

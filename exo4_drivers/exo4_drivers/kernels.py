@@ -10,7 +10,9 @@
 - `encoder_update`: one `JointEncoders.update` (eq. 1 and the low-passed backward
   difference) into the caller's q, dq, with the encoder state updated in place; False
   (nothing changed) when a count is not finite, and the encoders raise as their numpy
-  path does.
+  path does.  `count_check`: its raw count checks (non-finite, then non-integer).
+- `torque_from_volts`: tau_L = gain (v - offset) into the caller's array (False for a
+  non-finite v, which torque_sensing rejects as its numpy path does).
 - `first_non_finite` and `command_limits`: `Supervisor.on_command`'s non-finite check,
   and its saturation at v_c_max and soft walls (supervisor.command_limits) into the
   caller's array, with the clipped / walled counters updated in place.
@@ -26,10 +28,10 @@ import numpy as np
 from exo4_description.compiled import COMPILED, njit
 
 __all__ = ["COMPILED", "OK", "NON_FINITE", "RAILED", "FROZEN", "channel_update",
-           "sample_all_clear", "encoder_update", "first_non_finite", "command_limits",
-           "warm_up"]
+           "NOT_INTEGER", "sample_all_clear", "encoder_update", "count_check",
+           "torque_from_volts", "first_non_finite", "command_limits", "warm_up"]
 
-OK, NON_FINITE, RAILED, FROZEN = 0, 1, 2, 3
+OK, NON_FINITE, RAILED, FROZEN, NOT_INTEGER = 0, 1, 2, 3, 4
 
 
 @njit
@@ -103,6 +105,33 @@ def encoder_update(counts, counts_per_rad, q_0, q_prev, y, first, dt, alpha, q, 
 
 
 @njit
+def count_check(counts, integers):
+    """(code, joint): NON_FINITE at the first non-finite count, else (integers) NOT_INTEGER
+    at the first non-integer one, else (OK, -1)."""
+    n = counts.shape[0]
+    for j in range(n):
+        if not math.isfinite(counts[j]):
+            return NON_FINITE, j
+    if integers:
+        for j in range(n):
+            if counts[j] != np.floor(counts[j]):
+                return NOT_INTEGER, j
+    return OK, -1
+
+
+@njit
+def torque_from_volts(v, gain, offset, out):
+    """True after out = gain (v - offset); False (out untouched) if v is not finite."""
+    n = v.shape[0]
+    for j in range(n):
+        if not math.isfinite(v[j]):
+            return False
+    for j in range(n):
+        out[j] = gain[j] * (v[j] - offset[j])
+    return True
+
+
+@njit
 def first_non_finite(v):
     """Index of the first non-finite element of v, or -1."""
     for j in range(v.shape[0]):
@@ -150,5 +179,7 @@ def warm_up() -> None:
     sample_all_clear(v, v, v, v - 1, v + 1, v + 1, v + 1)
     encoder_update(v, v + 1, v, v.copy(), v.copy(), True, 1.0, 1.0, v.copy(), v.copy())
     first_non_finite(v)
+    count_check(v, True)
+    torque_from_volts(v, v, v, v.copy())
     n = np.zeros(2, dtype=np.int64)
     command_limits(v, v + 1, v, v - 1, v + 1, 0.1, v.copy(), n, n.copy(), n.copy(), n.copy())

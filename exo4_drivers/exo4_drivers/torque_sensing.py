@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from exo4_description.config import N_JOINTS, RigConfig
 
+from . import kernels
 from .errors import DriversConfigError
 
 __all__ = ["TorqueCalibration", "tau_from_volts", "volts_from_tau"]
@@ -43,9 +44,22 @@ class TorqueCalibration:
         return cls(gain=rig.torque_sensors.gain, offset=rig.torque_sensors.offset)
 
 
-def tau_from_volts(v: ArrayLike, cal: TorqueCalibration) -> Vec:
-    """tau_L (4,) Nm = gain (v - offset)."""
-    return cal.gain * (as_vector(v, N_JOINTS, "torque sensor volts") - cal.offset)
+def tau_from_volts(v: ArrayLike, cal: TorqueCalibration, *, out: Vec | None = None,
+                   compiled: bool = False) -> Vec:
+    """tau_L (4,) Nm = gain (v - offset); InputError unless v is 4 finite numbers.
+
+    out: a float64 (4,) array to write tau_L into (and return).  compiled: one compiled
+    call (kernels.torque_from_volts, bit-identical) when numba is installed.
+    """
+    if compiled and kernels.COMPILED and out is not None and type(v) is np.ndarray \
+            and v.dtype == np.float64 and v.shape == (N_JOINTS,):
+        if kernels.torque_from_volts(v, cal.gain, cal.offset, out):
+            return out
+    tau = cal.gain * (as_vector(v, N_JOINTS, "torque sensor volts") - cal.offset)
+    if out is None:
+        return tau
+    np.copyto(out, tau)
+    return out
 
 
 def volts_from_tau(tau_L: ArrayLike, cal: TorqueCalibration) -> Vec:

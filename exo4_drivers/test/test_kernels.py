@@ -13,6 +13,7 @@ from exo4_drivers.supervisor import (
     Supervisor,
     SupervisorParams,
 )
+from exo4_drivers.torque_sensing import TorqueCalibration, tau_from_volts
 
 from exo4_description.config import load_rig
 
@@ -188,3 +189,35 @@ def test_supervisor_commands_compiled_equal_numpy(soft_wall: float | None) -> No
     assert any(r[-1] for r in runs[2] if isinstance(r, tuple) and len(r) == 8)  # recovery
     sat, wall = runs[2][-1]
     assert np.frombuffer(sat).all() and np.frombuffer(wall).any() == (soft_wall is None)
+
+
+def test_count_checks_and_torque_compiled_equal_numpy() -> None:
+    """Counts with NaN, inf and fractions in any joint (the integer check on and off),
+    and volts with NaN: the same (check, joint) or None, and tau_L equal to the bit or
+    the same InputError."""
+    rng = np.random.default_rng(11)
+    params = EncoderParams.from_rig(RIG, velocity_cutoff=100.0)
+    fast, ref = JointEncoders(params, compiled=True), JointEncoders(params, compiled=False)
+    gain = TorqueCalibration.from_rig(RIG).gain
+    # rig.yaml's gains are powers of two and its offsets zero: any form would pass.
+    cal = TorqueCalibration(gain=gain * rng.uniform(0.9, 1.1, 4), offset=rng.normal(0, 0.1, 4))
+    seen = set()
+    for _k in range(4000):
+        c = np.floor(rng.normal(0.0, 1e5, 4))
+        v = rng.normal(0.0, 4.0, 4)
+        for _m in range(int(rng.integers(0, 3))):
+            c[rng.integers(4)] = rng.choice([np.nan, np.inf, -np.inf, 0.5, -3.25, 1e300])
+        if rng.random() < 0.05:
+            v[rng.integers(4)] = rng.choice([np.nan, np.inf])
+        for integers in (True, False):
+            got = fast.check_counts(c, integers=integers)
+            assert got == ref.check_counts(c, integers=integers), (c, integers)
+            seen.add(None if got is None else got[0])
+        res = []
+        for compiled in (True, False):
+            try:
+                res.append(tau_from_volts(v, cal, out=np.empty(4), compiled=compiled).tobytes())
+            except Exo4Error as exc:
+                res.append(str(exc))
+        assert res[0] == res[1]
+    assert seen == {None, "non_finite_sensor", "encoder_invalid"}
