@@ -168,18 +168,23 @@ _warm = False
 
 
 def warm_up() -> None:
-    """Compile (or load from the cache) the kernels before the loop starts."""
+    """Compile (or load from the cache) the kernels before the loop starts, with the
+    argument types of the loop: the parameters' arrays are read-only (frozen_array), a
+    distinct numba type that would otherwise compile in the first tick."""
     global _warm
     if _warm or not COMPILED:
         return
     _warm = True
     v = np.zeros(2)
+    r = np.ones(2)            # a parameter array
+    r.setflags(write=False)
     channel_update(v, v.copy(), np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.bool_),
                    np.zeros(2, dtype=np.int64), -1, 10.0, 20)
-    sample_all_clear(v, v, v, v - 1, v + 1, v + 1, v + 1)
-    encoder_update(v, v + 1, v, v.copy(), v.copy(), True, 1.0, 1.0, v.copy(), v.copy())
-    first_non_finite(v)
+    sample_all_clear(v, v, v, v - 1, v + 1, r, r)
+    encoder_update(v, r, r, v.copy(), v.copy(), True, 1.0, 1.0, v.copy(), v.copy())
     count_check(v, True)
-    torque_from_volts(v, v, v, v.copy())
+    torque_from_volts(v, r, r, v.copy())
     n = np.zeros(2, dtype=np.int64)
-    command_limits(v, v + 1, v, v - 1, v + 1, 0.1, v.copy(), n, n.copy(), n.copy(), n.copy())
+    for i_r in (v, r):        # the law's i_r may be a frozen output
+        first_non_finite(i_r)
+        command_limits(i_r, r, v, r, r, 0.1, v.copy(), n, n.copy(), n.copy(), n.copy())

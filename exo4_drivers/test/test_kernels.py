@@ -221,3 +221,32 @@ def test_count_checks_and_torque_compiled_equal_numpy() -> None:
                 res.append(str(exc))
         assert res[0] == res[1]
     assert seen == {None, "non_finite_sensor", "encoder_invalid"}
+
+
+def test_no_kernel_compiles_in_the_loop() -> None:
+    """After the cores are built, drive_io's samples and commands (rig parameters, which
+    are read-only arrays, and a read-only i_r) compile no new kernel signature."""
+    from exo4_drivers import kernels
+    names = ("channel_update", "sample_all_clear", "encoder_update", "count_check",
+             "torque_from_volts", "first_non_finite", "command_limits")
+    params = EncoderParams.from_rig(RIG, velocity_cutoff=100.0)
+    enc = JointEncoders(params, compiled=True)
+    monitor = ChannelMonitor(ChannelCheckParams(names=("a", "b", "c", "d"), frozen_samples=5,
+                                                analog_range=9.0), compiled=True)
+    sup = Supervisor(SupervisorParams.from_rig(RIG), enabled=True, compiled=True)
+    cal = TorqueCalibration.from_rig(RIG)
+    before = {n: len(getattr(kernels, n).signatures) for n in names}
+    q, dq, tau, i_r = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
+    frozen = np.full(4, 20.0)
+    frozen.setflags(write=False)
+    counts = counts_from_q_m(0.5 * (RIG.joints.q_min + RIG.joints.q_max) - RIG.q_0,
+                             RIG.joints.counts_per_rad)
+    for k in range(20):
+        enc.check_counts(counts, integers=True)
+        enc.update(counts, None if k == 0 else T_S, out=(q, dq))
+        v = np.full(4, 0.01 * k)
+        monitor.update(v)
+        tau_from_volts(v, cal, out=tau, compiled=True)
+        sup.on_sample(k, q, dq, tau)
+        sup.on_command(frozen if k % 2 else np.full(4, -20.0), 0, out=i_r)
+    assert {n: len(getattr(kernels, n).signatures) for n in names} == before

@@ -87,6 +87,7 @@ class Supervisor:
         self._sat_window = np.zeros(N_JOINTS, dtype=np.int64)
         self._n_window = 0
         self._q: Vec | None = None         # latest finite q (rad), for the soft walls
+        self._no_q = np.zeros(N_JOINTS)    # stands in for q (writable: one kernel type)
         self._wall_total = np.zeros(N_JOINTS, dtype=np.int64)
         self._wall_window = np.zeros(N_JOINTS, dtype=np.int64)
         self._n_wall_window = 0
@@ -275,7 +276,7 @@ class Supervisor:
         walls = p.soft_wall > 0 and q is not None
         if fast:
             res = np.empty(N_JOINTS) if out is None else out
-            kernels.command_limits(i_r, p.v_c_max, _ZERO if q is None else q, p.q_min,
+            kernels.command_limits(i_r, p.v_c_max, self._no_q if q is None else q, p.q_min,
                                    p.q_max, p.soft_wall if walls else 0.0, res,
                                    self._sat_total, self._sat_window, self._wall_total,
                                    self._wall_window)
