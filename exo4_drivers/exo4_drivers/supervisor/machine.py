@@ -190,7 +190,8 @@ class Supervisor:
         it lasts.
         """
         self._k = k
-        if self._recovery is not None and np.all(np.isfinite(q)):
+        q_finite = self._first_non_finite(q) < 0
+        if self._recovery is not None and q_finite:
             back = self._recovery & ~near_end(self._params, q)
             inside = self._recovery_out & ~outside(self._params, q)
             if back.any() or inside.any():  # margin inside its range again: normal checks
@@ -214,7 +215,7 @@ class Supervisor:
                 recovery_limits(p0, self._recovery_mask, outside(p0, q)), q, dq, tau_L)
         self._cause = cause
         if cause is None or cause.name not in (NON_FINITE_SENSOR, *RAW_CHECKS):
-            if np.isfinite(q).all():
+            if q_finite:
                 if self._q is None:
                     self._q = q.copy()
                 else:
@@ -241,6 +242,14 @@ class Supervisor:
         return bool(kernels.sample_all_clear(q, dq, tau_L, b[1], b[2], p.dq_trip,
                                              p.tau_trip))
 
+    def _first_non_finite(self, v: Vec) -> int:
+        """Index of the first non-finite element of v, or -1 (compiled for a float64
+        (4,) array)."""
+        if self._compiled and type(v) is np.ndarray and v.dtype == np.float64 \
+                and v.shape == (N_JOINTS,):
+            return int(kernels.first_non_finite(v))
+        return _first_non_finite(v)
+
     def on_command(self, i_r: Vec, age: int | None, *, out: Vec | None = None
                    ) -> Vec | None:
         """The i_r (4,) V to write for a command answering the sample `age` periods back.
@@ -256,7 +265,7 @@ class Supervisor:
             return None
         fast = self._compiled and type(i_r) is np.ndarray and i_r.dtype == np.float64 \
             and i_r.shape == (N_JOINTS,)
-        j = kernels.first_non_finite(i_r) if fast else _first_non_finite(i_r)
+        j = self._first_non_finite(i_r)
         if j >= 0:
             self.non_finite_commands += 1
             if self.enabled:
