@@ -233,7 +233,12 @@ class _DriveIoSample:
         from exo4_drivers.torque_sensing import tau_from_volts, volts_from_tau
         values = {s.name: s.default for s in parameter_specs(rig)}
         self.p = p = DriveIoParams.from_values(values, rig=rig)
-        self.encoders = JointEncoders(p.encoders)
+        self.encoders = JointEncoders(p.encoders, compiled=compiled)
+        self.est = (np.zeros(4), np.zeros(4))
+        self.i_r_out = np.zeros(4)
+        self.tau_L = np.zeros(4)
+        from exo4_drivers.kernels import COMPILED
+        self.compiled = COMPILED if compiled is None else bool(compiled and COMPILED)
         self.monitor = ChannelMonitor(p.torque_checks, compiled=compiled)
         self.sup = Supervisor(p.supervisor, enabled=True, compiled=compiled)
         self.tau_from_volts = tau_from_volts
@@ -246,17 +251,17 @@ class _DriveIoSample:
     def sample(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         m = len(self.counts)
         counts, volts = self.counts[i % m], self.volts[i % m]
-        finite = np.isfinite(counts)        # drive_io._check_counts
-        if not finite.all() or (counts != np.floor(counts)).any():
+        if self.encoders.check_counts(counts, integers=True) is not None:  # drive_io's
             raise RuntimeError("compute_per_tick: replayed counts must be valid")
         cause = self.monitor.update(volts)
-        q, dq = self.encoders.update(counts, self.t_s)
-        tau_L = self.tau_from_volts(volts, self.p.torque)
+        q, dq = self.encoders.update(counts, self.t_s, out=self.est)
+        tau_L = self.tau_from_volts(volts, self.p.torque, out=self.tau_L,
+                                    compiled=self.compiled)
         self.sup.on_sample(i, q, dq, tau_L, raw_cause=cause)
         return q, dq, tau_L
 
     def command(self, i_r: np.ndarray) -> None:
-        self.sup.on_command(i_r, 0)
+        self.sup.on_command(i_r, 0, out=self.i_r_out)
 
 
 def _drive_io_sample(rig: Any, sig: dict[str, np.ndarray], *,

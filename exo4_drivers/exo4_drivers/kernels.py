@@ -7,6 +7,15 @@
   supervisor (finite, inside the range + margin, |dq| <= dq_trip, |tau_L| <= tau_trip);
   only when it is False does `Supervisor.on_sample` run the named checks one by one, so
   the trip and its order are the numpy path's.
+- `encoder_update`: one `JointEncoders.update` (eq. 1 and the low-passed backward
+  difference) into the caller's q, dq, with the encoder state updated in place; False
+  (nothing changed) when a count is not finite, and the encoders raise as their numpy
+  path does.  `count_check`: its raw count checks (non-finite, then non-integer).
+- `torque_from_volts`: tau_L = gain (v - offset) into the caller's array (False for a
+  non-finite v, which torque_sensing rejects as its numpy path does).
+- `first_non_finite` and `command_limits`: `Supervisor.on_command`'s non-finite check,
+  and its saturation at v_c_max and soft walls (supervisor.command_limits) into the
+  caller's array, with the clipped / walled counters updated in place.
 
 Tests: exo4_drivers/test/test_kernels.py (same results as the numpy path).
 """
@@ -19,9 +28,10 @@ import numpy as np
 from exo4_description.compiled import COMPILED, njit
 
 __all__ = ["COMPILED", "OK", "NON_FINITE", "RAILED", "FROZEN", "channel_update",
-           "sample_all_clear", "warm_up"]
+           "NOT_INTEGER", "sample_all_clear", "encoder_update", "count_check",
+           "torque_from_volts", "first_non_finite", "command_limits", "warm_up"]
 
-OK, NON_FINITE, RAILED, FROZEN = 0, 1, 2, 3
+OK, NON_FINITE, RAILED, FROZEN, NOT_INTEGER = 0, 1, 2, 3, 4
 
 
 @njit
@@ -71,16 +81,110 @@ def sample_all_clear(q, dq, tau_L, lo, hi, dq_trip, tau_trip):
     return True
 
 
+@njit
+def encoder_update(counts, counts_per_rad, q_0, q_prev, y, first, dt, alpha, q, dq):
+    """True after writing q, dq and the state q_prev, y; False if a count is not finite.
+
+    first: no previous sample (dq = 0, the filter restarts); else the filter's step
+    y += alpha ((q - q_prev) / dt - y), in the numpy path's operation order.
+    """
+    n = counts.shape[0]
+    for j in range(n):
+        if not math.isfinite(counts[j]):
+            return False
+    for j in range(n):
+        qj = counts[j] / counts_per_rad[j] + q_0[j]
+        if first:
+            y[j] = 0.0
+        else:
+            y[j] += alpha * ((qj - q_prev[j]) / dt - y[j])
+        q_prev[j] = qj
+        q[j] = qj
+        dq[j] = y[j]
+    return True
+
+
+@njit
+def count_check(counts, integers):
+    """(code, joint): NON_FINITE at the first non-finite count, else (integers) NOT_INTEGER
+    at the first non-integer one, else (OK, -1)."""
+    n = counts.shape[0]
+    for j in range(n):
+        if not math.isfinite(counts[j]):
+            return NON_FINITE, j
+    if integers:
+        for j in range(n):
+            if counts[j] != np.floor(counts[j]):
+                return NOT_INTEGER, j
+    return OK, -1
+
+
+@njit
+def torque_from_volts(v, gain, offset, out):
+    """True after out = gain (v - offset); False (out untouched) if v is not finite."""
+    n = v.shape[0]
+    for j in range(n):
+        if not math.isfinite(v[j]):
+            return False
+    for j in range(n):
+        out[j] = gain[j] * (v[j] - offset[j])
+    return True
+
+
+@njit
+def first_non_finite(v):
+    """Index of the first non-finite element of v, or -1."""
+    for j in range(v.shape[0]):
+        if not math.isfinite(v[j]):
+            return j
+    return -1
+
+
+@njit
+def command_limits(i_r, v_c_max, q, q_min, q_max, width, out, sat_total, sat_window,
+                   wall_total, wall_window):
+    """out = soft_wall_limit(saturate(i_r)) (soft walls only for width > 0); the
+    counters of the clipped and of the walled joints += 1."""
+    for j in range(i_r.shape[0]):
+        x = i_r[j]
+        v = v_c_max[j]
+        s = min(max(x, -v), v)
+        if abs(x) > v:
+            sat_total[j] += 1
+            sat_window[j] += 1
+        if width > 0:
+            if s > 0:
+                o = s * min(max((q_max[j] - q[j]) / width, 0.0), 1.0)
+            else:
+                o = s * min(max((q[j] - q_min[j]) / width, 0.0), 1.0)
+            if o != s:
+                wall_total[j] += 1
+                wall_window[j] += 1
+            s = o
+        out[j] = s
+
+
 _warm = False
 
 
 def warm_up() -> None:
-    """Compile (or load from the cache) both kernels before the loop starts."""
+    """Compile (or load from the cache) the kernels before the loop starts, with the
+    argument types of the loop: the parameters' arrays are read-only (frozen_array), a
+    distinct numba type that would otherwise compile in the first tick."""
     global _warm
     if _warm or not COMPILED:
         return
     _warm = True
     v = np.zeros(2)
+    r = np.ones(2)            # a parameter array
+    r.setflags(write=False)
     channel_update(v, v.copy(), np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.bool_),
                    np.zeros(2, dtype=np.int64), -1, 10.0, 20)
-    sample_all_clear(v, v, v, v - 1, v + 1, v + 1, v + 1)
+    sample_all_clear(v, v, v, v - 1, v + 1, r, r)
+    encoder_update(v, r, r, v.copy(), v.copy(), True, 1.0, 1.0, v.copy(), v.copy())
+    count_check(v, True)
+    torque_from_volts(v, r, r, v.copy())
+    n = np.zeros(2, dtype=np.int64)
+    for i_r in (v, r):        # the law's i_r may be a frozen output
+        first_non_finite(i_r)
+        command_limits(i_r, r, v, r, r, 0.1, v.copy(), n, n.copy(), n.copy(), n.copy())

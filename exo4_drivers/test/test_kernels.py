@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from exo4_description.errors import Exo4Error
+from exo4_drivers.encoders import EncoderParams, JointEncoders, counts_from_q_m
 from exo4_drivers.kernels import COMPILED
 from exo4_drivers.supervisor import (
     ChannelCheckParams,
@@ -11,10 +13,12 @@ from exo4_drivers.supervisor import (
     Supervisor,
     SupervisorParams,
 )
+from exo4_drivers.torque_sensing import TorqueCalibration, tau_from_volts
 
 from exo4_description.config import load_rig
 
 RIG = load_rig()
+T_S = RIG.t_s
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba not installed")
 
 
@@ -79,3 +83,170 @@ def test_supervisor_sample_checks_compiled_equal_numpy() -> None:
             for s in (fast, ref):
                 s.enable()
     assert {None, "joint_range", "joint_velocity", "joint_torque", "non_finite_sensor"} <= names
+
+
+def _encoder_run(enc: JointEncoders, seed: int, out: tuple[np.ndarray, np.ndarray] | None
+                 ) -> list[object]:
+    """Every result of a random encoder run: (q, dq) bytes, or the error's type and text."""
+    rng = np.random.default_rng(seed)
+    cpr = RIG.joints.counts_per_rad
+    q_m = rng.uniform(-1.0, 1.0, 4)
+    got: list[object] = []
+    for _k in range(3000):
+        q_m = q_m + rng.normal(0.0, 2e-3, 4)
+        counts = counts_from_q_m(q_m, cpr)
+        dt: float | None = T_S * rng.choice([1.0, 1.0, 1.0, 2.0, 0.5])
+        r = rng.random()
+        if r < 0.01:
+            dt = None
+        elif r < 0.02:
+            dt = -T_S if rng.random() < 0.5 else 0.0
+        elif r < 0.03:
+            counts = counts.copy()
+            counts[rng.integers(4)] = rng.choice([np.nan, np.inf])
+        elif r < 0.035:
+            enc.reset()
+        elif r < 0.04:
+            enc.params = EncoderParams.from_rig(RIG, velocity_cutoff=float(rng.choice(
+                [0.0, 50.0, 300.0])))
+        try:
+            q, dq = enc.update(counts, dt, out=out)
+            got.append((q.tobytes(), dq.tobytes()))
+        except Exo4Error as exc:
+            got.append((type(exc).__name__, str(exc)))
+    return got
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_encoders_compiled_equal_numpy(seed: int) -> None:
+    """Random counts, intervals (late, early, repeated, none), non-finite counts, resets
+    and cut-off changes: bit-identical q and dq, and the same error at the same sample,
+    with and without caller-owned output arrays."""
+    runs = []
+    for compiled in (True, False):
+        for out in (None, (np.empty(4), np.empty(4))):
+            enc = JointEncoders(EncoderParams.from_rig(RIG, velocity_cutoff=100.0),
+                                compiled=compiled)
+            runs.append(_encoder_run(enc, seed, out))
+    assert runs[0] == runs[2] and runs[1] == runs[2] and runs[3] == runs[2]
+    kinds = {r[0] for r in runs[2] if isinstance(r[0], str)}
+    assert {"SampleError", "InputError"} <= kinds
+
+
+def test_encoders_compiled_with_out_allocates_no_array() -> None:
+    """The compiled update writes into the caller's arrays and returns them."""
+    enc = JointEncoders(EncoderParams.from_rig(RIG, velocity_cutoff=100.0), compiled=True)
+    out = (np.empty(4), np.empty(4))
+    counts = counts_from_q_m(np.full(4, 0.1), RIG.joints.counts_per_rad)
+    for dt in (None, T_S):
+        q, dq = enc.update(counts, dt, out=out)
+        assert q is out[0] and dq is out[1]
+
+
+def _command_run(sup: Supervisor, seed: int, out: np.ndarray | None) -> list[object]:
+    """Every observable of a random sample/command run: trips, the written i_r's bytes,
+    state and counters (a trip is followed by an enable)."""
+    rng = np.random.default_rng(seed)
+    lo, hi = RIG.joints.q_min, RIG.joints.q_max
+    got: list[object] = []
+    for k in range(3000):
+        # Mostly inside the range, often in the soft-wall zone, sometimes just outside.
+        u = rng.choice([rng.uniform(0, 1), rng.uniform(0, 0.04), rng.uniform(0.96, 1.0),
+                        rng.uniform(-0.02, 0.0), rng.uniform(1.0, 1.02)], 4)
+        q = lo + u * (hi - lo)
+        a = sup.on_sample(k, q, np.zeros(4), np.zeros(4))
+        i_r = rng.normal(0.0, 8.0, 4)
+        r = rng.random()
+        if r < 0.03:
+            i_r[rng.integers(4)] = rng.choice([np.nan, np.inf, -np.inf])
+        elif r < 0.05:
+            i_r[rng.integers(4)] = 0.0
+        age = int(rng.choice([0, 0, 0, 1, -1, 10 ** 6]))
+        res = sup.on_command(i_r, age, out=out)
+        got.append((_trip_key(a), None if res is None else res.tobytes(), sup.state.value,
+                    _trip_key(sup.trip), sup.non_finite_commands, sup.stale_commands,
+                    sup.commands, sup.recovering))
+        if k % 97 == 0:
+            got.append((sup.take_window_saturation_duty().tobytes(),
+                        sup.take_window_soft_wall_duty().tobytes()))
+        if sup.trip is not None:
+            got.append(sup.enable())
+    got.append((sup.saturation_duty().tobytes(), sup.soft_wall_duty().tobytes()))
+    return got
+
+
+@pytest.mark.parametrize("soft_wall", [None, 0.0])
+def test_supervisor_commands_compiled_equal_numpy(soft_wall: float | None) -> None:
+    """Random commands (non-finite, saturated, zero, stale ages) on samples in the soft
+    walls and just outside the range (recovery enables): the same written i_r to the
+    bit, trips, states and saturation / soft-wall counters, with and without `out`."""
+    p = SupervisorParams.from_rig(RIG, soft_wall=soft_wall)
+    runs = [_command_run(Supervisor(p, enabled=True, compiled=c), 3, out)
+            for c in (True, False) for out in (None, np.empty(4))]
+    assert runs[0] == runs[2] and runs[1] == runs[2] and runs[3] == runs[2]
+    flat = [x for r in runs[2] if isinstance(r, tuple) and len(r) == 8 for x in (r[3],)]
+    assert any(t is not None and t[0] == "non_finite_command" for t in flat)
+    assert any(r[-1] for r in runs[2] if isinstance(r, tuple) and len(r) == 8)  # recovery
+    sat, wall = runs[2][-1]
+    assert np.frombuffer(sat).all() and np.frombuffer(wall).any() == (soft_wall is None)
+
+
+def test_count_checks_and_torque_compiled_equal_numpy() -> None:
+    """Counts with NaN, inf and fractions in any joint (the integer check on and off),
+    and volts with NaN: the same (check, joint) or None, and tau_L equal to the bit or
+    the same InputError."""
+    rng = np.random.default_rng(11)
+    params = EncoderParams.from_rig(RIG, velocity_cutoff=100.0)
+    fast, ref = JointEncoders(params, compiled=True), JointEncoders(params, compiled=False)
+    gain = TorqueCalibration.from_rig(RIG).gain
+    # rig.yaml's gains are powers of two and its offsets zero: any form would pass.
+    cal = TorqueCalibration(gain=gain * rng.uniform(0.9, 1.1, 4), offset=rng.normal(0, 0.1, 4))
+    seen = set()
+    for _k in range(4000):
+        c = np.floor(rng.normal(0.0, 1e5, 4))
+        v = rng.normal(0.0, 4.0, 4)
+        for _m in range(int(rng.integers(0, 3))):
+            c[rng.integers(4)] = rng.choice([np.nan, np.inf, -np.inf, 0.5, -3.25, 1e300])
+        if rng.random() < 0.05:
+            v[rng.integers(4)] = rng.choice([np.nan, np.inf])
+        for integers in (True, False):
+            got = fast.check_counts(c, integers=integers)
+            assert got == ref.check_counts(c, integers=integers), (c, integers)
+            seen.add(None if got is None else got[0])
+        res = []
+        for compiled in (True, False):
+            try:
+                res.append(tau_from_volts(v, cal, out=np.empty(4), compiled=compiled).tobytes())
+            except Exo4Error as exc:
+                res.append(str(exc))
+        assert res[0] == res[1]
+    assert seen == {None, "non_finite_sensor", "encoder_invalid"}
+
+
+def test_no_kernel_compiles_in_the_loop() -> None:
+    """After the cores are built, drive_io's samples and commands (rig parameters, which
+    are read-only arrays, and a read-only i_r) compile no new kernel signature."""
+    from exo4_drivers import kernels
+    names = ("channel_update", "sample_all_clear", "encoder_update", "count_check",
+             "torque_from_volts", "first_non_finite", "command_limits")
+    params = EncoderParams.from_rig(RIG, velocity_cutoff=100.0)
+    enc = JointEncoders(params, compiled=True)
+    monitor = ChannelMonitor(ChannelCheckParams(names=("a", "b", "c", "d"), frozen_samples=5,
+                                                analog_range=9.0), compiled=True)
+    sup = Supervisor(SupervisorParams.from_rig(RIG), enabled=True, compiled=True)
+    cal = TorqueCalibration.from_rig(RIG)
+    before = {n: len(getattr(kernels, n).signatures) for n in names}
+    q, dq, tau, i_r = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
+    frozen = np.full(4, 20.0)
+    frozen.setflags(write=False)
+    counts = counts_from_q_m(0.5 * (RIG.joints.q_min + RIG.joints.q_max) - RIG.q_0,
+                             RIG.joints.counts_per_rad)
+    for k in range(20):
+        enc.check_counts(counts, integers=True)
+        enc.update(counts, None if k == 0 else T_S, out=(q, dq))
+        v = np.full(4, 0.01 * k)
+        monitor.update(v)
+        tau_from_volts(v, cal, out=tau, compiled=True)
+        sup.on_sample(k, q, dq, tau)
+        sup.on_command(frozen if k % 2 else np.full(4, -20.0), 0, out=i_r)
+    assert {n: len(getattr(kernels, n).signatures) for n in names} == before
