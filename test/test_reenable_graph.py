@@ -191,24 +191,22 @@ def test_re_enable_after_a_stop_is_taken_and_the_drives_run(reenable_run: GraphR
     assert fig["first"] <= fig["i_pre"] + DI_R_MAX, (name, fig)
 
 
-# Not yet met (issue 16): the soft start does not bring the arm back after every stop in
-# the KUKA trial.  The enable is taken while the infinitely stiff contact, which went on
-# along its circle, drags the arm into the lower-arm support's hard stop, and the drives
-# stop again on a support force over its limit or joint_torque on q1.  Measured
-# (2026-12-17, load ~8 on 2 cores; |f| over the 3 periods from the enable): 0.2 s stop -
-# enable after 221 periods with 161 N on the lower-arm support (limit 160 N), stopped
-# again 2 periods later, 208 N; 2 s - no stop in WINDOW, |f| <= 19.5 N; 10 s - 34 N at
-# the enable, stopped again 230 periods later, 106 N, i_r step 0.96 V.  A second run, its
-# stops within 10 samples of the same: 147 N and a stop 4 periods after the 0.2 s enable,
-# 233 periods after the 10 s one, the 2 s case back again.  Earlier runs: 30-145 N at the
-# enable, stops 30-380 periods after it.  Which single case meets the bounds depends on
-# where in the circle its stop falls (the stops after the first are scheduled from the
-# test's progress, not at fixed samples), so the cases are not asserted one by one; all
-# three at once failed in every run (4 of 4, the 10 s case in each), and strict makes a
-# fix (or a lucky pass) visible.
-@pytest.mark.xfail(reason="the soft start does not yet bring the arm back within the force "
-                   "and torque limits after a 2 s or 10 s stop (see the comment above)",
-                   strict=True, raises=AssertionError)
+# Not yet met (issue 16): after the 0.2 s and 2 s stops the force rises more than
+# F_RISE_MAX above its value at the enable.  While the drives are off the infinitely
+# stiff contact goes on along its circle and drags the arm into the lower-arm support's
+# hard stop, where it bounces; the soft start takes the arm back without a stop, but
+# the next impacts come after the enable.  Measured (2026-12-21, stops latched at the
+# fixed samples of CASES, eq. (22) inverting the stop): 0.2 s - |f| 8.1 N at the enable
+# (873 periods after the stop, 597 refusals), 71.9 N at most; 2 s - 17.1 N, 77.4 N at
+# most; 10 s - 37.3 N, 37.4 N at most, within every bound.  No case stopped again in
+# WINDOW, the largest i_r step was 0.41-0.44 V, the force limit held.  An earlier
+# session measured the 0.2 s case stopping again in 2 of 3 runs at the same samples, so
+# the cases are not asserted one by one; strict makes a fix (or a lucky pass) visible.
+# An enable gate on a steady support force (tried) refused for thousands of periods
+# while the contact kept dragging the arm, and did not cure the 0.2 s case.
+@pytest.mark.xfail(reason="after the 0.2 s and 2 s stops the force rises more than "
+                   "F_RISE_MAX while the contact bounces the support in its hard stop "
+                   "(see the comment above)", strict=True, raises=AssertionError)
 def test_re_enable_after_stops_of_any_length_brings_the_arm_back(reenable_run: GraphRun
                                                                  ) -> None:
     """For every stop length (0.2 s, 2 s, 10 s), for WINDOW periods after the enable: no
