@@ -10,7 +10,9 @@ consumer heartbeat 0x1016, 0x6007 = disable voltage); once every drive is OPERAT
 ENABLED with the probe's torque, drive_io gets the signal and sends nothing more, not
 even a disable; or only its loop thread hangs (SIGUSR1 and a test hook: the main thread,
 which spins drive_io's executor, blocks for ever), and the backend's cycle thread goes on
-sending SYNC and the master's heartbeat, but no RPDO.  The devices' time is the SYNC
+sending SYNC and the master's heartbeat, but no RPDO - unless the hang caught the main
+thread inside the backend's lock (seen once at load ~10: SYNC stopped with the RPDOs), so
+that case bounds only the time after the last RPDO.  The devices' time is the SYNC
 count; with no SYNC it follows the wall clock one period at a time, so the bounds below
 are in device periods.
 
@@ -55,7 +57,6 @@ DEADLINE_PERIODS = 50       # the drives' RPDO deadline, 0x1400:05 = 500 ms
 UP = 90.0                   # s, only ends a hung start-up (imports on a loaded machine)
 WAIT = 60.0                 # s, only ends a hung test
 ENABLE_TRIES = 10
-HUNG_SYNC_GAP = 5           # periods: a SYNC late on a loaded machine, far below the deadline
 I_R = 0.05                  # V, the probe's current command (12 per mille of rated torque)
 REACTION = re.compile(r"can_devices: drive (\d+): (.+?): (.+?) -> (.+?), EMCY 0x([0-9A-F]{4}); "
                       r"off (\d+) periods after its last RPDO, (\d+) after the last SYNC")
@@ -173,6 +174,6 @@ def test_host_death_each_drive_switches_itself_off(case: str, tmp_path: Path) ->
         assert int(emcy, 16) == EMCY_RPDO_TIMEOUT, out
         assert int(after_rpdo) == DEADLINE_PERIODS + 1, out
         if case == "hung_loop":
-            assert int(after_sync) <= HUNG_SYNC_GAP, out
+            assert int(after_sync) <= DEADLINE_PERIODS + 1, out
         else:
             assert DEADLINE_PERIODS - 1 <= int(after_sync) <= DEADLINE_PERIODS + 1, out

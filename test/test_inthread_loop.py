@@ -18,7 +18,7 @@ from exo4_control.params import CurrentLoopParams
 from exo4_description.controller import available_controllers
 from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
-from exo4_description.ros.testing import InProcessRos, MessageLog, NodeProcess
+from exo4_description.ros.testing import InProcessRos, MessageLog, NodeProcess, WaitTimeoutError
 from exo4_drivers.drive_io_node import DriveIo
 from exo4_drivers.encoders import counts_from_q_m
 from exo4_drivers.supervisor import DriveState
@@ -190,9 +190,19 @@ def test_drive_io_executable_hosts_the_current_loop(tmp_path: Path) -> None:
                 ros.wait_for(lambda n=n: len(dc) > n, 10.0, f"the answer to sample {k}")
             assert np.any(np.asarray(dc.last.effort) != 0.0)
             client = p.create_client(GetParameters, "current_loop/get_parameters")
-            ros.wait_for(client.service_is_ready, 20.0, "current_loop/get_parameters")
-            future = client.call_async(GetParameters.Request(names=["mode"]))
-            ros.wait_for(future.done, 10.0, "the hosted current_loop's parameters")
+            ros.wait_for(client.service_is_ready, 60.0, "current_loop/get_parameters")
+            # service_is_ready says the server reads requests, not that its answer can
+            # reach this client yet (under load an answer was lost); the call is
+            # idempotent, so a lost answer is asked for again.
+            for attempt in range(6):
+                future = client.call_async(GetParameters.Request(names=["mode"]))
+                try:
+                    ros.wait_for(future.done, 10.0, "the hosted current_loop's parameters")
+                    break
+                except WaitTimeoutError:
+                    client.remove_pending_request(future)
+                    if attempt == 5:
+                        raise
             assert future.result().values[0].string_value == "dob_dltc"
 
 

@@ -353,6 +353,25 @@ class SimGraph:
         self.wait(lambda: self.plant_status().get("done") == "true", 5.0,
                   "the plant's final /diagnostics")
 
+    def wait_recorded(self, samples: int, timeout: float) -> int:
+        """Until trial_recorder's /diagnostics count `samples` hw/joint_raw messages (in
+        lockstep the plant does not wait for the recorder, which a busy machine starves);
+        the number still missing then (0 = all, or no recorder in the graph)."""
+        if not any(c.spec.executable == "trial_recorder" for c in self.children.values()):
+            return 0
+
+        def missing() -> int:
+            for name, values in self.status.items():
+                if name.startswith("trial_recorder"):
+                    return samples - int(values.get(f"count {topics.JOINT_RAW}", "0"))
+            return samples
+
+        try:
+            self.wait(lambda: missing() <= 0, timeout, "the recorder")
+        except BringupError:
+            pass
+        return max(0, missing())
+
     def set_parameters(self, node: str, values: Mapping[str, Any], *,
                        timeout: float = 10.0) -> list[tuple[bool, str]]:
         """Set parameters of one node (all at once); [(successful, reason)] per value."""

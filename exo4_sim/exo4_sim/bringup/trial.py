@@ -78,6 +78,10 @@ def run_trial(opts: TrialOptions, run_dir: Path, *, namespace: str = DEFAULT_NAM
             f"seen; {opts.mode}")
         graph.wait_done(progress=None if quiet else _progress_printer(opts.label, stream))
         status = graph.plant_status()
+        behind = graph.wait_recorded(int(status["samples_published"]), 120.0)
+        if behind:
+            say(f"the recorder is still {behind} hw/joint_raw messages short of the "
+                f"{status['samples_published']} samples after 120 s; stopping it anyway")
     finally:
         codes = graph.stop()
     bad = {k: v for k, v in codes.items() if v != 0}
