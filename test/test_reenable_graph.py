@@ -156,7 +156,8 @@ def _window(s: Series, case: Case) -> dict[str, Any]:
         "first_stop_after": stops[0] - k_on if stops else None,
         "first": float(np.max(np.abs(s.i_r[rows[0]]))),
         "i_pre": float(np.max(np.abs(s.i_r[pre]))),
-        "max_step": float(np.max(np.abs(np.diff(s.i_r[rows], axis=0)))),
+        # 0 when the drives stopped again within a period of the enable (one row only).
+        "max_step": float(np.max(np.abs(np.diff(s.i_r[rows], axis=0)), initial=0.0)),
         "f_on": f_on, "f_max": float(np.nanmax(f[k_on:end])),
         "q_at_enable_deg": np.degrees(s.q[k_on]).round(2).tolist(),
         "refusals": len(case.refusals), "trip_after": case.trip_after,
