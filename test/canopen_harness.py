@@ -8,7 +8,6 @@ timing; waits only end hung tests.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
@@ -16,6 +15,7 @@ from typing import Any
 import can
 import numpy as np
 from exo4_description.model import ExoModel
+from exo4_description.ros.testing import wait_for as ros_wait_for
 from exo4_drivers.canopen import CanopenBackend, load_canopen_config
 from exo4_drivers.canopen.config import CanopenConfig
 from exo4_sim.can_rig.compose import sim_rig_for, virtual_config
@@ -30,11 +30,9 @@ WAIT = 20.0     # s, only ends a hung test
 
 
 def wait_for(pred: Callable[[], bool], what: str, timeout: float = WAIT) -> None:
-    end = time.monotonic() + timeout
-    while not pred():
-        if time.monotonic() > end:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.0002)
+    """exo4_description.ros.testing.wait_for, polled every 0.2 ms: the fence of every
+    simulated period waits here (WaitTimeoutError is an AssertionError)."""
+    ros_wait_for(pred, timeout, what, poll=0.0002)
 
 
 class Sniffer:
