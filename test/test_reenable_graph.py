@@ -194,17 +194,16 @@ def test_re_enable_after_a_stop_is_taken_and_the_drives_run(reenable_run: GraphR
 
 # Not yet met (issue 16): after the 0.2 s and 2 s stops the force rises more than
 # F_RISE_MAX above its value at the enable.  While the drives are off the infinitely
-# stiff contact goes on along its circle and drags the arm into the lower-arm support's
-# hard stop, where it bounces; the soft start takes the arm back without a stop, but
-# the next impacts come after the enable.  Measured (2026-12-21, stops latched at the
-# fixed samples of CASES, eq. (22) inverting the stop): 0.2 s - |f| 8.1 N at the enable
-# (873 periods after the stop, 597 refusals), 71.9 N at most; 2 s - 17.1 N, 77.4 N at
-# most; 10 s - 37.3 N, 37.4 N at most, within every bound.  No case stopped again in
-# WINDOW, the largest i_r step was 0.41-0.44 V, the force limit held.  An earlier
-# session measured the 0.2 s case stopping again in 2 of 3 runs at the same samples, so
-# the cases are not asserted one by one; strict makes a fix (or a lucky pass) visible.
-# An enable gate on a steady support force (tried) refused for thousands of periods
-# while the contact kept dragging the arm, and did not cure the 0.2 s case.
+# stiff contact goes on along its circle and the unpowered arm bounces in the lower-arm
+# support's undamped hard stop; at the enable it is often still swinging towards the
+# stop, and the soft start does not stop it before the impact.  Measured (2026-12-21,
+# two runs, stops at the fixed samples of CASES): 0.2 s - 8.1 -> 71.9 N, then enabled at
+# 149.7 N and stopped again 4 periods later; 2 s - 17.1 -> 77.4 N, then 45.5 -> 90.3 N;
+# 10 s - within every bound both times.  Without ROS, over 20 stop samples
+# (bench/reenable_sweep.py, docs/safety.md "Soft start"): 12 within the bounds, 2
+# stopped again, and every peak lower than with the drives left off.  The value at a
+# sample differs between runs (the bounce is chaotic), so the cases are not asserted
+# one by one; strict makes a fix (or a lucky pass) visible.
 @pytest.mark.xfail(reason="after the 0.2 s and 2 s stops the force rises more than "
                    "F_RISE_MAX while the contact bounces the support in its hard stop "
                    "(see the comment above)", strict=True, raises=AssertionError)
