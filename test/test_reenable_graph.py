@@ -85,7 +85,6 @@ def _stop_and_re_enable(rig: FaultRig, case: Case) -> None:
     k_at = case.k_at
     probe = rig.probe
     rig.frozen_plant = False
-    previous = rig.trip()[1]
     rig._command({"kind": "hold", "on": True, "after_stop": case.periods},
                  "the injector to hold after the stop")
     # The e-stop topic, True right before sample k_at + 1 and False right after it: the
@@ -93,8 +92,11 @@ def _stop_and_re_enable(rig: FaultRig, case: Case) -> None:
     # acknowledge it before it forwards k_at + 1).
     rig.inject("estop_on", start=k_at + 1)
     rig.inject("estop_off", start=k_at + 2)
-    _, stamp = rig.wait_trip(previous)
-    case.k_stop = stamp // T_S_NS
+    # This case's stop, not an older trip that /diagnostics (0.1 s) still reports: the
+    # first trip stamped at or after k_at (the drives ran until then: _phases).
+    rig.wait(lambda: rig.stopped() and rig.trip()[1] >= k_at * T_S_NS, WAIT * 5,
+             f"the stop at sample {k_at} on /diagnostics")
+    case.k_stop = rig.trip()[1] // T_S_NS
     # The plant runs on, drives off, until the injector holds the sample after k + N.
     rig.wait(lambda: rig.held_after(case.k_stop + case.periods), WAIT * 20,
              f"the plant to run {case.periods} periods with the drives off")
@@ -108,8 +110,20 @@ def _stop_and_re_enable(rig: FaultRig, case: Case) -> None:
     rig.wait(lambda: probe.k_now() >= k_on + WINDOW or rig.stopped(), WAIT * 5,
              f"{WINDOW} periods after the enable at {k_on}")
     if rig.stopped():
+        rig.wait(lambda: rig.trip()[1] > k_on * T_S_NS, WAIT, "the new stop on /diagnostics")
         case.trip_after = rig.trip()[0]
-        rig.ensure_running(timeout=WAIT * 5)
+
+
+def _run_again(rig: FaultRig) -> None:
+    """The drives running before the next case's stop.  A re-enable after a stop in the
+    bouncing arm may stop again within periods (the strict xfail below), so retry."""
+    for _ in range(10):
+        if rig.enabled() and rig.probe.running():
+            return
+        k_end = rig.ensure_running(timeout=WAIT * 5) + 20
+        rig.wait(lambda: rig.probe.k_now() >= k_end or rig.stopped(), WAIT,  # noqa: B023
+                 "20 periods after the enable")
+    raise AssertionError("the drives stopped again after each of 10 enables")
 
 
 def _phases(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) -> None:
@@ -119,12 +133,14 @@ def _phases(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) -> N
     for name, k_at, periods in CASES:
         case = Case(name, k_at, periods)
         cases.append(case)
-        k_now = rig.probe.k_now()
-        if k_at < k_now + (GAP if len(cases) > 1 else LEAD):
-            case.error = (f"the stop at sample {k_at} is less than {GAP} periods after the "
-                          f"previous case's end at {k_now}: move CASES' stops")
-            return
         try:
+            if len(cases) > 1:
+                _run_again(rig)
+            k_now = rig.probe.k_now()
+            if k_at < k_now + (GAP if len(cases) > 1 else LEAD):
+                case.error = (f"the stop at sample {k_at} is less than {GAP} periods after "
+                              f"the previous case's end at {k_now}: move CASES' stops")
+                return
             _stop_and_re_enable(rig, case)
         except (WaitTimeoutError, AssertionError) as exc:
             case.error = str(exc)

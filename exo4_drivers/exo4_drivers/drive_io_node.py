@@ -20,10 +20,12 @@ stops the drives.  See docs/safety.md for the whole policy.
 Stops are latched until ~/enable (std_srvs/Trigger), which re-arms only if the cause is
 gone; the first enable_settle_periods samples after it are answered with zero, so that
 no command computed before the controllers saw hw/drive_enable go True (and
-re-initialised) is applied.  Inputs that stop: emergency_stop (std_msgs/Bool, latched, True = stop),
-~/emergency_stop (Trigger), protective_stop (std_msgs/String "name: value ..." from
-any node), the backend's hardware e-stop line, and the sample checks (non-finite
-sensors, joint range, velocity, torque).  ~/disable disables without a trip.
+re-initialised) is applied.  A taken enable's answer ends with "[sample stamp <ns> ns]",
+the newest sample drive_io had then: the drives run from a later one.  Inputs that
+stop: emergency_stop (std_msgs/Bool, latched, True = stop), ~/emergency_stop (Trigger),
+protective_stop (std_msgs/String "name: value ..." from any node), the backend's
+hardware e-stop line, and the sample checks (non-finite sensors, joint range, velocity,
+torque).  ~/disable disables without a trip.
 
 Watchdog: counted in raw samples (a sample more than watchdog_periods after the one the
 last accepted command answered trips it), so it means the same in lockstep (sim time)
@@ -367,6 +369,8 @@ class DriveIo(Node):
             self._backend.enable()
             if self._host is not None:
                 self._host.restart()
+            if self._last_ns is not None:
+                reason = f"{reason} [sample stamp {self._last_ns} ns]"
             self.get_logger().info(f"~/enable: {reason}")
         response.success = ok
         response.message = reason

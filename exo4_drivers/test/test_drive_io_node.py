@@ -143,7 +143,8 @@ def test_command_is_supervised_and_answers_its_stamp() -> None:
 
 def test_watchdog_zeroes_latches_and_enable_re_arms() -> None:
     """No command for > watchdog_periods samples: zero command, drive_enable False, latched;
-    ~/enable re-arms, then commands pass again."""
+    ~/enable re-arms (its answer names the sample it was taken at), then commands pass
+    again."""
     with InProcessRos() as ros:
         h = Harness(ros, [Parameter("watchdog_periods", value=3)])
         h.lockstep(5)
@@ -166,6 +167,8 @@ def test_watchdog_zeroes_latches_and_enable_re_arms() -> None:
         assert np.all(np.asarray(h.dc.last.effort) == 0)
         response = h.call("enable")
         assert response.success and "cleared watchdog" in response.message
+        # The answer names the newest sample drive_io had when it took the enable.
+        assert response.message.endswith(f"[sample stamp {stamp} ns]"), response.message
         ros.wait_for(lambda: h.enable_log.last.data, 5.0, "hw/drive_enable True")
         h.settle()
         h.lockstep(2, i_r=(1.0, 0.0, 0.0, 0.0))

@@ -7,6 +7,7 @@ what it waited for."""
 from __future__ import annotations
 
 import json
+import re
 import signal
 import sys
 import threading
@@ -40,6 +41,7 @@ __all__ = ["NS", "T_S_NS", "RIG", "RUN_TIMEOUT", "FROZEN_TIMEOUT", "HOLD_TIMEOUT
 RIG = load_rig()
 NS = "/exo4"
 T_S_NS = int(round(RIG.t_s * 1e9))
+_ENABLE_STAMP = re.compile(r"\[sample stamp (\d+) ns\]")   # drive_io's ~/enable answer
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 INJECTOR_SCRIPT = Path(injector.__file__)
 MAX_ATTEMPTS = 4          # per phase, when the loop stops by itself before the fault
@@ -336,7 +338,8 @@ class FaultRig:
 
     def ensure_running(self, phase: Phase | None = None, timeout: float = WAIT) -> int:
         """~/enable (retrying while the cause lasts, one released sample at a time) until
-        drive_io passes commands again; the newest answered sample when it was enabled."""
+        drive_io passes commands again; drive_io's newest sample when it took the enable
+        (its answer's stamp), or the newest answered one if it was running already."""
         deadline = time.monotonic() + timeout
         previous = self.trip()[1]
         k_ok = self.probe.k_now()
@@ -345,6 +348,11 @@ class FaultRig:
             k_ok = self.probe.k_now()
             if ok:
                 self.enable_reason = reason
+                # drive_io's own newest sample: the probe's can be newer by the time the
+                # answer arrives (the plant is not frozen in every phase).
+                taken = _ENABLE_STAMP.search(reason)
+                if taken:
+                    k_ok = int(taken.group(1)) // T_S_NS
                 break
             if phase is not None:
                 phase.refusals.append(reason)
