@@ -41,7 +41,8 @@ __all__ = ["NS", "T_S_NS", "RIG", "RUN_TIMEOUT", "FROZEN_TIMEOUT", "HOLD_TIMEOUT
 RIG = load_rig()
 NS = "/exo4"
 T_S_NS = int(round(RIG.t_s * 1e9))
-_ENABLE_STAMP = re.compile(r"\[sample stamp (\d+) ns\]")   # drive_io's ~/enable answer
+# drive_io's taken ~/enable answer ends with this (a cleared trip it names may hold one too).
+_ENABLE_STAMP = re.compile(r"\[sample stamp (\d+) ns\]$")
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 INJECTOR_SCRIPT = Path(injector.__file__)
 MAX_ATTEMPTS = 4          # per phase, when the loop stops by itself before the fault
