@@ -8,15 +8,20 @@ parameters) and no current_loop process.  The plant waits for drive_io's command
 planner's reference and support_sensing's forces of each sample before the next
 (barrier_topics), so while the planner lives every tick uses the reference of the
 sample before (age 1).  After the kill the plant drops joint_reference from its
-barrier and goes on.  Everything is counted in plant samples: the planner's last
-reference k_ref is the newest joint_reference stamp in the bag, the trip sample k_trip
-is drive_io's trip stamp; the rule's bound is k_trip - k_ref = reference_max_age +
-reference_stale_ticks + 1 (54 with rig.yaml's 3 and 50), one sample either side allowed
-for a reference the recorder got and drive_io's hosted node did not, or the reverse.
+barrier and goes on.  Everything is counted in plant samples: the trip sample k_trip is
+drive_io's trip stamp; the planner's last reference k_ref is the newest joint_reference
+stamp in the bag or, if newer, the one the trip names (the reference the loop had): a
+SIGKILLed planner can have delivered its last references to drive_io and never to the
+slower recorder (a loaded fresh-clone run: the bag's newest was 251, drive_io's 395;
+test_faults_graph's last_applied_command says the same of the current loop).  The trip
+must name at least the bag's newest, less one.  The rule's bound is k_trip - k_ref =
+reference_max_age + reference_stale_ticks + 1 (54 with rig.yaml's 3 and 50), one sample
+either side allowed for a reference the recorder got and drive_io's hosted node did not.
 """
 
 from __future__ import annotations
 
+import re
 import signal
 from typing import Any
 
@@ -115,10 +120,17 @@ def test_killed_planner_trips_reference_stale_within_the_bound_in_samples(
     assert p.trip.startswith(REFERENCE_STALE), p.trip
     s = graph.series
     assert s is not None, "no bag was written"
-    k_ref = max(st for st, _, _ in s.messages[topics.JOINT_REFERENCE]) // T_S_NS
+    k_bag = max(st for st, _, _ in s.messages[topics.JOINT_REFERENCE]) // T_S_NS
+    named = re.search(r"joint_reference stamped (\d+) ns", p.trip)
+    assert named, f"the trip does not name the loop's newest reference: {p.trip}"
+    k_loop = int(named.group(1)) // T_S_NS
+    assert k_loop >= k_bag - 1, (f"the loop's newest reference ({k_loop}) is older than "
+                                 f"the recorder's ({k_bag})")
+    k_ref = max(k_bag, k_loop)
     k_trip = p.k_trip
-    print(f"planner killed at ~{graph.extra['k_kill']}, last reference {k_ref}, "
-          f"reference_stale at {k_trip}: {k_trip - k_ref} samples (rule: {BOUND})")
+    print(f"planner killed at ~{graph.extra['k_kill']}, last reference {k_ref} (bag "
+          f"{k_bag}, drive_io {k_loop}), reference_stale at {k_trip}: {k_trip - k_ref} "
+          f"samples (rule: {BOUND})")
     assert BOUND - 1 <= k_trip - k_ref <= BOUND + 1, (k_ref, k_trip, p.trip)
     zero_before = [k for k in range(k_ref, k_trip)
                    if np.all(np.isfinite(s.i_r[k])) and s.zero(k)]
