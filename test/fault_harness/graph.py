@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from exo4_description.ros.qos import DIAGNOSTICS_QOS, LATCHED_QOS, STOP_EVENT_QOS
+from exo4_description.ros.qos import DIAGNOSTICS_QOS, LATCHED_QOS
 from exo4_description.ros.testing import InProcessRos, MessageLog, WaitTimeoutError
 from exo4_sim.bringup import NodeSpec, SimGraph, TrialOptions, default_launcher, sim_graph
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -175,10 +175,10 @@ class Probe:
         node = self.node = self.ros.node("fault_probe")
         self.dc = MessageLog(node, JointState, topics.DRIVE_COMMAND, qos=DEEP)
         self.enable = MessageLog(node, Bool, topics.DRIVE_ENABLE, qos=LATCHED_QOS)
-        self.status = MessageLog(node, String, "fault/status", qos=STOP_EVENT_QOS)
+        self.status = MessageLog(node, String, "fault/status", qos=injector.STATUS_QOS)
         self.diag = MessageLog(node, DiagnosticArray, topics.DIAGNOSTICS, qos=DIAGNOSTICS_QOS,
                                keep=500)
-        self.fault_pub = node.create_publisher(String, "fault/command", STOP_EVENT_QOS)
+        self.fault_pub = node.create_publisher(String, "fault/command", injector.STATUS_QOS)
         self._stop = threading.Event()
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
@@ -295,6 +295,11 @@ class FaultRig:
         ks = [int(d["k"]) for d in (json.loads(m.data) for m in self.probe.status.messages)
               if d.get("event") == "applied" and d.get("id") in fault_ids]
         return min(ks, default=None)
+
+    def wait_applied(self, fault_ids: list[int]) -> None:
+        """Until the injector reports one of `fault_ids` applied."""
+        self.wait(lambda: self.applied_at(fault_ids) is not None, WAIT,
+                  "the injector's report of the fault it applied")
 
     def held_after(self, k: int) -> bool:
         """The injector holds a sample newer than k."""
@@ -417,6 +422,10 @@ class FaultRig:
                     phase.k_fault = act()
                 phase.trip, phase.trip_stamp_ns = self.wait_trip(previous)
                 if fault is not None:
+                    if phase.trip.startswith(phase.expect):
+                        # The injector's report comes on its own topic, maybe after the
+                        # trip's (a loaded fresh-clone run read it too early: k_fault -1).
+                        self.wait_applied(fault)
                     k = self.applied_at(fault)
                     phase.k_fault = -1 if k is None else k
                 if self.frozen_plant:

@@ -21,11 +21,12 @@ import sys
 from typing import Any
 
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
-from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS, STOP_EVENT_QOS
+from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS
 from exo4_description.ros.spin import run
 from exo4_description.ros.stamps import to_nanoseconds
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
 
@@ -33,6 +34,11 @@ __all__ = ["FaultInjector", "main"]
 
 T_S_NS = 1_000_000
 ACK_TIMEOUT = Duration(seconds=10)   # ends a hung acknowledgement only
+# fault/command and fault/status, between the test and the injector: nothing may be
+# dropped (a starved test process once lost an "applied" report behind "held" ones).
+STATUS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                        history=HistoryPolicy.KEEP_LAST, depth=10000,
+                        durability=DurabilityPolicy.VOLATILE)
 ESTOP_KINDS = ("estop_on", "estop_off")
 
 
@@ -55,12 +61,12 @@ class FaultInjector(Node):
             "joint": self.create_publisher(JointState, "hw/joint_raw", LOOP_QOS),
             "support": self.create_publisher(JointState, "hw/support_raw", LOOP_QOS)}
         self.estop = self.create_publisher(Bool, "emergency_stop", LATCHED_QOS)
-        self.status = self.create_publisher(String, "fault/status", STOP_EVENT_QOS)
+        self.status = self.create_publisher(String, "fault/status", STATUS_QOS)
         self.create_subscription(JointState, "plant/joint_raw",
                                  lambda m: self.forward("joint", m), LOOP_QOS)
         self.create_subscription(JointState, "plant/support_raw",
                                  lambda m: self.forward("support", m), LOOP_QOS)
-        self.create_subscription(String, "fault/command", self.command, STOP_EVENT_QOS)
+        self.create_subscription(String, "fault/command", self.command, STATUS_QOS)
         self.create_subscription(Bool, "hw/drive_enable", self.on_enable, LATCHED_QOS)
         self.diag = DiagnosticsPublisher(self, lambda: Health(
             Level.OK, "forwarding", {"k": self.k, "faults": len(self.faults),
