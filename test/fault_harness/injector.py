@@ -35,7 +35,8 @@ __all__ = ["FaultInjector", "main"]
 T_S_NS = 1_000_000
 ACK_TIMEOUT = Duration(seconds=10)   # ends a hung acknowledgement only
 # fault/command and fault/status, between the test and the injector: nothing may be
-# dropped (a starved test process once lost an "applied" report behind "held" ones).
+# dropped (with keep-last 10 a starved test process can lose an "applied" report
+# behind the per-sample "held" ones).
 STATUS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST, depth=10000,
                         durability=DurabilityPolicy.VOLATILE)
