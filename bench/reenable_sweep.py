@@ -1,6 +1,7 @@
 """Measurement: re-enable after a stop in the KUKA trial, over many stop samples, no ROS.
 
-    .venv/bin/python bench/reenable_sweep.py [--stops 10] [--lengths 200 2000] [--jobs 2]
+    .venv/bin/python bench/reenable_sweep.py [--stops 10] [--lengths 200 2000] [--at K ...]
+                                             [--jobs 2]
 
 The cores of the lockstep graph in one process (exo4_sim Plant with the default
 perturbation and noise, exo4_drivers' conversions and supervisor, Planner, CurrentLoop;
@@ -130,12 +131,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--stops", type=int, default=10, help="stop samples per length (10)")
     p.add_argument("--lengths", type=int, nargs="+", default=[200, 2000],
                    help="stop lengths in periods (200 2000)")
+    p.add_argument("--at", type=int, nargs="+", default=[],
+                   help="stop at these samples instead (e.g. test_reenable_graph's CASES)")
     p.add_argument("--jobs", type=int, default=2, help="processes (2)")
     a = p.parse_args(argv)
-    if a.stops < 1 or a.jobs < 1 or min(a.lengths) < 1:
-        p.error("--stops, --jobs and --lengths must be >= 1")
+    if a.stops < 1 or a.jobs < 1 or min(a.lengths) < 1 or min(a.at, default=1) < 1:
+        p.error("--stops, --jobs, --lengths and --at must be >= 1")
     out = new_run_dir("reenable_sweep")
-    jobs = [(6000 + 173 * i, n) for n in a.lengths for i in range(a.stops)]
+    at = a.at or [6000 + 173 * i for i in range(a.stops)]
+    jobs = [(k, n) for n in a.lengths for k in at]
     print(f"reenable_sweep: {len(jobs)} stops x 2 runs -> {out}", flush=True)
     figs = []
     with Pool(a.jobs) as pool:

@@ -57,10 +57,12 @@ DI_R_MAX = 1.0            # V per period, test_faults_graph's bound
 F_RISE_MAX = 20.0         # N, test_faults_graph's bound
 # (name, the sample the stop latches at, its length in periods): fixed samples, so every
 # run is the same trial (the contact at the same point of its circle at each stop).  Each
-# fits after the previous case's stop, refusals and WINDOW with GAP to spare, and the last
-# window ends before the trial's 30 s (trial_options).
-CASES = (("range", 128, 2000), ("0.2 s", 6000, 200), ("2 s", 9500, 2000),
-         ("10 s", 14500, 10000))
+# fits after the previous case's stop, refusals and WINDOW with GAP to spare (support_sensing's
+# enable interlock refuses while the arm still bounces: 1800-4600 periods after the stop in
+# bench/reenable_sweep.py, 5500 allowed), and the last window ends before the trial's end.
+CASES = (("range", 128, 2000), ("0.2 s", 8000, 200), ("2 s", 16500, 2000),
+         ("10 s", 27000, 10000))
+DURATION = 48.0           # s of the KUKA trial
 GAP = 500                 # periods at least between a case's window and the next stop
 # Words of an operator action in every refusal (exo4_drivers.supervisor.OPERATOR_ACTION).
 ACTION_WORDS = ("then call ~/enable", "~/enable once")
@@ -150,7 +152,7 @@ def _phases(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) -> N
 @pytest.fixture(scope="module")
 def reenable_run(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
     base = tmp_path_factory.mktemp("reenable")
-    opts = trial_options(base, trial="kuka",
+    opts = trial_options(base, trial="kuka", duration=DURATION,
                          drive_io={"command_timeout": 10.0, "diagnostics_period": 0.1})
     specs = fault_graph(opts, injector=True)
     return run_graph(base, specs, _phases)

@@ -35,6 +35,7 @@ import math
 
 import numpy as np
 from exo4_description.compiled import njit
+from exo4_description.support_law import support_deflection
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ParameterError
@@ -43,21 +44,6 @@ __all__ = ["human_position_estimate", "support_deflection", "support_deflection_
            "HumanMotionFilter"]
 
 Vec = NDArray[np.float64]
-
-
-def support_deflection(f_e: Vec, k: Vec, *, travel: float, k_stop: float) -> Vec:
-    """(3,) m, the deflection delta of a support whose springs give f_e (3,) N.
-
-    Per axis the inverse of f = k delta + k_stop max(|delta| - travel, 0) sign(delta):
-    f / k for |f| <= k travel, else sign(f) (travel + (|f| - k travel) / (k + k_stop)).
-    k (3,) N/m, travel m, k_stop N/m added beyond the travel (0: f / k everywhere).
-    """
-    d = f_e / k
-    d0, d1, d2 = d.tolist()       # scalar tests: far cheaper than numpy reductions
-    if -travel <= d0 <= travel and -travel <= d1 <= travel and -travel <= d2 <= travel:
-        return d
-    over = np.maximum(np.abs(f_e) - k * travel, 0.0) * (1.0 / (k + k_stop) - 1.0 / k)
-    return np.asarray(d + over * np.sign(f_e), dtype=np.float64)
 
 
 @njit

@@ -227,6 +227,13 @@ drivers:
                                # changes before sensor_frozen trips. ASSUMPTION
   analog_range: 10.0           # V, sensor volts at/beyond +/- this trip sensor_out_of_range:
                                # the conditioned +/-10 V inputs (torque_sensors). ASSUMPTION
+  settle_speed: 0.03           # m/s: support_sensing holds ~/enable back while a support deflects
+                               # faster than this (the arm still swings against the wearer, e.g.
+                               # bouncing in the hard stop). ASSUMPTION, MEASURED in the KUKA trial
+                               # (docs/safety.md "Soft start")
+  settle_window: 20            # samples over which that speed is taken. ASSUMPTION: the plant's
+                               # sensor noise (0.1 N: 80 um in the travel) gives 5.7 mm/s rms over
+                               # 20 ms, 1/5 of settle_speed (over 10 ms it held the enable back)
 
 # The joint-level loop (plant sampling, drivers, current loop) at a real-time target's rate,
 # the planner staying at control.t_s: a study option of the in-process runner (--joint-loop);

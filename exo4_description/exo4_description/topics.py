@@ -38,6 +38,7 @@ __all__ = [
     "JOINT_RAW", "SUPPORT_RAW", "DRIVE_COMMAND", "DRIVE_ENABLE", "JOINT_STATES",
     "UPPER_ARM_FORCE", "LOWER_ARM_FORCE", "JOINT_REFERENCE", "HUMAN_POSITION_ESTIMATE",
     "CURRENT_COMMAND", "TRUE_HUMAN_POSITION", "EMERGENCY_STOP", "PROTECTIVE_STOP",
+    "ENABLE_INTERLOCK",
     "CLOCK", "DIAGNOSTICS", "TRIAL_DONE", "SUPPORT_CHANNELS",
     "DEFAULT_NAMESPACE", "LOOP_TOPICS", "TYPES", "QOS",
 ]
@@ -60,6 +61,7 @@ CURRENT_COMMAND = "current_command"
 TRUE_HUMAN_POSITION = "trial/human_position"
 EMERGENCY_STOP = "emergency_stop"      # std_msgs/Bool, True = stop now
 PROTECTIVE_STOP = "protective_stop"    # std_msgs/String, a named trip, any node -> drive_io
+ENABLE_INTERLOCK = "enable_interlock"  # std_msgs/String, why drive_io must not enable yet
 CLOCK = "/clock"
 DIAGNOSTICS = "/diagnostics"
 TRIAL_DONE = "trial/done"              # std_msgs/Bool, latched, sim only
@@ -87,6 +89,7 @@ TYPES: Mapping[str, str] = MappingProxyType({
     TRUE_HUMAN_POSITION: "geometry_msgs/msg/PointStamped",
     EMERGENCY_STOP: "std_msgs/msg/Bool",
     PROTECTIVE_STOP: "std_msgs/msg/String",
+    ENABLE_INTERLOCK: "std_msgs/msg/String",
     CLOCK: "rosgraph_msgs/msg/Clock",
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
     TRIAL_DONE: "std_msgs/msg/Bool",
@@ -97,5 +100,6 @@ TYPES: Mapping[str, str] = MappingProxyType({
 QOS: Mapping[str, str] = MappingProxyType({
     **{topic: "loop" for topic in TYPES},
     DRIVE_ENABLE: "latched", EMERGENCY_STOP: "latched", TRIAL_DONE: "latched",
-    PROTECTIVE_STOP: "stop_event", CLOCK: "clock", DIAGNOSTICS: "diagnostics",
+    PROTECTIVE_STOP: "stop_event", ENABLE_INTERLOCK: "stop_event", CLOCK: "clock",
+    DIAGNOSTICS: "diagnostics",
 })

@@ -25,7 +25,9 @@ the newest sample drive_io had then: the drives run from a later one.  Inputs th
 stop: emergency_stop (std_msgs/Bool, latched, True = stop), ~/emergency_stop (Trigger),
 protective_stop (std_msgs/String "name: value ..." from any node), the backend's
 hardware e-stop line, and the sample checks (non-finite sensors, joint range, velocity,
-torque).  ~/disable disables without a trip.
+torque).  ~/disable disables without a trip.  enable_interlock (std_msgs/String, e.g.
+support_sensing's "a support still moves") holds the next ~/enable back for
+protective_hold_periods; it never stops running drives.
 
 Watchdog: counted in raw samples (a sample more than watchdog_periods after the one the
 last accepted command answered trips it), so it means the same in lockstep (sim time)
@@ -170,6 +172,9 @@ class DriveIo(Node):
             JointState, topics.CURRENT_COMMAND, self._on_command, LOOP_QOS)
         self.create_subscription(Bool, topics.EMERGENCY_STOP, self._on_estop, LATCHED_QOS)
         self.create_subscription(String, topics.PROTECTIVE_STOP, self._on_protective,
+                                 STOP_EVENT_QOS)
+        self.create_subscription(String, topics.ENABLE_INTERLOCK,
+                                 lambda msg: self._sup.enable_interlock(msg.data),
                                  STOP_EVENT_QOS)
         self.create_service(Trigger, "~/enable", self._srv_enable)
         self.create_service(Trigger, "~/disable", self._srv_disable)

@@ -12,6 +12,10 @@ own frame (Sigma_ua, Sigma_la) with its own sensor, so no decoupling matrix is n
   lower arm, rig.yaml) trips after `limit_samples` consecutive samples above it; 1 by
   default, as the issue asks for a stop within one period of crossing the limit (a rig
   with electrical glitches on these channels may use 2-3).
+- `SupportMotion`: how fast a support deflects, i.e. how fast the arm moves against the
+  wearer in it, from the force and the support's spring law (rig.yaml supports: k_s,
+  travel, hard stop k_stop).  support_sensing holds an enable back while it is fast
+  (docs/safety.md "Soft start").
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from exo4_description.support_law import support_deflection
 from exo4_description.validate import as_vector, frozen_array
 from numpy.typing import ArrayLike, NDArray
 
@@ -29,8 +34,8 @@ from .errors import DriversConfigError, SampleError
 from .lowpass import FirstOrderLowPass
 from .trips import Trip
 
-__all__ = ["ForceCalibration", "ForceSensorParams", "SupportForceSensor", "force_from_volts",
-           "volts_from_force"]
+__all__ = ["ForceCalibration", "ForceSensorParams", "SupportForceSensor", "SupportMotion",
+           "force_from_volts", "volts_from_force"]
 
 Vec = NDArray[np.float64]
 
@@ -160,3 +165,36 @@ class SupportForceSensor:
             raise SampleError(f"{self._params.name}: cannot tare before the first sample")
         offset = self._window[: self._filled].mean(axis=0)
         return ForceCalibration(gain=self._params.calibration.gain, offset=offset)
+
+
+class SupportMotion:
+    """The speed of a support's deflection: the largest per-axis change of delta over the
+    last `window` samples, divided by window t_s (m/s).  delta is the support's spring
+    law inverted (`exo4_description.support_law`), so a bounce in the hard stop, where
+    the force changes 80x faster per mm, reads as the speed it is."""
+
+    def __init__(self, support: SupportParams, *, window: int, t_s: float) -> None:
+        if not (isinstance(window, int) and window >= 1):
+            raise DriversConfigError(f"settle_window: expected an integer >= 1, got {window!r}")
+        if not (math.isfinite(t_s) and t_s > 0):
+            raise DriversConfigError(f"t_s: expected > 0 s, got {t_s}")
+        self._k = np.asarray(support.k_s, dtype=np.float64)
+        self._travel = float(support.travel)
+        self._k_stop = float(support.k_stop)
+        self.window = window
+        self._span = window * t_s
+        self._delta = np.zeros((window + 1, 3))
+        self._n = 0
+        self.speed = math.inf            # m/s; inf until the window is full
+
+    def update(self, f: Vec) -> float:
+        """One sample's force f (3,) N (unfiltered); the speed in m/s (inf until full)."""
+        i = self._n % (self.window + 1)
+        self._delta[i] = support_deflection(f, self._k, travel=self._travel,
+                                            k_stop=self._k_stop)
+        self._n += 1
+        if self._n <= self.window:
+            return self.speed
+        old = self._delta[self._n % (self.window + 1)]
+        self.speed = float(np.max(np.abs(self._delta[i] - old))) / self._span
+        return self.speed

@@ -18,6 +18,12 @@ trip_republish_periods samples while the force stays over the limit, so drive_io
 the cause is still present.  Each protective stop ends with "[sample stamp <ns> ns]",
 the stamp of the sample that caused it.
 
+While a support deflects faster than settle_speed (over settle_window samples: the arm
+swings against the wearer, e.g. bouncing in the hard stop after a stop; `SupportMotion`)
+it publishes "<support>_support_moving: <speed> m/s ..." on enable_interlock, at once and
+every trip_republish_periods samples while it lasts: drive_io refuses ~/enable until
+protective_hold_periods after the last one.  It never stops running drives.
+
 Sensor checks (`checks`, see exo4_drivers.supervisor.ChannelMonitor): non-finite volts
 (always), a channel at/beyond +/-analog_range (sensor_out_of_range), a channel
 bit-identical for frozen_samples samples while another changes (sensor_frozen), a
@@ -61,7 +67,7 @@ from exo4_description import topics
 from exo4_description.config import RigConfig, SupportParams, load_rig
 
 from .errors import SampleError
-from .force_sensing import ForceCalibration, ForceSensorParams, SupportForceSensor
+from .force_sensing import ForceCalibration, ForceSensorParams, SupportForceSensor, SupportMotion
 from .supervisor import ChannelCheckParams, ChannelMonitor
 from .trips import (
     LOWER_ARM_FORCE,
@@ -132,6 +138,13 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
         ParamSpec("trip_republish_periods", 50, "repeat the protective stop this often "
                   "while the force stays over the limit (keep it under drive_io's "
                   "protective_hold_periods) [samples]", bounds=(1, 100_000)),
+        ParamSpec("settle_speed", float(rig_value(rig, "drivers.settle_speed")),
+                  "hold ~/enable back (enable_interlock) while a support deflects faster "
+                  "than this; 0 = off (rig.yaml drivers.settle_speed) [m/s]",
+                  bounds=(0.0, 10.0)),
+        ParamSpec("settle_window", int(rig_value(rig, "drivers.settle_window")),
+                  "samples over which a support's deflection speed is taken (rig.yaml "
+                  "drivers.settle_window) [samples]", bounds=(1, 1000), read_only=True),
         ParamSpec("diagnostics_period", 0.5, "period of /diagnostics [s]",
                   bounds=(0.05, 10.0), read_only=True),
     ]
@@ -149,6 +162,8 @@ class SupportSensingParams:
     diagnostics_period: float
     channel_checks: ChannelCheckParams
     stale_periods: int          # 0 = the sensor_stale check is off
+    settle_speed: float         # m/s, 0 = no enable interlock
+    settle_window: int          # samples
 
     @classmethod
     def from_values(cls, values: Mapping[str, ParamValue]) -> SupportSensingParams:
@@ -176,7 +191,9 @@ class SupportSensingParams:
                    diagnostics_period=number(values, "diagnostics_period"),
                    channel_checks=channel_checks,
                    stale_periods=(integer(values, "stale_periods")
-                                  if SENSOR_STALE in checks else 0))
+                                  if SENSOR_STALE in checks else 0),
+                   settle_speed=number(values, "settle_speed"),
+                   settle_window=integer(values, "settle_window"))
 
 
 def cross_rules(values: Mapping[str, ParamValue]) -> str | None:
@@ -192,11 +209,13 @@ class _Channel:
     """One support's sensor, its pre-built message and publisher."""
 
     def __init__(self, node: Node, key: str, topic: str, params: ForceSensorParams,
-                 frame: str) -> None:
+                 support: SupportParams, motion: tuple[int, float]) -> None:
         self.key = key
         self.sensor = SupportForceSensor(params)
+        self.motion = SupportMotion(support, window=motion[0], t_s=motion[1])
+        self.last_interlock_k: int | None = None
         self.msg = WrenchStamped()
-        self.msg.header.frame_id = frame
+        self.msg.header.frame_id = support.frame
         self.pub = node.create_publisher(WrenchStamped, topic, WRITER_QOS)
         self.last_trip_k: int | None = None
         self.trips_sent = 0
@@ -212,11 +231,12 @@ class SupportSensing(Node):
                                   build=SupportSensingParams.from_values, check=cross_rules,
                                   on_change=self._swap_params)
         p = self._p = self._pset.value
+        motion = (p.settle_window, p.t_s)
         self._channels = (
             _Channel(self, "upper_arm", topics.UPPER_ARM_FORCE, p.upper_arm,
-                     self._rig.upper_arm.frame),
+                     self._rig.upper_arm, motion),
             _Channel(self, "lower_arm", topics.LOWER_ARM_FORCE, p.lower_arm,
-                     self._rig.lower_arm.frame))
+                     self._rig.lower_arm, motion))
         self._names = list(topics.SUPPORT_CHANNELS)
         self._monitor = ChannelMonitor(p.channel_checks)
         self._t_s_ns = int(round(p.t_s * 1e9))
@@ -234,6 +254,10 @@ class SupportSensing(Node):
         self.sensor_stops_sent = 0
         self._stop_msg = String()
         self._stop_pub = self.create_publisher(String, topics.PROTECTIVE_STOP, STOP_EVENT_QOS)
+        self._interlock_msg = String()
+        self._interlock_pub = self.create_publisher(String, topics.ENABLE_INTERLOCK,
+                                                    STOP_EVENT_QOS)
+        self.interlocks_sent = 0
         self._raw_sub = self.create_subscription(JointState, topics.SUPPORT_RAW, self._on_raw,
                                                  LOOP_QOS)
         self._js_sub = self.create_subscription(JointState, topics.JOINT_STATES,
@@ -309,10 +333,27 @@ class SupportSensing(Node):
                 ch.trips_sent += 1
                 self._stop_msg.data = f"{trip.describe()} [sample stamp {ns} ns]"
                 self._stop_pub.publish(self._stop_msg)
+            self._settle(ch, k, ns)
             m = ch.msg
             set_stamp_ns(m.header.stamp, ns)
             m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = f.tolist()
             ch.pub.publish(m)
+
+    def _settle(self, ch: _Channel, k: int, ns: int) -> None:
+        """enable_interlock while the support deflects faster than settle_speed."""
+        speed = ch.motion.update(ch.sensor.f_raw)
+        limit = self._p.settle_speed
+        if limit <= 0 or not speed > limit or speed == math.inf:
+            ch.last_interlock_k = None
+            return
+        if ch.last_interlock_k is not None and \
+                k - ch.last_interlock_k < self._p.trip_republish_periods:
+            return
+        ch.last_interlock_k = k
+        self.interlocks_sent += 1
+        self._interlock_msg.data = (f"{ch.key}_support_moving: {speed:.3g} m/s (settle_speed "
+                                    f"{limit:g} m/s) [sample stamp {ns} ns]")
+        self._interlock_pub.publish(self._interlock_msg)
 
     def _sensor_fault(self, trip: Trip, stamp_ns: int) -> None:
         """Publish a sensor fault on protective_stop: at once, then every
@@ -399,6 +440,8 @@ class SupportSensing(Node):
                 "non_finite_samples": self.non_finite_samples,
                 "invalid_samples": self.invalid_samples,
                 "sensor_stops_sent": self.sensor_stops_sent,
+                "deflection_speed": speed if (speed := ch.motion.speed) < math.inf else math.nan,
+                "enable_interlocks_sent": self.interlocks_sent,
                 # DDS matches as this node's readers see them (a writer can see its reader
                 # before the reader sees it, and samples sent in between are lost).
                 f"publishers {topics.SUPPORT_RAW}": self._raw_sub.get_publisher_count(),

@@ -44,13 +44,15 @@ class Harness:
         self.cmd = p.create_publisher(JointState, topics.CURRENT_COMMAND, LOOP_QOS)
         self.estop = p.create_publisher(Bool, topics.EMERGENCY_STOP, LATCHED_QOS)
         self.pstop = p.create_publisher(String, topics.PROTECTIVE_STOP, STOP_EVENT_QOS)
+        self.interlock = p.create_publisher(String, topics.ENABLE_INTERLOCK, STOP_EVENT_QOS)
         self.js = MessageLog(p, JointState, topics.JOINT_STATES)
         self.dc = MessageLog(p, JointState, topics.DRIVE_COMMAND)
         self.enable_log = MessageLog(p, Bool, topics.DRIVE_ENABLE, qos=LATCHED_QOS)
         self.diag = MessageLog(p, DiagnosticArray, topics.DIAGNOSTICS, qos=DIAGNOSTICS_QOS)
         self.k = 0
         ros.wait_for(lambda: all(x.get_subscription_count() > 0 for x in
-                                 (self.raw, self.cmd, self.estop, self.pstop))
+                                 (self.raw, self.cmd, self.estop, self.pstop,
+                                  self.interlock))
                      and self.js.subscription.get_publisher_count() > 0
                      and self.dc.subscription.get_publisher_count() > 0,
                      10.0, "discovery between the probe and drive_io")
@@ -204,6 +206,26 @@ def test_emergency_stop_service_and_protective_stop() -> None:
                      "protective stop")
         trip = h.node.supervisor.trip
         assert trip is not None and trip.name == "lower_arm_force" and trip.value == 171.5
+
+
+def test_enable_interlock_holds_the_enable_back_without_a_stop() -> None:
+    """enable_interlock leaves running drives running; after a stop it refuses ~/enable
+    for protective_hold_periods samples, naming it and the operator's action."""
+    with InProcessRos() as ros:
+        h = Harness(ros, [Parameter("protective_hold_periods", value=5)])
+        h.lockstep(2)
+        h.interlock.publish(String(data="lower_arm_support_moving: 0.2 m/s"))
+        ros.wait_for(lambda: h.node.supervisor.interlock != "", 5.0, "the interlock")
+        h.lockstep(2)
+        assert h.node.supervisor.state is DriveState.RUNNING
+        assert h.call("emergency_stop").success
+        refused = h.call("enable")
+        assert not refused.success, refused.message
+        assert "lower_arm_support_moving: 0.2 m/s" in refused.message
+        assert "wait until it is at rest, then call ~/enable" in refused.message
+        for _ in range(3):
+            h.sample()
+        assert h.call("enable").success
 
 
 def test_non_finite_command_and_joint_range_trip() -> None:

@@ -9,6 +9,7 @@ from exo4_drivers.force_sensing import (
     ForceCalibration,
     ForceSensorParams,
     SupportForceSensor,
+    SupportMotion,
     force_from_volts,
     volts_from_force,
 )
@@ -114,3 +115,26 @@ def test_filter_is_optional_and_limit_uses_the_raw_force() -> None:
     assert s.limit_trip() is not None
     with pytest.raises(SampleError):
         s.update([np.nan, 0.0, 0.0], 1e-3)
+
+
+def test_support_motion_is_the_deflection_speed_inside_the_travel_and_in_the_stop() -> None:
+    """SupportMotion reads a constant force as 0 m/s and a support deflecting at v as v,
+    both inside the travel (force rate k v) and in the hard stop (rate (k + k_stop) v);
+    inf until its window is full."""
+    la = RIG.lower_arm
+    k, travel, k_stop = float(la.k_s[0]), la.travel, la.k_stop
+    v, t_s, n = 0.05, RIG.t_s, 10
+
+    def force(delta: float) -> np.ndarray:
+        over = max(abs(delta) - travel, 0.0) * np.sign(delta)
+        return np.array([k * delta + k_stop * over, 0.0, 0.0])
+
+    for start in (0.002, travel + 1e-4):          # inside the travel, in the stop
+        m = SupportMotion(la, window=n, t_s=t_s)
+        speeds = [m.update(force(start + v * t_s * i)) for i in range(n + 5)]
+        assert all(s == np.inf for s in speeds[:n])
+        assert speeds[n:] == pytest.approx([v] * 5, rel=1e-6), start
+    m = SupportMotion(la, window=n, t_s=t_s)
+    assert [m.update(force(0.005)) for _ in range(n + 3)][-1] == 0.0
+    with pytest.raises(DriversConfigError, match="settle_window"):
+        SupportMotion(la, window=0, t_s=t_s)

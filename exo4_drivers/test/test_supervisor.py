@@ -174,6 +174,28 @@ def test_protective_stop_blocks_re_enable_for_the_hold_time() -> None:
     assert sup.enable()[0]
 
 
+def test_enable_interlock_holds_the_enable_back_and_never_stops_the_drives() -> None:
+    """An enable interlock (a support still moving) keeps running drives running, and
+    refuses enable() for protective_hold_periods after the last one, saying why and what
+    the operator must do."""
+    sup = make(5, protective_hold_periods=10)
+    step(sup, 0, np.ones(4))
+    sup.enable_interlock("lower_arm_support_moving: 0.2 m/s")
+    _, out = step(sup, 1, np.ones(4))
+    assert sup.running and out is not None and np.all(out == 1.0)
+    assert sup.emergency_stop("service", hold=False)
+    for k in range(2, 5):
+        step(sup, k)
+    sup.enable_interlock("lower_arm_support_moving: 0.1 m/s")
+    for k in range(5, 14):                       # the interlock came with sample 4
+        step(sup, k)
+        ok, reason = sup.enable()
+        assert not ok, k
+        assert "lower_arm_support_moving: 0.1 m/s" in reason and "then call ~/enable" in reason
+    step(sup, 14)
+    assert sup.enable()[0]
+
+
 @pytest.mark.parametrize(("name", "joint", "kwargs"), [
     (JOINT_RANGE, 1, {"q": Q_MID + np.array([0.0, 2.0, 0.0, 0.0])}),
     (JOINT_VELOCITY, 3, {"dq": np.array([0.0, 0.0, 1.9, -2.5])}),

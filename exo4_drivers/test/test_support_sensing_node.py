@@ -36,11 +36,13 @@ class Harness:
         self.ua = MessageLog(p, WrenchStamped, topics.UPPER_ARM_FORCE)
         self.la = MessageLog(p, WrenchStamped, topics.LOWER_ARM_FORCE)
         self.stops = MessageLog(p, String, topics.PROTECTIVE_STOP, qos=STOP_EVENT_QOS)
+        self.interlocks = MessageLog(p, String, topics.ENABLE_INTERLOCK, qos=STOP_EVENT_QOS)
         self.k = 0
         ros.wait_for(lambda: self.raw.get_subscription_count() > 0
                      and self.ua.subscription.get_publisher_count() > 0
                      and self.la.subscription.get_publisher_count() > 0
-                     and self.stops.subscription.get_publisher_count() > 0,
+                     and self.stops.subscription.get_publisher_count() > 0
+                     and self.interlocks.subscription.get_publisher_count() > 0,
                      10.0, "discovery between the probe and support_sensing")
 
     def sample_volts(self, v: np.ndarray) -> int:
@@ -132,6 +134,31 @@ def test_protective_stop_over_the_limit_and_repeats() -> None:
             h.sample(np.array([149.0, 0.0, 0.0]), np.zeros(3))
         h.ros.spin_some(5)
         assert all("upper_arm" not in m.data for m in h.stops.messages)
+
+
+def test_enable_interlock_while_a_support_deflects_fast() -> None:
+    """A support deflecting faster than settle_speed (over settle_window samples) gives
+    '<support>_support_moving: <speed> m/s' on enable_interlock, repeated every
+    trip_republish_periods while it lasts; a support at rest gives none, and no
+    protective stop goes out."""
+    with InProcessRos() as ros:
+        h = Harness(ros, [Parameter("settle_window", value=3),
+                          Parameter("trip_republish_periods", value=4)])
+        k_la = float(RIG.lower_arm.k_s[0])
+        f0 = np.array([5.0, 0.0, 0.0])
+        for _ in range(6):
+            h.sample(np.zeros(3), f0)
+        step = np.array([k_la * 0.1 * RIG.t_s, 0.0, 0.0])    # 0.1 m/s
+        for i in range(1, 10):
+            h.sample(np.zeros(3), f0 + i * step)
+        ros.wait_for(lambda: len(h.interlocks) >= 3, 5.0, "three enable interlocks")
+        # ramp samples 1, 5, 9: the mean speed over the window, 1/3 of it at the first
+        speeds = [m.data.split(" m/s")[0] for m in h.interlocks.messages]
+        assert speeds == [f"lower_arm_support_moving: {v}" for v in ("0.0333", "0.1", "0.1")]
+        for _ in range(6):
+            h.sample(np.zeros(3), f0 + 9 * step)
+        h.ros.spin_some(5)
+        assert len(h.interlocks) == 3 and len(h.stops) == 0
 
 
 def test_bad_samples_are_not_published() -> None:

@@ -60,7 +60,7 @@ FROZEN_TIMEOUT = 60.0     # s, graph A's lockstep timeout while the drives are s
 LEAD = 2                  # periods between the drives running again and the injection
 M_VD = 0.5                # kg, the planner's desired mass in these runs (rig.yaml's m_vd)
 RECORDED = [*topics.LOOP_TOPICS, topics.DRIVE_ENABLE, topics.EMERGENCY_STOP,
-            topics.PROTECTIVE_STOP]
+            topics.PROTECTIVE_STOP, topics.ENABLE_INTERLOCK]
 # s: every wait of the harness; it only ends a hung test (a loaded 2-core machine has
 # stalled a node for seconds), so it is generous.
 WAIT = 120.0
@@ -345,12 +345,16 @@ class FaultRig:
     def ensure_running(self, phase: Phase | None = None, timeout: float = WAIT) -> int:
         """~/enable (retrying while the cause lasts, one released sample at a time) until
         drive_io passes commands again; drive_io's newest sample when it took the enable
-        (its answer's stamp), or the newest answered one if it was running already."""
+        (its answer's stamp), or the newest answered one if it was running already.
+        `timeout`: seconds without a new sample (a hung graph), not the whole wait: an
+        arm that settles for thousands of periods is refused once per sample."""
         deadline = time.monotonic() + timeout
         previous = self.trip()[1]
         k_ok = self.probe.k_now()
         while not self.enabled():
             ok, reason = self.graph.call_trigger("drive_io/enable", WAIT)
+            if self.probe.k_now() > k_ok:
+                deadline = time.monotonic() + timeout
             k_ok = self.probe.k_now()
             if ok:
                 self.enable_reason = reason
@@ -363,7 +367,8 @@ class FaultRig:
             if phase is not None:
                 phase.refusals.append(reason)
             if time.monotonic() > deadline:
-                raise WaitTimeoutError(f"drive_io/enable refused for {timeout:g} s: {reason}")
+                raise WaitTimeoutError(f"drive_io/enable refused for {timeout:g} s with no new "
+                                       f"sample: {reason}")
             self.step_stopped()
         if self.frozen_plant:
             self.freeze(False)
@@ -477,12 +482,14 @@ def fault_graph(opts: TrialOptions, *, injector: bool, kill_bag: Path | None = N
         if spec.name == "support_sensing":
             spec = NodeSpec(spec.name, spec.package, spec.executable, params=spec.params,
                             params_files=spec.params_files, subscribes=spec.subscribes,
-                            publishes=spec.publishes + (topics.PROTECTIVE_STOP,),
+                            publishes=spec.publishes + (topics.PROTECTIVE_STOP,
+                                                        topics.ENABLE_INTERLOCK),
                             first_output=spec.first_output)
         if spec.name in ("drive_io", "trial_recorder"):
             spec = NodeSpec(spec.name, spec.package, spec.executable, params=spec.params,
                             params_files=spec.params_files,
-                            subscribes=spec.subscribes + (topics.PROTECTIVE_STOP,),
+                            subscribes=spec.subscribes + (topics.PROTECTIVE_STOP,
+                                                          topics.ENABLE_INTERLOCK),
                             publishes=spec.publishes, first_output=spec.first_output)
         if spec.name == "plant":
             pubs, subs = spec.publishes, spec.subscribes
@@ -525,8 +532,8 @@ class GraphRun:
     error: str = ""
 
 
-def trial_options(base: Path, *, trial: str = "step_q1", **extra: dict[str, Any]
-                  ) -> TrialOptions:
+def trial_options(base: Path, *, trial: str = "step_q1", duration: float = 30.0,
+                  **extra: dict[str, Any]) -> TrialOptions:
     nodes: dict[str, dict[str, Any]] = {
         "plant": {"hold_at_start": True, "lockstep_timeout": RUN_TIMEOUT},
         "drive_io": {"diagnostics_period": 0.1},
@@ -534,7 +541,7 @@ def trial_options(base: Path, *, trial: str = "step_q1", **extra: dict[str, Any]
         "trial_recorder": {"topics": RECORDED}}
     for node, values in extra.items():
         nodes[node] = {**nodes.get(node, {}), **values}
-    return TrialOptions(label=base.name, trial=trial, duration=30.0, k_s_la=1245.0,
+    return TrialOptions(label=base.name, trial=trial, duration=duration, k_s_la=1245.0,
                         seed=0, noise=True, record=True, bag=base / "bag",
                         lockstep_timeout=nodes["plant"].pop("lockstep_timeout", 0.2),
                         extra=nodes)

@@ -2,7 +2,8 @@
 
 A trip is latched: the drives stay disabled and every command is zero until `enable()`,
 which re-arms only if the cause is gone (no e-stop input held, the latest sample passes
-every enabled check, no protective stop within `protective_hold_periods`); a refusal
+every enabled check, no protective stop and no enable interlock (a support still moving:
+`enable_interlock`) within `protective_hold_periods`); a refusal
 says what the operator must do (`OPERATOR_ACTION`), and a joint just outside its range
 gives a recovery enable (`recovery`).  The watchdog counts raw samples, not seconds.
 """
@@ -79,6 +80,7 @@ class Supervisor:
         self._cause: Trip | None = None    # the latest sample's failing check, if any
         self._estop_inputs: dict[str, bool] = {}
         self._k_protective: int | None = None
+        self._interlock: tuple[int, str] | None = None   # (sample, reason): enable_interlock
         self.commands = 0                  # accepted (fresh) commands since start
         self.stale_commands = 0            # refused: too old or answering an unknown sample
         self.non_finite_commands = 0
@@ -328,6 +330,16 @@ class Supervisor:
         self._k_protective = self._k
         return self.trip_now(Trip(name, value, "", detail=detail or "protective_stop"))
 
+    @property
+    def interlock(self) -> str:
+        """The reason of the latest enable interlock ("" = none yet)."""
+        return "" if self._interlock is None else self._interlock[1]
+
+    def enable_interlock(self, reason: str) -> None:
+        """Hold the next enable back for protective_hold_periods (not a stop: running
+        drives go on): `reason` says why, e.g. a support that still moves fast."""
+        self._interlock = (self._k, reason)
+
     def enable(self) -> tuple[bool, str]:
         """Re-enable after a stop if its cause is gone: (done, reason).  A refusal says
         what the operator must do; a joint just outside its range gives a recovery enable
@@ -361,6 +373,10 @@ class Supervisor:
             return False, (f"a protective stop arrived {self._k - self._k_protective} periods "
                            f"ago (< {hold}); its cause may still be present: wait until it "
                            f"is gone (e.g. relieve the support), then call ~/enable")
+        if self._interlock is not None and self._k - self._interlock[0] < hold:
+            return False, (f"{self._interlock[1]} ({self._k - self._interlock[0]} periods ago, "
+                           f"< {hold}): the arm still moves in its supports; wait until it "
+                           f"is at rest, then call ~/enable")
         cleared = self._trip
         self._trip = None
         self._state = DriveState.WAITING

@@ -12,7 +12,8 @@ Defaults are the nodes' parameter defaults (drive_io: rig.yaml `drivers` velocit
 watchdog_periods, frozen_samples and analog_range, every check of ALL_CHECKS, soft walls
 of rig.yaml's width, the torque channels' frozen/out-of-range checks; support_sensing:
 no force filter, the stop on the first sample over the force limit, the force channels'
-checks).  Differences from
+checks, the enable interlock while a support deflects faster than rig.yaml's
+settle_speed).  Differences from
 the graph, all deliberate and small:
 
 - a support-force stop or a force-channel fault reaches the supervisor at the same tick
@@ -33,7 +34,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from exo4_description.params import rig_field
 from exo4_drivers.encoders import EncoderParams, JointEncoders
-from exo4_drivers.force_sensing import ForceCalibration, ForceSensorParams, SupportForceSensor
+from exo4_drivers.force_sensing import (
+    ForceCalibration,
+    ForceSensorParams,
+    SupportForceSensor,
+    SupportMotion,
+)
 from exo4_drivers.supervisor import (
     ALL_CHECKS,
     ChannelCheckParams,
@@ -80,6 +86,8 @@ class DriverSettings:
     force_cutoff: float = 0.0              # rad/s, support_sensing filter_cutoff (0 = off)
     force_limit_samples: int = 1           # support_sensing limit_samples
     force_limits: bool = True              # raise the protective stop on |f| > limit
+    settle_speed: float = rig_field("drivers.settle_speed")    # m/s, support_sensing (0 = off)
+    settle_window: int = rig_field("drivers.settle_window")    # samples, support_sensing
 
     def __post_init__(self) -> None:
         unknown = set(self.checks) - set(ALL_CHECKS)
@@ -90,7 +98,7 @@ class DriverSettings:
     @classmethod
     def off(cls) -> DriverSettings:
         """No supervision beyond the 10 V saturation (the paper's Simulink studies)."""
-        return cls(checks=(), soft_wall=0.0, force_limits=False)
+        return cls(checks=(), soft_wall=0.0, force_limits=False, settle_speed=0.0)
 
     def channel_checks(self, names: tuple[str, ...]) -> ChannelCheckParams:
         """The nodes' ChannelCheckParams for a group of analog channels."""
@@ -122,6 +130,8 @@ class DriverChain:
         self.torque = TorqueCalibration.from_rig(rig)
         self.sensor_ua = SupportForceSensor(self._force_params(UPPER_ARM_FORCE, rig.upper_arm))
         self.sensor_la = SupportForceSensor(self._force_params(LOWER_ARM_FORCE, rig.lower_arm))
+        self.motion = tuple(SupportMotion(sp, window=s.settle_window, t_s=rig.t_s)
+                            for sp in (rig.upper_arm, rig.lower_arm))
         self.supervisor = Supervisor(
             SupervisorParams.from_rig(rig, watchdog_periods=s.watchdog_periods,
                                       checks=s.checks, soft_wall=s.soft_wall),
@@ -184,6 +194,12 @@ class DriverChain:
                 force_trip = sensor.limit_trip(self._k)
                 if force_trip is not None:
                     self._protective(force_trip)
+        if self.settings.settle_speed > 0:
+            for name, motion, sensor in zip(("upper_arm", "lower_arm"), self.motion,
+                                            (self.sensor_ua, self.sensor_la), strict=True):
+                speed = motion.update(sensor.f_raw)
+                if self.settings.settle_speed < speed < math.inf:
+                    self.supervisor.enable_interlock(f"{name}_support_moving: {speed:.3g} m/s")
         return JointSample(q=q, dq=dq, tau_L=tau_L, f_e_ua=f_ua, f_e_la=f_la)
 
     def _check_counts(self, counts: NDArray[np.int64]) -> Trip | None:
