@@ -7,8 +7,10 @@ rig.yaml's controllers.  Each case stops the drives with the emergency_stop topi
 a known sample (sent by the injector, True before it and False after it) and lets the
 plant run on, drives off, for exactly N plant periods (the injector
 holds the samples from the N-th after the stop on, and the plant waits), then calls
-drive_io/enable - again, one released sample at a time, while it is refused, as an
-operator would - and lets the loop run WINDOW periods:
+drive_io/enable; while it is refused (support_sensing's enable interlock holds it back
+until the unpowered arm stops bouncing in the support) the plant runs on, drives off,
+and the enable is retried as fast as drive_io answers, as an operator would; then the
+loop runs WINDOW periods:
 
 - `range`: stopped at sample 128 for 2 s; the arm comes to rest past q2's range end
   (issue 16), so only a recovery enable can bring it back;
@@ -105,7 +107,7 @@ def _stop_and_re_enable(rig: FaultRig, case: Case) -> None:
     rig.frozen_plant = True
     rig.freeze(True)
     phase = Phase(case.name, ())
-    k_on = rig.ensure_running(phase, timeout=WAIT * 5)
+    k_on = rig.ensure_running(phase, timeout=WAIT * 5, step=False)
     case.refusals = list(phase.refusals)
     case.k_enable = k_on
     case.enable_reason = rig.enable_reason

@@ -173,8 +173,7 @@ class DriveIo(Node):
         self.create_subscription(Bool, topics.EMERGENCY_STOP, self._on_estop, LATCHED_QOS)
         self.create_subscription(String, topics.PROTECTIVE_STOP, self._on_protective,
                                  STOP_EVENT_QOS)
-        self.create_subscription(String, topics.ENABLE_INTERLOCK,
-                                 lambda msg: self._sup.enable_interlock(msg.data),
+        self.create_subscription(String, topics.ENABLE_INTERLOCK, self._on_interlock,
                                  STOP_EVENT_QOS)
         self.create_service(Trigger, "~/enable", self._srv_enable)
         self.create_service(Trigger, "~/disable", self._srv_disable)
@@ -364,6 +363,9 @@ class DriveIo(Node):
             value = math.nan
         if self._sup.protective_stop(name, value, detail=msg.data):
             self._stopped(self._sup.trip)
+
+    def _on_interlock(self, msg: String) -> None:
+        self._sup.enable_interlock(msg.data)
 
     def _srv_enable(self, request: Trigger.Request, response: Trigger.Response
                     ) -> Trigger.Response:

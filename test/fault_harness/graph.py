@@ -342,12 +342,15 @@ class FaultRig:
         d = self.probe.health("drive_io")
         return d.get("trip", ""), int(d.get("trip_stamp_ns", "-1") or -1)
 
-    def ensure_running(self, phase: Phase | None = None, timeout: float = WAIT) -> int:
+    def ensure_running(self, phase: Phase | None = None, timeout: float = WAIT, *,
+                       step: bool = True) -> int:
         """~/enable (retrying while the cause lasts, one released sample at a time) until
         drive_io passes commands again; drive_io's newest sample when it took the enable
         (its answer's stamp), or the newest answered one if it was running already.
         `timeout`: seconds without a new sample (a hung graph), not the whole wait: an
-        arm that settles for thousands of periods is refused once per sample."""
+        arm that settles for thousands of periods is refused once per sample.
+        step=False: after the first refusal the plant runs on (the injector holds no more
+        samples), and the enable is retried as fast as drive_io answers."""
         deadline = time.monotonic() + timeout
         previous = self.trip()[1]
         k_ok = self.probe.k_now()
@@ -369,12 +372,19 @@ class FaultRig:
             if time.monotonic() > deadline:
                 raise WaitTimeoutError(f"drive_io/enable refused for {timeout:g} s with no new "
                                        f"sample: {reason}")
-            self.step_stopped()
+            if step:
+                self.step_stopped()
+            elif self.frozen_plant:
+                self.frozen_plant = False
+                self.hold(False)
+                self.freeze(False)
         if self.frozen_plant:
             self.freeze(False)
-        self.wait(lambda: self.enabled() or self.trip()[1] != previous, WAIT,
+        # A new stop has a later stamp; the cleared one reads -1 on /diagnostics, often
+        # before hw/drive_enable True arrives (drive_io sends it with the next sample).
+        self.wait(lambda: self.enabled() or self.trip()[1] > previous, WAIT,
                   "hw/drive_enable True")
-        self.wait(lambda: self.probe.running() or self.trip()[1] != previous, WAIT,
+        self.wait(lambda: self.probe.running() or self.trip()[1] > previous, WAIT,
                   "drive_io passing commands after the enable")
         return k_ok
 
