@@ -9,8 +9,8 @@ plant run on, drives off, for exactly N plant periods (the injector
 holds the samples from the N-th after the stop on, and the plant waits), then calls
 drive_io/enable; while it is refused (support_sensing's enable interlock holds it back
 until the unpowered arm stops bouncing in the support) the plant runs on, drives off,
-and the enable is retried as fast as drive_io answers, as an operator would; then the
-loop runs WINDOW periods:
+and the enable is retried every few milliseconds, as an operator would; then the loop
+runs WINDOW periods:
 
 - `range`: stopped at sample 128 for 2 s; the arm comes to rest past q2's range end
   (issue 16), so only a recovery enable can bring it back;
@@ -20,13 +20,13 @@ The plant waits for the whole loop on every sample, drives off or on, so the con
 are never behind the plant.  Everything counts in plant samples; the timeouts only end
 a hung run.
 
-What each case shows, from the recorded bag (asserted: the enable is taken, every refusal
-before it says what the operator must do, the drives run again, the first command is
-within DI_R_MAX of the last one before the stop; the range case is a recovery enable;
-not yet met, a strict xfail with the mechanism beside it: after the 0.2 s, 2 s and 10 s
-stops) no stop in the WINDOW periods after the drives run again; no step above DI_R_MAX
-per period (test_faults_graph's bound); |f| on either support never above its value at
-the re-enable + F_RISE_MAX (test_faults_graph's bound) nor above its limit.
+What each case shows, from the recorded bag: the enable is taken, every refusal before
+it says what the operator must do, the drives run again, and the first command is within
+DI_R_MAX of the last one before the stop; the range case is a recovery enable.  After
+the 0.2 s, 2 s and 10 s stops, for the WINDOW periods after the drives run again: no
+stop, no step above DI_R_MAX per period (test_faults_graph's bound), and |f| on either
+support never above its value at the re-enable + F_RISE_MAX (test_faults_graph's bound)
+nor above its limit.
 """
 
 from __future__ import annotations
@@ -212,21 +212,12 @@ def test_re_enable_after_a_stop_is_taken_and_the_drives_run(reenable_run: GraphR
     assert fig["first"] <= fig["i_pre"] + DI_R_MAX, (name, fig)
 
 
-# Not yet met (issue 16): after the 0.2 s and 2 s stops the force rises more than
-# F_RISE_MAX above its value at the enable.  While the drives are off the infinitely
-# stiff contact goes on along its circle and the unpowered arm bounces in the lower-arm
-# support's undamped hard stop; at the enable it is often still swinging towards the
-# stop, and the soft start does not stop it before the impact.  Measured (2026-12-21,
-# two runs, stops at the fixed samples of CASES): 0.2 s - 8.1 -> 71.9 N, then enabled at
-# 149.7 N and stopped again 4 periods later; 2 s - 17.1 -> 77.4 N, then 45.5 -> 90.3 N;
-# 10 s - within every bound both times.  Without ROS, over 20 stop samples
-# (bench/reenable_sweep.py, docs/safety.md "Soft start"): 12 within the bounds, 2
-# stopped again, and every peak lower than with the drives left off.  The value at a
-# sample differs between runs (the bounce is chaotic), so the cases are not asserted
-# one by one; strict makes a fix (or a lucky pass) visible.
-@pytest.mark.xfail(reason="after the 0.2 s and 2 s stops the force rises more than "
-                   "F_RISE_MAX while the contact bounces the support in its hard stop "
-                   "(see the comment above)", strict=True, raises=AssertionError)
+# Met since support_sensing's enable interlock (docs/safety.md "Soft start"): before it,
+# the enable after the 0.2 s and 2 s stops often came while the unpowered arm still
+# bounced in the lower-arm support's undamped hard stop, and the force rose far more than
+# F_RISE_MAX (e.g. 8.1 -> 71.9 N), or the drives stopped again.  Now the enable waits
+# until the support is at rest.  Measured (2026-12-22, one graph run): enables 2759, 3192
+# and 10004 periods after the stops, the force rose at most 0.12 N, largest step 0.49 V.
 def test_re_enable_after_stops_of_any_length_brings_the_arm_back(reenable_run: GraphRun
                                                                  ) -> None:
     """For every stop length (0.2 s, 2 s, 10 s), for WINDOW periods after the enable: no
