@@ -343,7 +343,7 @@ class SupportSensing(Node):
         """enable_interlock while the support deflects faster than settle_speed."""
         speed = ch.motion.update(ch.sensor.f_raw)
         limit = self._p.settle_speed
-        if limit <= 0 or not speed > limit or speed == math.inf:
+        if limit <= 0 or not limit < speed < math.inf:
             ch.last_interlock_k = None
             return
         if ch.last_interlock_k is not None and \
