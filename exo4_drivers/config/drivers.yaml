@@ -33,4 +33,6 @@
     stale_periods: 20              # hw/support_raw this many periods behind joint_states -> sensor_stale
     tare_window: 100               # samples averaged by ~/tare_upper_arm, ~/tare_lower_arm
     trip_republish_periods: 50     # repeat the protective stop while |f| stays over the limit
+    settle_speed: 0.03             # m/s: ~/enable waits while a support deflects faster (0 = off)
+    settle_window: 20              # samples over which that speed is taken
     diagnostics_period: 0.5        # s
