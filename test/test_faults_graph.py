@@ -124,7 +124,12 @@ COMMAND_TIMEOUT = 10.0
 def graph_a(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
     """Graph A: the injector phases, in one run (module docstring)."""
     base = tmp_path_factory.mktemp("faults_a")
-    opts = trial_options(base, support_sensing={"trip_republish_periods": 5},
+    # settle_speed 0: no enable interlock.  These phases re-enable right after each
+    # injected stop while the step_q1 arm still swings in its supports; the interlock
+    # would hold every enable back for 1.5-3 s of plant time, one released sample per
+    # refusal (a run took over 15 min).  test_reenable_graph tests the interlock.
+    opts = trial_options(base, support_sensing={"trip_republish_periods": 5,
+                                                "settle_speed": 0.0},
                     drive_io={"protective_hold_periods": 10,
                               "command_timeout": COMMAND_TIMEOUT})
     specs = fault_graph(opts, injector=True)

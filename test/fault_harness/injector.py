@@ -3,7 +3,8 @@ request (fault/command, std_msgs/String JSON), and plays e-stop events.
 
 With hold_on_stop, the samples that come after a stop (hw/drive_enable False) are held
 back, newest only, until the drives are enabled again (or a "release" command forwards
-the newest one): the lockstep plant then advances only one period per lockstep timeout
+the newest one, or, for a raw topic whose message of it has not arrived yet, the next
+one): the lockstep plant then advances only one period per lockstep timeout
 while the test clears the stop, as if the arm were held.  A "hold" command with
 "after_stop": N holds from the N-th sample after the next stop on instead, so that a
 stop lasts exactly N plant periods.
@@ -54,6 +55,7 @@ class FaultInjector(Node):
         self.faults: list[dict[str, Any]] = []
         self.prev: dict[str, JointState | None] = {"joint": None, "support": None}
         self.held: dict[str, JointState] = {}
+        self.pass_next: set[str] = set()   # targets whose next sample a release lets through
         self.holding = False
         self.held_dropped = 0
         self.k = -1
@@ -109,17 +111,24 @@ class FaultInjector(Node):
             self.holding = False
             self.k_stop = None
             self.release()
+            self.pass_next.clear()
         elif self.hold_on_stop:
             self.k_stop = self.k
             self.holding = self.hold_after_stop is None
+            self.pass_next.clear()
             if not self.holding:
                 self.say(event="stopped", k=self.k)
 
     def release(self) -> None:
+        """Forward the newest held sample; a target not held yet (its message of that
+        sample is still on its way) lets its next message through instead, so that a
+        release never leaves half a sample behind for the plant's lockstep to time out."""
         held, self.held = self.held, {}
         for target in ("support", "joint"):
             if target in held:
                 self.send(target, held[target])
+            elif self.holding:
+                self.pass_next.add(target)
 
     def forward(self, target: str, msg: JointState) -> None:
         k = to_nanoseconds(msg.header.stamp) // T_S_NS
@@ -134,7 +143,10 @@ class FaultInjector(Node):
         if (not self.holding and self.hold_on_stop and self.hold_after_stop is not None
                 and self.k_stop is not None and k > self.k_stop + self.hold_after_stop):
             self.holding = True
-        if self.holding:
+            self.pass_next.clear()
+        if self.holding and target in self.pass_next:
+            self.pass_next.discard(target)
+        elif self.holding:
             if target in self.held:
                 self.held_dropped += 1
             self.held[target] = msg
