@@ -219,11 +219,13 @@ def test_trial_done_after_the_duration() -> None:
     with InProcessRos() as ros:
         rig = Rig(ros, duration=0.005)
         rig.connect()
-        ros.wait_for(lambda: bool(rig.done.messages), 5.0, "the latched trial/done False")
+        # Generous waits: they only end a hung test (a fresh-clone run beside another
+        # suite and two busy processes waited more than 5 s for trial/done True).
+        ros.wait_for(lambda: bool(rig.done.messages), 60.0, "the latched trial/done False")
         assert rig.done.last.data is False
         for _ in range(6):
             rig.answer(np.zeros(4))
-        ros.wait_for(lambda: bool(rig.done.last.data), 5.0, "trial/done True")
+        ros.wait_for(lambda: bool(rig.done.last.data), 60.0, "trial/done True")
         assert len(rig.raw) == 6 and rig.node.samples_published == 6
         assert rig.node.steps == 5
         assert rig.node.plant.t == pytest.approx(0.005)
