@@ -9,7 +9,7 @@ plant run on, drives off, for exactly N plant periods (the injector
 holds the samples from the N-th after the stop on, and the plant waits), then calls
 drive_io/enable; while it is refused (support_sensing's enable interlock holds it back
 until the unpowered arm stops bouncing in the support) the plant runs on, drives off,
-and the enable is retried every few milliseconds, as an operator would; then the loop
+and the enable is retried once per new sample, as an operator would; then the loop
 runs WINDOW periods:
 
 - `range`: stopped at sample 128 for 2 s; the arm comes to rest past q2's range end

@@ -350,7 +350,7 @@ class FaultRig:
         `timeout`: seconds without a new sample (a hung graph), not the whole wait: an
         arm that settles for thousands of periods is refused once per sample.
         step=False: after the first refusal the plant runs on (the injector holds no more
-        samples), and the enable is retried every 2 ms."""
+        samples), and the enable is retried once per new sample."""
         deadline = time.monotonic() + timeout
         previous = self.trip()[1]
         k_ok = self.probe.k_now()
@@ -378,8 +378,10 @@ class FaultRig:
                 self.frozen_plant = False
                 self.hold(False)
                 self.freeze(False)
-            else:
-                time.sleep(0.002)    # an operator's pace, not a load on drive_io
+            else:    # the next try with the next sample: an operator's pace
+                k_tried = k_ok
+                self.wait(lambda: self.probe.k_now() > k_tried or self.enabled(),  # noqa: B023
+                          WAIT, "a new sample while the enable is refused")
         if self.frozen_plant:
             self.freeze(False)
         # A new stop has a later stamp; the cleared one reads -1 on /diagnostics, often
