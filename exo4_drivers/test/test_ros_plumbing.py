@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -22,6 +23,7 @@ from exo4_description.ros.spin import help_requested, run, spin, spin_until
 from exo4_description.ros.testing import (
     DOMAIN_RANGE,
     InProcessRos,
+    NodeProcess,
     WaitTimeoutError,
     allocate_domain_id,
     format_param,
@@ -127,20 +129,39 @@ def test_qos_profiles() -> None:
         with_deadline(LOOP_QOS, t_s=1e-3, periods=2)
 
 
+def lockable(domain: int) -> bool:
+    """Another process could take `domain`'s lock now."""
+    code = ("import fcntl, os, sys, tempfile\n"
+            f"p = os.path.join(tempfile.gettempdir(), 'exo4-ros-domains', '{domain}.lock')\n"
+            "fd = os.open(p, os.O_RDWR)\n"
+            "try:\n    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)\n"
+            "except OSError:\n    sys.exit(3)\nsys.exit(0)\n")
+    return subprocess.run([sys.executable, "-c", code], timeout=30).returncode == 0
+
+
 def test_domain_ids_are_unique_and_locked_across_processes() -> None:
     """Allocated ids are in 1..100, distinct, and another process cannot take a held one."""
     ids = [allocate_domain_id() for _ in range(5)]
     try:
         assert len(set(ids)) == 5 and all(i in DOMAIN_RANGE for i in ids)
-        code = ("import fcntl, os, sys, tempfile\n"
-                f"p = os.path.join(tempfile.gettempdir(), 'exo4-ros-domains', '{ids[0]}.lock')\n"
-                "fd = os.open(p, os.O_RDWR)\n"
-                "try:\n    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)\n"
-                "except OSError:\n    sys.exit(3)\nsys.exit(0)\n")
-        assert subprocess.run([sys.executable, "-c", code], timeout=30).returncode == 3
+        assert not lockable(ids[0])
     finally:
         for i in ids:
             release_domain_id(i)
+
+
+def test_a_node_process_keeps_its_domain_taken(tmp_path: Path) -> None:
+    """A NodeProcess inherits its domain's lock: released by the test while the process
+    lives, the domain stays taken, and is free once the process has ended."""
+    domain = allocate_domain_id()
+    sleeper = NodeProcess("timeit", module=True, ros=False, domain_id=domain, log_dir=tmp_path,
+                          args=["-n", "1", "-r", "1", "import time; time.sleep(600)"]).start()
+    try:
+        release_domain_id(domain)
+        assert sleeper.running and not lockable(domain)
+    finally:
+        sleeper.stop()
+    assert lockable(domain)
 
 
 def test_wait_for_names_what_did_not_arrive() -> None:

@@ -5,6 +5,11 @@ machine holds (an flock'ed file per id under the temp dir; the lock dies with th
 process, so a crashed run frees its ids).  The search starts at a point derived from the
 pid and a counter, so consecutive graphs do not reuse a domain whose participants may
 still be going away.  `child_env(domain_id)` is the environment of a node process there.
+
+A node process inherits the lock (`domain_lock_fds`, for Popen's pass_fds), and a release
+only closes this process's descriptor: the domain stays taken while any process on it
+lives.  A node left running after its test (a crashed harness, a killed bringup) thus
+keeps its domain from the next test, whose probes would otherwise see it.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from pathlib import Path
 from ..errors import Exo4Error
 
 __all__ = ["DOMAIN_RANGE", "allocate_domain_id", "release_domain_id", "ros_domain",
-           "child_env"]
+           "child_env", "domain_lock_fds"]
 
 DOMAIN_RANGE = range(1, 101)
 _LOCK_DIR = Path(tempfile.gettempdir()) / "exo4-ros-domains"
@@ -50,11 +55,18 @@ def allocate_domain_id() -> int:
 
 
 def release_domain_id(domain_id: int) -> None:
-    """Give a domain id back (a no-op for one this process does not hold)."""
+    """Give a domain id back (a no-op for one this process does not hold); it is free once
+    no node process that inherited the lock lives (module docstring)."""
     fd = _held.pop(domain_id, None)
     if fd is not None:
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        os.close(fd)
+        os.close(fd)     # no LOCK_UN: that would free it under the children holding it
+
+
+def domain_lock_fds(domain_id: int) -> tuple[int, ...]:
+    """The descriptor of this process's lock on `domain_id`, for a child's pass_fds; ()
+    when this process does not hold it (its own parent does, or nobody)."""
+    fd = _held.get(domain_id)
+    return () if fd is None else (fd,)
 
 
 @contextlib.contextmanager

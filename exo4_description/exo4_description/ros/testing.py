@@ -37,7 +37,14 @@ from rclpy.qos import QoSProfile
 from ..errors import Exo4Error
 from ..topics import DEFAULT_NAMESPACE
 from .arguments import format_param, ros_arguments
-from .domains import DOMAIN_RANGE, allocate_domain_id, child_env, release_domain_id, ros_domain
+from .domains import (
+    DOMAIN_RANGE,
+    allocate_domain_id,
+    child_env,
+    domain_lock_fds,
+    release_domain_id,
+    ros_domain,
+)
 from .qos import LOOP_QOS
 from .spin import make_executor
 
@@ -234,9 +241,11 @@ class NodeProcess:
             log.flush()
             # A new session: a Ctrl-C in the terminal running pytest does not reach the
             # child twice, and our signals reach only it.
+            # It holds its domain's lock too (domains.domain_lock_fds).
             self._proc = subprocess.Popen(self.cmd, stdout=log, stderr=subprocess.STDOUT,
                                           stdin=subprocess.DEVNULL, env=self._env,
-                                          start_new_session=True)
+                                          start_new_session=True,
+                                          pass_fds=domain_lock_fds(self.domain_id))
         return self
 
     def __enter__(self) -> NodeProcess:

@@ -79,7 +79,7 @@ class SimGraph:
 
     def start(self) -> None:
         """Allocate the domain, start the monitor and every process (in the given order)."""
-        from exo4_description.ros.domains import allocate_domain_id, child_env
+        from exo4_description.ros.domains import allocate_domain_id, child_env, domain_lock_fds
         if self.run_dir.exists():
             raise BringupError(f"run folder {self.run_dir} exists already: not overwriting it")
         self.run_dir.mkdir(parents=True)
@@ -94,7 +94,8 @@ class SimGraph:
         self.t_launch = time.monotonic()
         for spec in self.nodes:
             cmd = spec.command(self._launcher, self.namespace)
-            child = ChildProcess(spec, cmd, self.run_dir / f"{spec.name}.log", env)
+            child = ChildProcess(spec, cmd, self.run_dir / f"{spec.name}.log", env,
+                                 domain_lock_fds(self.domain_id))
             commands[spec.name] = cmd
             self.children[spec.name] = child
             child.start()

@@ -17,11 +17,12 @@ class ChildProcess:
     """One node process with its log file; stopped with SIGINT, SIGTERM, SIGKILL."""
 
     def __init__(self, spec: NodeSpec, cmd: list[str], log_path: Path,
-                 env: Mapping[str, str]) -> None:
+                 env: Mapping[str, str], pass_fds: tuple[int, ...] = ()) -> None:
         self.spec = spec
         self.cmd = cmd
         self.log_path = log_path
         self._env = dict(env)
+        self._pass_fds = pass_fds       # the domain's lock (exo4_description.ros.domains)
         self.proc: subprocess.Popen[bytes] | None = None
         self.ended_by: str | None = None
 
@@ -32,7 +33,7 @@ class ChildProcess:
             # Own session: a terminal Ctrl-C reaches bringup only, which stops us in order.
             self.proc = subprocess.Popen(self.cmd, stdout=log, stderr=subprocess.STDOUT,
                                          stdin=subprocess.DEVNULL, env=self._env,
-                                         start_new_session=True)
+                                         start_new_session=True, pass_fds=self._pass_fds)
 
     @property
     def running(self) -> bool:
