@@ -16,6 +16,7 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from exo4_description.ros.domains import domain_lock_fds
 from exo4_description.ros.testing import child_env
 
 __all__ = ["BENCH_DIR", "PYTHON", "BenchProcess", "runner_command"]
@@ -49,6 +50,7 @@ class BenchProcess:
         self.label = label
         self.cmd = list(cmd)
         self.log_path = log_path
+        self._pass_fds = () if domain_id is None else domain_lock_fds(domain_id)
         if domain_id is not None:
             self.env = child_env(domain_id, env)
         else:
@@ -64,7 +66,8 @@ class BenchProcess:
             log.flush()
             self._proc = subprocess.Popen(self.cmd, stdout=log, stderr=subprocess.STDOUT,
                                           stdin=subprocess.DEVNULL, env=self.env,
-                                          start_new_session=True)
+                                          start_new_session=True,
+                                          pass_fds=self._pass_fds)   # the domain's lock
         return self
 
     @property

@@ -354,8 +354,10 @@ def test_clean_exit_on_signals(ros: InProcessRos, tmp_path: Path, executable: st
     pub = probe.create_publisher(JointState, topic, LOOP_QOS)
     diag = MessageLog(probe, DiagnosticArray, topics.DIAGNOSTICS, qos=DIAGNOSTICS_QOS)
     with NodeProcess(executable, domain_id=ros.domain_id, log_dir=tmp_path) as proc:
-        started(ros, proc, lambda: pub.get_subscription_count() > 0 and len(diag) > 0,
-                f"{executable} subscribed and publishing /diagnostics")
+        # Its own "up" line too: a subscriber and /diagnostics could be another process's.
+        started(ros, proc, lambda: pub.get_subscription_count() > 0 and len(diag) > 0
+                and f"{executable} up:" in proc.output(),
+                f"{executable} up, subscribed and publishing /diagnostics")
         code = proc.stop(first=sig)
         assert_clean_exit(proc, code, signal.Signals(sig).name)
 
