@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from exo4_description.ros.qos import DIAGNOSTICS_QOS, LATCHED_QOS, LOOP_QOS, STOP_EVENT_QOS
+from exo4_description.ros.stacks import STACKS_SIGNAL
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
 from exo4_description.ros.testing import (
     InProcessRos,
@@ -348,7 +349,8 @@ def test_support_forces_and_protective_stop_reach_drive_io(ros: InProcessRos,
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_clean_exit_on_signals(ros: InProcessRos, tmp_path: Path, executable: str,
                                sig: int) -> None:
-    """A running node process exits with status 0, no traceback, on SIGINT and on SIGTERM."""
+    """A running node process prints its stacks on SIGUSR1 and runs on; it exits with
+    status 0, no traceback, on SIGINT and on SIGTERM."""
     probe = ros.node("probe")
     topic = topics.JOINT_RAW if executable == "drive_io" else topics.SUPPORT_RAW
     pub = probe.create_publisher(JointState, topic, LOOP_QOS)
@@ -358,6 +360,10 @@ def test_clean_exit_on_signals(ros: InProcessRos, tmp_path: Path, executable: st
         started(ros, proc, lambda: pub.get_subscription_count() > 0 and len(diag) > 0
                 and f"{executable} up:" in proc.output(),
                 f"{executable} up, subscribed and publishing /diagnostics")
+        # Asked for its stacks (exo4_description.ros.stacks), it prints them and goes on.
+        proc.send_signal(STACKS_SIGNAL)
+        proc.wait_for_output("(most recent call first)", 30.0)
+        assert proc.running, proc.output()
         code = proc.stop(first=sig)
         assert_clean_exit(proc, code, signal.Signals(sig).name)
 

@@ -130,7 +130,8 @@ def changed_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         withheld = int(graph.status[name]["invalid_samples"])
         status = dict(graph.plant_status())
         codes = graph.stop()
-    assert all(code == 0 for code in codes.values()), codes
+        logs = {n: c.tail(80) for n, c in graph.children.items() if codes.get(n) != 0}
+    assert all(code == 0 for code in codes.values()), (codes, logs)
     return {"bag": bag, "refused": refused, "kept": kept, "accepted": accepted,
             "status": status, "t_refused": t_refused, "series": bag_series(bag),
             "withheld": withheld}

@@ -53,6 +53,7 @@ from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, format_help
 from exo4_description.ros.qos import CONTRACT_QOS, LATCHED_QOS, LOOP_QOS
 from exo4_description.ros.spin import SPIN_TIMEOUT, help_requested, make_executor
+from exo4_description.ros.stacks import enable_stack_dump
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor
@@ -521,6 +522,7 @@ def main(args: Sequence[str] | None = None) -> int:
         return 0
 
     ros_args = None if args is None else list(args)
+    enable_stack_dump()   # SIGUSR1: the stacks in the log (exo4_description.ros.stacks)
     rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
     node: TrialRecorder | None = None
     status = 0

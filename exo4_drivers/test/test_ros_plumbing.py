@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -29,6 +30,7 @@ from exo4_description.ros.testing import (
     format_param,
     release_domain_id,
     ros_arguments,
+    ros_domain,
     wait_for,
 )
 from rclpy.parameter import Parameter
@@ -162,6 +164,35 @@ def test_a_node_process_keeps_its_domain_taken(tmp_path: Path) -> None:
     finally:
         sleeper.stop()
     assert lockable(domain)
+
+
+WEDGED = """
+import signal, time
+from exo4_description.ros.stacks import enable_stack_dump
+enable_stack_dump()
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+signal.signal(signal.SIGTERM, signal.SIG_IGN)
+def wedged_in_shutdown():
+    print("deaf to SIGINT and SIGTERM", flush=True)
+    while True:
+        time.sleep(0.01)
+wedged_in_shutdown()
+"""
+
+
+def test_a_process_that_will_not_stop_leaves_its_stacks_before_sigkill(tmp_path: Path) -> None:
+    """NodeProcess.stop of a process deaf to SIGINT and SIGTERM: its stacks in its log
+    (where it is stuck), then SIGKILL."""
+    (tmp_path / "wedged_node.py").write_text(WEDGED)
+    with ros_domain() as domain:
+        proc = NodeProcess("wedged_node", module=True, ros=False, domain_id=domain,
+                           log_dir=tmp_path, env={"PYTHONPATH": str(tmp_path)}).start()
+        try:
+            proc.wait_for_output("deaf to SIGINT", 60.0)
+        finally:
+            code = proc.stop(sigint_timeout=0.5, sigterm_timeout=0.5)
+    assert (code, proc.ended_by) == (-signal.SIGKILL, "SIGKILL"), proc.output()
+    assert "in wedged_in_shutdown" in proc.output(), proc.output()
 
 
 def test_wait_for_names_what_did_not_arrive() -> None:

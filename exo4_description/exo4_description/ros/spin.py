@@ -33,6 +33,7 @@ from rclpy.utilities import remove_ros_args
 
 from ..errors import Exo4Error
 from .params import ParamSpec, format_help
+from .stacks import enable_stack_dump
 
 __all__ = ["SPIN_TIMEOUT", "make_executor", "spin", "spin_until", "run", "help_requested"]
 
@@ -159,6 +160,7 @@ def run(node_factory: Callable[[], Node], args: Sequence[str] | None = None, *,
         print(f"{name}: unknown arguments {extra}; parameters go after --ros-args -p "
               f"name:=value (see {name} --help)", file=sys.stderr)
         return 2
+    enable_stack_dump()   # `kill -USR1 <pid>`: every thread's stack in the log (stacks)
     rclpy.init(args=None if args is None else list(args))
     node: Node | None = None
     status = 0

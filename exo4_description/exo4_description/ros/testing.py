@@ -9,7 +9,7 @@
 - `NodeProcess` starts `python -m <module>` or a console script with
   `--ros-args -r __ns:=/exo4 -p name:=value ...`, writes its output to a file, and on
   exit sends SIGINT, then SIGTERM, then SIGKILL, each with a timeout, recording which
-  one ended it.
+  one ended it (before SIGKILL it asks for the node's stacks, `stacks`).
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ from .domains import (
 )
 from .qos import LOOP_QOS
 from .spin import make_executor
+from .stacks import kill_with_stacks
 
 __all__ = ["WaitTimeoutError", "DOMAIN_RANGE", "allocate_domain_id", "release_domain_id",
            "ros_domain", "child_env", "wait_for", "InProcessRos", "MessageLog",
@@ -320,6 +321,5 @@ class NodeProcess:
                 continue
             self.ended_by = signal.Signals(sig).name
             return code
-        proc.kill()
         self.ended_by = "SIGKILL"
-        return proc.wait(timeout=10.0)
+        return kill_with_stacks(proc)   # its stacks first, in its log (ros.stacks)

@@ -1,4 +1,5 @@
-"""One node of the graph as a child process, with its log; stopped SIGINT, SIGTERM, SIGKILL."""
+"""One node of the graph as a child process, with its log; stopped SIGINT, SIGTERM, SIGKILL
+(after asking for its stacks, exo4_description.ros.stacks)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ import signal
 import subprocess
 from collections.abc import Mapping
 from pathlib import Path
+
+from exo4_description.ros.stacks import kill_with_stacks
 
 from .spec import NodeSpec
 
@@ -73,9 +76,8 @@ class ChildProcess:
             if code is not None:
                 self.ended_by = signal.Signals(sig).name
                 return code
-        self.proc.kill()
         self.ended_by = "SIGKILL"
-        return self.proc.wait(timeout=10.0)
+        return kill_with_stacks(self.proc)   # its stacks first, in its log (ros.stacks)
 
     def output(self) -> str:
         try:

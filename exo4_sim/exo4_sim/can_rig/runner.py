@@ -35,6 +35,7 @@ from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, format_help
 from exo4_description.ros.qos import CLOCK_QOS, LATCHED_QOS, LOOP_QOS, WRITER_QOS
 from exo4_description.ros.spin import help_requested, make_executor, spin
+from exo4_description.ros.stacks import enable_stack_dump
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
 from exo4_drivers.canopen import load_canopen_config
 from exo4_drivers.canopen.ros import make_canopen_backend
@@ -201,6 +202,7 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"can_rig: unknown arguments {extra}; parameters go after --ros-args",
               file=sys.stderr)
         return 2
+    enable_stack_dump()   # SIGUSR1: the stacks in the log (exo4_description.ros.stacks)
     rclpy.init(args=None if args is None else list(args))
     nodes: list[Node] = []
     status = 0
