@@ -8,7 +8,7 @@ joint_states with a small current_command.  The two buses are exo4_udp (UDP unic
 127.0.0.1).  drive_io configures the drives over SDO at boot (RPDO deadline 0x1400:05,
 consumer heartbeat 0x1016, 0x6007 = disable voltage); once every drive is OPERATION
 ENABLED with the probe's torque, drive_io gets the signal and sends nothing more, not
-even a disable; or only its loop thread hangs (SIGUSR1 and a test hook: the main thread,
+even a disable; or only its loop thread hangs (SIGUSR2 and a test hook: the main thread,
 which spins drive_io's executor, blocks for ever), and the backend's cycle thread goes on
 sending SYNC and the master's heartbeat, but no RPDO - unless the hang caught the main
 thread inside the backend's lock (seen once at load ~10: SYNC stopped with the RPDOs), so
@@ -61,8 +61,9 @@ I_R = 0.05                  # V, the probe's current command (12 per mille of ra
 REACTION = re.compile(r"can_devices: drive (\d+): (.+?): (.+?) -> (.+?), EMCY 0x([0-9A-F]{4}); "
                       r"off (\d+) periods after its last RPDO, (\d+) after the last SYNC")
 CHECKS = (SENSOR_OUT_OF_RANGE, ENCODER_INVALID)   # drive_io's (module docstring)
-# Loaded into drive_io by PYTHONPATH for the hung_loop case: SIGUSR1's handler runs in the
-# main thread, the one that spins the executor, and never returns.
+# Loaded into drive_io by PYTHONPATH for the hung_loop case: SIGUSR2's handler runs in the
+# main thread, the one that spins the executor, and never returns.  (Not SIGUSR1: every
+# node prints its stacks on that one, exo4_description.ros.stacks.)
 HANG_HOOK = textwrap.dedent("""
     import signal
     import threading
@@ -70,9 +71,9 @@ HANG_HOOK = textwrap.dedent("""
     def _hang(signum, frame):
         threading.Event().wait()
 
-    signal.signal(signal.SIGUSR1, _hang)
+    signal.signal(signal.SIGUSR2, _hang)
 """)
-CASES = {"SIGKILL": signal.SIGKILL, "SIGSTOP": signal.SIGSTOP, "hung_loop": signal.SIGUSR1}
+CASES = {"SIGKILL": signal.SIGKILL, "SIGSTOP": signal.SIGSTOP, "hung_loop": signal.SIGUSR2}
 ENABLED = "every drive OPERATION ENABLED with a target torque"
 
 

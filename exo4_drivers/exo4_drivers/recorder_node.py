@@ -37,14 +37,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.metadata
-import signal
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import rclpy
@@ -52,8 +50,9 @@ from exo4_description.errors import ConfigError, Exo4Error
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, format_help
 from exo4_description.ros.qos import CONTRACT_QOS, LATCHED_QOS, LOOP_QOS
+from exo4_description.ros.signals import StopSignals
 from exo4_description.ros.spin import SPIN_TIMEOUT, help_requested, make_executor
-from exo4_description.ros.stacks import enable_stack_dump
+from exo4_description.ros.stacks import enable_stack_dump, teardown_watchdog
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor
@@ -469,27 +468,6 @@ class TrialRecorder(Node):
         super().destroy_node()
 
 
-class _StopSignals:
-    """SIGINT/SIGTERM handlers that only count: the context must stay up for the stop
-    snapshot (rclpy's own handlers would shut it down at once)."""
-
-    def __init__(self) -> None:
-        self.count = 0
-        self._old: dict[int, Any] = {}
-
-    def __enter__(self) -> _StopSignals:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum: int, frame: FrameType | None) -> None:
-        self.count += 1
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-
-
 def _parse_cli(extra: Sequence[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog=NODE_NAME, add_help=False)
     parser.add_argument("--reindex", metavar="BAG", type=Path)
@@ -526,7 +504,7 @@ def main(args: Sequence[str] | None = None) -> int:
     rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
     node: TrialRecorder | None = None
     status = 0
-    with _StopSignals() as stop:
+    with StopSignals() as stop:   # counts only: the context stays up for the snapshot
         try:
             node = TrialRecorder()
             executor = make_executor(context=node.context)
@@ -539,9 +517,10 @@ def main(args: Sequence[str] | None = None) -> int:
             print(f"{NODE_NAME}: {exc}", file=sys.stderr)
             status = 1
         finally:
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
+            with teardown_watchdog():   # a DDS teardown that deadlocks ends (ros.stacks)
+                if node is not None:
+                    node.destroy_node()
+                rclpy.try_shutdown()
     return status
 
 

@@ -20,10 +20,12 @@ from exo4_description.errors import ConfigError
 from exo4_description.ros import stamps
 from exo4_description.ros.params import ParameterSet, ParamSpec, format_help
 from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS, with_deadline
+from exo4_description.ros.signals import StopSignals, raise_if_stopped
 from exo4_description.ros.spin import help_requested, run, spin, spin_until
 from exo4_description.ros.testing import (
     DOMAIN_RANGE,
     InProcessRos,
+    MessageLog,
     NodeProcess,
     WaitTimeoutError,
     allocate_domain_id,
@@ -193,6 +195,61 @@ def test_a_process_that_will_not_stop_leaves_its_stacks_before_sigkill(tmp_path:
             code = proc.stop(sigint_timeout=0.5, sigterm_timeout=0.5)
     assert (code, proc.ended_by) == (-signal.SIGKILL, "SIGKILL"), proc.output()
     assert "in wedged_in_shutdown" in proc.output(), proc.output()
+
+
+HUNG_TEARDOWN = """
+import sys, threading
+from rclpy.node import Node
+from exo4_description.ros.spin import run
+
+class HangsInTeardown(Node):
+    def __init__(self):
+        super().__init__("hangs_in_teardown")
+        print("hangs_in_teardown up", flush=True)
+
+    def destroy_node(self):   # stands in for Fast DDS's deadlock in the participant's delete
+        threading.Event().wait()
+
+sys.exit(run(HangsInTeardown, name="hangs_in_teardown", description="", teardown_timeout=1.0))
+"""
+
+
+def test_a_teardown_that_hangs_ends_itself_with_its_stacks(tmp_path: Path) -> None:
+    """run(): a node whose teardown never returns prints its stacks and exits 1 after
+    teardown_timeout, on its own, after the SIGINT (no SIGTERM or SIGKILL needed)."""
+    (tmp_path / "hung_teardown.py").write_text(HUNG_TEARDOWN)
+    with ros_domain() as domain:
+        proc = NodeProcess("hung_teardown", module=True, ros=False, domain_id=domain,
+                           log_dir=tmp_path, env={"PYTHONPATH": str(tmp_path)}).start()
+        try:
+            proc.wait_for_output("hangs_in_teardown up", 60.0)
+        finally:
+            code = proc.stop(sigint_timeout=60.0)
+    assert (code, proc.ended_by) == (1, "SIGINT"), proc.output()
+    assert "Timeout" in proc.output() and "in destroy_node" in proc.output(), proc.output()
+
+
+def test_stop_signals_count_a_sigint_that_arrives_while_messages_do() -> None:
+    """While a stream arrives, each SIGINT is counted and raise_if_stopped raises (Python's
+    own KeyboardInterrupt is lost there: ros.signals); without StopSignals it is a no-op."""
+    raise_if_stopped()
+    with InProcessRos() as ros:
+        node = ros.node("stream")
+        pub = node.create_publisher(Float64, "stream", LOOP_QOS)
+        got = MessageLog(node, Float64, "stream")
+        for _ in range(5):
+            with StopSignals() as stop:
+                seen = len(got)
+                for _ in range(100_000):
+                    pub.publish(Float64())
+                    ros.executor.spin_once(timeout_sec=0.001)
+                    if len(got) > seen + 20 and stop.count == 0:
+                        os.kill(os.getpid(), signal.SIGINT)
+                    try:
+                        raise_if_stopped()
+                    except KeyboardInterrupt:
+                        break
+                assert stop.count == 1 and len(got) > seen + 20
 
 
 def test_wait_for_names_what_did_not_arrive() -> None:

@@ -7,11 +7,14 @@
                  changes, hand the node a new frozen parameters object.
 - `diagnostics`: a node's health on `/diagnostics` at ~1-2 Hz.
 - `stamps`:      builtin_interfaces/Time <-> seconds / nanoseconds.
-- `stacks`:      a node's Python stacks on SIGUSR1, asked for before a SIGKILL.
+- `stacks`:      a node's Python stacks on SIGUSR1, asked for before a SIGKILL; a
+                 watchdog that ends a teardown stuck in DDS.
+- `signals`:     SIGINT / SIGTERM as a count for processes without rclpy's handlers.
 - `testing`:     ROS domain allocation, `wait_for`, in-process contexts, `NodeProcess`.
 
 Import the submodules directly (`from exo4_description.ros.spin import run`); this
 package's `__init__` imports nothing so that `exo4_description.ros.stamps` stays cheap.
 """
 
-__all__ = ["spin", "qos", "params", "diagnostics", "stamps", "stacks", "testing"]
+__all__ = ["spin", "qos", "params", "diagnostics", "stamps", "stacks", "signals",
+           "testing"]

@@ -33,7 +33,7 @@ from rclpy.utilities import remove_ros_args
 
 from ..errors import Exo4Error
 from .params import ParamSpec, format_help
-from .stacks import enable_stack_dump
+from .stacks import TEARDOWN_TIMEOUT, enable_stack_dump, teardown_watchdog
 
 __all__ = ["SPIN_TIMEOUT", "make_executor", "spin", "spin_until", "run", "help_requested"]
 
@@ -139,13 +139,16 @@ def help_requested(args: Sequence[str] | None) -> tuple[bool, list[str]]:
 
 
 def run(node_factory: Callable[[], Node], args: Sequence[str] | None = None, *,
-        name: str, description: str, parameters: ParamSource = ()) -> int:
+        name: str, description: str, parameters: ParamSource = (),
+        teardown_timeout: float = TEARDOWN_TIMEOUT) -> int:
     """The `main()` of every exo4 node (the Jazzy pattern of CONVENTIONS.md); exit status.
 
     --help prints `description` and the parameter table and returns 0 before rclpy.init.
     Unknown non-ROS arguments return 2.  A node that cannot start because of its own
     configuration (an Exo4Error, e.g. a refused parameter override) returns 1 with the
-    reason on stderr.  SIGINT and SIGTERM return 0 after destroying the node.
+    reason on stderr.  SIGINT and SIGTERM return 0 after destroying the node.  A teardown
+    (destroy_node, rclpy shutdown) still running after `teardown_timeout` s prints every
+    thread's stack and exits 1 (`stacks.teardown_watchdog`).
     """
     wants_help, extra = help_requested(args)
     if wants_help:
@@ -173,7 +176,8 @@ def run(node_factory: Callable[[], Node], args: Sequence[str] | None = None, *,
         print(f"{name}: {exc}", file=sys.stderr)
         status = 1
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with teardown_watchdog(teardown_timeout):   # a DDS teardown that deadlocks ends
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return status

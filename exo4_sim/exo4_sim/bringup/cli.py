@@ -13,19 +13,18 @@ from __future__ import annotations
 import argparse
 import json
 import shlex
-import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 from exo4_description.errors import Exo4Error
 from exo4_description.params import rig_default
+from exo4_description.ros.signals import StopSignals, raise_if_stopped
+from exo4_description.ros.stacks import enable_stack_dump
 from exo4_description.topics import DEFAULT_NAMESPACE
 
 from exo4_description.config import CurrentLoopDefaults
@@ -117,18 +116,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-@contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    """SIGTERM ends bringup like Ctrl-C: the graph is stopped in order."""
-    def handler(signum: int, frame: FrameType | None) -> None:
-        raise KeyboardInterrupt
-    previous = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def _cmd_run(ns: argparse.Namespace) -> int:
     out = _new_folder(ns.out, "bringup")
     opts = TrialOptions(
@@ -150,6 +137,7 @@ def _cmd_demo(ns: argparse.Namespace) -> int:
     results = []
     stiffness = [float(k) for k in ns.stiffness]
     for i, k in enumerate(stiffness):
+        raise_if_stopped()
         label = f"kuka_k{k:g}"
         print(f"== exo4 demo {i + 1}/{len(stiffness)}: KUKA trial, {ns.turns:g} turns, "
               f"k_s_la = K_hat_s_la = {k:g} N/m, {ns.design} design, lockstep",
@@ -167,7 +155,9 @@ def _cmd_demo(ns: argparse.Namespace) -> int:
     analysis_dir = out / "analysis"
     cmd = console_script("exo4-analyze") + [str(r.bag) for r in results] + [
         "--reference", str(reference), "--out", str(analysis_dir)]
+    raise_if_stopped()
     proc = subprocess.run(cmd, capture_output=True, text=True, stdin=subprocess.DEVNULL)
+    raise_if_stopped()
     (out / "analysis.log").write_text("$ " + shlex.join(cmd) + "\n" + proc.stdout + proc.stderr)
     wall = time.monotonic() - wall0
     summary = {"wall_time": wall, "runs": [r.as_dict() for r in results],
@@ -190,8 +180,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args or args[0] not in ("run", "demo", "-h", "--help"):
         args = ["run"] + args
     ns = build_parser().parse_args(args)
+    enable_stack_dump()   # `kill -USR1 <pid>`: its stacks (exo4_description.ros.stacks)
     try:
-        with _sigterm_as_interrupt():
+        # SIGINT and SIGTERM only count; the graph's waits raise KeyboardInterrupt on the
+        # count (ros.signals: rclpy loses a KeyboardInterrupt raised in spin_once).
+        with StopSignals():
             return _cmd_demo(ns) if ns.command == "demo" else _cmd_run(ns)
     except KeyboardInterrupt:
         print("exo4-bringup: interrupted; the graph was stopped", file=sys.stderr)

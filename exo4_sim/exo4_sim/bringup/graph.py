@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from exo4_description.ros.signals import raise_if_stopped
 from exo4_description.topics import DEFAULT_NAMESPACE
 
 from exo4_description import topics
@@ -20,6 +20,10 @@ from .process import ChildProcess
 from .spec import BringupError, Launcher, NodeSpec, default_launcher
 
 __all__ = ["SimGraph"]
+
+# s a stopped node may take to leave the monitor's graph; its participant's goodbye comes
+# at once on a clean exit, so this only bounds a lost one.
+LEAVE_TIMEOUT = 5.0
 
 
 class SimGraph:
@@ -141,6 +145,7 @@ class SimGraph:
 
     # -- waiting --
     def _check_children(self) -> None:
+        raise_if_stopped()    # a Ctrl-C counted by bringup's StopSignals (ros.signals)
         for name, child in self.children.items():
             if not child.running:
                 raise BringupError(f"{name} exited (status {child.returncode}) while the graph "
@@ -151,6 +156,7 @@ class SimGraph:
         """Run the monitor's callbacks for `seconds` (wall)."""
         deadline = time.monotonic() + seconds
         while (left := deadline - time.monotonic()) > 0:
+            raise_if_stopped()
             self._executor.spin_once(timeout_sec=min(0.05, left))
 
     def wait(self, predicate: Callable[[], bool], timeout: float,
@@ -170,6 +176,19 @@ class SimGraph:
             return
         text = what() if callable(what) else what
         raise BringupError(f"timed out after {timeout:g} s waiting for {text}")
+
+    def _wait_left(self, name: str, timeout: float) -> bool:
+        """Until node `name` is out of the monitor's graph (False after `timeout` s)."""
+        if self._node is None:
+            return True
+        node = self._node
+
+        def gone() -> bool:
+            return name not in node.get_node_names()
+        deadline = time.monotonic() + timeout
+        while not gone() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return gone()
 
     def expected_counts(self) -> tuple[dict[str, int], dict[str, int]]:
         """(subscribers, publishers) per fully qualified topic that the node set implies."""
@@ -400,16 +419,19 @@ class SimGraph:
                 for n, v in zip(names, future.result().values, strict=True)}
 
     def stop(self) -> dict[str, int | None]:
-        """Stop every child (recorder first), the monitor; exit codes by node name."""
+        """Stop every child (recorder first), the monitor; exit codes by node name.
+
+        One child at a time, the next once the monitor has seen the last one leave the
+        graph: a node deleting its DDS participant while another's endpoints go away can
+        deadlock in Fast DDS 2.14 (ros.stacks, docs/bringup.md).
+        """
         codes: dict[str, int | None] = {}
         first = [c for c in self.children.values() if c.spec.executable == "trial_recorder"]
         rest = [c for c in self.children.values() if c not in first]
-        for child in first:
-            codes[child.spec.name] = child.stop(first_timeout=60.0)
-        for child in rest:
-            child.send(signal.SIGINT)
-        for child in rest:
-            codes[child.spec.name] = child.stop(first_timeout=10.0, signalled=True)
+        for child in first + rest:
+            codes[child.spec.name] = child.stop(first_timeout=60.0 if child in first else 10.0)
+            if codes[child.spec.name] == 0:
+                self._wait_left(child.spec.name, LEAVE_TIMEOUT)
         if self._ctx is not None:
             try:
                 if self._executor is not None:

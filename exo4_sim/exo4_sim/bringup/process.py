@@ -60,8 +60,8 @@ class ChildProcess:
             return None
 
     def stop(self, *, first: int = signal.SIGINT, first_timeout: float = 10.0,
-             term_timeout: float = 5.0, signalled: bool = False) -> int | None:
-        """End it: `first` (unless already `signalled`), then SIGTERM, then SIGKILL."""
+             term_timeout: float = 5.0) -> int | None:
+        """End it: `first`, then SIGTERM, then SIGKILL."""
         if self.proc is None:
             return None
         if self.proc.poll() is not None:
@@ -69,9 +69,8 @@ class ChildProcess:
             return self.proc.returncode
         steps = [(first, first_timeout)] + ([(signal.SIGTERM, term_timeout)]
                                             if first != signal.SIGTERM else [])
-        for i, (sig, timeout) in enumerate(steps):
-            if not (i == 0 and signalled):
-                self.proc.send_signal(sig)
+        for sig, timeout in steps:
+            self.proc.send_signal(sig)
             code = self.wait(timeout)
             if code is not None:
                 self.ended_by = signal.Signals(sig).name

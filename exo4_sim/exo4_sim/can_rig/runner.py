@@ -35,7 +35,7 @@ from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, format_help
 from exo4_description.ros.qos import CLOCK_QOS, LATCHED_QOS, LOOP_QOS, WRITER_QOS
 from exo4_description.ros.spin import help_requested, make_executor, spin
-from exo4_description.ros.stacks import enable_stack_dump
+from exo4_description.ros.stacks import enable_stack_dump, teardown_watchdog
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
 from exo4_drivers.canopen import load_canopen_config
 from exo4_drivers.canopen.ros import make_canopen_backend
@@ -221,9 +221,10 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"can_rig: {exc}", file=sys.stderr)
         status = 1
     finally:
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown()
+        with teardown_watchdog():   # a DDS teardown that deadlocks ends (ros.stacks)
+            for n in nodes:
+                n.destroy_node()
+            rclpy.try_shutdown()
     return status
 
 
