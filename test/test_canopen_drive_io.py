@@ -63,9 +63,9 @@ class Rig:
 
 @pytest.mark.parametrize("fault", ["emcy", "missing_tpdo"])
 def test_bus_fault_becomes_drive_io_trip(fault: str) -> None:
-    """EMCY -> can_emcy, every simulated drive off at the next SYNC; a TPDO that does not
-    come -> sensor_stale (the repeated stamp), off 2 SYNCs after the window that missed
-    (1 after drive_io's trip)."""
+    """EMCY -> can_emcy, every simulated drive off at most 2 SYNCs after drive_io's trip
+    sample; a TPDO that does not come -> sensor_stale (the repeated stamp), off 2 SYNCs
+    after the window that missed (1 after drive_io's trip)."""
     with InProcessRos() as ros:
         rig = Rig(ros)
         try:
@@ -84,11 +84,17 @@ def test_bus_fault_becomes_drive_io_trip(fault: str) -> None:
             assert sup.trip is not None and sup.trip.name == name, sup.trip
             rig.run_until(lambda: rig.sim.off_at >= 0, "the simulated drives off")
             n_trip = rig.node.trip_stamp_ns() // round(RIG.t_s * 1e9)   # newest good sample
-            # EMCY: the backend disables at once, off at the next SYNC.  A missing TPDO in
-            # window n = n_trip + 1: closing it sends SYNC n+1 with the repeated sample,
-            # drive_io's disable acts on SYNC n+2.
+            # EMCY in window n_trip: the backend sends the disable RPDO at once, which the
+            # drives apply at the next SYNC; but drive_io's answer to sample n_trip may
+            # have sent SYNC n_trip + 1 first (the EMCY comes on the bus's listener thread,
+            # not in the loop), so off at SYNC n_trip + 2 at the latest: the EMCY is ahead
+            # of the faulted drive's next TPDOs on its bus, so sample n_trip + 1, and SYNC
+            # n_trip + 2 after it, come after the disable (a loaded run measured
+            # off_at = n_trip + 2).  A missing TPDO in window n = n_trip + 1:
+            # closing it sends SYNC n+1 with the repeated sample, drive_io's disable acts
+            # on SYNC n+2.
             late = rig.sim.off_at - n_trip if fault == "emcy" else rig.sim.off_at - n_trip - 1
-            assert late <= (1 if fault == "emcy" else 2), (rig.sim.off_at, n_trip)
+            assert late <= 2, (rig.sim.off_at, n_trip)
             assert not rig.plant.drive_enabled
             assert np.all(np.asarray(rig.sim.i_r_log[-1]) == 0)
         finally:
