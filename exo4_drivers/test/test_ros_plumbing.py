@@ -168,6 +168,21 @@ def test_a_node_process_keeps_its_domain_taken(tmp_path: Path) -> None:
     assert lockable(domain)
 
 
+def stopped_script(tmp_path: Path, script: str, up: str,
+                   **stop: float) -> tuple[NodeProcess, int | None]:
+    """Run `script` as a process, wait for its line `up`, stop it with `stop`'s timeouts;
+    the process and its exit status."""
+    (tmp_path / "script_node.py").write_text(script)
+    with ros_domain() as domain:
+        proc = NodeProcess("script_node", module=True, ros=False, domain_id=domain,
+                           log_dir=tmp_path, env={"PYTHONPATH": str(tmp_path)}).start()
+        try:
+            proc.wait_for_output(up, 60.0)
+        finally:
+            code = proc.stop(**stop)
+    return proc, code
+
+
 WEDGED = """
 import signal, time
 from exo4_description.ros.stacks import enable_stack_dump
@@ -185,14 +200,8 @@ wedged_in_shutdown()
 def test_a_process_that_will_not_stop_leaves_its_stacks_before_sigkill(tmp_path: Path) -> None:
     """NodeProcess.stop of a process deaf to SIGINT and SIGTERM: its stacks in its log
     (where it is stuck), then SIGKILL."""
-    (tmp_path / "wedged_node.py").write_text(WEDGED)
-    with ros_domain() as domain:
-        proc = NodeProcess("wedged_node", module=True, ros=False, domain_id=domain,
-                           log_dir=tmp_path, env={"PYTHONPATH": str(tmp_path)}).start()
-        try:
-            proc.wait_for_output("deaf to SIGINT", 60.0)
-        finally:
-            code = proc.stop(sigint_timeout=0.5, sigterm_timeout=0.5)
+    proc, code = stopped_script(tmp_path, WEDGED, "deaf to SIGINT",
+                                sigint_timeout=0.5, sigterm_timeout=0.5)
     assert (code, proc.ended_by) == (-signal.SIGKILL, "SIGKILL"), proc.output()
     assert "in wedged_in_shutdown" in proc.output(), proc.output()
 
@@ -217,14 +226,8 @@ sys.exit(run(HangsInTeardown, name="hangs_in_teardown", description="", teardown
 def test_a_teardown_that_hangs_ends_itself_with_its_stacks(tmp_path: Path) -> None:
     """run(): a node whose teardown never returns prints its stacks and exits 1 after
     teardown_timeout, on its own, after the SIGINT (no SIGTERM or SIGKILL needed)."""
-    (tmp_path / "hung_teardown.py").write_text(HUNG_TEARDOWN)
-    with ros_domain() as domain:
-        proc = NodeProcess("hung_teardown", module=True, ros=False, domain_id=domain,
-                           log_dir=tmp_path, env={"PYTHONPATH": str(tmp_path)}).start()
-        try:
-            proc.wait_for_output("hangs_in_teardown up", 60.0)
-        finally:
-            code = proc.stop(sigint_timeout=60.0)
+    proc, code = stopped_script(tmp_path, HUNG_TEARDOWN, "hangs_in_teardown up",
+                                sigint_timeout=60.0)
     assert (code, proc.ended_by) == (1, "SIGINT"), proc.output()
     assert "Timeout" in proc.output() and "in destroy_node" in proc.output(), proc.output()
 
