@@ -458,13 +458,17 @@ class TrialRecorder(Node):
                                f"({counts}); {self._snapshots_written} parameter snapshots")
         return path
 
-    def destroy_node(self) -> None:
-        """Closes the bag first if `finish` did not run (data received so far is kept)."""
+    def close_bag(self) -> None:
+        """Close the bag if `finish` did not (data received so far is kept)."""
         if not getattr(self, "_closed", True):
             try:
                 self._close()
             except Exception as exc:
                 self.get_logger().error(f"closing the bag failed: {exc}")
+
+    def destroy_node(self) -> None:
+        """Closes the bag first (`close_bag`)."""
+        self.close_bag()
         super().destroy_node()
 
 
@@ -517,6 +521,8 @@ def main(args: Sequence[str] | None = None) -> int:
             print(f"{NODE_NAME}: {exc}", file=sys.stderr)
             status = 1
         finally:
+            if node is not None:
+                node.close_bag()        # before the watchdog: a bag is never cut short
             with teardown_watchdog():   # a DDS teardown that deadlocks ends (ros.stacks)
                 if node is not None:
                     node.destroy_node()
