@@ -184,15 +184,14 @@ def stopped_script(tmp_path: Path, script: str, up: str,
 
 
 WEDGED = """
-import signal, time
+import signal, threading
 from exo4_description.ros.stacks import enable_stack_dump
 enable_stack_dump()
 signal.signal(signal.SIGINT, signal.SIG_IGN)
 signal.signal(signal.SIGTERM, signal.SIG_IGN)
 def wedged_in_shutdown():
     print("deaf to SIGINT and SIGTERM", flush=True)
-    while True:
-        time.sleep(0.01)
+    threading.Event().wait()   # blocked for ever, as a stuck shutdown
 wedged_in_shutdown()
 """
 
