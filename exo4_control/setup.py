@@ -28,8 +28,9 @@ setup(
             'planner = exo4_control.planner_node:main',
             'current_loop = exo4_control.current_loop_node:main',
         ],
-        # Control laws drive_io can run in its own thread (its `controller` parameter).
+        # Chainable controllers drive_io can host in its own thread (its `controllers`).
         'exo4.controllers': [
+            'planner = exo4_control.planner_plugin:make_planner',
             'current_loop = exo4_control.current_loop_plugin:make_current_loop',
         ],
     },

@@ -30,5 +30,9 @@ setup(
             'support_sensing = exo4_drivers.support_sensing_node:main',
             'trial_recorder = exo4_drivers.recorder_node:main',
         ],
+        # Chainable controllers drive_io can host in its own thread (its `controllers`).
+        'exo4.controllers': [
+            'support_sensing = exo4_drivers.support_sensing_plugin:make_support_sensing',
+        ],
     },
 )

@@ -299,17 +299,28 @@ class CurrentLoopNode(Node):
         return i_r
 
     # --- hosted in drive_io's thread (exo4_control.current_loop_plugin) ----------------
-    def hosted_update(self, ns: int, q: Vec, dq: Vec, tau_L: Vec) -> Vec:
-        """i_r (4,) V for a sample drive_io has checked (finite q, dq, tau_L)."""
+    def hosted_update(self, ns: int, q: Vec, dq: Vec, tau_L: Vec, out: Vec,
+                      q_r: Vec | None = None) -> None:
+        """i_r (4,) V into `out` for a sample drive_io has checked (finite q, dq, tau_L).
+        q_r: the planner's reference of this very tick (chained), else the latest one
+        received on joint_reference.  Raises ControllerStop(reference_stale) after
+        writing `out` when the topic's reference has been too old for too long."""
         if self._prev_ns is not None and ns <= self._prev_ns:
             raise ControlInputError(f"current_loop: sample stamp {ns} ns does not advance "
-                                 f"past {self._prev_ns} ns")
+                                    f"past {self._prev_ns} ns")
         self._prev_ns = ns
         restart = self._reset_pending
-        q_r = None if restart else self._latest_ref(ns)
+        chained = q_r is not None
+        if chained:
+            self.ref_age[0] += 1
+        elif not restart:
+            q_r = self._latest_ref(ns)
         i_r = self._compute(ns, q, dq, tau_L, q_r)
         if i_r is None:
             raise ControlInputError("current_loop: cannot (re)start from a non-finite q")
+        np.copyto(out, i_r)
+        if chained:
+            return
         staleness = self._staleness
         if restart:
             staleness.restart()
@@ -320,7 +331,12 @@ class CurrentLoopNode(Node):
                 f"{staleness.max_age} periods old (joint_reference stamped {ref_ns} ns"
                 f"{', none since the (re)start' if q_r is None else ''}): is the planner "
                 f"running?"))
-        return i_r
+
+    def chain(self) -> None:
+        """Chained mode: the reference comes with each tick; joint_reference is off."""
+        sub = self._inputs.pop(topics.JOINT_REFERENCE, None)
+        if sub is not None:
+            self.destroy_subscription(sub)
 
     def publish_command(self, ns: int, i_r: Vec) -> None:
         """The observers' copy of the command drive_io wrote, stamped `ns`."""

@@ -1,60 +1,70 @@
-"""The current loop as an in-thread controller of drive_io (entry point exo4.controllers).
+"""The current loop as a chainable controller of drive_io (entry point exo4.controllers).
 
-`make_current_loop(context=..., rig=...)` builds a `CurrentLoopNode` in hosted mode in
-drive_io's process and wraps it as an exo4_description.controller.JointController:
-drive_io calls `update` on every checked sample, in its own thread, and spins the node
-(parameters, ~/reset, /diagnostics, the joint_reference subscription) on the same
-executor, so a parameter change is applied between two ticks, never during one.  The
-node publishes current_command after drive_io's write, for the observers.  `update`
-raises ControllerStop(reference_stale) when the planner's reference has been too old for
-too long (exo4_control.reference_age); drive_io latches that trip in the same tick.
+Reads q, dq, tau_L and the reference q_r, provides i_r (eq. 25).  Chained after the
+planner, q_r is the planner's of the same tick and joint_reference is not subscribed;
+alone, q_r is the latest joint_reference received and a stale one trips
+reference_stale (exo4_control.reference_age).  The hosted `CurrentLoopNode` keeps its
+name, parameters, ~/reset and /diagnostics; it publishes current_command after the write.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from exo4_description.controller import Interfaces
 from numpy.typing import NDArray
 
 from exo4_description.config import RigConfig
 
 from .current_loop_node import CurrentLoopNode
 
-__all__ = ["InThreadCurrentLoop", "make_current_loop"]
+__all__ = ["ChainedCurrentLoop", "make_current_loop"]
 
 Vec = NDArray[np.float64]
 
 
-class InThreadCurrentLoop:
-    """JointController around a hosted CurrentLoopNode (module docstring)."""
+class ChainedCurrentLoop:
+    """ChainableController around a hosted CurrentLoopNode (module docstring)."""
 
     name = "current_loop"
+    interfaces = Interfaces(state=("q", "dq", "tau_L"), reference=("q_r",),
+                            provides=("i_r",))
 
     def __init__(self, node: CurrentLoopNode) -> None:
         self.node = node
-        self._update = node.hosted_update
+        self._q_r: Vec | None = None
 
     @property
     def nodes(self) -> Sequence[Any]:
         return (self.node,)
 
-    def update(self, stamp_ns: int, q: Vec, dq: Vec, tau_L: Vec) -> Vec:
-        return self._update(stamp_ns, q, dq, tau_L)
+    def configure(self, values: Mapping[str, Vec], *, chained: bool) -> None:
+        self._q, self._dq, self._tau = values["q"], values["dq"], values["tau_L"]
+        self._i_r = values["i_r"]
+        self._q_r = values["q_r"] if chained else None
+        if chained:
+            self.node.chain()
 
-    def restart(self) -> None:
+    def activate(self) -> None:
         self.node.request_reset()
 
-    def publish(self, stamp_ns: int, i_r: Vec) -> None:
-        self.node.publish_command(stamp_ns, i_r)
+    def deactivate(self) -> None:
+        """Nothing to do: the next activation re-initialises from the measured state."""
+
+    def update(self, stamp_ns: int) -> None:
+        self.node.hosted_update(stamp_ns, self._q, self._dq, self._tau, self._i_r, self._q_r)
+
+    def publish(self, stamp_ns: int) -> None:
+        self.node.publish_command(stamp_ns, self._i_r)
 
     def close(self) -> None:
         self.node.destroy_node()
 
 
 def make_current_loop(*, context: Any, namespace: str = "/",
-                      rig: RigConfig | None = None) -> InThreadCurrentLoop:
+                      rig: RigConfig | None = None) -> ChainedCurrentLoop:
     """The exo4.controllers entry point `current_loop` (in the host's namespace)."""
-    return InThreadCurrentLoop(CurrentLoopNode(rig=rig, hosted=True, context=context,
-                                               namespace=namespace))
+    return ChainedCurrentLoop(CurrentLoopNode(rig=rig, hosted=True, context=context,
+                                              namespace=namespace))

@@ -54,7 +54,7 @@ from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, spe
 from exo4_description.ros.qos import LOOP_QOS, STOP_EVENT_QOS, WRITER_QOS
 from exo4_description.ros.restart import RestartTriggers
 from exo4_description.ros.spin import run
-from exo4_description.ros.stamps import copy_stamp, to_nanoseconds
+from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from numpy.typing import NDArray
 from rclpy.clock import Clock, ClockType
@@ -68,7 +68,7 @@ from exo4_description import topics
 from exo4_description.config import N_JOINTS, RigConfig, load_rig
 
 from .current_loop_node import SYNC_MODES, lockstep_from
-from .errors import ParameterError
+from .errors import ControlInputError, ParameterError
 from .impedance import min_joint_bandwidth
 from .params import PlannerParams
 from .planner import Planner, PlannerOutput
@@ -144,8 +144,12 @@ class PlannerNode(Node):
     # The core's parameter type (a test may extend it with a throwaway parameter).
     core_type: type[PlannerParams] = PlannerParams
 
-    def __init__(self, *, rig: RigConfig | None = None, **node_kwargs: Any) -> None:
+    def __init__(self, *, rig: RigConfig | None = None, hosted: bool = False,
+                 **node_kwargs: Any) -> None:
+        """hosted: the planner runs in drive_io's chain (`hosted_update`, exo4_control.
+        planner_plugin): no joint_states subscription, free-running, restarted by the host."""
         super().__init__(NODE_NAME, **node_kwargs)
+        self.hosted = hosted
         self._rig = rig if rig is not None else load_rig()
         t_s, core_type = self._rig.t_s, self.core_type
         self._pset = ParameterSet(
@@ -154,7 +158,8 @@ class PlannerNode(Node):
                                                                core_type=core_type),
             on_change=self._swap_params)
         p = self._p = self._pset.value
-        self.lockstep = lockstep_from(p.sync, bool(self.get_parameter("use_sim_time").value))
+        self.lockstep = not hosted and lockstep_from(
+            p.sync, bool(self.get_parameter("use_sim_time").value))
         self.core = Planner(ExoModel(self._rig), p.core, t_s=t_s,
                             restart_time=self._rig.planner.restart_time,
                             soft_start_mass=self._rig.planner.soft_start_mass,
@@ -189,10 +194,10 @@ class PlannerNode(Node):
                                                WRITER_QOS)
         self._est_pub = self.create_publisher(PointStamped, topics.HUMAN_POSITION_ESTIMATE,
                                               WRITER_QOS)
-        self._restart = RestartTriggers(self, self.request_reset)
+        self._restart = RestartTriggers(self, self.request_reset, follow_enable=not hosted)
         self._inputs = {
-            topics.JOINT_STATES: self.create_subscription(
-                JointState, topics.JOINT_STATES, self._on_joint_state, LOOP_QOS),
+            **({} if hosted else {topics.JOINT_STATES: self.create_subscription(
+                JointState, topics.JOINT_STATES, self._on_joint_state, LOOP_QOS)}),
             topics.UPPER_ARM_FORCE: self.create_subscription(
                 WrenchStamped, topics.UPPER_ARM_FORCE, lambda m: self._on_force(1, m),
                 LOOP_QOS),
@@ -331,29 +336,24 @@ class PlannerNode(Node):
             self._complete(ns, held=True)
 
     def _tick(self, js: JointState, f_ua: Vec, f_la: Vec) -> None:
-        q = np.array(js.position, dtype=np.float64)
-        dq = np.array(js.velocity, dtype=np.float64)
+        ns = to_nanoseconds(js.header.stamp)
+        out = self._step(ns, np.array(js.position, dtype=np.float64),
+                         np.array(js.velocity, dtype=np.float64), f_ua, f_la)
+        if out is not None:
+            self.publish_outputs(ns)
+
+    def _step(self, ns: int, q: Vec, dq: Vec, f_ua: Vec, f_la: Vec) -> PlannerOutput | None:
+        """One tick of the core (None: a (re)start from a non-finite state)."""
         if self._reset_pending:
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
                 self.bad_inputs += 1
-                return
+                return None
             # Every reset after the first is a restart after a stop: a soft start.
             self.core.reset(q, dq, soft=self.resets > 0)
             self._reset_pending = False
             self.resets += 1
         out = self.core.step(q, dq, f_ua, f_la)
-        self._done_ns = to_nanoseconds(js.header.stamp)
-        traj, point = self._traj, self._point
-        copy_stamp(traj.header.stamp, js.header.stamp)
-        point.positions = out.q_r.tolist()
-        point.velocities = out.dq_r.tolist()
-        point.accelerations = out.ddq_r.tolist()
-        self._traj_pub.publish(traj)
-        est = self._est
-        copy_stamp(est.header.stamp, js.header.stamp)
-        x = out.x_hat_h_la
-        est.point.x, est.point.y, est.point.z = float(x[0]), float(x[1]), float(x[2])
-        self._est_pub.publish(est)
+        self._done_ns = ns
         self.ticks += 1
         if not out.valid:
             self.invalid_ticks += 1
@@ -362,6 +362,46 @@ class PlannerNode(Node):
         if out.clamped.any():
             self.clamped_ticks += 1
         self._last = out
+        return out
+
+    def publish_outputs(self, ns: int) -> None:
+        """joint_reference and human_position_estimate of the last tick, stamped `ns`."""
+        out = self._last
+        if out is None:
+            return
+        traj, point = self._traj, self._point
+        set_stamp_ns(traj.header.stamp, ns)
+        point.positions = out.q_r.tolist()
+        point.velocities = out.dq_r.tolist()
+        point.accelerations = out.ddq_r.tolist()
+        self._traj_pub.publish(traj)
+        est = self._est
+        set_stamp_ns(est.header.stamp, ns)
+        x = out.x_hat_h_la
+        est.point.x, est.point.y, est.point.z = float(x[0]), float(x[1]), float(x[2])
+        self._est_pub.publish(est)
+
+    # --- hosted in drive_io's chain (exo4_control.planner_plugin) ----------------------
+    def hosted_update(self, ns: int, q: Vec, dq: Vec, f_ua: Vec | None, f_la: Vec | None,
+                      out: tuple[Vec, Vec, Vec, Vec]) -> None:
+        """One tick on drive_io's checked state; f_ua, f_la: the forces of this very
+        sample (chained) or None for the latest received on the force topics (NaN until
+        both have come: the core holds).  Writes q_r, dq_r, ddq_r, x_hat_h_la into `out`."""
+        if f_ua is None or f_la is None:
+            f_ua = _NAN3 if self._f_ua is None else self._f_ua
+            f_la = _NAN3 if self._f_la is None else self._f_la
+        res = self._step(ns, q, dq, f_ua, f_la)
+        if res is None:
+            raise ControlInputError("planner: cannot (re)start from a non-finite state")
+        for dst, src in zip(out, (res.q_r, res.dq_r, res.ddq_r, res.x_hat_h_la), strict=True):
+            np.copyto(dst, src)
+
+    def chain(self) -> None:
+        """Chained mode: the forces come with each tick; their topics are off."""
+        for topic in (topics.UPPER_ARM_FORCE, topics.LOWER_ARM_FORCE):
+            sub = self._inputs.pop(topic, None)
+            if sub is not None:
+                self.destroy_subscription(sub)
 
     # --- (re)start -------------------------------------------------------------------
     def request_reset(self) -> None:

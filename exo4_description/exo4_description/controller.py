@@ -1,27 +1,21 @@
-"""The joint-controller interface: a control law that drive_io runs in its own thread.
+"""Chainable controllers: control laws that drive_io runs, in order, in its own thread.
 
-ros2_control's way, in Python: the hardware node (exo4_drivers' drive_io) reads a sample,
-checks it, calls the controller's `update`, checks the command and writes it, all in one
-thread and one callback; only then does anything cross a topic.  The controller
-package (exo4_control) advertises its law under the entry-point group
-`CONTROLLER_GROUP`; drive_io loads it by name with `load_controller_factory`.  The
-interface lives here because both sides depend on exo4_description and on nothing of
-each other (CONVENTIONS.md: dependencies point one way).
-
-A factory is called once, in drive_io's process, as
-``factory(context=..., namespace=..., rig=...)`` and returns the controller.  The
-controller may own ROS nodes (its parameters, diagnostics and services stay a node of
-its own); it lists them in `nodes`, and the host spins them on its executor, in the
-loop thread, so a parameter change and a tick never run at the same time.  A controller
-that finds the drives must stop (e.g. its planner reference is stale) raises
-`ControllerStop` from `update`; the host latches it as the trip it names, in that tick.
-Design and measurements: docs/realtime_loop.md.
+ros2_control's chained controllers, in Python (docs/design/chained-loop.md).  drive_io
+hosts an ordered chain (its `controllers` parameter); on every checked sample it fills
+the state values, calls each controller's `update` in turn, writes the last one's `i_r`
+and only then lets each controller publish its outputs for the observers.  Controllers
+exchange named values (`CHAIN_VALUES`) in pre-allocated arrays, so one tick moves no
+message and allocates nothing.  A controller is advertised under the entry-point group
+`CONTROLLER_GROUP`; its factory is called as ``factory(context=..., namespace=...,
+rig=...)`` in drive_io's process.  The interface lives here because exo4_drivers and
+exo4_control both depend on exo4_description and on nothing of each other.
 """
 
 from __future__ import annotations
 
 import importlib.metadata
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -29,16 +23,33 @@ from numpy.typing import NDArray
 
 from .errors import ConfigError, Exo4Error
 
-__all__ = ["CONTROLLER_GROUP", "REFERENCE_STALE", "ControllerStop", "JointController",
-           "ControllerFactory", "available_controllers", "load_controller_factory"]
+__all__ = ["CHAIN_VALUES", "CONTROLLER_GROUP", "HOST_STATE", "REFERENCE_STALE",
+           "SUPPORT_STATE", "ChainableController", "ControllerFactory", "ControllerStop",
+           "Interfaces", "available_controllers", "chain_values", "check_chain",
+           "load_controller_factory"]
 
 CONTROLLER_GROUP = "exo4.controllers"
 REFERENCE_STALE = "reference_stale"   # the hosted law's planner reference is too old
 
+# The values a chain exchanges: name -> length (SI units, the paper's names).
+CHAIN_VALUES: Mapping[str, int] = {
+    "q": 4, "dq": 4, "tau_L": 4,          # rad, rad/s, Nm: drive_io's encoders and sensors
+    "v_s": 6,                             # V, support force sensors ua_x..la_z (backend)
+    "support_age": 1,                     # periods from the support sample to the joint one
+    "f_h_ua": 3, "f_h_la": 3,             # N on the human, support frames (support_sensing)
+    "q_r": 4, "dq_r": 4, "ddq_r": 4,      # rad, rad/s, rad/s^2 (planner, eq. 24)
+    "x_hat_h_la": 3,                      # m in base (planner, eq. 22)
+    "i_r": 4,                             # V, the drives' current references (current loop)
+}
+HOST_STATE = ("q", "dq", "tau_L")         # what drive_io provides from every joint sample
+SUPPORT_STATE = ("v_s", "support_age")    # what a backend that reads the supports adds
+
+Vec = NDArray[np.float64]
+
 
 class ControllerStop(Exo4Error):  # noqa: N818 - a stop the law asks for, not its error
-    """Raised by `JointController.update`: stop the drives with the trip `trip`
-    (a name without spaces), its `value` in `unit`, and a `detail` for the log."""
+    """Raised by `update` once the controller has written its outputs: stop the drives
+    with the trip `trip` (a name without spaces), its `value` in `unit`, and a `detail`."""
 
     def __init__(self, trip: str, value: float, unit: str = "", detail: str = "") -> None:
         if not trip or any(c.isspace() for c in trip):
@@ -50,32 +61,60 @@ class ControllerStop(Exo4Error):  # noqa: N818 - a stop the law asks for, not it
         self.unit = unit
         self.detail = detail
 
-Vec = NDArray[np.float64]
+
+@dataclass(frozen=True)
+class Interfaces:
+    """The values a controller reads and provides (names of `CHAIN_VALUES`).
+
+    state: read every tick, from the host or an earlier controller (required).
+    reference: the controller before it provides them (chained mode: its topic inputs
+    are off), or none of them are provided and it reads its own topics.
+    """
+
+    state: tuple[str, ...] = ()
+    reference: tuple[str, ...] = ()
+    provides: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        unknown = [n for n in (*self.state, *self.reference, *self.provides)
+                   if n not in CHAIN_VALUES]
+        if unknown:
+            raise ConfigError(f"Interfaces: unknown values {unknown}; known: "
+                              f"{list(CHAIN_VALUES)}")
 
 
 @runtime_checkable
-class JointController(Protocol):
-    """A control law hosted in the drive loop's thread (module docstring)."""
+class ChainableController(Protocol):
+    """A controller hosted in drive_io's chain (module docstring)."""
 
     name: str
+    interfaces: Interfaces
 
     @property
     def nodes(self) -> Sequence[Any]:
-        """The rclpy nodes the host must spin on its executor (may be empty)."""
+        """The rclpy nodes the host spins on its executor, between two ticks."""
         ...
 
-    def update(self, stamp_ns: int, q: Vec, dq: Vec, tau_L: Vec) -> Vec:
-        """(4,) V i_r for the checked sample stamped `stamp_ns`: q rad, dq rad/s,
-        tau_L Nm.  May return an internal buffer, valid until the next call.  Raises
-        `ControllerStop` when the drives must stop (any other exception is a fault)."""
+    def configure(self, values: Mapping[str, Vec], *, chained: bool) -> None:
+        """Bind the chain's arrays; chained: take `interfaces.reference` from `values`
+        and switch the topic inputs for them off."""
         ...
 
-    def restart(self) -> None:
-        """The drives are (re-)enabled: re-initialise from the next sample."""
+    def activate(self) -> None:
+        """The drives are (re-)enabled: restart from the next measured state (soft start)."""
         ...
 
-    def publish(self, stamp_ns: int, i_r: Vec) -> None:
-        """After the write: the observers' copy of the command (i_r as written)."""
+    def deactivate(self) -> None:
+        """The drives were stopped or disabled."""
+        ...
+
+    def update(self, stamp_ns: int) -> None:
+        """One tick: read `values`, write what it provides.  Raises `ControllerStop` (after
+        writing) when the drives must stop; any other exception is a fault."""
+        ...
+
+    def publish(self, stamp_ns: int) -> None:
+        """After the drives' write: the outputs of this tick on the controller's topics."""
         ...
 
     def close(self) -> None:
@@ -83,7 +122,38 @@ class JointController(Protocol):
         ...
 
 
-ControllerFactory = Callable[..., JointController]
+ControllerFactory = Callable[..., ChainableController]
+
+
+def chain_values() -> dict[str, Vec]:
+    """A fresh set of the chain's arrays (NaN until written)."""
+    return {name: np.full(n, np.nan) for name, n in CHAIN_VALUES.items()}
+
+
+def check_chain(provided: Sequence[str], chain: Sequence[tuple[str, Interfaces]]
+                ) -> tuple[bool, ...]:
+    """Whether each controller of `chain` ((name, interfaces) in order) runs chained;
+    ConfigError naming the first value that nothing before its reader provides, or a chain
+    whose last controller does not provide i_r."""
+    names = [n for n, _ in chain]
+    have = set(provided)
+    chained = []
+    for name, itf in chain:
+        missing = [v for v in itf.state if v not in have]
+        if missing:
+            raise ConfigError(f"controller chain {names}: {name} reads {missing[0]!r}, which "
+                              f"neither the backend nor an earlier controller provides")
+        ref = [v in have for v in itf.reference]
+        if any(ref) and not all(ref):
+            gone = itf.reference[ref.index(False)]
+            raise ConfigError(f"controller chain {names}: {name} reads {gone!r}, which no "
+                              f"earlier controller provides (its other references are)")
+        chained.append(bool(ref) and all(ref))
+        have |= set(itf.provides)
+    if chain and "i_r" not in chain[-1][1].provides:
+        raise ConfigError(f"controller chain {names}: the last controller, {names[-1]}, "
+                          f"does not provide 'i_r', the drives' command")
+    return tuple(chained)
 
 
 def available_controllers() -> tuple[str, ...]:
@@ -99,7 +169,7 @@ def load_controller_factory(name: str) -> ControllerFactory:
     if not found:
         raise ConfigError(f"controller {name!r}: no entry point of that name in group "
                           f"{CONTROLLER_GROUP!r}; installed: {list(available_controllers())} "
-                          f"(is exo4_control installed?)")
+                          f"(are exo4_drivers and exo4_control installed?)")
     factory = found[0].load()
     if not callable(factory):
         raise ConfigError(f"controller {name!r}: entry point {found[0].value} is not callable")

@@ -6,11 +6,15 @@ A backend for the real rig (Humusoft MF634 cards read by a real-time thread, a C
 master, ...) implements `HardwareBackend` and is added to `drive_io_node.BACKENDS`; the
 node, the supervisor and every topic stay as they are.  Contract:
 
-- `start(on_sample)`: begin acquisition.  Call `on_sample()` in the executor's thread
-  (e.g. from a timer or a guard condition) whenever a new sample can be `read()`.
+- `start(on_sample, supports=...)`: begin acquisition.  Call `on_sample()` in the
+  executor's thread (e.g. from a timer or a guard condition) whenever a new sample can be
+  `read()`.  With `supports` True (a hosted controller reads them; only a backend with
+  `reads_supports`), each sample carries the support force sensors' volts of the same
+  instant.
 - `read()`: the newest unread `RawJointSample` (encoder counts, torque-sensor volts,
-  stamp), or None.  Counts are the encoders' counts as float64 (eq. 1: counts ->
-  q_m -> q), volts the conditioned torque-sensor outputs.
+  stamp, and the supports' volts when asked for), or None.  Counts are the encoders'
+  counts as float64 (eq. 1: counts -> q_m -> q), volts the conditioned torque-sensor
+  outputs.
 - `write(i_r, stamp_ns)`: set the four drives' current references (V, already
   saturated at +/-v_c_max by the supervisor) for the sample stamped `stamp_ns`.
 - `enable()` / `disable()`: the drives' enable line(s).  `disable()` must leave the
@@ -45,26 +49,35 @@ Vec = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class RawJointSample:
-    """One raw joint sample: counts (4,), torque-sensor volts (4,) V, stamp in ns."""
+    """One raw sample: counts (4,), torque-sensor volts (4,) V, stamp in ns; support:
+    the support force sensors' volts (6,) V (ua_x..la_z) or None, support_age: periods
+    from the support sample to this one (0 = the same instant)."""
 
     counts: Vec
     volts: Vec
     stamp_ns: int
+    support: Vec | None = None
+    support_age: int = 0
 
     def __post_init__(self) -> None:
         if self.counts.shape != (N_JOINTS,) or self.volts.shape != (N_JOINTS,):
             raise SampleError(f"raw joint sample: expected counts and volts of shape "
                               f"({N_JOINTS},), got {self.counts.shape} and {self.volts.shape}")
+        if self.support is not None and self.support.shape != (6,):
+            raise SampleError(f"raw sample: expected support volts of shape (6,), got "
+                              f"{self.support.shape}")
 
 
 class HardwareBackend(ABC):
     """See the module docstring for the contract."""
 
     name: str = "abstract"
+    reads_supports: bool = False     # can pair each sample with the supports' volts
 
     @abstractmethod
-    def start(self, on_sample: Callable[[], None]) -> None:
-        """Begin acquisition; call on_sample() whenever read() has a new sample."""
+    def start(self, on_sample: Callable[[], None], *, supports: bool = False) -> None:
+        """Begin acquisition; call on_sample() whenever read() has a new sample (with the
+        supports' volts of the same instant when `supports`)."""
 
     @abstractmethod
     def read(self) -> RawJointSample | None:
@@ -109,7 +122,8 @@ class DaqBackend(HardwareBackend):
                            "implemented yet; implement exo4_drivers.backend.HardwareBackend "
                            "for the rig's I/O cards (README, 'Hardware backend')")
 
-    def start(self, on_sample: Callable[[], None]) -> None:  # pragma: no cover
+    def start(self, on_sample: Callable[[], None], *,
+              supports: bool = False) -> None:  # pragma: no cover
         raise BackendError("not implemented")
 
     def read(self) -> RawJointSample | None:  # pragma: no cover

@@ -43,12 +43,12 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import partial
 from typing import Any
 
 import numpy as np
-from exo4_description.controller import JointController
+from exo4_description.controller import HOST_STATE, SUPPORT_STATE, ChainableController
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet
 from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS, STOP_EVENT_QOS, WRITER_QOS
@@ -65,7 +65,7 @@ from exo4_description import topics
 from exo4_description.config import N_JOINTS, RigConfig, load_rig
 
 from . import kernels
-from .backend import DaqBackend, HardwareBackend
+from .backend import DaqBackend, HardwareBackend, RawJointSample
 from .drive_io_params import (
     BACKEND_NAMES,
     WATCHDOG_MAX,
@@ -76,7 +76,7 @@ from .drive_io_params import (
 )
 from .encoders import JointEncoders
 from .errors import DriversConfigError
-from .loop_host import ControllerHost, frozen_after_start
+from .loop_host import ChainHost, frozen_after_start
 from .supervisor import (
     ChannelMonitor,
     DriveState,
@@ -130,7 +130,10 @@ class DriveIo(Node):
     """The drive_io node (see the module docstring)."""
 
     def __init__(self, *, rig: RigConfig | None = None, backend: HardwareBackend | None = None,
-                 controller: JointController | None = None, **node_kwargs: Any) -> None:
+                 controllers: Sequence[ChainableController] | None = None,
+                 **node_kwargs: Any) -> None:
+        """controllers: a chain to host instead of the one the `controllers` parameter
+        names (tests)."""
         super().__init__(NODE_NAME, **node_kwargs)
         self._rig = rig if rig is not None else load_rig()
         self._names = tuple(self._rig.joints.name)
@@ -166,8 +169,10 @@ class DriveIo(Node):
         self._js.velocity = [0.0] * N_JOINTS
         self._js.effort = [0.0] * N_JOINTS
         self._js_pub = self.create_publisher(JointState, topics.JOINT_STATES, WRITER_QOS)
-        self._host = ControllerHost.for_node(self, p.host, self._rig, controller)
-        self.hosted_nodes = tuple(self._host.controller.nodes) if self._host else ()
+        self._backend = backend if backend is not None else \
+            BACKENDS[p.backend](self, self._names)
+        self._host = self._chain(p, controllers)
+        self.hosted_nodes = self._host.nodes if self._host else ()
         self._cmd_sub = None if self._host else self.create_subscription(
             JointState, topics.CURRENT_COMMAND, self._on_command, LOOP_QOS)
         self.create_subscription(Bool, topics.EMERGENCY_STOP, self._on_estop, LATCHED_QOS)
@@ -178,9 +183,8 @@ class DriveIo(Node):
         self.create_service(Trigger, "~/enable", self._srv_enable)
         self.create_service(Trigger, "~/disable", self._srv_disable)
         self.create_service(Trigger, "~/emergency_stop", self._srv_estop)
-        self._backend = backend if backend is not None else \
-            BACKENDS[p.backend](self, self._names)
-        self._backend.start(self._on_sample)
+        self._backend.start(self._on_sample, supports=self._host is not None and any(
+            "v_s" in c.interfaces.state for c in self._host.controllers))
         if self._sup.enabled:
             self._backend.enable()
         else:
@@ -193,9 +197,31 @@ class DriveIo(Node):
             f"watchdog {p.supervisor.watchdog_periods} periods, t_s {p.t_s:g} s")
 
     # --- parameters ----------------------------------------------------------------
+    def _chain(self, p: DriveIoParams, controllers: Sequence[ChainableController] | None
+               ) -> ChainHost | None:
+        """The hosted chain, checked against what this backend provides; None if none."""
+        provided = HOST_STATE + (SUPPORT_STATE if self._backend.reads_supports else ())
+        log = self.get_logger().error
+        try:
+            if controllers is not None:
+                return ChainHost(controllers, p.host, provided=provided, log_error=log)
+            if not p.host.controllers:
+                return None
+            return ChainHost.load(p.host, context=self.context,
+                                  namespace=self.get_namespace(), rig=self._rig,
+                                  provided=provided, log_error=log)
+        except BaseException:
+            self._backend.close()          # nothing is powered by a chain that is refused
+            raise
+
     @property
     def params(self) -> DriveIoParams:
         return self._p
+
+    @property
+    def chain(self) -> ChainHost | None:
+        """The hosted controller chain, or None (commands on current_command)."""
+        return self._host
 
     @property
     def supervisor(self) -> Supervisor:
@@ -254,10 +280,11 @@ class DriveIo(Node):
             if self._sup.emergency_stop("backend", estop):
                 trip = self._sup.trip
         trip = self._poll_backend_fault() or trip
-        host, i_r = self._host, None       # the in-thread controller (loop_host)
-        if host is not None and raw is None and trip is None and k > self._settle_until:
-            i_r, trip = host.update(self._sup, k, ns, q, dq, tau_L)
-            if i_r is not None:
+        host, i_r = self._host, None       # the hosted chain (loop_host)
+        if host is not None and raw is None:
+            i_r, chain_trip = self._run_chain(host, k, sample, q, dq, tau_L)
+            trip = trip or chain_trip
+            if i_r is not None and trip is None and k > self._settle_until:
                 self._apply_command(i_r, 0, ns)           # checks + write, then publish
         if raw is None:
             js = self._js
@@ -266,12 +293,25 @@ class DriveIo(Node):
             js.velocity = dq.tolist()
             js.effort = tau_L.tolist()
             self._js_pub.publish(js)
-        if host is not None and i_r is not None:
-            host.publish(ns, i_r)
+        if host is not None and raw is None:
+            host.publish(ns)
         if trip is not None:
             self._stopped(trip)
         elif not self._sup.enabled or k <= self._settle_until:
             self._answer_zero()
+
+    def _run_chain(self, host: ChainHost, k: int, sample: RawJointSample, q: Vec, dq: Vec,
+                   tau_L: Vec) -> tuple[Vec | None, Trip | None]:
+        """Fill the chain's state values from this sample and run it (every checked
+        sample, whatever the drives' state: the observers see every tick)."""
+        v = host.values
+        np.copyto(v["q"], q)
+        np.copyto(v["dq"], dq)
+        np.copyto(v["tau_L"], tau_L)
+        if sample.support is not None:
+            np.copyto(v["v_s"], sample.support)
+        v["support_age"][0] = sample.support_age
+        return host.update(self._sup, k, sample.stamp_ns)
 
     def _poll_backend_fault(self) -> Trip | None:
         """A fault the backend found itself (e.g. a CANopen EMCY), latched as a trip."""
@@ -332,6 +372,8 @@ class DriveIo(Node):
         """The supervisor stopped the drives because of `trip` (its latched one)."""
         self._backend.disable()
         self._answer_zero()
+        if self._host is not None:
+            self._host.deactivate()
         if trip is None:        # cannot happen: a stop always latches its cause
             self.get_logger().error("drives stopped; call ~/enable to re-arm")
             return
@@ -375,7 +417,7 @@ class DriveIo(Node):
             self._settle_until = self._k + self._p.enable_settle_periods
             self._backend.enable()
             if self._host is not None:
-                self._host.restart()
+                self._host.activate()
             if self._last_ns is not None:
                 reason = f"{reason} [sample stamp {self._last_ns} ns]"
             self.get_logger().info(f"~/enable: {reason}")
@@ -388,6 +430,8 @@ class DriveIo(Node):
         self._sup.disable()
         self._backend.disable()
         self._answer_zero()
+        if self._host is not None:
+            self._host.deactivate()
         response.success = True
         response.message = f"state {self._sup.state.value}"
         return response

@@ -24,7 +24,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from exo4_description.support_law import support_deflection
 from exo4_description.validate import as_vector, frozen_array
 from numpy.typing import ArrayLike, NDArray
 
@@ -178,23 +177,29 @@ class SupportMotion:
             raise DriversConfigError(f"settle_window: expected an integer >= 1, got {window!r}")
         if not (math.isfinite(t_s) and t_s > 0):
             raise DriversConfigError(f"t_s: expected > 0 s, got {t_s}")
-        self._k = np.asarray(support.k_s, dtype=np.float64)
+        self._k = [float(k) for k in support.k_s]
         self._travel = float(support.travel)
         self._k_stop = float(support.k_stop)
         self.window = window
         self._span = window * t_s
-        self._delta = np.zeros((window + 1, 3))
+        self._delta = [[0.0, 0.0, 0.0] for _ in range(window + 1)]
         self._n = 0
         self.speed = math.inf            # m/s; inf until the window is full
 
     def update(self, f: Vec) -> float:
-        """One sample's force f (3,) N (unfiltered); the speed in m/s (inf until full)."""
-        i = self._n % (self.window + 1)
-        self._delta[i] = support_deflection(f, self._k, travel=self._travel,
-                                            k_stop=self._k_stop)
+        """One sample's force f (3,) N (unfiltered); the speed in m/s (inf until full).
+        Scalar arithmetic into a ring of lists: no array per sample (the 1 kHz chain)."""
+        row = self._delta[self._n % (self.window + 1)]
+        travel, k_stop = self._travel, self._k_stop
+        for a, (fa, k) in enumerate(zip(f.tolist(), self._k, strict=True)):
+            d = fa / k
+            if not -travel <= d <= travel:     # the inverse law of support_deflection
+                d = math.copysign(travel + (abs(fa) - k * travel) / (k + k_stop), fa)
+            row[a] = d
         self._n += 1
         if self._n <= self.window:
             return self.speed
         old = self._delta[self._n % (self.window + 1)]
-        self.speed = float(np.max(np.abs(self._delta[i] - old))) / self._span
+        self.speed = max(abs(row[0] - old[0]), abs(row[1] - old[1]),
+                         abs(row[2] - old[2])) / self._span
         return self.speed

@@ -57,6 +57,7 @@ from exo4_description.ros.qos import LOOP_QOS, STOP_EVENT_QOS, WRITER_QOS
 from exo4_description.ros.spin import run
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
 from geometry_msgs.msg import WrenchStamped
+from numpy.typing import NDArray
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -80,6 +81,8 @@ from .trips import (
 
 __all__ = ["NODE_NAME", "SUPPORTS", "SENSOR_CHECKS", "SupportSensingParams",
            "SupportSensing", "parameter_specs", "main"]
+
+Vec = NDArray[np.float64]
 
 NODE_NAME = "support_sensing"
 # (parameter prefix, trip name, force topic); the channel order of topics.SUPPORT_CHANNELS.
@@ -224,8 +227,15 @@ class _Channel:
 class SupportSensing(Node):
     """The support_sensing node (see the module docstring)."""
 
-    def __init__(self, *, rig: RigConfig | None = None, **node_kwargs: Any) -> None:
+    def __init__(self, *, rig: RigConfig | None = None, hosted: bool = False,
+                 **node_kwargs: Any) -> None:
+        """hosted: run in drive_io's chain (`hosted_update`, support_sensing_plugin): no
+        hw/support_raw or joint_states subscription; outputs go out in `publish_outputs`."""
         super().__init__(NODE_NAME, **node_kwargs)
+        self.hosted = hosted
+        self._queued: list[tuple[Any, String]] = []   # hosted: stops of this tick
+        self.stop_request: Trip | None = None          # hosted: the tick's first stop
+        self._forces_ready = False
         self._rig = rig if rig is not None else load_rig()
         self._pset = ParameterSet(self, parameter_specs(self._rig),
                                   build=SupportSensingParams.from_values, check=cross_rules,
@@ -258,10 +268,11 @@ class SupportSensing(Node):
         self._interlock_pub = self.create_publisher(String, topics.ENABLE_INTERLOCK,
                                                     STOP_EVENT_QOS)
         self.interlocks_sent = 0
-        self._raw_sub = self.create_subscription(JointState, topics.SUPPORT_RAW, self._on_raw,
-                                                 LOOP_QOS)
-        self._js_sub = self.create_subscription(JointState, topics.JOINT_STATES,
-                                                self._on_joint_state, LOOP_QOS)
+        self._inputs = {} if hosted else {
+            topics.SUPPORT_RAW: self.create_subscription(
+                JointState, topics.SUPPORT_RAW, self._on_raw, LOOP_QOS),
+            topics.JOINT_STATES: self.create_subscription(
+                JointState, topics.JOINT_STATES, self._on_joint_state, LOOP_QOS)}
         for ch in self._channels:
             self.create_service(Trigger, f"~/tare_{ch.key}", partial(self._srv_tare, ch))
         self._diag = DiagnosticsPublisher(self, self._health, period=p.diagnostics_period)
@@ -288,7 +299,11 @@ class SupportSensing(Node):
         if len(msg.effort) != 6 or (msg.name and list(msg.name) != self._names):
             self.bad_samples += 1
             return
-        ns = to_nanoseconds(msg.header.stamp)
+        self._sample(to_nanoseconds(msg.header.stamp), np.array(msg.effort, dtype=np.float64))
+
+    def _sample(self, ns: int, volts: Vec) -> tuple[Vec, Vec] | None:
+        """One support sample (6,) V stamped `ns`: its filtered forces (f_ua, f_la) N, or
+        None when its stamp or a sensor check refuses it (withheld, never published)."""
         last_ns = self._last_ns
         dt = None if last_ns is None else (ns - last_ns) * 1e-9
         if last_ns is not None and dt is not None and dt <= 0:
@@ -298,10 +313,9 @@ class SupportSensing(Node):
                     SENSOR_STALE, (last_ns - ns) / self._t_s_ns, "periods",
                     detail=f"support_sensing: hw/support_raw stamp {ns} ns does not "
                            f"advance past {self._last_ns} ns"), ns)
-            return
+            return None
         k = self._k = self._k + 1
         self._last_ns = ns
-        volts = np.array(msg.effort, dtype=np.float64)
         fault = self._monitor.update(volts)
         if fault is not None:
             # Never published: a wrong force would poison the planner; the missing
@@ -311,7 +325,7 @@ class SupportSensing(Node):
                 self.non_finite_samples += 1
             self._sensor_fault(Trip(fault.name, fault.value, fault.unit, fault.index,
                                     sample=k, detail=f"support_sensing {fault.detail}"), ns)
-            return
+            return None
         self._fault = None
         self._fault_k = None
         try:
@@ -319,7 +333,7 @@ class SupportSensing(Node):
                       self._channels[1].sensor.update(volts[3:], dt))
         except SampleError:    # pragma: no cover - the monitor refused non-finite volts
             self.non_finite_samples += 1
-            return
+            return None
         # Each support's protective stop goes out before its force: whoever waits for the
         # force of sample k (a lockstep plant) knows the stop of sample k is out.
         for ch, f in zip(self._channels, forces, strict=True):
@@ -331,13 +345,59 @@ class SupportSensing(Node):
                     self.get_logger().error(f"protective stop: {trip.describe()}")
                 ch.last_trip_k = k
                 ch.trips_sent += 1
-                self._stop_msg.data = f"{trip.describe()} [sample stamp {ns} ns]"
-                self._stop_pub.publish(self._stop_msg)
+                self._send_stop(trip, ns)
             self._settle(ch, k, ns)
             m = ch.msg
             set_stamp_ns(m.header.stamp, ns)
             m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = f.tolist()
-            ch.pub.publish(m)
+            if not self.hosted:
+                ch.pub.publish(m)
+        return forces
+
+    def _send(self, pub: Any, msg: String) -> None:
+        """Publish now, or (hosted) after drive_io's write, in `publish_outputs`."""
+        if self.hosted:
+            copy = String()
+            copy.data = msg.data
+            self._queued.append((pub, copy))
+        else:
+            pub.publish(msg)
+
+    def _send_stop(self, trip: Trip, stamp_ns: int) -> None:
+        """protective_stop: "<name>: <value> <unit> ... [sample stamp <ns> ns]"; hosted,
+        the tick's first stop is also asked of drive_io at once (`stop_request`)."""
+        self._stop_msg.data = f"{trip.describe()} [sample stamp {stamp_ns} ns]"
+        self._send(self._stop_pub, self._stop_msg)
+        if self.stop_request is None:
+            self.stop_request = trip
+
+    # --- hosted in drive_io's chain (exo4_drivers.support_sensing_plugin) -------------
+    def hosted_update(self, ns: int, v_s: Vec, age: int, f_ua: Vec, f_la: Vec) -> None:
+        """One chained tick: the supports' volts v_s (6,) V of the joint sample `ns`, or
+        none of that instant (`age` > 0 periods: the forces hold, the lag is checked as
+        sensor_stale).  Writes f_ua, f_la (3,) N; NaN when the sample is refused."""
+        self.stop_request = None
+        self._forces_ready = False
+        self._check_lag(ns, age)
+        if age > 0:
+            return
+        forces = self._sample(ns, v_s)
+        if forces is None:
+            f_ua.fill(np.nan)
+            f_la.fill(np.nan)
+            return
+        np.copyto(f_ua, forces[0])
+        np.copyto(f_la, forces[1])
+        self._forces_ready = True
+
+    def publish_outputs(self) -> None:
+        """Hosted, after drive_io's write: this tick's stops, interlocks and forces."""
+        for pub, msg in self._queued:
+            pub.publish(msg)
+        self._queued.clear()
+        if self._forces_ready:
+            for ch in self._channels:
+                ch.pub.publish(ch.msg)
 
     def _settle(self, ch: _Channel, k: int, ns: int) -> None:
         """enable_interlock while the support deflects faster than settle_speed."""
@@ -353,7 +413,7 @@ class SupportSensing(Node):
         self.interlocks_sent += 1
         self._interlock_msg.data = (f"{ch.key}_support_moving: {speed:.3g} m/s (settle_speed "
                                     f"{limit:g} m/s) [sample stamp {ns} ns]")
-        self._interlock_pub.publish(self._interlock_msg)
+        self._send(self._interlock_pub, self._interlock_msg)
 
     def _sensor_fault(self, trip: Trip, stamp_ns: int) -> None:
         """Publish a sensor fault on protective_stop: at once, then every
@@ -370,24 +430,29 @@ class SupportSensing(Node):
     def _publish_stop(self, trip: Trip, stamp_ns: int, *, log: bool) -> None:
         """protective_stop: "<name>: <value> <unit> ... [sample stamp <ns> ns]"."""
         self.sensor_stops_sent += 1
-        self._stop_msg.data = f"{trip.describe()} [sample stamp {stamp_ns} ns]"
-        self._stop_pub.publish(self._stop_msg)
+        self._send_stop(trip, stamp_ns)
         if log:
             self.get_logger().error(f"protective stop: {trip.describe()}")
 
     def _on_joint_state(self, msg: JointState) -> None:
         """sensor_stale: the support samples lag behind the joint samples."""
-        stale = self._p.stale_periods
-        if stale <= 0:
+        if self._p.stale_periods <= 0:
             return
         ns = to_nanoseconds(msg.header.stamp)
-        self._js_count += 1
         ref = self._last_ns
         if ref is None:
             if self._js_ref_ns is None:
                 self._js_ref_ns = ns
             ref = self._js_ref_ns
-        lag = (ns - ref) / self._t_s_ns
+        self._check_lag(ns, (ns - ref) / self._t_s_ns)
+
+    def _check_lag(self, ns: int, lag: float) -> None:
+        """sensor_stale when the newest support sample is more than stale_periods behind
+        the joint sample stamped `ns`."""
+        stale = self._p.stale_periods
+        if stale <= 0:
+            return
+        self._js_count += 1
         if lag <= stale:
             self._stale_k = None
             return
@@ -444,8 +509,9 @@ class SupportSensing(Node):
                 "enable_interlocks_sent": self.interlocks_sent,
                 # DDS matches as this node's readers see them (a writer can see its reader
                 # before the reader sees it, and samples sent in between are lost).
-                f"publishers {topics.SUPPORT_RAW}": self._raw_sub.get_publisher_count(),
-                f"publishers {topics.JOINT_STATES}": self._js_sub.get_publisher_count(),
+                **{f"publishers {t}": sub.get_publisher_count()
+                   for t, sub in self._inputs.items()},
+                "hosted": self.hosted,
             })))
         return out
 

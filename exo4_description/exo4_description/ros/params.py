@@ -77,11 +77,13 @@ _NUMERIC = (Parameter.Type.INTEGER, Parameter.Type.DOUBLE,
             Parameter.Type.INTEGER_ARRAY, Parameter.Type.DOUBLE_ARRAY)
 
 
-def _kind_of(value: ParamValue) -> Parameter.Type:
+def _kind_of(value: ParamValue, element: type | None = None) -> Parameter.Type:
     if isinstance(value, tuple):
         if not value:
-            raise ConfigError("ParamSpec: an array default must not be empty (its element "
-                              "type could not be declared)")
+            if element in _ARRAY_KINDS:
+                return _ARRAY_KINDS[element]
+            raise ConfigError("ParamSpec: an empty array default needs its element type "
+                              "(`element`)")
         kinds = {type(v) for v in value}
         if kinds == {int, float}:
             kinds = {float}
@@ -122,13 +124,14 @@ class ParamSpec:
     length: int | None = None
     choices: tuple[str, ...] | None = None
     any_length: bool = False
+    element: type | None = None     # of an array whose default may be empty
 
     def __post_init__(self) -> None:
         if not self.name or " " in self.name:
             raise ConfigError(f"ParamSpec: invalid parameter name {self.name!r}")
         if isinstance(self.default, list):
             object.__setattr__(self, "default", tuple(self.default))
-        kind = _kind_of(self.default)
+        kind = _kind_of(self.default, self.element)
         default = _normalise(self.default, kind)
         object.__setattr__(self, "default", default)
         if isinstance(default, tuple) and self.length is None and not self.any_length:
@@ -148,7 +151,7 @@ class ParamSpec:
     @property
     def kind(self) -> Parameter.Type:
         """The rclpy parameter type, inferred from the default."""
-        return _kind_of(self.default)
+        return _kind_of(self.default, self.element)
 
     def descriptor(self) -> ParameterDescriptor:
         """The ParameterDescriptor declared with the parameter."""
@@ -177,7 +180,7 @@ class ParamSpec:
 
     def check(self, value: Any) -> str | None:
         """Why `value` is not acceptable for this parameter, or None when it is."""
-        kind = _kind_of(self.default)
+        kind = self.kind
         is_array = kind in _ARRAY_KINDS.values()
         items = list(value) if is_array and not isinstance(value, str | bytes) else [value]
         if is_array and isinstance(value, str | bytes):
@@ -209,7 +212,8 @@ def specs_of(cls: type, rig: RigConfig, *, exclude: Sequence[str] = ()) -> tuple
         default = d.plain(default_of(d, rig))
         out.append(ParamSpec(
             d.name, default, d.help_line(), bounds=nyquist_bounds(d, rig.t_s),
-            read_only=not d.runtime, choices=d.choices, any_length=d.shape == -1))
+            read_only=not d.runtime, choices=d.choices, any_length=d.shape == -1,
+            element=d.kind if d.is_array else None))
     return tuple(out)
 
 
@@ -270,7 +274,9 @@ class ParameterSet(Generic[T]):
         raw: dict[str, ParamValue] = {}
         for spec in specs:
             try:
-                param = node.declare_parameter(spec.name, spec.default, spec.descriptor())
+                # An empty array is declared by its type (rclpy cannot infer it from []).
+                param = node.declare_parameter(spec.name, spec.default if spec.default != ()
+                                               else spec.kind, spec.descriptor())
             except InvalidParameterTypeException as exc:
                 raise ConfigError(f"{node.get_name()}: parameter {spec.name} must be of type "
                                   f"{spec.kind.name.lower()} (write 1.0, not 1, for a "
@@ -278,7 +284,7 @@ class ParameterSet(Generic[T]):
             except (InvalidParameterValueException, ParameterException) as exc:
                 raise ConfigError(f"{node.get_name()}: parameter {spec.name} refused: "
                                   f"{_rclpy_reason(exc)}") from exc
-            raw[spec.name] = _normalise(param.value, spec.kind)
+            raw[spec.name] = _normalise(() if param.value is None else param.value, spec.kind)
         reason = self._validate(raw)
         if reason is not None:
             raise ConfigError(f"{node.get_name()}: invalid parameters: {reason}")

@@ -99,6 +99,7 @@ class CanopenBackend(HardwareBackend):
     """CiA 402 drives + a CiA 401 module over one or two CAN buses (module docstring)."""
 
     name = "canopen"
+    reads_supports = True            # the CiA 401 module's channels come with each SYNC
 
     def __init__(self, cfg: CanopenConfig, *, t_s: float, joint_names: tuple[str, ...],
                  mode: str = "free_running", log: Callable[[str], None] = print,
@@ -121,6 +122,7 @@ class CanopenBackend(HardwareBackend):
         self._listeners: list[_ErrorListener] = []
         self._log = log
         self._on_support = on_support
+        self._with_supports = False
         self._sync_gate = sync_gate
         self._wakeup = wakeup
         self._on_enable = on_enable
@@ -453,7 +455,8 @@ class CanopenBackend(HardwareBackend):
             self.cycle()
 
     # --- the HardwareBackend contract ---------------------------------------------------
-    def start(self, on_sample: Callable[[], None]) -> None:
+    def start(self, on_sample: Callable[[], None], *, supports: bool = False) -> None:
+        self._with_supports = supports
         # Without `wakeup`, on_sample runs on the bus's receive thread (tests, bench).
         self._on_sample = on_sample if self._wakeup is None else self._wakeup(on_sample)
         self._send_rpdos(np.zeros(N_JOINTS))
@@ -499,7 +502,8 @@ class CanopenBackend(HardwareBackend):
         counts, volts, support, stamp = sample
         if self._on_support is not None:
             self._on_support(support, stamp)
-        return RawJointSample(counts=counts, volts=volts, stamp_ns=stamp)
+        return RawJointSample(counts=counts, volts=volts, stamp_ns=stamp,
+                              support=support if self._with_supports else None)
 
     def write(self, i_r: Vec, stamp_ns: int) -> None:
         self._send_rpdos(i_r)
