@@ -1,4 +1,4 @@
-"""drive_io running the current loop in its own thread (controller:=current_loop, loaded
+"""drive_io running the current loop in its own thread (controllers:=[current_loop], loaded
 through the exo4.controllers entry point): each raw sample is answered by the law of
 exo4_control's CurrentLoop on the very joint state drive_io publishes, the hosted node keeps
 its run-time parameters, a planner that stops publishing makes drive_io trip
@@ -57,10 +57,10 @@ def test_the_current_loop_is_registered_as_a_controller() -> None:
 
 
 def _hosted_drive_io(ros: InProcessRos) -> tuple[DriveIo, Any]:
-    """drive_io with controller:=current_loop in `ros`, and its hosted current_loop node."""
+    """drive_io with controllers:=[current_loop] in `ros`, and its hosted current_loop node."""
     dio = ros.add(DriveIo(context=ros.context, namespace=ros.namespace,
                           parameter_overrides=[
-                              Parameter("controller", value="current_loop"),
+                              Parameter("controllers", value=["current_loop"]),
                               # A wall-clock limit: a loaded machine that preempts a
                               # call for 4 ms would trip it; not what these test.
                               Parameter("overrun_periods", value=1000)]))
@@ -172,7 +172,7 @@ def test_a_planner_that_stops_trips_reference_stale_in_drive_io_counted_in_sampl
 
 
 def test_drive_io_executable_hosts_the_current_loop(tmp_path: Path) -> None:
-    """The drive_io process with controller:=current_loop answers raw samples with
+    """The drive_io process with controllers:=[current_loop] answers raw samples with
     non-zero commands and serves the hosted current_loop's parameters."""
     from rcl_interfaces.srv import GetParameters
     with InProcessRos() as ros:
@@ -180,7 +180,7 @@ def test_drive_io_executable_hosts_the_current_loop(tmp_path: Path) -> None:
         raw = p.create_publisher(JointState, topics.JOINT_RAW, LOOP_QOS)
         dc = MessageLog(p, JointState, topics.DRIVE_COMMAND)
         with NodeProcess("drive_io", domain_id=ros.domain_id, log_dir=tmp_path,
-                         params={"controller": "current_loop", "overrun_periods": 1000}):
+                         params={"controllers": ["current_loop"], "overrun_periods": 1000}):
             ros.wait_for(lambda: raw.get_subscription_count() > 0
                          and dc.subscription.get_publisher_count() > 0, 60.0,
                          "the drive_io process")

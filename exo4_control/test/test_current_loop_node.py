@@ -233,8 +233,12 @@ def test_hosted_a_planner_that_stops_trips_reference_stale_counted_in_samples() 
             ros.wait_for(lambda: node._latest_ref_ns == k * MS, 5.0,   # noqa: SLF001
                          f"the reference stamped {k}")
 
+        out = np.full(4, np.nan)
+
         def tick(k: int) -> np.ndarray:
-            return node.hosted_update(k * MS, *STATES[k % 8])
+            out.fill(np.nan)
+            node.hosted_update(k * MS, *STATES[k % 8], out)
+            return out
 
         for k in range(10):
             if k > 0:
