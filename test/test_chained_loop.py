@@ -156,7 +156,7 @@ def test_each_sample_pair_is_answered_by_the_three_cores_in_one_tick() -> None:
         js = probe.logs[topics.JOINT_STATES]
         for k in range(40):
             probe.sample(k, support_first=k % 2 == 0)
-            ros.wait_for(lambda: all(len(log) > k for log in probe.logs.values()), 30.0,
+            ros.wait_for(lambda k=k: all(len(log) > k for log in probe.logs.values()), 30.0,
                          f"the observers' copies of tick {k}")
             for topic, log in probe.logs.items():
                 assert to_nanoseconds(log.last.header.stamp) == T0 + k * MS, topic
