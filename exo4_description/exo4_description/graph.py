@@ -1,10 +1,12 @@
 """The exo4 node graph as data: which nodes, with which config files and overrides.
 
-Two layouts: `sim_layout()` (the virtual rig `plant` with the drivers and controllers,
+Two graphs: `sim_layout()` (the virtual rig `plant` with the drivers and controllers,
 lockstep on the plant's /clock by default) and `rig_layout()` (the real rig,
-free-running, the hardware backend, the drives disabled at start).  Both launch files
-(exo4_sim/launch/sim.launch.py, exo4_drivers/launch/rig.launch.py) and exo4-bringup
-are built from them.  A parameter value is a literal or refers to a launch argument
+free-running, the hardware backend, the drives disabled at start), each in one of two
+loop layouts (`LOOPS`): `chained` (support_sensing, the planner and the current loop
+hosted in drive_io's thread, docs/design/chained-loop.md; the rig's) or `separate` (each
+its own process on topics; the lockstep simulation's default).  The launch files and
+exo4-bringup are built from them.  A parameter value is a literal or refers to a launch argument
 (`Arg`, `ArgVector`, `ArgEquals`); `resolve` evaluates it for given argument values.
 No rclpy, no launch import here.
 """
@@ -20,15 +22,16 @@ from .config import load_rig
 from .errors import ConfigError
 from .params import rig_default
 
-__all__ = ["Arg", "ArgEquals", "ArgVector", "Argument", "CANOPEN_BACKEND", "CONTROL_YAML",
-           "CURRENT_LOOP_IN_DRIVE_IO", "ConfigFile", "DRIVERS_YAML", "Layout", "NodeEntry",
+__all__ = ["Arg", "ArgEquals", "ArgVector", "Argument", "CANOPEN_BACKEND", "CHAIN",
+           "CONTROL_YAML", "ConfigFile", "DRIVERS_YAML", "LOOPS", "Layout", "NodeEntry",
            "SIM_YAML", "rig_layout", "resolve", "sim_layout"]
 
 # Gates for parameters that drive_io may not declare yet: an override of an undeclared
 # parameter makes a node fail at start.  exo4_drivers/test/test_rig_launch.py fails when
 # a gate disagrees with what drive_io declares.
 CANOPEN_BACKEND = True            # drive_io has backend 'canopen' and canopen_config
-CURRENT_LOOP_IN_DRIVE_IO = True   # drive_io has `controller` (the law in its thread)
+LOOPS = ("chained", "separate")   # the loop layouts (module docstring)
+CHAIN = ("support_sensing", "planner", "current_loop")   # drive_io's `controllers`, chained
 
 
 @dataclass(frozen=True)
@@ -197,11 +200,37 @@ def _recorder(files: tuple[ConfigFile, ...], params: Mapping[str, Value]) -> Nod
                      {**params, "output": Arg("bag")}, when="record", subscribes=_RECORDED)
 
 
-def sim_layout() -> Layout:
-    """The simulated graph: plant, drive_io, support_sensing, planner, current_loop and,
-    with record:=true, trial_recorder (first, so that it hears the first sample).  In
-    lockstep every node but the plant runs on the plant's /clock (use_sim_time), which
-    makes the planner and the current loop synchronise by stamp."""
+def _check_loop(loop: str) -> None:
+    if loop not in LOOPS:
+        raise ConfigError(f"loop layout: expected one of {list(LOOPS)}, got {loop!r}")
+
+
+def _loop_nodes(loop: str, files: tuple[ConfigFile, ...], drive: Mapping[str, Value], *,
+                sensing: Mapping[str, Value], planner: Mapping[str, Value],
+                current_loop: Mapping[str, Value]) -> list[NodeEntry]:
+    """drive_io and the three controllers: as processes of their own (separate) or
+    hosted by drive_io (chained: one process, so every override reaches the node that
+    declares it; drive_io keeps its name, a __node remap would rename the hosted nodes)."""
+    if loop == "separate":
+        return [_drive_io(files, drive), _support_sensing(sensing), _planner(planner),
+                _current_loop(current_loop)]
+    params = {**drive, **sensing, **planner, **current_loop, "controllers": list(CHAIN)}
+    files = tuple(dict.fromkeys((*files, DRIVERS_YAML, CONTROL_YAML)))
+    return [NodeEntry("drive_io", "exo4_drivers", "drive_io", files, params, rename=False,
+                      subscribes=(topics.JOINT_RAW, topics.SUPPORT_RAW),
+                      publishes=(topics.JOINT_STATES, topics.DRIVE_COMMAND,
+                                 topics.DRIVE_ENABLE, topics.UPPER_ARM_FORCE,
+                                 topics.LOWER_ARM_FORCE, topics.JOINT_REFERENCE,
+                                 topics.HUMAN_POSITION_ESTIMATE, topics.CURRENT_COMMAND),
+                      first_output=topics.DRIVE_COMMAND)]
+
+
+def sim_layout(*, loop: str = "separate") -> Layout:
+    """The simulated graph: plant, drive_io, support_sensing, planner, current_loop (as
+    `loop` lays them out) and, with record:=true, trial_recorder (first, so that it hears
+    the first sample).  In lockstep every node but the plant runs on the plant's /clock
+    (use_sim_time), which makes the planner and the current loop synchronise by stamp."""
+    _check_loop(loop)
     clock = {"use_sim_time": ArgEquals("mode", "lockstep")}
     k3 = ArgVector("k_s_la")
     arguments = (
@@ -226,20 +255,18 @@ def sim_layout() -> Layout:
         first_output=topics.JOINT_RAW)
     recorder = _recorder((), {**clock, "stiffness": Arg("k_s_la", "float"),
                               "compensator": Arg("compensator"), "seed": Arg("seed", "int")})
-    return Layout("sim", arguments, (
-        recorder, plant,
-        _drive_io((DRIVERS_YAML,), clock),
-        _support_sensing(clock),
-        _planner({**clock, "k_hat_s_la": k3}),
-        _current_loop({**clock, "mode": Arg("compensator")})))
+    return Layout(f"sim ({loop})", arguments, (
+        recorder, plant, *_loop_nodes(loop, (DRIVERS_YAML,), clock, sensing=clock,
+                                      planner={**clock, "k_hat_s_la": k3},
+                                      current_loop={**clock, "mode": Arg("compensator")})))
 
 
-def rig_layout(*, canopen: bool = CANOPEN_BACKEND,
-               current_loop_in_drive_io: bool = CURRENT_LOOP_IN_DRIVE_IO) -> Layout:
+def rig_layout(*, canopen: bool = CANOPEN_BACKEND, loop: str = "chained") -> Layout:
     """The real rig, free-running on the wall clock: drive_io with the hardware backend,
     the drives disabled at start (the operator calls ~/enable), a 10 ms stale-sample
-    trip; support_sensing; the planner; the current loop (its own process, or inside
-    drive_io's thread with `current_loop_in_drive_io`); trial_recorder with record:=true."""
+    trip; support_sensing, the planner and the current loop (hosted in drive_io's thread,
+    or `loop` separate); trial_recorder with record:=true."""
+    _check_loop(loop)
     backends = "canopen (CiA 402 drives) | daq (placeholder) | topic" if canopen \
         else "daq (rig I/O, placeholder) | topic"
     arguments = [_NAMESPACE, Argument("backend", "canopen" if canopen else "daq",
@@ -254,15 +281,7 @@ def rig_layout(*, canopen: bool = CANOPEN_BACKEND,
         arguments.append(Argument("canopen_config", "", "backend canopen: its configuration "
                                   "file; empty = the installed config/canopen.yaml"))
         drive["canopen_config"] = Arg("canopen_config")
-    files: tuple[ConfigFile, ...] = (DRIVERS_YAML,)
-    if current_loop_in_drive_io:
-        # The hosted current_loop keeps its name and reads control.yaml's section; a
-        # __node remap of drive_io would rename it too (docs/realtime_loop.md).
-        drive["controller"] = "current_loop"
-        files += (CONTROL_YAML,)
-    nodes = [_drive_io(files, drive, rename=not current_loop_in_drive_io),
-             _support_sensing({}), _planner({})]
-    if not current_loop_in_drive_io:
-        nodes.append(_current_loop({}))
-    nodes.append(_recorder((DRIVERS_YAML,), {}))
-    return Layout("rig", (*arguments, *_RECORD), tuple(nodes))
+    nodes = [*_loop_nodes(loop, (DRIVERS_YAML,), drive, sensing={}, planner={},
+                          current_loop={}),
+             _recorder((DRIVERS_YAML,), {})]
+    return Layout(f"rig ({loop})", (*arguments, *_RECORD), tuple(nodes))

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from exo4_description.errors import Exo4Error
+from exo4_description.graph import LOOPS
 from exo4_description.params import rig_default
 from exo4_description.ros.signals import StopSignals, raise_if_stopped
 from exo4_description.ros.stacks import enable_stack_dump
@@ -71,6 +72,10 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--startup-timeout", type=float, default=90.0,
                         help="s to wait for the graph to connect")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    parser.add_argument("--loop", choices=LOOPS, default="separate",
+                        help="loop layout: separate = each node its own process (default), "
+                             "chained = support_sensing, planner and current_loop hosted in "
+                             "drive_io's thread (the rig's layout)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -122,7 +127,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         label=ns.trial, mode=ns.mode, trial=ns.trial, duration=ns.duration,
         kuka_turns=ns.turns, k_s_la=ns.k_s_la, k_hat_s_la=ns.k_hat_s_la, m_vd=ns.m_vd,
         compensator=ns.compensator, design=ns.design, seed=ns.seed, noise=not ns.no_noise,
-        record=ns.record,
+        record=ns.record, loop=ns.loop,
         bag=out / "bag" if ns.record else None, extra=_parse_extra(ns.param))
     result = run_trial(opts, out / "logs", namespace=ns.namespace, domain_id=ns.domain_id,
                        startup_timeout=ns.startup_timeout, quiet=ns.quiet)
@@ -144,7 +149,7 @@ def _cmd_demo(ns: argparse.Namespace) -> int:
               file=sys.stderr, flush=True)
         opts = TrialOptions(label=label, trial="kuka", kuka_turns=ns.turns, k_s_la=k,
                             design=ns.design, seed=ns.seed, noise=not ns.no_noise, record=True,
-                            bag=out / "bags" / label)
+                            bag=out / "bags" / label, loop=ns.loop)
         (out / "bags").mkdir(exist_ok=True)
         results.append(run_trial(opts, out / "logs" / label, namespace=ns.namespace,
                                  domain_id=ns.domain_id, startup_timeout=ns.startup_timeout,

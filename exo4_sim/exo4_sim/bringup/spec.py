@@ -124,6 +124,7 @@ class TrialOptions:
 
     label: str = "trial"
     mode: str = "lockstep"                  # lockstep | free_running
+    loop: str = "separate"                  # graph.LOOPS: separate | chained (drive_io hosts)
     trial: str = "kuka"
     duration: float = 0.0                   # s, 0 = the trial's own length
     kuka_turns: float = 2.0
@@ -143,6 +144,8 @@ class TrialOptions:
     def __post_init__(self) -> None:
         if self.mode not in ("lockstep", "free_running"):
             raise BringupError(f"mode: expected lockstep or free_running, got {self.mode!r}")
+        if self.loop not in graph.LOOPS:
+            raise BringupError(f"loop: expected one of {list(graph.LOOPS)}, got {self.loop!r}")
         if not (math.isfinite(self.k_s_la) and self.k_s_la > 0):
             raise BringupError(f"k_s_la: expected > 0 N/m, got {self.k_s_la}")
         if self.record and self.bag is None:
@@ -179,7 +182,7 @@ class TrialOptions:
                                 else self.compensator),
                 "trial_type": {"kuka": "kuka_circle"}.get(self.trial, self.trial),
                 "design": self.design,
-                "seed": self.seed, "label": self.label, "mode": self.mode,
+                "seed": self.seed, "label": self.label, "mode": self.mode, "loop": self.loop,
                 "kuka_turns": self.kuka_turns, "noise": self.noise,
                 "perturbation": self.perturbation}
 
@@ -207,7 +210,7 @@ def sim_graph(opts: TrialOptions, *,
     planner's own estimate k_hat_s_la and m_vd, the current-loop design, the plant's
     perturbation and lockstep barrier, ~/start instead of autostart, the recorder's
     metadata); `share` finds each package's share directory (for its config/*.yaml)."""
-    layout = graph.sim_layout()
+    layout = graph.sim_layout(loop=opts.loop)
     args = layout_arguments(opts, namespace=topics.DEFAULT_NAMESPACE)
     barrier = DEFAULT_BARRIER if opts.lockstep else ()
     k_hat = float(opts.k_s_la if opts.k_hat_s_la is None else opts.k_hat_s_la)
@@ -224,6 +227,11 @@ def sim_graph(opts: TrialOptions, *,
         "trial_recorder": ({"trial_metadata": json.dumps(opts.metadata(), sort_keys=True)}
                            if opts.record else {}),
     }
+    given = {name: dict(params) for name, params in opts.extra.items()}
+    if opts.loop == "chained":       # the hosted nodes read drive_io's process's parameters
+        for name in graph.CHAIN:
+            additions["drive_io"] = {**additions.get("drive_io", {}),
+                                     **additions.pop(name, {}), **given.pop(name, {})}
     out = []
     for entry in layout.nodes:
         if entry.when is not None and not args[entry.when]:
@@ -238,10 +246,10 @@ def sim_graph(opts: TrialOptions, *,
         params = {k: graph.resolve(v, args) for k, v in entry.params.items()}
         out.append(NodeSpec(entry.name, entry.package, entry.executable,
                             params={**params, **additions.get(entry.name, {}),
-                                    **opts.extra.get(entry.name, {})},
+                                    **given.get(entry.name, {})},
                             params_files=files, subscribes=subscribes,
                             publishes=entry.publishes, first_output=entry.first_output))
-    unknown = set(opts.extra) - {s.name for s in out}
+    unknown = set(given) - {s.name for s in out}
     if unknown:
         raise BringupError(f"parameters given for unknown node(s) {sorted(unknown)}; the "
                            f"graph has {[s.name for s in out]}")
