@@ -1,7 +1,9 @@
 """Layer 3: the whole simulated graph over DDS in lockstep, against the in-process runner.
 
-One graph run (module fixture): plant, drive_io, support_sensing, planner, current_loop
-and trial_recorder as separate processes on an isolated ROS domain (exo4_sim.bringup's
+One graph run per loop layout (module fixture, `graph.LOOPS`): plant, drive_io,
+support_sensing, planner, current_loop and trial_recorder as separate processes
+(`separate`), or support_sensing, the planner and the current loop hosted in drive_io's
+thread (`chained`, the rig's layout), on an isolated ROS domain (exo4_sim.bringup's
 SimGraph), the KUKA trial for DURATION s of plant time at k_s_la = 1245 N/m, seed 0,
 sensor noise on, the default plant mismatch, with rig.yaml's current-loop design (c(s)
 for drive + link; with the paper's design the loop is unstable in this trial, README
@@ -12,12 +14,15 @@ rosbags and checked three ways:
    at 160 N) with no stop, and x_hat_h_la follows the KUKA circle within
    CIRCLE_TOL once the ramp is over;
 2. the graph equals exo4_sim.experiments.closed_loop.ClosedLoop run in one process with
-   the same trial, seed and parameters: q, dq, tau_L, both forces, i_r and the
+   the same trial, seed and parameters (separate: the current loop answers sample k with
+   the planner's reference of k-1; chained: with that of k, `same_tick_reference`): q, dq, tau_L, both forces, i_r and the
    planner's q_r agree within GRAPH_TOL = 1e-9 (float64 crosses CDR exactly, and both
    take the sample interval from integer nanosecond stamps; measured: bit-identical over
    the whole run), the current loop's
    own i_r within I_R_CMD_TOL = 1e-6 V (see there);
-3. the bag round-trips: every loop topic is there with exactly one message per lockstep
+3. the two layouts' bags differ only by that one period of reference age: within
+   LAYOUT_Q_TOL, LAYOUT_F_TOL and LAYOUT_I_TOL of each other (measured in the test);
+4. the bag round-trips: every loop topic is there with exactly one message per lockstep
    sample (the count the plant reports; the two forces: the count support_sensing
    reports, samples converted less those its sensor checks withheld), with the trial
    metadata and the parameter snapshot.
@@ -32,6 +37,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from exo4_description.graph import LOOPS
 from exo4_description.model import ExoModel
 from exo4_sim.bringup import SimGraph, TrialOptions, sim_graph
 from exo4_sim.experiments.closed_loop import ClosedLoop, Recording
@@ -58,6 +64,14 @@ GRAPH_TOL = 1e-9      # graph vs in-process runner, absolute (rad, rad/s, Nm, N,
 # integer-ns stamps; DriverChain: t_k - t_k-1 of float times) to ~1e-8 V (measured
 # 5.3e-8 V after the supervisor stopped the drives and the arm fell freely).
 I_R_CMD_TOL = 1e-6    # V
+# The two layouts differ by one period of reference age (k-1 against k), so the closed
+# loops are two slightly different systems on the same noise.  Measured (2026-12-25, this
+# trial): max |dq| 0.29 mrad, max |d f_h_la| 0.11 N (of 160 N allowed), i_r RMS difference
+# 0.30 V on q1 (whose command is mostly the DOB's answer to sensor noise, RMS 0.43 V) and
+# 0.02-0.03 V on q2-q4.  The bounds leave room for other seeds; they are not a result.
+LAYOUT_Q_TOL = 1e-3       # rad, max
+LAYOUT_F_TOL = 1.0        # N, max
+LAYOUT_I_RMS_TOL = 0.5    # V, RMS over the run, per joint
 RIG = load_rig()
 NS = "/exo4"
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -81,25 +95,31 @@ def by_tick(msgs: list[tuple[int, Any]], field: Any) -> dict[int, np.ndarray]:
     return {stamp // t_s_ns: np.asarray(field(m), dtype=np.float64) for stamp, m in msgs}
 
 
-def in_process_run() -> Recording:
-    """ClosedLoop with the same trial, seed, mismatch and parameters as the graph."""
+def in_process_run(loop: str = "separate") -> Recording:
+    """ClosedLoop with the same trial, seed, mismatch and parameters as the graph of
+    layout `loop` (chained: the planner's reference of the same tick)."""
     model = ExoModel(RIG)
     trial = make_trial("kuka", model=model, kuka_turns=2.0)
     plant = Plant(RIG, trial=trial, k_s_la=[K_S_LA] * 3, k_s_ua=RIG.upper_arm.k_s,
                   perturbation=PlantPerturbation.default(), seed=SEED, noise=True)
     planner = Planner(ExoModel(RIG), PlannerParams.from_rig(RIG, k_hat_s_la=[K_S_LA] * 3),
                       t_s=RIG.t_s, restart_time=RIG.planner.restart_time)
-    loop = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
-    return ClosedLoop(plant, planner, loop, DriverChain(RIG)).run(DURATION)
+    law = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
+    return ClosedLoop(plant, planner, law, DriverChain(RIG),
+                      same_tick_reference=loop == "chained").run(DURATION)
 
 
-@pytest.fixture(scope="module")
-def graph_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    base = tmp_path_factory.mktemp("graph_lockstep")
+_RUNS: dict[str, dict[str, Any]] = {}
+
+
+def _graph_run(loop: str, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    if loop in _RUNS:
+        return _RUNS[loop]
+    base = tmp_path_factory.mktemp(f"graph_lockstep_{loop}")
     bag = base / "bag"
     opts = TrialOptions(label="kuka_lockstep", trial="kuka", duration=DURATION,
                         k_s_la=K_S_LA, seed=SEED, noise=True, record=True,
-                        bag=bag)
+                        bag=bag, loop=loop)
     with SimGraph(sim_graph(opts), run_dir=base / "logs", namespace=NS) as graph:
         graph.wait_connected(90.0)
         graph.start_plant(20.0)
@@ -114,13 +134,20 @@ def graph_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         codes = graph.stop()
         logs = {name: child.output() for name, child in graph.children.items()}
     assert all(code == 0 for code in codes.values()), (codes, logs)
-    return {"bag": bag, "status": status, "messages": read_bag(bag), "logs": logs,
-            "sensing": sensing}
+    _RUNS[loop] = {"bag": bag, "status": status, "messages": read_bag(bag), "logs": logs,
+                   "sensing": sensing, "loop": loop}
+    return _RUNS[loop]
+
+
+@pytest.fixture(scope="module", params=LOOPS)
+def graph_run(request: pytest.FixtureRequest,
+              tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    return _graph_run(request.param, tmp_path_factory)
 
 
 @pytest.fixture(scope="module")
-def runner() -> Recording:
-    return in_process_run()
+def runner(graph_run: dict[str, Any]) -> Recording:
+    return in_process_run(graph_run["loop"])
 
 
 def test_closed_loop_kuka_force_bounded_and_estimate_follows_the_circle(
@@ -132,6 +159,7 @@ def test_closed_loop_kuka_force_bounded_and_estimate_follows_the_circle(
     assert int(status["timeouts"]) == 0
     assert float(status["sim_time"]) == pytest.approx(DURATION)
     assert "drives stopped" not in graph_run["logs"]["drive_io"], graph_run["logs"]["drive_io"]
+    assert "drive_io up: backend topic" in graph_run["logs"]["drive_io"]
     f = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z]
                   for _, m in msgs[f"{NS}/{topics.LOWER_ARM_FORCE}"]])
     f_abs = np.linalg.norm(f, axis=1)
@@ -244,3 +272,28 @@ def test_the_bag_round_trips_with_every_topic_counts_metadata_and_parameters(
     assert nodes[f"{NS}/current_loop"]["mode"] == "dob_dltc"
     with Reader(graph_run["bag"]) as reader:
         assert reader.message_count == sum(len(v) for v in msgs.values())
+
+
+def test_the_two_layouts_differ_only_by_the_reference_age(
+        tmp_path_factory: pytest.TempPathFactory) -> None:
+    """The chained and the separate layout run the same trial: their bags agree tick by
+    tick within the LAYOUT_* tolerances; the separate one's current loop uses the
+    reference of sample k-1, the chained one's that of k, which is the only difference
+    (each equals its own in-process runner, test_graph_equals_the_in_process_runner)."""
+    runs = {loop: _graph_run(loop, tmp_path_factory) for loop in LOOPS}
+    fields = {
+        (topics.JOINT_STATES, "q max"): (lambda m: m.position, LAYOUT_Q_TOL, False),
+        (topics.LOWER_ARM_FORCE, "f_h_la max"): (
+            lambda m: (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z), LAYOUT_F_TOL,
+            False),
+        (topics.DRIVE_COMMAND, "i_r rms"): (lambda m: m.effort, LAYOUT_I_RMS_TOL, True)}
+    worst = {}
+    for (topic, name), (field, tol, rms) in fields.items():
+        a, b = (by_tick(runs[loop]["messages"][f"{NS}/{topic}"], field) for loop in LOOPS)
+        assert a.keys() == b.keys(), f"{topic}: the layouts recorded different ticks"
+        d = np.array([a[k] - b[k] for k in sorted(a)])
+        diff = float(np.max(np.sqrt(np.mean(d**2, axis=0)))) if rms else float(np.abs(d).max())
+        worst[name] = (diff, tol)
+    print("chained vs separate, difference (value, bound):", worst)
+    assert all(d <= tol for d, tol in worst.values()), worst
+    assert any(d > 0 for d, _ in worst.values()), "the layouts must differ (reference age)"

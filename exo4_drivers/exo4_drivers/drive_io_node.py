@@ -202,14 +202,16 @@ class DriveIo(Node):
         """The hosted chain, checked against what this backend provides; None if none."""
         provided = HOST_STATE + (SUPPORT_STATE if self._backend.reads_supports else ())
         log = self.get_logger().error
+        deadlines = not bool(self.get_parameter("use_sim_time").value)   # lockstep: none
         try:
             if controllers is not None:
-                return ChainHost(controllers, p.host, provided=provided, log_error=log)
+                return ChainHost(controllers, p.host, provided=provided, log_error=log,
+                                 deadlines=deadlines)
             if not p.host.controllers:
                 return None
             return ChainHost.load(p.host, context=self.context,
                                   namespace=self.get_namespace(), rig=self._rig,
-                                  provided=provided, log_error=log)
+                                  provided=provided, log_error=log, deadlines=deadlines)
         except BaseException:
             self._backend.close()          # nothing is powered by a chain that is refused
             raise

@@ -8,8 +8,8 @@ sample, in one callback: backend read, sample checks, `ChainHost.tick` (each
 controller's update in order), the command checks and the write; only then does each
 controller publish.  Failures in the shared thread (docs/safety.md): an exception in any
 controller trips `controller_fault` naming it, a `ControllerStop` trips the trip it
-names, a chain longer than `overrun_periods` periods trips `controller_overrun`, all in
-the same sample.  `freeze_gc` keeps collection passes out of the ticks.
+names, and, free-running with the drives on, ticks that held the command for more than
+`overrun_periods` periods in a row trip `controller_overrun`, all in the same sample.  `freeze_gc` keeps collection passes out of the ticks.
 """
 
 from __future__ import annotations
@@ -84,10 +84,13 @@ class ChainHost:
 
     def __init__(self, controllers: Sequence[ChainableController], params: HostParams, *,
                  provided: Sequence[str], log_error: Callable[[str], None],
-                 clock_ns: Callable[[], int] = time.perf_counter_ns) -> None:
+                 clock_ns: Callable[[], int] = time.perf_counter_ns,
+                 deadlines: bool = True) -> None:
         """provided: the values drive_io fills before each tick (HOST_STATE, and
         SUPPORT_STATE when its backend reads the supports); clock_ns: the clock ticks are
-        timed with (tests pass a scripted one).  ConfigError if the chain does not fit."""
+        timed with (tests pass a scripted one); deadlines: False in lockstep, where the
+        plant waits for the answer and a long tick holds nothing.  ConfigError if the
+        chain does not fit."""
         self.controllers = tuple(controllers)
         self.names = tuple(c.name for c in self.controllers)
         self.chained = check_chain(provided, [(c.name, c.interfaces)
@@ -100,6 +103,7 @@ class ChainHost:
         self.params = params
         self._log_error = log_error
         self._period_ns = int(round(params.t_s * 1e9))
+        self._deadlines = deadlines
         self.ticks = 0
         self.faults = 0                # ticks in which a controller raised
         self.stops = 0                 # ticks in which a controller asked for a stop
@@ -119,7 +123,8 @@ class ChainHost:
 
     @classmethod
     def load(cls, params: HostParams, *, context: object, namespace: str, rig: RigConfig,
-             provided: Sequence[str], log_error: Callable[[str], None]) -> ChainHost:
+             provided: Sequence[str], log_error: Callable[[str], None],
+             deadlines: bool = True) -> ChainHost:
         """Load `params.controllers` through their entry points and check the chain; the
         nodes built so far are closed when one fails to load or the chain does not fit."""
         built: list[ChainableController] = []
@@ -127,15 +132,18 @@ class ChainHost:
             for name in params.controllers:
                 built.append(load_controller_factory(name)(context=context,
                                                            namespace=namespace, rig=rig))
-            return cls(built, params, provided=provided, log_error=log_error)
+            return cls(built, params, provided=provided, log_error=log_error,
+                       deadlines=deadlines)
         except BaseException:
             for c in built:
                 c.close()
             raise
 
-    def tick(self, k: int, stamp_ns: int) -> tuple[Vec | None, Trip | None]:
+    def tick(self, k: int, stamp_ns: int, *, driving: bool = True
+             ) -> tuple[Vec | None, Trip | None]:
         """Run the chain on the values drive_io filled: (i_r, None) to check and write,
-        or (None, trip) to stop the drives now."""
+        or (None, trip) to stop the drives now.  driving: the drives run on this tick's
+        command (a late tick while they are off holds nothing: not an overrun)."""
         t0 = self._clock()
         stop: tuple[str, ControllerStop] | None = None
         self._done = 0
@@ -163,7 +171,7 @@ class ChainHost:
             who, why = stop
             return None, Trip(why.trip, float(why.value), why.unit, sample=k,
                               detail=f"{who}: {why.detail}"[:200])
-        if dt > self._period_ns:
+        if dt > self._period_ns and self._deadlines and driving:
             held = dt // self._period_ns
             self.overruns += 1
             self.held_periods += held
@@ -181,7 +189,7 @@ class ChainHost:
         """drive_io's call, on every checked sample whatever the drives' state: the
         chain's i_r while `sup` is enabled, else None; a fault, stop or overrun latched on
         `sup` comes back as the trip to stop on."""
-        i_r, fault = self.tick(k, stamp_ns)
+        i_r, fault = self.tick(k, stamp_ns, driving=sup.enabled)
         if fault is not None:
             return None, sup.trip if sup.trip_now(fault) else None
         return (i_r if sup.enabled else None), None

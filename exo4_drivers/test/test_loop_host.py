@@ -366,3 +366,15 @@ def test_a_hosted_law_that_asks_for_a_stop_disables_the_drives_in_that_sample() 
         sup = _stopped_in_the_next_sample(h, ros)
         assert sup.trip.name == REFERENCE_STALE
         assert sup.trip.sample == len(law.calls) - 1
+
+
+def test_a_late_tick_holds_nothing_while_the_drives_are_off_or_in_lockstep() -> None:
+    """A tick 5 periods long with the drives off, or on a host without deadlines (the
+    lockstep plant waits for the answer), is no overrun; with the drives on it trips."""
+    h, _law, _ = host([5 * PERIOD] * 3)
+    assert h.tick(0, 1, driving=False)[1] is None and h.overruns == 0
+    h2 = ChainHost([FakeLaw()], HostParams(("fake",), T_S, 3), provided=HOST_STATE,
+                   log_error=print, clock_ns=ScriptedClock([5 * PERIOD]), deadlines=False)
+    assert h2.tick(0, 1)[1] is None and h2.overruns == 0
+    trip = h.tick(1, 2)[1]
+    assert trip is not None and trip.name == CONTROLLER_OVERRUN
