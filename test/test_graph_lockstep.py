@@ -15,8 +15,8 @@ rosbags and checked three ways:
    CIRCLE_TOL once the ramp is over;
 2. the graph equals exo4_sim.experiments.closed_loop.ClosedLoop run in one process with
    the same trial, seed and parameters (separate: the current loop answers sample k with
-   the planner's reference of k-1; chained: with that of k, `same_tick_reference`): q, dq, tau_L, both forces, i_r and the
-   planner's q_r agree within GRAPH_TOL = 1e-9 (float64 crosses CDR exactly, and both
+   the planner's reference of k-1; chained: with that of k, `same_tick_reference`): q,
+   dq, tau_L, both forces, i_r and the planner's q_r agree within GRAPH_TOL = 1e-9 (float64 crosses CDR exactly, and both
    take the sample interval from integer nanosecond stamps; measured: bit-identical over
    the whole run), the current loop's
    own i_r within I_R_CMD_TOL = 1e-6 V (see there);
