@@ -16,9 +16,9 @@ rosbags and checked three ways:
 2. the graph equals exo4_sim.experiments.closed_loop.ClosedLoop run in one process with
    the same trial, seed and parameters (separate: the current loop answers sample k with
    the planner's reference of k-1; chained: with that of k, `same_tick_reference`): q,
-   dq, tau_L, both forces, i_r and the planner's q_r agree within GRAPH_TOL = 1e-9 (float64 crosses CDR exactly, and both
-   take the sample interval from integer nanosecond stamps; measured: bit-identical over
-   the whole run), the current loop's
+   dq, tau_L, both forces, i_r and the planner's q_r agree within GRAPH_TOL = 1e-9
+   (float64 crosses CDR exactly, and both take the sample interval from integer
+   nanosecond stamps; measured: bit-identical over the whole run), the current loop's
    own i_r within I_R_CMD_TOL = 1e-6 V (see there);
 3. the two layouts' bags differ only by that one period of reference age: within
    LAYOUT_Q_TOL, LAYOUT_F_TOL and LAYOUT_I_TOL of each other (measured in the test);

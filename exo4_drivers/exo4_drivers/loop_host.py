@@ -9,7 +9,8 @@ controller's update in order), the command checks and the write; only then does 
 controller publish.  Failures in the shared thread (docs/safety.md): an exception in any
 controller trips `controller_fault` naming it, a `ControllerStop` trips the trip it
 names, and, free-running with the drives on, ticks that held the command for more than
-`overrun_periods` periods in a row trip `controller_overrun`, all in the same sample.  `freeze_gc` keeps collection passes out of the ticks.
+`overrun_periods` periods in a row trip `controller_overrun`, all in the same sample.
+`freeze_gc` keeps collection passes out of the ticks.
 """
 
 from __future__ import annotations
