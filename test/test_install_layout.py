@@ -212,3 +212,21 @@ def test_bringup_runs_the_launch_files_graph(lockstep: bool) -> None:
         assert spec.params_files == node.files
         assert {k: spec.params[k] for k in node.params} == node.params, node.name
         assert set(spec.params) <= NODE_PARAMS[node.name] | ROS_DECLARED
+
+
+@pytest.mark.parametrize("args", SIM_ARGS)
+def test_sim_chained_launch_starts_the_chained_layout(args: dict[str, str]) -> None:
+    """sim_chained.launch.py starts graph.sim_layout(loop="chained"): the plant, one
+    drive_io hosting graph.CHAIN (with every controller's launch value, e.g. the
+    planner's k_hat_s_la) and optionally the recorder; same arguments as sim.launch.py."""
+    declared, nodes = launched_nodes(LAUNCH.with_name("sim_chained.launch.py"), args,
+                                     share=source_share)
+    layout = graph.sim_layout(loop="chained")
+    assert [a.name for a in declared] == [a.name for a in graph.sim_layout().arguments]
+    assert nodes == layout_nodes(layout, args, share=source_share)
+    drive = next(n for n in nodes if n.name == "drive_io")
+    assert drive.params["controllers"] == list(graph.CHAIN)
+    k = float(args.get("k_s_la", 0) or rig_default("supports.lower_arm.k_s", 0))
+    assert drive.params["k_hat_s_la"] == [k] * 3
+    assert {n.name for n in nodes} == {"plant", "drive_io"} | (
+        {"trial_recorder"} if "record" in args else set())

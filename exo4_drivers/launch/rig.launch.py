@@ -3,9 +3,10 @@
 The nodes of `exo4_description.graph.rig_layout()`: drive_io with the hardware backend
 (`backend:=...`, see exo4_drivers/README.md; `daq` is a PLACEHOLDER that refuses to
 start), the drives disabled at start (call `ros2 service call /exo4/drive_io/enable
-std_srvs/srv/Trigger` once the operator is ready), a 10 ms stale-sample trip;
-support_sensing; the planner; the current loop inside drive_io's thread (`controller:
-current_loop`, docs/realtime_loop.md); and trial_recorder when record:=true.
+std_srvs/srv/Trigger` once the operator is ready), a 10 ms stale-sample trip, hosting
+the chain support_sensing -> planner -> current_loop in its own thread (`controllers`,
+docs/design/chained-loop.md; rig_separate.launch.py runs them as processes); and
+trial_recorder when record:=true.
 Free-running on the wall clock (no /clock on the rig).  `launch` and `launch_ros` are not
 in this repository's PyPI wheels; exo4_drivers/test/test_rig_launch.py runs this file
 against stand-ins and checks the nodes and parameters it starts.

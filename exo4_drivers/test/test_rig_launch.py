@@ -38,11 +38,17 @@ def test_rig_launch_starts_the_rig_layout(args: dict[str, str]) -> None:
     exist and every parameter is one the node declares."""
     declared, nodes = launched_nodes(LAUNCH, args, share=source_share)
     layout = graph.rig_layout()
+    separate_decl, separate = launched_nodes(LAUNCH.with_name("rig_separate.launch.py"),
+                                             args, share=source_share)
+    assert separate == layout_nodes(graph.rig_layout(loop="separate"), args,
+                                    share=source_share)
+    assert [a.name for a in separate_decl] == [a.name for a in layout.arguments]
     assert [a.name for a in declared] == [a.name for a in layout.arguments]
     assert nodes == layout_nodes(layout, args, share=source_share)
     names = [n.executable for n in nodes]
     assert ("trial_recorder" in names) == (args.get("record") == "true")
-    assert {"drive_io", "support_sensing", "planner"} <= set(names)
+    assert "drive_io" in names and not {"support_sensing", "planner", "current_loop"} & \
+        set(names), "the rig's layout hosts the chain in drive_io"
     for node in nodes:
         assert node.namespace == args.get("namespace", "/exo4")
         assert node.files and all(f.is_file() for f in node.files), node
@@ -64,30 +70,33 @@ def test_rig_drive_overrides_are_valid_parameters() -> None:
 
 def test_the_gates_match_what_drive_io_declares() -> None:
     """A gate left off after drive_io gained the parameter (or on without it) fails here:
-    set exo4_description.graph.CANOPEN_BACKEND / CURRENT_LOOP_IN_DRIVE_IO accordingly."""
+    set exo4_description.graph.CANOPEN_BACKEND accordingly; drive_io hosts a chain."""
     assert graph.CANOPEN_BACKEND == ("canopen_config" in DRIVE_IO), \
         "exo4_description.graph.CANOPEN_BACKEND disagrees with drive_io's parameters"
-    assert graph.CURRENT_LOOP_IN_DRIVE_IO == ("controller" in DRIVE_IO), \
-        "exo4_description.graph.CURRENT_LOOP_IN_DRIVE_IO disagrees with drive_io's parameters"
+    assert "controllers" in DRIVE_IO
 
 
-def test_the_gated_layouts() -> None:
-    """Current loop in drive_io's thread: no current_loop process, drive_io not renamed
-    (a __node remap would rename the hosted node too), control.yaml and
-    controller: current_loop given to it.  canopen: the default backend, its config
-    file an argument.  (The parameter names are checked against drive_io above, once
-    the gates are on.)"""
-    hosted = graph.rig_layout(current_loop_in_drive_io=True, canopen=False)
-    assert "current_loop" not in [n.name for n in hosted.nodes]
-    drive = hosted.node("drive_io")
+def test_the_loop_layouts() -> None:
+    """chained (the rig's default): one drive_io process hosting graph.CHAIN, not renamed
+    (a __node remap would rename the hosted nodes too), with drivers.yaml and
+    control.yaml; separate: the four processes, each with its own file.  canopen: the
+    default backend, its config file an argument.  A layout name that is not one of
+    graph.LOOPS is refused."""
+    chained = graph.rig_layout(canopen=False)
+    assert [n.name for n in chained.nodes] == ["drive_io", "trial_recorder"]
+    drive = chained.node("drive_io")
     assert not drive.rename and graph.CONTROL_YAML in drive.files
-    assert drive.params["controller"] == "current_loop"
-    separate = graph.rig_layout(current_loop_in_drive_io=False, canopen=False)
-    assert separate.node("drive_io").rename and "controller" not in \
+    assert graph.DRIVERS_YAML in drive.files
+    assert drive.params["controllers"] == list(graph.CHAIN)
+    separate = graph.rig_layout(loop="separate", canopen=False)
+    assert separate.node("drive_io").rename and "controllers" not in \
         separate.node("drive_io").params
     assert separate.node("current_loop").files == (graph.CONTROL_YAML,)
-    can = graph.rig_layout(canopen=True, current_loop_in_drive_io=False)
+    assert separate.node("support_sensing").files == (graph.DRIVERS_YAML,)
+    can = graph.rig_layout(canopen=True, loop="separate")
     assert can.defaults()["backend"] == "canopen"
     assert can.node("drive_io").params["canopen_config"] == graph.Arg("canopen_config")
     assert "canopen_config" in can.defaults()
     assert "canopen_config" not in graph.rig_layout(canopen=False).defaults()
+    with pytest.raises(graph.ConfigError, match="loop layout"):
+        graph.rig_layout(loop="hosted")

@@ -1,5 +1,8 @@
 """The simulated exo4 graph via `ros2 launch exo4_sim sim.launch.py` (ROS 2 Jazzy from apt).
 
+The `separate` loop layout: every node its own process (sim_chained.launch.py: the rig's
+`chained` one).
+
 The nodes of `exo4_description.graph.sim_layout()`, the graph `exo4-bringup run` starts
 too (which is what this repository runs, because `launch` / `launch_ros` are not in its
 PyPI wheels): the virtual rig `plant`, the drivers `drive_io` and `support_sensing`, the
