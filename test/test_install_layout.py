@@ -224,9 +224,9 @@ def test_sim_chained_launch_starts_the_chained_layout(args: dict[str, str]) -> N
     layout = graph.sim_layout(loop="chained")
     assert [a.name for a in declared] == [a.name for a in graph.sim_layout().arguments]
     assert nodes == layout_nodes(layout, args, share=source_share)
-    drive = next(n for n in nodes if n.name == "drive_io")
+    drive = next(n for n in nodes if n.executable == "drive_io")
     assert drive.params["controllers"] == list(graph.CHAIN)
     k = float(args.get("k_s_la", 0) or rig_default("supports.lower_arm.k_s", 0))
     assert drive.params["k_hat_s_la"] == [k] * 3
-    assert {n.name for n in nodes} == {"plant", "drive_io"} | (
+    assert {n.executable for n in nodes} == {"plant", "drive_io"} | (
         {"trial_recorder"} if "record" in args else set())
