@@ -120,7 +120,8 @@ _PLANNER = "exo4_control.planner_node"
 _SUPPORT = "exo4_drivers.support_sensing_node"
 _PLANT = "exo4_sim.plant_node"
 _RECORDER = "exo4_drivers.recorder_node"
-_HOSTED = (("controller", "current_loop"),)      # drive_io runs the current loop itself
+_HOSTED = (("controllers", ["current_loop"]),)   # drive_io runs the current loop itself
+_CHAINED = (("controllers", ["support_sensing", "planner", "current_loop"]),)  # the rig's
 _HOSTED_CHAIN = (("plant", topics.JOINT_RAW, PUBLISH), ("drive_io", topics.JOINT_RAW, RECEIVE),
                  ("drive_io", topics.DRIVE_COMMAND, PUBLISH),
                  ("plant", topics.DRIVE_COMMAND, RECEIVE))
@@ -166,16 +167,23 @@ CONFIGS: dict[str, LoopConfig] = {
          ("composed", topics.DRIVE_COMMAND, PUBLISH), ("plant", topics.DRIVE_COMMAND, RECEIVE)),
         requires=(_DRIVE_IO, _CURRENT_LOOP), spacing_of=("composed", topics.JOINT_STATES)),
     "hosted": LoopConfig(
-        "hosted", "drive_io running the current loop in its own thread (controller:="
-        "current_loop, the rig's layout): read, law, write in one callback",
+        "hosted", "drive_io running the current loop in its own thread (controllers:="
+        "[current_loop]): read, law, write in one callback",
         # No planner here: the hosted law holds the start pose, which reference_stale
         # (docs/safety.md) would stop after 54 samples; the largest count it accepts.
         (Proc("drive_io", _DRIVE_IO, params=(*_HOSTED, ("reference_stale_ticks", 100000))),),
         _HOSTED_CHAIN,
         requires=(_DRIVE_IO, _CURRENT_LOOP), spacing_of=("drive_io", topics.JOINT_STATES)),
     "rig": LoopConfig(
-        "rig", "hosted + support_sensing + planner + trial_recorder: the rig's whole graph "
-        "(bench/soak.py)",
+        "rig", "the rig's layout: drive_io hosting the chain support_sensing -> planner -> "
+        "current_loop, and trial_recorder (bench/soak.py)",
+        (Proc("drive_io", _DRIVE_IO, params=_CHAINED), Proc("recorder", _RECORDER)),
+        _HOSTED_CHAIN, plant_args=("--support", "--wall-end"),
+        requires=(_DRIVE_IO, _CURRENT_LOOP, _PLANNER, _SUPPORT, _RECORDER),
+        spacing_of=("drive_io", topics.JOINT_STATES)),
+    "rig_topics": LoopConfig(
+        "rig_topics", "the rig's layout before the chain: hosted + support_sensing + planner "
+        "as processes of their own + trial_recorder",
         (Proc("drive_io", _DRIVE_IO, params=_HOSTED), Proc("support_sensing", _SUPPORT),
          Proc("planner", _PLANNER), Proc("recorder", _RECORDER)),
         _HOSTED_CHAIN, plant_args=("--support", "--wall-end"),

@@ -1,6 +1,7 @@
 """Benchmark: the free-running soak of the rig's layout, with its limits measured beside it.
 
-    .venv/bin/python bench/soak.py [--minutes 10] [--ref-seconds 60] [--fifo] [--quick]
+    .venv/bin/python bench/soak.py [--minutes 10] [--ref-seconds 60] [--graph rig]
+                                   [--fifo] [--quick]
 
 One run, in this order (each DDS graph on a fresh ROS domain, localhost only):
 
@@ -8,12 +9,13 @@ One run, in this order (each DDS graph on a fresh ROS domain, localhost only):
    CLOCK_MONOTONIC, time.sleep): how late it wakes; late = more than 1 ms after its
    deadline.  `--ref-seconds`/2 s.
 2. `floor`: the raw rclpy ping-pong (bench/loop_latency.py `floor`), `--ref-seconds`/2 s.
-3. `rig` for `--minutes`: the timing plant (bench/timing_plant.py, the simulated
-   hardware: hw/joint_raw and hw/support_raw at 1 kHz on the steady clock) answered by
-   the rig's graph: drive_io running the current loop in its own thread
-   (controller:=current_loop), support_sensing, the planner and trial_recorder
-   recording every loop topic.  The timing plant re-arms drive_io after a trip and
-   counts the trips.
+3. `--graph` (default `rig`) for `--minutes`: the timing plant (bench/timing_plant.py,
+   the simulated hardware: hw/joint_raw and hw/support_raw at 1 kHz on the steady
+   clock) answered by the rig's layout: drive_io hosting the chain support_sensing ->
+   planner -> current_loop, and trial_recorder recording every loop topic
+   (`rig_topics`: the layout before the chain, support_sensing and the planner as
+   processes of their own).  The timing plant re-arms drive_io after a trip and counts
+   the trips; their names are read from drive_io's log.
 4. `floor` and `bare` again (`--ref-seconds`/2 s each), so the limits bracket the soak.
 
 Figures: round trip (sample taken -> its hw/drive_command back at the plant) p50 /
@@ -32,8 +34,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +48,7 @@ from results import machine_state, new_run_dir, write_json
 
 from exo4_description import topics
 
-__all__ = ["bare_loop", "bag_figures", "main"]
+__all__ = ["bare_loop", "bag_figures", "main", "trips_by_name"]
 
 TARGET_RATIO = 1.3
 TARGET_LATE = 0.001
@@ -114,6 +118,16 @@ def bag_figures(bag: Path, ns: str, period_ns: int) -> dict[str, Any]:
     return out
 
 
+_STOPPED = re.compile(r"drives stopped: ([A-Za-z0-9_]+)")
+
+
+def trips_by_name(log: Path) -> dict[str, int]:
+    """{trip name: count} of drive_io's "drives stopped: <name>: ..." log lines."""
+    if not log.exists():
+        return {}
+    return dict(Counter(_STOPPED.findall(log.read_text(errors="replace"))))
+
+
 def _floor_pool(blocks: list[dict[str, Any]]) -> dict[str, Any]:
     rtt = np.concatenate([b["_rtt_us"] for b in blocks if "_rtt_us" in b] or [np.zeros(0)])
     n = sum(b["stats"]["samples"] for b in blocks if "stats" in b)
@@ -138,13 +152,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--warmup", type=float, default=3.0, help="s after the first answer")
     p.add_argument("--startup-timeout", type=float, default=60.0, help="s")
     p.add_argument("--quick", action="store_true", help="20 s soak, 4 s references")
+    p.add_argument("--graph", default="rig", choices=("rig", "rig_topics"),
+                   help="the layout soaked (rig: the chained one)")
     p.add_argument("--out", default=None, help="results folder (must not exist)")
     args = p.parse_args(argv)
     if args.quick:
         args.minutes, args.ref_seconds, args.warmup = 20 / 60, 4.0, 1.0
     suffix = "+fifo" if args.fifo else ""
     floor_cfg = resolve_config("floor" + suffix)
-    rig_cfg = resolve_config("rig" + suffix)
+    rig_cfg = resolve_config(args.graph + suffix)
     for cfg in (floor_cfg, rig_cfg):
         why = unavailable(cfg)
         if why is not None:
@@ -197,6 +213,7 @@ def main(argv: list[str] | None = None) -> int:
         "late_periods": st["late"], "periods": st["samples"],
         "late_fraction": st["late_fraction"], "lost_answers": st["lost"],
         "trips": rig.get("trips", 0), "rearms": rig.get("rearms", 0),
+        "trips_by_name": trips_by_name(run_dir / "rig" / "drive_io.log"),
         "drive_io_spacing_us": rig.get("joint_states_spacing"),
         "plant_spacing_us": st["plant_spacing"],
         "plant_samples_per_wall_period": _plant_rate(run_dir / "rig" / "plant.npz"),
@@ -273,7 +290,7 @@ def _print(f: dict[str, Any], bare: list[dict[str, Any]], floor: dict[str, Any],
     print(f"in-thread law      overruns {f['law_overruns']}, held periods "
           f"{f['law_held_periods']}, longest call {f['law_max_ms']} ms")
     print(f"trips              {f['trips']} (re-armed {f['rearms']}); drive_io trip_count "
-          f"{f['drive_io_trip_count']}")
+          f"{f['drive_io_trip_count']}; by name {f['trips_by_name']}")
     print(f"reference age      ticks whose planner reference was 0/1/2/>=3 periods old: "
           f"{f['reference_age_ticks_0_1_2_3plus']}")
     bag = f["bag"]

@@ -37,14 +37,12 @@ import textwrap
 from pathlib import Path
 
 import pytest
-import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from exo4_description.ros.qos import DIAGNOSTICS_QOS, LOOP_QOS
 from exo4_description.ros.testing import InProcessRos, MessageLog, NodeProcess, ros_domain
-from exo4_drivers.canopen.config import default_config_path
 from exo4_drivers.trips import ENCODER_INVALID, SENSOR_OUT_OF_RANGE
+from exo4_sim.can_rig.compose import write_udp_config
 from exo4_sim.can_rig.devices import EMCY_RPDO_TIMEOUT
-from exo4_sim.can_rig.udp_bus import INTERFACE, free_ports
 from sensor_msgs.msg import JointState
 from test_drivers_topics import call, readers_matched
 
@@ -79,21 +77,12 @@ ENABLED = "every drive OPERATION ENABLED with a target torque"
 
 def udp_config(tmp: Path) -> Path:
     """The installed canopen.yaml on two exo4_udp buses, at T_S with the deadline above."""
-    src = default_config_path()
-    raw = yaml.safe_load(src.read_text())
-    ports = iter(free_ports(2 * len(raw["buses"])))
-    for b in raw["buses"]:
-        b["interface"] = INTERFACE
-        b["channel"] = f"127.0.0.1:{next(ports)}:{next(ports)}"
-    for part in ("drives", "analog_input"):
-        raw[part]["eds"] = str((src.parent / raw[part]["eds"]).resolve())
-    raw["master"]["heartbeat_period"] = 0.1
-    raw["timing"].update(rpdo_timeout=DEADLINE_PERIODS * T_S, drive_heartbeat_timeout=1.0,
-                         device_heartbeat_timeout=1.0,
-                         sdo_timeout=5.0, boot_timeout=20.0)   # SDO across loaded processes
-    path = tmp / "canopen_udp.yaml"
-    path.write_text(yaml.safe_dump(raw))
-    return path
+    return write_udp_config(tmp / "canopen_udp.yaml", master={"heartbeat_period": 0.1},
+                            timing={"rpdo_timeout": DEADLINE_PERIODS * T_S,
+                                    "drive_heartbeat_timeout": 1.0,
+                                    "device_heartbeat_timeout": 1.0,
+                                    "sdo_timeout": 5.0,    # SDO across loaded processes
+                                    "boot_timeout": 20.0})
 
 
 @pytest.mark.parametrize("case", list(CASES))

@@ -103,6 +103,10 @@ class HardwareBackend(ABC):
         """A named fault found by the backend itself, once; None if none (the default)."""
         return None
 
+    def health(self) -> dict[str, object]:
+        """The backend's own figures for drive_io's /diagnostics (none by default)."""
+        return {}
+
     def close(self) -> None:
         """Release the hardware; the default just disables the drives."""
         self.disable()

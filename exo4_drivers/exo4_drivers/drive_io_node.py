@@ -512,6 +512,7 @@ class DriveIo(Node):
             **({f"publishers {topics.CURRENT_COMMAND}": self._cmd_sub.get_publisher_count()}
                if self._cmd_sub is not None else {}),
             **(self._host.health() if self._host is not None else {}),
+            **self._backend.health(),
             **({f"publishers {topics.JOINT_RAW}": raw} if (raw := getattr(
                 self._backend, "publisher_count", None)) is not None else {}),
         })

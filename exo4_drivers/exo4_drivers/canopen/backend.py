@@ -49,6 +49,8 @@ from .boot import DeviceSetup, PdoLayout, boot_device
 from .busload import BusLoad, check_bus_load
 from .config import N_SUPPORT_CHANNELS, CanopenConfig, ObjectRef
 
+_ANSWER_BINS = 2001
+
 __all__ = ["CanopenBackend", "MODES", "SYNC_ID", "CAN_ERR_BUSOFF", "CAN_ERR_CRTL"]
 
 # free_running: the backend's thread sends SYNC every t_s (the rig); lockstep: SYNC n+1
@@ -152,7 +154,10 @@ class CanopenBackend(HardwareBackend):
         self.duplicate_frames = 0
         self.late_cycles = 0
         self.cycles = 0
+        self.unanswered_cycles = 0   # SYNC n+1 went out before drive_io answered sample n
         self.bad_samples = 0
+        # SYNC n -> drive_io's RPDOs for n, in 10 us bins (the last bin: 20 ms and more).
+        self.answer_histogram = np.zeros(_ANSWER_BINS, dtype=np.int64)
         tm = cfg.timing
         self._hb_limit = max(1, math.ceil(tm.device_heartbeat_timeout / t_s))
         self._master_hb_every = max(1, round(cfg.master_heartbeat_period / t_s))
@@ -384,6 +389,8 @@ class CanopenBackend(HardwareBackend):
                     self._ready = [self._last]
                     self._stale_pending = True
                     wake = True
+            if n >= 0 and self._answered_n < n:
+                self.unanswered_cycles += 1
             for nid in self._hb_age:
                 self._hb_age[nid] += 1
             lost = [nid for nid, age in self._hb_age.items() if age == self._hb_limit + 1]
@@ -511,9 +518,26 @@ class CanopenBackend(HardwareBackend):
             self._on_write(i_r, stamp_ns)
         n = stamp_ns // self._t_s_ns
         with self._lock:
+            if n == self._n and n > self._answered_n:
+                b = int((time.monotonic() - self._sync_at) * 1e5)
+                self.answer_histogram[min(b, _ANSWER_BINS - 1)] += 1
             self._answered_n = max(self._answered_n, n)
         if self.lockstep:
             self.try_advance()
+
+    def health(self) -> dict[str, object]:
+        """The bus cycle's counters and the SYNC -> answer time (us) for /diagnostics."""
+        h = self.answer_histogram
+        total = int(h.sum())
+
+        def quantile(q: float) -> float:
+            return float(10 * np.searchsorted(np.cumsum(h), q * total)) if total else math.nan
+        return {"can_cycles": self.cycles, "can_late_syncs": self.late_cycles,
+                "can_missing_windows": self.missing_cycles,
+                "can_unanswered_cycles": self.unanswered_cycles,
+                "can_answered": total, "can_answer_p50_us": quantile(0.5),
+                "can_answer_p99_us": quantile(0.99),
+                "can_answer_max_us": float(10 * np.flatnonzero(h)[-1]) if total else math.nan}
 
     def enable(self) -> None:
         with self._lock:

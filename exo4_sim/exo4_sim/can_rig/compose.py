@@ -10,18 +10,21 @@ from __future__ import annotations
 
 import itertools
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
+from pathlib import Path
+from typing import Any
 
-from exo4_drivers.canopen.config import CanopenConfig
+import yaml
+from exo4_drivers.canopen.config import CanopenConfig, default_config_path
 
 from ..errors import SimError
 from ..plant import Plant
 from .devices import AnalogSpec, DriveSpec, SimRig
 from .udp_bus import INTERFACE as UDP_INTERFACE
-from .udp_bus import peer_channel
+from .udp_bus import free_ports, peer_channel
 
-__all__ = ["virtual_config", "sim_rig_for"]
+__all__ = ["virtual_config", "sim_rig_for", "write_udp_config"]
 
 _count = itertools.count()
 
@@ -40,6 +43,26 @@ def virtual_config(cfg: CanopenConfig, *, tag: str | None = None,
     return replace(cfg.with_buses(tuple(replace(b, interface="virtual",
                                                 channel=f"exo4_{b.name}_{tag}")
                                         for b in cfg.buses)), timing=timing)
+
+
+def write_udp_config(dest: Path, *, timing: Mapping[str, Any] | None = None,
+                     master: Mapping[str, Any] | None = None) -> Path:
+    """The installed canopen.yaml with every bus on exo4_udp (free localhost ports, its
+    channels drive_io's ends) and the given timing / master entries, written to `dest`
+    (which must not exist) for drive_io and can_devices in two processes."""
+    src = default_config_path()
+    raw = yaml.safe_load(src.read_text())
+    ports = iter(free_ports(2 * len(raw["buses"])))
+    for b in raw["buses"]:
+        b["interface"] = UDP_INTERFACE
+        b["channel"] = f"127.0.0.1:{next(ports)}:{next(ports)}"
+    for part in ("drives", "analog_input"):
+        raw[part]["eds"] = str((src.parent / raw[part]["eds"]).resolve())
+    raw["master"].update(master or {})
+    raw["timing"].update(timing or {})
+    with open(dest, "x") as f:
+        yaml.safe_dump(raw, f)
+    return dest
 
 
 def sim_rig_for(cfg: CanopenConfig, plant: Plant, *, never_boot: Sequence[int] = (),
