@@ -48,7 +48,7 @@ from results import machine_state, new_run_dir, write_json
 
 from exo4_description import topics
 
-__all__ = ["bare_loop", "bag_figures", "main", "trips_by_name"]
+__all__ = ["bare_loop", "bag_figures", "floor_pool", "main", "trips_by_name"]
 
 TARGET_RATIO = 1.3
 TARGET_LATE = 0.001
@@ -128,7 +128,7 @@ def trips_by_name(log: Path) -> dict[str, int]:
     return dict(Counter(_STOPPED.findall(log.read_text(errors="replace"))))
 
 
-def _floor_pool(blocks: list[dict[str, Any]]) -> dict[str, Any]:
+def floor_pool(blocks: list[dict[str, Any]]) -> dict[str, Any]:
     rtt = np.concatenate([b["_rtt_us"] for b in blocks if "_rtt_us" in b] or [np.zeros(0)])
     n = sum(b["stats"]["samples"] for b in blocks if "stats" in b)
     late = sum(b["stats"]["late"] for b in blocks if "stats" in b)
@@ -188,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
                             tag="floor2", user_params={}, **common))
     bare.append(bare_loop(half))
     state_after = machine_state()
-    floor = _floor_pool(floors)
+    floor = floor_pool(floors)
     result: dict[str, Any] = {
         "benchmark": "soak", "command": [sys.executable, *sys.argv],
         "settings": {"minutes": args.minutes, "ref_seconds": args.ref_seconds,
