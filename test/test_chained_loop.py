@@ -205,6 +205,33 @@ def test_a_support_sample_that_never_comes_is_held_then_trips_sensor_stale() -> 
         assert dio._backend.unpaired == stale + 1  # type: ignore[attr-defined]
 
 
+def test_a_refused_joint_sample_still_has_its_supports_watched() -> None:
+    """A joint sample with a non-finite torque volt is refused (drive_io trips
+    non_finite_sensor, nothing is published on joint_states): support_sensing still
+    runs on the support half of that instant and publishes its forces, while the planner
+    and the current loop, which need the joint values, do not run."""
+    with InProcessRos() as ros:
+        dio, nodes = _chained_drive_io(ros)
+        probe = Probe(ros, dio, nodes)
+        for k in range(3):
+            probe.sample(k)
+        bad = _joint(3)
+        bad.effort = [float("nan"), *bad.effort[1:]]
+        n = len(probe.dc)
+        probe.support.publish(_support(3, nodes["support_sensing"]))
+        probe.raw.publish(bad)
+        ros.wait_for(lambda: len(probe.dc) > n, 30.0, "the answer to the refused sample")
+        force = probe.logs[topics.LOWER_ARM_FORCE]
+        ros.wait_for(lambda: len(force) >= 4, 30.0, "the forces of the refused sample")
+        assert to_nanoseconds(force.last.header.stamp) == T0 + 3 * MS
+        assert np.all(np.asarray(probe.dc.last.effort) == 0.0)
+        assert dio.supervisor.trip is not None
+        assert dio.supervisor.trip.name == "non_finite_sensor"
+        ros.spin_some(20)
+        for topic in (topics.JOINT_STATES, topics.JOINT_REFERENCE, topics.CURRENT_COMMAND):
+            assert to_nanoseconds(probe.logs[topic].last.header.stamp) == T0 + 2 * MS, topic
+
+
 @pytest.mark.parametrize("who", CHAIN)
 def test_an_exception_in_each_chained_controller_trips_in_that_sample(who: str) -> None:
     """A core that raises inside the chain: that sample is answered with zero, the

@@ -283,8 +283,11 @@ class DriveIo(Node):
                 trip = self._sup.trip
         trip = self._poll_backend_fault() or trip
         host, i_r = self._host, None       # the hosted chain (loop_host)
-        if host is not None and raw is None:
-            i_r, chain_trip = self._run_chain(host, k, sample, q, dq, tau_L)
+        chain = host if host is not None and (raw is None or sample.support is not None) \
+            else None
+        if chain is not None:
+            i_r, chain_trip = self._run_chain(chain, k, sample, q, dq, tau_L,
+                                              joints=raw is None)
             trip = trip or chain_trip
             if i_r is not None and trip is None and k > self._settle_until:
                 self._apply_command(i_r, 0, ns)           # checks + write, then publish
@@ -295,25 +298,27 @@ class DriveIo(Node):
             js.velocity = dq.tolist()
             js.effort = tau_L.tolist()
             self._js_pub.publish(js)
-        if host is not None and raw is None:
-            host.publish(ns)
+        if chain is not None:
+            chain.publish(ns)
         if trip is not None:
             self._stopped(trip)
         elif not self._sup.enabled or k <= self._settle_until:
             self._answer_zero()
 
     def _run_chain(self, host: ChainHost, k: int, sample: RawJointSample, q: Vec, dq: Vec,
-                   tau_L: Vec) -> tuple[Vec | None, Trip | None]:
-        """Fill the chain's state values from this sample and run it (every checked
-        sample, whatever the drives' state: the observers see every tick)."""
+                   tau_L: Vec, *, joints: bool) -> tuple[Vec | None, Trip | None]:
+        """Fill the chain's state values from this sample and run it (every sample,
+        whatever the drives' state: the observers see every tick); joints False: the
+        joint half was refused, only support sensing runs."""
         v = host.values
-        np.copyto(v["q"], q)
-        np.copyto(v["dq"], dq)
-        np.copyto(v["tau_L"], tau_L)
+        if joints:
+            np.copyto(v["q"], q)
+            np.copyto(v["dq"], dq)
+            np.copyto(v["tau_L"], tau_L)
         if sample.support is not None:
             np.copyto(v["v_s"], sample.support)
         v["support_age"][0] = sample.support_age
-        return host.update(self._sup, k, sample.stamp_ns)
+        return host.update(self._sup, k, sample.stamp_ns, joints=joints)
 
     def _poll_backend_fault(self) -> Trip | None:
         """A fault the backend found itself (e.g. a CANopen EMCY), latched as a trip."""

@@ -24,6 +24,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 from exo4_description.controller import (
+    SUPPORT_STATE,
     ChainableController,
     ControllerStop,
     chain_values,
@@ -99,6 +100,10 @@ class ChainHost:
         self.values = chain_values()
         for c, chained in zip(self.controllers, self.chained, strict=True):
             c.configure(self.values, chained=chained)
+        # How many lead controllers need no joint value (run on a refused joint sample).
+        self._without_joints = next((i for i, c in enumerate(self.controllers)
+                                     if not set(c.interfaces.state) <= set(SUPPORT_STATE)),
+                                    len(self.controllers))
         self._i_r = self.values["i_r"]
         self._clock = clock_ns
         self.params = params
@@ -140,15 +145,17 @@ class ChainHost:
                 c.close()
             raise
 
-    def tick(self, k: int, stamp_ns: int, *, driving: bool = True
+    def tick(self, k: int, stamp_ns: int, *, driving: bool = True, joints: bool = True
              ) -> tuple[Vec | None, Trip | None]:
         """Run the chain on the values drive_io filled: (i_r, None) to check and write,
         or (None, trip) to stop the drives now.  driving: the drives run on this tick's
-        command (a late tick while they are off holds nothing: not an overrun)."""
+        command (a late tick while they are off holds nothing: not an overrun).
+        joints False: the joint sample was refused; only the lead controllers that read
+        no joint value run (support sensing), and there is no i_r."""
         t0 = self._clock()
         stop: tuple[str, ControllerStop] | None = None
         self._done = 0
-        for c in self.controllers:
+        for c in self.controllers if joints else self.controllers[:self._without_joints]:
             try:
                 c.update(stamp_ns)
             except ControllerStop as asked:
@@ -184,13 +191,14 @@ class ChainHost:
                                   f"{self.params.overrun_periods} periods held in a row")
         else:
             self._held_run = 0
-        return self._i_r, None
+        return (self._i_r if joints else None), None
 
-    def update(self, sup: Supervisor, k: int, stamp_ns: int) -> tuple[Vec | None, Trip | None]:
-        """drive_io's call, on every checked sample whatever the drives' state: the
-        chain's i_r while `sup` is enabled, else None; a fault, stop or overrun latched on
-        `sup` comes back as the trip to stop on."""
-        i_r, fault = self.tick(k, stamp_ns, driving=sup.enabled)
+    def update(self, sup: Supervisor, k: int, stamp_ns: int, *, joints: bool = True
+               ) -> tuple[Vec | None, Trip | None]:
+        """drive_io's call, on every sample whatever the drives' state: the chain's i_r
+        while `sup` is enabled, else None; a fault, stop or overrun latched on `sup`
+        comes back as the trip to stop on (joints: as in `tick`)."""
+        i_r, fault = self.tick(k, stamp_ns, driving=sup.enabled and joints, joints=joints)
         if fault is not None:
             return None, sup.trip if sup.trip_now(fault) else None
         return (i_r if sup.enabled else None), None
