@@ -22,8 +22,8 @@
     enable_settle_periods: 2       # samples answered with zero after ~/enable (controllers see the edge first)
     protective_hold_periods: 100   # periods a protective stop blocks ~/enable
     diagnostics_period: 0.5        # s
-    controller: ""                 # control law in drive_io's thread (current_loop on the rig); "" = separate node
-    overrun_periods: 3             # held periods in a row (law calls > t_s) -> controller_overrun
+    controllers: []                # chained controllers in drive_io's thread (the rig: [support_sensing, planner, current_loop]); [] = separate nodes
+    overrun_periods: 3             # held periods in a row (chain ticks > t_s) -> controller_overrun
 
 /**/support_sensing:
   ros__parameters:
