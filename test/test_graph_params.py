@@ -75,11 +75,11 @@ class ChangingPlanner:
     def reset(self, q: Any, dq: Any) -> None:
         self.planner.reset(q, dq)
 
-    def step(self, q: Any, dq: Any, f_e_ua: Any, f_e_la: Any) -> Any:
+    def step(self, q: Any, dq: Any, f_e_ua: Any, f_e_la: Any, *, limited: Any = None) -> Any:
         if self.k == self.k_c:
             self.planner.set_params(self.new, blend_time=BLEND)
         self.k += 1
-        return self.planner.step(q, dq, f_e_ua, f_e_la)
+        return self.planner.step(q, dq, f_e_ua, f_e_la, limited=limited)
 
 
 def runner(k_c: int | None) -> Recording:

@@ -21,7 +21,16 @@ to the measured state each tick.  Semi-implicit (symplectic) Euler at t_s::
     q_r  <- clip(q_r + t_s dq_r, q_min, q_max)   (dq_r zeroed where it pushes past a limit)
 
 so that q_r cannot run away: the clamps are the joint ranges of Table C4 and the
-supervision limit joints.dq_max of rig.yaml.  Section 4.2's "lack of initial
+supervision limit joints.dq_max of rig.yaml.
+
+Realizable reference (anti-windup; docs/section5.md "A reference that cannot wind up"):
+`step(..., limited=s)` takes, per joint, the direction in which its command was limited
+at the last applied tick (+1 / -1: 10 V, a soft wall or a drive limit stopped it
+pushing further up / down; 0: free).  Where s_j (dq_r,j - dq_j) > 0 the reference
+velocity is reset to the joint's, dq_r,j = dq_j, before q_r integrates it: the
+reference never leads a limited joint further in the limited direction, and q_r, dq_r
+stay one consistent state (q_r the integral of dq_r).  Without `limited` (or with
+zeros) the integration is the paper's, bit for bit.  Section 4.2's "lack of initial
 conditions" is answered by starting from the measured state: `reset(q, dq)` sets
 q_r = q, dq_r = dq, and the x_hat_h filter is started at the first estimate with
 the support's velocity J_v_la dq, so enabling or re-enabling gives no jump.
@@ -127,7 +136,8 @@ class PlannerOutput:
     tau_xi: Vec         # (4,) Nm, eq. (6)
     sigma_min: float    # m, smallest singular value of J_v_la
     damped: bool        # True when the pseudo-inverse was damped (near-singular)
-    clamped: BoolVec    # (4,) True where q_r or dq_r hit its limit this tick
+    clamped: BoolVec    # (4,) True where q_r or dq_r hit a limit this tick (the
+    #                     joint ranges, dq_max, or the realizable reference)
     valid: bool         # False: inputs were bad, the last good reference is held
 
     def __post_init__(self) -> None:
@@ -210,6 +220,7 @@ class Planner:
         self._filter = HumanMotionFilter(params.human_acc_cutoff, t_s=self._t_s)
         self._zero3 = np.zeros(3)
         self._zero9 = np.zeros(9)
+        self._zero4 = np.zeros(4)
         # The kernel's packed state and constants (planner_kernel): q_r and dq_r are views.
         self._state = np.zeros(STATE_SIZE)
         self._q_r = self._state[0:4]
@@ -338,13 +349,16 @@ class Planner:
     # -- the tick ---------------------------------------------------------------------
     def step(self, q: ArrayLike, dq: ArrayLike, f_e_ua: ArrayLike, f_e_la: ArrayLike, *,
              x_ext_la: ArrayLike | None = None, dx_ext_la: ArrayLike | None = None,
-             ddx_ext_la: ArrayLike | None = None) -> PlannerOutput:
+             ddx_ext_la: ArrayLike | None = None,
+             limited: ArrayLike | None = None) -> PlannerOutput:
         """One tick of eq. (24) and the integration to q_r, dq_r.
 
         q (4,) rad, dq (4,) rad/s; f_e_ua, f_e_la (3,) N measured forces on the human
         in upper_arm_support / lower_arm_support.  x_ext_la, dx_ext_la, ddx_ext_la: the
         external desired position x''_d_la (m), its velocity (m/s) and the external
         acceleration xdd'_d_la (m/s^2), in base; zero (transparency) by default.
+        limited (4,): per joint +1 / -1 / 0, the direction its command was limited in at
+        the last applied tick (module docstring); None = no joint limited.
         """
         qv = _vector(q, 4, "q")
         dqv = _vector(dq, 4, "dq")
@@ -353,10 +367,11 @@ class Planner:
         xe = self._zero3 if x_ext_la is None else _vector(x_ext_la, 3, "x_ext_la")
         dxe = self._zero3 if dx_ext_la is None else _vector(dx_ext_la, 3, "dx_ext_la")
         ddxe = self._zero3 if ddx_ext_la is None else _vector(ddx_ext_la, 3, "ddx_ext_la")
+        lim = self._zero4 if limited is None else np.sign(_vector(limited, 4, "limited"))
         if self._chain is not None:
             ext = self._zero9 if x_ext_la is None and dx_ext_la is None \
                 and ddx_ext_la is None else np.concatenate((xe, dxe, ddxe))
-            return self._step_compiled(qv, dqv, fua, fla, ext)
+            return self._step_compiled(qv, dqv, fua, fla, ext, lim)
         # v.v is finite exactly when every element of v is (squares cannot give inf - inf).
         if not math.isfinite(float(qv @ qv) + float(dqv @ dqv) + float(fua @ fua)
                              + float(fla @ fla) + float(xe @ xe) + float(dxe @ dxe)
@@ -413,15 +428,17 @@ class Planner:
             if self._acc_w > 1.0 - 1e-9:
                 self._acc_w = 1.0
 
-        # Position form: semi-implicit Euler, clamped (scalar loop: 4 joints).
+        # Position form: semi-implicit Euler, clamped, realizable (scalar loop: 4 joints).
         T = self._t_s
         q_list, dq_list, flags = [], [], []
-        for qr, dqr, acc, vmax, lo, hi in zip(self._q_r.tolist(), self._dq_r.tolist(),
-                                             ddq_r.tolist(), self._dq_max_list,
-                                             self._q_min_list, self._q_max_list, strict=True):
+        for qr, dqr, acc, vmax, lo, hi, sc, dqj in zip(
+                self._q_r.tolist(), self._dq_r.tolist(), ddq_r.tolist(), self._dq_max_list,
+                self._q_min_list, self._q_max_list, lim.tolist(), dqv.tolist(), strict=True):
             w = dqr + T * acc
             flag = abs(w) > vmax
             w = min(max(w, -vmax), vmax)
+            if sc != 0.0 and sc * (w - dqj) > 0.0:
+                w, flag = dqj, True         # the realizable reference (module docstring)
             x = qr + T * w
             if x < lo:
                 x, flag = lo, True
@@ -446,7 +463,8 @@ class Planner:
         self._last = out
         return out
 
-    def _step_compiled(self, q: Vec, dq: Vec, f_ua: Vec, f_la: Vec, ext: Vec) -> PlannerOutput:
+    def _step_compiled(self, q: Vec, dq: Vec, f_ua: Vec, f_la: Vec, ext: Vec,
+                       limited: Vec) -> PlannerOutput:
         """`step` as one `planner_tick` (a check-only call first while resetting or
         blending, which stay here, so that both happen only on a good tick)."""
         ch = self._chain
@@ -462,7 +480,8 @@ class Planner:
         clamped = np.empty(4, dtype=np.bool_)
         code, sigma_min, acc_w = planner_tick(
             q, dq, f_ua, f_la, ext, ch.const, ch.frame_joint, ch.work, self._p, self._gidx,
-            self._const, self._state, out, clamped, self._needs_init, self._acc_w, False)
+            self._const, self._state, out, clamped, self._needs_init, self._acc_w, False,
+            limited)
         if code:
             if code == HELD_AFTER:
                 self._needs_init = False
@@ -481,7 +500,8 @@ class Planner:
         assert ch is not None
         code, _, _ = planner_tick(q, dq, f_ua, f_la, ext, ch.const, ch.frame_joint, ch.work,
                                   self._p, self._gidx, self._const, self._state,
-                                  self._unused_out, self._unused_clamped, False, 1.0, True)
+                                  self._unused_out, self._unused_clamped, False, 1.0, True,
+                                  self._zero4)
         return code == 0
 
     def _hold(self) -> PlannerOutput:

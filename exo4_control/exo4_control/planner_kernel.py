@@ -5,7 +5,7 @@ reference: eqs. (6), (8), (21)-(24) and the clamped integration of `planner`.
 input conversion: the finiteness check, the chain kinematics (`exo4_description.chain`),
 the rotation check, eq. (22), the x_hat_h filter, eqs. (21), (23), (24), eqs. (6),
 (8), the resolution (`nullspace.resolve_into`, which the numpy path shares), the restart
-fade and the clamped semi-implicit Euler.  The gain blend
+fade and the clamped semi-implicit Euler with the realizable reference.  The gain blend
 and the first reset stay in `Planner` (a check-only call comes first while they run).
 One call replaces about sixty numpy calls and Python lines; the test holding it equal
 to the reference is exo4_control/test/test_ctl_planner_kernel.py.  It allocates
@@ -67,14 +67,16 @@ def is_rotation(R, tol=1e-6):
 
 @njit
 def planner_tick(q, dq, f_ua, f_la, ext, chain_const, frame_joint, chain_work, gains, gidx,
-                 const, state, out, clamped, needs_init, acc_w, check_only):
+                 const, state, out, clamped, needs_init, acc_w, check_only, limited):
     """One planner tick in place (module docstring): (code, sigma_min, acc_w).
 
     code 0: out (OUT_LAYOUT) and clamped (4,) hold the tick and state is advanced;
     HELD_BEFORE / HELD_AFTER: the planner holds.  ext (9,): x''_d, dx''_d, xdd'_d.
     gidx: the starts of m_vd, b_vd, k_vd, k_hat_s_la, k_f, f_hd_ua, m_xi, b_xi,
     jacobian_damping, travel_la and k_stop_la in gains.  check_only: stop after the
-    input and rotation checks.
+    input and rotation checks.  limited (4,): +1 / -1 where the joint's command was
+    limited upwards / downwards at the last applied tick, 0 where free (the realizable
+    reference of `planner`).
     """
     s = 0.0
     for r in range(4):
@@ -165,13 +167,16 @@ def planner_tick(q, dq, f_ua, f_la, ext, chain_const, frame_joint, chain_work, g
         if acc_w > 1.0 - 1e-9:
             acc_w = 1.0
 
-    # Position form: semi-implicit Euler, clamped.
+    # Position form: semi-implicit Euler, clamped, the reference kept realizable.
     T = const[12]
     for c in range(4):
         vmax, lo, hi = const[8 + c], const[c], const[4 + c]
         wq = state[4 + c] + T * ddq_r[c]
         flag = abs(wq) > vmax
         wq = min(max(wq, -vmax), vmax)
+        sc = limited[c]
+        if sc != 0.0 and sc * (wq - dq[c]) > 0.0:
+            wq, flag = dq[c], True          # realizable: no lead in the limited direction
         xq = state[c] + T * wq
         if xq < lo:
             xq, flag = lo, True

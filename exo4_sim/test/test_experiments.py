@@ -45,14 +45,16 @@ class _SpyPlanner:
     def __init__(self) -> None:
         self.calls: list[tuple[str, tuple[np.ndarray, ...]]] = []
         self.outputs: list[np.ndarray] = []
+        self.limited: list[np.ndarray | None] = []
 
     def reset(self, q, dq):  # type: ignore[no-untyped-def]
         self.calls.append(("reset", (np.array(q), np.array(dq))))
         self.q0 = np.array(q)
 
-    def step(self, q, dq, f_e_ua, f_e_la):  # type: ignore[no-untyped-def]
+    def step(self, q, dq, f_e_ua, f_e_la, *, limited=None):  # type: ignore[no-untyped-def]
         self.calls.append(("step", (np.array(q), np.array(dq), np.array(f_e_ua),
                                     np.array(f_e_la))))
+        self.limited.append(None if limited is None else np.array(limited))
         k = len(self.outputs)
         out = type("Out", (), {})()
         out.q_r = self.q0 + 1e-4 * (k + 1)
@@ -68,6 +70,7 @@ class _SpyLoop:
     def __init__(self, pattern: list[np.ndarray]) -> None:
         self.pattern = pattern
         self.calls: list[tuple[str, tuple[np.ndarray, ...]]] = []
+        self.saturated = np.zeros(4, dtype=bool)
 
     def reset(self, q, tau_hold=None):  # type: ignore[no-untyped-def]
         self.calls.append(("reset", (np.array(q),)))
@@ -368,3 +371,18 @@ def test_driver_chain_mirrors_the_nodes_checks() -> None:
         quiet.sense(0.001, counts, torque_v, volts)
         assert quiet.enabled and not quiet.trips
         np.testing.assert_array_equal(quiet.command(np.full(4, 12.0)), np.full(4, 10.0))
+
+
+def test_the_planner_learns_which_commands_were_limited() -> None:
+    """In the graph's order the planner at tick k runs after tick k's command: its
+    `limited` is sign(i_r) where the supervisor's 10 V saturation changed that command
+    (12 V up, -12 V down) and 0 where it passed (0.5 V, 0 V); supervision off but the
+    saturation (the realizable reference)."""
+    pattern = [np.array([12.0, -12.0, 0.5, 0.0])]
+    planner = _SpyPlanner()
+    rec = ClosedLoop(_plant(), planner, _SpyLoop(pattern),
+                     DriverChain(RIG, DriverSettings.off())).run(0.004)
+    np.testing.assert_array_equal(rec.i_r[1], [10.0, -10.0, 0.5, 0.0])
+    assert len(planner.limited) == rec.n
+    for seen in planner.limited:
+        np.testing.assert_array_equal(seen, [1.0, -1.0, 0.0, 0.0])

@@ -13,6 +13,11 @@ At tick k (t_k = k t_s) the lockstep graph does, and `ClosedLoop` does the same:
    by the current loop at tick k+1;
 6. the plant advances one t_s with i_r(t_k) held (and the drive-enable line).
 
+The planner gets, with each tick, the direction in which each joint's command was
+limited at the last applied tick (`Planner.step(..., limited=...)`, the realizable
+reference): sign(i_r) where the current loop saturated it at 10 V or the supervisor
+(soft walls, the command saturation) changed it, 0 elsewhere.
+
 Multi-rate (`planner_every` = N > 1): the plant, the drivers and the current loop run at
 the plant's t_s (the joint-level loop of a real-time target) and the planner only at
 every N-th tick (its own period N t_s); between two planner ticks the current loop keeps
@@ -66,12 +71,15 @@ class PlannerLike(Protocol):
 
     def reset(self, q: ArrayLike, dq: ArrayLike) -> None: ...
 
-    def step(self, q: ArrayLike, dq: ArrayLike, f_e_ua: ArrayLike,
-             f_e_la: ArrayLike) -> _PlannerOutputLike: ...
+    def step(self, q: ArrayLike, dq: ArrayLike, f_e_ua: ArrayLike, f_e_la: ArrayLike, *,
+             limited: ArrayLike | None = None) -> _PlannerOutputLike: ...
 
 
 class CurrentLoopLike(Protocol):
     """The current loop's interface as the loop uses it (exo4_control.CurrentLoop fits)."""
+
+    @property
+    def saturated(self) -> NDArray[np.bool_]: ...
 
     def reset(self, q: ArrayLike, tau_hold: ArrayLike | None = None) -> None: ...
 
@@ -264,6 +272,7 @@ class ClosedLoop:
         ref_delay = self.reference_delay
         refs = np.zeros((ref_delay, N_JOINTS))  # the planner's last ref_delay outputs, by tick
         out: _PlannerOutputLike | None = None
+        limited = np.zeros(N_JOINTS)     # per joint: the direction its command was limited in
         for k in range(n):
             s = drivers.sense(raw.t, raw.encoder_counts, raw.torque_v, raw.support_v)
             if k == 0:
@@ -272,15 +281,16 @@ class ClosedLoop:
                 np.copyto(q_r, s.q)            # no reference yet: hold the first q
             plan_now = out is None or k % n_plan == 0
             if same_tick and plan_now:
-                out = planner.step(s.q, s.dq, s.f_e_ua, s.f_e_la)
+                out = planner.step(s.q, s.dq, s.f_e_ua, s.f_e_la, limited=limited)
                 np.copyto(q_r, out.q_r)
             i_cmd = loop.step(s.tau_L, s.dq, q_r, s.q)
             i_out = drivers.command(i_cmd)
+            np.multiply(np.sign(i_cmd), loop.saturated | (i_out != i_cmd), out=limited)
             if delay:
                 line[k % (delay + 1)] = i_out
                 i_out = line[max(k - delay, 0) % (delay + 1)]
             if plan_now and not same_tick:
-                out = planner.step(s.q, s.dq, s.f_e_ua, s.f_e_la)
+                out = planner.step(s.q, s.dq, s.f_e_ua, s.f_e_la, limited=limited)
             assert out is not None
             tr = raw.truth
             r_t[k] = raw.t

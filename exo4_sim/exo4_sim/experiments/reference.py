@@ -93,9 +93,10 @@ class JointReferencePlayer:
         """Back to the first tick (the measured state is not used: open loop)."""
         self._k = 0
 
-    def step(self, q: ArrayLike, dq: ArrayLike, f_e_ua: ArrayLike,
-             f_e_la: ArrayLike) -> ReferenceOutput:
-        """The reference for the next tick, t_{k+1} (held at the table's end)."""
+    def step(self, q: ArrayLike, dq: ArrayLike, f_e_ua: ArrayLike, f_e_la: ArrayLike, *,
+             limited: ArrayLike | None = None) -> ReferenceOutput:
+        """The reference for the next tick, t_{k+1} (held at the table's end); an open-loop
+        table does not react to `limited`."""
         table = self.reference.q_r
         k = min(self._k + 1, len(table) - 1)
         self._k += 1
