@@ -373,3 +373,41 @@ def test_restart_fades_ddq_r_in_with_restart_time() -> None:
             np.testing.assert_allclose(ref.ddq_r, ref.ddq_task + ref.ddq_null)
     with pytest.raises(ControlError, match="restart_time"):
         Planner(MODEL, PlannerParams.from_rig(RIG), t_s=t_s, restart_time=-1.0)
+
+
+@pytest.mark.parametrize("kernel", [False, True])
+def test_realizable_reference_never_leads_a_limited_joint(kernel: bool) -> None:
+    """With the lower-arm support pushed (the reference accelerating away from a joint at
+    rest), limited = 0 everywhere (or None) integrates the paper's law bit for bit; a
+    joint limited in the direction its reference leads gets dq_r = dq and q_r advanced
+    by t_s dq only (the reference stays one state), a joint limited the other way and a
+    free joint integrate as without the limit."""
+    q, dq = MODEL.mid_range(), np.array([0.05, -0.02, 0.01, 0.0])
+    f_ua, f_la = np.zeros(3), np.array([8.0, -6.0, 5.0])
+    runs = {}
+    for name, limited in (("none", None), ("zeros", np.zeros(4)), ("lim", "auto")):
+        p = Planner(MODEL, PlannerParams.from_rig(RIG), t_s=T_S, kernel=kernel)
+        p.reset(q, dq)
+        outs = []
+        lim = None
+        for _ in range(20):
+            if isinstance(limited, str):
+                lead = np.sign(outs[-1].dq_r - dq) if outs else np.zeros(4)
+                lim = np.array([lead[0], -lead[1], 0.0, 0.0])   # q1 with, q2 against
+            else:
+                lim = limited
+            q_r_before = p.q_r
+            outs.append(p.step(q, dq, f_ua, f_la, limited=lim))
+        runs[name] = (outs, q_r_before, lim)
+    free, zeros = runs["none"][0], runs["zeros"][0]
+    for a, b in zip(free, zeros, strict=True):
+        assert np.array_equal(a.q_r, b.q_r) and np.array_equal(a.dq_r, b.dq_r)
+    outs, q_r_before, lim = runs["lim"]
+    last, ref = outs[-1], free[-1]
+    assert lim[0] != 0 and abs(free[-1].dq_r[0] - dq[0]) > 1e-3    # it did lead
+    assert last.dq_r[0] == dq[0] and last.clamped[0]
+    assert last.q_r[0] == q_r_before[0] + T_S * dq[0]
+    assert np.array_equal(last.dq_r[2:], ref.dq_r[2:])              # free joints untouched
+    # q2 limited against its lead integrates as if free: the law reads the measured
+    # state only, so q1's realizable reference does not reach the other joints.
+    assert np.array_equal(last.dq_r[1], ref.dq_r[1])

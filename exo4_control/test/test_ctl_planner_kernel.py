@@ -58,15 +58,16 @@ def _assert_equal(fast: PlannerOutput, ref: PlannerOutput, k: int) -> None:
 def test_compiled_planner_equals_the_reference() -> None:
     """Every output field equal to 1e-9 (absolute or relative; flags exactly) over 3000
     ticks through a soft reset, a gain blend, non-finite inputs, the elbow singularity
-    (damped branch), the q_r clamps and the lower-arm support past its travel (eq. 22
-    with the hard stop); both branches of each are seen."""
+    (damped branch), the q_r clamps, the realizable reference (commands limited up and
+    down) and the lower-arm support past its travel (eq. 22 with the hard stop); both
+    branches of each are seen."""
     fast, ref = _pair()
     inputs = _inputs(3000, seed=7)
     p = ref.params
     f_travel = np.asarray(p.k_hat_s_la) * p.travel_la      # (3,) N at the end of travel
     for pl in (fast, ref):
         pl.reset(inputs[0][0], inputs[0][1])
-    damped = clamped = invalid = beyond = 0
+    damped = clamped = invalid = beyond = realized = 0
     for k, (q, dq, f_ua, f_la) in enumerate(inputs):
         beyond += bool(np.any(np.abs(f_la) > f_travel))
         if k == 500:
@@ -85,12 +86,21 @@ def test_compiled_planner_equals_the_reference() -> None:
         if 1200 <= k < 1300:
             q = q.copy()
             q[3] = 1e-4                              # the elbow singularity, q4 = 0
-        out_f, out_r = fast.step(q, dq, f_ua, f_la), ref.step(q, dq, f_ua, f_la)
+        limited = None
+        if 1400 <= k < 1700:     # commands limited, both ways, some joints (realizable)
+            limited = np.array([1.0, -1.0, 0.0, 1.0]) * (1 if (k // 50) % 2 else -1)
+        out_f = fast.step(q, dq, f_ua, f_la, limited=limited)
+        out_r = ref.step(q, dq, f_ua, f_la, limited=limited)
         _assert_equal(out_f, out_r, k)
+        if limited is not None and out_r.valid:
+            # Off the joint ranges' ends, the reference never leads a limited joint.
+            inside = (out_r.q_r > MODEL.q_min) & (out_r.q_r < MODEL.q_max) & (limited != 0)
+            assert np.all(limited[inside] * (out_r.dq_r[inside] - dq[inside]) <= 0.0), k
+            realized += int(np.sum(out_r.dq_r[inside] == dq[inside]))
         damped += out_r.damped
         clamped += bool(out_r.clamped.any())
         invalid += not out_r.valid
-    assert damped > 0 and clamped > 0 and invalid == 3
+    assert damped > 0 and clamped > 0 and invalid == 3 and realized > 0
     assert 0 < beyond < len(inputs), beyond
 
 
@@ -114,7 +124,8 @@ def test_compiled_tick_allocates_nothing_inside_the_kernel() -> None:
         q, dq, f_ua, f_la = inputs[k]
         return (q, dq, f_ua, f_la, np.zeros(9), ch.const, ch.frame_joint, ch.work,
                 planner._p, planner._gidx, planner._const, planner._state,  # noqa: SLF001
-                np.empty(OUT_SIZE), np.empty(4, dtype=np.bool_), False, 1.0, False)
+                np.empty(OUT_SIZE), np.empty(4, dtype=np.bool_), False, 1.0, False,
+                np.zeros(4))
 
     def allocations(fn: object, k: int) -> int:
         a = args(k)
