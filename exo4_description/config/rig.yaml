@@ -262,6 +262,9 @@ sim_profiles:
                                # ASSUMPTION: the paper says only that 10 V saturates [paper Sec. 7]
     reference_same_tick: true  # the current loop uses the planner's q_r of the same tick (one
                                # Simulink model, no transport delay), not the one before. ASSUMPTION
+    linear_drives: true        # "CCDC-drives ... modelled using Eqs. (10) and (11)" [paper Sec. 5]:
+                               # linear transfer functions, no 10 V or current limit (the 10 V
+                               # saturation appears in Sec. 7 only); profile `paper_rated` keeps it
 
 # Imperfections of a real rig the plant can add, each switched on by name (exo4_sim.
 # imperfections, exo4-experiment --imperfections NAME ...).  Off unless asked for: the ROS

@@ -7,7 +7,9 @@
 - `paper`: the assumptions of the paper's Section 5 Simulink study (rig.yaml
   `sim_profiles.paper`, each key with its reason there): pure springs (eq. 19), the
   drives of eqs. (10)-(11) without gear loss, the nominal plant, a drive scaling that
-  makes Table C4's rated torque reachable at 10 V, and q_r used in the same tick.
+  makes Table C4's rated torque reachable at 10 V, q_r used in the same tick, and linear
+  drives: eqs. (10)-(11) with no command or current limit, as Section 5 models them.
+- `paper_rated`: the paper's with the 10 V limit kept, i.e. clamped at the rated torques.
 
 A profile changes the rig in two places: `controller_rig` is what both the controller
 and the plant see (the amplifier scaling is part of the drive, so the nominal model knows
@@ -25,9 +27,13 @@ from exo4_description.config import RigConfig, load_rig
 
 from .errors import SimError
 
-__all__ = ["PlantProfile", "PROFILES", "profile", "rated_scaling"]
+__all__ = ["PlantProfile", "PROFILES", "LINEAR_RANGE", "profile", "rated_scaling", "linear_range"]
 
-PROFILES = ("rig", "paper")
+PROFILES = ("rig", "paper", "paper_rated")
+# The linear drives' command range, as a multiple of v_c_max: V_dc, v_c_max and i_s_max are
+# scaled together (k_r, h_c and so the drive dynamics unchanged), so nothing saturates in
+# practice; a run that reached it would show |i_r| at 1000 x 10 V in its summary.
+LINEAR_RANGE = 1.0e3
 _PERTURBATIONS = ("default", "nominal")
 
 
@@ -55,6 +61,9 @@ class PlantProfile:
     reference_same_tick: bool = param(bool, unit="-",
                                       rig="sim_profiles.paper.reference_same_tick",
                                       description="the current loop uses this tick's q_r")
+    linear_drives: bool = param(bool, unit="-", rig="sim_profiles.paper.linear_drives",
+                                description="eqs. (10)-(11) without a command or current "
+                                            "limit (False: i_r saturates at 10 V)")
     name: str = "paper"
 
     def __post_init__(self) -> None:
@@ -65,11 +74,13 @@ class PlantProfile:
         """The rig profile: rig.yaml's plant unchanged (stops, gear loss, the documented
         mismatch, 10 V = i_s_max, q_r one period late as in the ROS graph)."""
         return cls(name="rig", support_stops=True, gear_loss=True, perturbation="default",
-                   rated_torque_at_v_c_max=False, reference_same_tick=False)
+                   rated_torque_at_v_c_max=False, reference_same_tick=False,
+                   linear_drives=False)
 
     def controller_rig(self, rig: RigConfig) -> RigConfig:
         """The rig both the controller and the plant are built from under this profile."""
-        return rated_scaling(rig) if self.rated_torque_at_v_c_max else rig
+        out = rated_scaling(rig) if self.rated_torque_at_v_c_max else rig
+        return linear_range(out) if self.linear_drives else out
 
     def plant_rig(self, rig: RigConfig) -> RigConfig:
         """The nominal rig the plant perturbs: `controller_rig` plus the plant-only changes."""
@@ -94,11 +105,25 @@ def rated_scaling(rig: RigConfig) -> RigConfig:
     return dataclasses.replace(rig, drives=tuple(drives))
 
 
+def linear_range(rig: RigConfig) -> RigConfig:
+    """The drives with LINEAR_RANGE times their command range: V_dc, v_c_max and i_s_max
+    scaled together, so k_r = V_dc / v_c_max and h_c = v_c_max / i_s_max (the drive's
+    dynamics and the meaning of a volt of i_r) stay as they were."""
+    return dataclasses.replace(rig, drives=tuple(
+        dataclasses.replace(d, V_dc=d.V_dc * LINEAR_RANGE, v_c_max=d.v_c_max * LINEAR_RANGE,
+                            i_s_max=d.i_s_max * LINEAR_RANGE) for d in rig.drives))
+
+
 def profile(name: str, rig: RigConfig | None = None) -> PlantProfile:
-    """The named profile, the paper's from `rig` (default: the installed rig.yaml)."""
+    """The named profile, the paper's from `rig` (default: the installed rig.yaml);
+    `paper_rated` is the paper's with the 10 V command limit kept (10 V = the rated torque:
+    what saturation at the rated torques does)."""
     if name not in PROFILES:
         raise SimError(f"profile: expected one of {PROFILES}, got {name!r}")
     if name == "rig":
         return PlantProfile.rig()
-    return from_rig(PlantProfile, rig if rig is not None else load_rig(), SimError,
-                    "sim_profiles.paper")
+    paper = from_rig(PlantProfile, rig if rig is not None else load_rig(), SimError,
+                     "sim_profiles.paper")
+    if name == "paper_rated":
+        return dataclasses.replace(paper, name="paper_rated", linear_drives=False)
+    return paper

@@ -40,7 +40,7 @@ from .human import HumanArm
 __all__ = [
     "ContactMotion", "SmoothStep", "HumanJointMotion", "CircleMotion", "StillContacts",
     "Trial", "step_trial", "step_trials", "kuka_trial", "task_circle_trial", "idle_trial",
-    "track_ik", "STEP_AMPLITUDE", "STEP_RISE", "KUKA_START_ANGLE",
+    "track_ik", "STEP_AMPLITUDE", "STEP_RISE", "KUKA_START_ANGLE", "START_POSES", "start_pose",
 ]
 
 Vec = NDArray[np.float64]
@@ -286,6 +286,23 @@ def _start(model: ExoModel, q_start: ArrayLike | None) -> Vec:
         raise TrialError(f"q_start {np.degrees(q).round(2).tolist()} deg is outside the "
                          "joint ranges of Table C4")
     return np.array(q)
+
+
+# Named start poses of the Section 5 step (the paper names none): the joint mid-range, and
+# the mid-range with q2 at 245 deg, where q1's inertia M11 is small (docs/section5.md,
+# "The assumptions that decide the claims").
+START_POSES = ("mid", "q2_245")
+
+
+def start_pose(model: ExoModel, name: str) -> Vec:
+    """(4,) rad, the named start pose (START_POSES)."""
+    q = model.mid_range()
+    if name == "mid":
+        return q
+    if name == "q2_245":
+        q[1] = math.radians(245.0)
+        return q
+    raise TrialError(f"start pose: expected one of {START_POSES}, got {name!r}")
 
 
 def step_trial(joint: int | None, *, model: ExoModel | None = None,

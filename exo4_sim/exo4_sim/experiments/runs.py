@@ -61,7 +61,18 @@ from ..metrics import Circle, circle_distance, saturation_fraction
 from ..perturbation import PlantPerturbation
 from ..plant import DEFAULT_SUBSTEPS, Plant
 from ..profiles import PROFILES, PlantProfile, profile
-from ..trials import STEP_AMPLITUDE, CircleMotion, Trial, kuka_trial, step_trial, task_circle_trial
+from ..exact_following import exact_following_torque
+from ..trials import (
+    START_POSES,
+    STEP_AMPLITUDE,
+    STEP_RISE,
+    CircleMotion,
+    Trial,
+    kuka_trial,
+    start_pose,
+    step_trial,
+    task_circle_trial,
+)
 from .closed_loop import ClosedLoop, Recording, ticks_for
 from .driver_chain import DriverChain, DriverSettings
 from .errors import ExperimentError
@@ -135,6 +146,8 @@ class RunSpec:
     step_joint: int = -1         # -1: all four human joints; 0..3 one joint
     t_step: float = 0.5          # s
     step_deg: float = math.degrees(STEP_AMPLITUDE)   # deg, the step's amplitude (Sec. 5)
+    rise: float = STEP_RISE      # s, the step's Hann-velocity rise (5 Hz main lobe at 0.4 s)
+    start: str = "mid"           # the step's start pose, trials.START_POSES
     # kuka / circle
     turns: float = 2.0
     ramp: float = 1.0            # s
@@ -162,6 +175,12 @@ class RunSpec:
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ExperimentError(f"RunSpec.{name}: expected > 0, got {getattr(self, name)}")
         check_step_deg(self.step_deg, "RunSpec.step_deg")
+        if not (math.isfinite(self.rise) and self.rise >= STEP_RISE):
+            raise ExperimentError(f"RunSpec.rise: expected >= {STEP_RISE} s (the text's 5 Hz), "
+                                  f"got {self.rise}")
+        if self.start not in START_POSES:
+            raise ExperimentError(f"RunSpec.start: expected one of {START_POSES}, got "
+                                  f"{self.start!r}")
         if not (math.isfinite(self.joint_t_s) and self.joint_t_s >= 0):
             raise ExperimentError(f"RunSpec.joint_t_s: expected >= 0 s, got {self.joint_t_s}")
 
@@ -188,6 +207,12 @@ class RunSpec:
             base += f" k_s_ua={self.k_s_ua:g} k_f={self.k_f:g}"
             if self.step_deg != math.degrees(STEP_AMPLITUDE):
                 base += f" step={self.step_deg:g}deg"
+            if self.step_joint >= 0:
+                base += f" q_h{self.step_joint + 1}"
+            if self.rise != STEP_RISE:
+                base += f" rise={self.rise:g}s"
+            if self.start != "mid":
+                base += f" start={self.start}"
         if self.kind == "sine":
             base += f" axis={'xyz'[self.axis]} f={self.frequency:g} Hz"
         return base
@@ -231,7 +256,8 @@ def build_trial(spec: RunSpec, model: ExoModel) -> Trial:
     if spec.kind == "step":
         joint = None if spec.step_joint < 0 else spec.step_joint
         kwargs: dict[str, Any] = {"t_step": spec.t_step,
-                                  "amplitude": math.radians(spec.step_deg)}
+                                  "amplitude": math.radians(spec.step_deg),
+                                  "rise": spec.rise, "q_start": start_pose(model, spec.start)}
         if spec.duration > 0:
             kwargs["duration"] = spec.duration
         return step_trial(joint, model=model, **kwargs)
@@ -438,6 +464,9 @@ def summarise(spec: RunSpec, trial: Trial, rec: Recording) -> tuple[dict[str, An
         traces.update({"f_la": f_la[dec], "f_ua": f_ua[dec], "tau_L": rec.tau_L_true[dec],
                        "i_r": rec.i_r[dec]})
         before = rec.t < spec.t_step
+        # Fig. 10's physical bound (exo4_sim.exact_following), at the planner's rate.
+        s["tau_exact_peak"] = np.abs(exact_following_torque(
+            trial, nominal_model(), rec.t[dec])).max(axis=0).tolist()
         s["f_la_peak_before_step"] = float(f_la[before].max()) if before.any() else 0.0
         s["f_ua_peak_before_step"] = float(f_ua[before].max()) if before.any() else 0.0
     return s, series, traces
