@@ -1,25 +1,19 @@
 """The paper's Section 5 claims as tests, under the paper's own conditions, on the quick sweeps.
 
 The Section 5 runs use the "paper" plant profile (exo4_sim.profiles, rig.yaml
-sim_profiles.paper: pure springs, no gear loss, nominal plant, 10 V = Table C4's rated
-torque, same-tick q_r), rig.yaml's current-loop design, no noise, no trips (the Simulink
-study had neither; the 10 V saturation always acts), --quick sweeps.  A claim is checked
-only on runs that SETTLED (runs.summary "settled": over the last 0.3 s no command
-saturates and no joint moves faster than 0.1 rad/s, the human being still): a run that
-ends in a limit cycle says nothing about the steady behaviour the figures show.  Fig. 10
-and Fig. 11 also ask for no saturation at all, as the paper says.
+sim_profiles.paper: pure springs, no gear loss, nominal plant, linear drives of eqs.
+(10)-(11) with no command limit, 10 V = Table C4's rated torque, same-tick q_r),
+rig.yaml's current-loop design, no noise, no trips, --quick sweeps (3 s trials).  The
+default cell of the assumptions (docs/section5.md): the mid-range start pose, all four
+human joints stepped together, the 0.4 s Hann-velocity rise (5 Hz).  A claim is checked
+only on runs that SETTLED (runs.summary "settled": over the last 0.3 s no |i_r| at or
+above 10 V and no joint faster than 0.1 rad/s).  Fig. 10 and Fig. 11 also ask that no
+command reach 10 V (the rated torque) at all, as the paper says.
 
-At the paper's 20 deg step every claim fails on that condition (strict xfails with the
-numbers measured when they were written; the assertion prints the current ones).  The
-mechanism, measured (docs/section5.md): c(s) designed for drive + link at 130 rad/s
-(needed by the impedance law at m_vd 0.5 kg, min_joint_bandwidth) is ~2.3e4 Nm/rad
-stiff on q1, so ~0.8 mrad of tracking error asks for the rated 18 Nm; the 20 deg step
-of all four human joints in 0.4 s (1.75 rad/s peak) saturates q1, the saturated joint
-loop falls below the bandwidth the position-form impedance law needs, and the loop
-falls into a ~4 Hz limit cycle (q1 bang-bang at +/-10 V) that outlasts the step.  It
-persists with 1.3x and 2x the rated torque and without the same-tick q_r; at 15 deg
-(1245 N/m, m_vd 0.5 kg, the one run checked) and at 10 and 5 deg the runs settle.  At
-5 deg (OPT5) every claim holds.
+At 20 deg Figs. 7-9 hold.  Figs. 10 and 11 are strict xfails for a physical reason: to
+follow the step exactly, q1 needs 21.3 Nm (eq. 2 along the human's motion, the
+runs' tau_exact_peak) against its rated 18 Nm, so no controller that follows the human
+stays under the rating; the law asks for 38-56 Nm.  At 5 deg (OPT5) every claim holds.
 """
 
 from __future__ import annotations
@@ -147,36 +141,38 @@ def fig11_claim(results: Mapping[RunSpec, RunResult], opt: Options) -> None:
         assert peak["dob_dltc"] < peak["sltc"] < peak["none"], text
 
 
-_AT_20 = ("paper profile, 20 deg (module docstring): every quick run ends in the q1 limit "
-          "cycle (not settled, 45-64 % of the ticks at 10 V, q1 bang-bang at ~4 Hz)")
+_PHYSICAL = ("physics, not the controller: following the 20 deg step of all four joints in "
+             "0.4 s from mid-range exactly needs 21.3 Nm of q1 (eq. 2 along the human's "
+             "motion) against its rated 18 Nm, so a command at or above 10 V cannot be avoided")
 
 
-@pytest.mark.xfail(strict=True, reason=_AT_20 + "; the orderings themselves hold in the "
-                   "peaks (312/1245 N/m: 10.1/27.5 N at m_vd 0.5, 11.4/34.8 N at 2)")
-def test_fig7_at_20_deg(results) -> None:  # type: ignore[no-untyped-def]
+def test_fig7_at_20_deg(results) -> None:
+    """Measured: peak |f_la| 6.31/9.24 N at 312 N/m and 11.9/24.2 N at 1245 N/m, m_vd
+    0.5/2, every run settled."""  # type: ignore[no-untyped-def]
     fig7_claim(results, OPT)
 
 
-@pytest.mark.xfail(strict=True, reason=_AT_20 + "; 11.7/10.8 N at 312 N/m, 32.5/31.7 N at "
-                   "1245 N/m for m_vd 0.5/2")
-def test_fig8_at_20_deg(results) -> None:  # type: ignore[no-untyped-def]
+def test_fig8_at_20_deg(results) -> None:
+    """Measured: peak |f_ua| 8.39/9.17 N at 312 N/m, 24.9/27.9 N at 1245 N/m, m_vd 0.5/2."""  # type: ignore[no-untyped-def]
     fig8_claim(results, OPT)
 
 
-@pytest.mark.xfail(strict=True, reason=_AT_20 + "; k_f = 2 lowers |f_ua| (10.7 against "
-                   "12.9 N at 312 N/m, 25.7 against 45.2 N at 1245 N/m)")
-def test_fig9_at_20_deg(results) -> None:  # type: ignore[no-untyped-def]
+def test_fig9_at_20_deg(results) -> None:
+    """Measured: peak |f_ua| 9.45 -> 7.55 N at 312 N/m, 37.4 -> 18.5 N at 1245 N/m, k_f 0 -> 2."""  # type: ignore[no-untyped-def]
     fig9_claim(results, OPT)
 
 
-@pytest.mark.xfail(strict=True, reason=_AT_20 + "; q1 peaks at its rated 18 Nm (18.6), q2 "
-                   "at 28-37 Nm against 40")
+@pytest.mark.xfail(strict=True, reason=_PHYSICAL + "; measured: q1 peaks at 38.3 / 55.6 Nm "
+                   "(312 / 1245 N/m), q2-q4 at 29.4, 24.8, 4.1 Nm, under 40, 40, 18; 6 % of "
+                   "the ticks at or above 10 V")
 def test_fig10_at_20_deg(results) -> None:  # type: ignore[no-untyped-def]
     fig10_claim(results, OPT)
 
 
-@pytest.mark.xfail(strict=True, reason=_AT_20 + "; the three compensators end in the same "
-                   "limit cycle (peak |f_la| 10.0-10.1 N at 312 N/m, 27.5-27.9 N at 1245)")
+@pytest.mark.xfail(strict=True, reason=_PHYSICAL + "; the paper's condition 'without "
+                   "saturating' fails on every mode (6 % of the ticks at or above 10 V); the "
+                   "peaks, 6.31 / 6.30 / 6.24 N at 312 N/m for DOB-DLTC / SLTC / none, do not "
+                   "order as claimed either")
 def test_fig11_at_20_deg(results) -> None:  # type: ignore[no-untyped-def]
     fig11_claim(results, OPT)
 
@@ -228,3 +224,19 @@ def test_apparent_impedance_stays_below_support_stiffness(results) -> None:  # t
                      for k, a, f, r, sf in ratios)
     print(text)
     assert all(r <= 1 + IMPEDANCE_TOLERANCE for *_, r, _ in ratios), text
+
+
+@pytest.mark.parametrize("profile", ["rig", "paper_rated"])
+def test_a_saturating_20_deg_step_settles(profile: str) -> None:
+    """With its command clamp (10 V) and supervision off, the 20 deg step saturates during
+    the rise and then recovers: the realizable reference (exo4_control.planner) leaves no
+    sustained saturation after the rise, the run settles and the tail is at rest; without
+    it (the paper's free-running q_r) the same runs ended in a ~4 Hz limit cycle at 10 V
+    (83-98 % of the tail's ticks, docs/section5.md)."""
+    spec = RunSpec(kind="step", profile=profile, supervise=False, duration=3.0)
+    s = run_specs([spec], jobs=1, progress=False)[spec].summary
+    text = (f"sat {100 * s['sat_fraction']:.1f} % overall, {100 * s['sat_fraction_tail']:.1f} "
+            f"% in the tail, tail |dq| {s['dq_tail_peak']:.3f} rad/s")
+    print(f"{profile}: {text}")
+    assert s["sat_fraction"] > 0, "the step should saturate during the rise: " + text
+    assert s["settled"] and s["sat_fraction_tail"] == 0, text

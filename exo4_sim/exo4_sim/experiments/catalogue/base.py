@@ -56,7 +56,7 @@ FULL = Sweeps(k_s_la=(150.0, 312.0, 620.0, 1245.0, 2490.0, 4980.0),
 QUICK = Sweeps(k_s_la=(312.0, 1245.0), m_vd=(0.5, 2.0), k_s_ua=(312.0, 1245.0),
                k_f=(0.0, 2.0), k_s_ua_fig9=(312.0, 1245.0), kuka_k_s=(1245.0, 312.0),
                kuka_m_vd=(0.5,), imp_k_s=(1245.0,), imp_frequency=(0.5, 5.0), imp_axes=(0,),
-               step_duration=1.3, t_step=0.3, kuka_turns=0.25, kuka_ramp=0.5,
+               step_duration=3.0, t_step=0.3, kuka_turns=0.25, kuka_ramp=0.5,
                circle_turns=0.25, circle_ramp=0.5)
 # rig-literals: end
 
