@@ -3,11 +3,13 @@ what each switch changes in the plant, checked on the plant alone (no controller
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from exo4_sim.errors import SimError
 from exo4_sim.imperfections import IMPERFECTIONS, Imperfections
-from exo4_sim.profiles import PROFILES, profile, rated_scaling
+from exo4_sim.profiles import LINEAR_RANGE, PROFILES, linear_range, profile, rated_scaling
 
 from exo4_description import ExoModel, load_rig
 from exo4_sim import Plant, PlantPerturbation, kuka_trial
@@ -19,15 +21,20 @@ TRIAL = kuka_trial(model=MODEL, t_start=5.0)     # the contact still for 5 s
 
 def test_the_paper_profile_makes_the_section_5_assumptions() -> None:
     """rig.yaml sim_profiles.paper: pure springs, no gear loss, nominal plant, 10 V =
-    rated torque, same-tick q_r; the rig profile changes nothing."""
+    rated torque, same-tick q_r, linear drives; paper_rated is the same with the 10 V
+    clamp; the rig profile changes nothing."""
     paper, rig = profile("paper"), profile("rig")
     assert (paper.support_stops, paper.gear_loss, paper.perturbation) == (False, False, "nominal")
-    assert paper.rated_torque_at_v_c_max and paper.reference_same_tick
+    assert paper.rated_torque_at_v_c_max and paper.reference_same_tick and paper.linear_drives
+    rated = profile("paper_rated")
+    assert rated == dataclasses.replace(paper, name="paper_rated", linear_drives=False)
+    assert [d.v_c_max for d in rated.controller_rig(RIG).drives] == \
+        [d.v_c_max for d in RIG.drives]
     assert rig.controller_rig(RIG) is RIG and rig.plant_rig(RIG) is RIG
     assert all(d.gear_efficiency == 1.0 for d in paper.plant_rig(RIG).drives)
     assert [d.gear_efficiency for d in paper.controller_rig(RIG).drives] == \
         [d.gear_efficiency for d in RIG.drives]          # the controller never used it
-    assert set(PROFILES) == {"rig", "paper"}
+    assert set(PROFILES) == {"rig", "paper", "paper_rated"}
     with pytest.raises(SimError, match="profile"):
         profile("simulink")
 
@@ -41,6 +48,29 @@ def test_rated_scaling_puts_the_rated_torque_at_10_volts() -> None:
         assert d.h_c * d.k_c == pytest.approx(d0.h_c * d0.k_c, rel=1e-12)
         assert d.i_s_max < 15.0                          # inside the ESCON's 15 A peak
     assert [round(d.i_s_max, 2) for d in scaled.drives] == [13.86, 8.19, 8.19, 13.86]
+
+
+def test_linear_drives_keep_the_dynamics_and_lift_every_limit() -> None:
+    """linear_range: k_r and h_c (so the drive's transfer functions, eqs. 10-11, and the
+    meaning of a volt of i_r) equal to 1e-12, the command, converter and current limits
+    LINEAR_RANGE times wider; a plant driven at 30 V (three times the clamp) applies it:
+    its motor current is three times that at 10 V, where the clamped drive stops at 10 V."""
+    lin = linear_range(rated_scaling(RIG))
+    for d0, d in zip(rated_scaling(RIG).drives, lin.drives, strict=True):
+        assert d.k_r == pytest.approx(d0.k_r, rel=1e-12)
+        assert d.h_c == pytest.approx(d0.h_c, rel=1e-12)
+        assert d.v_c_max == pytest.approx(LINEAR_RANGE * d0.v_c_max, rel=1e-12)
+
+    def current(rig: object, volts: float) -> float:
+        plant = Plant(rig, trial=TRIAL, perturbation=PlantPerturbation.nominal())  # type: ignore[arg-type]
+        plant.reset(hold=False)
+        for _ in range(20):                  # 20 ms: the current loop has settled
+            raw = plant.step(np.array([volts, 0.0, 0.0, 0.0]))
+        return float(raw.truth.i_a[0])
+    i10, i30 = current(lin, 10.0), current(lin, 30.0)
+    assert i30 == pytest.approx(3.0 * i10, rel=0.05)
+    clamped = rated_scaling(RIG)
+    assert current(clamped, 30.0) == pytest.approx(current(clamped, 10.0), rel=1e-9)
 
 
 def test_without_stops_the_support_is_a_pure_spring_past_its_travel() -> None:
@@ -148,8 +178,14 @@ def test_a_paper_profile_run_is_built_with_the_paper_assumptions() -> None:
     plant = loop.plant
     assert plant.perturbation.is_nominal() and not plant.support_stops
     assert np.all(plant.drives.loss == 0) and loop.same_tick_reference
-    d = plant.drives           # 10 V asks for i_s_max = v_c_max / h_c: the rated torque
-    np.testing.assert_allclose(d.eta * d.k_t * d.v_c_max / d.h_c, RIG.joints.tau_rated)
+    d = plant.drives           # 10 V asks for 10 V / h_c: the rated torque; no limit there
+    v10 = np.array([dr.v_c_max for dr in RIG.drives])
+    np.testing.assert_allclose(d.eta * d.k_t * v10 / d.h_c, RIG.joints.tau_rated)
+    np.testing.assert_allclose(d.v_c_max, LINEAR_RANGE * v10)
+    rated = build_loop(RunSpec(kind="step", profile="paper_rated", duration=1.0,
+                               t_step=0.2))[0].plant.drives
+    np.testing.assert_allclose(rated.eta * rated.k_t * rated.v_c_max / rated.h_c,
+                               RIG.joints.tau_rated)
     loop_rig, _, _ = build_loop(RunSpec(kind="step", duration=1.0, t_step=0.2))
     assert not loop_rig.plant.perturbation.is_nominal() and loop_rig.plant.support_stops
     assert np.all(loop_rig.plant.drives.loss > 0) and not loop_rig.same_tick_reference

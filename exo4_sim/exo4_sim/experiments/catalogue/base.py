@@ -70,7 +70,8 @@ class Options:
     "paper"; perturbation: "profile" (the profile's), "default", "nominal".
     mode: the current-loop mode of the experiments that do not sweep it (default: rig.yaml).
     step_joint: the human joint of the Section 5 step (-1: all four together, the default);
-    step_deg: its amplitude (the paper's 20 deg by default).
+    step_deg: its amplitude (the paper's 20 deg by default); rise: its Hann-velocity rise
+    in s; start: its start pose (trials.START_POSES).
     planner / current_loop: (name, value) overrides of the controller parameters.
     joint_loop: run the joint-level loop at rig.yaml joint_loop.t_s with its omega_c (the
     real-time target's rate; the planner stays at control.t_s), not at control.t_s as
@@ -87,6 +88,8 @@ class Options:
     mode: str | None = None
     step_joint: int = -1
     step_deg: float = RunSpec.step_deg
+    rise: float = RunSpec.rise           # s, the step's rise
+    start: str = RunSpec.start           # the step's start pose (trials.START_POSES)
     planner: _Pairs = ()
     current_loop: _Pairs = ()
     joint_loop: bool = False
@@ -199,7 +202,8 @@ def _step(o: Options, **kw: Any) -> RunSpec:
     base = o.common(noise=False, supervise=False, profile="paper")
     base.update(kw)
     return RunSpec(kind="step", duration=sw.step_duration, t_step=sw.t_step,
-                   step_joint=o.step_joint, step_deg=o.step_deg, **base)
+                   step_joint=o.step_joint, step_deg=o.step_deg, rise=o.rise, start=o.start,
+                   **base)
 
 
 def _run_row(r: RunResult, *first: Any) -> tuple[Any, ...]:
