@@ -30,6 +30,7 @@ from exo4_description.config import CurrentLoopDefaults
 from ..errors import SimError
 from ..imperfections import IMPERFECTIONS
 from ..profiles import PROFILES
+from ..trials import START_POSES
 from .catalogue import EXPERIMENTS, NAMES, STUDIES, Options, Report
 from .errors import ExperimentError
 from .results import results_dir, software_versions, write_csv, write_json
@@ -100,7 +101,7 @@ def run_experiments(name: str, options: Options, *, out: Path, jobs: int | None 
             "supervise": options.supervise, "perturbation": options.perturbation,
             "profile": options.profile, "imperfections": list(options.imperfections),
             "mode": options.mode, "step_joint": options.step_joint,
-            "step_deg": options.step_deg,
+            "step_deg": options.step_deg, "rise": options.rise, "start": options.start,
             "planner": dict(options.planner),
             "current_loop": dict(options.current_loop_pairs()),
             "joint_t_s": nominal_rig().joint_loop.t_s if options.joint_loop else None},
@@ -151,6 +152,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--step-deg", type=float, default=Options.step_deg,
                    help="amplitude of the Sec. 5 step in deg (the paper's 20 by default; "
                         "the stand-in drives saturate at 20, README \"Status\")")
+    p.add_argument("--rise", type=float, default=Options.rise,
+                   help="Hann-velocity rise of the Sec. 5 step in s (default 0.4: the text's "
+                        "5 Hz; slower rises keep to it too)")
+    p.add_argument("--start", choices=START_POSES, default=Options.start,
+                   help="start pose of the Sec. 5 step (mid: the joints' mid-range; q2_245: "
+                        "mid-range with q2 at 245 deg)")
     p.add_argument("--planner", nargs="*", default=[], metavar="NAME=VALUE",
                    help="PlannerParams overrides (not m_vd, b_vd, k_hat_s_la, k_f)")
     p.add_argument("--current-loop", nargs="*", default=[], metavar="NAME=VALUE",
@@ -176,7 +183,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           supervise=args.supervise, perturbation=args.perturbation,
                           profile=args.profile, imperfections=tuple(args.imperfections),
                           mode=args.mode, step_joint=args.step_joint,
-                          step_deg=args.step_deg,
+                          step_deg=args.step_deg, rise=args.rise, start=args.start,
                           planner=parse_overrides(args.planner, "planner"),
                           current_loop=(*nominal_rig().current_loop.design(args.design),
                                         *parse_overrides(args.current_loop, "current-loop")),

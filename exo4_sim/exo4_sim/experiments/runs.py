@@ -56,12 +56,12 @@ from numpy.typing import NDArray
 
 from exo4_description.config import JointLoopDefaults, RigConfig, load_rig
 
+from ..exact_following import exact_following_torque
 from ..imperfections import IMPERFECTIONS, Imperfections
 from ..metrics import Circle, circle_distance, saturation_fraction
 from ..perturbation import PlantPerturbation
 from ..plant import DEFAULT_SUBSTEPS, Plant
 from ..profiles import PROFILES, PlantProfile, profile
-from ..exact_following import exact_following_torque
 from ..trials import (
     START_POSES,
     STEP_AMPLITUDE,

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...profiles import PROFILES
+from ...trials import START_POSES
 from .. import plots
 from ..errors import ExperimentError
 from ..runs import RunResult, RunSpec, check_imperfections, check_step_deg, nominal_rig
@@ -99,6 +100,11 @@ class Options:
             raise ExperimentError(f"--step-joint: expected -1 (all) or 0..3, got "
                                   f"{self.step_joint}")
         check_step_deg(self.step_deg, "--step-deg")
+        if not self.rise >= RunSpec.rise:
+            raise ExperimentError(f"--rise: expected >= {RunSpec.rise} s (the text's 5 Hz), got "
+                                  f"{self.rise}")
+        if self.start not in START_POSES:
+            raise ExperimentError(f"--start: expected one of {START_POSES}, got {self.start!r}")
         swept = {"m_vd", "b_vd", "k_hat_s_la", "k_f"} & {name for name, _ in self.planner}
         if swept:
             raise ExperimentError(f"planner overrides {sorted(swept)}: these are set per run "
