@@ -386,3 +386,27 @@ def test_the_planner_learns_which_commands_were_limited() -> None:
     assert len(planner.limited) == rec.n
     for seen in planner.limited:
         np.testing.assert_array_equal(seen, [1.0, -1.0, 0.0, 0.0])
+
+
+def test_fig10_reports_the_exact_following_bound_and_the_clamped_runs(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Fig. 10 under the paper profile runs each k_s_la also clamped at the rated torques
+    (paper_rated) and reports, beside the law's peaks, the exact-following demand (the same
+    for every run: it depends on the human's motion only) and the clamped peaks; 5 deg,
+    where nothing reaches 10 V and every row is under the rated torques."""
+    from exo4_sim.experiments import EXPERIMENTS, Options
+    opt = Options(quick=True, step_deg=5.0)
+    specs = EXPERIMENTS["fig10"].specs(opt)
+    assert sorted({s.profile for s in specs}) == ["paper", "paper_rated"]
+    results = run_specs(specs, jobs=1, progress=False)
+    report = EXPERIMENTS["fig10"].report(results, opt, tmp_path)
+    rows = {str(r[0]): r for r in report.rows}
+    bound = [s.summary["tau_exact_peak"] for s in results.values()]
+    assert all(b == bound[0] for b in bound)
+    assert list(rows["exact following"][1:5]) == bound[0]
+    clamped = [r for name, r in rows.items() if name.endswith("clamped")]
+    assert len(clamped) == 2 and all(r[5] for r in clamped)
+    for r in clamped:
+        spec = next(s for s in specs if s.profile == "paper_rated"
+                    and f"{s.k_s_la:g} clamped" == r[0])
+        assert list(r[1:5]) == results[spec].summary["tau_L_peak"]
+    assert (tmp_path / "fig10.png").exists()

@@ -130,8 +130,11 @@ def sweep_plot(path: Path, *, title: str, xlabel: str, ylabel: str,
 
 
 def torque_plot(path: Path, *, title: str, k_s: Sequence[float], peaks: Vec,
-                rated: Sequence[float], flags: Sequence[bool]) -> Path:
-    """Fig. 10: peak |tau_L_j| (N, 4) against k_s_la, beside the rated torques."""
+                rated: Sequence[float], flags: Sequence[bool], bound: Vec | None = None,
+                clamped: Vec | None = None) -> Path:
+    """Fig. 10: peak |tau_L_j| (N, 4) against k_s_la, beside the rated torques; bound (4,):
+    the exact-following demand (exo4_sim.exact_following); clamped (N, 4): the same runs
+    clamped at the rated torques (profile paper_rated)."""
     fig, axes = plt.subplots(2, 2, figsize=(8.0, 6.0), sharex=True)
     ks = np.asarray(k_s, float)
     bad = np.asarray(flags, bool)
@@ -141,10 +144,17 @@ def torque_plot(path: Path, *, title: str, k_s: Sequence[float], peaks: Vec,
             ax.plot(ks[bad], peaks[bad, j], "x", color="k", markersize=10, mew=2,
                     label="saturated / not settled / stop / trip")
         ax.axhline(rated[j], color="r", ls="--", label=f"rated {rated[j]:g} Nm (Table C4)")
+        top = max(float(rated[j]), float(np.max(peaks[:, j])))
+        if bound is not None:
+            ax.axhline(bound[j], color="g", ls=":",
+                       label=f"exact following {bound[j]:.1f} Nm (eq. 2, f_h = 0)")
+            top = max(top, float(bound[j]))
+        if clamped is not None:
+            ax.plot(ks, clamped[:, j], "s--", color="0.5", label="clamped at the rated torques")
         ax.set_xscale("log")
         _log_ticks(ax, "x")
         # From zero, so the distance to the rated torque reads true.
-        ax.set_ylim(0.0, 1.15 * max(float(rated[j]), float(np.max(peaks[:, j]))))
+        ax.set_ylim(0.0, 1.15 * top)
         ax.set_title(f"joint q{j + 1}")
         ax.set_ylabel("torque (Nm)")
         ax.set_xlabel("k_s_la (N/m)")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -104,8 +105,16 @@ def _fig9_report(results: Results, o: Options, out: Path) -> Report:
 
 
 # -- Fig. 10 --------------------------------------------------------------------------
+def _clamped(o: Options, k: float) -> RunSpec | None:
+    """The Fig. 10 run clamped at the rated torques (profile paper_rated), beside a paper
+    profile run; None under another profile."""
+    spec = _step(o, k_s_la=k)
+    return dataclasses.replace(spec, profile="paper_rated") if spec.profile == "paper" else None
+
+
 def _fig10_specs(o: Options) -> list[RunSpec]:
-    return [_step(o, k_s_la=k) for k in o.sweeps.k_s_la]
+    specs = [_step(o, k_s_la=k) for k in o.sweeps.k_s_la]
+    return specs + [c for k in o.sweeps.k_s_la if (c := _clamped(o, k)) is not None]
 
 
 def _fig10_report(results: Results, o: Options, out: Path) -> Report:
@@ -113,18 +122,30 @@ def _fig10_report(results: Results, o: Options, out: Path) -> Report:
     ks = o.sweeps.k_s_la
     runs = [_get(results, _step(o, k_s_la=k)) for k in ks]
     peaks = np.array([r.summary["tau_L_peak"] for r in runs])
+    # The demand depends on the human's motion only: the same in every run.
+    bound = np.array(runs[0].summary["tau_exact_peak"])
+    specs_c = [_clamped(o, k) for k in ks]
+    clamped = (np.array([_get(results, c).summary["tau_L_peak"] for c in specs_c
+                         if c is not None]) if all(c is not None for c in specs_c) else None)
     rated = [float(v) for v in rig.joints.tau_rated]
     flags = [_flagged(r.summary) for r in runs]
-    title = (f"Fig. 10: peak joint load torques against k_s_la ({o.step_deg:g} deg step), rated "
-             "torques dashed")
+    title = (f"Fig. 10: peak load torques vs k_s_la ({o.step_deg:g} deg): rated dashed, exact "
+             "following dotted")
     png = plots.torque_plot(out / "fig10.png", title=title, k_s=ks, peaks=peaks, rated=rated,
-                            flags=flags)
+                            flags=flags, bound=bound, clamped=clamped)
     rows = [(k, *peaks[i].tolist(), bool(np.all(peaks[i] < rated)), _flags(r.summary))
             for i, (k, r) in enumerate(zip(ks, runs, strict=True))]
+    rows.append(("exact following", *bound.tolist(), bool(np.all(bound < rated)), "bound"))
+    if clamped is not None:
+        rows += [(f"{k:g} clamped", *clamped[i].tolist(), bool(np.all(clamped[i] < rated)),
+                  _flags(_get(results, c).summary))
+                 for i, (k, c) in enumerate(zip(ks, specs_c, strict=True)) if c is not None]
     return Report(name="fig10", title=title,
                   header=("k_s_la N/m", "tau1 Nm", "tau2 Nm", "tau3 Nm", "tau4 Nm",
                           "all < rated", "flags"), rows=rows,
                   data={"k_s_la": list(ks), "tau_L_peak": peaks, "tau_rated": rated,
+                        "tau_exact_peak": bound.tolist(),
+                        "tau_L_peak_clamped": None if clamped is None else clamped,
                         "runs": _runs_json(runs)}, files=[png.name])
 
 
