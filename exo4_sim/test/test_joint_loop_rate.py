@@ -87,7 +87,7 @@ class _FixedReference:
                                     "valid": True})()
 
     def step(self, q: np.ndarray, dq: np.ndarray, f_e_ua: np.ndarray,
-             f_e_la: np.ndarray) -> object:
+             f_e_la: np.ndarray, *, limited: np.ndarray | None = None) -> object:
         return self.out
 
 

@@ -60,7 +60,7 @@ class SineOnOneJoint:
         self.k = 0
 
     def step(self, q: np.ndarray, dq: np.ndarray, f_e_ua: np.ndarray,
-             f_e_la: np.ndarray) -> ReferenceOutput:
+             f_e_la: np.ndarray, *, limited: np.ndarray | None = None) -> ReferenceOutput:
         self.k += 1                       # the reference for the next tick
         t = self.k * self.t_s
         q_r = self.q0.copy()
