@@ -45,14 +45,16 @@ class _SpyPlanner:
     def __init__(self) -> None:
         self.calls: list[tuple[str, tuple[np.ndarray, ...]]] = []
         self.outputs: list[np.ndarray] = []
+        self.limited: list[np.ndarray | None] = []
 
     def reset(self, q, dq):  # type: ignore[no-untyped-def]
         self.calls.append(("reset", (np.array(q), np.array(dq))))
         self.q0 = np.array(q)
 
-    def step(self, q, dq, f_e_ua, f_e_la):  # type: ignore[no-untyped-def]
+    def step(self, q, dq, f_e_ua, f_e_la, *, limited=None):  # type: ignore[no-untyped-def]
         self.calls.append(("step", (np.array(q), np.array(dq), np.array(f_e_ua),
                                     np.array(f_e_la))))
+        self.limited.append(None if limited is None else np.array(limited))
         k = len(self.outputs)
         out = type("Out", (), {})()
         out.q_r = self.q0 + 1e-4 * (k + 1)
@@ -68,6 +70,7 @@ class _SpyLoop:
     def __init__(self, pattern: list[np.ndarray]) -> None:
         self.pattern = pattern
         self.calls: list[tuple[str, tuple[np.ndarray, ...]]] = []
+        self.saturated = np.zeros(4, dtype=bool)
 
     def reset(self, q, tau_hold=None):  # type: ignore[no-untyped-def]
         self.calls.append(("reset", (np.array(q),)))
@@ -368,3 +371,42 @@ def test_driver_chain_mirrors_the_nodes_checks() -> None:
         quiet.sense(0.001, counts, torque_v, volts)
         assert quiet.enabled and not quiet.trips
         np.testing.assert_array_equal(quiet.command(np.full(4, 12.0)), np.full(4, 10.0))
+
+
+def test_the_planner_learns_which_commands_were_limited() -> None:
+    """In the graph's order the planner at tick k runs after tick k's command: its
+    `limited` is sign(i_r) where the supervisor's 10 V saturation changed that command
+    (12 V up, -12 V down) and 0 where it passed (0.5 V, 0 V); supervision off but the
+    saturation (the realizable reference)."""
+    pattern = [np.array([12.0, -12.0, 0.5, 0.0])]
+    planner = _SpyPlanner()
+    rec = ClosedLoop(_plant(), planner, _SpyLoop(pattern),
+                     DriverChain(RIG, DriverSettings.off())).run(0.004)
+    np.testing.assert_array_equal(rec.i_r[1], [10.0, -10.0, 0.5, 0.0])
+    assert len(planner.limited) == rec.n
+    for seen in planner.limited:
+        np.testing.assert_array_equal(seen, [1.0, -1.0, 0.0, 0.0])
+
+
+def test_fig10_reports_the_exact_following_bound_and_the_clamped_runs(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Fig. 10 under the paper profile runs each k_s_la also clamped at the rated torques
+    (paper_rated) and reports, beside the law's peaks, the exact-following demand (the same
+    for every run: it depends on the human's motion only) and the clamped peaks; 5 deg,
+    where nothing reaches 10 V and every row is under the rated torques."""
+    from exo4_sim.experiments import EXPERIMENTS, Options
+    opt = Options(quick=True, step_deg=5.0)
+    specs = EXPERIMENTS["fig10"].specs(opt)
+    assert sorted({s.profile for s in specs}) == ["paper", "paper_rated"]
+    results = run_specs(specs, jobs=1, progress=False)
+    report = EXPERIMENTS["fig10"].report(results, opt, tmp_path)
+    rows = {str(r[0]): r for r in report.rows}
+    bound = [s.summary["tau_exact_peak"] for s in results.values()]
+    assert all(b == bound[0] for b in bound)
+    assert list(rows["exact following"][1:5]) == bound[0]
+    clamped = [r for name, r in rows.items() if name.endswith("clamped")]
+    assert len(clamped) == 2 and all(r[5] for r in clamped)
+    for r in clamped:
+        spec = next(s for s in specs if s.profile == "paper_rated"
+                    and f"{s.k_s_la:g} clamped" == r[0])
+        assert list(r[1:5]) == results[spec].summary["tau_L_peak"]
+    assert (tmp_path / "fig10.png").exists()
