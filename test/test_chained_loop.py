@@ -266,7 +266,8 @@ class _NoSupports(TopicBackend):
 
 @pytest.mark.parametrize(("chain", "backend", "missing"), [
     (CHAIN, _NoSupports, "support_sensing reads 'v_s'"),
-    (["support_sensing", "planner"], TopicBackend, "does not provide 'i_r'"),
+    (["support_sensing"], TopicBackend, "does not provide 'i_r'"),
+    (["support_sensing", "planner"], TopicBackend, "planner reads 'limited' of the previous"),
 ])
 def test_a_chain_that_does_not_fit_is_refused_and_nothing_is_powered(
         chain: list[str], backend: type[TopicBackend], missing: str) -> None:

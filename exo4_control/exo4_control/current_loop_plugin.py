@@ -1,6 +1,8 @@
 """The current loop as a chainable controller of drive_io (entry point exo4.controllers).
 
-Reads q, dq, tau_L and the reference q_r, provides i_r (eq. 25).  Chained after the
+Reads q, dq, tau_L and the reference q_r, provides i_r (eq. 25) and `limited`, the
+direction of its own saturation per joint (drive_io adds its supervision's after the
+write; the planner's realizable reference reads it in the next tick).  Chained after the
 planner, q_r is the planner's of the same tick and joint_reference is not subscribed;
 alone, q_r is the latest joint_reference received and a stale one trips
 reference_stale (exo4_control.reference_age).  The hosted `CurrentLoopNode` keeps its
@@ -30,7 +32,7 @@ class ChainedCurrentLoop:
 
     name = "current_loop"
     interfaces = Interfaces(state=("q", "dq", "tau_L"), reference=("q_r",),
-                            provides=("i_r",))
+                            provides=("i_r", "limited"))
 
     def __init__(self, node: CurrentLoopNode) -> None:
         self.node = node
@@ -43,6 +45,7 @@ class ChainedCurrentLoop:
     def configure(self, values: Mapping[str, Vec], *, chained: bool) -> None:
         self._q, self._dq, self._tau = values["q"], values["dq"], values["tau_L"]
         self._i_r = values["i_r"]
+        self._limited = values["limited"]
         self._q_r = values["q_r"] if chained else None
         if chained:
             self.node.chain()
@@ -54,7 +57,11 @@ class ChainedCurrentLoop:
         """Nothing to do: the next activation re-initialises from the measured state."""
 
     def update(self, stamp_ns: int) -> None:
-        self.node.hosted_update(stamp_ns, self._q, self._dq, self._tau, self._i_r, self._q_r)
+        node = self.node
+        try:
+            node.hosted_update(stamp_ns, self._q, self._dq, self._tau, self._i_r, self._q_r)
+        finally:       # a stop is raised after i_r is written
+            np.multiply(np.sign(self._i_r), node.core.saturated, out=self._limited)
 
     def publish(self, stamp_ns: int) -> None:
         self.node.publish_command(stamp_ns, self._i_r)

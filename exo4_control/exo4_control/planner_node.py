@@ -342,7 +342,8 @@ class PlannerNode(Node):
         if out is not None:
             self.publish_outputs(ns)
 
-    def _step(self, ns: int, q: Vec, dq: Vec, f_ua: Vec, f_la: Vec) -> PlannerOutput | None:
+    def _step(self, ns: int, q: Vec, dq: Vec, f_ua: Vec, f_la: Vec,
+              limited: Vec | None = None) -> PlannerOutput | None:
         """One tick of the core (None: a (re)start from a non-finite state)."""
         if self._reset_pending:
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
@@ -352,7 +353,7 @@ class PlannerNode(Node):
             self.core.reset(q, dq, soft=self.resets > 0)
             self._reset_pending = False
             self.resets += 1
-        out = self.core.step(q, dq, f_ua, f_la)
+        out = self.core.step(q, dq, f_ua, f_la, limited=limited)
         self._done_ns = ns
         self.ticks += 1
         if not out.valid:
@@ -383,14 +384,16 @@ class PlannerNode(Node):
 
     # --- hosted in drive_io's chain (exo4_control.planner_plugin) ----------------------
     def hosted_update(self, ns: int, q: Vec, dq: Vec, f_ua: Vec | None, f_la: Vec | None,
-                      out: tuple[Vec, Vec, Vec, Vec]) -> None:
+                      out: tuple[Vec, Vec, Vec, Vec], *, limited: Vec | None = None) -> None:
         """One tick on drive_io's checked state; f_ua, f_la: the forces of this very
         sample (chained) or None for the latest received on the force topics (NaN until
-        both have come: the core holds).  Writes q_r, dq_r, ddq_r, x_hat_h_la into `out`."""
+        both have come: the core holds); limited: per joint the direction the last
+        command was limited in (the realizable reference).  Writes q_r, dq_r, ddq_r,
+        x_hat_h_la into `out`."""
         if f_ua is None or f_la is None:
             f_ua = _NAN3 if self._f_ua is None else self._f_ua
             f_la = _NAN3 if self._f_la is None else self._f_la
-        res = self._step(ns, q, dq, f_ua, f_la)
+        res = self._step(ns, q, dq, f_ua, f_la, limited)
         if res is None:
             raise ControlInputError("planner: cannot (re)start from a non-finite state")
         for dst, src in zip(out, (res.q_r, res.dq_r, res.ddq_r, res.x_hat_h_la), strict=True):

@@ -1,7 +1,9 @@
 """The planner as a chainable controller of drive_io (entry point exo4.controllers).
 
 Reads q, dq and the support forces f_h_ua, f_h_la; provides q_r, dq_r, ddq_r (eq. 24)
-and x_hat_h_la (eq. 22).  Chained after support_sensing, the forces are those of the
+and x_hat_h_la (eq. 22).  It also reads `limited` as the previous tick left it: the
+realizable reference that keeps q_r from winding up while a joint is saturated
+(exo4_control.planner).  Chained after support_sensing, the forces are those of the
 same sample and their topics are off; otherwise the latest received.  The hosted
 `PlannerNode` keeps its name, parameters (blended between two ticks), ~/reset and
 /diagnostics; it publishes joint_reference and human_position_estimate after the write.
@@ -30,7 +32,8 @@ class ChainedPlanner:
 
     name = "planner"
     interfaces = Interfaces(state=("q", "dq"), reference=("f_h_ua", "f_h_la"),
-                            provides=("q_r", "dq_r", "ddq_r", "x_hat_h_la"))
+                            provides=("q_r", "dq_r", "ddq_r", "x_hat_h_la"),
+                            feedback=("limited",))
 
     def __init__(self, node: PlannerNode) -> None:
         self.node = node
@@ -41,7 +44,7 @@ class ChainedPlanner:
         return (self.node,)
 
     def configure(self, values: Mapping[str, Vec], *, chained: bool) -> None:
-        self._q, self._dq = values["q"], values["dq"]
+        self._q, self._dq, self._limited = values["q"], values["dq"], values["limited"]
         self._f = (values["f_h_ua"], values["f_h_la"]) if chained else (None, None)
         self._out = (values["q_r"], values["dq_r"], values["ddq_r"], values["x_hat_h_la"])
         if chained:
@@ -54,7 +57,8 @@ class ChainedPlanner:
         """Nothing to do: the next activation re-initialises from the measured state."""
 
     def update(self, stamp_ns: int) -> None:
-        self.node.hosted_update(stamp_ns, self._q, self._dq, *self._f, self._out)
+        self.node.hosted_update(stamp_ns, self._q, self._dq, *self._f, self._out,
+                                limited=self._limited)
 
     def publish(self, stamp_ns: int) -> None:
         self.node.publish_outputs(stamp_ns)

@@ -40,6 +40,9 @@ CHAIN_VALUES: Mapping[str, int] = {
     "q_r": 4, "dq_r": 4, "ddq_r": 4,      # rad, rad/s, rad/s^2 (planner, eq. 24)
     "x_hat_h_la": 3,                      # m in base (planner, eq. 22)
     "i_r": 4,                             # V, the drives' current references (current loop)
+    "limited": 4,                         # -1/0/+1 per joint: the direction the last command
+                                          # was limited in (the current loop's saturation,
+                                          # and drive_io's supervision after the write)
 }
 HOST_STATE = ("q", "dq", "tau_L")         # what drive_io provides from every joint sample
 SUPPORT_STATE = ("v_s", "support_age")    # what a backend that reads the supports adds
@@ -69,14 +72,17 @@ class Interfaces:
     state: read every tick, from the host or an earlier controller (required).
     reference: the controller before it provides them (chained mode: its topic inputs
     are off), or none of them are provided and it reads its own topics.
+    feedback: read as the previous tick left them, from the host or any controller of
+    the chain (required; e.g. the planner's `limited`, written after the current loop).
     """
 
     state: tuple[str, ...] = ()
     reference: tuple[str, ...] = ()
     provides: tuple[str, ...] = ()
+    feedback: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        unknown = [n for n in (*self.state, *self.reference, *self.provides)
+        unknown = [n for n in (*self.state, *self.reference, *self.provides, *self.feedback)
                    if n not in CHAIN_VALUES]
         if unknown:
             raise ConfigError(f"Interfaces: unknown values {unknown}; known: "
@@ -126,8 +132,10 @@ ControllerFactory = Callable[..., ChainableController]
 
 
 def chain_values() -> dict[str, Vec]:
-    """A fresh set of the chain's arrays (NaN until written)."""
-    return {name: np.full(n, np.nan) for name, n in CHAIN_VALUES.items()}
+    """A fresh set of the chain's arrays (NaN until written; `limited` 0: none yet)."""
+    out = {name: np.full(n, np.nan) for name, n in CHAIN_VALUES.items()}
+    out["limited"].fill(0.0)
+    return out
 
 
 def check_chain(provided: Sequence[str], chain: Sequence[tuple[str, Interfaces]]
@@ -137,6 +145,13 @@ def check_chain(provided: Sequence[str], chain: Sequence[tuple[str, Interfaces]]
     whose last controller does not provide i_r."""
     names = [n for n, _ in chain]
     have = set(provided)
+    anywhere = have.union(*(itf.provides for _, itf in chain))
+    for name, itf in chain:
+        absent = [v for v in itf.feedback if v not in anywhere]
+        if absent:
+            raise ConfigError(f"controller chain {names}: {name} reads {absent[0]!r} of the "
+                              f"previous tick, which neither the backend nor any controller "
+                              f"of the chain provides")
     chained = []
     for name, itf in chain:
         missing = [v for v in itf.state if v not in have]

@@ -289,8 +289,11 @@ class DriveIo(Node):
             i_r, chain_trip = self._run_chain(chain, k, sample, q, dq, tau_L,
                                               joints=raw is None)
             trip = trip or chain_trip
+            written = _ZERO
             if i_r is not None and trip is None and k > self._settle_until:
-                self._apply_command(i_r, 0, ns)           # checks + write, then publish
+                written = self._apply_command(i_r, 0, ns)  # checks + write, then publish
+            if raw is None:
+                chain.written(written)
         if raw is None:
             js = self._js
             set_stamp_ns(js.header.stamp, ns)
@@ -359,15 +362,18 @@ class DriveIo(Node):
             return
         self._apply_command(np.array(msg.effort, dtype=np.float64), age, ns)
 
-    def _apply_command(self, i_r: Vec, age: int | None, ns: int) -> None:
+    def _apply_command(self, i_r: Vec, age: int | None, ns: int) -> Vec:
+        """Supervise and write i_r for the sample `age` periods old; what was written
+        (zero: nothing)."""
         was_enabled = self._sup.enabled
         out = self._sup.on_command(i_r, age, out=self._i_r_out)
         if out is None or age is None:
-            return
+            return _ZERO
         self._backend.write(out, ns)
         self._answered_k = self._k - age
         if was_enabled and self._sup.state is DriveState.TRIPPED and self._sup.trip:
             self._stopped(self._sup.trip)
+        return out
 
     # --- stops and enable ----------------------------------------------------------
     def _answer_zero(self) -> None:

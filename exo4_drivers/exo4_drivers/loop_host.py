@@ -105,6 +105,9 @@ class ChainHost:
                                      if not set(c.interfaces.state) <= set(SUPPORT_STATE)),
                                     len(self.controllers))
         self._i_r = self.values["i_r"]
+        self._limited = self.values["limited"]
+        self._changed = np.zeros(4, dtype=np.bool_)
+        self._sign = np.zeros(4)
         self._clock = clock_ns
         self.params = params
         self._log_error = log_error
@@ -202,6 +205,14 @@ class ChainHost:
         if fault is not None:
             return None, sup.trip if sup.trip_now(fault) else None
         return (i_r if sup.enabled else None), None
+
+    def written(self, out: Vec) -> None:
+        """After the write of a tick with joints: where `out` (4,) V, the command written
+        (zero when none was), differs from the chain's i_r, the joint counts as limited
+        in i_r's direction (`limited`, the planner's realizable reference)."""
+        np.not_equal(out, self._i_r, out=self._changed)
+        np.sign(self._i_r, out=self._sign)
+        np.copyto(self._limited, self._sign, where=self._changed)
 
     def activate(self) -> None:
         """The drives were enabled: every controller restarts from the next sample."""

@@ -164,6 +164,34 @@ def test_a_chain_whose_inputs_are_not_provided_is_refused_naming_the_value(
     assert all(law.chained is None for law in laws), "nothing was configured"
 
 
+def test_feedback_comes_from_anywhere_in_the_chain_and_is_refused_when_absent() -> None:
+    """A value read as the previous tick left it (the planner's `limited`) may come from
+    a later controller; when nothing in the chain provides it, the chain is refused."""
+    plan = Interfaces(state=("q",), provides=("q_r",), feedback=("limited",))
+    loop = Interfaces(state=HOST_STATE, reference=("q_r",), provides=("i_r", "limited"))
+    h = ChainHost([FakeLaw("plan", plan), FakeLaw("loop", loop)],
+                  HostParams(("plan", "loop"), T_S, 3), provided=HOST_STATE, log_error=print)
+    assert h.chained == (False, True)
+    assert np.array_equal(h.values["limited"], np.zeros(4)), "none limited before a write"
+    with pytest.raises(ConfigError, match="plan reads 'limited' of the previous tick"):
+        ChainHost([FakeLaw("plan", plan), FakeLaw("loop", LOOP)],
+                  HostParams(("plan", "loop"), T_S, 3), provided=HOST_STATE, log_error=print)
+
+
+def test_a_written_command_that_differs_marks_the_joint_limited() -> None:
+    """After the write, a joint whose written command differs from the chain's i_r (the
+    supervisor clamped it, or nothing was written) is limited in i_r's direction; the
+    others keep what the chain wrote."""
+    h, law, _ = host()
+    h.tick(0, 1)
+    h.values["limited"][:] = (0.0, 0.0, 0.0, -1.0)       # the law's own saturation
+    h.written(np.array([0.1, -0.15, 0.3, -0.4]))          # q2 clamped by the supervisor
+    assert h.values["limited"].tolist() == [0.0, -1.0, 0.0, -1.0]
+    h.values["limited"][:] = 0.0
+    h.written(np.zeros(4))                                # nothing written: all limited
+    assert h.values["limited"].tolist() == np.sign(law.out).tolist()
+
+
 def test_a_partly_provided_reference_is_refused() -> None:
     """A controller whose references come half from the chain, half from nowhere."""
     odd = Interfaces(state=HOST_STATE, reference=("q_r", "f_h_la"), provides=("i_r",))
