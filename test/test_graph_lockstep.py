@@ -297,3 +297,69 @@ def test_the_two_layouts_differ_only_by_the_reference_age(
     print("chained vs separate, difference (value, bound):", worst)
     assert all(d <= tol for d, tol in worst.values()), worst
     assert any(d > 0 for d, _ in worst.values()), "the layouts must differ (reference age)"
+
+
+STEP_DURATION = 1.2   # s: the human's 20 deg step of every joint starts at 0.5 s, 0.4 s rise
+
+
+def test_the_chained_graph_equals_the_runner_through_saturation(
+        tmp_path_factory: pytest.TempPathFactory) -> None:
+    """The paper's 20 deg step of all four joints drives q1 into its 10 V limit: the
+    chained graph (the realizable reference fed back through the chain's `limited`)
+    equals ClosedLoop with the same-tick reference, which feeds the same back, within
+    GRAPH_TOL up to the runner's first stop, through the saturated ticks."""
+    base = tmp_path_factory.mktemp("graph_lockstep_step")
+    opts = TrialOptions(label="step_all", trial="step_all", duration=STEP_DURATION,
+                        k_s_la=K_S_LA, seed=SEED, noise=True, record=True, bag=base / "bag",
+                        loop="chained")
+    with SimGraph(sim_graph(opts), run_dir=base / "logs", namespace=NS) as graph:
+        graph.wait_connected(90.0)
+        graph.start_plant(20.0)
+        graph.wait_outputs(30.0)
+        graph.wait_done(timeout=200.0)
+        codes = graph.stop()
+    assert all(code == 0 for code in codes.values()), codes
+    msgs = read_bag(base / "bag")
+    model = ExoModel(RIG)
+    plant = Plant(RIG, trial=make_trial("step_all", model=model), k_s_la=[K_S_LA] * 3,
+                  k_s_ua=RIG.upper_arm.k_s, perturbation=PlantPerturbation.default(),
+                  seed=SEED, noise=True)
+    planner = Planner(ExoModel(RIG), PlannerParams.from_rig(RIG, k_hat_s_la=[K_S_LA] * 3),
+                      t_s=RIG.t_s, restart_time=RIG.planner.restart_time)
+    law = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
+    r = ClosedLoop(plant, planner, law, DriverChain(RIG),
+                   same_tick_reference=True).run(STEP_DURATION)
+    stopped = np.flatnonzero(~r.drive_enabled)
+    n = int(stopped[0]) if stopped.size else r.n
+    v_max = np.array([d.v_c_max for d in RIG.drives])
+    saturated = int(np.sum(np.any(np.abs(r.i_r_cmd[:n]) >= v_max, axis=1)))
+    assert saturated > 10, f"the step must saturate a joint ({saturated} ticks)"
+    pairs = {
+        "q": (by_tick(msgs[f"{NS}/{topics.JOINT_STATES}"], lambda m: m.position), r.q),
+        "i_r": (by_tick(msgs[f"{NS}/{topics.DRIVE_COMMAND}"], lambda m: m.effort), r.i_r),
+        "q_r": (by_tick(msgs[f"{NS}/{topics.JOINT_REFERENCE}"],
+                        lambda m: m.points[0].positions), r.q_r_next)}
+    worst = {name: float(np.max(np.abs(np.array([g[k] for k in range(n)]) - e[:n])))
+             for name, (g, e) in pairs.items()}
+    print(f"chained graph vs runner, 20 deg step, ticks 0..{n - 1} ({saturated} saturated, "
+          f"runner trips {r.trips}):", worst)
+    assert all(v <= GRAPH_TOL for v in worst.values()), worst
+    # The feedback is what makes them equal: a runner whose planner ignores `limited`
+    # (the reference winds up while q1 is saturated) is a different system.
+    blind = _IgnoresLimits(ExoModel(RIG), PlannerParams.from_rig(RIG, k_hat_s_la=[K_S_LA] * 3),
+                           t_s=RIG.t_s, restart_time=RIG.planner.restart_time)
+    plant = Plant(RIG, trial=make_trial("step_all", model=model), k_s_la=[K_S_LA] * 3,
+                  k_s_ua=RIG.upper_arm.k_s, perturbation=PlantPerturbation.default(),
+                  seed=SEED, noise=True)
+    r_blind = ClosedLoop(plant, blind, CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG),
+                                                   t_s=RIG.t_s), DriverChain(RIG),
+                         same_tick_reference=True).run(STEP_DURATION)
+    g_qr = np.array([pairs["q_r"][0][k] for k in range(n)])
+    assert float(np.max(np.abs(g_qr - r_blind.q_r_next[:n]))) > 1e-6
+
+
+class _IgnoresLimits(Planner):
+    """The planner without its realizable reference (limited dropped)."""
+
+    def step(self, *args: Any, limited: Any = None, **kwargs: Any) -> Any:
+        return super().step(*args, **kwargs)
