@@ -65,13 +65,17 @@ in control periods.  In lockstep the plant applies the answer to sample k over
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+import shutil
 import signal
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from exo4_description.graph import LOOPS
 from exo4_description.ros.testing import WaitTimeoutError
 from exo4_sim.plant_node import DEFAULT_BARRIER
 from fault_harness.graph import (
@@ -120,10 +124,14 @@ Q_DRIFT_MAX = math.radians(2.0)   # rad, |q - q at the last reference|
 COMMAND_TIMEOUT = 10.0
 
 # --- graph A ------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def graph_a(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
-    """Graph A: the injector phases, in one run (module docstring)."""
-    base = tmp_path_factory.mktemp("faults_a")
+@pytest.fixture(scope="module", params=LOOPS)
+def graph_a(request: pytest.FixtureRequest,
+            tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
+    """Graph A: the injector phases, in one run (module docstring), in each loop layout
+    (chained: support_sensing, the planner and the current loop inside drive_io; the
+    killed-current-loop phase is the separate layout's only)."""
+    loop = request.param
+    base = tmp_path_factory.mktemp(f"faults_a_{loop}")
     # settle_speed 0: no enable interlock.  These phases re-enable right after each
     # injected stop while the step_q1 arm still swings in its supports; the interlock
     # would hold every enable back for 1.5-3 s of plant time, one released sample per
@@ -132,12 +140,16 @@ def graph_a(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
                                                 "settle_speed": 0.0},
                     drive_io={"protective_hold_periods": 10,
                               "command_timeout": COMMAND_TIMEOUT})
-    specs = fault_graph(opts, injector=True)
-    return run_graph(base, specs, _phases_a, prepare=_prepare_a)
+    specs = fault_graph(dataclasses.replace(opts, loop=loop), injector=True)
+    run = run_graph(base, specs, _phases_a,
+                    prepare=lambda rig, extra: _prepare_a(rig, extra, loop))
+    run.extra["loop"] = loop
+    return run
 
 
-def _prepare_a(rig: FaultRig, extra: dict[str, Any]) -> None:
+def _prepare_a(rig: FaultRig, extra: dict[str, Any], loop: str) -> None:
     """Before the plant starts: the first fault, at an absolute sample."""
+    extra["loop"] = loop
     extra["frozen_id"] = rig.inject("freeze", target="joint", channel=2,
                                     samples=FROZEN_SAMPLES + 1, also=(("support", 3),),
                                     start=FIRST_FAULT)
@@ -208,14 +220,16 @@ def _phases_a(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) ->
     # 1: killed current loop: the plant keeps sampling (one sample per lockstep timeout:
     # it waits for current_command), drive_io gets no commands; its sample watchdog
     # (watchdog_periods) acts before the wall-clock backstop (COMMAND_TIMEOUT here).
+    # Chained, the current loop is drive_io's own process (test_chained_loop: its faults).
     def kill_loop() -> int:
         rig.wait_samples(LEAD)
         extra["k_kill_current_loop"] = probe.k_now()
         extra["current_loop_code"] = rig.kill("current_loop")
         return extra["k_kill_current_loop"] + 1           # the first sample it misses
-    add(rig.run_phase(Phase("killed_current_loop", ("watchdog",), delay=WATCHDOG_PERIODS),
-                      act=kill_loop))
-    extra["enable_after_watchdog"] = rig.graph.call_trigger("drive_io/enable", WAIT)
+    if extra["loop"] == "separate":
+        add(rig.run_phase(Phase("killed_current_loop", ("watchdog",),
+                                delay=WATCHDOG_PERIODS), act=kill_loop))
+        extra["enable_after_watchdog"] = rig.graph.call_trigger("drive_io/enable", WAIT)
 
     # 6: a burst of bad parameters on the nodes still alive; the graph keeps running (no
     # hold, no freeze) on the old values.  The current loop is dead: drive_io disabled
@@ -434,9 +448,12 @@ def test_5_emergency_stop_by_topic_and_service_within_one_period(graph_a: GraphR
 
 def test_1_killed_current_loop_zero_within_the_watchdog_and_latched(graph_a: GraphRun
                                                                      ) -> None:
-    """current_loop SIGKILLed: its last command answers sample k_last; the sample
-    watchdog_periods + 1 later is answered with zero and the drives disabled, and every
-    answer stays zero (latched) until ~/enable."""
+    """Separate layout: current_loop SIGKILLed; its last command answers sample k_last;
+    the sample watchdog_periods + 1 later is answered with zero and the drives disabled,
+    and every answer stays zero (latched) until ~/enable."""
+    if graph_a.extra["loop"] == "chained":
+        pytest.skip("chained: no current_loop process to kill; an exception in the hosted "
+                    "current loop is test_chained_loop's")
     s = ok_run(graph_a, "killed_current_loop")
     p = graph_a.phases["killed_current_loop"]
     assert graph_a.codes["current_loop"] == -signal.SIGKILL
@@ -533,7 +550,7 @@ def per_sample_counts(s: Series, topic: str) -> tuple[int, int]:
 
 
 def test_7_killed_recorder_sigterm_bag_complete_sigkill_bag_recovered(
-        graph_a: GraphRun, graph_b: GraphRun) -> None:
+        graph_a: GraphRun, graph_b: GraphRun, tmp_path: Path) -> None:
     """SIGTERM: the recorder exits 0 with a closed bag holding every sample of the
     per-sample topics from 0 to the signal.  SIGKILL: reindex recovers a bag whose every
     topic is a prefix of the complete bag's, losing at most flush_messages messages."""
@@ -553,9 +570,10 @@ def test_7_killed_recorder_sigterm_bag_complete_sigkill_bag_recovered(
         missing = sorted(seen - set(answers))
         run.extra["sigterm_lost"] = len(missing)
         assert not missing, f"{len(missing)} messages the probe saw are not in the bag"
-    kill_bag = graph_b.extra["kill_bag"]
     assert graph_b.extra["sigkill_code"] == -signal.SIGKILL
-    assert not (kill_bag / "metadata.yaml").exists()
+    assert not (graph_b.extra["kill_bag"] / "metadata.yaml").exists()
+    # Recovered in a copy: graph B is shared by both layouts' runs of this test.
+    kill_bag = shutil.copytree(graph_b.extra["kill_bag"], tmp_path / "bag_kill")
     bagio.reindex_bag(kill_bag)
     recovered = read_bag(kill_bag)
     full = graph_b.series.messages  # type: ignore[union-attr]
@@ -620,7 +638,8 @@ def test_8_re_enable_restarts_the_command_without_a_step(graph_a: GraphRun) -> N
     s = ok_run(graph_a)
     events = reenables(graph_a, s)
     graph_a.extra["reenables"] = events
-    assert len(events) >= 6, events
+    # One re-enable per phase; chained, there is no killed-current-loop phase.
+    assert len(events) >= (5 if graph_a.extra["loop"] == "chained" else 6), events
     for e in events:
         assert e["i_pre"] is not None and e["first"] <= e["i_pre"] + DI_R_MAX, e
         assert e["max_step"] <= DI_R_MAX, e
@@ -655,8 +674,9 @@ def test_figures_of_the_fault_suite(graph_a: GraphRun, graph_b: GraphRun,
     worst-case time to it (control periods), messages lost; written as JSON and
     printed.  Every injected fault must have reached the safe state."""
     rows = []
+    chained = graph_a.extra["loop"] == "chained"
     for run, names in ((graph_a, ("frozen", "estop_topic", "estop_service", "nan",
-                                  "stale_joint", "killed_current_loop")),
+                                  "stale_joint", *(() if chained else ("killed_current_loop",)))),
                        (graph_b, ("too_much_force",))):
         s = ok_run(run, *names)
         for name in names:

@@ -500,11 +500,15 @@ def fault_graph(opts: TrialOptions, *, injector: bool, kill_bag: Path | None = N
                                                         topics.ENABLE_INTERLOCK),
                             first_output=spec.first_output)
         if spec.name in ("drive_io", "trial_recorder"):
+            hosts = spec.name == "drive_io" and opts.loop == "chained"  # support_sensing's
             spec = NodeSpec(spec.name, spec.package, spec.executable, params=spec.params,
                             params_files=spec.params_files,
                             subscribes=spec.subscribes + (topics.PROTECTIVE_STOP,
                                                           topics.ENABLE_INTERLOCK),
-                            publishes=spec.publishes, first_output=spec.first_output)
+                            publishes=spec.publishes + ((topics.PROTECTIVE_STOP,
+                                                         topics.ENABLE_INTERLOCK)
+                                                        if hosts else ()),
+                            first_output=spec.first_output)
         if spec.name == "plant":
             pubs, subs = spec.publishes, spec.subscribes
             if injector:
