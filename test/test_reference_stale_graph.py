@@ -3,7 +3,7 @@ real processes, the planner SIGKILLed: drive_io trips reference_stale a counted 
 of samples after the planner's last reference, and answers zero from that sample on.
 
 The graph is the fault suite's (test/fault_harness, step_q1 trial at rest, m_vd 0.5 kg)
-with drive_io hosting the current loop (`controller: current_loop`, control.yaml for its
+with drive_io hosting the current loop (`controllers: [current_loop]`, control.yaml for its
 parameters) and no current_loop process.  The plant waits for drive_io's command, the
 planner's reference and support_sensing's forces of each sample before the next
 (barrier_topics), so while the planner lives every tick uses the reference of the
@@ -77,7 +77,7 @@ def hosted(specs: tuple[NodeSpec, ...]) -> tuple[NodeSpec, ...]:
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
     base = tmp_path_factory.mktemp("reference_stale")
-    opts = trial_options(base, drive_io={"controller": "current_loop",
+    opts = trial_options(base, drive_io={"controllers": ["current_loop"],
                                          # Wall-clock overruns of a loaded machine are
                                          # test_loop_host's, not this test's.
                                          "overrun_periods": 1000,
