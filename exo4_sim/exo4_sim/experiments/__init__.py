@@ -6,10 +6,11 @@ graph (`ClosedLoop`), the runs of each figure (`catalogue`), parallel sweeps (`s
 and the `exo4-experiment` console entry point (`cli`).
 """
 
+from .cache import ResultCache, run_key
 from .catalogue import EXPERIMENTS, FULL, NAMES, QUICK, Experiment, Options, Report, Sweeps
 from .closed_loop import ClosedLoop, CurrentLoopLike, PlannerLike, Recording, ticks_for
 from .driver_chain import DriverChain, DriverSettings, JointSample
-from .errors import ExperimentError, ResultsExistError
+from .errors import ExperimentError, ResultsExistError, SchedulerError
 from .excitation import SineMotion
 from .impedance import amplitude_for, apparent_impedance, ideal_impedance, series_with_support
 from .reference import (
@@ -20,7 +21,7 @@ from .reference import (
 )
 from .results import results_dir
 from .runs import RunResult, RunSpec, build_loop, execute, fit_fundamental
-from .sweep import run_specs
+from .sweep import SweepStats, connect, run_specs
 
 __all__ = [
     "ClosedLoop", "Recording", "PlannerLike", "CurrentLoopLike", "ticks_for",
@@ -30,4 +31,5 @@ __all__ = [
     "amplitude_for", "RunSpec", "RunResult", "execute", "build_loop", "fit_fundamental",
     "run_specs", "results_dir", "Options", "Sweeps", "FULL", "QUICK", "Report",
     "Experiment", "EXPERIMENTS", "NAMES", "ExperimentError", "ResultsExistError",
+    "SchedulerError", "ResultCache", "run_key", "SweepStats", "connect",
 ]

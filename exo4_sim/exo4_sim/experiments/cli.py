@@ -19,6 +19,7 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import time
 from collections.abc import Sequence
@@ -30,13 +31,19 @@ from exo4_description.config import CurrentLoopDefaults
 from ..errors import SimError
 from ..imperfections import IMPERFECTIONS
 from ..profiles import PROFILES
+from .cache import ResultCache
 from .catalogue import EXPERIMENTS, NAMES, STUDIES, Options, Report
+from .catalogue.base import MODES
+from .catalogue.design_map import MapGrid, map_report, map_specs
 from .errors import ExperimentError
 from .results import results_dir, software_versions, write_csv, write_json
-from .runs import nominal_rig
-from .sweep import default_jobs, run_specs
+from .runs import RunResult, RunSpec, nominal_rig
+from .sweep import SweepStats, connect, default_jobs, run_specs
 
-__all__ = ["main", "run_experiments", "format_table", "parse_overrides"]
+__all__ = ["main", "run_experiments", "run_map", "format_table", "parse_overrides",
+           "CLI_NAMES"]
+
+CLI_NAMES = (*NAMES, "map")
 
 
 def parse_overrides(items: Sequence[str], what: str) -> tuple[tuple[str, Any], ...]:
@@ -71,29 +78,60 @@ def format_table(report: Report) -> str:
     return "\n".join(lines)
 
 
+def _write_report(folder: Path, name: str, report: Report) -> None:
+    report.files = [*report.files,
+                    write_json(folder / f"{name}.json", {"experiment": name,
+                                                         "title": report.title,
+                                                         "notes": report.notes,
+                                                         **report.data}).name,
+                    write_csv(folder / f"{name}.csv", report.header, report.rows).name]
+
+
 def run_experiments(name: str, options: Options, *, out: Path, jobs: int | None = None,
-                    progress: bool = True) -> dict[str, Report]:
-    """Run experiment `name` (or "all") into the existing, empty folder `out`."""
+                    progress: bool = True, cache: ResultCache | None = None,
+                    scheduler: Any = None) -> dict[str, Report]:
+    """Run experiment `name` (or "all") into the existing, empty folder `out`.
+
+    cache, scheduler: as `sweep.run_specs` (no cache, local workers by default)."""
     if name not in NAMES:
         raise ExperimentError(f"unknown experiment {name!r}; choose one of {' '.join(NAMES)}")
     catalogue = {**EXPERIMENTS, **STUDIES}
     names = list(EXPERIMENTS) if name == "all" else [name]
     specs = [spec for n in names for spec in catalogue[n].specs(options)]
-    start = time.perf_counter()
-    results = run_specs(specs, jobs=jobs, progress=progress)
-    wall = time.perf_counter() - start
+    stats = SweepStats()
+    results = run_specs(specs, jobs=jobs, progress=progress, cache=cache,
+                        scheduler=scheduler, stats=stats)
     reports: dict[str, Report] = {}
     for n in names:
         folder = out if len(names) == 1 else out / n
         folder.mkdir(exist_ok=len(names) == 1)
         report = catalogue[n].report(results, options, folder)
-        files = [*report.files,
-                 write_json(folder / f"{n}.json", {"experiment": n, "title": report.title,
-                                                   "notes": report.notes,
-                                                   **report.data}).name,
-                 write_csv(folder / f"{n}.csv", report.header, report.rows).name]
-        report.files = files
+        _write_report(folder, n, report)
         reports[n] = report
+    _write_summary(out, name, options, results, reports, jobs=jobs, stats=stats,
+                   cache=cache, scheduler=scheduler)
+    return reports
+
+
+def run_map(grid: MapGrid, options: Options, *, out: Path, jobs: int | None = None,
+            progress: bool = True, cache: ResultCache | None = None,
+            scheduler: Any = None) -> dict[str, Report]:
+    """Run the design map over `grid` into the existing, empty folder `out`."""
+    stats = SweepStats()
+    results = run_specs(map_specs(options, grid), jobs=jobs, progress=progress, cache=cache,
+                        scheduler=scheduler, stats=stats)
+    report = map_report(results, options, grid, out)
+    _write_report(out, "map", report)
+    _write_summary(out, "map", options, results, {"map": report}, jobs=jobs, stats=stats,
+                   cache=cache, scheduler=scheduler)
+    return {"map": report}
+
+
+def _write_summary(out: Path, name: str, options: Options,
+                   results: dict[RunSpec, RunResult], reports: dict[str, Report], *,
+                   jobs: int | None, stats: SweepStats, cache: ResultCache | None,
+                   scheduler: Any) -> None:
+    wall = stats.wall_s
     write_json(out / "summary.json", {
         "experiment": name, "command": sys.argv, "options": {
             "quick": options.quick, "seed": options.seed, "noise": options.noise,
@@ -105,18 +143,21 @@ def run_experiments(name: str, options: Options, *, out: Path, jobs: int | None 
             "current_loop": dict(options.current_loop_pairs()),
             "joint_t_s": nominal_rig().joint_loop.t_s if options.joint_loop else None},
         "jobs": jobs if jobs is not None else default_jobs(), "runs": len(results),
+        "scheduler": None if scheduler is None else str(getattr(scheduler, "scheduler",
+                                                                scheduler)),
+        "sweep": stats.as_dict(), "cache": None if cache is None else cache.describe(),
         "simulated_s": sum(r.summary["duration_s"] for r in results.values()),
         "wall_time_s": wall, "run_wall_s_sum": sum(r.wall_s for r in results.values()),
         "software": software_versions(),
         "reports": {n: {"title": r.title, "files": r.files, "notes": r.notes}
                     for n, r in reports.items()}})
-    return reports
 
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="exo4-experiment", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("name", choices=NAMES, help="the experiment to run")
+    p.add_argument("name", choices=CLI_NAMES, help="the experiment to run (map: the design "
+                   "map, see its options below)")
     p.add_argument("--quick", action="store_true", help="short trials, coarse sweeps")
     p.add_argument("--out", type=Path, default=None,
                    help="results folder (must not exist); default results/<name>-<time>")
@@ -165,12 +206,49 @@ def _parser() -> argparse.ArgumentParser:
                         "its omega_c, the planner at control.t_s, as a real-time target "
                         "would (about 10x the compute); default: all at control.t_s, as the "
                         "ROS graph does")
+    g = p.add_argument_group("sweeps: where the runs go and the cache")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on this dask.distributed scheduler (e.g. tcp://host:8786) "
+                        "instead of local worker processes")
+    g.add_argument("--cache", type=Path, default=None, metavar="DIR",
+                   help="the result cache (default <results-root>/cache): runs found there "
+                        "are not computed again")
+    g.add_argument("--no-cache", action="store_true", help="compute every run")
+    m = p.add_argument_group("map (exo4-experiment map)")
+    m.add_argument("--k-s-la", type=float, nargs="+", default=None, metavar="N/M",
+                   help="the map's k_s_la values (default: --n-k log-spaced over "
+                        "--k-s-la-range)")
+    m.add_argument("--k-s-la-range", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
+                   help="N/m (default the paper's, 150 to 4980)")
+    m.add_argument("--n-k", type=int, default=12, help="k_s_la cells (default 12)")
+    m.add_argument("--m-vd", type=float, nargs="+", default=None, metavar="KG",
+                   help="the map's m_vd values (default: --n-m log-spaced over --m-vd-range)")
+    m.add_argument("--m-vd-range", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
+                   help="kg (default the paper's, 0.25 to 2)")
+    m.add_argument("--n-m", type=int, default=8, help="m_vd cells (default 8)")
+    m.add_argument("--compensators", nargs="+", default=None, choices=MODES,
+                   help="a third axis: one map per current-loop mode (default --mode or "
+                        "rig.yaml's)")
     return p
 
 
+def _grid(args: argparse.Namespace, options: Options) -> MapGrid:
+    modes = args.compensators or [options.mode or nominal_rig().current_loop.mode]
+    base = MapGrid.log_spaced(k_range=args.k_s_la_range, m_range=args.m_vd_range,
+                              n_k=args.n_k, n_m=args.n_m, modes=modes)
+    return MapGrid(k_s_la=base.k_s_la if args.k_s_la is None else tuple(args.k_s_la),
+                   m_vd=base.m_vd if args.m_vd is None else tuple(args.m_vd), modes=modes)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Console entry point; returns the exit status (0 ok, 2 refused, 1 failed)."""
+    """Console entry point; returns the exit status (0 ok, 2 refused, 1 failed).
+
+    Everything that can be refused (options, the map's grid, the scheduler) is checked
+    before the results folder is made; a run that fails or is interrupted removes the
+    folder it made (the cache keeps the finished runs, so a rerun resumes).
+    """
     args = _parser().parse_args(argv)
+    client = None
     try:
         options = Options(quick=args.quick, seed=args.seed, noise=args.noise,
                           supervise=args.supervise, perturbation=args.perturbation,
@@ -181,20 +259,39 @@ def main(argv: Sequence[str] | None = None) -> int:
                           current_loop=(*nominal_rig().current_loop.design(args.design),
                                         *parse_overrides(args.current_loop, "current-loop")),
                           joint_loop=args.joint_loop)
+        grid = _grid(args, options) if args.name == "map" else None
+        cache = None if args.no_cache else ResultCache(
+            args.cache if args.cache is not None else args.results_root / "cache")
+        if args.scheduler is not None:
+            client = connect(args.scheduler)
         out = results_dir(args.name, out=args.out, root=args.results_root)
     except SimError as exc:
         print(f"exo4-experiment: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:       # e.g. a results folder that cannot be created
         print(f"exo4-experiment: cannot create the results folder: {exc}", file=sys.stderr)
+        if client is not None:
+            client.close()
         return 2
     print(f"exo4-experiment {args.name}: results in {out}", file=sys.stderr)
     start = time.perf_counter()
     try:
-        reports = run_experiments(args.name, options, out=out, jobs=args.jobs)
-    except (SimError, OSError) as exc:
-        print(f"exo4-experiment: {exc}", file=sys.stderr)
+        if grid is not None:
+            reports = run_map(grid, options, out=out, jobs=args.jobs, cache=cache,
+                              scheduler=client)
+        else:
+            reports = run_experiments(args.name, options, out=out, jobs=args.jobs,
+                                      cache=cache, scheduler=client)
+    except (SimError, OSError, KeyboardInterrupt) as exc:
+        shutil.rmtree(out, ignore_errors=True)
+        what = "interrupted" if isinstance(exc, KeyboardInterrupt) else str(exc)
+        print(f"exo4-experiment: {what}; removed the unfinished results folder {out}"
+              f"{'; the finished runs are in the cache' if cache is not None else ''}",
+              file=sys.stderr)
         return 1
+    finally:
+        if client is not None:
+            client.close()
     for report in reports.values():
         print(format_table(report))
         print()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..errors import SimError
 
-__all__ = ["ExperimentError", "ResultsExistError"]
+__all__ = ["ExperimentError", "ResultsExistError", "SchedulerError"]
 
 
 class ExperimentError(SimError):
@@ -13,3 +13,7 @@ class ExperimentError(SimError):
 
 class ResultsExistError(ExperimentError, FileExistsError):
     """The results folder exists already: the runner never overwrites results."""
+
+
+class SchedulerError(ExperimentError):
+    """The Dask scheduler given to a sweep cannot be reached."""

@@ -23,7 +23,7 @@ from matplotlib import ticker  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
 __all__ = ["sweep_plot", "torque_plot", "kuka_paths_plot", "kuka_time_plot",
-           "circle_tracking_plot", "impedance_plot"]
+           "circle_tracking_plot", "impedance_plot", "design_map_plot"]
 
 Vec = NDArray[np.float64]
 _DPI = 120
@@ -268,3 +268,67 @@ def impedance_plot(path: Path, *, title: str, frequency: Vec,
     ax_p.set_ylabel("phase (deg)")
     ax_p.grid(True, which="both", alpha=0.3)
     return _save(fig, path)
+
+
+def _edges(values: Vec) -> Vec:
+    """Cell edges of log-spaced centres: geometric midpoints, the ends mirrored."""
+    v = np.asarray(values, dtype=np.float64)
+    if v.size == 1:
+        return np.array([v[0] / 1.2, v[0] * 1.2])
+    mid = np.sqrt(v[1:] * v[:-1])
+    return np.concatenate(([v[0] ** 2 / mid[0]], mid, [v[-1] ** 2 / mid[-1]]))
+
+
+def design_map_plot(path: Path, *, title: str, k_s_la: Vec, m_vd: Vec,
+                    status: Mapping[str, NDArray[np.object_]], statuses: Sequence[str],
+                    limits: Mapping[str, Mapping[str, Mapping[str, object]]],
+                    bound: tuple[Vec, Vec], travel_mm: float, bound_label: str) -> Path:
+    """The design map, one panel per compensator: x m_vd, y k_s_la (both log), each cell
+    coloured by its status (statuses[0] is the feasible one), the limiting-stiffness
+    boundary (saturation or instability) and the travel's lower limit as step lines
+    between cells, and the analytic bound (m, k) as a curve."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+    colours = ["#4caf50", "#ffb300", "#e53935", "#8e99a8"][:len(statuses)]
+    cmap = ListedColormap(colours)
+    modes = list(status)
+    fig, axes = plt.subplots(1, len(modes), figsize=(max(7.0, 5.4 * len(modes)), 5.0),
+                             squeeze=False,
+                             sharey=True)
+    xe, ye = _edges(m_vd), _edges(k_s_la)
+    for ax, mode in zip(axes[0], modes, strict=True):
+        codes = np.vectorize(lambda s: statuses.index(s))(status[mode]).astype(float)
+        ax.pcolormesh(xe, ye, codes.T, cmap=cmap, vmin=-0.5, vmax=len(statuses) - 0.5,
+                      edgecolors="white", linewidth=0.5)
+        up, low = [], []
+        for m in m_vd:
+            lim = limits[mode][f"{m:.6g}"]
+            first_bad = lim["k_first_saturated_or_unstable"]
+            j = int(np.searchsorted(k_s_la, first_bad)) if first_bad is not None else len(k_s_la)
+            up.append(ye[j])
+            lower = lim["k_lower_travel"]
+            low.append(ye[int(np.searchsorted(k_s_la, lower))] if lower is not None else ye[-1])
+        ax.stairs(up, xe, baseline=None, color="black", linewidth=2.2,
+                  label="limit: saturation / instability")
+        ax.stairs(low, xe, baseline=None, color="black", linewidth=2.2, linestyle="--",
+                  label=f"limit: {travel_mm:g} mm travel")
+        bm, bk = bound
+        ax.plot(bm, bk, color="#1e40af", linewidth=2.0, label=bound_label)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlim(xe[0], xe[-1])
+        ax.set_ylim(ye[0], ye[-1])
+        _log_ticks(ax, "x")
+        _log_ticks(ax, "y")
+        ax.set_xlabel("m_vd (kg)")
+        ax.set_title(mode, fontsize=10)
+    axes[0][0].set_ylabel("k_s_la (N/m)")
+    handles = [Patch(color=c, label=s) for c, s in zip(colours, statuses, strict=True)]
+    line_handles, _ = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles=handles + line_handles, loc="lower center",
+               ncol=3, fontsize=8, frameon=False)
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout(rect=(0, 0.14, 1, 1))
+    fig.savefig(path, dpi=_DPI)
+    plt.close(fig)
+    return path

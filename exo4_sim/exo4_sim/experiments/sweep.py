@@ -1,16 +1,24 @@
-"""Run many `RunSpec`s, on several cores, with a progress line per finished run.
+"""Run many `RunSpec`s, on several cores or a Dask cluster, with a progress line per run.
 
-Specs are de-duplicated (a figure that shares runs with another, e.g. Fig. 10 with
-Fig. 7, runs them once).  With jobs > 1 the runs go to a process pool of the
-'forkserver' context (Linux; 'spawn' elsewhere): each worker imports the package and
-builds its own models from the spec (pinocchio objects do not pickle).  A result
-depends only on its spec (the plant's noise generator is seeded from `RunSpec.seed`),
-so the outcome is the same for any number of jobs and any completion order.  As with
-any 'spawn'/'forkserver' pool, a script that calls `run_specs` with jobs > 1 must do so
-under `if __name__ == "__main__":`.
+Every sweep of the runner (the figures, Table 2, the imperfections, the design map)
+goes through `run_specs`.  Specs are de-duplicated (a figure that shares runs with
+another, e.g. Fig. 10 with Fig. 7, runs them once).  With a `cache` (cache.ResultCache)
+the runs found there are not computed again and each new result is stored as soon as
+it arrives, so an interrupted sweep resumes where it stopped; an entry found corrupt is
+computed again and the progress says so.
 
-Progress (stderr): one line per finished run with the elapsed wall time and an ETA
-that weights the remaining runs by their simulated duration.
+Where the runs go: with `scheduler` (a dask.distributed address, or a `Client`) to
+that cluster, each task one `execute(spec)`; otherwise with jobs > 1 to a process pool
+of the 'forkserver' context (Linux; 'spawn' elsewhere), and with jobs = 1 in this
+process.  Each worker builds its own models from the spec (pinocchio objects do not
+pickle).  A result depends only on its spec (the plant's noise generator is seeded from
+`RunSpec.seed`), so the outcome is the same on every engine, for any number of workers
+and any completion order.  As with any 'spawn'/'forkserver' pool, a script that calls
+`run_specs` with jobs > 1 must do so under `if __name__ == "__main__":`.
+
+Progress (stderr): a first line with how many runs the cache holds, then one line per
+finished run: runs done / total, the elapsed wall time and an ETA that weights the
+remaining runs by their simulated duration.
 """
 
 from __future__ import annotations
@@ -18,15 +26,20 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from typing import TextIO
+from typing import Any, TextIO
 
-from .errors import ExperimentError
+from .cache import ResultCache
+from .errors import ExperimentError, SchedulerError
 from .runs import RunResult, RunSpec, build_trial, execute, nominal_model
 
-__all__ = ["run_specs", "default_jobs", "expected_duration"]
+__all__ = ["run_specs", "default_jobs", "expected_duration", "connect", "SweepStats"]
+
+CONNECT_TIMEOUT = 10.0   # s, to reach a Dask scheduler before giving up
+_EXECUTE_LOCK = threading.Lock()
 
 
 def default_jobs() -> int:
@@ -46,37 +59,133 @@ def _context() -> multiprocessing.context.BaseContext:
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
+def connect(address: str, *, timeout: float = CONNECT_TIMEOUT) -> Any:
+    """A dask.distributed Client of the scheduler at `address`; SchedulerError if it
+    cannot be reached within `timeout` s."""
+    try:
+        from distributed import Client
+    except ImportError as exc:  # pragma: no cover - pinned in requirements.txt
+        raise SchedulerError(f"--scheduler needs dask.distributed: {exc}") from None
+    try:
+        return Client(address, timeout=f"{timeout}s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise SchedulerError(f"cannot reach the Dask scheduler at {address!r} within "
+                             f"{timeout:g} s: {exc}") from None
+
+
+def execute_locked(spec: RunSpec) -> RunResult:
+    """`execute` for a Dask task: one run at a time per process (the per-process models
+    of runs.nominal_model are not thread-safe, and a worker may run several threads)."""
+    with _EXECUTE_LOCK:
+        return execute(spec)
+
+
+class SweepStats:
+    """What one `run_specs` did (its `stats` argument, filled in): runs, from the cache,
+    computed, the keys of corrupt entries computed again, wall time."""
+
+    def __init__(self, total: int = 0) -> None:
+        self.total = total
+        self.cached = 0
+        self.computed = 0
+        self.corrupt: list[str] = []
+        self.wall_s = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"runs": self.total, "cached": self.cached, "computed": self.computed,
+                "corrupt_recomputed": list(self.corrupt), "wall_s": self.wall_s}
+
+
+def _local(order: Sequence[RunSpec], n_jobs: int) -> Iterator[RunResult]:
+    if n_jobs == 1 or len(order) == 1:
+        for spec in order:
+            yield execute(spec)
+        return
+    with ProcessPoolExecutor(max_workers=min(n_jobs, len(order)),
+                             mp_context=_context()) as pool:
+        pending: set[Future[RunResult]] = {pool.submit(execute, spec) for spec in order}
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in finished:
+                yield future.result()
+
+
+def _dask(order: Sequence[RunSpec], scheduler: Any) -> Iterator[RunResult]:
+    from distributed import as_completed
+    client = connect(scheduler) if isinstance(scheduler, str) else scheduler
+    try:
+        futures = [client.submit(execute_locked, spec, pure=False) for spec in order]
+        try:
+            for future in as_completed(futures):
+                yield future.result()
+        finally:
+            client.cancel(futures)
+    finally:
+        if isinstance(scheduler, str):
+            client.close()
+
+
 def run_specs(specs: Sequence[RunSpec], *, jobs: int | None = None, progress: bool = True,
               stream: TextIO | None = None,
-              label: Callable[[RunResult], str] | None = None) -> dict[RunSpec, RunResult]:
+              label: Callable[[RunResult], str] | None = None,
+              cache: ResultCache | None = None,
+              scheduler: Any = None,
+              stats: SweepStats | None = None) -> dict[RunSpec, RunResult]:
     """Run every distinct spec once; {spec: result}.
 
-    jobs: worker processes (default os.cpu_count(); 1 runs in this process).
+    jobs: local worker processes (default os.cpu_count(); 1 runs in this process).
     progress: print a line per finished run to `stream` (default: sys.stderr at call
     time).  label: the text of a progress line for a result (default: the spec's
-    description and its peak |f_la|).
+    description and its peak |f_la|).  cache: take runs from it and store new ones.
+    scheduler: a dask.distributed scheduler address or Client; the runs go there
+    instead of to local processes (jobs is then unused).  stats: filled in with what
+    was taken from the cache and what was computed.
     """
     if progress and stream is None:
         stream = sys.stderr
     elif not progress:
         stream = None
     unique = list(dict.fromkeys(specs))
+    stats = stats if stats is not None else SweepStats()
+    stats.total = len(unique)
     if not unique:
         return {}
     n_jobs = default_jobs() if jobs is None else int(jobs)
     if n_jobs < 1:
         raise ExperimentError(f"jobs: expected >= 1, got {jobs}")
-    durations = {spec: expected_duration(spec) for spec in unique}
-    # Longest first: the pool's last minutes are not spent on one long run.
-    order = sorted(unique, key=lambda s: -durations[s])
-    total_sim = sum(durations.values())
-    results: dict[RunSpec, RunResult] = {}
     start = time.perf_counter()
+    results: dict[RunSpec, RunResult] = {}
+    if cache is not None:
+        seen = len(cache.corrupt)
+        for spec in unique:
+            hit = cache.get(spec)
+            if hit is not None:
+                results[spec] = hit
+        stats.cached = len(results)
+        for key, reason in cache.corrupt[seen:]:
+            stats.corrupt.append(key)
+            if stream is not None:
+                print(f"cache: entry {key[:12]} is corrupt ({reason}); computing it again",
+                      file=stream, flush=True)
+    todo = [spec for spec in unique if spec not in results]
+    durations = {spec: expected_duration(spec) for spec in todo}
+    # Longest first: the pool's last minutes are not spent on one long run.
+    order = sorted(todo, key=lambda s: -durations[s])
+    total_sim = sum(durations.values())
     done_sim = 0.0
+    if stream is not None:
+        where = (f"Dask scheduler {getattr(scheduler, 'scheduler', scheduler)}"
+                 if scheduler is not None else f"{min(n_jobs, max(1, len(todo)))} local "
+                 f"worker(s)")
+        print(f"sweep: {len(unique)} runs, {stats.cached} from the cache, {len(todo)} to "
+              f"compute on {where}", file=stream, flush=True)
 
     def report(result: RunResult) -> None:
         nonlocal done_sim
         results[result.spec] = result
+        stats.computed += 1
+        if cache is not None:
+            cache.put(result)
         done_sim += durations[result.spec]
         if stream is None:
             return
@@ -87,15 +196,9 @@ def run_specs(specs: Sequence[RunSpec], *, jobs: int | None = None, progress: bo
         print(f"[{len(results):>3}/{len(unique)}] {text}  ({result.wall_s:.1f} s)  "
               f"elapsed {elapsed:.0f} s, ETA {eta:.0f} s", file=stream, flush=True)
 
-    if n_jobs == 1 or len(unique) == 1:
-        for spec in order:
-            report(execute(spec))
-    else:
-        with ProcessPoolExecutor(max_workers=min(n_jobs, len(unique)),
-                                 mp_context=_context()) as pool:
-            pending: set[Future[RunResult]] = {pool.submit(execute, spec) for spec in order}
-            while pending:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for future in finished:
-                    report(future.result())
+    if order:
+        engine = _dask(order, scheduler) if scheduler is not None else _local(order, n_jobs)
+        for result in engine:
+            report(result)
+    stats.wall_s = time.perf_counter() - start
     return results
