@@ -6,9 +6,12 @@
 1. In-process closed loop (exo4_sim.experiments: ClosedLoop of plant with its
    sub-steps, drivers' cores, current loop, planner - the runner's `build_loop` of a
    KUKA RunSpec): real-time factor = simulated s / wall s of `ClosedLoop.run`, median of
-   `--reps` runs (model and loop construction timed apart).  `--profile` adds one more
-   run with each core's step wrapped in a perf_counter_ns accumulator: us per tick per
-   core, and the rest (the loop's own bookkeeping and recording).
+   `--reps` runs (model and loop construction timed apart), once with the plant's
+   numpy/pinocchio reference path (today's plant) and once with its compiled kernel
+   (exo4_sim.plant_kernel), alternating rep by rep in the same run so that both see the
+   same machine; the report puts them side by side with their ratio.  `--profile` adds
+   one more run of each with each core's step wrapped in a perf_counter_ns accumulator:
+   us per tick per core, and the rest (the loop's own bookkeeping and recording).
 2. The full figure set (`--figures`, minutes): the wall time of `exo4-experiment all`
    with `--jobs 1` and with `--jobs 2`, each into its own new folder under this run's
    results folder.  `--figures-quick` adds `--quick` (to check the plumbing).
@@ -63,53 +66,74 @@ def _wrap(obj: Any, name: str, acc: dict[str, int]) -> None:
     setattr(obj, name, timed)
 
 
+PLANT_PATHS = {"reference": False, "compiled": True}   # name -> build_loop(compiled_plant=)
+
+
 def closed_loop_speed(sim_seconds: float, reps: int, *, profile: bool) -> dict[str, Any]:
-    """Real-time factor of the in-process closed loop (KUKA trial)."""
+    """The in-process closed loop (KUKA trial) with each plant path, side by side."""
     from exo4_sim.experiments.runs import RunSpec, build_loop
     spec = RunSpec(kind="kuka", duration=sim_seconds)
-    runs = []
+    # Compile (or load) the kernels before any timing.
+    warm, _t, _d = build_loop(RunSpec(kind="kuka", duration=0.05))
+    warm.run(0.05)
+    runs: dict[str, list[dict[str, Any]]] = {name: [] for name in PLANT_PATHS}
     for _ in range(reps):
-        t0 = time.perf_counter()
-        loop, _trial, duration = build_loop(spec)
-        t1 = time.perf_counter()
-        rec = loop.run(duration)
-        t2 = time.perf_counter()
-        runs.append({"build_s": t1 - t0, "run_s": t2 - t1, "sim_s": duration,
-                     "rtf": duration / (t2 - t1), "trips": list(rec.trips),
-                     "drive_enabled_fraction": float(rec.drive_enabled.mean())})
-        print(f"  closed loop: {duration:g} s simulated in {t2 - t1:.2f} s "
-              f"(x{duration / (t2 - t1):.2f} real time; build {t1 - t0:.2f} s; drives on "
-              f"{100 * runs[-1]['drive_enabled_fraction']:.0f} % of the ticks; trips "
-              f"{list(rec.trips)[:1]})", file=sys.stderr, flush=True)
-    out: dict[str, Any] = {
-        "spec": spec.as_dict(), "runs": runs,
-        "rtf_median": statistics.median(r["rtf"] for r in runs),
-        "us_per_tick_median": statistics.median(1e6 * r["run_s"] / (r["sim_s"] * 1000)
-                                                for r in runs),
-        "target_rtf": TARGET_RTF}
+        for name, compiled in PLANT_PATHS.items():
+            t0 = time.perf_counter()
+            loop, _trial, duration = build_loop(spec, compiled_plant=compiled)
+            t1 = time.perf_counter()
+            rec = loop.run(duration)
+            t2 = time.perf_counter()
+            runs[name].append({"build_s": t1 - t0, "run_s": t2 - t1, "sim_s": duration,
+                               "rtf": duration / (t2 - t1), "trips": list(rec.trips),
+                               "plant_compiled": bool(loop.plant.compiled),
+                               "drive_enabled_fraction": float(rec.drive_enabled.mean())})
+            print(f"  closed loop, {name} plant: {duration:g} s simulated in {t2 - t1:.2f} s "
+                  f"(x{duration / (t2 - t1):.2f} real time; build {t1 - t0:.2f} s; drives on "
+                  f"{100 * runs[name][-1]['drive_enabled_fraction']:.0f} % of the ticks; "
+                  f"trips {list(rec.trips)[:1]})", file=sys.stderr, flush=True)
+    out: dict[str, Any] = {"spec": spec.as_dict(), "target_rtf": TARGET_RTF, "paths": {}}
+    for name, rs in runs.items():
+        out["paths"][name] = {
+            "runs": rs, "rtf_median": statistics.median(r["rtf"] for r in rs),
+            "us_per_tick_median": statistics.median(1e6 * r["run_s"] / (r["sim_s"] * 1000)
+                                                    for r in rs)}
+    ref, fast = out["paths"]["reference"], out["paths"]["compiled"]
+    out["rtf_median"] = fast["rtf_median"]
+    out["us_per_tick_median"] = fast["us_per_tick_median"]
+    out["run_speedup"] = fast["rtf_median"] / ref["rtf_median"]
     out["met"] = bool(out["rtf_median"] >= TARGET_RTF)
-    try:
-        loop0, _t, _d = build_loop(spec)
-        out["plant_substeps"] = int(loop0.plant.substeps)
-    except AttributeError:
-        pass
+    out["plant_substeps"] = int(warm.plant.substeps)
     if profile:
-        loop, _trial, duration = build_loop(spec)
-        acc: dict[str, int] = {}
-        _wrap(loop.plant, "step", acc)
-        _wrap(loop.planner, "step", acc)
-        _wrap(loop.current_loop, "step", acc)
-        _wrap(loop.drivers, "sense", acc)
-        _wrap(loop.drivers, "command", acc)
-        t0 = time.perf_counter_ns()
-        loop.run(duration)
-        total = time.perf_counter_ns() - t0
-        ticks = round(duration / loop.plant.t_s)
-        per_tick = {k: v / ticks / 1e3 for k, v in acc.items()}
-        per_tick["rest (loop, recording, wrappers)"] = (total - sum(acc.values())) / ticks / 1e3
-        out["profile_us_per_tick"] = per_tick
-        out["profile_total_us_per_tick"] = total / ticks / 1e3
+        out["profile_us_per_tick"] = {}
+        out["profile_total_us_per_tick"] = {}
+        for name, compiled in PLANT_PATHS.items():
+            per_tick, total = _profiled(spec, compiled)
+            out["profile_us_per_tick"][name] = per_tick
+            out["profile_total_us_per_tick"][name] = total
+        p_ref = out["profile_us_per_tick"]["reference"]["Plant.step"]
+        p_fast = out["profile_us_per_tick"]["compiled"]["Plant.step"]
+        out["plant_tick_speedup"] = p_ref / p_fast
     return out
+
+
+def _profiled(spec: Any, compiled: bool) -> tuple[dict[str, float], float]:
+    """(us per tick per core, total us per tick) of one run with timed wrappers."""
+    from exo4_sim.experiments.runs import build_loop
+    loop, _trial, duration = build_loop(spec, compiled_plant=compiled)
+    acc: dict[str, int] = {}
+    _wrap(loop.plant, "step", acc)
+    _wrap(loop.planner, "step", acc)
+    _wrap(loop.current_loop, "step", acc)
+    _wrap(loop.drivers, "sense", acc)
+    _wrap(loop.drivers, "command", acc)
+    t0 = time.perf_counter_ns()
+    loop.run(duration)
+    total = time.perf_counter_ns() - t0
+    ticks = round(duration / loop.plant.t_s)
+    per_tick = {k: v / ticks / 1e3 for k, v in acc.items()}
+    per_tick["rest (loop, recording, wrappers)"] = (total - sum(acc.values())) / ticks / 1e3
+    return per_tick, total / ticks / 1e3
 
 
 def _timed_command(cmd: list[str], log: Path, timeout: float) -> dict[str, Any]:
@@ -251,17 +275,26 @@ def main(argv: list[str] | None = None) -> int:
     cl = result["closed_loop"]
     print("\nsim_speed")
     if "rtf_median" in cl:
+        ref, fast = cl["paths"]["reference"], cl["paths"]["compiled"]
         print(f"in-process closed loop (KUKA, {args.sim_seconds:g} s, plant sub-steps "
-              f"{cl.get('plant_substeps', '?')}): x{cl['rtf_median']:.2f} real time, "
-              f"{cl['us_per_tick_median']:.0f} us per tick (median of {args.reps}); target "
-              f">= {TARGET_RTF:g}x: {'met' if cl['met'] else 'MISSED'}")
-        trips = sorted({t for r in cl["runs"] for t in r["trips"]})
+              f"{cl.get('plant_substeps', '?')}, median of {args.reps}), plant reference path "
+              f"| compiled:")
+        print(f"    real-time factor   x{ref['rtf_median']:8.2f} | x{fast['rtf_median']:8.2f}"
+              f"   (per run x{cl['run_speedup']:.2f})")
+        print(f"    us per tick        {ref['us_per_tick_median']:9.0f} | "
+              f"{fast['us_per_tick_median']:9.0f}")
+        print(f"    target >= {TARGET_RTF:g}x real time: {'met' if cl['met'] else 'MISSED'}")
+        trips = sorted({t for rs in cl["paths"].values() for r in rs["runs"]
+                        for t in r["trips"]})
         if trips:
             print(f"    (the runner's KUKA run stops its drives on a supervisor trip, {trips[0]}"
-                  f"; drives on {100 * cl['runs'][0]['drive_enabled_fraction']:.0f} % of the "
-                  f"ticks: the speed is that of the loop as the figures run it)")
-        for k, v in cl.get("profile_us_per_tick", {}).items():
-            print(f"    {v:8.1f} us/tick  {k}")
+                  f": the speed is that of the loop as the figures run it)")
+        prof = cl.get("profile_us_per_tick", {})
+        if prof:
+            print("    profile, us per tick (reference | compiled):")
+            for k in prof["reference"]:
+                print(f"    {prof['reference'][k]:8.1f} | {prof['compiled'][k]:8.1f}  {k}")
+            print(f"    plant per tick: x{cl['plant_tick_speedup']:.2f}")
     else:
         print(f"in-process closed loop: {cl}")
     if "bringup" in result:

@@ -37,8 +37,10 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
+from exo4_description.chain import SupportChain
 from exo4_description.validate import as_vector
 from numpy.typing import ArrayLike, NDArray
 
@@ -49,6 +51,7 @@ from .errors import SimError
 from .human import HumanImpedance
 from .imperfections import Imperfections
 from .perturbation import PlantPerturbation
+from .plant_kernel import COMPILED, DRIVE_ROWS, OUT_SIZE, STATE_ROWS, plant_period
 from .plant_values import PlantEnergy, PlantState, PlantTruth, RawSensors
 from .rigid_body import ArmDynamics, SupportFrames
 from .sensors import SensorModel
@@ -60,6 +63,7 @@ __all__ = ["Plant", "PlantTruth", "RawSensors", "PlantState", "PlantEnergy", "DE
 Vec = NDArray[np.float64]
 
 DEFAULT_SUBSTEPS = 4   # h = 0.25 ms at t_s = 1 ms; see test_plant's convergence test
+CONTACT_BLOCK = 256    # periods of contact positions the compiled path computes at once
 _NAN3 = np.full(3, np.nan)
 _ZERO3 = np.zeros(3)
 _ZERO4 = np.zeros(N_JOINTS)
@@ -72,9 +76,11 @@ for _a in (_NAN3, _ZERO3, _ZERO4):
 class _Eval:
     """Kinematics and support forces at one (q, t): the sub-step's explicit loads."""
 
-    __slots__ = ("frames", "x_h_ua", "x_h_la", "delta_ua", "delta_la", "f_e_ua", "f_e_la",
-                 "f_ua", "f_la", "tau_h", "load")
-    frames: SupportFrames
+    __slots__ = ("frames", "x_ua", "x_la", "x_h_ua", "x_h_la", "delta_ua", "delta_la",
+                 "f_e_ua", "f_e_la", "f_ua", "f_la", "tau_h", "load")
+    frames: SupportFrames | None     # None from the compiled path (it keeps x only)
+    x_ua: Vec
+    x_la: Vec
     x_h_ua: Vec
     x_h_la: Vec
     delta_ua: Vec
@@ -116,6 +122,9 @@ class Plant:
     model): no hard stop beyond their travel.
     imperfections: the real-rig imperfections switched on (exo4_sim.imperfections;
     no_quantization is the caller's: it changes the rig both sides see).
+    compiled: run each period in the compiled kernel (plant_kernel) where it applies
+    (numba present, infinitely stiff human, no backlash); False, or where it does not
+    apply, runs the numpy/pinocchio reference path.  `self.compiled` says which runs.
     """
 
     def __init__(self, rig: RigConfig | None = None, *, trial: Trial,
@@ -125,7 +134,7 @@ class Plant:
                  human: HumanImpedance | None = None, friction: bool = True,
                  coulomb: ArrayLike | None = None, joint_stops: bool = True,
                  drive_enabled: bool = True, support_stops: bool = True,
-                 imperfections: Imperfections | None = None) -> None:
+                 imperfections: Imperfections | None = None, compiled: bool = True) -> None:
         if not isinstance(trial, Trial):
             raise SimError(f"Plant: trial must be a Trial, got {type(trial).__name__}")
         if not (isinstance(substeps, int) and substeps >= 1):
@@ -163,6 +172,14 @@ class Plant:
         self._drive_enabled = bool(drive_enabled)
         play = self.imperfections.backlash()
         self._play = None if play is None or not np.any(play > 0) else 0.5 * play
+        self.compiled = bool(compiled and COMPILED and human is None and self._play is None)
+        self._kernel: tuple[NDArray[Any], ...] | None = None
+        self._sampled: tuple[Vec, Vec] | None = None
+        if self.compiled:
+            self._chain = SupportChain(self.body.exo)
+            self._xh_block = np.zeros((0, 2, 3))
+            self._xh_first = 0
+            self._kernel = self._kernel_constants()
         self.reset()
 
     # -- state -----------------------------------------------------------------------
@@ -200,6 +217,7 @@ class Plant:
         else:
             self._x_c = np.full(6, np.nan)
             self._v_contact = np.full(6, np.nan)
+        self._sampled = None
         self._ev = self._evaluate(0.0)
         if self._play is not None:
             load = self.body.gravity(q) + self._ev.load
@@ -226,7 +244,10 @@ class Plant:
         if k_s_ua is not None:
             self.spring_ua = self._spring(
                 "ua", _stiffness(k_s_ua, "k_s_ua") * (1.0 + self.perturbation.k_s_ua))
+        self._sampled = None
         self._ev = self._evaluate(self._sub * self.h)
+        if self._kernel is not None:
+            self._kernel = self._kernel_constants()
 
     def _spring(self, which: str, k_s: Vec | None) -> SupportSpring:
         params = self.rig.upper_arm if which == "ua" else self.rig.lower_arm
@@ -258,6 +279,7 @@ class Plant:
     @drive_enabled.setter
     def drive_enabled(self, value: bool) -> None:
         self._drive_enabled = bool(value)
+        self._sampled = None
         if not self._drive_enabled:
             self._i_a = np.zeros(N_JOINTS)
             self._v_c = np.zeros(N_JOINTS)
@@ -284,6 +306,7 @@ class Plant:
         self._x_c, self._v_contact = np.array(state.x_c), np.array(state.v_c_contact)
         self._rng.bit_generator.state = copy.deepcopy(state.rng_state)
         self._drive_enabled = state.drive_enabled
+        self._sampled = None
         self._ev = self._evaluate(self._sub * self.h)
         return self._sample(draw_noise=False)
 
@@ -292,6 +315,8 @@ class Plant:
         """Advance one control period t_s with i_r (4,) V held; the sample at its end."""
         cmd = self.drives.command(as_vector(i_r, N_JOINTS, "i_r"))
         self._i_r = cmd
+        if self._kernel is not None:
+            return self._step_compiled(cmd)
         drives, body, h = self.drives, self.body, self.h
         J_refl, eta = self._J_refl, self._eta
         enabled = self._drive_enabled
@@ -333,7 +358,9 @@ class Plant:
         ev = self._ev
         q, dq = self._q, self._dq
         tau_m = self.drives.motor_torque(self._i_a)
-        if self._play is None:
+        if self._sampled is not None:            # the compiled period's own end sample
+            ddq, tau_L = self._sampled
+        elif self._play is None:
             tau_f, _ = self.drives.friction_torque(dq, tau_m)
             ddq = self.body.forward(q, dq, tau_m - tau_f - ev.load, self._J_refl)
             tau_L = tau_m - tau_f - self._J_refl * ddq
@@ -356,15 +383,77 @@ class Plant:
         torque_v = self.sensors.torque_voltage(tau_L, n_t)
         support_v = self.sensors.force_voltage(f_e, n_f)
         q_enc = q if self._play is None else q + self._phi   # backlash: motor-side encoder
-        fr = ev.frames
         truth = PlantTruth(
             t=t, q=q.copy(), dq=dq.copy(), ddq=ddq, tau_L=tau_L, i_a=self._i_a.copy(),
             v_c=self._v_c.copy(), i_r=self._i_r.copy(), tau_h=ev.tau_h,
             f_e_ua=ev.f_e_ua, f_e_la=ev.f_e_la, f_ua=ev.f_ua, f_la=ev.f_la,
-            x_ua=fr.x_ua, x_la=fr.x_la, x_h_ua=ev.x_h_ua, x_h_la=ev.x_h_la,
+            x_ua=ev.x_ua, x_la=ev.x_la, x_h_ua=ev.x_h_ua, x_h_la=ev.x_h_la,
             delta_ua=ev.delta_ua, delta_la=ev.delta_la, drive_enabled=self._drive_enabled)
         return RawSensors(t=t, encoder_counts=self.sensors.encoder_counts(q_enc),
                           torque_v=torque_v, support_v=support_v, truth=truth)
+
+    # -- the compiled path (plant_kernel) --------------------------------------------------
+    def _kernel_constants(self) -> tuple[NDArray[Any], ...]:
+        """plant_period's constants after x_h: dp, G, sc, link, const, frame_joint, work,
+        sp, qlim (plant_kernel's packed layouts)."""
+        d, model = self.drives, self.body.model
+        dp = np.array([getattr(d, name) if name not in ("decay", "mean_decay")
+                       else getattr(d, f"_{name}") for name in DRIVE_ROWS], dtype=np.float64)
+        stops = self.body.stops
+        sc = np.array([self.h, float(d._has_tanh), 1.0 / d.v_s, float(self.joint_stops),
+                       stops.k, stops.b, *np.asarray(model.gravity.linear)], dtype=np.float64)
+        link = np.array([[model.inertias[i].mass, *model.inertias[i].lever,
+                          *np.ravel(model.inertias[i].inertia)]
+                         for i in range(1, model.njoints)], dtype=np.float64)
+        sp = np.array([[float(attached), *spring.k_s, spring.travel, spring.k_stop,
+                        float(spring._isotropic)]          # type: ignore[attr-defined]
+                       for attached, spring in ((self.trial.attach_ua, self.spring_ua),
+                                                (self.trial.attach_la, self.spring_la))],
+                      dtype=np.float64)
+        qlim = np.array([stops.q_min, stops.q_max], dtype=np.float64)
+        chain = self._chain
+        return (dp, np.ascontiguousarray(d._G), sc, link, chain.const, chain.frame_joint,
+                chain.work, sp, qlim)
+
+    def _contact_block(self, first: int) -> Vec:
+        """(substeps + 1, 2, 3) m: x_h at the sub-step times first ... first + substeps,
+        from a block of CONTACT_BLOCK periods computed at once."""
+        S = self.substeps
+        start = self._xh_first
+        if not (start <= first and first + S < start + len(self._xh_block)):
+            n = CONTACT_BLOCK * S + 1
+            self._xh_block = self.trial.human_positions_many((first + np.arange(n)) * self.h)
+            self._xh_first = start = first
+        return self._xh_block[first - start:first - start + S + 1]
+
+    def _step_compiled(self, cmd: Vec) -> RawSensors:
+        S, trial = self.substeps, self.trial
+        x_h = self._contact_block(self._sub)
+        st = np.concatenate((self._q, self._dq, self._i_a, self._v_c, self._sat,
+                             _ZERO4)).reshape(STATE_ROWS, N_JOINTS)
+        out = np.empty(OUT_SIZE)
+        assert self._kernel is not None
+        plant_period(S, self._drive_enabled, cmd, st, x_h, *self._kernel, out)
+        self._sub += S
+        self._q, self._dq, self._i_a, self._v_c, self._sat = st[0], st[1], st[2], st[3], st[4]
+        out.setflags(write=False)        # the truth's views of it are read-only with it
+        ev = _Eval()
+        ev.frames = None
+        ev.x_ua, ev.x_la = out[30:33], out[33:36]
+        ev.x_h_ua = x_h[S, 0] if trial.attach_ua else _NAN3
+        ev.x_h_la = x_h[S, 1] if trial.attach_la else _NAN3
+        ev.delta_ua = out[0:3] if trial.attach_ua else _NAN3
+        ev.delta_la = out[3:6] if trial.attach_la else _NAN3
+        ev.f_e_ua, ev.f_e_la, ev.f_ua, ev.f_la = out[6:9], out[9:12], out[12:15], out[15:18]
+        ev.tau_h, ev.load = out[18:22], st[5].copy()
+        self._ev = ev
+        self._sampled = (out[22:26], out[26:30])
+        self._period += 1
+        dq = self._dq
+        if not math.isfinite(float(dq @ dq)):
+            raise SimError(f"Plant: the state diverged (dq = {dq.tolist()} rad/s) at "
+                           f"t = {self.t:.4f} s; the commands or options drove it unstable")
+        return self.sample()
 
     # -- backlash (exo4_sim.imperfections) ------------------------------------------------
     def _backlash_substep(self, q: Vec, dq: Vec, tau_m: Vec, load: Vec, h: float) -> Vec:
@@ -420,6 +509,7 @@ class Plant:
     def _evaluate(self, t: float) -> _Eval:
         ev = _Eval()
         fr = ev.frames = self.body.supports(self._q)
+        ev.x_ua, ev.x_la = fr.x_ua, fr.x_la
         x_h_ua, x_h_la = self._contacts(t)
         ev.x_h_ua, ev.x_h_la = x_h_ua, x_h_la
         trial = self.trial

@@ -196,6 +196,20 @@ class CircleMotion:
         """(NaN, dx_h_la)."""
         return _NAN3, self.state(t)[1]
 
+    def positions_many(self, t: Vec) -> tuple[Vec, Vec]:
+        """`positions` at the times t (n,): (NaN (n, 3), x_h_la (n, 3)), numpy-vectorised
+        (equal to the scalar form up to the last bit of cos and sin)."""
+        tau = np.asarray(t, dtype=np.float64) - self.t0
+        w, T = self.omega, self.ramp
+        ramp = self.phi0 + w * (0.5 * tau - T / (2.0 * math.pi)
+                                * np.sin(math.pi * tau / T)) if T > 0 else tau
+        phi = np.where(tau <= 0.0, self.phi0,
+                       np.where(tau < T, ramp, self.phi0 + w * (tau - 0.5 * T)))
+        r = self.radius
+        la = (self.centre + (r * np.cos(phi))[:, None] * self.e1
+              + (r * np.sin(phi))[:, None] * self.e2)
+        return np.full_like(la, np.nan), la
+
     @classmethod
     def through(cls, x0: ArrayLike, *, radius: float, omega: float, phi0: float,
                 plane: str = "xz", t0: float = 0.5, ramp: float = 1.0) -> CircleMotion:
@@ -230,6 +244,11 @@ class StillContacts:
     def velocities(self, t: float) -> tuple[Vec, Vec]:
         """Zero."""
         return np.zeros(3), np.zeros(3)
+
+    def positions_many(self, t: Vec) -> tuple[Vec, Vec]:
+        """`positions` at the times t (n,): (n, 3) each."""
+        n = len(t)
+        return np.tile(self.x_ua, (n, 1)), np.tile(self.x_la, (n, 1))
 
 
 @dataclass(frozen=True)
@@ -266,6 +285,26 @@ class Trial:
             return _NAN3, _NAN3
         ua, la = self.motion.positions(t)
         return (ua if self.attach_ua else _NAN3), (la if self.attach_la else _NAN3)
+
+    def human_positions_many(self, t: Vec) -> Vec:
+        """(n, 2, 3) m: `human_positions` at the times t (n,), rows ua, la; vectorised
+        where the motion has `positions_many`, else one call per time."""
+        times = np.asarray(t, dtype=np.float64)
+        out = np.full((len(times), 2, 3), np.nan)
+        many = getattr(self.motion, "positions_many", None)
+        if self.motion is None:
+            return out
+        if many is not None:
+            ua, la = many(times)
+            out[:, 0], out[:, 1] = ua, la
+        else:
+            for k, tk in enumerate(times.tolist()):
+                out[k, 0], out[k, 1] = self.motion.positions(tk)
+        if not self.attach_ua:
+            out[:, 0] = np.nan
+        if not self.attach_la:
+            out[:, 1] = np.nan
+        return out
 
     def human_velocities(self, t: float) -> tuple[Vec, Vec]:
         """(dx_h_ua, dx_h_la) at t, (3,) m/s in base; NaN for a detached support."""

@@ -283,8 +283,12 @@ def spec_profile(spec: RunSpec) -> PlantProfile:
     return profile(spec.profile)
 
 
-def build_loop(spec: RunSpec) -> tuple[ClosedLoop, Trial, float]:
-    """(the closed loop, its trial, the duration in s) for a spec."""
+def build_loop(spec: RunSpec, *, compiled_plant: bool = True) -> tuple[ClosedLoop, Trial,
+                                                                      float]:
+    """(the closed loop, its trial, the duration in s) for a spec.
+
+    compiled_plant: False runs the plant's numpy/pinocchio reference path (`Plant`'s
+    compiled option; the benchmark and the fast-vs-reference test use it)."""
     prof = spec_profile(spec)
     imperfections = Imperfections.from_rig_yaml(spec.imperfections)
     rig = imperfections.rig(prof.controller_rig(nominal_rig()))
@@ -311,7 +315,7 @@ def build_loop(spec: RunSpec) -> tuple[ClosedLoop, Trial, float]:
                   trial=trial, k_s_la=spec.k_s_la, k_s_ua=spec.k_s_ua,
                   perturbation=perturbation, seed=spec.seed, noise=spec.noise,
                   support_stops=prof.support_stops, substeps=substeps,
-                  imperfections=imperfections)
+                  imperfections=imperfections, compiled=compiled_plant)
     current_loop = CurrentLoop(rig.drives, loop_params, t_s=joint_rig.t_s)
     planner: Any
     if spec.kind == "circle":
@@ -443,10 +447,11 @@ def summarise(spec: RunSpec, trial: Trial, rec: Recording) -> tuple[dict[str, An
     return s, series, traces
 
 
-def execute(spec: RunSpec) -> RunResult:
-    """Build and run one spec in this process (the sweep workers call this)."""
+def execute(spec: RunSpec, *, compiled_plant: bool = True) -> RunResult:
+    """Build and run one spec in this process (the sweep workers call this);
+    compiled_plant as `build_loop`."""
     start = time.perf_counter()
-    loop, trial, duration = build_loop(spec)
+    loop, trial, duration = build_loop(spec, compiled_plant=compiled_plant)
     rec = loop.run(duration, hold=spec.hold, tare_samples=TARE_SAMPLES if spec.tare else 0)
     summary, series, traces = summarise(spec, trial, rec)
     return RunResult(spec=spec, summary=summary, series=series, traces=traces,
