@@ -422,7 +422,8 @@ class Plant:
         start = self._xh_first
         if not (start <= first and first + S < start + len(self._xh_block)):
             n = CONTACT_BLOCK * S + 1
-            self._xh_block = self.trial.human_positions_many((first + np.arange(n)) * self.h)
+            self._xh_block = self.trial.human_positions_many(
+                (first + np.arange(n, dtype=np.float64)) * self.h)
             self._xh_first = start = first
         return self._xh_block[first - start:first - start + S + 1]
 

@@ -119,7 +119,7 @@ class ResultCache:
             return None
         try:
             return self._load(path, spec)
-        except (CacheMissError, OSError, ValueError, KeyError, EOFError) as exc:
+        except Exception as exc:  # any failure to read an entry: it is corrupt
             self.corrupt.append((path.stem, f"{type(exc).__name__}: {exc}"))
             return None
 
@@ -148,8 +148,10 @@ class ResultCache:
                            "wall_s": result.wall_s}).encode()
         digest = _digest(meta, arrays)
         buf = io.BytesIO()
-        np.savez(buf, meta=np.frombuffer(meta, dtype=np.uint8),
-                 digest=np.frombuffer(digest.encode(), dtype=np.uint8), **arrays)
+        members: dict[str, Any] = {"meta": np.frombuffer(meta, dtype=np.uint8),
+                                   "digest": np.frombuffer(digest.encode(), dtype=np.uint8),
+                                   **arrays}
+        np.savez(buf, **members)
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
         try:

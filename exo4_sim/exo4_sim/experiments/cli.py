@@ -233,7 +233,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _grid(args: argparse.Namespace, options: Options) -> MapGrid:
-    modes = args.compensators or [options.mode or nominal_rig().current_loop.mode]
+    modes = tuple(args.compensators or [options.mode or nominal_rig().current_loop.mode])
     base = MapGrid.log_spaced(k_range=args.k_s_la_range, m_range=args.m_vd_range,
                               n_k=args.n_k, n_m=args.n_m, modes=modes)
     return MapGrid(k_s_la=base.k_s_la if args.k_s_la is None else tuple(args.k_s_la),

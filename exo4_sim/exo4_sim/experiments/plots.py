@@ -304,10 +304,12 @@ def design_map_plot(path: Path, *, title: str, k_s_la: Vec, m_vd: Vec,
         for m in m_vd:
             lim = limits[mode][f"{m:.6g}"]
             first_bad = lim["k_first_saturated_or_unstable"]
-            j = int(np.searchsorted(k_s_la, first_bad)) if first_bad is not None else len(k_s_la)
+            j = (int(np.searchsorted(k_s_la, float(first_bad)))  # type: ignore[arg-type]
+                 if first_bad is not None else len(k_s_la))
             up.append(ye[j])
             lower = lim["k_lower_travel"]
-            low.append(ye[int(np.searchsorted(k_s_la, lower))] if lower is not None else ye[-1])
+            low.append(ye[int(np.searchsorted(k_s_la, float(lower)))]  # type: ignore[arg-type]
+                       if lower is not None else ye[-1])
         ax.stairs(up, xe, baseline=None, color="black", linewidth=2.2,
                   label="limit: saturation / instability")
         ax.stairs(low, xe, baseline=None, color="black", linewidth=2.2, linestyle="--",

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import queue
 import sys
 import threading
 import time
@@ -111,13 +112,15 @@ def _local(order: Sequence[RunSpec], n_jobs: int) -> Iterator[RunResult]:
 
 
 def _dask(order: Sequence[RunSpec], scheduler: Any) -> Iterator[RunResult]:
-    from distributed import as_completed
     client = connect(scheduler) if isinstance(scheduler, str) else scheduler
     try:
+        done: queue.SimpleQueue[Any] = queue.SimpleQueue()
         futures = [client.submit(execute_locked, spec, pure=False) for spec in order]
+        for future in futures:         # called in the client's thread as each one ends
+            future.add_done_callback(done.put)
         try:
-            for future in as_completed(futures):
-                yield future.result()
+            for _ in futures:
+                yield done.get().result()
         finally:
             client.cancel(futures)
     finally:

@@ -33,7 +33,7 @@ from scipy.optimize import brentq
 from ...metrics import jitter
 from .. import plots
 from ..errors import ExperimentError
-from ..runs import RunSpec, nominal_rig
+from ..runs import RunResult, RunSpec, nominal_rig
 from .base import FULL, MODES, Options, Report, Results, _get, _runs_json
 from .rig_trials import _kuka_spec
 
@@ -172,7 +172,10 @@ def map_report(results: Results, o: Options, grid: MapGrid, out: Path) -> Report
     rig = nominal_rig()
     fs = 1.0 / rig.t_s
     travel = float(rig.lower_arm.travel)
-    rows, cells, used, summary = [], {}, [], {}
+    rows: list[tuple[Any, ...]] = []
+    cells: dict[str, dict[str, Any]] = {}
+    used: list[RunResult] = []
+    summary: dict[str, dict[str, dict[str, Any]]] = {}
     status: dict[str, np.ndarray] = {}
     for mode in grid.modes:
         grid_status = np.empty((len(grid.m_vd), len(grid.k_s_la)), dtype=object)
