@@ -258,7 +258,7 @@ def test_cli_writes_plots_numbers_and_progress(tmp_path, capsys) -> None:  # typ
     line per run (stderr) and the summary table (stdout)."""
     out = tmp_path / "imp"
     assert cli.main(["impedance", "--quick", "--out", str(out), "--jobs", "1",
-                     "--mode", "sltc"]) == 0
+                     "--mode", "sltc", "--results-root", str(tmp_path)]) == 0
     captured = capsys.readouterr()
     assert captured.err.count("ETA") == 2
     assert "apparent impedance" in captured.out
