@@ -217,3 +217,17 @@ def test_map_command_writes_figure_csv_json_and_a_rerun_computes_nothing(tmp_pat
     assert data == json.loads((tmp_path / "a" / "map.json").read_text()) | {
         "runs": data["runs"]}
     assert len((tmp_path / "b" / "map.csv").read_text().strip().splitlines()) == 3
+
+
+def test_an_interrupted_sweep_resumes_from_the_cache(tmp_path):
+    """A sweep stopped after its first run (Ctrl-C) keeps that run; the rerun computes
+    only the others."""
+    cache = ResultCache(tmp_path)
+
+    def stop(result: RunResult) -> str:
+        raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        run_specs(SPECS, jobs=1, stream=io.StringIO(), label=stop, cache=cache)
+    stats = SweepStats()
+    run_specs(SPECS, jobs=1, progress=False, cache=ResultCache(tmp_path), stats=stats)
+    assert (stats.cached, stats.computed) == (1, 1)
