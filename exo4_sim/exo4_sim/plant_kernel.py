@@ -85,8 +85,6 @@ def forward_dynamics(oR, o, dq, tau, armature, mass, com, inertia, gravity, ddq)
     ao = np.empty(3)
     for r in range(3):
         ao[r] = -gravity[r]
-    W = np.empty((n, 3))
-    AL = np.empty((n, 3))
     F = np.empty((n, 3))
     N = np.empty((n, 3))
     t1 = np.empty(3)
@@ -118,9 +116,6 @@ def forward_dynamics(oR, o, dq, tau, armature, mass, com, inertia, gravity, ddq)
         for r in range(3):
             N[i, r] = (Iw[i, r, 0] * al[0] + Iw[i, r, 1] * al[1] + Iw[i, r, 2] * al[2]
                        + tmp[r])
-        for r in range(3):
-            W[i, r] = w[r]
-            AL[i, r] = al[r]
     f = np.zeros(3)
     nn = np.zeros(3)
     rhs = np.empty(n)

@@ -93,7 +93,8 @@ def test_open_loop_periods_match_the_reference_path(case):
         for name in ("q", "dq", "ddq", "tau_L", "i_a", "v_c", "tau_h", "f_e_ua", "f_e_la",
                      "f_ua", "f_la", "x_ua", "x_la", "x_h_la", "delta_la"):
             x, y = getattr(ra.truth, name), getattr(rb.truth, name)
-            scale = max(1.0, float(np.nanmax(np.abs(x))))
+            finite = np.abs(x[np.isfinite(x)])     # NaN: a support not attached
+            scale = max(1.0, float(finite.max())) if finite.size else 1.0
             np.testing.assert_allclose(y, x, rtol=0, atol=1e-8 * scale, equal_nan=True,
                                        err_msg=f"{case}: {name} at period {k}")
         np.testing.assert_allclose(rb.torque_v, ra.torque_v, rtol=0, atol=1e-8)
