@@ -231,3 +231,16 @@ def test_an_interrupted_sweep_resumes_from_the_cache(tmp_path):
     stats = SweepStats()
     run_specs(SPECS, jobs=1, progress=False, cache=ResultCache(tmp_path), stats=stats)
     assert (stats.cached, stats.computed) == (1, 1)
+
+
+def test_the_compensator_is_a_third_axis(tmp_path):
+    """--compensators gives one set of cells and one panel per current-loop mode."""
+    out = tmp_path / "m"
+    assert cli.main(["map", "--quick", "--k-s-la", "312", "--m-vd", "0.5", "--jobs", "1",
+                     "--compensators", "dob_dltc", "none", "--out", str(out),
+                     "--results-root", str(tmp_path)]) == 0
+    data = json.loads((out / "map.json").read_text())
+    assert data["grid"]["modes"] == ["dob_dltc", "none"]
+    assert set(data["limits"]) == {"dob_dltc", "none"}
+    assert sorted(c["mode"] for c in data["cells"].values()) == ["dob_dltc", "none"]
+    assert {r["spec"]["mode"] for r in data["runs"]} == {"dob_dltc", "none"}

@@ -34,7 +34,7 @@ from ..profiles import PROFILES
 from .cache import ResultCache
 from .catalogue import EXPERIMENTS, NAMES, STUDIES, Options, Report
 from .catalogue.base import MODES
-from .catalogue.design_map import MapGrid, map_report, map_specs
+from .catalogue.design_map import DEFAULT_N_K, DEFAULT_N_M, MapGrid, map_report, map_specs
 from .errors import ExperimentError
 from .results import results_dir, software_versions, write_csv, write_json
 from .runs import RunResult, RunSpec, nominal_rig
@@ -220,12 +220,14 @@ def _parser() -> argparse.ArgumentParser:
                         "--k-s-la-range)")
     m.add_argument("--k-s-la-range", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
                    help="N/m (default the paper's, 150 to 4980)")
-    m.add_argument("--n-k", type=int, default=12, help="k_s_la cells (default 12)")
+    m.add_argument("--n-k", type=int, default=DEFAULT_N_K,
+                   help=f"k_s_la cells (default {DEFAULT_N_K})")
     m.add_argument("--m-vd", type=float, nargs="+", default=None, metavar="KG",
                    help="the map's m_vd values (default: --n-m log-spaced over --m-vd-range)")
     m.add_argument("--m-vd-range", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
                    help="kg (default the paper's, 0.25 to 2)")
-    m.add_argument("--n-m", type=int, default=8, help="m_vd cells (default 8)")
+    m.add_argument("--n-m", type=int, default=DEFAULT_N_M,
+                   help=f"m_vd cells (default {DEFAULT_N_M})")
     m.add_argument("--compensators", nargs="+", default=None, choices=MODES,
                    help="a third axis: one map per current-loop mode (default --mode or "
                         "rig.yaml's)")

@@ -177,11 +177,11 @@ def run_specs(specs: Sequence[RunSpec], *, jobs: int | None = None, progress: bo
     total_sim = sum(durations.values())
     done_sim = 0.0
     if stream is not None:
-        where = (f"Dask scheduler {getattr(scheduler, 'scheduler', scheduler)}"
-                 if scheduler is not None else f"{min(n_jobs, max(1, len(todo)))} local "
-                 f"worker(s)")
+        where = (f" on Dask scheduler {getattr(scheduler, 'scheduler', scheduler)}"
+                 if scheduler is not None else
+                 f" on {min(n_jobs, len(todo))} local worker(s)" if todo else "")
         print(f"sweep: {len(unique)} runs, {stats.cached} from the cache, {len(todo)} to "
-              f"compute on {where}", file=stream, flush=True)
+              f"compute{where}", file=stream, flush=True)
 
     def report(result: RunResult) -> None:
         nonlocal done_sim
