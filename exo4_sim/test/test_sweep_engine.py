@@ -106,9 +106,10 @@ def test_dask_local_cluster_gives_the_local_results(local_results):
                                   host="127.0.0.1", protocol="tcp",
                                   dashboard_address=None) as cluster:
         stats, out = SweepStats(), io.StringIO()
-        got = run_specs(SPECS, scheduler=cluster.scheduler_address, stream=out, stats=stats)
+        address = cluster.scheduler_address
+        got = run_specs(SPECS, scheduler=address, stream=out, stats=stats)
     assert stats.computed == 2
-    assert "Dask scheduler" in out.getvalue()
+    assert f"on Dask scheduler {address}" in out.getvalue()
     for spec in SPECS:
         _same(got[spec], local_results[spec])
 

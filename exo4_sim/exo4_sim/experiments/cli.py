@@ -38,7 +38,7 @@ from .catalogue.design_map import DEFAULT_N_K, DEFAULT_N_M, MapGrid, map_report,
 from .errors import ExperimentError
 from .results import results_dir, software_versions, write_csv, write_json
 from .runs import RunResult, RunSpec, nominal_rig
-from .sweep import SweepStats, connect, default_jobs, run_specs
+from .sweep import SweepStats, connect, default_jobs, run_specs, scheduler_address
 
 __all__ = ["main", "run_experiments", "run_map", "format_table", "parse_overrides",
            "CLI_NAMES"]
@@ -143,8 +143,7 @@ def _write_summary(out: Path, name: str, options: Options,
             "current_loop": dict(options.current_loop_pairs()),
             "joint_t_s": nominal_rig().joint_loop.t_s if options.joint_loop else None},
         "jobs": jobs if jobs is not None else default_jobs(), "runs": len(results),
-        "scheduler": None if scheduler is None else str(getattr(scheduler, "scheduler",
-                                                                scheduler)),
+        "scheduler": None if scheduler is None else scheduler_address(scheduler),
         "sweep": stats.as_dict(), "cache": None if cache is None else cache.describe(),
         "simulated_s": sum(r.summary["duration_s"] for r in results.values()),
         "wall_time_s": wall, "run_wall_s_sum": sum(r.wall_s for r in results.values()),

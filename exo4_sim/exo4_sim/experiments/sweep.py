@@ -37,7 +37,8 @@ from .cache import ResultCache
 from .errors import ExperimentError, SchedulerError
 from .runs import RunResult, RunSpec, build_trial, execute, nominal_model
 
-__all__ = ["run_specs", "default_jobs", "expected_duration", "connect", "SweepStats"]
+__all__ = ["run_specs", "default_jobs", "expected_duration", "connect", "SweepStats",
+           "scheduler_address"]
 
 CONNECT_TIMEOUT = 10.0   # s, to reach a Dask scheduler before giving up
 _EXECUTE_LOCK = threading.Lock()
@@ -72,6 +73,14 @@ def connect(address: str, *, timeout: float = CONNECT_TIMEOUT) -> Any:
     except (OSError, TimeoutError, ValueError) as exc:
         raise SchedulerError(f"cannot reach the Dask scheduler at {address!r} within "
                              f"{timeout:g} s: {exc}") from None
+
+
+def scheduler_address(scheduler: Any) -> str:
+    """The address of a scheduler given as an address or a Client."""
+    if isinstance(scheduler, str):
+        return scheduler
+    rpc = getattr(scheduler, "scheduler", None)
+    return str(getattr(rpc, "address", None) or scheduler)
 
 
 def execute_locked(spec: RunSpec) -> RunResult:
@@ -177,7 +186,7 @@ def run_specs(specs: Sequence[RunSpec], *, jobs: int | None = None, progress: bo
     total_sim = sum(durations.values())
     done_sim = 0.0
     if stream is not None:
-        where = (f" on Dask scheduler {getattr(scheduler, 'scheduler', scheduler)}"
+        where = (f" on Dask scheduler {scheduler_address(scheduler)}"
                  if scheduler is not None else
                  f" on {min(n_jobs, len(todo))} local worker(s)" if todo else "")
         print(f"sweep: {len(unique)} runs, {stats.cached} from the cache, {len(todo)} to "
