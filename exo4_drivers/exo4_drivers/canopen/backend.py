@@ -49,6 +49,8 @@ from .boot import DeviceSetup, PdoLayout, boot_device
 from .busload import BusLoad, check_bus_load
 from .config import N_SUPPORT_CHANNELS, CanopenConfig, ObjectRef
 
+_ANSWER_BINS = 2001
+
 __all__ = ["CanopenBackend", "MODES", "SYNC_ID", "CAN_ERR_BUSOFF", "CAN_ERR_CRTL"]
 
 # free_running: the backend's thread sends SYNC every t_s (the rig); lockstep: SYNC n+1
@@ -99,6 +101,7 @@ class CanopenBackend(HardwareBackend):
     """CiA 402 drives + a CiA 401 module over one or two CAN buses (module docstring)."""
 
     name = "canopen"
+    reads_supports = True            # the CiA 401 module's channels come with each SYNC
 
     def __init__(self, cfg: CanopenConfig, *, t_s: float, joint_names: tuple[str, ...],
                  mode: str = "free_running", log: Callable[[str], None] = print,
@@ -121,6 +124,7 @@ class CanopenBackend(HardwareBackend):
         self._listeners: list[_ErrorListener] = []
         self._log = log
         self._on_support = on_support
+        self._with_supports = False
         self._sync_gate = sync_gate
         self._wakeup = wakeup
         self._on_enable = on_enable
@@ -150,7 +154,10 @@ class CanopenBackend(HardwareBackend):
         self.duplicate_frames = 0
         self.late_cycles = 0
         self.cycles = 0
+        self.unanswered_cycles = 0   # SYNC n+1 went out before drive_io answered sample n
         self.bad_samples = 0
+        # SYNC n -> drive_io's RPDOs for n, in 10 us bins (the last bin: 20 ms and more).
+        self.answer_histogram = np.zeros(_ANSWER_BINS, dtype=np.int64)
         tm = cfg.timing
         self._hb_limit = max(1, math.ceil(tm.device_heartbeat_timeout / t_s))
         self._master_hb_every = max(1, round(cfg.master_heartbeat_period / t_s))
@@ -382,6 +389,8 @@ class CanopenBackend(HardwareBackend):
                     self._ready = [self._last]
                     self._stale_pending = True
                     wake = True
+            if n >= 0 and self._answered_n < n:
+                self.unanswered_cycles += 1
             for nid in self._hb_age:
                 self._hb_age[nid] += 1
             lost = [nid for nid, age in self._hb_age.items() if age == self._hb_limit + 1]
@@ -453,7 +462,8 @@ class CanopenBackend(HardwareBackend):
             self.cycle()
 
     # --- the HardwareBackend contract ---------------------------------------------------
-    def start(self, on_sample: Callable[[], None]) -> None:
+    def start(self, on_sample: Callable[[], None], *, supports: bool = False) -> None:
+        self._with_supports = supports
         # Without `wakeup`, on_sample runs on the bus's receive thread (tests, bench).
         self._on_sample = on_sample if self._wakeup is None else self._wakeup(on_sample)
         self._send_rpdos(np.zeros(N_JOINTS))
@@ -499,7 +509,8 @@ class CanopenBackend(HardwareBackend):
         counts, volts, support, stamp = sample
         if self._on_support is not None:
             self._on_support(support, stamp)
-        return RawJointSample(counts=counts, volts=volts, stamp_ns=stamp)
+        return RawJointSample(counts=counts, volts=volts, stamp_ns=stamp,
+                              support=support if self._with_supports else None)
 
     def write(self, i_r: Vec, stamp_ns: int) -> None:
         self._send_rpdos(i_r)
@@ -507,9 +518,26 @@ class CanopenBackend(HardwareBackend):
             self._on_write(i_r, stamp_ns)
         n = stamp_ns // self._t_s_ns
         with self._lock:
+            if n == self._n and n > self._answered_n:
+                b = int((time.monotonic() - self._sync_at) * 1e5)
+                self.answer_histogram[min(b, _ANSWER_BINS - 1)] += 1
             self._answered_n = max(self._answered_n, n)
         if self.lockstep:
             self.try_advance()
+
+    def health(self) -> dict[str, object]:
+        """The bus cycle's counters and the SYNC -> answer time (us) for /diagnostics."""
+        h = self.answer_histogram
+        total = int(h.sum())
+
+        def quantile(q: float) -> float:
+            return float(10 * np.searchsorted(np.cumsum(h), q * total)) if total else math.nan
+        return {"can_cycles": self.cycles, "can_late_syncs": self.late_cycles,
+                "can_missing_windows": self.missing_cycles,
+                "can_unanswered_cycles": self.unanswered_cycles,
+                "can_answered": total, "can_answer_p50_us": quantile(0.5),
+                "can_answer_p99_us": quantile(0.99),
+                "can_answer_max_us": float(10 * np.flatnonzero(h)[-1]) if total else math.nan}
 
     def enable(self) -> None:
         with self._lock:

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...profiles import PROFILES
+from ...trials import START_POSES
 from .. import plots
 from ..errors import ExperimentError
 from ..runs import RunResult, RunSpec, check_imperfections, check_step_deg, nominal_rig
@@ -56,7 +57,7 @@ FULL = Sweeps(k_s_la=(150.0, 312.0, 620.0, 1245.0, 2490.0, 4980.0),
 QUICK = Sweeps(k_s_la=(312.0, 1245.0), m_vd=(0.5, 2.0), k_s_ua=(312.0, 1245.0),
                k_f=(0.0, 2.0), k_s_ua_fig9=(312.0, 1245.0), kuka_k_s=(1245.0, 312.0),
                kuka_m_vd=(0.5,), imp_k_s=(1245.0,), imp_frequency=(0.5, 5.0), imp_axes=(0,),
-               step_duration=1.3, t_step=0.3, kuka_turns=0.25, kuka_ramp=0.5,
+               step_duration=3.0, t_step=0.3, kuka_turns=0.25, kuka_ramp=0.5,
                circle_turns=0.25, circle_ramp=0.5)
 # rig-literals: end
 
@@ -70,7 +71,8 @@ class Options:
     "paper"; perturbation: "profile" (the profile's), "default", "nominal".
     mode: the current-loop mode of the experiments that do not sweep it (default: rig.yaml).
     step_joint: the human joint of the Section 5 step (-1: all four together, the default);
-    step_deg: its amplitude (the paper's 20 deg by default).
+    step_deg: its amplitude (the paper's 20 deg by default); rise: its Hann-velocity rise
+    in s; start: its start pose (trials.START_POSES).
     planner / current_loop: (name, value) overrides of the controller parameters.
     joint_loop: run the joint-level loop at rig.yaml joint_loop.t_s with its omega_c (the
     real-time target's rate; the planner stays at control.t_s), not at control.t_s as
@@ -87,6 +89,8 @@ class Options:
     mode: str | None = None
     step_joint: int = -1
     step_deg: float = RunSpec.step_deg
+    rise: float = RunSpec.rise           # s, the step's rise
+    start: str = RunSpec.start           # the step's start pose (trials.START_POSES)
     planner: _Pairs = ()
     current_loop: _Pairs = ()
     joint_loop: bool = False
@@ -96,6 +100,11 @@ class Options:
             raise ExperimentError(f"--step-joint: expected -1 (all) or 0..3, got "
                                   f"{self.step_joint}")
         check_step_deg(self.step_deg, "--step-deg")
+        if not self.rise >= RunSpec.rise:
+            raise ExperimentError(f"--rise: expected >= {RunSpec.rise} s (the text's 5 Hz), got "
+                                  f"{self.rise}")
+        if self.start not in START_POSES:
+            raise ExperimentError(f"--start: expected one of {START_POSES}, got {self.start!r}")
         swept = {"m_vd", "b_vd", "k_hat_s_la", "k_f"} & {name for name, _ in self.planner}
         if swept:
             raise ExperimentError(f"planner overrides {sorted(swept)}: these are set per run "
@@ -199,7 +208,8 @@ def _step(o: Options, **kw: Any) -> RunSpec:
     base = o.common(noise=False, supervise=False, profile="paper")
     base.update(kw)
     return RunSpec(kind="step", duration=sw.step_duration, t_step=sw.t_step,
-                   step_joint=o.step_joint, step_deg=o.step_deg, **base)
+                   step_joint=o.step_joint, step_deg=o.step_deg, rise=o.rise, start=o.start,
+                   **base)
 
 
 def _run_row(r: RunResult, *first: Any) -> tuple[Any, ...]:
