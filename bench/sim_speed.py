@@ -96,21 +96,27 @@ def closed_loop_speed(sim_seconds: float, reps: int, *, profile: bool) -> dict[s
     for name, rs in runs.items():
         out["paths"][name] = {
             "runs": rs, "rtf_median": statistics.median(r["rtf"] for r in rs),
+            "rtf_best": max(r["rtf"] for r in rs),
             "us_per_tick_median": statistics.median(1e6 * r["run_s"] / (r["sim_s"] * 1000)
                                                     for r in rs)}
     ref, fast = out["paths"]["reference"], out["paths"]["compiled"]
     out["rtf_median"] = fast["rtf_median"]
     out["us_per_tick_median"] = fast["us_per_tick_median"]
     out["run_speedup"] = fast["rtf_median"] / ref["rtf_median"]
+    # The best rep of each: the least disturbed by the other load on a shared machine.
+    out["run_speedup_best"] = fast["rtf_best"] / ref["rtf_best"]
     out["met"] = bool(out["rtf_median"] >= TARGET_RTF)
     out["plant_substeps"] = int(warm.plant.substeps)
     if profile:
         out["profile_us_per_tick"] = {}
         out["profile_total_us_per_tick"] = {}
-        for name, compiled in PLANT_PATHS.items():
-            per_tick, total = _profiled(spec, compiled)
-            out["profile_us_per_tick"][name] = per_tick
-            out["profile_total_us_per_tick"][name] = total
+        # Two profiled runs of each path, alternating; the less disturbed one is kept.
+        for _ in range(2):
+            for name, compiled in PLANT_PATHS.items():
+                per_tick, total = _profiled(spec, compiled)
+                if total < out["profile_total_us_per_tick"].get(name, float("inf")):
+                    out["profile_us_per_tick"][name] = per_tick
+                    out["profile_total_us_per_tick"][name] = total
         p_ref = out["profile_us_per_tick"]["reference"]["Plant.step"]
         p_fast = out["profile_us_per_tick"]["compiled"]["Plant.step"]
         out["plant_tick_speedup"] = p_ref / p_fast
@@ -281,6 +287,8 @@ def main(argv: list[str] | None = None) -> int:
               f"| compiled:")
         print(f"    real-time factor   x{ref['rtf_median']:8.2f} | x{fast['rtf_median']:8.2f}"
               f"   (per run x{cl['run_speedup']:.2f})")
+        print(f"    best rep           x{ref['rtf_best']:8.2f} | x{fast['rtf_best']:8.2f}"
+              f"   (per run x{cl['run_speedup_best']:.2f})")
         print(f"    us per tick        {ref['us_per_tick_median']:9.0f} | "
               f"{fast['us_per_tick_median']:9.0f}")
         print(f"    target >= {TARGET_RTF:g}x real time: {'met' if cl['met'] else 'MISSED'}")
@@ -291,7 +299,8 @@ def main(argv: list[str] | None = None) -> int:
                   f": the speed is that of the loop as the figures run it)")
         prof = cl.get("profile_us_per_tick", {})
         if prof:
-            print("    profile, us per tick (reference | compiled):")
+            print("    profile, us per tick (reference | compiled; the less disturbed of two "
+                  "runs each):")
             for k in prof["reference"]:
                 print(f"    {prof['reference'][k]:8.1f} | {prof['compiled'][k]:8.1f}  {k}")
             print(f"    plant per tick: x{cl['plant_tick_speedup']:.2f}")
