@@ -11,11 +11,11 @@ name, parameters, ~/reset and /diagnostics; it publishes current_command after t
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from exo4_description.controller import Interfaces
+from exo4_description.controller import HostedNode, Interfaces
 from numpy.typing import NDArray
 
 from exo4_description.config import RigConfig
@@ -27,7 +27,7 @@ __all__ = ["ChainedCurrentLoop", "make_current_loop"]
 Vec = NDArray[np.float64]
 
 
-class ChainedCurrentLoop:
+class ChainedCurrentLoop(HostedNode):
     """ChainableController around a hosted CurrentLoopNode (module docstring)."""
 
     name = "current_loop"
@@ -35,12 +35,8 @@ class ChainedCurrentLoop:
                             provides=("i_r", "limited"))
 
     def __init__(self, node: CurrentLoopNode) -> None:
-        self.node = node
+        super().__init__(node)
         self._q_r: Vec | None = None
-
-    @property
-    def nodes(self) -> Sequence[Any]:
-        return (self.node,)
 
     def configure(self, values: Mapping[str, Vec], *, chained: bool) -> None:
         self._q, self._dq, self._tau = values["q"], values["dq"], values["tau_L"]
@@ -49,12 +45,6 @@ class ChainedCurrentLoop:
         self._q_r = values["q_r"] if chained else None
         if chained:
             self.node.chain()
-
-    def activate(self) -> None:
-        self.node.request_reset()
-
-    def deactivate(self) -> None:
-        """Nothing to do: the next activation re-initialises from the measured state."""
 
     def update(self, stamp_ns: int) -> None:
         node = self.node
@@ -65,9 +55,6 @@ class ChainedCurrentLoop:
 
     def publish(self, stamp_ns: int) -> None:
         self.node.publish_command(stamp_ns, self._i_r)
-
-    def close(self) -> None:
-        self.node.destroy_node()
 
 
 def make_current_loop(*, context: Any, namespace: str = "/",

@@ -11,11 +11,11 @@ same sample and their topics are off; otherwise the latest received.  The hosted
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from exo4_description.controller import Interfaces
+from exo4_description.controller import HostedNode, Interfaces
 from numpy.typing import NDArray
 
 from exo4_description.config import RigConfig
@@ -27,7 +27,7 @@ __all__ = ["ChainedPlanner", "make_planner"]
 Vec = NDArray[np.float64]
 
 
-class ChainedPlanner:
+class ChainedPlanner(HostedNode):
     """ChainableController around a hosted PlannerNode (module docstring)."""
 
     name = "planner"
@@ -36,12 +36,8 @@ class ChainedPlanner:
                             feedback=("limited",))
 
     def __init__(self, node: PlannerNode) -> None:
-        self.node = node
+        super().__init__(node)
         self._f: tuple[Vec | None, Vec | None] = (None, None)
-
-    @property
-    def nodes(self) -> Sequence[Any]:
-        return (self.node,)
 
     def configure(self, values: Mapping[str, Vec], *, chained: bool) -> None:
         self._q, self._dq, self._limited = values["q"], values["dq"], values["limited"]
@@ -50,21 +46,12 @@ class ChainedPlanner:
         if chained:
             self.node.chain()
 
-    def activate(self) -> None:
-        self.node.request_reset()
-
-    def deactivate(self) -> None:
-        """Nothing to do: the next activation re-initialises from the measured state."""
-
     def update(self, stamp_ns: int) -> None:
         self.node.hosted_update(stamp_ns, self._q, self._dq, *self._f, self._out,
                                 limited=self._limited)
 
     def publish(self, stamp_ns: int) -> None:
         self.node.publish_outputs(stamp_ns)
-
-    def close(self) -> None:
-        self.node.destroy_node()
 
 
 def make_planner(*, context: Any, namespace: str = "/",

@@ -25,6 +25,7 @@ from .errors import ConfigError, Exo4Error
 
 __all__ = ["CHAIN_VALUES", "CONTROLLER_GROUP", "HOST_STATE", "REFERENCE_STALE",
            "SUPPORT_STATE", "ChainableController", "ControllerFactory", "ControllerStop",
+           "HostedNode",
            "Interfaces", "available_controllers", "chain_values", "check_chain",
            "load_controller_factory"]
 
@@ -126,6 +127,28 @@ class ChainableController(Protocol):
     def close(self) -> None:
         """Release the nodes (the host has disabled the drives already)."""
         ...
+
+
+class HostedNode:
+    """The part every controller around one hosted rclpy node shares: `nodes`, a
+    restart on `activate` (the node's `request_reset`), nothing to do on `deactivate`
+    (the next activation re-initialises), `close` destroys the node."""
+
+    def __init__(self, node: Any) -> None:
+        self.node = node
+
+    @property
+    def nodes(self) -> Sequence[Any]:
+        return (self.node,)
+
+    def activate(self) -> None:
+        self.node.request_reset()
+
+    def deactivate(self) -> None:
+        """Nothing: the next activation restarts from the measured state."""
+
+    def close(self) -> None:
+        self.node.destroy_node()
 
 
 ControllerFactory = Callable[..., ChainableController]

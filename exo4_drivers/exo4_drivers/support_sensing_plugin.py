@@ -8,11 +8,11 @@ drive_io in the same tick (`ControllerStop`) and out on protective_stop after th
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from exo4_description.controller import ControllerStop, Interfaces
+from exo4_description.controller import ControllerStop, HostedNode, Interfaces
 from numpy.typing import NDArray
 
 from exo4_description.config import RigConfig
@@ -24,18 +24,14 @@ __all__ = ["ChainedSupportSensing", "make_support_sensing"]
 Vec = NDArray[np.float64]
 
 
-class ChainedSupportSensing:
+class ChainedSupportSensing(HostedNode):
     """ChainableController around a hosted SupportSensing node (module docstring)."""
 
     name = "support_sensing"
     interfaces = Interfaces(state=("v_s", "support_age"), provides=("f_h_ua", "f_h_la"))
 
     def __init__(self, node: SupportSensing) -> None:
-        self.node = node
-
-    @property
-    def nodes(self) -> Sequence[Any]:
-        return (self.node,)
+        super().__init__(node)
 
     def configure(self, values: Mapping[str, Vec], *, chained: bool) -> None:
         self._v_s, self._age = values["v_s"], values["support_age"]
@@ -56,9 +52,6 @@ class ChainedSupportSensing:
 
     def publish(self, stamp_ns: int) -> None:
         self.node.publish_outputs()
-
-    def close(self) -> None:
-        self.node.destroy_node()
 
 
 def make_support_sensing(*, context: Any, namespace: str = "/",
