@@ -25,6 +25,9 @@ node, the supervisor and every topic stay as they are.  Contract:
 - `fault()`: a fault the backend found on its own (a fieldbus EMCY, a lost device), as a
   named `Trip`, or None; polled on every sample and by the backstop timer, latched by the
   supervisor like any trip.  The backend has already disabled the drives itself.
+- `after_sample()`: called once drive_io has written and published a sample; a backend
+  publishes what is only for observers here (the CANopen backend's hw/support_raw when
+  the chain reads the supports itself).
 - `close()`: release the hardware; leave the drives disabled.
 """
 
@@ -106,6 +109,10 @@ class HardwareBackend(ABC):
     def health(self) -> dict[str, object]:
         """The backend's own figures for drive_io's /diagnostics (none by default)."""
         return {}
+
+    def after_sample(self) -> None:  # noqa: B027 - a hook; most backends need nothing
+        """After drive_io's write and publications for a sample: what the backend
+        publishes for the observers, off the write's path (nothing by default)."""
 
     def close(self) -> None:
         """Release the hardware; the default just disables the drives."""

@@ -307,6 +307,7 @@ class DriveIo(Node):
             self._stopped(trip)
         elif not self._sup.enabled or k <= self._settle_until:
             self._answer_zero()
+        self._backend.after_sample()
 
     def _run_chain(self, host: ChainHost, k: int, sample: RawJointSample, q: Vec, dq: Vec,
                    tau_L: Vec, *, joints: bool) -> tuple[Vec | None, Trip | None]:

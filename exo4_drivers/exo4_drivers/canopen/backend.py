@@ -125,6 +125,7 @@ class CanopenBackend(HardwareBackend):
         self._log = log
         self._on_support = on_support
         self._with_supports = False
+        self._support_out: tuple[Vec, int] | None = None
         self._sync_gate = sync_gate
         self._wakeup = wakeup
         self._on_enable = on_enable
@@ -507,10 +508,17 @@ class CanopenBackend(HardwareBackend):
             sample = self._ready.pop(0)
             self._stale_pending = False
         counts, volts, support, stamp = sample
-        if self._on_support is not None:
-            self._on_support(support, stamp)
+        if self._with_supports:
+            self._support_out = (support, stamp)   # for the observers, after the write
+        elif self._on_support is not None:
+            self._on_support(support, stamp)       # support_sensing waits for it
         return RawJointSample(counts=counts, volts=volts, stamp_ns=stamp,
                               support=support if self._with_supports else None)
+
+    def after_sample(self) -> None:
+        out, self._support_out = self._support_out, None
+        if out is not None and self._on_support is not None:
+            self._on_support(*out)
 
     def write(self, i_r: Vec, stamp_ns: int) -> None:
         self._send_rpdos(i_r)
