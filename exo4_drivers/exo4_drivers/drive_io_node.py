@@ -9,6 +9,11 @@ writes hw/drive_command with that stamp.  While disabled or stopped it answers e
 sample at once with zero i_r, so a lockstep plant keeps stepping.  Each raw sample is
 answered at most once.
 
+With `controllers` set (the rig: [support_sensing, planner, current_loop]) drive_io
+hosts that chain in its own thread (exo4_drivers.loop_host, docs/design/chained-loop.md):
+each sample pair (joints and supports of one instant) runs through the chain and its
+i_r is supervised and written in the same callback; current_command is not subscribed.
+
 Raw-signal checks before anything is converted (`checks`): non-finite counts or volts
 (always), torque-sensor volts at/beyond +/-analog_range (sensor_out_of_range), a
 torque channel bit-identical for frozen_samples samples while the others change
