@@ -47,8 +47,13 @@ class ParameterSnapshot:
 
     `poll()` (from a timer, or from the stop loop) calls each node's list_parameters and
     get_parameters services once they are discovered; `done` once every node answered or
-    the deadline passed.  The recorder's own parameters are read directly.
+    the deadline passed.  The recorder's own parameters are read directly.  A request
+    without an answer after RETRY_S is sent again (both calls only read): a server that
+    answers before it has matched a new client's reply reader loses the answer
+    (service_is_ready only says the server reads requests).
     """
+
+    RETRY_S = 0.25
 
     def __init__(self, node: Node, nodes: Sequence[str], *, when: str,
                  timeout: float) -> None:
@@ -58,6 +63,7 @@ class ParameterSnapshot:
         self._deadline = time.monotonic() + timeout
         self._clients: dict[str, tuple[Client, Client]] = {}
         self._pending: dict[str, Future] = {}
+        self._sent: dict[str, float] = {}       # node -> when its pending request went out
         self._state: dict[str, str] = {}        # node -> waiting | listing | getting | ok
         self._names: dict[str, list[str]] = {}
         self.nodes: dict[str, dict[str, Any]] = {}
@@ -85,10 +91,21 @@ class ParameterSnapshot:
         """Advance each node's query (non-blocking)."""
         if time.monotonic() >= self._deadline:
             return
+        now = time.monotonic()
         for full, (lister, getter) in self._clients.items():
             state = self._state[full]
+            if state in ("listing", "getting") and not self._pending[full].done() and \
+                    now - self._sent[full] > self.RETRY_S:
+                client = lister if state == "listing" else getter
+                client.remove_pending_request(self._pending[full])
+                request = ListParameters.Request(depth=0) if state == "listing" else \
+                    GetParameters.Request(names=self._names[full])
+                self._pending[full] = client.call_async(request)
+                self._sent[full] = now
+                continue
             if state == "waiting" and lister.service_is_ready():
                 self._pending[full] = lister.call_async(ListParameters.Request(depth=0))
+                self._sent[full] = now
                 self._state[full] = "listing"
             elif state == "listing" and self._pending[full].done():
                 result = self._pending[full].result()
@@ -99,6 +116,7 @@ class ParameterSnapshot:
                     self._state[full] = "ok"
                 elif getter.service_is_ready():
                     self._pending[full] = getter.call_async(GetParameters.Request(names=names))
+                    self._sent[full] = now
                     self._state[full] = "getting"
             elif state == "getting" and self._pending[full].done():
                 reply = self._pending[full].result()
