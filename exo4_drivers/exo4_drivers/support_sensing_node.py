@@ -368,7 +368,7 @@ class SupportSensing(Node):
         the tick's first stop is also asked of drive_io at once (`stop_request`)."""
         self._stop_msg.data = f"{trip.describe()} [sample stamp {stamp_ns} ns]"
         self._send(self._stop_pub, self._stop_msg)
-        if self.stop_request is None:
+        if self.hosted and self.stop_request is None:
             self.stop_request = trip
 
     # --- hosted in drive_io's chain (exo4_drivers.support_sensing_plugin) -------------
