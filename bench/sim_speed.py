@@ -66,7 +66,18 @@ def _wrap(obj: Any, name: str, acc: dict[str, int]) -> None:
     setattr(obj, name, timed)
 
 
-PLANT_PATHS = {"reference": False, "compiled": True}   # name -> build_loop(compiled_plant=)
+PLANT_PATHS = {"reference": False, "compiled": True}   # name -> _build(fast=)
+
+
+def _build(spec: Any, fast: bool) -> tuple[Any, Any, float]:
+    """build_loop(spec); with fast=False, today's code before the compiled plant and
+    force sensors: the plant's and the force sensors' numpy reference paths."""
+    from exo4_sim.experiments.driver_chain import DriverChain
+    from exo4_sim.experiments.runs import build_loop
+    loop, trial, duration = build_loop(spec, compiled_plant=fast)
+    if not fast:
+        loop.drivers = DriverChain(loop.drivers.rig, loop.drivers.settings, compiled=False)
+    return loop, trial, duration
 
 
 def closed_loop_speed(sim_seconds: float, reps: int, *, profile: bool) -> dict[str, Any]:
@@ -80,7 +91,7 @@ def closed_loop_speed(sim_seconds: float, reps: int, *, profile: bool) -> dict[s
     for _ in range(reps):
         for name, compiled in PLANT_PATHS.items():
             t0 = time.perf_counter()
-            loop, _trial, duration = build_loop(spec, compiled_plant=compiled)
+            loop, _trial, duration = _build(spec, compiled)
             t1 = time.perf_counter()
             rec = loop.run(duration)
             t2 = time.perf_counter()
@@ -125,8 +136,7 @@ def closed_loop_speed(sim_seconds: float, reps: int, *, profile: bool) -> dict[s
 
 def _profiled(spec: Any, compiled: bool) -> tuple[dict[str, float], float]:
     """(us per tick per core, total us per tick) of one run with timed wrappers."""
-    from exo4_sim.experiments.runs import build_loop
-    loop, _trial, duration = build_loop(spec, compiled_plant=compiled)
+    loop, _trial, duration = _build(spec, compiled)
     acc: dict[str, int] = {}
     _wrap(loop.plant, "step", acc)
     _wrap(loop.planner, "step", acc)

@@ -30,7 +30,8 @@ from numpy.typing import ArrayLike, NDArray
 from exo4_description.config import SupportParams
 
 from .errors import DriversConfigError, SampleError
-from .lowpass import FirstOrderLowPass
+from . import kernels
+from .lowpass import FirstOrderLowPass, smoothing_factor
 from .trips import Trip
 
 __all__ = ["ForceCalibration", "ForceSensorParams", "SupportForceSensor", "SupportMotion",
@@ -97,9 +98,17 @@ def volts_from_force(f: ArrayLike, cal: ForceCalibration) -> Vec:
 class SupportForceSensor:
     """One support's three force sensors, with tare, filter and the |f| limit."""
 
-    def __init__(self, params: ForceSensorParams) -> None:
+    def __init__(self, params: ForceSensorParams, *, compiled: bool | None = None) -> None:
+        """compiled: one compiled call per update (default: when numba is installed);
+        False = the numpy reference path."""
+        self._compiled = kernels.COMPILED if compiled is None else bool(
+            compiled and kernels.COMPILED)
+        if self._compiled:
+            kernels.warm_up()
         self._params = params
         self._filter = FirstOrderLowPass(params.cutoff, 3)
+        self._y = np.zeros(3)            # the compiled path's filter state
+        self._primed = False
         self._window = np.zeros((params.tare_window, 3))
         self._filled = 0
         self._next = 0
@@ -128,24 +137,44 @@ class SupportForceSensor:
     def update(self, v: ArrayLike, dt: float | None) -> Vec:
         """One raw sample v (3,) V taken `dt` s after the previous one; f (3,) N (filtered).
 
-        Raises SampleError on non-finite volts (the state is unchanged then).
+        Raises SampleError on non-finite volts or a dt that is not > 0 (the state is
+        unchanged then).
         """
         volts = np.asarray(v, dtype=np.float64)
-        if volts.shape != (3,) or not np.all(np.isfinite(volts)):
+        if volts.shape != (3,):
             raise SampleError(f"{self._params.name}: expected 3 finite volts, got "
                               f"{volts.tolist()}")
-        self._window[self._next] = volts
+        if dt is not None and not (math.isfinite(dt) and dt > 0):
+            raise SampleError(f"{self._params.name}: the sample interval must be > 0 s, "
+                              f"got {dt}")
+        if self._compiled:
+            f, out = np.empty(3), np.empty(3)
+            primed = self._primed and dt is not None
+            cal = self._params.calibration
+            magnitude = kernels.force_update(
+                volts, cal.gain, cal.offset, self._window, self._next, self._y, primed,
+                smoothing_factor(self._params.cutoff, dt) if primed else 1.0, f, out)
+            if magnitude < 0:
+                raise SampleError(f"{self._params.name}: expected 3 finite volts, got "
+                                  f"{volts.tolist()}")
+            self._primed = True
+        else:
+            if not np.all(np.isfinite(volts)):
+                raise SampleError(f"{self._params.name}: expected 3 finite volts, got "
+                                  f"{volts.tolist()}")
+            self._window[self._next] = volts
+            f = force_from_volts(volts, self._params.calibration)
+            x, y, z = f.tolist()
+            magnitude = math.sqrt(x * x + y * y + z * z)     # as the kernel sums
+            if dt is None:
+                self._filter.reset()
+            out = self._filter.update(f, 1.0 if dt is None else dt)
         self._next = (self._next + 1) % self._window.shape[0]
         self._filled = min(self._filled + 1, self._window.shape[0])
-        f = force_from_volts(volts, self._params.calibration)
         self.f_raw = f
-        magnitude = float(np.linalg.norm(f))
         self.peak = max(self.peak, magnitude)
         self._over = self._over + 1 if magnitude > self._params.limit else 0
-        if dt is None:
-            self._filter.reset()
-            return self._filter.update(f, 1.0)
-        return self._filter.update(f, dt)
+        return out
 
     def limit_trip(self, sample: int = -1) -> Trip | None:
         """The protective-stop trip while |f| has been above the limit long enough."""

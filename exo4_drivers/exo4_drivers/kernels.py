@@ -13,6 +13,9 @@
   path does.  `count_check`: its raw count checks (non-finite, then non-integer).
 - `torque_from_volts`: tau_L = gain (v - offset) into the caller's array (False for a
   non-finite v, which torque_sensing rejects as its numpy path does).
+- `force_update`: one `SupportForceSensor.update` (f = gain (v - offset), the tare
+  window, the low-pass) with its state updated in place; -1 (nothing changed) for a
+  non-finite v, which the sensor rejects as its numpy path does.
 - `first_non_finite` and `command_limits`: `Supervisor.on_command`'s non-finite check,
   and its saturation at v_c_max and soft walls (supervisor.command_limits) into the
   caller's array, with the clipped / walled counters updated in place.
@@ -29,7 +32,7 @@ from exo4_description.compiled import COMPILED, njit
 
 __all__ = ["COMPILED", "OK", "NON_FINITE", "RAILED", "FROZEN", "channel_update",
            "NOT_INTEGER", "sample_all_clear", "encoder_update", "count_check",
-           "torque_from_volts", "first_non_finite", "command_limits", "warm_up"]
+           "torque_from_volts", "force_update", "first_non_finite", "command_limits", "warm_up"]
 
 OK, NON_FINITE, RAILED, FROZEN, NOT_INTEGER = 0, 1, 2, 3, 4
 
@@ -132,6 +135,22 @@ def torque_from_volts(v, gain, offset, out):
 
 
 @njit
+def force_update(v, gain, offset, window, row, y, primed, alpha, f_raw, out):
+    """|f| after f_raw = gain (v - offset), window[row] = v and the low-pass
+    y += alpha (f_raw - y) (y = f_raw when not primed), out = y; -1.0 (nothing
+    changed) if v is not finite."""
+    for a in range(3):
+        if not math.isfinite(v[a]):
+            return -1.0
+    for a in range(3):
+        window[row, a] = v[a]
+        f_raw[a] = gain[a] * (v[a] - offset[a])
+        y[a] = y[a] + alpha * (f_raw[a] - y[a]) if primed else f_raw[a]
+        out[a] = y[a]
+    return math.sqrt(f_raw[0] * f_raw[0] + f_raw[1] * f_raw[1] + f_raw[2] * f_raw[2])
+
+
+@njit
 def first_non_finite(v):
     """Index of the first non-finite element of v, or -1."""
     for j in range(v.shape[0]):
@@ -184,6 +203,9 @@ def warm_up() -> None:
     encoder_update(v, r, r, v.copy(), v.copy(), True, 1.0, 1.0, v.copy(), v.copy())
     count_check(v, True)
     torque_from_volts(v, r, r, v.copy())
+    w, r3 = np.zeros(3), np.ones(3)
+    r3.setflags(write=False)
+    force_update(w, r3, r3, np.zeros((2, 3)), 0, w.copy(), True, 1.0, w.copy(), w.copy())
     n = np.zeros(2, dtype=np.int64)
     for i_r in (v, r):        # the law's i_r may be a frozen output
         first_non_finite(i_r)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from exo4_description.errors import Exo4Error
 from exo4_drivers.encoders import EncoderParams, JointEncoders, counts_from_q_m
+from exo4_drivers.force_sensing import ForceCalibration, ForceSensorParams, SupportForceSensor
 from exo4_drivers.kernels import COMPILED
 from exo4_drivers.supervisor import (
     ChannelCheckParams,
@@ -223,18 +224,63 @@ def test_count_checks_and_torque_compiled_equal_numpy() -> None:
     assert seen == {None, "non_finite_sensor", "encoder_invalid"}
 
 
+def _force_run(sensor: SupportForceSensor, seed: int) -> list[object]:
+    rng = np.random.default_rng(seed)
+    got: list[object] = []
+    for k in range(3000):
+        v = rng.normal(0.0, 2.0, 3)
+        dt: float | None = T_S * rng.choice([1.0, 0.5, 3.0])
+        r = rng.random()
+        if r < 0.02:
+            v[rng.integers(3)] = rng.choice([np.nan, np.inf])
+        elif r < 0.04:
+            dt = rng.choice([0.0, -T_S, np.nan])
+        elif r < 0.05:
+            dt = None
+        if k == 1500:      # a run-time change of the cut-off and the tare window
+            p = sensor.params
+            sensor.params = ForceSensorParams(name=p.name, calibration=sensor.tare(),
+                                              limit=p.limit, cutoff=30.0, tare_window=7)
+        try:
+            f = sensor.update(v, dt)
+            got.append((f.tobytes(), sensor.f_raw.tobytes(), sensor.peak,
+                        sensor.over_limit_samples))
+        except Exo4Error as exc:
+            got.append((type(exc).__name__, str(exc)))
+    got.append(sensor.tare().offset.tobytes())
+    return got
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_force_sensor_compiled_equals_numpy(seed: int) -> None:
+    """Random volts, intervals (late, early, none, not > 0), non-finite volts and a change
+    of cut-off and tare window: bit-identical filtered and raw forces, peak, samples over
+    the limit and tare offsets, and the same error at the same sample."""
+    cal = ForceCalibration(gain=np.array([40.0, 55.0, 61.0]), offset=np.array([0.1, -0.2, 0.0]))
+    params = ForceSensorParams(name="lower_arm_force", calibration=cal, limit=150.0,
+                               cutoff=200.0)
+    fast = _force_run(SupportForceSensor(params, compiled=True), seed)
+    ref = _force_run(SupportForceSensor(params, compiled=False), seed)
+    assert fast == ref
+    assert any(isinstance(r[0], str) and r[0] == "SampleError" for r in ref[:-1])  # type: ignore[index]
+    assert any(isinstance(r[-1], int) and r[-1] > 0 for r in ref[:-1])  # type: ignore[index]
+
+
 def test_no_kernel_compiles_in_the_loop() -> None:
     """After the cores are built, drive_io's samples and commands (rig parameters, which
     are read-only arrays, and a read-only i_r) compile no new kernel signature."""
     from exo4_drivers import kernels
     names = ("channel_update", "sample_all_clear", "encoder_update", "count_check",
-             "torque_from_volts", "first_non_finite", "command_limits")
+             "torque_from_volts", "force_update", "first_non_finite", "command_limits")
     params = EncoderParams.from_rig(RIG, velocity_cutoff=100.0)
     enc = JointEncoders(params, compiled=True)
     monitor = ChannelMonitor(ChannelCheckParams(names=("a", "b", "c", "d"), frozen_samples=5,
                                                 analog_range=9.0), compiled=True)
     sup = Supervisor(SupervisorParams.from_rig(RIG), enabled=True, compiled=True)
     cal = TorqueCalibration.from_rig(RIG)
+    force = SupportForceSensor(ForceSensorParams(
+        name="upper_arm_force", calibration=ForceCalibration.from_support(RIG.upper_arm),
+        limit=150.0, cutoff=100.0), compiled=True)
     before = {n: len(getattr(kernels, n).signatures) for n in names}
     q, dq, tau, i_r = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
     frozen = np.full(4, 20.0)
@@ -247,6 +293,7 @@ def test_no_kernel_compiles_in_the_loop() -> None:
         v = np.full(4, 0.01 * k)
         monitor.update(v)
         tau_from_volts(v, cal, out=tau, compiled=True)
+        force.update(v[:3], None if k == 0 else T_S)
         sup.on_sample(k, q, dq, tau)
         sup.on_command(frozen if k % 2 else np.full(4, -20.0), 0, out=i_r)
     assert {n: len(getattr(kernels, n).signatures) for n in names} == before

@@ -51,7 +51,6 @@ from exo4_drivers.torque_sensing import TorqueCalibration, tau_from_volts
 from exo4_drivers.trips import (
     ENCODER_INVALID,
     LOWER_ARM_FORCE,
-    NON_FINITE_SENSOR,
     SENSOR_FROZEN,
     SENSOR_OUT_OF_RANGE,
     UPPER_ARM_FORCE,
@@ -122,14 +121,20 @@ class JointSample:
 class DriverChain:
     """exo4_drivers' cores in the order of the graph (see the module docstring)."""
 
-    def __init__(self, rig: RigConfig, settings: DriverSettings | None = None) -> None:
+    def __init__(self, rig: RigConfig, settings: DriverSettings | None = None, *,
+                 compiled: bool | None = None) -> None:
+        """compiled: the force sensors' compiled path (default: when numba is installed);
+        False = their numpy reference path."""
         self.rig = rig
+        self.compiled = compiled
         self.settings = s = settings if settings is not None else DriverSettings()
         self.encoders = JointEncoders(EncoderParams.from_rig(rig,
                                                              velocity_cutoff=s.velocity_cutoff))
         self.torque = TorqueCalibration.from_rig(rig)
-        self.sensor_ua = SupportForceSensor(self._force_params(UPPER_ARM_FORCE, rig.upper_arm))
-        self.sensor_la = SupportForceSensor(self._force_params(LOWER_ARM_FORCE, rig.lower_arm))
+        self.sensor_ua = SupportForceSensor(self._force_params(UPPER_ARM_FORCE, rig.upper_arm),
+                                            compiled=compiled)
+        self.sensor_la = SupportForceSensor(self._force_params(LOWER_ARM_FORCE, rig.lower_arm),
+                                            compiled=compiled)
         self.motion = tuple(SupportMotion(sp, window=s.settle_window, t_s=rig.t_s)
                             for sp in (rig.upper_arm, rig.lower_arm))
         self.supervisor = Supervisor(
@@ -179,8 +184,9 @@ class DriverChain:
         dt = None if self._t_prev is None else (ns - self._t_prev) * 1e-9
         self._t_prev = ns
         self._k += 1
-        raw = self._check_counts(counts) or self.torque_monitor.update(torque_v)
-        q, dq = self.encoders.update(counts, dt)
+        c = np.asarray(counts, dtype=np.float64)
+        raw = self._check_counts(c) or self.torque_monitor.update(torque_v)
+        q, dq = self.encoders.update(c, dt)
         tau_L = tau_from_volts(torque_v, self.torque)
         self._record(self.supervisor.on_sample(self._k, q, dq, tau_L, raw_cause=raw))
         fault = self.force_monitor.update(support_v)
@@ -202,16 +208,14 @@ class DriverChain:
                     self.supervisor.enable_interlock(f"{name}_support_moving: {speed:.3g} m/s")
         return JointSample(q=q, dq=dq, tau_L=tau_L, f_e_ua=f_ua, f_e_la=f_la)
 
-    def _check_counts(self, counts: NDArray[np.int64]) -> Trip | None:
+    def _check_counts(self, counts: Vec) -> Trip | None:
         """drive_io's encoder checks: non-finite (always), non-integer (encoder_invalid)."""
-        c = np.asarray(counts, dtype=np.float64)
-        if not np.all(np.isfinite(c)):
-            j = int(np.argmax(~np.isfinite(c)))
-            return Trip(NON_FINITE_SENSOR, float(c[j]), "counts", j, detail="encoder")
-        if ENCODER_INVALID in self.settings.checks and np.any(c != np.floor(c)):
-            j = int(np.argmax(c != np.floor(c)))
-            return Trip(ENCODER_INVALID, float(c[j]), "counts", j, detail="encoder")
-        return None
+        found = self.encoders.check_counts(counts,
+                                           integers=ENCODER_INVALID in self.settings.checks)
+        if found is None:
+            return None
+        name, j = found
+        return Trip(name, float(counts[j]), "counts", j, detail="encoder")
 
     def _protective(self, trip: Trip) -> None:
         if self.supervisor.enabled:
