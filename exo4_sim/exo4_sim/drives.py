@@ -154,7 +154,7 @@ class DriveBank:
 
     def command(self, i_r: Vec) -> Vec:
         """The analog set value after the +/- v_c_max (10 V) input saturation."""
-        return np.clip(i_r, -self.v_c_max, self.v_c_max)
+        return np.minimum(np.maximum(i_r, -self.v_c_max), self.v_c_max)   # np.clip, cheaper
 
     def advance(self, i_a: Vec, v_c: Vec, sat: Vec, i_r: Vec, omega_m: Vec,
                 enabled: bool = True) -> tuple[Vec, Vec, Vec, Vec]:

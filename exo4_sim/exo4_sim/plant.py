@@ -357,15 +357,16 @@ class Plant:
     def _sample(self, *, draw_noise: bool) -> RawSensors:
         ev = self._ev
         q, dq = self._q, self._dq
-        tau_m = self.drives.motor_torque(self._i_a)
         if self._sampled is not None:            # the compiled period's own end sample
             ddq, tau_L = self._sampled
         elif self._play is None:
+            tau_m = self.drives.motor_torque(self._i_a)
             tau_f, _ = self.drives.friction_torque(dq, tau_m)
             ddq = self.body.forward(q, dq, tau_m - tau_f - ev.load, self._J_refl)
             tau_L = tau_m - tau_f - self._J_refl * ddq
         else:   # backlash: the shaft carries the gear torque, none in flight
             free = self._flank == 0
+            tau_m = self.drives.motor_torque(self._i_a)
             tau_f, _ = self.drives.friction_torque(dq + self._omega, tau_m)
             drive = np.where(free, 0.0, tau_m - tau_f)
             ddq = self.body.forward(q, dq, drive - ev.load, np.where(free, 0.0, self._J_refl))
