@@ -170,7 +170,7 @@ CONFIGS: dict[str, LoopConfig] = {
         "hosted", "drive_io running the current loop in its own thread (controllers:="
         "[current_loop]): read, law, write in one callback",
         # No planner here: the hosted law holds the start pose, which reference_stale
-        # (docs/safety.md) would stop after 54 samples; the largest count it accepts.
+        # (docs/design/safety.md) would stop after 54 samples; the largest count it accepts.
         (Proc("drive_io", _DRIVE_IO, params=(*_HOSTED, ("reference_stale_ticks", 100000))),),
         _HOSTED_CHAIN,
         requires=(_DRIVE_IO, _CURRENT_LOOP), spacing_of=("drive_io", topics.JOINT_STATES)),

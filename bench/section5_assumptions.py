@@ -1,4 +1,4 @@
-"""The Section 5 claims over the assumptions the paper leaves open (docs/section5.md).
+"""The Section 5 claims over the assumptions the paper leaves open (docs/design/section5.md).
 
 Cells: start pose x stepped joints x rise time, paper profile (linear drives), 20 deg,
 quick sweeps.  For each cell: whether each claim of exo4_sim/test/test_experiments_paper.py

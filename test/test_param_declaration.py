@@ -1,7 +1,7 @@
 """One declaration is enough: a throwaway run-time planner tunable, declared once on an
 extension of PlannerParams with its default in a (temporary) rig.yaml, reaches the ROS
 descriptor, `planner --help`, validation (refusal with a reason), the blend layout and
-the recorder's parameter snapshot without any other edit (docs/parameters.md)."""
+the recorder's parameter snapshot without any other edit (docs/howto/parameters.md)."""
 
 from __future__ import annotations
 

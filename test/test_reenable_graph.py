@@ -212,7 +212,7 @@ def test_re_enable_after_a_stop_is_taken_and_the_drives_run(reenable_run: GraphR
     assert fig["first"] <= fig["i_pre"] + DI_R_MAX, (name, fig)
 
 
-# Met since support_sensing's enable interlock (docs/safety.md "Soft start"): before it,
+# Met since support_sensing's enable interlock (docs/design/safety.md "Soft start"): before it,
 # the enable after the 0.2 s and 2 s stops often came while the unpowered arm still
 # bounced in the lower-arm support's undamped hard stop, and the force rose far more than
 # F_RISE_MAX (e.g. 8.1 -> 71.9 N), or the drives stopped again.  Now the enable waits

@@ -19,7 +19,7 @@ What the numbers say (see the report table, `python control_rejection_table.py`)
 SLTC beats none everywhere; DOB-DLTC beats SLTC for the step and at 0.1 Hz, but with
 the paper's omega_oc = 0.2 omega_n (3.1 rad/s on q1/q4, 0.94 rad/s on q2/q3) the DOB's
 |1 - Q_o| exceeds 1 above about 0.7 omega_oc (q_Dc's ~9 deg lag at 1.6 Hz is now on
-the SLTC's input too, docs/section5.md), so above ~0.2-0.4 Hz DOB-DLTC is worse than
+the SLTC's input too, docs/design/section5.md), so above ~0.2-0.4 Hz DOB-DLTC is worse than
 SLTC.  That part of the issue's requirement is recorded as a strict xfail; with
 omega_oc = 5 omega_n (inside the range verified stable) the full requirement holds, which
 is tested too.
@@ -169,7 +169,7 @@ def test_on_the_nominal_plant_sltc_is_already_nearly_exact(joint: int) -> None:
     """Why the test plant has a mismatch: on the nominal model SLTC removes the load
     torque's effect by more than 35 dB for the step and at 0.1 Hz, so the nominal model
     cannot show what the observer is for.  Above that the SLTC's input filter q_Dc (the
-    DLTC's, docs/section5.md) costs it 6 dB per octave: measured -37/-42 dB (step),
+    DLTC's, docs/design/section5.md) costs it 6 dB per octave: measured -37/-42 dB (step),
     -39.5, -33.5, -27.4, -21.4, -15.4 dB at 0.1-1.6 Hz on both drives."""
     sltc, none = simulate("sltc", nominal=True), simulate("none", nominal=True)
     for f in (0.0, 0.1):

@@ -159,7 +159,7 @@ def test_re_enable_re_initialises_from_the_measured_state() -> None:
     ref.reset(STATES[0][0], MODEL.gravity_torque(STATES[0][0]))
     first = i_r(ref, 0, STATES[0][0])
     fresh = core()
-    # A reset after the node's first is a soft start (docs/safety.md).
+    # A reset after the node's first is a soft start (docs/design/safety.md).
     fresh.reset(STATES[2][0], MODEL.gravity_torque(STATES[2][0]), soft=True)
     after = i_r(fresh, 2, STATES[2][0])
     with InProcessRos() as ros:

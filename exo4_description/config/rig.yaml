@@ -80,7 +80,7 @@ joints:
   recovery_margin_deg: 3.0                   # deg. ASSUMPTION: the arm sags ~0.5 deg past q2's end
                                              # in the KUKA trial (issue 16); 3 deg leaves the end stops
   recovery_fraction: 0.5                     # of v_c_max: |i_r| of a joint in recovery. ASSUMPTION: q2
-                                             # holds the arm's weight at ~3.1 V of 10 V (docs/safety.md)
+                                             # holds the arm's weight at ~3.1 V of 10 V (docs/design/safety.md)
   recovery_dq: 1.0                           # rad/s, |dq| of a joint in recovery. ASSUMPTION: dq_max/2;
                                              # the wearer moves the arm at up to ~0.9 rad/s (KUKA trial)
 
@@ -184,12 +184,12 @@ planner:
   # may rest in its hard stop (k_stop = 1e5 N/m) while the wearer drags the arm: at m_vd = 0.5 kg
   # that admittance is unstable (sqrt(k_stop/m_vd) = 450 rad/s, far above c(s)'s 130 rad/s), at
   # 50 kg it is not, and a c(s) back within 50 ms fights the wearer up to the torque limits.
-  soft_start_mass: 50.0        # kg. ASSUMPTION, MEASURED in the KUKA trial (docs/safety.md "Soft start")
-  soft_start_time: 1.0         # s. ASSUMPTION, MEASURED in the KUKA trial (docs/safety.md "Soft start")
+  soft_start_mass: 50.0        # kg. ASSUMPTION, MEASURED in the KUKA trial (docs/design/safety.md "Soft start")
+  soft_start_time: 1.0         # s. ASSUMPTION, MEASURED in the KUKA trial (docs/design/safety.md "Soft start")
 current_loop:
   mode: dob_dltc               # dob_dltc | sltc | none [paper Sec. 5, Fig. 11]
   # The default design is for the arm (c(s) for drive + link), not the paper's, which is
-  # unstable on this rig model at t_s = 1 ms: docs/current-loop-design.md.
+  # unstable on this rig model at t_s = 1 ms: docs/design/current-loop.md.
   omega_c: 30.0                # rad/s DLTC cut-off, eq. (13): gravity and the slow load only,
                                # its lag kept out of c(s)'s crossover. ASSUMPTION, MEASURED (doc)
   omega_oc_per_omega_n: 0.2    # omega_oc = 0.2 omega_n [paper Sec. 4.3.1]
@@ -205,7 +205,7 @@ current_loop:
   # In drive_io's thread (controller: current_loop): more than reference_stale_ticks ticks in a
   # row on a planner reference more than reference_max_age periods old trip reference_stale.
   reference_max_age: 3         # control periods (stamps): 3 tolerated, 5-6 unstable in the KUKA
-                               # trial. MEASURED (docs/safety.md, test_joint_loop_rate)
+                               # trial. MEASURED (docs/design/safety.md, test_joint_loop_rate)
   reference_stale_ticks: 50    # ticks: a planner hiccup of < 50 ms rides through. ASSUMPTION
   # The paper's design (overrides of the keys above): c(s) on the drive alone, for
   # comparison (`--design paper`); NOT verified by the fault-injection suite: not for the rig.
@@ -230,7 +230,7 @@ drivers:
   settle_speed: 0.03           # m/s: support_sensing holds ~/enable back while a support deflects
                                # faster than this (the arm still swings against the wearer, e.g.
                                # bouncing in the hard stop). ASSUMPTION, MEASURED in the KUKA trial
-                               # (docs/safety.md "Soft start")
+                               # (docs/design/safety.md "Soft start")
   settle_window: 20            # samples over which that speed is taken. ASSUMPTION: the plant's
                                # sensor noise (0.1 N: 80 um in the travel) gives 5.7 mm/s rms over
                                # 20 ms, 1/5 of settle_speed (over 10 ms it held the enable back)
@@ -238,7 +238,7 @@ drivers:
 # The joint-level loop (plant sampling, drivers, current loop) at a real-time target's rate,
 # the planner staying at control.t_s: a study option of the in-process runner (--joint-loop);
 # the ROS graph runs everything at control.t_s.  Why, and what it showed:
-# docs/current-loop-design.md.
+# docs/design/current-loop.md.
 joint_loop:
   t_s: 1.0e-4                  # s (10 kHz). ASSUMPTION, see above; divides control.t_s
   omega_c: 1.0e+4              # rad/s DLTC cut-off at joint_loop.t_s: 0.32 of its Nyquist
@@ -269,7 +269,7 @@ sim_profiles:
 # Imperfections of a real rig the plant can add, each switched on by name (exo4_sim.
 # imperfections, exo4-experiment --imperfections NAME ...).  Off unless asked for: the ROS
 # graph and the figures run without them.  Each value is physics or a stated assumption,
-# never fitted to a result (docs/section5.md, "A rig that lags").
+# never fitted to a result (docs/design/section5.md, "A rig that lags").
 imperfections:
   gear_coulomb: [0.41, 0.80, 0.80, 0.41]   # Nm at the output, load-independent gearhead drag:
                                # ASSUMPTION 2 % of the rated input torque of a GP 42 C / GP 52 C

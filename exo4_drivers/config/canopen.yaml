@@ -32,7 +32,7 @@ timing:
                                  # below is the fast host-death detection, and the one for a
                                  # hung loop thread (the backend's cycle thread still sends
                                  # SYNC and this heartbeat); this one is the second line
-                                 # (docs/safety.md, "The loop in one thread")
+                                 # (docs/design/safety.md, "The loop in one thread")
   rpdo_timeout: 0.005        # s, the drives' RPDO deadline (0x1400:05 event timer), 5 periods
   tpdo_timeout: 0.5          # s, lockstep only: a cycle whose TPDOs are not all in after this
                              # wall time is closed as missing (free-running closes it at the

@@ -4,7 +4,7 @@ The Section 5 runs use the "paper" plant profile (exo4_sim.profiles, rig.yaml
 sim_profiles.paper: pure springs, no gear loss, nominal plant, linear drives of eqs.
 (10)-(11) with no command limit, 10 V = Table C4's rated torque, same-tick q_r),
 rig.yaml's current-loop design, no noise, no trips, --quick sweeps (3 s trials).  The
-default cell of the assumptions (docs/section5.md): the mid-range start pose, all four
+default cell of the assumptions (docs/design/section5.md): the mid-range start pose, all four
 human joints stepped together, the 0.4 s Hann-velocity rise (5 Hz).  A claim is checked
 only on runs that SETTLED (runs.summary "settled": over the last 0.3 s no |i_r| at or
 above 10 V and no joint faster than 0.1 rad/s).  Fig. 10 and Fig. 11 also ask that no
@@ -232,7 +232,7 @@ def test_a_saturating_20_deg_step_settles(profile: str) -> None:
     the rise and then recovers: the realizable reference (exo4_control.planner) leaves no
     sustained saturation after the rise, the run settles and the tail is at rest; without
     it (the paper's free-running q_r) the same runs ended in a ~4 Hz limit cycle at 10 V
-    (83-98 % of the tail's ticks, docs/section5.md)."""
+    (83-98 % of the tail's ticks, docs/design/section5.md)."""
     spec = RunSpec(kind="step", profile=profile, supervise=False, duration=3.0)
     s = run_specs([spec], jobs=1, progress=False)[spec].summary
     text = (f"sat {100 * s['sat_fraction']:.1f} % overall, {100 * s['sat_fraction_tail']:.1f} "

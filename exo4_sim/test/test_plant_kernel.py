@@ -8,7 +8,7 @@ an encoder count (floor), the drivers' velocity and the controllers then differ 
 count's worth and the two runs part tick by tick, like two seeds of the same
 experiment.  So the closed-loop check compares what the experiments report - RMS
 and peak force, jitter, deflection, saturation, trips - to the tolerances below, set
-from the measured spread (docs/design_map.md, "The compiled plant").
+from the measured spread (docs/design/design-map.md, "The compiled plant").
 """
 
 from __future__ import annotations
