@@ -655,8 +655,8 @@ def test_8_re_enable_keeps_running_and_force_bounded_for_100_ms(graph_a: GraphRu
     window.  Measured in five runs: 3.6-4.7 V against 3.1-3.7 V before, passing in one;
     the arm has sagged for the stopped samples (0.3-0.9 deg after the enable) and the
     planner's q_r drifts from q on q2 by 0.2-0.4 mrad per period at rest before and after
-    the stop (the loop's own finding, README Status), so in the graph the bound depends
-    on the harness's timing.  The bound is asserted deterministically in-process
+    the stop (the loop's own finding, docs/results/fault-injection.md), so in the graph the bound
+    depends on the harness's timing.  The bound is asserted deterministically in-process
     (test_faults_cores.test_short_stop_re_enable_stays_near_the_held_command), where it
     fails without the holding torque."""
     s = ok_run(graph_a)

@@ -6,8 +6,8 @@ support_sensing, planner, current_loop and trial_recorder as separate processes
 thread (`chained`, the rig's layout), on an isolated ROS domain (exo4_sim.bringup's
 SimGraph), the KUKA trial for DURATION s of plant time at k_s_la = 1245 N/m, seed 0,
 sensor noise on, the default plant mismatch, with rig.yaml's current-loop design (c(s)
-for drive + link; with the paper's design the loop is unstable in this trial, README
-"Status").  The bag it records is then read with
+for drive + link; with the paper's design the loop is unstable in this trial,
+docs/results/current-loop-status.md).  The bag it records is then read with
 rosbags and checked three ways:
 
 1. closed loop: the lower-arm force stays under FORCE_BOUND (5 N; the protective stop is
@@ -56,7 +56,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(240)]
 DURATION = 4.0        # s of plant time: the 0.5 s rest, the 1 s ramp and 2.5 s of circle
 K_S_LA = 1245.0       # N/m
 SEED = 0
-FORCE_BOUND = 5.0     # N; the in-process runner peaks at ~0.5 N (README "Status"), the stop is 160
+FORCE_BOUND = 5.0     # N; the in-process runner peaks at ~0.5 N (docs/results/current-loop-status.md), the stop is 160
 CIRCLE_TOL = 0.010    # m, distance of x_hat_h_la to the KUKA circle after the ramp
 GRAPH_TOL = 1e-9      # graph vs in-process runner, absolute (rad, rad/s, Nm, N, V)
 # except the current loop's raw output: its DOB inverts the drive model (G_T^-1, a

@@ -20,7 +20,7 @@ Two cases:
   DLTC (or SLTC) closes a loop through it.  With rig.yaml's defaults (c(s) for the
   drive plus the link, the DLTC cut-off low) that loop is stable; with the paper's design
   at t_s = 1 ms it is not; the SLTC (static gain on the same filtered torque) follows
-  the same split (README "Status").
+  the same split (docs/results/current-loop-status.md).
 
 `CurrentLoopParams.VALID` is verified on the drive alone, around the paper's design; with
 the link on the shaft the DLTC cut-off must stay low (the defaults' 30 rad/s; 314 rad/s
