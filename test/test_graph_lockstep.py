@@ -56,7 +56,8 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(240)]
 DURATION = 4.0        # s of plant time: the 0.5 s rest, the 1 s ramp and 2.5 s of circle
 K_S_LA = 1245.0       # N/m
 SEED = 0
-FORCE_BOUND = 5.0     # N; the in-process runner peaks at ~0.5 N (docs/results/current-loop-status.md), the stop is 160
+FORCE_BOUND = 5.0     # N; the in-process runner peaks at ~0.5 N
+                      # (docs/results/current-loop-status.md), the stop is 160
 CIRCLE_TOL = 0.010    # m, distance of x_hat_h_la to the KUKA circle after the ramp
 GRAPH_TOL = 1e-9      # graph vs in-process runner, absolute (rad, rad/s, Nm, N, V)
 # except the current loop's raw output: its DOB inverts the drive model (G_T^-1, a
