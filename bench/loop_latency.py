@@ -63,9 +63,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from exo4_description.ros.testing import allocate_domain_id, format_param, release_domain_id
+from exo4_description.ros.process import Process
+from exo4_description.ros.testing import (
+    WaitTimeoutError,
+    allocate_domain_id,
+    format_param,
+    release_domain_id,
+)
 from latency_stats import distribution, events_by_stamp, hop_medians, loop_stats, spacing_stats
-from processes import BENCH_DIR, PYTHON, BenchProcess, runner_command
+from processes import BENCH_DIR, PYTHON, bench_process, runner_command
 from realtime import fifo_permitted
 from results import machine_state, new_run_dir, write_json
 from tracing import PUBLISH, PUBLISH_CALL, RECEIVE
@@ -291,14 +297,23 @@ def _load_npz(path: Path) -> dict[str, Any] | None:
 
 def _responder(p: Proc, *, out_dir: Path, rt: list[str], trace: bool, domain: int,
                user_params: dict[str, list[tuple[str, Any]]],
-               traces: dict[str, Path], lifetime: float, ns: str) -> BenchProcess:
+               traces: dict[str, Path], lifetime: float, ns: str) -> Process:
     traces[p.label] = out_dir / f"{p.label}.trace.npz"
     params = (*p.params, *user_params.get(p.label, ()))
     cmd = runner_command(p.target, [*p.args, *_ros_args(tuple(params), ns)], rt=rt,
                          trace=traces[p.label] if trace else None,
                          report=out_dir / f"{p.label}.report.json", lifetime=lifetime)
-    return BenchProcess(p.label, cmd, log_path=out_dir / f"{p.label}.log",
+    return bench_process(p.label, cmd, log_path=out_dir / f"{p.label}.log",
                         domain_id=domain).start()
+
+
+def _printed(proc: Process, text: str, timeout: float) -> bool:
+    """Whether `proc` printed `text` within `timeout` s (False also when it exited)."""
+    try:
+        proc.wait_for_output(text, timeout)
+    except WaitTimeoutError:
+        return False
+    return True
 
 
 def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeout: float,
@@ -310,9 +325,9 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
     rt = _rt_options(cfg, "responder")
     rt_plant = _rt_options(cfg, "plant")
     domain = allocate_domain_id()
-    procs: list[BenchProcess] = []
+    procs: list[Process] = []
     traces: dict[str, Path] = {}
-    plant: BenchProcess | None = None
+    plant: Process | None = None
     ended: dict[str, str] = {}
     cpu0: dict[str, float | None] = {}
     cpu1: dict[str, float | None] = {}
@@ -324,13 +339,13 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
     try:
         if cfg.udp:
             port = _free_port()
-            procs.append(BenchProcess("echo", runner_command(
+            procs.append(bench_process("echo", runner_command(
                 str(BENCH_DIR / "udp_pingpong.py"), ["--role", "echo", "--port", str(port),
                                                      "--idle", "5"], rt=rt,
                 report=out_dir / "echo.report.json", lifetime=life),
                 log_path=out_dir / "echo.log").start())
-            procs[0].wait_for_output("ECHO_READY", 20.0)
-            plant = BenchProcess("plant", runner_command(
+            _printed(procs[0], "ECHO_READY", 20.0)   # not up: the plant reports no echo
+            plant = bench_process("plant", runner_command(
                 str(BENCH_DIR / "udp_pingpong.py"), [
                     "--role", "probe", "--port", str(port), "--out",
                     str(out_dir / "plant.npz"), "--duration", str(block_s), "--warmup",
@@ -345,7 +360,7 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
                                         user_params=user_params, traces=traces,
                                         lifetime=life, ns=ns))
             total = warmup_s + block_s + 3.0
-            procs.append(BenchProcess("rearm", runner_command(
+            procs.append(bench_process("rearm", runner_command(
                 str(BENCH_DIR / "timing_plant.py"), [
                     "--out", str(out_dir / "rearm.npz"), "--passive",
                     str(startup_timeout + total + 10.0), "--rearm", "--expect-enable",
@@ -365,7 +380,7 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
                                         user_params=user_params, traces=traces,
                                         lifetime=life, ns=ns))
             traces["plant"] = out_dir / "plant.trace.npz"
-            plant = BenchProcess("plant", runner_command(
+            plant = bench_process("plant", runner_command(
                 str(BENCH_DIR / "timing_plant.py"), [
                     "--out", str(out_dir / "plant.npz"), "--duration", str(block_s),
                     "--warmup", str(warmup_s), "--startup-timeout", str(startup_timeout),
@@ -375,7 +390,7 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
                 report=out_dir / "plant.report.json", lifetime=life),
                 log_path=out_dir / "plant.log", domain_id=domain).start()
         everyone = [plant, *procs]
-        if plant.wait_for_output(start_marker, startup_timeout + warmup_s + 10.0):
+        if _printed(plant, start_marker, startup_timeout + warmup_s + 10.0):
             if cfg.real_plant:
                 time.sleep(warmup_s)       # a fixed wait for the warm-up, not a condition
             t_window[0] = time.monotonic_ns()
@@ -384,7 +399,7 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
                 time.sleep(block_s)        # the window itself
                 ok = plant.running
             else:
-                ok = plant.wait_for_output(end_marker, block_s + 10.0)
+                ok = _printed(plant, end_marker, block_s + 10.0)
             if ok:
                 t_window[1] = time.monotonic_ns()
                 cpu1 = {p.label: p.cpu_seconds() for p in everyone}
@@ -392,7 +407,9 @@ def run_block(cfg: LoopConfig, *, block_s: float, warmup_s: float, startup_timeo
     finally:
         if plant is not None and plant.running:
             plant.stop()
-        ended = {p.label: p.stop() for p in procs}
+        for p in procs:
+            p.stop()
+        ended = {p.label: p.ended_by or "never started" for p in procs}
         release_domain_id(domain)
     block: dict[str, Any] = {"config": cfg.name, "tag": tag, "domain": domain,
                              "plant_status": None if plant is None else plant.returncode,

@@ -35,7 +35,7 @@ from exo4_description.ros.testing import InProcessRos
 from exo4_sim.bringup import package_share
 from exo4_sim.can_rig.compose import write_udp_config
 from loop_latency import resolve_config, run_block
-from processes import PYTHON, BenchProcess, runner_command
+from processes import PYTHON, bench_process, runner_command
 from results import machine_state, new_run_dir, write_json
 from soak import bag_figures, bare_loop, floor_pool, trips_by_name
 from std_msgs.msg import Bool
@@ -66,7 +66,7 @@ def run_can(seconds: float, out: Path, *, boot_timeout: float) -> dict[str, Any]
     bag = out / "bag"
     domain = allocate_domain_id()
     life = boot_timeout + seconds + 60.0
-    devices = BenchProcess("can_devices", [
+    devices = bench_process("can_devices", [
         str(Path(PYTHON).parent / "can_devices"), "--canopen-config", str(cfg),
         "--trial", "kuka"], log_path=out / "can_devices.log")
     ros_args = ["--ros-args", "-r", f"__ns:={NS}", *[a for f in _files()
@@ -74,10 +74,10 @@ def run_can(seconds: float, out: Path, *, boot_timeout: float) -> dict[str, Any]
                 "-p", "backend:=canopen", "-p", f"canopen_config:={cfg}",
                 "-p", f"controllers:=[{','.join(graph.CHAIN)}]", "-p", "auto_enable:=false",
                 "-p", "sample_timeout:=0.01", "-p", "command_timeout:=0.05"]
-    drive = BenchProcess("drive_io", runner_command(
+    drive = bench_process("drive_io", runner_command(
         "exo4_drivers.drive_io_node", ros_args, lifetime=life),
         log_path=out / "drive_io.log", domain_id=domain)
-    recorder = BenchProcess("recorder", runner_command(
+    recorder = bench_process("recorder", runner_command(
         "exo4_drivers.recorder_node", ["--ros-args", "-r", f"__ns:={NS}",
                                        "-p", f"output:={bag}"], lifetime=life),
         log_path=out / "recorder.log", domain_id=domain)

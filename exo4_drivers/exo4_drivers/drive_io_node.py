@@ -535,12 +535,16 @@ class DriveIo(Node):
         })
 
     def destroy_node(self) -> None:
-        # Leave the drives disabled whatever ended the node.
+        # Leave the drives disabled whatever ended the node (SIGINT, SIGTERM, the parent-
+        # death SIGTERM of exo4_description.ros.process: run() keeps the context up here).
         try:
             self._backend.disable()
             self._backend.close()
         except Exception as exc:  # noqa: BLE001 - shutting down: report, do not mask
             print(f"drive_io: backend close failed: {exc}", file=sys.stderr)
+        else:
+            print("drive_io: drives disabled (the node is stopping)", file=sys.stderr,
+                  flush=True)
         if self._host is not None:
             self._host.close()
         super().destroy_node()

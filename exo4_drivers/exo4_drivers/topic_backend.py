@@ -21,6 +21,7 @@ import numpy as np
 from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS, WRITER_QOS
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
 from numpy.typing import NDArray
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
@@ -33,6 +34,7 @@ from .backend import HardwareBackend, RawJointSample
 __all__ = ["TopicBackend"]
 
 Vec = NDArray[np.float64]
+CLOSE_ACK_TIMEOUT = 1.0   # s, at most, for the readers to acknowledge the final disable
 
 
 class TopicBackend(HardwareBackend):
@@ -147,3 +149,5 @@ class TopicBackend(HardwareBackend):
 
     def close(self) -> None:
         self._publish_enable(False)
+        # The last word on hw/drive_enable: reach every reader before the writer goes.
+        self._enable_pub.wait_for_all_acked(Duration(seconds=CLOSE_ACK_TIMEOUT))

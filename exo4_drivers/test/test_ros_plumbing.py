@@ -200,7 +200,7 @@ def test_a_process_that_will_not_stop_leaves_its_stacks_before_sigkill(tmp_path:
     """NodeProcess.stop of a process deaf to SIGINT and SIGTERM: its stacks in its log
     (where it is stuck), then SIGKILL."""
     proc, code = stopped_script(tmp_path, WEDGED, "deaf to SIGINT",
-                                sigint_timeout=0.5, sigterm_timeout=0.5)
+                                first_timeout=0.5, term_timeout=0.5)
     assert (code, proc.ended_by) == (-signal.SIGKILL, "SIGKILL"), proc.output()
     assert "in wedged_in_shutdown" in proc.output(), proc.output()
 
@@ -226,7 +226,7 @@ def test_a_teardown_that_hangs_ends_itself_with_its_stacks(tmp_path: Path) -> No
     """run(): a node whose teardown never returns prints its stacks and exits 1 after
     teardown_timeout, on its own, after the SIGINT (no SIGTERM or SIGKILL needed)."""
     proc, code = stopped_script(tmp_path, HUNG_TEARDOWN, "hangs_in_teardown up",
-                                sigint_timeout=60.0)
+                                first_timeout=60.0)
     assert (code, proc.ended_by) == (1, "SIGINT"), proc.output()
     assert "Timeout" in proc.output() and "in destroy_node" in proc.output(), proc.output()
 

@@ -253,7 +253,7 @@ class FaultRig:
                                    f"; spontaneous stops: {self.spontaneous}")
         child = self.graph.children.pop(name)
         self.dead[name] = child
-        child.send(sig)
+        child.send_signal(sig)
         return child.wait(10.0)
 
     # -- the injector --
@@ -604,7 +604,7 @@ def run_graph(base: Path, specs: tuple[NodeSpec, ...],
                 extra["probe_dc_stamps"] = [
                     m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
                     for m in list(probe.dc.messages)]
-            rec.send(signal.SIGTERM)
+            rec.send_signal(signal.SIGTERM)
             extra["sigterm_code"] = rec.wait(60.0)
         if rig is not None:
             extra["spontaneous"] = list(rig.spontaneous)

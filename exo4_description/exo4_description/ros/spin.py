@@ -29,10 +29,12 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from ..errors import Exo4Error
 from .params import ParamSpec, format_help
+from .signals import StopSignals, raise_if_stopped
 from .stacks import TEARDOWN_TIMEOUT, enable_stack_dump, teardown_watchdog
 
 __all__ = ["SPIN_TIMEOUT", "make_executor", "spin", "spin_until", "run", "help_requested"]
@@ -82,6 +84,7 @@ def spin(target: Node | Executor, *, timeout_sec: float = SPIN_TIMEOUT) -> None:
     executor, context, owned = _executor_for(target)
     try:
         while context.ok():
+            raise_if_stopped()   # a SIGINT / SIGTERM counted by run()'s StopSignals
             try:
                 executor.spin_once(timeout_sec=timeout_sec)
             except ExternalShutdownException:
@@ -146,7 +149,9 @@ def run(node_factory: Callable[[], Node], args: Sequence[str] | None = None, *,
     --help prints `description` and the parameter table and returns 0 before rclpy.init.
     Unknown non-ROS arguments return 2.  A node that cannot start because of its own
     configuration (an Exo4Error, e.g. a refused parameter override) returns 1 with the
-    reason on stderr.  SIGINT and SIGTERM return 0 after destroying the node.  A teardown
+    reason on stderr.  SIGINT and SIGTERM return 0 after destroying the node; they only
+    count (signals.StopSignals, no rclpy handlers), so the context is still up while the
+    node is destroyed and its teardown can publish (drive_io's drives off).  A teardown
     (destroy_node, rclpy shutdown) still running after `teardown_timeout` s prints every
     thread's stack and exits 1 (`stacks.teardown_watchdog`).
     """
@@ -164,20 +169,22 @@ def run(node_factory: Callable[[], Node], args: Sequence[str] | None = None, *,
               f"name:=value (see {name} --help)", file=sys.stderr)
         return 2
     enable_stack_dump()   # `kill -USR1 <pid>`: every thread's stack in the log (stacks)
-    rclpy.init(args=None if args is None else list(args))
     node: Node | None = None
     status = 0
-    try:
-        node = node_factory()
-        spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exo4Error as exc:
-        print(f"{name}: {exc}", file=sys.stderr)
-        status = 1
-    finally:
-        with teardown_watchdog(teardown_timeout):   # a DDS teardown that deadlocks ends
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
+    with StopSignals():
+        rclpy.init(args=None if args is None else list(args),
+                   signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            node = node_factory()
+            spin(node)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except Exo4Error as exc:
+            print(f"{name}: {exc}", file=sys.stderr)
+            status = 1
+        finally:
+            with teardown_watchdog(teardown_timeout):   # a DDS teardown that deadlocks ends
+                if node is not None:
+                    node.destroy_node()
+                rclpy.try_shutdown()
     return status

@@ -7,9 +7,8 @@
 - `InProcessRos` is a fresh `rclpy.Context` on its own domain with an EventsExecutor;
   `MessageLog` collects what arrives on a topic.
 - `NodeProcess` starts `python -m <module>` or a console script with
-  `--ros-args -r __ns:=/exo4 -p name:=value ...`, writes its output to a file, and on
-  exit sends SIGINT, then SIGTERM, then SIGKILL, each with a timeout, recording which
-  one ended it (before SIGKILL it asks for the node's stacks, `stacks`).
+  `--ros-args -r __ns:=/exo4 -p name:=value ...` on the test's domain; starting,
+  stopping and the log are `process.Process`'s (a child never outlives the test).
 """
 
 from __future__ import annotations
@@ -18,11 +17,8 @@ import contextlib
 import itertools
 import os
 import shutil
-import signal
-import subprocess
 import sys
 import tempfile
-import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -45,9 +41,10 @@ from .domains import (
     release_domain_id,
     ros_domain,
 )
+from .process import Process
 from .qos import LOOP_QOS
 from .spin import make_executor
-from .stacks import kill_with_stacks
+from .waiting import WaitTimeoutError, wait_for
 
 __all__ = ["WaitTimeoutError", "DOMAIN_RANGE", "allocate_domain_id", "release_domain_id",
            "ros_domain", "child_env", "wait_for", "InProcessRos", "MessageLog",
@@ -56,34 +53,6 @@ __all__ = ["WaitTimeoutError", "DOMAIN_RANGE", "allocate_domain_id", "release_do
 _log_counter = itertools.count()
 
 M = TypeVar("M")
-
-
-class WaitTimeoutError(AssertionError):
-    """A condition a test waited for did not come true in time."""
-
-
-def wait_for(predicate: Callable[[], bool], timeout: float, what: str, *,
-             executor: Executor | None = None, poll: float = 0.01) -> None:
-    """Return once `predicate()` is true; raise WaitTimeoutError naming `what` after `timeout` s.
-
-    With an executor, each poll is one `spin_once(timeout_sec=poll)` (callbacks run while
-    waiting); without one, the thread sleeps `poll` between checks.  The loop is bounded
-    in time and in count (timeout / poll * 10 + 10 iterations).
-    """
-    deadline = time.monotonic() + timeout
-    for _ in range(int(timeout / poll) * 10 + 10):
-        if predicate():
-            return
-        remaining = deadline - time.monotonic()
-        if remaining <= 0:
-            break
-        if executor is not None:
-            executor.spin_once(timeout_sec=min(poll, remaining))
-        else:
-            time.sleep(min(poll, remaining))
-    if predicate():
-        return
-    raise WaitTimeoutError(f"timed out after {timeout:g} s waiting for {what}")
 
 
 class MessageLog(Generic[M]):
@@ -193,13 +162,14 @@ class InProcessRos:
                 release_domain_id(self.domain_id)
 
 
-class NodeProcess:
-    """A node as a child process: `python -m <module>` or a console script.
+class NodeProcess(Process):
+    """A node as a child process (`Process`): `python -m <module>` or a console script,
+    on `domain_id` (`child_env`, holding the domain's lock).
 
     `target` with a dot (or with module=True) is a module ("exo4_drivers.drive_io_node");
     without, a console script looked up next to the interpreter, then on PATH
-    ("drive_io").  ros=False leaves out the --ros-args part.  Output (stdout
-    and stderr) goes to `log_path`.  Use as a context manager; leaving it calls `stop()`.
+    ("drive_io").  ros=False leaves out the --ros-args part.  Its log goes to `log_dir`
+    (default: a new temporary folder).
     """
 
     def __init__(self, target: str, *, domain_id: int, namespace: str = DEFAULT_NAMESPACE,
@@ -209,7 +179,6 @@ class NodeProcess:
                  ros_args: Sequence[str] = (), log_dir: str | Path | None = None,
                  env: Mapping[str, str] | None = None, ros: bool = True,
                  module: bool | None = None) -> None:
-        self.target = target
         if module if module is not None else "." in target:
             cmd = [sys.executable, "-m", target]
         else:
@@ -223,103 +192,18 @@ class NodeProcess:
         if ros:
             cmd += ros_arguments(namespace=namespace, params=params, remaps=remaps,
                                  params_files=params_files, extra=ros_args)
-        self.cmd = cmd
+        self.target = target
         self.domain_id = domain_id
         log_root = Path(log_dir) if log_dir is not None else Path(
             tempfile.mkdtemp(prefix="exo4-node-"))
-        log_root.mkdir(parents=True, exist_ok=True)
-        self.log_path = log_root / f"{target.rsplit('.', 1)[-1]}-{os.getpid()}-" \
-                                   f"{next(_log_counter)}.log"
-        self._env = child_env(domain_id, env)
-        self._proc: subprocess.Popen[bytes] | None = None
-        self.ended_by: str | None = None   # "exit", "SIGINT", "SIGTERM" or "SIGKILL"
+        name = target.rsplit(".", 1)[-1]
+        super().__init__(cmd, label=target, env=child_env(domain_id, env),
+                         log_path=log_root / f"{name}-{os.getpid()}-{next(_log_counter)}.log",
+                         pass_fds=domain_lock_fds(domain_id))
 
     def start(self) -> NodeProcess:
-        if self._proc is not None:
-            raise Exo4Error(f"NodeProcess {self.target}: already started")
-        with open(self.log_path, "wb") as log:
-            log.write(("$ " + " ".join(self.cmd) + "\n").encode())
-            log.flush()
-            # A new session: a Ctrl-C in the terminal running pytest does not reach the
-            # child twice, and our signals reach only it.
-            # It holds its domain's lock too (domains.domain_lock_fds).
-            self._proc = subprocess.Popen(self.cmd, stdout=log, stderr=subprocess.STDOUT,
-                                          stdin=subprocess.DEVNULL, env=self._env,
-                                          start_new_session=True,
-                                          pass_fds=domain_lock_fds(self.domain_id))
+        super().start()
         return self
 
     def __enter__(self) -> NodeProcess:
         return self.start()
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        self.stop()
-
-    @property
-    def pid(self) -> int:
-        return self._require().pid
-
-    @property
-    def returncode(self) -> int | None:
-        return self._require().poll()
-
-    @property
-    def running(self) -> bool:
-        return self._proc is not None and self._proc.poll() is None
-
-    def _require(self) -> subprocess.Popen[bytes]:
-        if self._proc is None:
-            raise Exo4Error(f"NodeProcess {self.target}: not started")
-        return self._proc
-
-    def output(self) -> str:
-        """Everything the process has written so far."""
-        try:
-            return self.log_path.read_text(errors="replace")
-        except OSError:
-            return ""
-
-    def send_signal(self, sig: int) -> None:
-        proc = self._require()
-        if proc.poll() is None:
-            proc.send_signal(sig)
-
-    def wait(self, timeout: float) -> int | None:
-        """The exit status, or None if it is still running after `timeout` s."""
-        try:
-            return self._require().wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            return None
-
-    def wait_for_output(self, text: str, timeout: float) -> None:
-        """Wait until `text` appears in the output (or fail with the output so far)."""
-        try:
-            wait_for(lambda: text in self.output() or not self.running, timeout,
-                     f"{text!r} in the output of {self.target}")
-        except WaitTimeoutError as exc:
-            raise WaitTimeoutError(f"{exc}\n--- output ---\n{self.output()}") from None
-        if text not in self.output():
-            raise WaitTimeoutError(f"{self.target} exited ({self.returncode}) before printing "
-                              f"{text!r}\n--- output ---\n{self.output()}")
-
-    def stop(self, *, sigint_timeout: float = 5.0, sigterm_timeout: float = 3.0,
-             first: int = signal.SIGINT) -> int:
-        """End the process: `first` (SIGINT), then SIGTERM, then SIGKILL; its exit status."""
-        proc = self._require()
-        if proc.poll() is not None:
-            self.ended_by = self.ended_by or "exit"
-            return proc.returncode
-        steps: list[tuple[int, float]] = [(first, sigint_timeout)]
-        if first != signal.SIGTERM:
-            steps.append((signal.SIGTERM, sigterm_timeout))
-        for sig, timeout in steps:
-            proc.send_signal(sig)
-            try:
-                code = proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                continue
-            self.ended_by = signal.Signals(sig).name
-            return code
-        self.ended_by = "SIGKILL"
-        return kill_with_stacks(proc)   # its stacks first, in its log (ros.stacks)

@@ -1,13 +1,12 @@
 """exo4-bringup: the simulated exo4 graph as separate processes, and the main job (`demo`).
 
-A package by role (docs/bringup.md): `spec` (the graph as data), `process` (a node
-process), `graph` (`SimGraph`, the processes and their monitor), `trial` (`run_trial`),
-`cli` (`exo4-bringup`).
+A package by role (docs/bringup.md): `spec` (the graph as data), `graph` (`SimGraph`,
+the node processes, exo4_description.ros.process, and their monitor), `trial`
+(`run_trial`), `cli` (`exo4-bringup`).
 """
 
 from .cli import build_parser, main
 from .graph import SimGraph
-from .process import ChildProcess
 from .spec import (
     DEMO_STIFFNESS,
     DEMO_TURNS,
@@ -24,7 +23,7 @@ from .spec import (
 )
 from .trial import TrialResult, run_trial
 
-__all__ = ["BringupError", "ChildProcess", "DEMO_STIFFNESS", "DEMO_TURNS", "Launcher",
+__all__ = ["BringupError", "DEMO_STIFFNESS", "DEMO_TURNS", "Launcher",
            "NodeSpec", "SimGraph", "TrialOptions", "TrialResult", "build_parser",
            "default_launcher", "installed_launcher", "installed_share", "layout_arguments", "main",
            "package_share", "run_trial", "sim_graph"]

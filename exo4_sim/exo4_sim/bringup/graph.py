@@ -11,12 +11,12 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from exo4_description.ros.process import Process
 from exo4_description.ros.signals import raise_if_stopped
 from exo4_description.topics import DEFAULT_NAMESPACE
 
 from exo4_description import topics
 
-from .process import ChildProcess
 from .spec import BringupError, Launcher, NodeSpec, default_launcher
 
 __all__ = ["SimGraph"]
@@ -51,7 +51,7 @@ class SimGraph:
         self._launcher = launcher
         self._settle = settle
         self._extra_env = dict(env or {})
-        self.children: dict[str, ChildProcess] = {}
+        self.children: dict[str, Process] = {}           # node name -> its process
         self._ctx: Any = None
         self._node: Any = None
         self._executor: Any = None
@@ -98,12 +98,13 @@ class SimGraph:
         self.t_launch = time.monotonic()
         for spec in self.nodes:
             cmd = spec.command(self._launcher, self.namespace)
-            child = ChildProcess(spec, cmd, self.run_dir / f"{spec.name}.log", env,
-                                 domain_lock_fds(self.domain_id))
+            child = Process(cmd, label=spec.name, env=env,
+                            log_path=self.run_dir / f"{spec.name}.log",
+                            pass_fds=domain_lock_fds(self.domain_id))
             commands[spec.name] = cmd
             self.children[spec.name] = child
             child.start()
-        pids = {name: c.proc.pid for name, c in self.children.items() if c.proc is not None}
+        pids = {name: c.pid for name, c in self.children.items()}
         (self.run_dir / "graph.json").write_text(json.dumps(
             {"domain_id": self.domain_id, "namespace": self.namespace, "pids": pids,
              "commands": commands}, indent=2) + "\n")
@@ -377,7 +378,7 @@ class SimGraph:
         """Until trial_recorder's /diagnostics count `samples` hw/joint_raw messages (in
         lockstep the plant does not wait for the recorder, which a busy machine starves);
         the number still missing then (0 = all, or no recorder in the graph)."""
-        if not any(c.spec.executable == "trial_recorder" for c in self.children.values()):
+        if not any(name in self.children for name in self._recorders()):
             return 0
 
         def missing() -> int:
@@ -418,6 +419,9 @@ class SimGraph:
         return {n: parameter_value_to_python(v)
                 for n, v in zip(names, future.result().values, strict=True)}
 
+    def _recorders(self) -> list[str]:
+        return [spec.name for spec in self.nodes if spec.executable == "trial_recorder"]
+
     def stop(self) -> dict[str, int | None]:
         """Stop every child (recorder first), the monitor; exit codes by node name.
 
@@ -426,12 +430,13 @@ class SimGraph:
         deadlock in Fast DDS 2.14 (ros.stacks, docs/bringup.md).
         """
         codes: dict[str, int | None] = {}
-        first = [c for c in self.children.values() if c.spec.executable == "trial_recorder"]
-        rest = [c for c in self.children.values() if c not in first]
-        for child in first + rest:
-            codes[child.spec.name] = child.stop(first_timeout=60.0 if child in first else 10.0)
-            if codes[child.spec.name] == 0:
-                self._wait_left(child.spec.name, LEAVE_TIMEOUT)
+        first = [n for n in self._recorders() if n in self.children]
+        rest = [n for n in self.children if n not in first]
+        for name in first + rest:
+            codes[name] = self.children[name].stop(
+                first_timeout=60.0 if name in first else 10.0, term_timeout=5.0)
+            if codes[name] == 0:
+                self._wait_left(name, LEAVE_TIMEOUT)
         if self._ctx is not None:
             try:
                 if self._executor is not None:
