@@ -368,6 +368,25 @@ def test_clean_exit_on_signals(ros: InProcessRos, tmp_path: Path, executable: st
         assert_clean_exit(proc, code, signal.Signals(sig).name)
 
 
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_stop_signal_switches_the_drives_off_first(ros: InProcessRos, tmp_path: Path,
+                                                     sig: int) -> None:
+    """drive_io with its drives enabled, then SIGINT or SIGTERM (the one a dying spawner
+    sends, exo4_description.ros.process): hw/drive_enable False reaches the probe before
+    drive_io is gone, its log says so, and it exits 0 without a traceback."""
+    probe = ros.node("probe")
+    enable = MessageLog(probe, Bool, topics.DRIVE_ENABLE, qos=LATCHED_QOS)
+    with NodeProcess("drive_io", domain_id=ros.domain_id, log_dir=tmp_path,
+                     params={"auto_enable": True}) as drive:
+        started(ros, drive, lambda: len(enable) > 0 and enable.last.data is True,
+                "drive_io up with its drives enabled (hw/drive_enable True)")
+        code = drive.stop(first=sig)
+        ros.wait_for(lambda: enable.last.data is False, 10.0,
+                     f"hw/drive_enable False after {signal.Signals(sig).name}")
+    assert_clean_exit(drive, code, signal.Signals(sig).name)
+    assert "drive_io: drives disabled (the node is stopping)" in drive.output()
+
+
 @pytest.mark.parametrize("executable", ["drive_io", "support_sensing"])
 def test_help_exits_zero_without_ros(executable: str, tmp_path: Path) -> None:
     """`<executable> --help` prints the description and every parameter and exits 0."""
