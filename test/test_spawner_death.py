@@ -16,6 +16,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from exo4_description.ros.process import pid_alive
 from exo4_description.ros.qos import LATCHED_QOS
 from exo4_description.ros.testing import InProcessRos, MessageLog, NodeProcess, ros_domain
 from std_msgs.msg import Bool
@@ -45,15 +46,6 @@ SPAWNER = textwrap.dedent("""
 """)
 
 
-def alive(pid: int) -> bool:
-    """Running (a zombie, left for its new parent to reap, counts as ended)."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
-
-
 def test_node_processes_stop_when_their_spawner_is_killed(tmp_path: Path) -> None:
     """SIGKILL on the spawner: drive_io and support_sensing end (checked by pid), drive_io
     disabled its drives first, and neither log has a traceback."""
@@ -75,14 +67,14 @@ def test_node_processes_stop_when_their_spawner_is_killed(tmp_path: Path) -> Non
                              "drive_io's drives enabled (hw/drive_enable True)")
                 spawner.send_signal(signal.SIGKILL)
                 assert spawner.wait(10.0) == -signal.SIGKILL, spawner.output()
-                ros.wait_for(lambda: not any(alive(pid) for pid, _ in nodes.values()), GONE,
+                ros.wait_for(lambda: not any(pid_alive(pid) for pid, _ in nodes.values()), GONE,
                              f"every node process of the killed spawner to end "
                              f"({ {k: v[0] for k, v in nodes.items()} })")
                 ros.wait_for(lambda: enable.last.data is False, 10.0,
                              "hw/drive_enable False from the stopping drive_io")
             finally:
                 for pid, _ in nodes.values():
-                    if alive(pid):
+                    if pid_alive(pid):
                         os.kill(pid, signal.SIGKILL)
     logs = {name: Path(log).read_text(errors="replace") for name, (_, log) in nodes.items()}
     assert "drive_io: drives disabled (the node is stopping)" in logs["drive_io"], logs

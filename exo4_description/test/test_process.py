@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 from exo4_description.ros import process
-from exo4_description.ros.process import ORPHAN_STATUS, Process
+from exo4_description.ros.process import ORPHAN_STATUS, Process, pid_alive
 from exo4_description.ros.waiting import wait_for
 
 pytestmark = pytest.mark.timeout(120)
@@ -60,15 +60,6 @@ SPAWNER = textwrap.dedent("""
 """)
 
 
-def alive(pid: int) -> bool:
-    """Running (a zombie, left for its new parent to reap, counts as ended)."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
-
-
 def start_spawner(tmp_path: Path, n: int, how: str) -> tuple[Process, list[int]]:
     (tmp_path / "child.py").write_text(CHILD)
     (tmp_path / "spawner.py").write_text(SPAWNER)
@@ -79,7 +70,7 @@ def start_spawner(tmp_path: Path, n: int, how: str) -> tuple[Process, list[int]]
              "the spawner's list of child pids")
     assert "pids: " in spawner.output(), spawner.output()
     pids = json.loads(spawner.output().split("pids: ", 1)[1].splitlines()[0])
-    assert len(pids) == n and all(alive(p) for p in pids), spawner.output()
+    assert len(pids) == n and all(pid_alive(p) for p in pids), spawner.output()
     return spawner, pids
 
 
@@ -89,11 +80,11 @@ def test_children_of_a_sigkilled_spawner_get_sigterm_and_end(tmp_path: Path) -> 
     try:
         spawner.send_signal(signal.SIGKILL)
         assert spawner.wait(10.0) == -signal.SIGKILL
-        wait_for(lambda: not any(alive(p) for p in pids), 30.0,
+        wait_for(lambda: not any(pid_alive(p) for p in pids), 30.0,
                  f"the children {pids} to end after their spawner's SIGKILL")
     finally:
         for pid in pids:
-            if alive(pid):
+            if pid_alive(pid):
                 os.kill(pid, signal.SIGKILL)
     for i in range(2):
         assert "child: got SIGTERM" in (tmp_path / f"child{i}.log").read_text()
@@ -106,14 +97,14 @@ def test_a_child_started_from_an_ended_thread_lives_on(tmp_path: Path) -> None:
     log = tmp_path / "child0.log"
     try:
         os.kill(pids[0], signal.SIGUSR2)
-        wait_for(lambda: "child: pong" in log.read_text() or not alive(pids[0]), UP,
+        wait_for(lambda: "child: pong" in log.read_text() or not pid_alive(pids[0]), UP,
                  "the child's answer to a ping")
-        assert "child: got SIGTERM" not in log.read_text() and alive(pids[0])
+        assert "child: got SIGTERM" not in log.read_text() and pid_alive(pids[0])
         spawner.send_signal(signal.SIGKILL)
-        wait_for(lambda: not alive(pids[0]), 30.0, "the child to end with its spawner")
+        wait_for(lambda: not pid_alive(pids[0]), 30.0, "the child to end with its spawner")
     finally:
         spawner.stop()
-        if alive(pids[0]):
+        if pid_alive(pids[0]):
             os.kill(pids[0], signal.SIGKILL)
     assert "child: got SIGTERM" in log.read_text()
 

@@ -10,11 +10,13 @@
 - `stacks`:      a node's Python stacks on SIGUSR1, asked for before a SIGKILL; a
                  watchdog that ends a teardown stuck in DDS.
 - `signals`:     SIGINT / SIGTERM as a count for processes without rclpy's handlers.
-- `testing`:     ROS domain allocation, `wait_for`, in-process contexts, `NodeProcess`.
+- `process`:     `Process`, the one spawner of child processes; a child never outlives it.
+- `waiting`:     `wait_for`, a bounded wait that says what did not come.
+- `testing`:     ROS domain allocation, in-process contexts, `NodeProcess`.
 
 Import the submodules directly (`from exo4_description.ros.spin import run`); this
 package's `__init__` imports nothing so that `exo4_description.ros.stamps` stays cheap.
 """
 
 __all__ = ["spin", "qos", "params", "diagnostics", "stamps", "stacks", "signals",
-           "testing"]
+           "process", "waiting", "testing"]

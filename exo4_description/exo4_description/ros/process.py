@@ -29,7 +29,7 @@ from ..errors import Exo4Error
 from .stacks import kill_with_stacks
 from .waiting import WaitTimeoutError, wait_for
 
-__all__ = ["ORPHAN_STATUS", "Process"]
+__all__ = ["ORPHAN_STATUS", "Process", "pid_alive"]
 
 ORPHAN_STATUS = 70   # the guard's exit status when the spawner died before it ran
 _PR_SET_PDEATHSIG = 1
@@ -66,6 +66,15 @@ def _popen(cmd: list[str], *, log: BinaryIO, env: Mapping[str, str],
         if _spawner_thread is None:
             _spawner_thread = ThreadPoolExecutor(1, thread_name_prefix="exo4-spawner")
     return _spawner_thread.submit(spawn).result()
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether process `pid` runs (a zombie, left for its new parent to reap, has ended)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
 class Process:

@@ -2,8 +2,8 @@
 
 Every node's main registers `faulthandler` on SIGUSR1 (all threads, to stderr, which is
 the node's log).  `kill -USR1 <pid>` then prints them without stopping the node, and the
-process spawners (`NodeProcess`, bringup's `ChildProcess`) ask for them once SIGINT and
-SIGTERM have not ended a node, just before they SIGKILL it.  faulthandler writes from the
+process spawner (`process.Process`) asks for them once SIGINT and SIGTERM have not ended
+a node, just before it SIGKILLs it.  faulthandler writes from the
 signal handler itself, so the stacks come even when the main thread is stuck in C.
 
 `teardown_watchdog` bounds a node's teardown (destroy_node, rclpy shutdown).  Seen with
