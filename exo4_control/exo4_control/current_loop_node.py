@@ -41,10 +41,9 @@ stable for (`CurrentLoopParams.VALID`), or at/above the Nyquist rate, are refuse
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -52,7 +51,15 @@ from exo4_description.controller import REFERENCE_STALE, ControllerStop
 from exo4_description.model import ExoModel
 from exo4_description.params import check_fields, param
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
-from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, specs_of
+from exo4_description.ros.params import (
+    SYNC_MODES,
+    ParameterSet,
+    ParamSpec,
+    ParamValue,
+    SyncedNodeSettings,
+    specs_of,
+    t_s_reason,
+)
 from exo4_description.ros.qos import LOOP_QOS, WRITER_QOS
 from exo4_description.ros.restart import RestartTriggers
 from exo4_description.ros.spin import run
@@ -76,7 +83,6 @@ __all__ = ["NODE_NAME", "SYNC_MODES", "CurrentLoopNodeParams", "CurrentLoopNode"
            "parameter_specs", "lockstep_from", "main"]
 
 NODE_NAME = "current_loop"
-SYNC_MODES = ("auto", "lockstep", "free_running")
 _REF_KEEP = 64          # references kept by stamp (lockstep needs only the last one or two)
 
 Vec = NDArray[np.float64]
@@ -90,18 +96,12 @@ def lockstep_from(sync: str, use_sim_time: bool) -> bool:
 
 
 @dataclass(frozen=True)
-class CurrentLoopNodeParams:
-    """current_loop's parameters: the ROS-side ones declared here and the core's
-    `CurrentLoopParams` (`core`, whose fields are declared there)."""
+class CurrentLoopNodeParams(SyncedNodeSettings):
+    """current_loop's parameters: the shared node settings (t_s, diagnostics_period,
+    sync), the ROS-side ones declared here and the core's `CurrentLoopParams` (`core`,
+    whose fields are declared there)."""
 
-    core: CurrentLoopParams
-    t_s: float = param(unit="s", rig="control.t_s", bounds=(1e-5, 0.1),
-                       description="control period (must equal rig.yaml control.t_s)")
-    sync: str = param(str, unit="-", default="auto", choices=SYNC_MODES, description=(
-        "which reference a tick uses: lockstep = the planner's of the previous tick (waits "
-        "for it), free_running = the latest, auto = lockstep when use_sim_time is true"))
-    diagnostics_period: float = param(unit="s", default=0.5, bounds=(0.05, 10.0),
-                                      description="period of /diagnostics")
+    core: CurrentLoopParams = field(kw_only=True)
     reference_max_age: int = param(int, unit="control periods",
                                    rig="current_loop.reference_max_age", bounds=(1, 1000),
                                    description="hosted: a planner reference older than this "
@@ -120,16 +120,18 @@ class CurrentLoopNodeParams:
                     omega_n: Vec) -> CurrentLoopNodeParams:
         core = declared.from_values(CurrentLoopParams, values)
         core.validate_for(t_s, omega_n)       # raises ParameterError: the change is refused
-        if abs(float(np.asarray(values["t_s"])) - t_s) > 1e-15:
-            raise ParameterError(f"t_s must equal rig.yaml control.t_s = {t_s} s")
-        return declared.from_values(cls, values, core=core)
+        out = declared.from_values(cls, values, core=core)
+        reason = t_s_reason(out.t_s, t_s)
+        if reason is not None:
+            raise ParameterError(reason)
+        return out
 
 
 def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
     """current_loop's parameters (declared on CurrentLoopNodeParams and CurrentLoopParams);
     the core's ROS ranges are the ones verified stable at rig.yaml's t_s (`VALID`)."""
     rig = rig if rig is not None else load_rig()
-    core = tuple(dataclasses.replace(s, bounds=CurrentLoopParams.valid_range(s.name, rig.t_s))
+    core = tuple(s.with_bounds(CurrentLoopParams.valid_range(s.name, rig.t_s))
                  if s.name in CurrentLoopParams.VALID else s
                  for s in specs_of(CurrentLoopParams, rig))
     return specs_of(CurrentLoopNodeParams, rig) + core

@@ -43,14 +43,21 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from exo4_description.model import ExoModel
 from exo4_description.params import check_fields, param
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
-from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, specs_of
+from exo4_description.ros.params import (
+    ParameterSet,
+    ParamSpec,
+    ParamValue,
+    SyncedNodeSettings,
+    specs_of,
+    t_s_reason,
+)
 from exo4_description.ros.qos import LOOP_QOS, STOP_EVENT_QOS, WRITER_QOS
 from exo4_description.ros.restart import RestartTriggers
 from exo4_description.ros.spin import run
@@ -67,7 +74,7 @@ from exo4_description import params as declared
 from exo4_description import topics
 from exo4_description.config import N_JOINTS, RigConfig, load_rig
 
-from .current_loop_node import SYNC_MODES, lockstep_from
+from .current_loop_node import lockstep_from
 from .errors import ControlInputError, ParameterError
 from .impedance import min_joint_bandwidth
 from .params import PlannerParams
@@ -85,17 +92,12 @@ Vec = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
-class PlannerNodeParams:
-    """The planner's parameters: the ROS-side ones declared here and the core's
-    `PlannerParams` (`core`, whose fields are declared there)."""
+class PlannerNodeParams(SyncedNodeSettings):
+    """The planner's parameters: the shared node settings (t_s, diagnostics_period,
+    sync), the ROS-side ones declared here and the core's `PlannerParams` (`core`, whose
+    fields are declared there)."""
 
-    core: PlannerParams
-    t_s: float = param(unit="s", rig="control.t_s", bounds=(1e-5, 0.1),
-                       description="control period (must equal rig.yaml control.t_s)")
-    sync: str = param(str, unit="-", default="auto", choices=SYNC_MODES, description=(
-        "which inputs make a tick: lockstep = joint state and both forces of the same "
-        "stamp, free_running = each joint state with the latest forces, auto = lockstep "
-        "when use_sim_time is true"))
+    core: PlannerParams = field(kw_only=True)
     b_vd_per_m_vd: float = param(unit="1/s", rig="planner.b_vd_per_m_vd", bounds=(0.0, 1e4),
                                  runtime=True, description="desired damping as B_vd = "
                                  "b_vd_per_m_vd M_vd (Sec. 5); 0 = use the b_vd array")
@@ -106,8 +108,6 @@ class PlannerNodeParams:
     blend_time: float = param(unit="s", default=0.5, bounds=(0.0, 60.0), runtime=True,
                               description="a gain change is blended in linearly over this "
                               "time (0 = at once)")
-    diagnostics_period: float = param(unit="s", default=0.5, bounds=(0.05, 10.0),
-                                      description="period of /diagnostics")
 
     def __post_init__(self) -> None:
         check_fields(self, ParameterError, "planner")
@@ -121,9 +121,11 @@ class PlannerNodeParams:
             v["b_vd"] = tuple(ratio * np.array(v["m_vd"], dtype=np.float64))
         core = declared.from_values(core_type, v)
         core.validate_for(t_s)
-        if abs(float(np.asarray(v["t_s"])) - t_s) > 1e-15:
-            raise ParameterError(f"t_s must equal rig.yaml control.t_s = {t_s} s")
-        return declared.from_values(cls, v, core=core)
+        out = declared.from_values(cls, v, core=core)
+        reason = t_s_reason(out.t_s, t_s)
+        if reason is not None:
+            raise ParameterError(reason)
+        return out
 
 
 def parameter_specs(rig: RigConfig | None = None, *,

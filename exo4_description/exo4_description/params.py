@@ -42,8 +42,10 @@ class Param:
     ANY_LENGTH for any number; rule: "> 0" or ">= 0" (every value); bounds: inclusive
     (low, high) range; below_nyquist: must stay below pi/t_s (checked against the rig's
     control.t_s where one is known); runtime: may change while running (else read-only);
-    rig: dotted rig.yaml path of the default; default: the default when there is no rig
-    path (ROS-side settings only; a rig.yaml value is never restated here).
+    rig: dotted rig.yaml path of the default (a `*` in it stands for the prefix a class
+    declared once for several instances is used with, `ros.params.specs_of(prefix=)`);
+    default: the default when there is no rig path (ROS-side settings only; a rig.yaml
+    value is never restated here).
     """
 
     kind: type
@@ -84,8 +86,8 @@ class Param:
             items = list(np.asarray(value).tolist()) if isinstance(value, np.ndarray) \
                 else list(value)
             if self.shape != ANY_LENGTH and len(items) != self.shape:
-                return (f"{name}: expected shape ({self.shape},), got ({len(items)},) "
-                        f"({value!r})")
+                return (f"{name}: expected shape ({self.shape},) (exactly {self.shape} "
+                        f"values), got ({len(items)},) ({value!r})")
         else:
             items = [value]
         for item in items:
@@ -106,11 +108,11 @@ class Param:
                 f"{name}: expected true or false, got {item!r}"
         if isinstance(item, bool) or not isinstance(item, int | float | np.number):
             return f"{name}: expected a number, got {item!r}"
-        if self.kind is int and float(item) != int(item):
-            return f"{name}: expected an integer, got {item!r}"
         x = float(item)
         if not math.isfinite(x):
             return f"{name}: expected finite values, got {item!r}"
+        if self.kind is int and x != int(item):
+            return f"{name}: expected an integer, got {item!r}"
         if (self.rule == "> 0" and x <= 0) or (self.rule == ">= 0" and x < 0):
             return f"{name}: every value must be {self.rule}, got {item!r}"
         if self.bounds is not None and not self.bounds[0] <= x <= self.bounds[1]:
@@ -260,10 +262,11 @@ def from_rig(cls: type[T], rig: RigConfig, error: type[Exo4Error] = ConfigError,
     return cls(**values)
 
 
-def from_values(cls: type[T], values: Mapping[str, Any], **fields: Any) -> T:
-    """An instance of `cls` from {name: value} of its declared fields (other names are
-    ignored) and the undeclared `fields`."""
-    return cls(**{d.name: values[d.name] for d in declarations(cls)}, **fields)
+def from_values(cls: type[T], values: Mapping[str, Any], /, *, prefix: str = "",
+                **fields: Any) -> T:
+    """An instance of `cls` from {prefix + name: value} of its declared fields (other
+    names are ignored) and the undeclared `fields`."""
+    return cls(**{d.name: values[prefix + d.name] for d in declarations(cls)}, **fields)
 
 
 def values_of(obj: Any) -> dict[str, Any]:

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from exo4_description.params import ANY_LENGTH, check_fields, param
-from exo4_description.ros.params import ParamSpec, ParamValue, specs_of
+from exo4_description.ros.params import NodeSettings, ParamSpec, ParamValue, specs_of
 from numpy.typing import NDArray
 
 from exo4_description import params as declared
@@ -32,11 +32,10 @@ BACKEND_NAMES = ("topic", "daq", "canopen")  # drive_io_node.BACKENDS
 
 
 @dataclass(frozen=True)
-class DriveIoSettings:
-    """drive_io's parameters, each declared once (exo4_description.params)."""
+class DriveIoSettings(NodeSettings):
+    """drive_io's parameters, each declared once (exo4_description.params), with the
+    shared node settings (t_s, diagnostics_period)."""
 
-    t_s: float = param(unit="s", rig="control.t_s", bounds=(1e-5, 0.1),
-                       description="control sampling time (rig.yaml control.t_s)")
     backend: str = param(str, unit="-", default="topic", choices=BACKEND_NAMES, description=(
         "hardware backend: 'topic' = the simulated rig over hw/joint_raw, hw/drive_command, "
         "hw/drive_enable; 'daq' = the rig's I/O (placeholder, refuses to start); 'canopen' = "
@@ -109,8 +108,6 @@ class DriveIoSettings:
     torque_offset: Vec = param(shape=N_JOINTS, unit="V", rig="torque_sensors.offset",
                                bounds=(-10.0, 10.0),
                                description="torque sensor output at zero torque")
-    diagnostics_period: float = param(unit="s", default=0.5, bounds=(0.05, 10.0),
-                                      description="period of /diagnostics")
 
     def __post_init__(self) -> None:
         check_fields(self, DriversConfigError, "drive_io")

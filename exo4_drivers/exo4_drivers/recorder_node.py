@@ -47,13 +47,13 @@ from typing import Any
 
 import rclpy
 from exo4_description.errors import ConfigError, Exo4Error
+from exo4_description.params import ANY_LENGTH, check_fields, param
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
-from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, format_help
+from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, format_help, specs_of
 from exo4_description.ros.qos import CONTRACT_QOS, LATCHED_QOS, LOOP_QOS
 from exo4_description.ros.signals import StopSignals
 from exo4_description.ros.spin import SPIN_TIMEOUT, help_requested, make_executor
 from exo4_description.ros.stacks import enable_stack_dump, teardown_watchdog
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -61,12 +61,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import Qos
 
+from exo4_description import params as declared
 from exo4_description import topics as contract
 from exo4_drivers import bagio
 from exo4_drivers.parameter_snapshot import ParameterSnapshot, nodes_in_namespace
 from exo4_drivers.trial_metadata import trial_metadata
 
-__all__ = ["NODE_NAME", "CONTRACT_TYPES", "SPECS", "RecorderParams", "TrialRecorder",
+__all__ = ["NODE_NAME", "CONTRACT_TYPES", "SPECS", "RecorderSettings", "RecorderParams",
+           "TrialRecorder",
            "ParameterSnapshot", "nodes_in_namespace", "trial_metadata", "main"]
 
 NODE_NAME = "trial_recorder"
@@ -78,47 +80,61 @@ CONTRACT_TYPES: Mapping[str, str] = contract.TYPES
 # The publishers' QoS of the contract (exo4_description.ros.qos).
 _CONTRACT_QOS: Mapping[str, QoSProfile] = CONTRACT_QOS
 
-SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("output", "", "bag directory to create; empty: trial_<UTC date-time> in the "
-              "working directory [path]", read_only=True),
-    ParamSpec("storage", bagio.STORAGE_ID, "bag storage: mcap (Jazzy's default, read by "
-              "Foxglove and PlotJuggler) or sqlite3", choices=bagio.STORAGE_IDS,
-              read_only=True),
-    ParamSpec("numbered", False, "when `output` exists, record into output_1, output_2, ... "
-              "instead of refusing [bool]", read_only=True),
-    ParamSpec("queue_depth", 1000, "subscription queue per topic: 1 s of a 1 kHz topic "
-              "while the recorder is busy committing [messages]", bounds=(10, 100_000),
-              read_only=True),
-    ParamSpec("flush_period", 0.25, "commit period; a SIGKILL loses at most this much data "
-              "[s]", bounds=(0.01, 10.0), read_only=True),
-    ParamSpec("flush_messages", 2500, "commit after this many messages at the latest; "
-              "the SIGKILL loss bound in messages [messages]", bounds=(1, 1_000_000),
-              read_only=True),
-    ParamSpec("snapshot_delay", 1.0, "delay from the start to the first parameter snapshot "
-              "(lets the trial's nodes come up) [s]", bounds=(0.0, 600.0), read_only=True),
-    ParamSpec("snapshot_timeout", 2.0, "time limit of one parameter snapshot; nodes that "
-              "have not answered by then are listed as unreachable [s]",
-              bounds=(0.1, 60.0), read_only=True),
-    ParamSpec("drain_timeout", 0.5, "at the stop, at most this long taking messages still "
-              "queued (ends earlier after 0.1 s without any) [s]", bounds=(0.0, 10.0),
-              read_only=True),
-    ParamSpec("discovery_period", 0.5, "how often topics of unknown type are looked up in "
-              "the graph [s]", bounds=(0.05, 10.0), read_only=True),
-    ParamSpec("stiffness", 0.0, "trial metadata: support stiffness k_s_la_i; 0 = not given "
-              "[N/m]", bounds=(0.0, 1.0e6), read_only=True),
-    ParamSpec("impedance", 0.0, "trial metadata: desired mass m_vd_i of the impedance; "
-              "0 = not given [kg]", bounds=(0.0, 1.0e3), read_only=True),
-    ParamSpec("compensator", "", "trial metadata: dob_dltc, sltc or none; empty = not "
-              "given [-]", read_only=True),
-    ParamSpec("trial_type", "", "trial metadata: e.g. kuka_circle, step; empty = not given "
-              "[-]", read_only=True),
-    ParamSpec("seed", -1, "trial metadata: the trial's random seed; -1 = not given [-]",
-              bounds=(-1, 2 ** 31 - 1), read_only=True),
-    ParamSpec("software_version", "", "trial metadata: software version; empty = the "
-              "installed exo4 package versions [-]", read_only=True),
-    ParamSpec("trial_metadata", "", "trial metadata as a JSON object (any further keys); a "
-              "key also given as a parameter must agree with it [JSON]", read_only=True),
-)
+@dataclass(frozen=True)
+class RecorderSettings:
+    """The recorder's parameters, each declared once (all read-only: they shape the bag)."""
+
+    output: str = param(str, unit="path", default="", description=(
+        "bag directory to create; empty: trial_<UTC date-time> in the working directory"))
+    storage: str = param(str, unit="-", default=bagio.STORAGE_ID, choices=bagio.STORAGE_IDS,
+                         description="bag storage: mcap (Jazzy's default, read by Foxglove "
+                         "and PlotJuggler) or sqlite3")
+    numbered: bool = param(bool, unit="bool", default=False, description=(
+        "when `output` exists, record into output_1, output_2, ... instead of refusing"))
+    queue_depth: int = param(int, unit="messages", default=1000, bounds=(10, 100_000),
+                             description="subscription queue per topic: 1 s of a 1 kHz "
+                             "topic while the recorder is busy committing")
+    flush_period: float = param(unit="s", default=0.25, bounds=(0.01, 10.0), description=(
+        "commit period; a SIGKILL loses at most this much data"))
+    flush_messages: int = param(int, unit="messages", default=2500, bounds=(1, 1_000_000),
+                                description="commit after this many messages at the "
+                                "latest; the SIGKILL loss bound in messages")
+    snapshot_delay: float = param(unit="s", default=1.0, bounds=(0.0, 600.0), description=(
+        "delay from the start to the first parameter snapshot (lets the trial's nodes come "
+        "up)"))
+    snapshot_timeout: float = param(unit="s", default=2.0, bounds=(0.1, 60.0), description=(
+        "time limit of one parameter snapshot; nodes that have not answered by then are "
+        "listed as unreachable"))
+    drain_timeout: float = param(unit="s", default=0.5, bounds=(0.0, 10.0), description=(
+        "at the stop, at most this long taking messages still queued (ends earlier after "
+        "0.1 s without any)"))
+    discovery_period: float = param(unit="s", default=0.5, bounds=(0.05, 10.0), description=(
+        "how often topics of unknown type are looked up in the graph"))
+    stiffness: float = param(unit="N/m", default=0.0, bounds=(0.0, 1.0e6), description=(
+        "trial metadata: support stiffness k_s_la_i; 0 = not given"))
+    impedance: float = param(unit="kg", default=0.0, bounds=(0.0, 1.0e3), description=(
+        "trial metadata: desired mass m_vd_i of the impedance; 0 = not given"))
+    compensator: str = param(str, unit="-", default="", description=(
+        "trial metadata: dob_dltc, sltc or none; empty = not given"))
+    trial_type: str = param(str, unit="-", default="", description=(
+        "trial metadata: e.g. kuka_circle, step; empty = not given"))
+    seed: int = param(int, unit="-", default=-1, bounds=(-1, 2 ** 31 - 1), description=(
+        "trial metadata: the trial's random seed; -1 = not given"))
+    software_version: str = param(str, unit="-", default="", description=(
+        "trial metadata: software version; empty = the installed exo4 package versions"))
+    trial_metadata: str = param(str, unit="JSON", default="", description=(
+        "trial metadata as a JSON object (any further keys); a key also given as a "
+        "parameter must agree with it"))
+    topics: tuple[str, ...] = param(str, ANY_LENGTH, unit="names",
+                                    default=tuple(contract.LOOP_TOPICS), description=(
+                                        "topics to record, relative to the namespace (or "
+                                        "absolute)"))
+
+    def __post_init__(self) -> None:
+        check_fields(self, ConfigError, NODE_NAME)
+
+
+SPECS: tuple[ParamSpec, ...] = specs_of(RecorderSettings, None)
 
 # A node that has not answered this many snapshots is left to the stop snapshot.
 _MAX_ATTEMPTS = 3
@@ -137,24 +153,21 @@ class RecorderParams:
     drain_timeout: float       # s
     discovery_period: float    # s
     metadata: Mapping[str, Any]
+    topics: tuple[str, ...]    # as requested: relative to the namespace, or absolute
 
     @classmethod
     def from_values(cls, values: Mapping[str, ParamValue]) -> RecorderParams:
         """Build from the ParameterSet values; ConfigError on inconsistent metadata."""
-        v: Mapping[str, Any] = values   # ParameterSet has checked each type
+        s = declared.from_values(RecorderSettings, values)
         try:
-            flush = bagio.FlushPolicy(period=float(v["flush_period"]),
-                                      max_messages=int(v["flush_messages"]))
+            flush = bagio.FlushPolicy(period=s.flush_period, max_messages=s.flush_messages)
         except bagio.BagError as exc:
             raise ConfigError(str(exc)) from exc
-        return cls(output=str(v["output"]), storage=str(v["storage"]),
-                   numbered=bool(v["numbered"]),
-                   queue_depth=int(v["queue_depth"]), flush=flush,
-                   snapshot_delay=float(v["snapshot_delay"]),
-                   snapshot_timeout=float(v["snapshot_timeout"]),
-                   drain_timeout=float(v["drain_timeout"]),
-                   discovery_period=float(v["discovery_period"]),
-                   metadata=trial_metadata(values))
+        return cls(output=s.output, storage=s.storage, numbered=s.numbered,
+                   queue_depth=s.queue_depth, flush=flush,
+                   snapshot_delay=s.snapshot_delay, snapshot_timeout=s.snapshot_timeout,
+                   drain_timeout=s.drain_timeout, discovery_period=s.discovery_period,
+                   metadata=trial_metadata(values), topics=s.topics)
 
 
 def _to_bag_qos(profile: QoSProfile) -> Qos:
@@ -186,14 +199,7 @@ class TrialRecorder(Node):
         super().__init__(NODE_NAME, **kwargs)
         self._params = ParameterSet(self, SPECS, build=RecorderParams.from_values)
         p = self._params.value
-        # Declared here, not in SPECS: ParamSpec arrays have a fixed length.
-        self.declare_parameter(
-            "topics", list(contract.LOOP_TOPICS), ParameterDescriptor(
-                type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
-                description="topics to record, relative to the namespace (or absolute) "
-                            "[names]"))
-        topic_names: Any = self.get_parameter("topics").value
-        requested = [str(t) for t in topic_names]
+        requested = list(p.topics)
         if not requested:
             raise ConfigError(f"{NODE_NAME}: `topics` is empty; nothing to record")
         self._namespace = self.get_namespace()
@@ -484,9 +490,7 @@ def main(args: Sequence[str] | None = None) -> int:
     wants_help, extra = help_requested(args)
     if wants_help:
         print(format_help(NODE_NAME, __doc__ or "", SPECS))
-        print("  topics (string[], default topics.LOOP_TOPICS, read-only)\n"
-              "      topics to record, relative to the namespace (or absolute)\n\n"
-              f"usage: {NODE_NAME} --reindex BAG   (recover a killed bag: metadata.yaml)")
+        print(f"\nusage: {NODE_NAME} --reindex BAG   (recover a killed bag: metadata.yaml)")
         return 0
     try:
         cli = _parse_cli(extra)

@@ -43,15 +43,16 @@ from functools import partial
 from typing import Any
 
 import numpy as np
-from exo4_description.params import rig_value
+from exo4_description.params import ANY_LENGTH, check_fields, param
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import (
+    NodeSettings,
     ParameterSet,
     ParamSpec,
     ParamValue,
     integer,
     number,
-    texts,
+    specs_of,
 )
 from exo4_description.ros.qos import LOOP_QOS, STOP_EVENT_QOS, WRITER_QOS
 from exo4_description.ros.spin import run
@@ -64,10 +65,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from exo4_description import params as declared
 from exo4_description import topics
 from exo4_description.config import RigConfig, SupportParams, load_rig
 
-from .errors import SampleError
+from .errors import DriversConfigError, SampleError
 from .force_sensing import ForceCalibration, ForceSensorParams, SupportForceSensor, SupportMotion
 from .supervisor import ChannelCheckParams, ChannelMonitor
 from .trips import (
@@ -79,7 +81,8 @@ from .trips import (
     Trip,
 )
 
-__all__ = ["NODE_NAME", "SUPPORTS", "SENSOR_CHECKS", "SupportSensingParams",
+__all__ = ["NODE_NAME", "SUPPORTS", "SENSOR_CHECKS", "ForceSensorSettings",
+           "SupportSensingSettings", "SupportSensingParams",
            "SupportSensing", "parameter_specs", "main"]
 
 Vec = NDArray[np.float64]
@@ -92,66 +95,84 @@ SUPPORTS = (("upper_arm", UPPER_ARM_FORCE, topics.UPPER_ARM_FORCE),
 SENSOR_CHECKS = (SENSOR_OUT_OF_RANGE, SENSOR_FROZEN, SENSOR_STALE)
 
 
-def _support(rig: RigConfig, key: str) -> SupportParams:
-    return rig.upper_arm if key == "upper_arm" else rig.lower_arm
+@dataclass(frozen=True)
+class ForceSensorSettings:
+    """One support's force sensors, declared once for both: the parameters are
+    `upper_arm.<name>` and `lower_arm.<name>`, their defaults rig.yaml
+    supports.<support>.<name> (`specs_of(..., prefix=key)`)."""
+
+    force_gain: Vec = param(shape=3, unit="N/V", rig="supports.*.force_gain",
+                            bounds=(1e-6, 1.0e4), description=(
+                                "force sensors x, y, z: f = gain (v - offset); a "
+                                "calibration, so read-only (a step would jolt the arm)"))
+    force_offset: Vec = param(shape=3, unit="V", rig="supports.*.force_offset",
+                              bounds=(-10.0, 10.0), runtime=True, description=(
+                                  "sensor outputs at zero force; set by ~/tare_<support>"))
+    force_limit: float = param(unit="N", rig="supports.*.force_limit", bounds=(1.0, 1000.0),
+                               runtime=True, description=(
+                                   "protective stop above |f| (rig.yaml, ISO/TS 15066)"))
+
+    def __post_init__(self) -> None:
+        check_fields(self, DriversConfigError, "support_sensing")
+
+
+@dataclass(frozen=True)
+class SupportSensingSettings(NodeSettings):
+    """support_sensing's parameters other than the supports' (ForceSensorSettings), with
+    the shared node settings (t_s, diagnostics_period)."""
+
+    filter_cutoff: float = param(unit="rad/s", default=0.0, bounds=(0.0, 1.0e5),
+                                 runtime=True, description=(
+                                     "first-order low-pass on the published forces; 0 = off "
+                                     "(the limit check always uses the unfiltered force)"))
+    limit_samples: int = param(int, unit="samples", default=1, bounds=(1, 1000), runtime=True,
+                               description=(
+                                   "consecutive samples above the limit before the "
+                                   "protective stop; 1 = on the first sample over the limit "
+                                   "(the issue: within one period of crossing it); a rig "
+                                   "with electrical glitches may use 2-3"))
+    checks: tuple[str, ...] = param(str, ANY_LENGTH, unit="-", default=SENSOR_CHECKS,
+                                    choices=SENSOR_CHECKS, runtime=True, description=(
+                                        "enabled sensor checks (trip names); non-finite "
+                                        "volts are always refused"))
+    frozen_samples: int = param(int, unit="samples", rig="drivers.frozen_samples",
+                                bounds=(0, 100_000), runtime=True, description=(
+                                    "sensor_frozen: a force channel bit-identical for this "
+                                    "many samples while another changes; 0 = off"))
+    analog_range: float = param(unit="V", rig="drivers.analog_range", bounds=(0.1, 100.0),
+                                runtime=True, description=(
+                                    "sensor_out_of_range: force-sensor volts at or beyond "
+                                    "+/- this"))
+    stale_periods: int = param(int, unit="periods", default=20, bounds=(1, 100_000),
+                               runtime=True, description=(
+                                   "sensor_stale: joint_states running more than this many "
+                                   "periods ahead of the newest hw/support_raw sample"))
+    tare_window: int = param(int, unit="samples", default=100, bounds=(1, 100_000),
+                             runtime=True, description="raw samples averaged by a tare")
+    trip_republish_periods: int = param(int, unit="samples", default=50, bounds=(1, 100_000),
+                                        runtime=True, description=(
+                                            "repeat the protective stop this often while the "
+                                            "force stays over the limit (keep it under "
+                                            "drive_io's protective_hold_periods)"))
+    settle_speed: float = param(unit="m/s", rig="drivers.settle_speed", bounds=(0.0, 10.0),
+                                runtime=True, description=(
+                                    "hold ~/enable back (enable_interlock) while a support "
+                                    "deflects faster than this; 0 = off"))
+    settle_window: int = param(int, unit="samples", rig="drivers.settle_window",
+                               bounds=(1, 1000), description=(
+                                   "samples over which a support's deflection speed is taken"))
+
+    def __post_init__(self) -> None:
+        check_fields(self, DriversConfigError, "support_sensing")
 
 
 def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
-    """support_sensing's parameters; defaults from rig.yaml supports."""
+    """support_sensing's parameters (declared on SupportSensingSettings and, per support,
+    ForceSensorSettings); defaults from rig.yaml."""
     rig = rig if rig is not None else load_rig()
-    specs = [ParamSpec("t_s", rig.t_s, "control sampling time, rig.yaml control.t_s [s]",
-                       bounds=(1e-5, 0.1), read_only=True)]
-    for key, _, _ in SUPPORTS:
-        s = _support(rig, key)
-        specs += [
-            ParamSpec(f"{key}.force_gain", tuple(float(v) for v in s.force_gain),
-                      f"{key} force sensors x, y, z: f = gain (v - offset); a calibration, "
-                      f"so read-only (a step would jolt the arm) [N/V]",
-                      bounds=(1e-6, 1.0e4), read_only=True),
-            ParamSpec(f"{key}.force_offset", tuple(float(v) for v in s.force_offset),
-                      f"{key} sensor outputs at zero force; set by ~/tare_{key} [V]",
-                      bounds=(-10.0, 10.0)),
-            ParamSpec(f"{key}.force_limit", float(s.force_limit),
-                      f"{key} protective stop above |f| (rig.yaml, ISO/TS 15066) [N]",
-                      bounds=(1.0, 1000.0)),
-        ]
-    specs += [
-        ParamSpec("filter_cutoff", 0.0, "first-order low-pass on the published forces; "
-                  "0 = off (the limit check always uses the unfiltered force) [rad/s]",
-                  bounds=(0.0, 1.0e5)),
-        ParamSpec("limit_samples", 1, "consecutive samples above the limit before the "
-                  "protective stop; 1 = on the first sample over the limit (the issue: "
-                  "within one period of crossing it); a rig with electrical glitches may "
-                  "use 2-3 [samples]", bounds=(1, 1000)),
-        ParamSpec("checks", SENSOR_CHECKS, "enabled sensor checks (trip names); "
-                  "non-finite volts are always refused", choices=SENSOR_CHECKS,
-                  any_length=True),
-        ParamSpec("frozen_samples", int(rig_value(rig, "drivers.frozen_samples")),
-                  "sensor_frozen: a force channel bit-identical for this many samples while "
-                  "another changes; 0 = off (rig.yaml drivers.frozen_samples) [samples]",
-                  bounds=(0, 100_000)),
-        ParamSpec("analog_range", float(rig_value(rig, "drivers.analog_range")),
-                  "sensor_out_of_range: force-sensor volts at or "
-                  "beyond +/- this (rig.yaml drivers.analog_range) [V]", bounds=(0.1, 100.0)),
-        ParamSpec("stale_periods", 20, "sensor_stale: joint_states running more than this "
-                  "many periods ahead of the newest hw/support_raw sample [periods]",
-                  bounds=(1, 100_000)),
-        ParamSpec("tare_window", 100, "raw samples averaged by a tare [samples]",
-                  bounds=(1, 100_000)),
-        ParamSpec("trip_republish_periods", 50, "repeat the protective stop this often "
-                  "while the force stays over the limit (keep it under drive_io's "
-                  "protective_hold_periods) [samples]", bounds=(1, 100_000)),
-        ParamSpec("settle_speed", float(rig_value(rig, "drivers.settle_speed")),
-                  "hold ~/enable back (enable_interlock) while a support deflects faster "
-                  "than this; 0 = off (rig.yaml drivers.settle_speed) [m/s]",
-                  bounds=(0.0, 10.0)),
-        ParamSpec("settle_window", int(rig_value(rig, "drivers.settle_window")),
-                  "samples over which a support's deflection speed is taken (rig.yaml "
-                  "drivers.settle_window) [samples]", bounds=(1, 1000), read_only=True),
-        ParamSpec("diagnostics_period", 0.5, "period of /diagnostics [s]",
-                  bounds=(0.05, 10.0), read_only=True),
-    ]
-    return tuple(specs)
+    per_support = tuple(spec for key, _, _ in SUPPORTS
+                        for spec in specs_of(ForceSensorSettings, rig, prefix=key))
+    return specs_of(SupportSensingSettings, rig) + per_support
 
 
 @dataclass(frozen=True)
@@ -170,33 +191,27 @@ class SupportSensingParams:
 
     @classmethod
     def from_values(cls, values: Mapping[str, ParamValue]) -> SupportSensingParams:
+        s = declared.from_values(SupportSensingSettings, values)
+
         def sensor(key: str, name: str) -> ForceSensorParams:
+            f = declared.from_values(ForceSensorSettings, values, prefix=f"{key}.")
             return ForceSensorParams(
-                name=name,
-                calibration=ForceCalibration(
-                    gain=np.asarray(values[f"{key}.force_gain"], dtype=np.float64),
-                    offset=np.asarray(values[f"{key}.force_offset"], dtype=np.float64)),
-                limit=number(values, f"{key}.force_limit"),
-                limit_samples=integer(values, "limit_samples"),
-                cutoff=number(values, "filter_cutoff"),
-                tare_window=integer(values, "tare_window"))
-        checks = texts(values, "checks")
+                name=name, calibration=ForceCalibration(gain=f.force_gain,
+                                                        offset=f.force_offset),
+                limit=f.force_limit, limit_samples=s.limit_samples, cutoff=s.filter_cutoff,
+                tare_window=s.tare_window)
         channel_checks = ChannelCheckParams(
             names=topics.SUPPORT_CHANNELS,
-            frozen_samples=(integer(values, "frozen_samples")
-                            if SENSOR_FROZEN in checks else 0),
-            analog_range=(number(values, "analog_range")
-                          if SENSOR_OUT_OF_RANGE in checks else math.inf))
-        return cls(t_s=number(values, "t_s"),
+            frozen_samples=s.frozen_samples if SENSOR_FROZEN in s.checks else 0,
+            analog_range=s.analog_range if SENSOR_OUT_OF_RANGE in s.checks else math.inf)
+        return cls(t_s=s.t_s,
                    upper_arm=sensor("upper_arm", UPPER_ARM_FORCE),
                    lower_arm=sensor("lower_arm", LOWER_ARM_FORCE),
-                   trip_republish_periods=integer(values, "trip_republish_periods"),
-                   diagnostics_period=number(values, "diagnostics_period"),
+                   trip_republish_periods=s.trip_republish_periods,
+                   diagnostics_period=s.diagnostics_period,
                    channel_checks=channel_checks,
-                   stale_periods=(integer(values, "stale_periods")
-                                  if SENSOR_STALE in checks else 0),
-                   settle_speed=number(values, "settle_speed"),
-                   settle_window=integer(values, "settle_window"))
+                   stale_periods=s.stale_periods if SENSOR_STALE in s.checks else 0,
+                   settle_speed=s.settle_speed, settle_window=s.settle_window)
 
 
 def cross_rules(values: Mapping[str, ParamValue]) -> str | None:

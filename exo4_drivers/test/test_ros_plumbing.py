@@ -18,7 +18,8 @@ import rclpy
 from builtin_interfaces.msg import Time
 from exo4_description.errors import ConfigError
 from exo4_description.ros import stamps
-from exo4_description.ros.params import ParameterSet, ParamSpec, format_help
+from exo4_description.params import ANY_LENGTH, Param, param
+from exo4_description.ros.params import ParameterSet, ParamSpec, format_help, specs_of
 from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS, with_deadline
 from exo4_description.ros.signals import StopSignals, raise_if_stopped
 from exo4_description.ros.spin import help_requested, run, spin, spin_until
@@ -39,14 +40,24 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from std_msgs.msg import Float64
 
-SPECS = (
-    ParamSpec("gain", 1.0, "a gain [1]", bounds=(0.0, 10.0)),
-    ParamSpec("count", 5, "a count [samples]", bounds=(1, 100)),
-    ParamSpec("fixed", 0.5, "a read-only value [s]", read_only=True),
-    ParamSpec("vec", (1.0, 2.0, 3.0), "a vector [m]", bounds=(-5.0, 5.0)),
-    ParamSpec("mode", "a", "a mode", choices=("a", "b")),
-    ParamSpec("names", ("x",), "a list", choices=("x", "y"), any_length=True),
-)
+@dataclass(frozen=True)
+class DemoSettings:
+    """The demo node's declarations (ROS-side defaults only: no rig needed)."""
+
+    gain: float = param(unit="1", default=1.0, bounds=(0.0, 10.0), runtime=True,
+                        description="a gain")
+    count: int = param(int, unit="samples", default=5, bounds=(1, 100), runtime=True,
+                       description="a count")
+    fixed: float = param(unit="s", default=0.5, description="a read-only value")
+    vec: tuple[float, ...] = param(shape=3, unit="m", default=(1.0, 2.0, 3.0),
+                                   bounds=(-5.0, 5.0), runtime=True, description="a vector")
+    mode: str = param(str, unit="-", default="a", choices=("a", "b"), runtime=True,
+                      description="a mode")
+    names: tuple[str, ...] = param(str, ANY_LENGTH, unit="-", default=("x",),
+                                   choices=("x", "y"), runtime=True, description="a list")
+
+
+SPECS = specs_of(DemoSettings, None)
 
 
 @dataclass(frozen=True)
@@ -79,10 +90,22 @@ def test_param_spec_checks_values() -> None:
     assert "finite" in (vec.check((1.0, math.inf, 0.0)) or "")
     assert "one of" in (mode.check("c") or "")
     assert names.check(("x", "y", "x")) is None and "one of" in (names.check(("z",)) or "")
-    with pytest.raises(ConfigError, match="default is invalid"):
-        ParamSpec("bad", 20.0, "x", bounds=(0.0, 10.0))
-    with pytest.raises(ConfigError, match="empty"):
-        ParamSpec("bad", (), "x")
+    with pytest.raises(ConfigError, match="default is invalid.*outside"):
+        ParamSpec(Param(float, None, unit="-", description="x", default=20.0,
+                        bounds=(0.0, 10.0), name="bad"), 20.0)
+    with pytest.raises(ConfigError, match="default is invalid.*exactly 3"):
+        ParamSpec(Param(float, 3, unit="-", description="x", default=(), name="bad"), ())
+
+
+def test_param_spec_check_is_the_declarations() -> None:
+    """One validator: a spec refuses exactly what its declaration's Param.check refuses,
+    with the same reason (bounds as ROS enforces them)."""
+    for spec in SPECS:
+        for value in (spec.default, 11.0, -1, math.nan, (1.0, 2.0), (1.0, 2.0, 9.0), "c",
+                      ("z",), ("x", "y")):
+            assert spec.check(value) == spec.decl.check(value), (spec.name, value)
+    narrowed = SPECS[0].with_bounds((0.0, 2.0))
+    assert "outside" in (narrowed.check(3.0) or "") and SPECS[0].check(3.0) is None
 
 
 def test_param_spec_descriptor() -> None:

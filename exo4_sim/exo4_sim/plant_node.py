@@ -44,12 +44,22 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import partial
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 from exo4_description.model import ExoModel
+from exo4_description.params import ANY_LENGTH, check_fields, param
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
-from exo4_description.ros.params import ParameterSet, ParamSpec, ParamValue, number, texts
+from exo4_description.ros.params import (
+    NodeSettings,
+    ParameterSet,
+    ParamSpec,
+    ParamValue,
+    number,
+    specs_of,
+    t_s_reason,
+    texts,
+)
 from exo4_description.ros.qos import CLOCK_QOS, LATCHED_QOS, LOOP_QOS, WRITER_QOS
 from exo4_description.ros.spin import run
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
@@ -63,6 +73,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from exo4_description import params as declared
 from exo4_description import topics
 from exo4_description.config import N_JOINTS, RigConfig, load_rig
 
@@ -102,126 +113,91 @@ _WARN_EVERY = 2.0      # s, at most one timeout warning per this wall time
 Vec = NDArray[np.float64]
 
 
-def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
-    """The plant node's parameters; numeric defaults from rig.yaml."""
-    rig = rig if rig is not None else load_rig()
-    return (
-        ParamSpec("t_s", rig.t_s, "control period, one plant step, rig.yaml control.t_s [s]",
-                  bounds=(1e-5, 0.1), read_only=True),
-        ParamSpec("mode", "lockstep", "lockstep: advance once the barrier topics answered "
-                  "the sample (deterministic, as fast as the graph); free_running: a "
-                  "steady-clock timer at t_s with the latest command [-]", choices=MODES,
-                  read_only=True),
-        ParamSpec("trial", "kuka", "the coupling trial: kuka (Sec. 7 circle), step_q1.."
-                  "step_q4, step_all (Sec. 5 20 deg human joint steps), none (nothing "
-                  "attached) [-]", choices=TRIALS, read_only=True),
-        ParamSpec("duration", 0.0, "plant time after which the trial ends; 0 = the trial's "
-                  "own length (kuka: 0.5 s + ramp + turns 2 pi / 1 rad/s; steps: 3 s; "
-                  "none: never) [s]", bounds=(0.0, 1.0e6), read_only=True),
-        ParamSpec("kuka_turns", 2.0, "kuka trial: revolutions of the circle after the 1 s "
-                  "ramp [-]", bounds=(0.01, 1000.0), read_only=True),
-        ParamSpec("k_s_la", tuple(float(v) for v in rig.lower_arm.k_s), "true stiffness "
-                  "of the lower-arm support springs, per axis of lower_arm_support "
-                  "(rig.yaml supports.lower_arm.k_s) [N/m]", bounds=(1.0, 1.0e6)),
-        ParamSpec("k_s_ua", tuple(float(v) for v in rig.upper_arm.k_s), "true stiffness "
-                  "of the upper-arm support springs, per axis of upper_arm_support "
-                  "(rig.yaml supports.upper_arm.k_s) [N/m]", bounds=(1.0, 1.0e6)),
-        ParamSpec("stiffness_blend_time", 0.5, "a k_s change is blended in linearly over "
-                  "this plant time; 0 = step [s]", bounds=(0.0, 60.0)),
-        ParamSpec("perturbation", "default", "plant mismatch against rig.yaml: default (the "
-                  "documented modest mismatch of PlantPerturbation.default) or nominal [-]",
-                  choices=PERTURBATIONS, read_only=True),
-        ParamSpec("seed", 0, "seed of the sensor-noise generator [-]",
-                  bounds=(0, 2 ** 31 - 1), read_only=True),
-        ParamSpec("noise", True, "add the rig.yaml sensor noise (seeded) [bool]",
-                  read_only=True),
-        ParamSpec("substeps", 4, "integration sub-steps per control period [-]",
-                  bounds=(1, 100), read_only=True),
-        ParamSpec("barrier_topics", DEFAULT_BARRIER,
-                  "lockstep: topics whose message stamped t_k must be in before the plant "
-                  "leaves sample k; hw/drive_command supplies i_r and should be one; at run "
-                  "time it may shrink to a subset of the start-up set (drop a node that "
-                  "died, instead of waiting lockstep_timeout for it every sample) [-]",
-                  choices=tuple(BARRIER_TYPES), any_length=True),
-        ParamSpec("lockstep_timeout", 2.0, "lockstep: wall time a sample may wait for its "
-                  "barrier before the plant advances with zero (or the command it has) [s]",
-                  bounds=(0.01, 600.0)),
-        ParamSpec("hold_at_start", False, "start with the amplifiers already holding the arm "
-                  "still (Plant.reset(hold=True), as the drives take the load over from the "
-                  "brakes); false: zero current at t = 0, the arm sags until the loop acts "
-                  "[bool]", read_only=True),
-        ParamSpec("autostart", True, "start by itself start_delay after the graph looks "
-                  "connected; false: wait for ~/start [bool]", read_only=True),
-        ParamSpec("start_delay", 1.0, "autostart: wall time between the graph looking "
-                  "connected and the first sample [s]", bounds=(0.0, 60.0), read_only=True),
-        ParamSpec("clock_every", 10, "publish /clock with every n-th sample (the nodes on "
-                  "use_sim_time only stamp diagnostics and logs with it; every /clock message "
-                  "is a callback in each of them) [samples]", bounds=(1, 1000),
-                  read_only=True),
-        ParamSpec("on_end", "hold", "at the end of the trial: hold (stay up, idle) or exit "
-                  "[-]", choices=("hold", "exit"), read_only=True),
-        ParamSpec("diagnostics_period", 0.5, "period of /diagnostics [s]",
-                  bounds=(0.05, 10.0), read_only=True),
-    )
-
-
 @dataclass(frozen=True)
-class PlantNodeParams:
-    """The plant node's parameters as one frozen object."""
+class PlantNodeParams(NodeSettings):
+    """The plant node's parameters, each declared once, with the shared node settings
+    (t_s: one plant step; diagnostics_period)."""
 
-    t_s: float
-    mode: str
-    trial: str
-    duration: float
-    kuka_turns: float
-    k_s_la: Vec
-    k_s_ua: Vec
-    stiffness_blend_time: float
-    perturbation: str
-    seed: int
-    noise: bool
-    substeps: int
-    barrier_topics: tuple[str, ...]
-    lockstep_timeout: float
-    hold_at_start: bool
-    autostart: bool
-    start_delay: float
-    clock_every: int
-    on_end: str
-    diagnostics_period: float
+    mode: str = param(str, unit="-", default="lockstep", choices=MODES, description=(
+        "lockstep: advance once the barrier topics answered the sample (deterministic, as "
+        "fast as the graph); free_running: a steady-clock timer at t_s with the latest "
+        "command"))
+    trial: str = param(str, unit="-", default="kuka", choices=TRIALS, description=(
+        "the coupling trial: kuka (Sec. 7 circle), step_q1..step_q4, step_all (Sec. 5 20 "
+        "deg human joint steps), none (nothing attached)"))
+    duration: float = param(unit="s", default=0.0, bounds=(0.0, 1.0e6), description=(
+        "plant time after which the trial ends; 0 = the trial's own length (kuka: 0.5 s + "
+        "ramp + turns 2 pi / 1 rad/s; steps: 3 s; none: never)"))
+    kuka_turns: float = param(unit="-", default=2.0, bounds=(0.01, 1000.0), description=(
+        "kuka trial: revolutions of the circle after the 1 s ramp"))
+    k_s_la: Vec = param(shape=3, unit="N/m", rig="supports.lower_arm.k_s", rule="> 0",
+                        bounds=(1.0, 1.0e6), runtime=True, description=(
+                            "true stiffness K_s_la of the lower-arm support springs, per "
+                            "axis of lower_arm_support"))
+    k_s_ua: Vec = param(shape=3, unit="N/m", rig="supports.upper_arm.k_s", rule="> 0",
+                        bounds=(1.0, 1.0e6), runtime=True, description=(
+                            "true stiffness K_s_ua of the upper-arm support springs, per "
+                            "axis of upper_arm_support"))
+    stiffness_blend_time: float = param(unit="s", default=0.5, bounds=(0.0, 60.0),
+                                        runtime=True, description=(
+                                            "a k_s change is blended in linearly over this "
+                                            "plant time; 0 = step"))
+    perturbation: str = param(str, unit="-", default="default", choices=PERTURBATIONS,
+                              description=("plant mismatch against rig.yaml: default (the "
+                                           "documented modest mismatch of "
+                                           "PlantPerturbation.default) or nominal"))
+    seed: int = param(int, unit="-", default=0, bounds=(0, 2 ** 31 - 1),
+                      description="seed of the sensor-noise generator")
+    noise: bool = param(bool, unit="bool", default=True,
+                        description="add the rig.yaml sensor noise (seeded)")
+    substeps: int = param(int, unit="-", default=4, bounds=(1, 100),
+                          description="integration sub-steps per control period")
+    barrier_topics: tuple[str, ...] = param(
+        str, ANY_LENGTH, unit="-", default=DEFAULT_BARRIER, choices=tuple(BARRIER_TYPES),
+        runtime=True, description=(
+            "lockstep: topics whose message stamped t_k must be in before the plant leaves "
+            "sample k; hw/drive_command supplies i_r and should be one; at run time it may "
+            "shrink to a subset of the start-up set (drop a node that died, instead of "
+            "waiting lockstep_timeout for it every sample)"))
+    lockstep_timeout: float = param(unit="s", default=2.0, bounds=(0.01, 600.0),
+                                    runtime=True, description=(
+                                        "lockstep: wall time a sample may wait for its "
+                                        "barrier before the plant advances with zero (or "
+                                        "the command it has)"))
+    hold_at_start: bool = param(bool, unit="bool", default=False, description=(
+        "start with the amplifiers already holding the arm still (Plant.reset(hold=True), "
+        "as the drives take the load over from the brakes); false: zero current at t = 0, "
+        "the arm sags until the loop acts"))
+    autostart: bool = param(bool, unit="bool", default=True, description=(
+        "start by itself start_delay after the graph looks connected; false: wait for "
+        "~/start"))
+    start_delay: float = param(unit="s", default=1.0, bounds=(0.0, 60.0), description=(
+        "autostart: wall time between the graph looking connected and the first sample"))
+    clock_every: int = param(int, unit="samples", default=10, bounds=(1, 1000), description=(
+        "publish /clock with every n-th sample (the nodes on use_sim_time only stamp "
+        "diagnostics and logs with it; every /clock message is a callback in each of them)"))
+    on_end: str = param(str, unit="-", default="hold", choices=("hold", "exit"), description=(
+        "at the end of the trial: hold (stay up, idle) or exit"))
 
     def __post_init__(self) -> None:
-        for name in ("k_s_la", "k_s_ua"):
-            arr = np.array(getattr(self, name), dtype=np.float64)
-            if arr.shape != (3,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-                raise SimError(f"plant.{name}: expected 3 finite stiffnesses > 0 N/m, "
-                               f"got {arr.tolist()}")
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
+        check_fields(self, SimError, "plant")
         if len(set(self.barrier_topics)) != len(self.barrier_topics):
             raise SimError(f"plant.barrier_topics: duplicates in {list(self.barrier_topics)}")
 
     @classmethod
-    def from_values(cls, values: Mapping[str, ParamValue]) -> PlantNodeParams:
-        v: dict[str, Any] = dict(values)
-        return cls(t_s=float(v["t_s"]), mode=str(v["mode"]), trial=str(v["trial"]),
-                   duration=float(v["duration"]), kuka_turns=float(v["kuka_turns"]),
-                   k_s_la=np.array(v["k_s_la"]), k_s_ua=np.array(v["k_s_ua"]),
-                   stiffness_blend_time=float(v["stiffness_blend_time"]),
-                   perturbation=str(v["perturbation"]), seed=int(v["seed"]),
-                   noise=bool(v["noise"]), substeps=int(v["substeps"]),
-                   barrier_topics=tuple(v["barrier_topics"]),
-                   lockstep_timeout=float(v["lockstep_timeout"]),
-                   hold_at_start=bool(v["hold_at_start"]),
-                   autostart=bool(v["autostart"]), start_delay=float(v["start_delay"]),
-                   clock_every=int(v["clock_every"]),
-                   on_end=str(v["on_end"]), diagnostics_period=float(v["diagnostics_period"]))
+    def from_values(cls, values: Mapping[str, ParamValue]) -> Self:
+        return declared.from_values(cls, values)
+
+
+def parameter_specs(rig: RigConfig | None = None, *,
+                    params_type: type[PlantNodeParams] = PlantNodeParams
+                    ) -> tuple[ParamSpec, ...]:
+    """The plant node's parameters (declared on PlantNodeParams); defaults from rig.yaml."""
+    return specs_of(params_type, rig if rig is not None else load_rig())
 
 
 def _cross_rules(rig: RigConfig, values: Mapping[str, ParamValue]) -> str | None:
-    if abs(number(values, "t_s") - rig.t_s) > 1e-15:
-        return f"t_s must equal rig.yaml control.t_s = {rig.t_s} s"
-    return None
+    return t_s_reason(number(values, "t_s"), rig.t_s)
 
 
 def make_trial(name: str, *, model: ExoModel, kuka_turns: float = 2.0) -> Trial:
@@ -240,12 +216,16 @@ def make_trial(name: str, *, model: ExoModel, kuka_turns: float = 2.0) -> Trial:
 class PlantNode(Node):
     """The virtual rig (see the module docstring)."""
 
+    # The parameters' type (a test may extend it with a throwaway parameter).
+    params_type: type[PlantNodeParams] = PlantNodeParams
+
     def __init__(self, *, rig: RigConfig | None = None, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self._rig = rig if rig is not None else load_rig()
         self._barrier_start: frozenset[str] | None = None   # set once the subs exist
-        self._pset = ParameterSet(self, parameter_specs(self._rig),
-                                  build=PlantNodeParams.from_values,
+        self._pset = ParameterSet(self, parameter_specs(self._rig,
+                                                        params_type=self.params_type),
+                                  build=self.params_type.from_values,
                                   check=self._check_values,
                                   on_change=self._swap_params)
         p = self._p = self._pset.value
@@ -589,7 +569,7 @@ def main(args: list[str] | None = None) -> int:
         made.append(PlantNode())
         return made[-1]
     status = run(factory, args, name=NODE_NAME, description=__doc__ or "",
-                 parameters=parameter_specs)
+                 parameters=lambda: parameter_specs(params_type=PlantNode.params_type))
     if made and made[0].failure is not None:
         print(f"{NODE_NAME}: {made[0].failure}", file=sys.stderr)
         return 1

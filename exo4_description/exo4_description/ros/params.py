@@ -1,23 +1,27 @@
-"""A node's parameters from one table: declaration, validation, frozen snapshots.
+"""A node's parameters from their declarations: ROS descriptors, validation, snapshots.
 
-A node lists its parameters once, as `ParamSpec`s (name, default, description with the
-unit, bounds, read-only, array length), and hands them to `ParameterSet` with a `build`
-function that turns the values into the node's frozen parameters object:
+A node declares its parameters once, with `param(...)` on the fields of frozen
+dataclasses (exo4_description.params; docs/parameters.md); `specs_of` turns them into
+`ParamSpec`s (the declaration, its default from rig.yaml and its ROS type), which
+`ParameterSet` declares on the node with a `build` function that makes the node's
+frozen parameters object from the values:
 
-    SPECS = (ParamSpec("watchdog_periods", 5, "control periods without a fresh command "
-                       "before the drives stop [1]", bounds=(1, 1000)), ...)
-    self._params = ParameterSet(self, SPECS, build=DriveIoParams.from_values,
-                                check=cross_rules, on_change=self._swap)
-    self._params.value          # the current DriveIoParams (frozen)
+    specs = specs_of(DriveIoSettings, rig) + specs_of(HostSettings, rig)
+    self._params = ParameterSet(self, specs, build=..., check=cross_rules,
+                                on_change=self._swap)
+    self._params.value          # the current frozen parameters object
+
+`NodeSettings` (t_s, diagnostics_period) and `SyncedNodeSettings` (+ sync) declare what
+every loop node shares; a node's dataclass derives from one of them.
 
 What it guarantees (CONVENTIONS.md, Nodes):
 
-- every parameter is declared with a ParameterDescriptor: description, type,
-  `floating_point_range` / `integer_range` from `bounds`, `read_only`;
+- every parameter is declared with a ParameterDescriptor: description with the unit,
+  type, `floating_point_range` / `integer_range` from the bounds, `read_only`;
 - a change is refused, with a reason that names the parameter and the rule, when the
-  type is wrong, an array has the wrong length, a value is NaN/inf, out of `bounds`, not
-  one of `choices`, when the node's `check(values)` returns a reason, or when `build`
-  raises an Exo4Error (so `__post_init__` checks of the frozen object also count);
+  type is wrong or the declaration's check (`Param.check`: length, finiteness, rule,
+  bounds, choices) fails, when the node's `check(values)` returns a reason, or when
+  `build` raises an Exo4Error (so `__post_init__` checks of the frozen object also count);
 - the old value is kept on refusal; on success `on_change(old, new)` receives a new
   frozen object (the old one is never mutated);
 - names the set does not own (use_sim_time, another set's) are never refused;
@@ -29,6 +33,7 @@ What it guarantees (CONVENTIONS.md, Nodes):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -50,13 +55,15 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ..errors import ConfigError, Exo4Error
-from ..params import declarations, default_of, nyquist_bounds
+from ..params import ANY_LENGTH, Param, check_fields, declarations, default_of, nyquist_bounds
+from ..params import param as declare
 
 if TYPE_CHECKING:
     from ..config import RigConfig
 
 __all__ = ["ParamValue", "ParamSpec", "ParameterSet", "format_help", "defaults", "specs_of",
-           "number", "integer", "texts"]
+           "SYNC_MODES", "NodeSettings", "SyncedNodeSettings", "t_s_reason", "number",
+           "integer", "texts"]
 
 ParamValue = bool | int | float | str | tuple[Any, ...]
 T = TypeVar("T")
@@ -77,26 +84,6 @@ _NUMERIC = (Parameter.Type.INTEGER, Parameter.Type.DOUBLE,
             Parameter.Type.INTEGER_ARRAY, Parameter.Type.DOUBLE_ARRAY)
 
 
-def _kind_of(value: ParamValue, element: type | None = None) -> Parameter.Type:
-    if isinstance(value, tuple):
-        if not value:
-            if element in _ARRAY_KINDS:
-                return _ARRAY_KINDS[element]
-            raise ConfigError("ParamSpec: an empty array default needs its element type "
-                              "(`element`)")
-        kinds = {type(v) for v in value}
-        if kinds == {int, float}:
-            kinds = {float}
-        if len(kinds) != 1 or next(iter(kinds)) not in _ARRAY_KINDS:
-            raise ConfigError(f"ParamSpec: array default of one type of bool/int/float/str "
-                              f"expected, got {value!r}")
-        return _ARRAY_KINDS[next(iter(kinds))]
-    if type(value) not in _SCALAR_KINDS:
-        raise ConfigError(f"ParamSpec: default of type bool/int/float/str/tuple expected, "
-                          f"got {value!r}")
-    return _SCALAR_KINDS[type(value)]
-
-
 def _normalise(value: Any, kind: Parameter.Type) -> ParamValue:
     """A parameter value as the plain Python value of `kind` (tuples for arrays)."""
     element = _ELEMENT[kind]
@@ -108,50 +95,57 @@ def _normalise(value: Any, kind: Parameter.Type) -> ParamValue:
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One parameter of a node: what `declare_parameter` and the checks need.
+    """One declared parameter as a node declares it: the declaration (`decl`, named as
+    the ROS parameter, with the bounds ROS enforces) and its default.
 
-    `description` should end with the unit in brackets, e.g. "[rad/s]".  `bounds` is an
-    inclusive (low, high) range, element-wise for arrays; `length` the exact array length
-    (default: the default's length, unless `any_length`); `choices` the allowed strings
-    (of a string or, element-wise, of a string array).
+    Everything else derives from `decl`: the rclpy type, the description with the unit,
+    read-only (not `runtime`), and `check`, which is the declaration's own `Param.check`.
     """
 
-    name: str
+    decl: Param
     default: ParamValue
-    description: str
-    bounds: tuple[float, float] | None = None
-    read_only: bool = False
-    length: int | None = None
-    choices: tuple[str, ...] | None = None
-    any_length: bool = False
-    element: type | None = None     # of an array whose default may be empty
 
     def __post_init__(self) -> None:
-        if not self.name or " " in self.name:
-            raise ConfigError(f"ParamSpec: invalid parameter name {self.name!r}")
-        if isinstance(self.default, list):
-            object.__setattr__(self, "default", tuple(self.default))
-        kind = _kind_of(self.default, self.element)
-        default = _normalise(self.default, kind)
-        object.__setattr__(self, "default", default)
-        if isinstance(default, tuple) and self.length is None and not self.any_length:
-            object.__setattr__(self, "length", len(default))
-        if self.bounds is not None:
-            low, high = self.bounds
-            if kind not in _NUMERIC or not low <= high:
-                raise ConfigError(f"ParamSpec {self.name}: bounds need a numeric parameter "
-                                  f"and low <= high, got {self.bounds}")
-        if self.choices is not None and kind not in (Parameter.Type.STRING,
-                                                     Parameter.Type.STRING_ARRAY):
-            raise ConfigError(f"ParamSpec {self.name}: choices need a string parameter")
+        if not self.decl.name or " " in self.decl.name:
+            raise ConfigError(f"ParamSpec: invalid parameter name {self.decl.name!r}")
+        object.__setattr__(self, "default", _normalise(self.default, self.kind))
         reason = self.check(self.default)
         if reason is not None:
             raise ConfigError(f"ParamSpec {self.name}: the default is invalid: {reason}")
 
     @property
+    def name(self) -> str:
+        return self.decl.name
+
+    @property
+    def description(self) -> str:
+        """The one-line description ending with the unit in brackets, e.g. "[rad/s]"."""
+        return self.decl.help_line()
+
+    @property
+    def bounds(self) -> tuple[float, float] | None:
+        """Inclusive (low, high), element-wise for arrays."""
+        return self.decl.bounds
+
+    @property
+    def read_only(self) -> bool:
+        return not self.decl.runtime
+
+    @property
+    def choices(self) -> tuple[str, ...] | None:
+        return self.decl.choices
+
+    @property
+    def length(self) -> int | None:
+        """The exact array length (None: a scalar or any length)."""
+        shape = self.decl.shape
+        return None if shape is None or shape == ANY_LENGTH else shape
+
+    @property
     def kind(self) -> Parameter.Type:
-        """The rclpy parameter type, inferred from the default."""
-        return _kind_of(self.default, self.element)
+        """The rclpy parameter type of the declaration."""
+        kinds = _ARRAY_KINDS if self.decl.is_array else _SCALAR_KINDS
+        return kinds[self.decl.kind]
 
     def descriptor(self) -> ParameterDescriptor:
         """The ParameterDescriptor declared with the parameter."""
@@ -179,42 +173,75 @@ class ParamSpec:
         return desc
 
     def check(self, value: Any) -> str | None:
-        """Why `value` is not acceptable for this parameter, or None when it is."""
-        kind = self.kind
-        is_array = kind in _ARRAY_KINDS.values()
-        items = list(value) if is_array and not isinstance(value, str | bytes) else [value]
-        if is_array and isinstance(value, str | bytes):
-            return f"{self.name}: expected an array, got {value!r}"
-        if is_array and self.length is not None and len(items) != self.length:
-            return f"{self.name}: expected exactly {self.length} values, got {len(items)}"
-        for item in items:
-            if kind in (Parameter.Type.DOUBLE, Parameter.Type.DOUBLE_ARRAY):
-                if isinstance(item, bool) or not isinstance(item, int | float):
-                    return f"{self.name}: expected a number, got {item!r}"
-                if not math.isfinite(item):
-                    return f"{self.name}: expected finite values, got {item!r}"
-            if self.bounds is not None and not self.bounds[0] <= item <= self.bounds[1]:
-                return (f"{self.name}: {item!r} is outside the allowed range "
-                        f"[{self.bounds[0]}, {self.bounds[1]}]")
-            if self.choices is not None and item not in self.choices:
-                return f"{self.name}: expected one of {list(self.choices)}, got {item!r}"
-        return None
+        """Why `value` is not acceptable for this parameter, or None (`Param.check`)."""
+        return self.decl.check(value)
+
+    def with_bounds(self, bounds: tuple[float, float] | None) -> ParamSpec:
+        """This parameter with the ROS range (and its check) narrowed to `bounds`."""
+        return ParamSpec(dataclasses.replace(self.decl, bounds=bounds), self.default)
 
 
-def specs_of(cls: type, rig: RigConfig, *, exclude: Sequence[str] = ()) -> tuple[ParamSpec, ...]:
+def specs_of(cls: type, rig: RigConfig | None, *, exclude: Sequence[str] = (),
+             prefix: str = "") -> tuple[ParamSpec, ...]:
     """The ParamSpecs of the parameters declared on dataclass `cls`
-    (exo4_description.params): defaults from `rig`, read-only unless declared run-time,
-    the upper bound capped under pi/t_s where declared below_nyquist."""
+    (exo4_description.params): defaults from `rig` (None: a class without rig.yaml
+    defaults), read-only unless declared run-time, the upper bound capped under pi/t_s
+    where declared below_nyquist.  With `prefix` (a class declared once for several
+    instances, e.g. "upper_arm") the names are `prefix.name` and a `*` in a rig path
+    stands for the prefix."""
     out = []
     for d in declarations(cls):
         if d.name in exclude:
             continue
-        default = d.plain(default_of(d, rig))
-        out.append(ParamSpec(
-            d.name, default, d.help_line(), bounds=nyquist_bounds(d, rig.t_s),
-            read_only=not d.runtime, choices=d.choices, any_length=d.shape == -1,
-            element=d.kind if d.is_array else None))
+        if prefix:
+            d = dataclasses.replace(d, name=f"{prefix}.{d.name}", rig=None if d.rig is None
+                                    else d.rig.replace("*", prefix))
+        if rig is None:
+            if d.rig is not None:
+                raise ConfigError(f"{cls.__name__}.{d.name}: its default is rig.yaml "
+                                  f"{d.rig}; specs_of needs the rig")
+            default = d.default
+        else:
+            default = default_of(d, rig)
+        ros = dataclasses.replace(d, bounds=nyquist_bounds(d, None if rig is None else rig.t_s),
+                                  below_nyquist=False)
+        out.append(ParamSpec(ros, d.plain(default)))
     return tuple(out)
+
+
+SYNC_MODES = ("auto", "lockstep", "free_running")
+
+
+@dataclass(frozen=True)
+class NodeSettings:
+    """What every loop node declares: its control period and its /diagnostics period.
+    A node's parameters dataclass derives from this one (or `SyncedNodeSettings`)."""
+
+    t_s: float = declare(unit="s", rig="control.t_s", bounds=(1e-5, 0.1), description=(
+        "control period, one tick of the loop (must equal rig.yaml control.t_s)"))
+    diagnostics_period: float = declare(unit="s", default=0.5, bounds=(0.05, 10.0),
+                                        description="period of /diagnostics")
+
+    def __post_init__(self) -> None:
+        check_fields(self, ConfigError, "node")
+
+
+
+def t_s_reason(t_s: float, rig_t_s: float) -> str | None:
+    """Why a node's t_s is not the rig's control period, or None (the loop's nodes tick
+    together, so a node refuses any other)."""
+    if abs(t_s - rig_t_s) > 1e-15:
+        return f"t_s must equal rig.yaml control.t_s = {rig_t_s} s"
+    return None
+
+
+@dataclass(frozen=True)
+class SyncedNodeSettings(NodeSettings):
+    """NodeSettings plus `sync`, for a node that can wait for its inputs of a sample."""
+
+    sync: str = declare(str, unit="-", default="auto", choices=SYNC_MODES, description=(
+        "which inputs make a tick: lockstep = those stamped with the same sample (it waits "
+        "for them), free_running = the latest, auto = lockstep when use_sim_time is true"))
 
 
 def number(values: Mapping[str, ParamValue], name: str) -> float:

@@ -26,11 +26,13 @@ import os
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
 import rclpy
 from exo4_description.model import ExoModel
+from exo4_description.params import param
 from exo4_description.ros.diagnostics import DiagnosticsPublisher, Health, Level
 from exo4_description.ros.params import ParameterSet, ParamSpec, format_help
 from exo4_description.ros.qos import CLOCK_QOS, LATCHED_QOS, LOOP_QOS, WRITER_QOS
@@ -57,17 +59,23 @@ from ..plant_node import BARRIER_TYPES, TRIAL_DONE, PlantNodeParams, make_trial
 from ..plant_node import parameter_specs as plant_specs
 from .compose import sim_rig_for, virtual_config
 
-__all__ = ["CanRigNode", "parameter_specs", "main"]
+__all__ = ["CanRigParams", "CanRigNode", "parameter_specs", "main"]
 
 NODE_NAME = "plant"
 
 
+@dataclass(frozen=True)
+class CanRigParams(PlantNodeParams):
+    """The plant's parameters, plus the canopen configuration of the rig's buses."""
+
+    canopen_config: str = param(str, unit="path", default="", description=(
+        "drive_io's canopen.yaml, its buses moved to python-can's virtual interface; '' = "
+        "the installed one"))
+
+
 def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
     """The plant's parameters, plus the canopen configuration of the rig's buses."""
-    return plant_specs(rig) + (
-        ParamSpec("canopen_config", "", "drive_io's canopen.yaml, its buses moved to "
-                  "python-can's virtual interface; '' = the installed one [path]",
-                  read_only=True),)
+    return plant_specs(rig, params_type=CanRigParams)
 
 
 class CanRigNode(Node):
@@ -77,7 +85,7 @@ class CanRigNode(Node):
         super().__init__(NODE_NAME, **node_kwargs)
         self._rig = rig if rig is not None else load_rig()
         self._pset = ParameterSet(self, parameter_specs(self._rig),
-                                  build=PlantNodeParams.from_values)
+                                  build=CanRigParams.from_values)
         p = self._p = self._pset.value
         if p.mode != "lockstep":
             raise SimError("can_rig: only mode lockstep is implemented (the SYNC paces the "
@@ -92,7 +100,7 @@ class CanRigNode(Node):
         duration = p.duration if p.duration > 0 else self.trial.duration
         self.n_steps = int(round(duration / p.t_s))
         self.duration = duration
-        path = str(self.get_parameter("canopen_config").value) or None
+        path = p.canopen_config or None
         names = tuple(self._rig.joints.name)
         self.cfg = virtual_config(load_canopen_config(path, joint_names=names))
         self.sim = sim_rig_for(self.cfg, self.plant)
