@@ -1,10 +1,12 @@
-"""One declaration is enough: a throwaway run-time planner tunable, declared once on an
-extension of PlannerParams with its default in a (temporary) rig.yaml, reaches the ROS
-descriptor, `planner --help`, validation (refusal with a reason), the blend layout and
-the recorder's parameter snapshot without any other edit (docs/parameters.md)."""
+"""One declaration is enough: a throwaway run-time tunable, declared once on an extension
+of PlannerParams (or of the plant node's PlantNodeParams) with its default in a
+(temporary) rig.yaml, reaches the ROS descriptor, `<node> --help`, validation (refusal
+with a reason), the blend layout and the parameter snapshot of a recorded bag without
+any other edit (docs/parameters.md)."""
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,11 +18,15 @@ from exo4_control.params import PlannerParams, blend
 from exo4_control.planner_node import PlannerNode
 from exo4_description.params import declaration, declarations, layout, param, values_of
 from exo4_description.ros.testing import InProcessRos
-from exo4_drivers.recorder_node import ParameterSnapshot
+from exo4_drivers.recorder_node import ParameterSnapshot, TrialRecorder
+from exo4_sim.plant_node import PlantNode, PlantNodeParams
 from rclpy.parameter import Parameter
+from rosbags.rosbag2 import Reader
 
 from exo4_control import planner_node
 from exo4_description.config import default_rig_path, load_rig
+from exo4_drivers import bagio
+from exo4_sim import plant_node
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 
@@ -34,10 +40,20 @@ class WithThrowaway(PlannerParams):
                                   description="throwaway gain g_t of no equation")
 
 
+@dataclass(frozen=True)
+class PlantWithThrowaway(PlantNodeParams):
+    """The plant node's parameters plus one tunable: its only declaration."""
+
+    throwaway_rate: float = param(unit="1/s", rig="plant_node.throwaway_rate", rule=">= 0",
+                                  bounds=(0.0, 20.0), runtime=True,
+                                  description="throwaway rate r_t of no equation")
+
+
 @pytest.fixture
 def rig_path(tmp_path: Path) -> Path:
     tree = yaml.safe_load(default_rig_path().read_text(encoding="utf-8"))
     tree["planner"]["throwaway_gain"] = 2.5
+    tree["plant_node"] = {"throwaway_rate": 7.5}
     path = tmp_path / "rig.yaml"
     path.write_text(yaml.safe_dump(tree), encoding="utf-8")
     return path
@@ -105,6 +121,62 @@ def test_the_node_declares_refuses_blends_and_the_recorder_snapshots_it(
         taken = snap.result()["nodes"][node.get_fully_qualified_name()]
         assert taken["throwaway_gain"] == 3.0
         snap.destroy()
+
+
+def test_plant_help_lists_it(rig_path: Path, monkeypatch: pytest.MonkeyPatch,
+                             capsys: pytest.CaptureFixture[str]) -> None:
+    """`plant --help` shows the plant's new parameter with its rig.yaml default and range."""
+    rig = load_rig(rig_path)
+    monkeypatch.setattr(plant_node, "load_rig", lambda: rig)
+    monkeypatch.setattr(PlantNode, "params_type", PlantWithThrowaway)
+    assert plant_node.main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert "throwaway_rate (double, default 7.5, range [0.0, 20.0])" in out
+    assert "throwaway rate r_t of no equation [1/s]" in out
+
+
+def test_the_plant_declares_it_and_a_recorded_bag_holds_it(
+        rig_path: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The plant node declares the new parameter (descriptor: range, run-time, unit), its
+    frozen parameters carry it, a bad value is refused with a reason, and the trial
+    recorder's bag holds its value in the stored parameter snapshots."""
+    rig = load_rig(rig_path)
+    monkeypatch.setattr(PlantNode, "params_type", PlantWithThrowaway)
+    with InProcessRos() as ros:
+        node = ros.add(PlantNode(rig=rig, context=ros.context, namespace=ros.namespace,
+                                 parameter_overrides=[Parameter("autostart", value=False)]))
+        assert isinstance(node, PlantNode)
+        desc = node.describe_parameter("throwaway_rate")
+        assert not desc.read_only and "[1/s]" in desc.description
+        rng = desc.floating_point_range[0]
+        assert (rng.from_value, rng.to_value) == (0.0, 20.0)
+        assert node.get_parameter("throwaway_rate").value == 7.5
+        refused = node.set_parameters([Parameter("throwaway_rate", value=-1.0)])[0]
+        assert not refused.successful and "throwaway_rate" in refused.reason
+        ok = node.set_parameters([Parameter("throwaway_rate", value=4.0)])[0]
+        assert ok.successful, ok.reason
+        p = node.params
+        assert isinstance(p, PlantWithThrowaway) and p.throwaway_rate == 4.0
+
+        rec = TrialRecorder(context=ros.context, namespace=ros.namespace,
+                            parameter_overrides=[
+                                Parameter("output", value=str(tmp_path / "bag")),
+                                Parameter("snapshot_delay", value=0.0),
+                                Parameter("snapshot_timeout", value=30.0)])
+        ros.add(rec)
+        plant = node.get_fully_qualified_name()
+        ros.wait_for(lambda: rec._snapshots_written >= 1 and plant in rec._snapshotted,
+                     60.0, "the recorder's parameter snapshot of the plant")
+        bag = rec.finish(ros.executor)
+    with Reader(bag) as reader:
+        snaps = [json.loads(bagio.jazzy_typestore().deserialize_cdr(raw, c.msgtype).data)
+                 for c, _t, raw in reader.messages()
+                 if c.topic.endswith(bagio.PARAMETERS_TOPIC)]
+        custom = dict(reader.storage.metadata.custom or {})
+    with_plant = [s["nodes"][plant] for s in snaps if plant in s["nodes"]]
+    assert with_plant and all(n["throwaway_rate"] == 4.0 for n in with_plant), snaps
+    merged = json.loads(custom[bagio.CUSTOM_PARAMETERS])
+    assert merged["nodes"][plant]["throwaway_rate"] == 4.0
 
 
 def parameter_table() -> str:

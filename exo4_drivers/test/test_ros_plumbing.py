@@ -17,8 +17,9 @@ import pytest
 import rclpy
 from builtin_interfaces.msg import Time
 from exo4_description.errors import ConfigError
+from exo4_description.params import ANY_LENGTH, Param
+from exo4_description.params import param as declare
 from exo4_description.ros import stamps
-from exo4_description.params import ANY_LENGTH, Param, param
 from exo4_description.ros.params import ParameterSet, ParamSpec, format_help, specs_of
 from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS, with_deadline
 from exo4_description.ros.signals import StopSignals, raise_if_stopped
@@ -40,20 +41,21 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from std_msgs.msg import Float64
 
+
 @dataclass(frozen=True)
 class DemoSettings:
     """The demo node's declarations (ROS-side defaults only: no rig needed)."""
 
-    gain: float = param(unit="1", default=1.0, bounds=(0.0, 10.0), runtime=True,
+    gain: float = declare(unit="1", default=1.0, bounds=(0.0, 10.0), runtime=True,
                         description="a gain")
-    count: int = param(int, unit="samples", default=5, bounds=(1, 100), runtime=True,
+    count: int = declare(int, unit="samples", default=5, bounds=(1, 100), runtime=True,
                        description="a count")
-    fixed: float = param(unit="s", default=0.5, description="a read-only value")
-    vec: tuple[float, ...] = param(shape=3, unit="m", default=(1.0, 2.0, 3.0),
+    fixed: float = declare(unit="s", default=0.5, description="a read-only value")
+    vec: tuple[float, ...] = declare(shape=3, unit="m", default=(1.0, 2.0, 3.0),
                                    bounds=(-5.0, 5.0), runtime=True, description="a vector")
-    mode: str = param(str, unit="-", default="a", choices=("a", "b"), runtime=True,
+    mode: str = declare(str, unit="-", default="a", choices=("a", "b"), runtime=True,
                       description="a mode")
-    names: tuple[str, ...] = param(str, ANY_LENGTH, unit="-", default=("x",),
+    names: tuple[str, ...] = declare(str, ANY_LENGTH, unit="-", default=("x",),
                                    choices=("x", "y"), runtime=True, description="a list")
 
 
