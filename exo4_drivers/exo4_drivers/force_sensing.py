@@ -29,8 +29,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from exo4_description.config import SupportParams
 
-from .errors import DriversConfigError, SampleError
 from . import kernels
+from .errors import DriversConfigError, SampleError
 from .lowpass import FirstOrderLowPass, smoothing_factor
 from .trips import Trip
 
@@ -150,10 +150,10 @@ class SupportForceSensor:
         if self._compiled:
             f, out = np.empty(3), np.empty(3)
             primed = self._primed and dt is not None
+            alpha = 1.0 if dt is None else smoothing_factor(self._params.cutoff, dt)
             cal = self._params.calibration
-            magnitude = kernels.force_update(
-                volts, cal.gain, cal.offset, self._window, self._next, self._y, primed,
-                smoothing_factor(self._params.cutoff, dt) if primed else 1.0, f, out)
+            magnitude = kernels.force_update(volts, cal.gain, cal.offset, self._window,
+                                             self._next, self._y, primed, alpha, f, out)
             if magnitude < 0:
                 raise SampleError(f"{self._params.name}: expected 3 finite volts, got "
                                   f"{volts.tolist()}")
