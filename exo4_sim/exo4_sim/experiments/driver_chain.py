@@ -187,7 +187,7 @@ class DriverChain:
         c = np.asarray(counts, dtype=np.float64)
         raw = self._check_counts(c) or self.torque_monitor.update(torque_v)
         q, dq = self.encoders.update(c, dt)
-        tau_L = tau_from_volts(torque_v, self.torque)
+        tau_L = tau_from_volts(torque_v, self.torque, out=np.empty(4), compiled=True)
         self._record(self.supervisor.on_sample(self._k, q, dq, tau_L, raw_cause=raw))
         fault = self.force_monitor.update(support_v)
         f_ua = self.sensor_ua.update(support_v[:3], dt)
