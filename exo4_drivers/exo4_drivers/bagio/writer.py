@@ -1,52 +1,19 @@
-"""Trial bags on disk: a crash-tolerant rosbag2 writer and the recovery of a killed bag.
+"""A crash-tolerant rosbag2 writer (metadata version 9, storage mcap or sqlite3).
 
-No rclpy here (the recorder node feeds it serialized CDR bytes); only rosbags, sqlite3
-and the MCAP records of `mcap_bag`.
-
-Format: rosbag2 metadata version 9 (Jazzy).  Storage `mcap` by default, as Jazzy's
-rosbag2 records (Foxglove and PlotJuggler open it directly), or `sqlite3`:
-
-- mcap: the `ros2` profile with every message definition as a schema (`ros2msg`), each
-  channel's `offered_qos_profiles` and `topic_type_hash` (RIHS01) and the `rosbag2`
-  serialized-metadata record, as rosbag2 Jazzy writes them (`mcap_bag`); `flush()`
-  closes the open chunk and flushes the file.
-- sqlite3: messages go into one open transaction and `flush()` commits it; WAL mode with
-  synchronous=NORMAL (rosbag2's "resilient" preset).
-
-Either way `flush()` runs every `FlushPolicy.period` s (the node's timer) or every
-`FlushPolicy.max_messages` messages, whichever comes first, and what it wrote survives
-the death of the process (it is in the OS page cache; not a power cut): after a SIGKILL
-at most `max_messages` messages or `period` s of data are lost.
-
-A killed bag has no metadata.yaml (an MCAP file also lacks its summary and footer; a
-sqlite3 database may hold its newest data in the -wal file, which rosbags' reader does
-not see).  `reindex_bag()` recovers it: an MCAP file is rewritten from its complete
-chunks, a database has its WAL replayed and goes back to a rollback journal; then
-metadata.yaml is written from the contents, the trial metadata and the parameter
-snapshot included.  ros2 CLI equivalent on a full ROS install: `ros2 bag reindex BAG`
-(metadata only).
-
-A closed bag is a normal rosbag2 bag: `ros2 bag info`, `ros2 bag play`,
-`rosbags.rosbag2.Reader` and, for mcap, the MCAP project's own readers open it.  Trial
-metadata and parameter snapshots are std_msgs/String JSON messages on
-`<ns>/trial/metadata` and `<ns>/trial/parameters`.  metadata.yaml's `custom_data` holds
-the last trial metadata under `exo4.trial` and, under `exo4.parameters`, all parameter
-snapshots merged (`merge_parameter_snapshots`: each node's newest parameters, and the
-list of snapshots taken).
+Fed serialized CDR bytes (no rclpy).  `flush()` runs every `FlushPolicy.period` s or
+every `FlushPolicy.max_messages` messages, so a SIGKILL loses at most that much; the
+storage details are in docs/design/bagio.md.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import sqlite3
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Final, Literal
 
-import yaml
 from rosbags.interfaces import (
     Connection,
     Qos,
@@ -57,31 +24,22 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
 from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
-from . import mcap_bag
-from .errors import DriversError
+from .. import mcap_bag
+from ..errors import DriversError
+from .snapshots import CUSTOM_PARAMETERS, custom_key, merge_parameter_snapshots, parse_json
 
-__all__ = [
-    "BAG_VERSION", "STORAGE_ID", "STORAGE_IDS", "STRING_TYPE", "CUSTOM_TRIAL", "CUSTOM_PARAMETERS",
-    "METADATA_TOPIC", "PARAMETERS_TOPIC", "BagError", "FlushPolicy", "TrialBagWriter",
-    "fresh_bag_path", "qos", "jazzy_typestore", "reindex_bag", "merge_parameter_snapshots",
-]
+__all__ = ["BAG_VERSION", "STORAGE_ID", "STORAGE_IDS", "STRING_TYPE", "BagError",
+           "FlushPolicy", "TrialBagWriter", "fresh_bag_path", "qos", "jazzy_typestore"]
 
 BAG_VERSION: Final[Literal[9]] = 9  # rosbag2 metadata version of Jazzy
 STORAGE_ID = "mcap"                 # the default storage, as Jazzy's rosbag2
 STORAGE_IDS = ("mcap", "sqlite3")
 STRING_TYPE = "std_msgs/msg/String"
-CUSTOM_TRIAL = "exo4.trial"         # custom_data key: the trial metadata JSON
-CUSTOM_PARAMETERS = "exo4.parameters"   # custom_data key: the last parameter snapshot JSON
-METADATA_TOPIC = "trial/metadata"   # relative to the recorder's namespace
-PARAMETERS_TOPIC = "trial/parameters"
-
-_CUSTOM_KEY_OF_TOPIC = {METADATA_TOPIC: CUSTOM_TRIAL, PARAMETERS_TOPIC: CUSTOM_PARAMETERS}
 
 
 class BagError(DriversError):
@@ -294,9 +252,9 @@ class TrialBagWriter:
             raise BagError(f"write_text: handle {handle} is not a {STRING_TYPE} topic")
         msg = self._typestore.types[STRING_TYPE](data=text)
         self.write(handle, timestamp_ns, self._typestore.serialize_cdr(msg, STRING_TYPE))
-        key = _custom_key(conn.topic)
+        key = custom_key(conn.topic)
         if key == CUSTOM_PARAMETERS:
-            self._snapshots.append(_parse_json(text))
+            self._snapshots.append(parse_json(text))
             self._custom[key] = json.dumps(merge_parameter_snapshots(self._snapshots),
                                            sort_keys=True)
         elif key is not None:
@@ -384,194 +342,3 @@ class TrialBagWriter:
         self._committed = list(self._counts)
         self._pending = 0
 
-
-def merge_parameter_snapshots(snapshots: Sequence[Any]) -> dict[str, Any]:
-    """One view of a trial's parameter snapshots (oldest first): each node's newest
-    parameters under "nodes", and what each snapshot held under "snapshots".
-
-    A snapshot is {"when", "stamp_ns", "nodes": {node: {param: value}}, "unreachable"};
-    entries that are not JSON objects are skipped.
-    """
-    nodes: dict[str, Any] = {}
-    log: list[dict[str, Any]] = []
-    for snap in snapshots:
-        if not isinstance(snap, Mapping):
-            continue
-        held = snap.get("nodes", {})
-        if isinstance(held, Mapping):
-            nodes.update(held)
-        log.append({"when": snap.get("when"), "stamp_ns": snap.get("stamp_ns"),
-                    "nodes": sorted(held) if isinstance(held, Mapping) else [],
-                    "unreachable": list(snap.get("unreachable", []))})
-    return {"nodes": dict(sorted(nodes.items())), "snapshots": log}
-
-
-def _parse_json(text: str) -> Any:
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return None
-
-
-def _custom_key(topic: str) -> str | None:
-    """The custom_data key of a recorder-written topic (matched on its relative tail)."""
-    for tail, key in _CUSTOM_KEY_OF_TOPIC.items():
-        if topic == "/" + tail or topic.endswith("/" + tail):
-            return key
-    return None
-
-
-def reindex_bag(path: str | Path, *, typestore: Typestore | None = None) -> Path:
-    """Recover a bag whose recorder was killed: replay the WAL, write metadata.yaml.
-
-    Returns the path of the written metadata.yaml.  BagError if `path` is no bag
-    directory, already has a metadata.yaml (it was closed properly), or its database is
-    damaged.  Safe to run once the recorder is dead; never run it on a bag being recorded.
-    """
-    bag = Path(path)
-    if not bag.is_dir():
-        raise BagError(f"{bag}: expected a bag directory")
-    meta = bag / "metadata.yaml"
-    if meta.exists():
-        raise BagError(f"{bag} has a metadata.yaml already: it was closed properly, "
-                       f"there is nothing to recover")
-    ts = typestore if typestore is not None else jazzy_typestore()
-    mcaps = sorted(bag.glob("*.mcap"))
-    if mcaps:
-        return _reindex_mcap(bag, mcaps, ts)
-    dbs = sorted(bag.glob("*.db3"))
-    if len(dbs) != 1:
-        raise BagError(f"{bag}: expected exactly one .mcap or .db3 file, found "
-                       f"{[d.name for d in dbs]}")
-    db = dbs[0]
-    try:
-        # A read-write connection replays a -wal file (or rolls back a hot journal).
-        conn = sqlite3.connect(db)
-    except sqlite3.Error as exc:
-        raise BagError(f"{db}: cannot open the database: {exc}") from exc
-    try:
-        conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
-        conn.execute("PRAGMA journal_mode=DELETE")
-        check = conn.execute("PRAGMA quick_check").fetchone()[0]
-        if check != "ok":
-            raise BagError(f"{db}: the database is damaged ({check})")
-        topics = conn.execute(
-            "SELECT id, name, type, serialization_format, offered_qos_profiles, "
-            "type_description_hash FROM topics ORDER BY id").fetchall()
-        counts = dict(conn.execute(
-            "SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id").fetchall())
-        t_min, t_max, total = conn.execute(
-            "SELECT MIN(timestamp), MAX(timestamp), COUNT(*) FROM messages").fetchone()
-        custom: dict[str, str] = {}
-        for tid, name, msgtype, *_ in topics:
-            key = _custom_key(name)
-            if key is None or msgtype != STRING_TYPE:
-                continue
-            texts = [str(ts.deserialize_cdr(bytes(row[0]), STRING_TYPE).data)  # type: ignore
-                     for row in conn.execute("SELECT data FROM messages WHERE topic_id = ? "
-                                             "ORDER BY timestamp, id", (tid,))]
-            if not texts:
-                continue
-            if key == CUSTOM_PARAMETERS:
-                merged = merge_parameter_snapshots([_parse_json(t) for t in texts])
-                custom[key] = json.dumps(merged, sort_keys=True)
-            else:
-                custom[key] = texts[-1]
-        info = _metadata(db.name, topics, counts, t_min, t_max, total, custom)
-        inner = yaml.safe_dump(info["rosbag2_bagfile_information"], default_flow_style=False)
-        conn.execute("INSERT INTO metadata(metadata_version, metadata) VALUES(?, ?)",
-                     (BAG_VERSION, inner.strip()))
-        conn.commit()
-    except sqlite3.Error as exc:
-        raise BagError(f"{db}: cannot recover the database: {exc}") from exc
-    finally:
-        conn.close()
-    tmp = meta.with_suffix(".yaml.tmp")
-    tmp.write_text(yaml.safe_dump(info, default_flow_style=False), "utf8")
-    tmp.replace(meta)
-    return meta
-
-
-def _reindex_mcap(bag: Path, files: list[Path], ts: Typestore) -> Path:
-    """Rewrite a killed MCAP bag from its complete chunks (module docstring)."""
-    if len(files) != 1:
-        raise BagError(f"{bag}: expected exactly one .mcap file, found "
-                       f"{[f.name for f in files]}")
-    src = files[0]
-    try:
-        content = mcap_bag.read_records(src)
-    except (OSError, mcap_bag.McapBagError) as exc:
-        raise BagError(f"{src}: cannot recover: {exc}") from exc
-    work = bag.parent / f".{bag.name}.reindex"
-    if work.exists():
-        raise BagError(f"{work} exists: an earlier reindex did not finish; remove it")
-    work.mkdir()
-    out_path = work / bag.name
-    try:
-        with TrialBagWriter(out_path, storage="mcap", typestore=ts) as out:
-            handles: dict[int, int] = {}
-            for cid, ch in content.channels.items():
-                qos = parse_qos(ch.metadata.get("offered_qos_profiles", "") or "[]")
-                handles[cid] = out.add_topic(ch.topic, ch.msgtype, offered_qos=tuple(qos))
-            for cid, stamp, data in content.messages:
-                if cid not in handles:
-                    continue
-                ch = content.channels[cid]
-                if ch.msgtype == STRING_TYPE and _custom_key(ch.topic) is not None:
-                    text = str(ts.deserialize_cdr(data, STRING_TYPE).data)  # type: ignore
-                    out.write_text(handles[cid], stamp, text)
-                else:
-                    out.write(handles[cid], stamp, data)
-        written = out_path / f"{bag.name}.mcap"
-        written.replace(bag / written.name)
-        if src.name != written.name:
-            src.unlink()
-        (out_path / "metadata.yaml").replace(bag / "metadata.yaml")
-    except (BagError, OSError, KeyError) as exc:
-        raise BagError(f"{bag}: cannot rewrite the recovered bag: {exc}") from exc
-    finally:
-        for leftover in sorted(work.rglob("*"), reverse=True):
-            leftover.unlink() if leftover.is_file() else leftover.rmdir()
-        work.rmdir()
-    return bag / "metadata.yaml"
-
-
-def _metadata(db_name: str, topics: list[tuple[Any, ...]], counts: Mapping[int, int],
-              t_min: int | None, t_max: int | None, total: int,
-              custom: Mapping[str, str]) -> dict[str, Any]:
-    """metadata.yaml (version 9) in the layout rosbags' Writer.close writes."""
-    start = int(t_min) if t_min is not None else 0
-    duration = int(t_max) - start if t_max is not None else 0
-    return {
-        "rosbag2_bagfile_information": {
-            "version": BAG_VERSION,
-            "storage_identifier": "sqlite3",   # the layout of a recovered database
-            "relative_file_paths": [db_name],
-            "duration": {"nanoseconds": duration},
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": int(total),
-            "topics_with_message_count": [
-                {
-                    "topic_metadata": {
-                        "name": name,
-                        "type": msgtype,
-                        "serialization_format": fmt,
-                        "offered_qos_profiles": dump_qos_v9(parse_qos(qos_text)),
-                        "type_description_hash": digest,
-                    },
-                    "message_count": int(counts.get(tid, 0)),
-                }
-                for tid, name, msgtype, fmt, qos_text, digest in topics
-            ],
-            "compression_format": "",
-            "compression_mode": "",
-            "files": [{
-                "path": db_name,
-                "starting_time": {"nanoseconds_since_epoch": start},
-                "duration": {"nanoseconds": duration},
-                "message_count": int(total),
-            }],
-            "custom_data": dict(custom) or None,
-            "ros_distro": "rosbags",
-        },
-    }
