@@ -141,7 +141,7 @@ def help_requested(args: Sequence[str] | None) -> tuple[bool, list[str]]:
 def run(node_factory: Callable[[], Node], args: Sequence[str] | None = None, *,
         name: str, description: str, parameters: ParamSource = (),
         teardown_timeout: float = TEARDOWN_TIMEOUT) -> int:
-    """The `main()` of every exo4 node (the Jazzy pattern of CONVENTIONS.md); exit status.
+    """The `main()` of every exo4 node (the Jazzy pattern of CONTRIBUTING.md); exit status.
 
     --help prints `description` and the parameter table and returns 0 before rclpy.init.
     Unknown non-ROS arguments return 2.  A node that cannot start because of its own

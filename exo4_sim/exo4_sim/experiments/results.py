@@ -2,7 +2,7 @@
 
 `results_dir(name, out=None)` makes `results/<name>-<YYYYmmdd-HHMMSS>` (a numbered
 suffix if that exists already) or exactly `out`, which must not exist: the runner
-refuses with `ResultsExistError` rather than overwrite anything (CONVENTIONS.md).  The
+refuses with `ResultsExistError` rather than overwrite anything (CONTRIBUTING.md).  The
 folder is created with one `mkdir` (exclusive), so two runners cannot share it.
 """
 
