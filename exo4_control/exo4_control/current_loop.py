@@ -1,56 +1,14 @@
 """The per-joint current loop: DOB-based DLTC for n CCDC drives, eqs. (10)-(18), (25).
 
-One `step(tau_L, dq, q_r, q)` per controller tick (t_s) gives the current reference
-i_r in V for every drive::
+One `step(tau_L, dq, q_r, q)` per tick t_s gives the current reference i_r in V::
 
     tau_Lm = tau_L/eta,  omega_m = eta dq,  tau_r = c(z) eta (q_r - q)       (18), (25)
     dob_dltc:  i_r = N_Dc_f(z) tau_Lm + (h_c/k_t) tau_e*,  tau_e* = tau_r - d_hat
-    sltc:      i_r = (h_c/k_t) (q_Dc(z) tau_Lm + tau_r) = N_Dc_f(0) q_Dc tau_Lm + ...
+    sltc:      i_r = (h_c/k_t) (q_Dc(z) tau_Lm + tau_r)
     none:      i_r = (h_c/k_t) tau_r
-    i_r saturated at +/- v_c_max (10 V)
+    i_r saturated at +/- v_c_max
 
-Mode choices:
-
-- `sltc` is the static compensator of [34]/Fig. 11: the DLTC's static gain on the
-  same q_Dc-filtered measurement (`dltc`), and no DOB: the comparison DOB-DLTC / SLTC /
-  none then separates the dynamic compensation and the observer from the static one.
-- All filters (DLTC, DOB, c) run in every mode.  The DOB is always fed the torque
-  that was applied beyond the DLTC term, tau_e = (i_r,sat - N_Dc_f tau_Lm) k_t/h_c,
-  so its estimate is the disturbance left after dynamic compensation whatever the
-  mode; switching into dob_dltc then starts from a converged observer.
-- Bumpless switching: `set_mode` (and `set_params`) keep every filter running; the
-  step between the last applied i_r and the new law's i_r at the switching tick is
-  added back and faded out with the time constant `mode_transfer_time`.
-
-Start and restart: `reset(q)` marks every filter for re-initialisation; at the next
-`step` each bank is put in the steady state of that tick's measured inputs (the DOB with
-d_hat = 0).  `reset(q, tau_hold=...)` starts the compensators' load-torque input at
-tau_hold (the nodes pass g(q)) and cross-fades it to the measured tau_L, and fades c(z)'s
-output in, both with w_k = exp(-k t_s / mode_transfer_time)::
-
-    tau_L,used = tau_L + w_k (tau_hold - tau_L),   tau_r,used = (1 - w_k) tau_r
-
-A soft restart (`reset(..., soft=True)`, the nodes' every reset after their first: a
-re-enable after a stop) runs this fade with the constructor's soft_start_time instead
-(rig.yaml planner.soft_start_time) and fades the DOB's estimate d_hat in with it too
-(docs/safety.md "Soft start after a stop").
-
-Why, and what was measured: docs/current-loop-design.md.
-
-Bad input: a non-finite element of tau_L, dq, q_r or q never reaches the filters;
-the joint's last good value is used instead and `input_valid` is False for that
-joint at that tick.  The output is finite by construction; a last guard zeroes any
-non-finite i_r and re-initialises the filters.
-
-Discretisation at t_s: Tustin for N_Dc_f, c and Q_o G_T^-1, ZOH for the Q_o that
-filters the applied torque (strictly proper, see `dob`).  The `dltc`, `dob` and
-`position` objects hold the designs and the discrete filters; the tick runs N_Dc_f, c
-and Q_o G_T^-1 of all joints as one `FilterBank` (DF2T, pre-allocated state, in-place
-updates) fed by one matrix product of the measurements, and the DOB's ZOH Q_o as a
-second, strictly proper bank.  The only allocation per tick is the returned copy.
-After the restart tick, `step` runs all of that as one compiled call
-(exo4_control.kernels, numba) unless built with kernel=False; the numpy code is the
-reference it is tested against.
+Modes, bumpless switching, restart fades and discretisation: docs/design/current_loop.md.
 """
 
 from __future__ import annotations

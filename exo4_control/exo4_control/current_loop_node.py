@@ -1,42 +1,10 @@
 """current_loop: the per-joint DOB-based DLTC current loop (eq. 25) as a ROS node.
 
-Event-driven: every new joint_states (sensor_msgs/JointState: q rad, dq rad/s, tau_L Nm)
-yields at once one current_command (sensor_msgs/JointState, names q1..q4, effort = i_r
-in V, the joint state's stamp) from the `CurrentLoop` core, with the compensator of the
-`mode` parameter (dob_dltc | sltc | none).  The reference is the planner's
-joint_reference (trajectory_msgs/JointTrajectory, one point; positions = q_r).
-
-Which reference (parameter `sync`; auto = lockstep when use_sim_time is true):
-
-- lockstep: at tick t_k the reference used is the planner's reference stamped
-  t_{k-1} = t_k - t_s, exactly as the in-process runner (exo4_sim.experiments.closed_loop)
-  does.  When it has not arrived yet the joint state is buffered and answered as soon as
-  it does (never with another reference).  A newer joint state replaces a buffered one
-  that is still waiting (the plant has moved on after its lockstep timeout; counted as
-  `dropped`).
-- free_running: the latest reference received, whatever its stamp.
-
-Hosted in drive_io's thread (free-running), the age of the reference each tick uses is
-counted in periods from the reference's stamp to the sample's (`ReferenceAge`; the held q
-of a (re)start counts as stamped at the restart's sample): more than
-`reference_stale_ticks` ticks in a row on one more than `reference_max_age` periods old
-raise `ControllerStop(reference_stale)`, which drive_io latches in that tick (a planner
-that died or fell behind; docs/safety.md).
-
-Before any reference, and after every (re)start, it holds q_r = the measured q of the
-tick it (re)started at, until a reference computed at or after that tick arrives.
-(Re)start = the first joint state, the drives being re-enabled (hw/drive_enable going
-True after False) and `~/reset` (std_srvs/Trigger): the core's filters are then
-re-initialised from the measured state (`CurrentLoop.reset`), so there is no jump,
-and the compensators start from the model's gravity torque g(q) (tau_hold), not from
-the measured tau_L, which after a stop no longer holds the arm's weight.
-
-Run-time parameters: `mode` switches bumplessly (`CurrentLoop.set_mode`); the design
-parameters (omega_c, omega_oc_per_omega_n, position_bandwidth,
-position_phase_margin_deg, position_load_inertia, mode_transfer_time) rebuild the filters bumplessly
-(`CurrentLoop.set_params`: the filters restart in steady state and the step in i_r is
-faded out over mode_transfer_time).  Values outside the ranges the core is verified
-stable for (`CurrentLoopParams.VALID`), or at/above the Nyquist rate, are refused.
+Every joint_states (q rad, dq rad/s, tau_L Nm) yields at once one current_command
+(effort = i_r in V, the joint state's stamp) from the `CurrentLoop` core, with the
+compensator of `mode` (dob_dltc | sltc | none) and the planner's joint_reference q_r
+(lockstep: the one stamped t_k - t_s).  Synchronisation, restarts and run-time
+parameters: docs/design/current_loop_node.md.
 """
 
 from __future__ import annotations

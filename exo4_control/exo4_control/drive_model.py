@@ -1,54 +1,11 @@
 """Nominal model of one current-controlled DC (CCDC) drive: Fig. 6, eqs. (10)-(12), App. C.
 
-`DriveModel.from_params(drive, t_s=...)` derives Table C2 from the independent
-parameters of Tables C1/C3 (`exo4_description.config.DriveParams`) and gives the
-continuous transfer functions of Fig. 6 and of eqs. (10), (12), (15) and (C.1)-(C.3).
+`DriveModel.from_params(drive, t_s=...)` derives Table C2 from Tables C1/C3 and gives
+the continuous transfer functions of Fig. 6 and eqs. (10), (12), (15), (C.1)-(C.3)::
 
-Table C2 (j_g and f_g are given at the OUTPUT shaft in rig.yaml, so that, as in
-Table C2, j_g/eta^2 and f_g/eta^2 are their motor-side values)::
+    n_Dc = g_B/g_A = (2 + t_s s) [s (1 + tau_a s)(2 + t_r s) + 2 K] / (4 k_c k_r k_a k_t)
 
-    k_a = 1/r_a      tau_a = l_a/r_a        k_b = 1/k_s
-    tau_f = i_0 k_t  f_m = tau_f/dq_max     k_m = 1/f_m     tau_m = k_m j_m
-    f_n = f_m + f_g/eta^2   j_n = j_m + j_g/eta^2   k_n = 1/f_n   tau_n = k_n j_n
-
-Blocks of Fig. 6 (all motor side; the rig's choices are in rig.yaml)::
-
-    g_c   = k_c / s               current controller (integral: the form that gives (C.2))
-    g_r   = k_r / (1 + s t_r/2)   PWM converter, half a switching period of delay
-    g_a   = k_a / (1 + tau_a s)   armature (electrical dynamics)
-    g_m   = k_n / (1 + tau_n s)   mechanics
-    k_b                           back EMF,  h_c current feedback
-    g_zoh = 1 / (1 + s t_s/2)     sample-and-hold of the digital command i_r
-
-With d_f = 1 + h_c g_c g_r g_a the block diagram gives::
-
-    omega_m = [g_zoh g_c g_r g_a k_t g_m i_r - g_m d_f tau_Lm] / (d_f + g_m k_t g_a k_b)
-
-with tau_Lm = tau_L/eta and dq = omega_m/eta, so eq. (10) holds with
-g_A = omega_m/i_r and g_B = -omega_m/tau_Lm, and eq. (12):
-
-    n_Dc = g_B/g_A = d_f/(g_zoh g_c g_r g_a k_t)
-         = (2 + t_s s) [s (1 + tau_a s)(2 + t_r s) + 2 K] / (4 k_c k_r k_a k_t),
-    K = h_c k_c k_r k_a.
-
-Corrections to the paper's Appendix C (each checked numerically in the tests):
-
-1. (C.2): expanding the product gives exactly the printed numerator, but the
-   denominator must be 4 k_c k_r k_a k_t, not k_c k_r k_a k_t.  With the factor 4
-   the static gain is n_Dc(0) = h_c/k_t, the physically right one (a load torque
-   tau_Lm is balanced by the current tau_Lm/k_t, i.e. i_r = h_c tau_Lm/k_t); as
-   printed the DC gain would be 4 h_c/k_t.
-2. (C.1) is not used as printed: it cannot be read as the quotient of Fig. 6 (its g_D
-   holds g_r twice, and its g_A has neither the armature nor the mechanics in it, so
-   it cannot be omega_m/i_r).  `g_A` and `g_B` here are the exact quotients of the
-   block products above; their ratio reproduces the numerator of (C.2) term by term.
-3. (C.3): g_T = g'_A h_c/k_t with g'_A = k_A/(1 + tau_A s), where
-   k_A = k_n k_t/h_c (the typeset "k_I/h_c") and tau_A = (a + K tau_n)/K,
-   a = 1 + k_a k_b k_t k_n.  The typeset denominator carries an extra tau_n and is
-   not dimensionally a time.  The first-order form is G_A without the ZOH and
-   PWM lags, (k_n k_t K/h_c)/(tau_n s^2 + (a + K tau_n) s + K), once tau_a s << 1 and
-   its fast pole are neglected; so g_T ~= k_n/(1 + tau_A s) (motor torque ->
-   omega_m) and the bandwidth of g_T is omega_n = 1/tau_A.
+The blocks, and the corrections to Appendix C: docs/design/drive_model.md.
 """
 
 from __future__ import annotations

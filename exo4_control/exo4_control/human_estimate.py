@@ -1,32 +1,10 @@
-"""The human lower-arm contact position, eq. (22), and the filter that differentiates it.
+"""The human lower-arm contact position, eq. (22), and the filter that differentiates it::
 
-Eq. (22) with K_hat_s_la in the support frame, where the springs are (eq. 19):
-x_hat_h_la = x_la - R_la K_hat_s_la^-1 R_la^T f_h_la = x_la - R_la K_hat_s_la^-1 f^e_h_la.
-It is exact when K_hat_s_la = K_s_la, because the springs give
-f^e_h_la = K_s_la R_la^T (x_la - x_h_la) (eq. 20).  As printed, (22) divides the
-base-frame force by the support-frame stiffnesses; the two agree only for equal
-stiffness on the three axes.
+    x_hat_h_la = x_la - R_la delta(f^e_h_la),  delta = K_hat_s_la^-1 f^e_h_la within the travel
+    p'' = w^2 (u - p) - 2 w p'      (HumanMotionFilter, per axis, exact ZOH)
 
-The rig's support ends its travel in a hard stop (rig.yaml supports.lower_arm: per axis
-f = k delta inside |delta| <= travel, plus k_stop (|delta| - travel) sign(delta) beyond).
-There K^-1 f overstates the deflection (at 34 N by 17 mm for k = 1245 N/m, travel 10 mm,
-k_stop 1e5 N/m), so `support_deflection` inverts the law with the stop in it.  With
-k_stop = 0 (the paper's pure springs, Sec. 5) it is K^-1 f, eq. (22) as printed.
-
-Eqs. (21), (23), (24) need the velocity and acceleration of x_hat_h_la, which is
-measured, not modelled.  `HumanMotionFilter` is a critically damped second-order
-state-variable filter per axis (cut-off w = human_acc_cutoff)::
-
-    p'' = w^2 (u - p) - 2 w p'          (DC gain 1, no overshoot)
-
-with position p, velocity v = p' and acceleration a = p'' as the three estimates.
-It is discretised exactly for an input held over each tick (ZOH; the matrix
-exponential of a critically damped pair is closed form, so changing w at run time
-costs a few exponentials, not an expm).  At tick k the outputs are the state
-(p_k, v_k) and a_k = w^2 (u_k - p_k) - 2 w v_k, then the state advances with u_k
-held.  Between ticks p' = v and v' = a hold exactly, so (p, v, a) are mutually
-consistent derivatives, which is what makes the impedance error of eq. (4) exact
-under ideal tracking (test_ctl_planner).
+`support_deflection` inverts the spring law with its hard stop.  Why the support frame,
+and the filter's discretisation: docs/design/human_estimate.md.
 """
 
 from __future__ import annotations

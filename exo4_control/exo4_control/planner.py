@@ -1,79 +1,15 @@
 """The joint reference planner of Fig. 4: eqs. (3)-(8), (19)-(24), position form.
 
-Per tick, from the measured q, dq and the support forces (on the human, in the
-support frames)::
+Per tick, from q, dq and the support forces (on the human, in the support frames)::
 
-    x_hat_h_la = x_la - R_la delta(f^e_h_la)                         (22)
-                 delta = K_hat_s_la^-1 f^e_h_la inside the support's travel, the
-                 inverse of the springs with their hard stop beyond (human_estimate)
-    (p, v, a)  = HumanMotionFilter(x_hat_h_la)      position, velocity, acceleration
+    x_hat_h_la = x_la - R_la delta(f^e_h_la)                           (22)
     x_d = x''_d + p,  dx_d = dx''_d + v,  xdd_d = xdd'_d + a           (21), (23)
-    e = x_d - x_la,   de = dx_d - J_v_la dq
     xdd_r = xdd_d - M_vd^-1 (R_la f^e_h_la - B_vd de - K_vd e)         (24)
-    tau_xi = Je_v_ua^T K_f (f_hd_ua - f^e_h_ua),  xi = M_xi^-1 (tau_xi - B_xi dq)   (6), (8)
-    ddq_r = J^+ (xdd_r - dJ/dt dq) + N xi                              (24), see `nullspace`
+    ddq_r = J^+ (xdd_r - dJ/dt dq) + N xi                              (24), (6), (8)
 
-Integration (Sec. 4.3, "q_r = double integral of ddq_r"): the paper's position
-form is kept, i.e. q_r and dq_r are free-running integrals of ddq_r, not re-tied
-to the measured state each tick.  Semi-implicit (symplectic) Euler at t_s::
-
-    dq_r <- clip(dq_r + t_s ddq_r, -dq_max, dq_max)
-    q_r  <- clip(q_r + t_s dq_r, q_min, q_max)   (dq_r zeroed where it pushes past a limit)
-
-so that q_r cannot run away: the clamps are the joint ranges of Table C4 and the
-supervision limit joints.dq_max of rig.yaml.
-
-Realizable reference (anti-windup; docs/section5.md "A reference that cannot wind up"):
-`step(..., limited=s)` takes, per joint, the direction in which its command was limited
-at the last applied tick (+1 / -1: 10 V, a soft wall or a drive limit stopped it
-pushing further up / down; 0: free).  Where s_j (dq_r,j - dq_j) > 0 the reference
-velocity is reset to the joint's, dq_r,j = dq_j, before q_r integrates it: the
-reference never leads a limited joint further in the limited direction, and q_r, dq_r
-stay one consistent state (q_r the integral of dq_r).  Without `limited` (or with
-zeros) the integration is the paper's, bit for bit.  Section 4.2's "lack of initial
-conditions" is answered by starting from the measured state: `reset(q, dq)` sets
-q_r = q, dq_r = dq, and the x_hat_h filter is started at the first estimate with
-the support's velocity J_v_la dq, so enabling or re-enabling gives no jump.
-
-After a reset ddq_r fades in, ddq_r,used = (1 - w_k) ddq_r with w_k = exp(-k t_s /
-restart_time) (the constructor's restart_time, 0 = off; the nodes and the experiment
-runner pass rig.yaml planner.restart_time): an arm still moving when the drives take it
-again (it fell for the samples they were off) is then not braked at once by the
-impedance's damping (b_vd/m_vd = 40/s would decelerate it at 40 |dq| from the first
-tick; measured in-process, step_q1 at rest, 20 samples off: q2's load torque peaks at
-30.7 Nm with this fade and 47.0 Nm without it, against the 40 Nm joint_torque limit,
-test/test_faults_cores.py).  A planner
-that was never reset resets itself at its first good tick; until then its outputs are
-flagged invalid and q_r is meaningless.
-
-Soft start (the constructor's soft_start_mass m_s and soft_start_time T_s, 0 = off;
-the nodes pass rig.yaml's planner values): a soft reset (`reset(..., soft=True)`, the
-nodes' every reset after their first) puts the desired mass at m_s (and
-b_vd at the same b_vd/m_vd) and blends it linearly to the set gains over T_s.  After a
-stop the support may rest in its hard stop (the arm sagged or was dragged while the
-drives were off), i.e. the admittance of eq. (24) meets a stiffness of k_stop instead
-of k_s_la; at m_vd that loop is unstable (sqrt(k_stop/m_vd) far above the position
-loop's bandwidth), at m_s it is not, and the arm is brought back to the human slowly
-(docs/safety.md "Soft start after a stop").
-
-The filtered estimate p (not the raw x_hat_h_la) is used in x_d so that x_d, dx_d and
-xdd_d are exact derivatives of one another; with ideal tracking the error then obeys
-M_vd e'' + B_vd e' + K_vd e = f_h_la exactly (verified in the tests).  The raw
-estimate of eq. (22) is reported as `x_hat_h_la`.
-
-Robustness: a non-finite input, non-finite kinematics or an R_la that is not a
-rotation (a column norm or det R off 1 by more than 1e-6; unit columns with det 1
-are orthonormal) does not update anything: the last good
-reference is held (dq_r = ddq_r = 0, so the position controller holds q_r) and the
-output says `valid=False`.  The first good tick afterwards integrates on from the
-held q_r.  Near-singular J_v_la is handled by `nullspace.resolve`.
-
-Run-time gain changes: `set_params(params, blend_time=T)` moves every gain
-linearly from its present value to the new one over T seconds (no step).
-
-Each tick runs as one compiled call (`planner_kernel`, kinematics from
-`exo4_description.chain`) when numba is installed; `Planner(kernel=False)` runs the
-numpy code below with pinocchio's kinematics, the reference the kernel is tested against.
+(p, v, a) filter x_hat_h_la; q_r, dq_r integrate ddq_r (semi-implicit Euler, clamped to
+the joint ranges and dq_max).  Anti-windup, restart fade, soft start, bad input and
+the compiled kernel: docs/design/planner.md.
 """
 
 from __future__ import annotations

@@ -1,41 +1,10 @@
 """planner: the impedance + null-space reference planner of Fig. 4 (eq. 24) as a ROS node.
 
-Inputs: joint_states (sensor_msgs/JointState: q rad, dq rad/s), upper_arm_support/force
-and lower_arm_support/force (geometry_msgs/WrenchStamped: f^e_h on the human in N, in
-the support frames).  Per tick the `Planner` core gives the joint reference, published as
-
-  joint_reference          trajectory_msgs/JointTrajectory, one point: positions q_r,
-                           velocities dq_r, accelerations ddq_r (eq. 24), stamped with
-                           the joint state's stamp it answers
-  human_position_estimate  geometry_msgs/PointStamped in base: x_hat_h_la of eq. (22)
-
-Synchronisation (parameter `sync`; auto = lockstep when use_sim_time is true):
-
-- lockstep: the tick t_k is computed when the joint state and both forces stamped t_k
-  are in, in whatever order they arrive (as the in-process runner does: the same sample
-  for all three).  Incomplete older stamps are dropped when a newer one completes.
-  support_sensing withholds the forces of a sample its sensor checks refuse (and says
-  so on protective_stop): from such a message until a force comes again, a joint state
-  without forces is answered at once by holding the last reference (the core's answer
-  to invalid input, `valid` False; the first tick after the fault may be held or not,
-  depending on arrival order, while the drives are stopped anyway); any other tick
-  whose forces are still missing `input_timeout` wall seconds after its joint state is
-  answered the same way (with a warning), so that the lockstep graph never waits on a
-  sample that will not come.
-- free_running: on each joint state, with the latest forces (nothing is published until
-  both forces have been received once).
-
-Start and restart: the first tick, the drives being re-enabled (hw/drive_enable True
-after False) and `~/reset` (std_srvs/Trigger) re-initialise the core from that tick's
-measured state (`Planner.reset(q, dq)`: q_r = q, dq_r = dq), then step it: no jump.
-
-Parameters (defaults from rig.yaml `planner`): the desired impedance m_vd, b_vd (as
-b_vd_per_m_vd x m_vd, the paper's 40; b_vd_per_m_vd = 0 uses the b_vd array), k_vd;
-the stiffness estimate k_hat_s_la of eq. (22); the null-space force control k_f,
-f_hd_ua, m_xi, b_xi of eqs. (6), (8); the x_hat_h filter cut-off and the Jacobian
-damping.  A change is blended in linearly over `blend_time` by the core (no gain step);
-a bad value (negative mass, NaN, wrong length or type, out of range) is refused with a
-reason and the old value stays in use.
+From joint_states (q rad, dq rad/s) and the two support forces (f^e_h in N, in the
+support frames) the `Planner` core gives joint_reference (q_r, dq_r, ddq_r; the joint
+state's stamp) and human_position_estimate (x_hat_h_la of eq. 22, in base).  Gain
+changes are blended in over `blend_time`.  Synchronisation, restarts and parameters:
+docs/design/planner_node.md.
 """
 
 from __future__ import annotations

@@ -1,35 +1,12 @@
-"""Joint position controller c(s) = k_d (tau_1 s + 1)/(tau_2 s + 1) of eq. (18),
-optionally with a roll-off 1/(tau_f s + 1).
+"""Joint position controller c(s) = k_d (tau_1 s + 1)/(tau_2 s + 1) of eq. (18), optional roll-off.
 
-tau_r = c(s) eta (q_r - q) is a motor-side torque.  The lead is designed on the
-nominal forward system g_f = g_T/s (Sec. 4.3.2) including the sample-and-hold of
-the 1 kHz command, g_zoh = 1/(1 + s t_s/2).  Rule (documented choice; the paper
-gives none):
+tau_r = c(s) eta (q_r - q), motor side, designed on g_f = g_T/s with g_zoh = 1/(1 + s t_s/2)::
 
-1. tau_1 = tau_A: the zero cancels g_T's slow mechanical pole, leaving
-   L(s) = k_d k_n g_zoh(s) / (s (tau_2 s + 1)).
-2. tau_2 from the phase margin PM at the crossover omega_gc (position_bandwidth):
-   arg L(j omega_gc) = -90 deg - atan(omega_gc tau_2) - atan(omega_gc t_s/2)
-   = -180 deg + PM, so tau_2 = tan(90 deg - PM - atan(omega_gc t_s/2))/omega_gc.
-3. k_d from |L(j omega_gc)| = 1.
+    tau_1 = tau_A
+    tau_2 = tan(90 deg - PM - atan(omega_gc t_s/2)) / omega_gc
+    k_d   from |L(j omega_gc)| = 1
 
-Roll-off (`rolloff` = 1/tau_f rad/s, 0 = none, the paper's first-order lead): with the
-zero at the mechanical pole, c(s) is a filtered PD whose gain above 1/tau_2 is about
-twice its gain at the crossover, so a one-count step of a motor encoder reaches i_r
-whole (measured with the link inertia below on q1: ~0.9 V per count, and i_r toggling
-by ~1 V at rest).  The extra pole joins the lag budget of rule 2, so the crossover and
-margin stay as designed, and its Tustin image puts a zero at z = -1: the per-count step
-falls to ~0.4 V and a count toggling at the Nyquist rate passes not at all.
-
-The design model may carry a link inertia at the output (`load_inertia`, rig.yaml
-current_loop.position_load_inertia): the paper designs on the drive alone, but the DLTC
-can cancel the link's inertial torque only below its filter's cut-off (lag ~5/omega_c),
-so at the crossover the drive still carries the link; designed on the drive alone, c(s)
-then has far too little gain and damping (measured: unstable at t_s = 1 ms, README
-"Status").
-
-The tests check the crossover and margin numerically on the design loop and on the
-discretised loop with the full drive model.
+The design rule and the roll-off 1/(tau_f s + 1): docs/design/position_control.md.
 """
 
 from __future__ import annotations

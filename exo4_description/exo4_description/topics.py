@@ -1,35 +1,9 @@
 """The exo4 topic and service contract: one place for names, types and meanings.
 
-`TYPES` gives each topic's message type and `QOS` the name of its publishers' QoS
-profile (exo4_description.ros.qos.CONTRACT_QOS turns it into a QoSProfile).
-Names are relative, so every node runs in the robot's namespace (default
-`/exo4`, set with `--ros-args -r __ns:=/<robot>`) and two rigs can share a
-network.  `/diagnostics` and `/clock` are absolute, as ROS tools expect.
-No rclpy import here: the cores and the runner may use the names too.
-
-Loop topics (all stamped; in lockstep the stamp is the plant's tick time):
-
-  hw/joint_raw       sensor_msgs/JointState   plant|rig -> drive_io
-                     position = encoder counts (float64), effort = torque-sensor V
-  hw/support_raw     sensor_msgs/JointState   plant|rig -> support_sensing
-                     names ua_x..la_z, effort = force-sensor V (frames of the supports)
-  hw/drive_command   sensor_msgs/JointState   drive_io -> plant|rig
-                     effort = i_r in V after supervision; stamp = the sensor stamp it answers
-  hw/drive_enable    std_msgs/Bool            drive_io -> plant|rig (latched)
-  joint_states       sensor_msgs/JointState   drive_io -> planner, current_loop
-                     position = q (rad, D-H, eq. 1), velocity = dq (rad/s), effort = tau_L (Nm)
-  upper_arm_support/force  geometry_msgs/WrenchStamped  support_sensing -> planner
-  lower_arm_support/force  geometry_msgs/WrenchStamped  support_sensing -> planner
-                     force = f^e_h on the human, N, in the support frame; torque = 0
-  joint_reference    trajectory_msgs/JointTrajectory   planner -> current_loop
-                     one point: positions q_r, velocities dq_r, accelerations ddq_r
-  human_position_estimate  geometry_msgs/PointStamped  planner; x_hat_h_la in base
-  current_command    sensor_msgs/JointState   current_loop -> drive_io
-                     effort = i_r in V; stamp = the joint_states stamp it answers
-  trial/human_position     geometry_msgs/PointStamped  plant; true x_h_la (sim only)
-  trial/done         std_msgs/Bool (latched)  plant, True once the trial has ended (sim only)
-  /clock             rosgraph_msgs/Clock      plant in lockstep
-  /diagnostics       diagnostic_msgs/DiagnosticArray   every node
+`TYPES` gives each topic's message type and `QOS` its publishers' QoS profile name
+(ros.qos.CONTRACT_QOS).  Names are relative to the robot's namespace (default `/exo4`);
+`/diagnostics` and `/clock` are absolute.  No rclpy here.  What each topic's fields
+mean, and who publishes it: docs/design/topics.md.
 """
 
 from __future__ import annotations

@@ -1,34 +1,8 @@
-"""The hardware backend interface of drive_io: where raw joint samples come from and
-where the supervised i_r goes.  No rclpy here; a backend that needs ROS gets its node
-from its own constructor (see exo4_drivers.topic_backend).
+"""The hardware backend interface of drive_io: raw joint samples in, supervised i_r out.
 
-A backend for the real rig (Humusoft MF634 cards read by a real-time thread, a CANopen
-master, ...) implements `HardwareBackend` and is added to `drive_io_node.BACKENDS`; the
-node, the supervisor and every topic stay as they are.  Contract:
-
-- `start(on_sample, supports=...)`: begin acquisition.  Call `on_sample()` in the
-  executor's thread (e.g. from a timer or a guard condition) whenever a new sample can be
-  `read()`.  With `supports` True (a hosted controller reads them; only a backend with
-  `reads_supports`), each sample carries the support force sensors' volts of the same
-  instant.
-- `read()`: the newest unread `RawJointSample` (encoder counts, torque-sensor volts,
-  stamp, and the supports' volts when asked for), or None.  Counts are the encoders'
-  counts as float64 (eq. 1: counts -> q_m -> q), volts the conditioned torque-sensor
-  outputs.
-- `write(i_r, stamp_ns)`: set the four drives' current references (V, already
-  saturated at +/-v_c_max by the supervisor) for the sample stamped `stamp_ns`.
-- `enable()` / `disable()`: the drives' enable line(s).  `disable()` must leave the
-  drives unable to produce torque (ESCON: Enable input low) whatever `write` does.
-- `estop_active()`: the state of a hardware emergency-stop line (True = pressed).  It is
-  polled on every sample; the hardware e-stop must *also* cut the drives' power or enable
-  in hardware - this input only lets the software latch and report it (README).
-- `fault()`: a fault the backend found on its own (a fieldbus EMCY, a lost device), as a
-  named `Trip`, or None; polled on every sample and by the backstop timer, latched by the
-  supervisor like any trip.  The backend has already disabled the drives itself.
-- `after_sample()`: called once drive_io has written and published a sample; a backend
-  publishes what is only for observers here (the CANopen backend's hw/support_raw when
-  the chain reads the supports itself).
-- `close()`: release the hardware; leave the drives disabled.
+No rclpy here.  A backend for the real rig implements `HardwareBackend` (start, read,
+write, enable/disable, estop_active, fault, after_sample, close) and is added to
+`drive_io_node.BACKENDS`.  The contract of each method: docs/design/backend.md.
 """
 
 from __future__ import annotations

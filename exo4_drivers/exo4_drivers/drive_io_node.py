@@ -1,46 +1,10 @@
 """drive_io: encoders, joint torque sensors and the drive supervisor of the four CCDC drives.
 
-On every raw joint sample (hw/joint_raw from the simulated rig, or the hardware backend)
-it publishes joint_states at once: q (rad, D-H, eq. 1), dq (rad/s, filtered difference),
-tau_L (Nm), stamped with the raw sample's stamp.  On every current_command (effort = i_r
-in V, stamped with the joint_states stamp it answers) it runs the supervisor (non-finite
-check, saturation at +/-v_c_max, soft walls ahead of the range ends, watchdog) and
-writes hw/drive_command with that stamp.  While disabled or stopped it answers every raw
-sample at once with zero i_r, so a lockstep plant keeps stepping.  Each raw sample is
-answered at most once.
-
-With `controllers` set (the rig: [support_sensing, planner, current_loop]) drive_io
-hosts that chain in its own thread (exo4_drivers.loop_host, docs/design/chained-loop.md):
-each sample pair (joints and supports of one instant) runs through the chain and its
-i_r is supervised and written in the same callback; current_command is not subscribed.
-
-Raw-signal checks before anything is converted (`checks`): non-finite counts or volts
-(always), torque-sensor volts at/beyond +/-analog_range (sensor_out_of_range), a
-torque channel bit-identical for frozen_samples samples while the others change
-(sensor_frozen, see exo4_drivers.supervisor), non-integer counts (encoder_invalid) and
-a stamp that does not advance (sensor_stale).  A sample that fails one is never
-published on joint_states (the controllers see a missing sample, not a wrong one) and
-stops the drives.  See docs/safety.md for the whole policy.
-
-Stops are latched until ~/enable (std_srvs/Trigger), which re-arms only if the cause is
-gone; the first enable_settle_periods samples after it are answered with zero, so that
-no command computed before the controllers saw hw/drive_enable go True (and
-re-initialised) is applied.  A taken enable's answer ends with "[sample stamp <ns> ns]",
-the newest sample drive_io had then: the drives run from a later one.  Inputs that
-stop: emergency_stop (std_msgs/Bool, latched, True = stop), ~/emergency_stop (Trigger),
-protective_stop (std_msgs/String "name: value ..." from any node), the backend's
-hardware e-stop line, and the sample checks (non-finite sensors, joint range, velocity,
-torque).  ~/disable disables without a trip.  enable_interlock (std_msgs/String, e.g.
-support_sensing's "a support still moves") holds the next ~/enable back for
-protective_hold_periods; it never stops running drives.
-
-Watchdog: counted in raw samples (a sample more than watchdog_periods after the one the
-last accepted command answered trips it), so it means the same in lockstep (sim time)
-and free-running (t_s), and a paused simulation does not trip it.  A wall-clock
-backstop (command_timeout, steady clock, 50 Hz check, not in the 1 kHz path) trips it
-when a sample has waited that long for its command - in lockstep a dead controller
-stops the plant, so no further samples would come to count.  sample_timeout (off by
-default; set it on the rig) trips sensor_stale when no raw sample comes at all.
+On every raw joint sample it publishes joint_states (q rad, D-H, eq. 1; dq rad/s; tau_L
+Nm) with the sample's stamp; on every current_command (i_r in V) it runs the supervisor
+and writes hw/drive_command with that stamp.  With `controllers` set it hosts that
+chain in its own thread (exo4_drivers.loop_host).  Stops latch until ~/enable.  Checks,
+stops, watchdog: docs/design/drive_io_node.md and docs/safety.md.
 """
 
 from __future__ import annotations

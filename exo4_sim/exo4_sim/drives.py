@@ -1,45 +1,13 @@
 """The four current-controlled DC drives of the rig in the time domain (Appendix C, Fig. 6).
 
-Per joint j (all quantities (4,) arrays, one entry per joint):
+Per joint, (4,) arrays::
 
-- command saturation: the analog set value i_r is clipped to +/- v_c_max (= 10 V);
-- servo amplifier current controller, integral (the form eq. C.2 implies, g_c = k_c/s):
-  dv_c/dt = k_c (i_r - h_c i_a), with |v_c| <= v_lim and conditional-integration
-  anti-windup (the integrator holds at the limit while the error pushes outwards);
-- PWM converter: v_a = k_r v_c, |v_a| <= V_dc, so v_lim = min(v_c_max, V_dc / k_r)
-  (the two limits coincide with rig.yaml's k_r = V_dc / v_c_max).  The converter's
-  delay of ~t_r/2 = 9.3 us is neglected: at the current loop's natural frequency
-  (~2600 rad/s) it is 1.4 deg of phase, and the 53.6 kHz ripple is averaged out;
-- armature: l_a di_a/dt = v_a - r_a i_a - k_b omega_m, k_b = 1/k_s, omega_m = eta dq;
-- current limit: with h_c = v_c_max / i_s_max the saturated command already asks for at
-  most i_s_max, and the integral loop settles there; transient overshoot (4 % at the
-  technical optimum) is not clipped, as the ESCON's own PI loop would not clip it either.
-- amplifier disabled: the power stage is open (high impedance), the current is zero and
-  the integrator is reset; the freewheeling diodes, which would conduct only when
-  |k_b omega_m| > V_dc (a joint speed above ~18 rad/s), are not modelled.
+    dv_c/dt = k_c (i_r - h_c i_a),   |i_r| <= v_c_max,  |v_c| <= v_lim     (g_c = k_c/s)
+    l_a di_a/dt = k_r v_c - r_a i_a - k_b eta dq,   k_b = 1/k_s
+    J_refl ddq = eta k_t i_a - f_v dq - tau_loss - tau_L,  J_refl = j_m eta^2 + j_g
 
-The electrical part is linear between saturation events, so each sub-step of length h
-is integrated exactly (zero-order hold of i_r and of omega_m over the sub-step) with
-the matrix exponential of the 2-state system [i_a, v_c]; the mean current over the
-sub-step, which sets the torque impulse the mechanics receive, comes from the same
-exponential (Van Loan).  A saturated joint follows the exact RL response at the
-limit voltage.  A joint that reaches the limit inside a sub-step is treated as
-saturated for the whole sub-step: an O(h) error at that event only.
-
-Mechanics at the OUTPUT shaft (rigid transmission q = theta_m / eta):
-
-- reflected inertia J_refl = j_m eta^2 + j_g (j_g is given output-side in rig.yaml);
-- viscous friction f_v = f_m eta^2 + f_g, f_m = i_0 k_t / dq_max_motor (Table C2);
-- gear efficiency: modelled as a torque-proportional Coulomb loss on the motor torque,
-  tau_loss = (1 - gear_efficiency) |eta k_t i_a| tanh(dq / v_s).  Driving forwards, the
-  output gets gear_efficiency * eta k_t i_a, as the data sheet says.  Back-driving (the
-  load turning the motor against its torque) the same loss still opposes the motion, so
-  the load needs (2 - gear_efficiency) eta k_t |i_a|, close to the 1/gear_efficiency a
-  separate back-drive efficiency would give, without a discontinuous switch.  The loss
-  always opposes dq, so it can only dissipate.  The rotor's inertial torque is taken
-  through the gear loss-free (a simplification);
-- optional Coulomb friction tau_c tanh(dq / v_s) at the output (default none: the
-  motor's no-load current is already the viscous f_m of Table C2).
+Each sub-step is integrated exactly (matrix exponential, Van Loan for the mean current).
+Modelling choices and what is neglected: docs/design/drives.md.
 """
 
 from __future__ import annotations

@@ -1,34 +1,9 @@
 """The simulated human arm (Section 5): a 4-DOF kinematic chain and an optional impedance.
 
-Kinematics.  A 3-DOF shoulder (q_h1, q_h2, q_h3) and elbow flexion q_h4, placed against
-the exoskeleton's base frame.  Alignment (an ASSUMPTION the paper leaves open):
-
-- the shoulder centre S is the exoskeleton's shoulder centre, where the q1, q2 and q3
-  axes meet (the origin of Sigma_1 = Sigma_2, on the z0 axis at d_1);
-- the shoulder axes are the exoskeleton's: R_u(q_h) = Rz(q_h1) Rx(alpha_1) Rz(q_h2)
-  Rx(alpha_2) Rz(q_h3) with Table A1's twists, so the human angles use the D-H
-  convention of eq. (1) and q_h = q at the start pose;
-- the elbow flexes about the z axis of the upper-arm frame, parallel to the q4 axis;
-  its centre E lies on the exoskeleton's q4 axis, at the height of the lower-arm
-  support (E = S + R_u (a_3, 0, d_3 + d'_3) = S + R_u (0.277, 0, 0.063) m);
-- the contact points are fixed on the human upper arm and forearm, registered at the
-  support positions at the start pose, so a trial starts with zero force.
-
-With this alignment the exoskeleton can follow any human motion exactly (q = q_h) and
-every interaction force comes from the controller, not from a misfit.  The aligned
-upper arm (|E - S| = 0.284 m) is shorter than the 75 kg man's 0.326 m; the
-`anthropometric_elbow` option moves E along the upper arm to that length, and
-`shoulder_offset` / `elbow_offset` shift the human joint centres by any amount, for
-misalignment studies.  The segment masses and lengths of `MAN_75KG` (rig-data.md) also
-set the compliant arm's default masses.
-
-Impedance.  The worst case of the paper is an infinitely stiff human: the contacts
-follow the prescribed motion whatever the forces (no `HumanImpedance`).  A compliant
-human is a Cartesian mass-spring-damper at each attached contact around the prescribed
-motion, m x'' = k (x_p - x) + b (x_p' - x') + f_h.  ASSUMPTION: the defaults use
-ISO/TS 15066's effective masses (3 kg upper arm, 2 kg lower arm), a stiffness of
-400 N/m ("a few hundred N/m" for a relaxed endpoint; also ~25 Nm/rad at the elbow over
-a 0.25 m lever) and the damping-to-stiffness ratio of Viviani's elbow, B/K = 8.3/25 s.
+A 3-DOF shoulder and elbow flexion aligned with the exoskeleton (q_h = q at the start
+pose), contacts registered at the supports.  A compliant human is, per attached contact,
+m x'' = k (x_p - x) + b (x_p' - x') + f_h; without one the human is infinitely stiff.
+The alignment and the default values (assumptions): docs/design/human.md.
 """
 
 from __future__ import annotations

@@ -1,35 +1,9 @@
 """The numpy plant: the "true" exo4 rig, raw signals out, drive commands i_r (V) in.
 
-The plant composes the drives (drives.py), the rigid body with the reflected rotor
-and gear inertia (rigid_body.py), the two compliant supports (supports.py), the
-human (human.py, trials.py) and the sensors (sensors.py), all built from the TRUE rig:
-rig.yaml with a `PlantPerturbation` applied.  It imports exo4_description only, never
-the controller or the drivers; they agree with it through rig.yaml alone.
-
-Time and integration.  `step(i_r)` advances exactly one control period t_s (rig.yaml,
-1 ms) with i_r held (zero-order hold), in `substeps` equal sub-steps h = t_s/substeps
-(default 4, h = 0.25 ms).  Per sub-step:
-
-1. the electrical state [i_a, v_c] of every drive advances exactly over h
-   (matrix exponential, omega_m = eta dq held), giving the mean current over h;
-2. the mechanics take one semi-implicit (symplectic) Euler step: ddq from ABA with
-   M(q) + diag(J_refl + h d tau_f/d dq) (friction linearly implicit), the motor
-   torque of the mean current and the support and end-stop loads at the sub-step's
-   start, then dq' = dq + h ddq, q' = q + h dq';
-3. a compliant human's contacts take a linearly implicit Euler step with the same
-   support force (action = reaction);
-4. the supports' kinematics and forces are evaluated at the new state; the last of
-   these is the sample the sensors report, and the first of the next period.
-
-Outputs.  The sensors sample the state at the end of the period: encoder counts of
-q, the torque sensors' tau_L = tau_m - tau_f - J_refl ddq (the torque the gear output
-passes to the link, = M ddq + C dq + g + tau_h (+ end stop), eq. 2) with the
-instantaneous current and acceleration, and the support forces f^e_h.  `truth` holds
-the noise-free state.  Everything is deterministic: the same seed gives a bit-identical
-run (noise from numpy's PCG64 generator, re-seeded by `reset`).
-
-The plant does no supervision: it has end stops at the Table C4 range ends (rigid_body),
-but no velocity, torque or force limits beyond the physical saturations.
+Drives, rigid body, supports, human and sensors built from the TRUE rig (rig.yaml with a
+`PlantPerturbation`); no controller or driver imports.  `step(i_r)` advances one t_s
+with i_r held, in `substeps` sub-steps: exact electrical step, semi-implicit Euler
+mechanics (ABA), eq. (2) for the sensed tau_L.  Details: docs/design/plant.md.
 """
 
 from __future__ import annotations

@@ -1,34 +1,8 @@
 """The QoS profiles of the exo4 topics (one place, so publishers and subscribers match).
 
-- `LOOP_QOS` (hw/*, joint_states, forces, joint_reference, current_command, ...):
-  RELIABLE, KEEP_LAST depth `LOOP_DEPTH` = 5, VOLATILE.
-  Reliable because in lockstep the plant waits for the answer to each sample: a lost
-  message would stall the simulation or trip the watchdog.  Keep-last with a small depth
-  because a control sample older than a few periods is useless (and the drive watchdog,
-  5 periods by default, stops the drives by then anyway); the queue must not grow into
-  seconds of stale commands when a subscriber stalls.  Volatile: a late joiner must not
-  act on old samples.  A recorder that must not drop anything may subscribe with a deeper
-  RELIABLE queue; it stays compatible.
-- `WRITER_QOS` (the loop topics' publishers): LOOP_QOS with a writer history of
-  `WRITER_DEPTH` = 1000.  A reliable keep-last writer drops a sample from its history
-  once `depth` newer ones follow before every reader acknowledged it, so with depth 5 a
-  trial_recorder starved of CPU for 5 ms loses samples (measured on the loaded 2-core
-  machine: 16 in a row on hw/joint_raw, 34 on hw/drive_command).  1000 = 1 s of slack at
-  1 kHz; compatible with every LOOP_QOS reader, whose own depth still bounds its queue.
-- `LATCHED_QOS` (hw/drive_enable, emergency_stop): RELIABLE, KEEP_LAST 1,
-  TRANSIENT_LOCAL: they are states, and a node that starts or reconnects late must see
-  the current one at once (an e-stop pressed before the drive node came up still holds).
-- `STOP_EVENT_QOS` (protective_stop): RELIABLE, KEEP_LAST 10, VOLATILE: events, each a
-  named trip; not latched so that a restarted drive node does not re-trip on an old one
-  (it starts disabled or with its own checks anyway).
-- `DIAGNOSTICS_QOS` (/diagnostics): RELIABLE, KEEP_LAST 10, VOLATILE, as
-  diagnostic_updater publishes, so rqt_robot_monitor and the aggregator receive it.
-- `CLOCK_QOS` (/clock from the lockstep plant): RELIABLE, KEEP_LAST 1; rclpy's
-  TimeSource subscribes BEST_EFFORT depth 1, which matches a reliable publisher.
-
-`with_deadline()` adds a QoS deadline for liveliness supervision.  Measured with this
-rclpy/Fast DDS at 1 kHz, a deadline under 3 periods raises false "deadline missed"
-events, so fewer than 3 periods is refused.
+LOOP_QOS (RELIABLE, KEEP_LAST 5, VOLATILE) and its writers' WRITER_QOS (history 1000),
+LATCHED_QOS (TRANSIENT_LOCAL, depth 1), STOP_EVENT_QOS, DIAGNOSTICS_QOS, CLOCK_QOS;
+`with_deadline()` refuses deadlines under 3 periods.  Why each: docs/design/qos.md.
 """
 
 from __future__ import annotations

@@ -1,41 +1,9 @@
 """The closed loop in one process, tick for tick in the order of the ROS graph.
 
-At tick k (t_k = k t_s) the lockstep graph does, and `ClosedLoop` does the same:
-
-1. the plant's raw sample at t_k (hw/joint_raw, hw/support_raw);
-2. the drivers convert it: q, dq, tau_L (joint_states) and f^e_ua, f^e_la (the support
-   forces); the supervisor runs its sample checks (`DriverChain.sense`);
-3. the current loop computes i_r(t_k) from the joint state at t_k and the planner's
-   reference of the PREVIOUS tick, q_r(t_{k-1}) (joint_reference arrives after
-   joint_states); before the first reference it holds q_r = the first measured q;
-4. the supervisor saturates / validates i_r (hw/drive_command; `DriverChain.command`);
-5. the planner computes its reference at t_k from (q, dq, f^e_ua, f^e_la) at t_k, used
-   by the current loop at tick k+1;
-6. the plant advances one t_s with i_r(t_k) held (and the drive-enable line).
-
-The planner gets, with each tick, the direction in which each joint's command was
-limited at the last applied tick (`Planner.step(..., limited=...)`, the realizable
-reference): sign(i_r) where the current loop saturated it at 10 V or the supervisor
-(soft walls, the command saturation) changed it, 0 elsewhere.
-
-Multi-rate (`planner_every` = N > 1): the plant, the drivers and the current loop run at
-the plant's t_s (the joint-level loop of a real-time target) and the planner only at
-every N-th tick (its own period N t_s); between two planner ticks the current loop keeps
-the newest reference, as it would with joint_reference arriving at the planner's rate.
-With N = 1 the order above is exact.
-
-Same-tick reference (`same_tick_reference`, the paper profile): the planner runs before
-the current loop and its q_r(t_k) is used at t_k, as in one Simulink model without a
-transport delay; steps 3 and 5 swap.
-
-The planner and the current loop are reset from the first measured state (q, dq at
-t_0), the current loop with tau_hold = the nominal model's gravity torque g(q), as the
-current_loop node does on every (re)start.  `run` pre-allocates every recorded array and
-only fills rows in the loop.
-
-The planner slot takes anything with `reset(q, dq)` and `step(q, dq, f_e_ua, f_e_la)`
-returning an object with `q_r`, `x_hat_h_la` and `valid` (`exo4_control.Planner`, or
-`reference.JointReferencePlayer` for the open-loop runs of Fig. 17).
+At tick k: the plant's raw sample at t_k; the drivers' q, dq, tau_L, f^e; the current
+loop's i_r(t_k) from q_r(t_{k-1}); the supervisor; the planner's q_r(t_k); the plant
+advances one t_s with i_r(t_k) held.  Multi-rate and same-tick variants:
+docs/design/closed_loop.md.
 """
 
 from __future__ import annotations
