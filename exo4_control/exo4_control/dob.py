@@ -1,27 +1,11 @@
-"""Disturbance observer (DOB) per joint: eqs. (15)-(17) and the tau_e* of eq. (25).
+"""Disturbance observer (DOB) per joint: eqs. (15)-(17) and the tau_e* of eq. (25)::
 
-    d_hat = Q_o G_T^-1 eta dq - Q_o tau_e          (15), (16)
+    d_hat  = Q_o G_T^-1 eta dq - Q_o tau_e          (15), (16)
     tau_e* = tau_r - d_hat
+    q_o    = 1.1 omega_oc^2 (s + 0.9 omega_oc) / (s + omega_oc)^3     (17), read as squared
 
-Fed back this way the observer realises eq. (25)'s
-tau_e* = (1 - Q_o)^-1 (tau_r - Q_o G_T^-1 eta dq), but with tau_e the torque that
-was actually applied, i.e. after the +/-v_c_max saturation of i_r.  That is the
-anti-windup: (1 - Q_o)^-1 has a slow pole near -0.005 omega_oc that, run open loop
-as printed, would wind up while the drive saturates.
-
-The nominal forward model is g_T = k_n/(1 + tau_A s) (C.3, corrected, see
-`drive_model`).  Eq. (17) as typeset, 1.1 w 2 (s + 0.9 w)/(s + w)^3, is not
-dimensionless (DC gain 1.98/w, i.e. 1.98 at w = 1 rad/s); the "2" is read as a
-squared exponent::
-
-    q_o = 1.1 omega_oc^2 (s + 0.9 omega_oc) / (s + omega_oc)^3
-
-(DC gain 0.99, relative degree 2), with omega_oc = omega_oc_per_omega_n * omega_n,
-omega_n = 1/tau_A (Sec. 4.3.1 uses 0.2).  Q_o G_T^-1 (relative degree 1) is
-discretised with Tustin's method; the Q_o that filters the applied torque is
-discretised with a zero-order hold, which is strictly proper, so its output at tick
-k depends only on past torques and the loop through the saturation has no algebraic
-loop.
+tau_e is the torque applied after the i_r saturation (the anti-windup).  The reading of
+eq. (17) and the discretisation: docs/design/dob.md.
 """
 
 from __future__ import annotations

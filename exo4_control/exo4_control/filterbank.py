@@ -1,25 +1,12 @@
 """Banks of discrete SISO filters, one per joint, run in direct form II transposed.
 
-A `FilterBank` holds n independent proper filters H_j(z) = B_j(z^-1)/A_j(z^-1) of
-a common order m (shorter ones are zero padded) and advances all of them with one
-`step(x)` per controller tick.  The hot path allocates nothing of size: the state
-(n, m), the coefficient matrices and the scratch arrays are made once, and each
-step is a handful of in-place numpy operations, independent of m.
+Per channel (a_0 = 1), with a pre-allocated state (n, m)::
 
-DF2T recursion, per channel (a_0 = 1)::
+    y_k  = b_0 x_k + z_0
+    z_i <- z_{i+1} + b_{i+1} x_k - a_{i+1} y_k,   i = 0..m-1,  z_m = 0
 
-    y_k       = b_0 x_k + z_0
-    z_i      <- z_{i+1} + b_{i+1} x_k - a_{i+1} y_k,   i = 0..m-1,  z_m = 0
-
-Strictly proper filters (b_0 = 0), such as the ZOH image of the DOB's Q_o, can be
-run in two halves: `output()` gives y_k from the state alone, `update(x_k)` advances
-the state once x_k is known.  That is how an algebraic loop through such a filter is
-closed (the DOB is fed the torque applied after the saturation, which depends on
-its own output).
-
-`set_steady(x)` puts every channel in the steady state of a constant input x (the
-state the filter would have after x had been applied forever), so a bank started or
-restarted from measured signals gives y = H(1) x at once, with no transient.
+`output()` / `update(x)` split a strictly proper step; `set_steady(x)` starts a bank in
+the steady state of x.  Why: docs/design/filterbank.md.
 """
 
 from __future__ import annotations

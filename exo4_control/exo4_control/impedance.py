@@ -1,29 +1,12 @@
 """The lower-arm support's task-space impedance law: eqs. (4), (21), (23), (24).
 
-Linear 3-D task space of the lower-arm support (Sec. 4.1), base frame::
+Base frame, M_vd, B_vd, K_vd diagonal (3,)::
 
-    x_d_la   = x''_d_la + x_hat_h_la                                   (21)
-    xdd_d_la = xdd'_d_la + xdd_hat_h_la                                (23)
-    e_la = x_d_la - x_la,   de_la = dx_d_la - J_v_la dq
+    x_d_la = x''_d_la + x_hat_h_la,  xdd_d_la = xdd'_d_la + xdd_hat_h_la    (21), (23)
     xdd_r_la = xdd_d_la - M_vd^-1 (R_la f^e_h_la - B_vd de_la - K_vd e_la)   (4), (24)
 
-With ideal tracking (xdd_la = xdd_r_la) the error obeys
-M_vd e'' + B_vd e' + K_vd e = f_h_la (Appendix B, B.9).  M_vd, B_vd, K_vd are
-diagonal, given as (3,) vectors.
-
-The position form is not ideal tracking: q_r is the double integral of ddq_r and the
-joint position loops make q follow it with their own lag.  Per task axis, with the human
-contact at rest and K_hat_s_la = K_s_la (so that x_hat_h_la does not depend on x_la), the
-law above reads M_vd xdd_r = -(B_vd s + k)(x_la - x_h), k = k_s_la + k_vd.  With a joint
-loop x_la = G(s) x_r of second order, G = w^2 / (s^2 + 2 z w s + w^2), the loop's
-characteristic polynomial is
-
-    M s^4 + 2 z w M s^3 + M w^2 s^2 + B w^2 s + k w^2
-
-and Routh-Hurwitz gives it stable exactly when w > B/(2 z M) + 2 z k/B
-(`min_joint_bandwidth`; the other condition, 2 z w M > B, is then met).  With the
-paper's B = 40 M the first term alone is 40/(2 z) = 29 rad/s at z = 0.7, whatever M;
-the second grows with k/M: 116 rad/s at M = 0.5 kg, k = 1245 N/m.
+`min_joint_bandwidth`: the Routh-Hurwitz bound w > B/(2 z M) + 2 z k/B on a second-order
+joint loop; its derivation: docs/design/impedance.md.
 """
 
 from __future__ import annotations

@@ -1,28 +1,11 @@
-"""Resolution of the task acceleration and the upper-arm null-space force control, eqs. (5)-(8).
+"""Resolution of the task acceleration and the upper-arm null-space force control, eqs. (5)-(8)::
 
     tau_xi = Je_v_ua^T K_f (f^e_hd_ua - f^e_h_ua)                        (6)
     xi     = M_xi^-1 (tau_xi - B_xi dq)                                  (8)
     ddq_r  = J^+ (xdd_r_la - dJ/dt dq) + (I - J^+ J) xi,  J = J_v_la     (7), (24)
 
-J_v_la is 3 x 4, so away from singularities (5) has an exact solution and a
-one-dimensional null space.  `resolve` computes the SVD J = U S V^T once and gives
-(`resolve_acceleration`, used every tick, gives the same products without the SVD away
-from singularities, see its docstring)
-
-- the pseudo-inverse with *selective* damping: each singular value at or above the
-  threshold eps = 2 lambda (lambda = jacobian_damping, m) is inverted exactly
-  (1/sigma_i); below it, sigma_i / (sigma_i^2 + lambda_i^2) with the variable damping
-  lambda_i^2 = lambda^2 (1 - (sigma_i/eps)^2), which is continuous at eps, goes to 0
-  at a singularity and never exceeds 0.58/lambda in between.  Away from
-  singularities J J^+ = I exactly, so the task acceleration is achieved exactly
-  (test 2 needs that);
-- the projector from the exact SVD, N = I - V_3 V_3^T = v_4 v_4^T (V_3 the first three
-  right singular vectors), which is an exact orthogonal projector onto the null space
-  of the rank-3 part for every J, singular or not: J N = U S V^T v_4 v_4^T = 0 to
-  rounding.  With damped least squares the textbook (I - J^+ J) is not a projector and
-  would leak xi into the task; this one never does.  At an exact singularity the true
-  null space is two-dimensional; N keeps only v_4 there, so the null-space motion
-  can never excite the degenerate task direction either.
+J^+ is selectively damped below eps = 2 lambda; N = v_4 v_4^T is an exact projector.
+Why: docs/design/nullspace.md.
 """
 
 from __future__ import annotations

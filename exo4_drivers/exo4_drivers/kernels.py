@@ -1,23 +1,9 @@
 """Compiled kernels of drive_io's per-sample checks (numba), numpy code as reference.
 
-- `channel_update`: one `ChannelMonitor.update` (non-finite, out-of-range and frozen
-  analog channels) with its state updated in place; it returns which check failed and
-  where, and the monitor builds the same Trip as its numpy path.
-- `sample_all_clear`: True when q, dq and tau_L pass every sample check of the
-  supervisor (finite, inside the range + margin, |dq| <= dq_trip, |tau_L| <= tau_trip);
-  only when it is False does `Supervisor.on_sample` run the named checks one by one, so
-  the trip and its order are the numpy path's.
-- `encoder_update`: one `JointEncoders.update` (eq. 1 and the low-passed backward
-  difference) into the caller's q, dq, with the encoder state updated in place; False
-  (nothing changed) when a count is not finite, and the encoders raise as their numpy
-  path does.  `count_check`: its raw count checks (non-finite, then non-integer).
-- `torque_from_volts`: tau_L = gain (v - offset) into the caller's array (False for a
-  non-finite v, which torque_sensing rejects as its numpy path does).
-- `first_non_finite` and `command_limits`: `Supervisor.on_command`'s non-finite check,
-  and its saturation at v_c_max and soft walls (supervisor.command_limits) into the
-  caller's array, with the clipped / walled counters updated in place.
-
-Tests: exo4_drivers/test/test_kernels.py (same results as the numpy path).
+`channel_update`, `sample_all_clear`, `encoder_update`, `count_check`,
+`torque_from_volts`, `first_non_finite` and `command_limits` each do what the named
+numpy path does, with the state updated in place (exo4_drivers/test/test_kernels.py).
+What each covers: docs/design/drivers.kernels.md.
 """
 
 from __future__ import annotations

@@ -1,28 +1,11 @@
 """Table 2 metrics of a coupled trial: |f_h_la| RMS, attenuation and jitter in dB, i_r saturation.
 
-Pure numpy/scipy: time series in, numbers out (no ROS, no bag I/O; `analysis` does that).
+Pure numpy/scipy, time series in, numbers out::
 
-Definitions (paper Sec. 7, Table 2):
+    attenuation_db(f, f_ref) = 20 log10 sqrt(mean|f|^2 / mean|f_ref|^2)   (uniform samples)
+    jitter = |f| - lowpass(|f|)    (zero-phase Butterworth, JITTER_CUTOFF_HZ)
 
-- `attenuation_db(f, f_ref) = 20 log10 sqrt(sum|f|^2 / sum|f_ref|^2)`.  The paper sums over
-  two trials of the same trajectory (equal-length windows at one sample rate).  Here the
-  sums are replaced by *means* of |f|^2, which is the same number for equal windows and
-  stays meaningful when the two trials differ in length or sample count.  The inputs must
-  therefore be uniformly sampled (`resample_uniform` makes them so); the mean is then a
-  time average.
-- The paper does not define the "noise jitter" of |f_h_la|.  Here it is the part of |f|
-  above a zero-phase low-pass: `jitter = |f| - lowpass(|f|)`, with a Butterworth low-pass
-  run forwards and backwards (`scipy.signal.sosfiltfilt`, no phase lag, so the slow part
-  is removed without leaving a delayed copy of itself in the residual).
-  ASSUMPTION: the cut-off `JITTER_CUTOFF_HZ` = 2 Hz, i.e. 12x the KUKA trial's
-  1 rad/s = 0.16 Hz circle: the slow, trajectory-driven |f| (DC and the first harmonics)
-  stays out of the jitter, sensor noise and loop chatter (several Hz and up) go in.
-- `jitter_db` is `attenuation_db` of the two jitter signals.
-- `saturation_fraction`: the share of samples in which any |i_r_j| is at the 10 V limit
-  (within a tolerance, because a clamped command may sit a few LSB under it).
-- Tracking: `circle_distance` is the exact 3-D distance of each x_hat_h_la to the reference
-  circle (in the base X-Z plane by default, Fig. 15); `fit_circle` estimates the circle when
-  the trial's metadata does not say where it was.
+The definitions the paper leaves open, and the assumptions: docs/design/metrics.md.
 """
 
 from __future__ import annotations

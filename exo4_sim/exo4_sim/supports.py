@@ -1,28 +1,10 @@
-"""The two mechanically decoupled 3-D compliant arm supports (eqs. 19-20, A.3, Fig. 14).
+"""The two mechanically decoupled 3-D compliant arm supports (eqs. 19-20, A.3, Fig. 14)::
 
-Each support carries three decoupled springs along the axes of its frame
-(upper_arm_support, lower_arm_support), one force sensor on each.  With delta the
-support's displacement from the human contact, in the support frame,
+    delta = R^T (x - x_h),   f^e_h = K_s delta (per axis, + k_stop beyond the travel)  (20)
+    tau_h = J_v^T f + J_w^T (r x f),   f = R f^e_h,  r = x_h - x                       (A.3)
 
-    delta = R^T (x - x_h),    f^e_h = K_s delta  (per axis, eq. 20)
-
-is the force ON THE HUMAN: positive along an axis when the support is displaced from
-the human along that +axis.  Beyond the spring travel each axis meets a hard stop,
-modelled as a much stiffer spring k_stop added per axis where |delta_i| > travel.
-ASSUMPTION: the force sensor is in series with the whole element, so it also measures
-the stop force (a sensor that saw only the spring would hide the overload).
-
-The reaction on the exoskeleton acts where the human touches it, at x_h, a point of
-the support body that is offset r = x_h - x from the support-frame origin:
-
-    tau_h = J_v^T f + J_w^T (r x f),    f = R f^e_h  (base frame)
-
-This is the exact generalised force of the springs (tau_h = dU/dq, the virtual work
-of the spring energy U(q)).  Its first term is eq. (A.3), tau_h = Je_v^T f^e_h; the
-moment term, which (A.3) neglects, vanishes whenever f is parallel to r, i.e. for
-equal stiffness on the three axes inside the travel (rig.yaml's default), and is at
-most |r| |f| |J_w| otherwise (|r| of the order of the 10 mm travel).  Keeping it makes
-the plant conservative for any K_s, so its energy balance can be tested.
+f^e_h is the force ON THE HUMAN, in the support frame.  The stop and the moment term:
+docs/design/supports.md.
 """
 
 from __future__ import annotations

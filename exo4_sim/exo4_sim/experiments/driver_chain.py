@@ -1,29 +1,8 @@
 """The drivers' conversions and the drive supervisor, composed as the ROS graph runs them.
 
-In the graph, `drive_io` turns hw/joint_raw into joint_states (encoders, torque
-sensors, the supervisor's sample checks) and answers each current_command with
-hw/drive_command (the supervisor's saturation, non-finite check and watchdog);
-`support_sensing` turns hw/support_raw into the two support forces and raises a
-protective stop when |f| stays above its ISO/TS 15066 limit.  `DriverChain` runs the
-same pure cores of exo4_drivers in one process, in that order, from the NOMINAL rig
-(the plant uses the perturbed one, so calibration errors enter exactly as on the rig).
-
-Defaults are the nodes' parameter defaults (drive_io: rig.yaml `drivers` velocity_cutoff,
-watchdog_periods, frozen_samples and analog_range, every check of ALL_CHECKS, soft walls
-of rig.yaml's width, the torque channels' frozen/out-of-range checks; support_sensing:
-no force filter, the stop on the first sample over the force limit, the force channels'
-checks, the enable interlock while a support deflects faster than rig.yaml's
-settle_speed).  Differences from
-the graph, all deliberate and small:
-
-- a support-force stop or a force-channel fault reaches the supervisor at the same tick
-  (the graph carries it over the protective_stop topic, a tick or so later);
-- a raw-signal fault trips the supervisor as in drive_io, but the controllers still get
-  that tick's converted values (the graph skips the message); the drives are disabled
-  from then on either way, so only the controllers' internal state can differ;
-- the watchdog never fires here: every sample gets its command at once (age 0);
-- `tare(samples)` is what the `~/tare_*` services do; the runner calls it only when
-  asked (`ClosedLoop.run(tare_samples=...)`).
+`DriverChain` runs drive_io's and support_sensing's pure cores in one process, in the
+graph's order, from the NOMINAL rig, with the nodes' parameter defaults.  Its small,
+deliberate differences from the graph: docs/design/driver_chain.md.
 """
 
 from __future__ import annotations

@@ -1,24 +1,8 @@
 """Run many `RunSpec`s, on several cores or a Dask cluster, with a progress line per run.
 
-Every sweep of the runner (the figures, Table 2, the imperfections, the design map)
-goes through `run_specs`.  Specs are de-duplicated (a figure that shares runs with
-another, e.g. Fig. 10 with Fig. 7, runs them once).  With a `cache` (cache.ResultCache)
-the runs found there are not computed again and each new result is stored as soon as
-it arrives, so an interrupted sweep resumes where it stopped; an entry found corrupt is
-computed again and the progress says so.
-
-Where the runs go: with `scheduler` (a dask.distributed address, or a `Client`) to
-that cluster, each task one `execute(spec)`; otherwise with jobs > 1 to a process pool
-of the 'forkserver' context (Linux; 'spawn' elsewhere), and with jobs = 1 in this
-process.  Each worker builds its own models from the spec (pinocchio objects do not
-pickle).  A result depends only on its spec (the plant's noise generator is seeded from
-`RunSpec.seed`), so the outcome is the same on every engine, for any number of workers
-and any completion order.  As with any 'spawn'/'forkserver' pool, a script that calls
-`run_specs` with jobs > 1 must do so under `if __name__ == "__main__":`.
-
-Progress (stderr): a first line with how many runs the cache holds, then one line per
-finished run: runs done / total, the elapsed wall time and an ETA that weights the
-remaining runs by their simulated duration.
+`run_specs` de-duplicates specs, reuses and stores results in a `cache`, and sends the
+runs to a dask.distributed scheduler, a 'forkserver' process pool (jobs > 1) or this
+process; a result depends only on its spec.  Engines and progress: docs/design/sweep.md.
 """
 
 from __future__ import annotations

@@ -1,27 +1,9 @@
 """The experiments: which runs reproduce each of the paper's figures, and their reports.
 
 Each `Experiment` turns `Options` into `RunSpec`s (`specs`) and the finished runs into a
-`Report` (`report`: a summary table, a JSON-ready dict and PNG files in a folder).
-
-Scalar per run for the magnitude plots (Figs. 7-9, 11): the PEAK of |f_h| over the
-whole trial, as the paper's magnitude plots suggest; the RMS over the trial is kept
-beside it in every table and JSON.  |f_h| is the norm of the true force on the human
-(the plant's f_la / f_ua, base frame).  Fig. 10 plots the peak |tau_L_j| (true) per joint.
-
-Defaults that differ between experiments (each can be overridden, see cli):
-
-- Section 5 simulations (fig7 - fig11) and the impedance study: no sensor noise, no
-  supervisor trips (the paper's Simulink model had neither; the 10 V saturation always
-  acts);
-- the rig experiments (kuka = Figs. 15, 16 and Table 2, fig17): sensor noise on (the
-  jitter of Table 2 needs it) and the full supervisor, as the rig runs them.
-- the plant profile (exo4_sim.profiles, --profile): the Section 5 simulations run the
-  "paper" profile (the Simulink study's assumptions), the rest the "rig" profile.
-Every run tares the support force sensors before the trial (the rig procedure).
-
-Modules by role: `base` (sweeps, Options, Report, Experiment, the report helpers),
-`section5` (Figs. 7-11), `rig_trials` (KUKA trial, imperfections, Fig. 17),
-`impedance_study` (Section 8).
+`Report` (a summary table, a JSON-ready dict and PNG files).  Roles: `base`, `section5`
+(Figs. 7-11), `rig_trials` (KUKA trial, imperfections, Fig. 17), `impedance_study`
+(Section 8).  Per-experiment defaults and the plotted scalars: docs/design/catalogue.md.
 """
 
 from __future__ import annotations
