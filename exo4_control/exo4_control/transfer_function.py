@@ -1,19 +1,8 @@
 """SISO rational transfer functions: the algebra used to build eqs. (10)-(18) and (C.1)-(C.3).
 
-A `TransferFunction` holds numerator and denominator coefficients, highest power
-first (the numpy / scipy.signal convention), in s (``dt is None``) or in z (``dt``
-the sampling time, s).  It is a value: frozen, with read-only coefficient arrays.
-
-Only what the control cores need is here: products, quotients, sums, frequency
-responses, the DC gain, and the two discretisations used by the current loop:
-
-- `bilinear` (Tustin), done by exact polynomial substitution
-  s = (2/t_s) (z - 1)/(z + 1), so that the Tustin image of a product is the product
-  of the Tustin images (the DLTC is discretised factor by factor, which keeps the
-  coefficient ranges small);
-- `zoh`, the exact zero-order-hold equivalent (scipy.signal.cont2discrete on a
-  state-space realisation), which gives a strictly proper H(z) for a strictly proper
-  H(s): the DOB's Q_o path from the applied torque then has no direct feedthrough.
+A frozen `TransferFunction` in s (``dt is None``) or z (``dt`` = t_s), coefficients highest
+power first: products, quotients, sums, frequency responses, the DC gain, `bilinear`
+(Tustin, s = (2/t_s)(z - 1)/(z + 1)) and `zoh`.  Why these two: docs/design/transfer_function.md.
 """
 
 from __future__ import annotations

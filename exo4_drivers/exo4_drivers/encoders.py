@@ -1,21 +1,10 @@
-"""Joint encoders: counts -> measured angle q_m -> D-H angle q (eq. 1) and velocity dq.
+"""Joint encoders: counts -> measured angle q_m -> D-H angle q (eq. 1) and velocity dq::
 
-The encoders sit on the motor shafts (rig.yaml, ASSUMPTION: x4 quadrature), so one
-count is 1 / counts_per_rad of the OUTPUT shaft, counts_per_rad = lines * 4 * eta / 2 pi
-(28 033 counts/rad on q1/q4, 82 506 on q2/q3).  The plant (and the rig's counter card)
-encodes q_m as counts = floor(q_m * counts_per_rad); decoding counts / counts_per_rad
-inverts it to within one count, always from below (a bias of <= 3.6e-5 rad, kept because
-it is the decoding the rig data and the other nodes assume, and far under anything the
-controller resolves).
+    q_m = counts / counts_per_rad,   counts_per_rad = lines * 4 * eta / (2 pi)
+    dq  = lowpass(velocity_cutoff) of (q_k - q_{k-1}) / (t_k - t_{k-1})
 
-Velocity: the backward difference of q over the actual sample interval, low-passed by a
-first-order filter with cut-off `velocity_cutoff` (exo4_drivers.lowpass).  The raw
-difference is quantised at 1 count / t_s = 0.036 rad/s on q1 at t_s = 1 ms, which the
-filter smooths; its lag is 1 / velocity_cutoff.
-
-`JointEncoders(compiled=True)` (the default with numba) runs an update as one compiled
-call (exo4_drivers.kernels.encoder_update), bit-identical to the numpy reference path
-(compiled=False); with `out` it allocates nothing.
+`compiled=True` runs an update as one numba call (exo4_drivers.kernels.encoder_update).
+The decoding bias and the velocity quantisation: docs/design/encoders.md.
 """
 
 from __future__ import annotations

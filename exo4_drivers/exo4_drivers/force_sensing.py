@@ -1,21 +1,9 @@
 """The support force sensors: three independent axes per support, f = gain (v - offset).
 
-Each compliant arm support (Fig. 14) senses every component of f^e_h on the human in its
-own frame (Sigma_ua, Sigma_la) with its own sensor, so no decoupling matrix is needed
-(Sec. 3): the conversion is per axis.  Gains and offsets are per support and axis.
-
-- `tare()` sets the offsets to the mean of the last `tare_window` raw readings (so the
-  force reads zero now); with the arm unloaded this removes the sensor bias.
-- an optional first-order low-pass (cut-off `cutoff` rad/s, 0 = off) on the published
-  force; the limit check uses the unfiltered force so a filter does not delay a stop.
-- the protective-stop limit on |f| (ISO/TS 15066 quasi-static: 150 N upper arm, 160 N
-  lower arm, rig.yaml) trips after `limit_samples` consecutive samples above it; 1 by
-  default, as the issue asks for a stop within one period of crossing the limit (a rig
-  with electrical glitches on these channels may use 2-3).
-- `SupportMotion`: how fast a support deflects, i.e. how fast the arm moves against the
-  wearer in it, from the force and the support's spring law (rig.yaml supports: k_s,
-  travel, hard stop k_stop).  support_sensing holds an enable back while it is fast
-  (docs/safety.md "Soft start").
+`tare()` zeroes the offsets on the last `tare_window` readings; an optional low-pass
+filters the published force; the ISO/TS 15066 limit on the unfiltered |f| trips after
+`limit_samples` samples; `SupportMotion` gives the support's deflection speed.  Why:
+docs/design/force_sensing.md.
 """
 
 from __future__ import annotations

@@ -1,22 +1,8 @@
-"""Imperfections of a real rig the plant can add, each switched on by name (rig.yaml
-`imperfections`, each value with its source there; docs/section5.md, "A rig that lags").
+"""Imperfections of a real rig the plant can add, each switched on by name (rig.yaml).
 
-- `gear_coulomb`: a load-independent Coulomb drag at each gear output (the gear's
-  viscous f_g and torque-proportional loss are always in the rig plant);
-- `backlash`: the gear's play b as a rigid dead zone (`Plant`): on a flank the drive and
-  the link move as one; when the transmitted torque pulls off the flank the rotor (its
-  reflected inertia J_refl, the motor torque and friction) flies across the play while
-  the link gets no gear torque, and the impact on the other flank is inelastic
-  (momentum kept, relative speed lost).  The motor-side encoder reads q + phi, the
-  torque sensor the gear torque (zero in flight).  The gear's own elasticity is not
-  modelled;
-- `sensor_drift`: the torque and force conditioners' zero drifts linearly while the
-  electronics warm up, rate = TC x full scale x dT/dt, with a seeded sign per channel;
-- `mount_compliance`: the base mount as a spring k_m in series with each support's
-  springs (quasi-static; the mount's mass and the coupling of the two supports through
-  the shared base are neglected): k = k_s k_m / (k_s + k_m) per axis;
-- `no_quantization`: the encoders made `fine_encoder_factor` times finer (controller
-  and plant alike), i.e. quantisation switched off; the rig has it on.
+`gear_coulomb`, `backlash`, `sensor_drift`, `mount_compliance` (k = k_s k_m / (k_s + k_m)
+per axis) and `no_quantization`.  How each is modelled: docs/design/imperfections.md;
+the sources of the values: rig.yaml and docs/section5.md, "A rig that lags".
 """
 
 from __future__ import annotations

@@ -1,19 +1,9 @@
 """How the "true" rig differs from the nominal one in config/rig.yaml.
 
-The controller's nominal model reads rig.yaml as it is; the plant reads the same file
-and then applies a `PlantPerturbation`, so the load-torque compensator is always tested
-against a model mismatch (rig-data.md).  Every field is a *relative* error
-(true = nominal * (1 + e)) except the sensor offsets, which are absolute volts added to
-the configured offsets.
-
-`PlantPerturbation.default()` is the documented modest mismatch the plant uses unless
-told otherwise; `nominal()` is the exact rig (for tests); `draw(seed)` is a seeded random
-rig within `DRAW_BOUNDS`.
-
-Not perturbed (the plant would no longer be the rig the paper describes): the D-H
-geometry, q_0, the gear ratios, the encoder resolution, the amplifier (k_c, h_c, k_r,
-V_dc) and the support travel.  k_t and k_b = 1/k_s are the same physical constant of a
-DC motor in SI units, so a k_t error changes k_b by the same factor.
+A `PlantPerturbation` holds relative errors, true = nominal * (1 + e), and absolute
+sensor offsets (V).  `default()` is the documented modest mismatch, `nominal()` the exact
+rig, `draw(seed)` a seeded rig within `DRAW_BOUNDS`.  What is not perturbed, and why:
+docs/design/perturbation.md.
 """
 
 from __future__ import annotations

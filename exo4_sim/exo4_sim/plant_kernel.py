@@ -1,21 +1,11 @@
-"""Compiled kernel of the plant's control period (numba), the numpy/pinocchio path its
-reference.
+"""Compiled kernel of the plant's control period (numba), the numpy/pinocchio path its reference.
 
-`plant_period` runs the sub-steps of one `Plant.step` in place, in the order of the
-reference path (exo4_sim.plant): the drives' exact electrical update with its
-anti-windup and saturated RL step (drives.DriveBank.advance), the motor and friction
-torques (DriveBank.friction_torque), the forward dynamics, the semi-implicit Euler
-update, then the supports' kinematics and loads (eq. 20, supports.reaction) and the end
-stops at the new state; at the end it gives the sample's ddq and tau_L.
+`plant_period` runs one `Plant.step`'s sub-steps in place, in the reference path's
+order, with the forward dynamics from the composite mass matrix and RNEA bias::
 
-The forward dynamics are solved from the mass matrix and the bias torque of the serial
-chain of z-revolute joints: M = sum_k m_k J_ck^T J_ck + J_wk^T I_k J_wk (the composite
-form of eq. 2's M(q)), the bias C dq + g from recursive Newton-Euler at ddq = 0, then a
-Cholesky solve of (M + diag(armature)) ddq = tau - bias.  Pinocchio's ABA computes the
-same ddq by another factorisation, so the two paths agree to rounding (about 1e-12
-relative per step), not bit for bit; the plant's test bounds how far a whole run may
-part (exo4_sim/test/test_plant_kernel.py).  The link constants come from the plant's
-own pinocchio model and the kinematics from exo4_description.chain.
+    (M + diag(armature)) ddq = tau - (C dq + g)      (Cholesky; eq. 2)
+
+It agrees with pinocchio's ABA to rounding (exo4_sim/test/test_plant_kernel.py).
 """
 
 from __future__ import annotations

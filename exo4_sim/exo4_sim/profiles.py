@@ -1,19 +1,9 @@
 """Plant profiles: which modelling assumptions a simulated run makes (rig.yaml `sim_profiles`).
 
-- `rig`: the plant as rig.yaml describes the rig of Section 7 (10 mm spring travel with a
-  hard stop, the gearheads' torque-proportional loss, the documented mismatch, the
-  ESCON's +/-10 V = +/-15 A scaling, q_r one period late as in the ROS graph).  The graph
-  always runs it.
-- `paper`: the assumptions of the paper's Section 5 Simulink study (rig.yaml
-  `sim_profiles.paper`, each key with its reason there): pure springs (eq. 19), the
-  drives of eqs. (10)-(11) without gear loss, the nominal plant, a drive scaling that
-  makes Table C4's rated torque reachable at 10 V, q_r used in the same tick, and linear
-  drives: eqs. (10)-(11) with no command or current limit, as Section 5 models them.
-- `paper_rated`: the paper's with the 10 V limit kept, i.e. clamped at the rated torques.
-
-A profile changes the rig in two places: `controller_rig` is what both the controller
-and the plant see (the amplifier scaling is part of the drive, so the nominal model knows
-it), `plant_rig` is the true rig's extra (gear loss).  docs/section5.md has the reasoning.
+`rig` (Section 7's rig; the graph always runs it), `paper` (Section 5's Simulink
+assumptions) and `paper_rated` (the paper's with the 10 V limit).  `controller_rig` is
+what controller and plant both see, `plant_rig` the true rig's extra.  What each
+assumes: docs/design/profiles.md and docs/section5.md.
 """
 
 from __future__ import annotations

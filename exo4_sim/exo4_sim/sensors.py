@@ -1,20 +1,10 @@
-"""The rig's raw sensor signals, as the I/O cards deliver them (rig.yaml `torque_sensors`,
-`supports`, `joints`).
+"""The rig's raw sensor signals, as the I/O cards deliver them::
 
-- Encoders: integer counts of the motor shaft, counts = floor(q_m * counts_per_rad),
-  q_m = q - q_0 (eq. 1), counts_per_rad = lines * quadrature * eta / (2 pi) (Table C4;
-  x4 decoding on the motor shaft is an ASSUMPTION of rig.yaml).  One count is
-  2 pi / (4 * 1024 * 43) = 36 urad at q1/q4 and 12 urad at q2/q3.
-- Joint torque sensors: v = tau_L / gain + offset (+ noise), V.
-- Support force sensors, one per spring: v = f^e_h / force_gain + offset (+ noise), V,
-  channels ua x, y, z then la x, y, z (topics.SUPPORT_CHANNELS).
-- ASSUMPTION: the analog channels are conditioned to +/-10 V and clip there (the I/O
-  card's input range); the ADC's quantisation is not modelled.
-- Noise: zero-mean Gaussian with rig.yaml's noise_std, from the plant's seeded
-  generator, so the same seed gives the same noise sample by sample.
+    counts = floor(q_m * counts_per_rad),  q_m = q - q_0               (eq. 1)
+    v = tau_L / gain + offset (+ noise)    joint torque sensors, V
+    v = f^e_h / force_gain + offset (+ noise)   support force sensors, V
 
-The drivers (exo4_drivers) invert these with the *nominal* gains and offsets; the plant
-uses the true (perturbed) ones, which is how sensor calibration errors enter.
+The plant uses the true (perturbed) gains and offsets.  Assumptions: docs/design/sensors.md.
 """
 
 from __future__ import annotations

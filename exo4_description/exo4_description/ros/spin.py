@@ -1,21 +1,8 @@
 """The one executor wrapper every exo4 node and test uses, and the Jazzy `main()` pattern.
 
-Why a wrapper: with rclpy 7.1.6 from the PyPI wheels (Fast DDS), measured on the rig PC,
-
-- `MultiThreadedExecutor` collapses to a few callbacks per second, so it is never used;
-- `rclpy.experimental.EventsExecutor` is the fastest (round trip ~0.44 ms at 1 kHz), but
-  its `spin()`, and `spin_once()` / `spin_until_future_complete()` *without* a timeout,
-  busy-loop at 100 % CPU, never run a callback and ignore SIGINT.  With a finite timeout
-  it works, SIGINT raises KeyboardInterrupt and SIGTERM ExternalShutdownException.
-
-So `spin()` loops `spin_once(timeout_sec=SPIN_TIMEOUT)` while the context is ok, and
-`run()` is the `main()` of every node:
-
-    def main(args: list[str] | None = None) -> int:
-        return run(DriveIo, args, name="drive_io", description=__doc__, parameters=SPECS)
-
-It prints `--help` (description and parameter table) and exits 0 *before* `rclpy.init`,
-so an installed executable can always be probed without a ROS graph.
+`spin()` loops `spin_once(timeout_sec=SPIN_TIMEOUT)` on an EventsExecutor while the
+context is ok; `run()` is every node's `main()`, and answers `--help` before
+`rclpy.init`.  Why the wrapper: docs/design/spin.md.
 """
 
 from __future__ import annotations

@@ -1,20 +1,9 @@
 """Simulated CiA 402 drives and a CiA 401 analog module on python-can buses.
 
-Each device is a python-canopen `LocalNode` built from the same EDS file the master uses
-(its SDO server, NMT state and EMCY producer); its PDOs are packed from the mapping the
-master wrote into its object dictionary.  The physics is exo4_sim's `Plant`: on every
-SYNC (once it has come on every bus) the rig applies the RPDOs received before it
-(synchronous RPDOs act on the next SYNC), steps the plant one t_s, and sends the TPDOs of
-the new sample.  Everything runs on one worker thread fed by the buses in arrival order,
-so a run is deterministic.  The devices' time is the SYNC count times t_s plus what
-`idle()` / `advance()` add (the host stopped): heartbeats and the drives' own timeouts
-(RPDO deadline 0x1400:05, consumer heartbeat 0x1016, reaction 0x6007) count in it, never
-in wall time.  The buses are python-can's `virtual` ones (one process) or any interface
-python-can opens by name, e.g. exo4_udp (udp_bus, the devices in their own process).
-
-Fault injection (tests): `SimDrive.fault_at_start`, `SimRig.never_boot`, `emcy()`,
-`silence_heartbeat`, `drop_tpdo`, `late_tpdo`, `short_tpdo`, `wrong_mapping_readback`,
-`error_frame()`.
+python-canopen `LocalNode`s from the master's EDS; on every SYNC the rig applies the
+RPDOs received before it, steps the `Plant` one t_s and sends the new sample's TPDOs.
+One worker thread, time counted in SYNCs (deterministic).  Timing and the fault
+injection hooks: docs/design/can_rig.devices.md.
 """
 
 from __future__ import annotations

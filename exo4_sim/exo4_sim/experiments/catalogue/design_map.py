@@ -1,20 +1,9 @@
 """The stiffness-impedance design map (Sec. 7): which k_s_la x m_vd a rig can realise.
 
-Each cell is the KUKA trial of Table 2 (rig profile, sensor noise, the full supervisor)
-at one support stiffness k_s_la and one desired mass m_vd (b_vd = 40 m_vd, K_hat_s_la =
-k_s_la), optionally per compensator.  A cell is
-
-- unstable: a supervisor trip or protective stop (named in the table), or the drives
-  switched off;
-- saturated: no trip, but some |i_r| reached 10 V (`sat_fraction` > 0);
-- beyond travel: the peak support deflection passed the 10 mm travel;
-- feasible: none of these.
-
-Per m_vd the summary gives the lower limit of k_s_la (the smallest stiffness whose
-deflection stays within the travel: Sec. 7's lower limit) and the limiting stiffness
-(the largest grid stiffness below the first saturated or unstable one), with the
-analytic bound of `exo4_control.min_joint_bandwidth` at rig.yaml's position_bandwidth
-beside them.  Design reasoning: docs/design_map.md.
+Each cell is Table 2's KUKA trial at one k_s_la and m_vd (b_vd = 40 m_vd, K_hat_s_la =
+k_s_la), classed unstable, saturated, beyond travel or feasible; per m_vd the summary
+gives the lower and limiting k_s_la beside `min_joint_bandwidth`'s bound.  The cell
+classes: docs/design/catalogue.design_map.md; the reasoning: docs/design_map.md.
 """
 
 from __future__ import annotations
