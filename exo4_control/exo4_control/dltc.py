@@ -1,18 +1,10 @@
-"""Dynamic load-torque compensator (DLTC) per joint: eqs. (12)-(14).
+"""Dynamic load-torque compensator (DLTC) per joint: eqs. (12)-(14)::
 
-n_Dc = g_B/g_A (eq. 12, corrected (C.2), see `drive_model`) cancels the sensed,
-motor-side load torque tau_Lm = tau_L/eta through the drive's own current-loop
-dynamics.  It is improper (degree 4), so it is realised with the filter of eq. (13),
+    q_Dc   = (s/(0.98 omega_c) + 1) / (s/omega_c + 1)^6          (13)
+    N_Dc_f = n_Dc q_Dc,  N_Dc_f(0) = h_c/k_t                     (14)
 
-    q_Dc = (s/(0.98 omega_c) + 1) / (s/omega_c + 1)^6,
-
-as N_Dc_f = n_Dc q_Dc (eq. 14): proper, relative degree 1, N_Dc_f(0) = h_c/k_t (the
-static compensator, SLTC).  N_Dc_f is discretised as a whole with Tustin's method
-(discretising n_Dc alone would put four poles at z = -1 that only cancel on paper).
-
-The static load-torque compensator (SLTC, Fig. 11) is this compensator's static gain
-N_Dc_f(0) = h_c/k_t applied to the same filtered measurement, q_Dc(z) tau_Lm: the two
-then differ only in n_Dc's dynamics (docs/section5.md, "The SLTC").
+applied to tau_Lm = tau_L/eta, N_Dc_f discretised whole (Tustin).  The SLTC is its static
+gain on the same q_Dc-filtered measurement.  Why: docs/design/dltc.md.
 """
 
 from __future__ import annotations

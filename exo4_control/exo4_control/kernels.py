@@ -1,18 +1,9 @@
 """Compiled kernels of the 1 kHz path (numba), with the numpy code as their reference.
 
-`current_loop_tick` is one `CurrentLoop.step` after the restart tick: the input
-checks, the measurement product, the restart cross-fade, the DF2T bank of N_Dc_f, c
-and Q_o G_T^-1, the SLTC's q_Dc bank, the DOB (eq. 15), the law of the mode (eq. 25 /
-SLTC / none), the bumpless transfer, the saturation, the non-finite guard and the
-strictly proper Q_o update - the same operations in the same order as the numpy path,
-element by element.
-One call replaces about forty numpy calls (measured: bench/compute_per_tick.py,
-docs/realtime_loop.md).  The arithmetic is IEEE-identical, and the measurement
-product calls the same BLAS gemv as numpy's matmul, so both paths give bit-identical
-results (exo4_control/test/test_ctl_kernels.py).
-
-numba is pinned in requirements.txt; without it (`COMPILED` False) the cores run the
-numpy path.  Kernels are compiled on first use and cached next to this file.
+`current_loop_tick` is one `CurrentLoop.step` after the restart tick, the same operations
+in the same order as the numpy path, bit-identical to it
+(exo4_control/test/test_ctl_kernels.py).  Without numba (`COMPILED` False) the cores run
+the numpy path.  What the kernel covers: docs/design/control.kernels.md.
 """
 
 from __future__ import annotations

@@ -1,18 +1,12 @@
-"""Compiled kinematics of the rig's serial chain: both supports' `SupportKinematics`.
+"""Compiled kinematics of the rig's serial chain: both supports' `SupportKinematics` (eqs. A.1-A.3).
 
-The same quantities as `ExoModel.kinematics` (eqs. A.1-A.3), computed directly for a
-serial chain of revolute joints about their local z axes, with no pinocchio call per
-tick.  The chain's constants (each joint's placement in its parent joint's frame, each
-support's placement on its joint) are read from the pinocchio model that `ExoModel`
-builds from the URDF of config/rig.yaml, so they cannot drift from the model.
-
-With o_i, z_i the origin and axis of joint i in base, w_i = sum_{k<=i} z_k dq_k its
-angular velocity, and p a support frame's origin on joint j::
+With o_i, z_i joint i's origin and axis in base, w_i its angular velocity and p a support
+frame's origin on joint j::
 
     J_v[:, i] = z_i x (p - o_i)   (i <= j, else 0),   v_p = J_v dq
     dJ/dt dq  = sum_{i<=j} dq_i ((w_i x z_i) x (p - o_i) + z_i x (v_p - v_{o_i}))
 
-(the classical acceleration of p at ddq = 0, as `ExoModel.kinematics` gives it).
+The chain's constants come from `ExoModel`'s pinocchio model (docs/design/chain.md).
 """
 
 from __future__ import annotations

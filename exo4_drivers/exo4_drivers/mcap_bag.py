@@ -1,17 +1,8 @@
-"""MCAP storage for trial bags: the record layout rosbag2 Jazzy writes, periodic chunk
-flushes, and the recovery of a file whose writer was killed.
+"""MCAP storage for trial bags: rosbag2 Jazzy's record layout, chunk flushes, killed-file recovery.
 
-rosbags' MCAP writer (0.11) writes the `ros2` profile with every message definition as
-a schema (`ros2msg`) and each channel's `offered_qos_profiles`.  `Rosbag2McapWriter` adds
-what rosbag2 Jazzy's MCAP storage also writes on each channel: `topic_type_hash`
-(RIHS01).  Not written: rosbag2's `ROS_DISTRO` metadata record (rosbags' summary indexes
-its own `rosbag2` record only).
-
-Crash tolerance: `flush(storage)` closes the open chunk and flushes the file, so a
-SIGKILL loses only what came after the last flush (the same bound as sqlite3's commits).
-A killed file has no summary and no footer; `read_records` reads it up to its last
-complete chunk, and `bagio.reindex_bag` rewrites the bag from that.
-No rclpy here.
+`Rosbag2McapWriter` adds each channel's `topic_type_hash` (RIHS01); `flush(storage)`
+closes the open chunk; `read_records` reads a killed file up to its last complete chunk.
+No rclpy here.  What is and is not written: docs/design/mcap_bag.md.
 """
 
 from __future__ import annotations

@@ -1,17 +1,8 @@
 """A node that will not stop shows where it is: its Python stacks, on request or by itself.
 
-Every node's main registers `faulthandler` on SIGUSR1 (all threads, to stderr, which is
-the node's log).  `kill -USR1 <pid>` then prints them without stopping the node, and the
-process spawners (`NodeProcess`, bringup's `ChildProcess`) ask for them once SIGINT and
-SIGTERM have not ended a node, just before they SIGKILL it.  faulthandler writes from the
-signal handler itself, so the stacks come even when the main thread is stuck in C.
-
-`teardown_watchdog` bounds a node's teardown (destroy_node, rclpy shutdown).  Seen with
-Fast DDS 2.14: deleting the participant while a discovery callback for a remote writer
-is in flight deadlocks the main thread, with the GIL held, in
-`DomainParticipant::set_listener` (docs/bringup.md).  Neither SIGINT nor SIGTERM can end
-that, nor can a Python thread; faulthandler's own watchdog thread can: it prints every
-stack and exits with status 1.
+Every node's main registers `faulthandler` on SIGUSR1; `teardown_watchdog` bounds a
+node's teardown, printing every stack and exiting 1 if it hangs.  The Fast DDS deadlock
+it guards against: docs/design/stacks.md.
 """
 
 from __future__ import annotations

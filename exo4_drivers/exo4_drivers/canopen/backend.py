@@ -1,17 +1,9 @@
 """`CanopenBackend`: drive_io's backend for CiA 402 drives (CST) and a CiA 401 analog module.
 
-The loop owns the order of a period (python-canopen #285, #400): the TPDOs of SYNC n are
-collected; when all are in, sample n goes to drive_io (a task on its executor); drive_io's answer
-is written at once as RPDOs (synchronous type 1: the drives apply them on the next SYNC);
-then SYNC n+1 is sent by this backend itself - by its own period thread (`free_running`,
-the rig) or as soon as sample n is answered and the optional gate agrees (`lockstep`, the
-simulated rig, where the SYNC paces the plant).  python-canopen's SYNC producer is not
-used.
-
-Faults become named trips polled by drive_io (`fault()`); the backend also disables the
-drives itself at once.  A cycle whose TPDOs are not all in when it is closed repeats the
-previous sample's stamp, which drive_io's existing sensor_stale check refuses.  Support
-force channels (CiA 401) go out through `on_support` (drive_io publishes hw/support_raw).
+Per period: the TPDOs of SYNC n are collected, sample n goes to drive_io, its answer is
+written as RPDOs (applied on the next SYNC), then this backend sends SYNC n+1
+(`free_running` or `lockstep`).  Faults become named trips (`fault()`).  The period's
+order and why: docs/design/canopen.backend.md.
 """
 
 from __future__ import annotations

@@ -1,17 +1,8 @@
 """Raw-signal checks of a group of analog channels: non-finite, out-of-range, frozen.
 
-Frozen channels: an analog channel (a torque or force sensor, after the ADC) is frozen
-when its value has been bit-identical for `frozen_samples` consecutive samples, it had
-changed at least once before (so a channel that never moves, e.g. an unattached support
-in a noise-free simulation, is not flagged), and at least one other channel of the same
-group changed within those samples (so a paused or perfectly still noise-free
-simulation, where every channel stands, is not flagged).  Encoder counts are never
-checked this way: they are quantised and legitimately stand still at rest.  False
-alarms: a conditioned analog channel with noise of sigma >= 1 LSB repeats a reading with
-probability p <= 1/(2 sqrt(pi) sigma/LSB) ~ 0.28 per sample, so N = 20 identical readings
-in a row have p^N < 1e-11 (rig.yaml: 2 mV torque-sensor noise is ~6.5 LSB of a 16-bit
-+/-10 V ADC, p ~ 0.04 and p^20 ~ 1e-28).  A rig whose channels are quieter than 1 LSB
-must raise frozen_samples or turn the check off.
+A channel is frozen when bit-identical for `frozen_samples` samples, having changed
+before, while another channel of its group changed.  Encoder counts are never checked
+so.  The false-alarm bound p^N: docs/design/supervisor.channels.md.
 """
 
 from __future__ import annotations

@@ -1,17 +1,8 @@
 """The sweeps' result cache: one file per run, named by the run's content hash.
 
-A run's key (`run_key`) is the SHA-256 of its `RunSpec` (as JSON), the configuration
-(the bytes of the rig.yaml that `nominal_rig` loads) and the code version (the bytes of
-every Python source file of the four exo4 packages that can change a run - all but the
-report side: catalogue, plots, cli, sweep, cache, results - and the versions of numpy,
-scipy, pinocchio and numba).  Any change to one of them gives new keys, so a stale result is
-never reused; an unchanged run is never computed twice.
-
-An entry is an .npz (no pickles: `allow_pickle=False`) holding the summary and the spec
-as JSON, the series and traces, and a SHA-256 over all of it.  It is written to a
-temporary file and renamed into place, so an interrupted sweep leaves only whole
-entries (and the next run resumes from them).  An entry that does not load or whose
-digest does not match is reported as corrupt and computed again (`ResultCache.get`).
+`run_key` = SHA-256 of the `RunSpec`, the rig.yaml bytes and the code version; an entry is
+an .npz (no pickles) with its own SHA-256, renamed into place; a corrupt entry is
+computed again.  What the code version covers: docs/design/cache.md.
 """
 
 from __future__ import annotations
