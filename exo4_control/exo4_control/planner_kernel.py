@@ -1,15 +1,9 @@
 """The planner's tick as one compiled call (numba), with `Planner(kernel=False)` as its
 reference: eqs. (6), (8), (21)-(24) and the clamped integration of `planner`.
 
-`planner_tick` runs, for one tick and in place, what `Planner.step` does after its
-input conversion: the finiteness check, the chain kinematics (`exo4_description.chain`),
-the rotation check, eq. (22), the x_hat_h filter, eqs. (21), (23), (24), eqs. (6),
-(8), the resolution (`nullspace.resolve_into`, which the numpy path shares), the restart
-fade and the clamped semi-implicit Euler with the realizable reference.  The gain blend
-and the first reset stay in `Planner` (a check-only call comes first while they run).
-One call replaces about sixty numpy calls and Python lines; the test holding it equal
-to the reference is exo4_control/test/test_ctl_planner_kernel.py.  It allocates
-nothing, except the SVD's arrays in the damped band.
+`planner_tick` runs in place what `Planner.step` does after its input conversion; the
+gain blend and the first reset stay in `Planner`.  It allocates nothing except the SVD's
+arrays in the damped band (exo4_control/test/test_ctl_planner_kernel.py).
 """
 
 from __future__ import annotations

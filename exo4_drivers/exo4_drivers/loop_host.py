@@ -1,16 +1,9 @@
 """The chain host of drive_io: the chained controllers called in the drive loop's thread.
 
-drive_io's `controllers` parameter (e.g. [support_sensing, planner, current_loop]) names
-the chain; each is loaded by its exo4.controllers entry point (exo4_description.
-controller) and checked at configure: every value it reads comes from the backend or an
-earlier controller, else the chain is refused and nothing is powered.  Per checked
-sample, in one callback: backend read, sample checks, `ChainHost.tick` (each
-controller's update in order), the command checks and the write; only then does each
-controller publish.  Failures in the shared thread (docs/safety.md): an exception in any
-controller trips `controller_fault` naming it, a `ControllerStop` trips the trip it
-names, and, free-running with the drives on, ticks that held the command for more than
-`overrun_periods` periods in a row trip `controller_overrun`, all in the same sample.
-`freeze_gc` keeps collection passes out of the ticks.
+Per checked sample, in one callback: backend read, sample checks, `ChainHost.tick` (each
+controller's update in order), the command checks and the write; then each controller
+publishes.  A chain whose inputs are not all provided is refused at configure.  Failure
+handling in the shared thread: docs/design/loop_host.md and docs/safety.md.
 """
 
 from __future__ import annotations

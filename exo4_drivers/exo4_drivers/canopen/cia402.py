@@ -1,16 +1,8 @@
 """The CiA 402 power state machine, one step per control period, without waiting.
 
-python-canopen's `BaseNode402.state` setter walks the machine by blocking on the
-statusword; a 1 kHz loop cannot block, so this module only uses its tables
-(`State402.SW_MASK`, `TRANSITIONTABLE`, `next_state_indirect`) and answers, for the
-latest statusword and the wanted state, the controlword to send in this period.
-
-Disable is DISABLE VOLTAGE (controlword 0x0000, transitions 7/9/10/12): the power stage
-switches off at once and the motor produces no torque, which is what the backend contract
-asks (the ESCON's enable line low).  Quick stop was not chosen: it keeps the power stage on
-and brakes under the drive's own control, i.e. it produces torque after a fault whose cause
-may be a wrong sensor, on an arm a person wears.  The arm's weight is then held by the
-mechanics/brakes behind the software (docs/safety.md).
+For the latest statusword and the wanted state, the controlword to send in this period
+(python-canopen's tables, never its blocking setter).  Disable is DISABLE VOLTAGE
+(controlword 0x0000): no torque at once.  Why not quick stop: docs/design/canopen.cia402.md.
 """
 
 from __future__ import annotations

@@ -1,16 +1,8 @@
 """A python-can bus between two processes on this host: CAN frames as UDP datagrams on 127/8.
 
-A simulation transport only (the simulated rig in its own process, drive_io in another):
-python-can's `virtual` bus works inside one process.  Channel "127.0.0.1:<local>:<peer>":
-the bus binds the local port and sends each frame to the peer port on the same address;
-the other end opens the mirrored channel (`peer_channel`).  One datagram a frame, `FRAME`:
-arbitration id (u32), flags (extended, remote, error), dlc, 8 data bytes.  Registered as
-python-can's interface `exo4_udp` (exo4_sim's `can.interface` entry point), so drive_io's
-canopen.yaml names it like any other interface.
-
-Loopback only: an address outside 127.0.0.0/8 is refused.  Datagrams from any other
-sender, or not one frame long, are dropped.  Like a CAN bus with no other node awake, a
-frame sent while the peer is not listening is lost without an error.
+Channel "127.0.0.1:<local>:<peer>", one `FRAME` datagram per frame, registered as
+python-can's interface `exo4_udp`.  Loopback only; foreign or malformed datagrams are
+dropped, and a frame sent while the peer is not listening is lost, as on a CAN bus.
 """
 
 from __future__ import annotations
