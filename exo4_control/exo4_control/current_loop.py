@@ -243,7 +243,7 @@ class CurrentLoop:
         self._has_output = False
 
     def set_mode(self, mode: str) -> None:
-        """Switch dob_dltc | sltc | none bumplessly (see the module docstring)."""
+        """Switch dob_dltc | sltc | none bumplessly (docs/design/current_loop.md)."""
         if mode not in MODES:
             raise ParameterError(f"current_loop.mode: expected one of {MODES}, got {mode!r}")
         if mode == self._mode:

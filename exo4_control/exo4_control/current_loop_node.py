@@ -104,7 +104,7 @@ def parameter_specs(rig: RigConfig | None = None) -> tuple[ParamSpec, ...]:
 
 
 class CurrentLoopNode(Node):
-    """The current_loop node (see the module docstring)."""
+    """The current_loop node (docs/design/current_loop_node.md)."""
 
     def __init__(self, *, rig: RigConfig | None = None, hosted: bool = False,
                  **node_kwargs: Any) -> None:

@@ -51,7 +51,7 @@ class DynamicLoadTorqueCompensator:
         self.discrete = tuple(tf.bilinear(self.t_s) for tf in self.continuous)
         self.bank = FilterBank.from_transfer_functions(self.discrete)
         self.static_gain = np.array([m.sltc_gain for m in self.models])  # (n,) V/Nm
-        # The SLTC's input filter q_Dc (Tustin), one per joint (module docstring).
+        # The SLTC's input filter q_Dc (Tustin), one per joint (docs/design/dltc.md).
         self.filter_discrete = tuple(q_dc(self.omega_c).bilinear(self.t_s)
                                      for _ in self.models)
 

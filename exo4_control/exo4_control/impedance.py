@@ -36,7 +36,7 @@ def reference_task_acceleration(xdd_d_la: Vec, f_h_la: Vec, e_la: Vec, de_la: Ve
 def min_joint_bandwidth(m_vd: ArrayLike, b_vd: ArrayLike, k: ArrayLike, *,
                         zeta: float = 0.7) -> float:
     """rad/s: the joint position-loop bandwidth w above which the position-form impedance
-    loop is stable on every task axis (module docstring), max over the axes of
+    loop is stable on every task axis (docs/design/impedance.md), max over the axes of
     B/(2 z M) + 2 z k/B.
 
     m_vd kg, b_vd N s/m (> 0), k N/m (>= 0: k_s_la + k_vd), scalars or per-axis arrays;

@@ -35,7 +35,7 @@ def current_loop_tick(raw, good, fin, valid, S, x, y, hold_m, hold_mask, hold_w,
                       bump_decay, b0, b1, a1, z, qb1, qa1, qz, d_hat, i_cmd, i_out,
                       tau_app, bump, sat, hk, inv_hk, v_max, mode, transfer_pending,
                       sb0, sb1, sa1, sz, tau_Lf, restart_decay, soft_fade_dob):
-    """One current-loop tick in place (module docstring); (new hold_w, non-finite out)."""
+    """One current-loop tick in place: (new hold_w, non-finite out)."""
     rows, n = raw.shape
     for r in range(rows):
         for j in range(n):

@@ -220,7 +220,7 @@ class Planner:
     def reset(self, q: ArrayLike, dq: ArrayLike, *, soft: bool = False) -> None:
         """Start (or restart) from the measured state: q_r = q, dq_r = dq (clamped).
 
-        soft: a restart after a stop, with the soft start (module docstring)."""
+        soft: a restart after a stop, with the soft start (docs/design/planner.md)."""
         qv = _vector(q, 4, "q")
         dqv = _vector(dq, 4, "dq")
         if not (np.all(np.isfinite(qv)) and np.all(np.isfinite(dqv))):
@@ -294,7 +294,7 @@ class Planner:
         external desired position x''_d_la (m), its velocity (m/s) and the external
         acceleration xdd'_d_la (m/s^2), in base; zero (transparency) by default.
         limited (4,): per joint +1 / -1 / 0, the direction its command was limited in at
-        the last applied tick (module docstring); None = no joint limited.
+        the last applied tick (docs/design/planner.md); None = no joint limited.
         """
         qv = _vector(q, 4, "q")
         dqv = _vector(dq, 4, "dq")
@@ -374,7 +374,7 @@ class Planner:
             flag = abs(w) > vmax
             w = min(max(w, -vmax), vmax)
             if sc != 0.0 and sc * (w - dqj) > 0.0:
-                w, flag = dqj, True         # the realizable reference (module docstring)
+                w, flag = dqj, True         # the realizable reference (docs/design/planner.md)
             x = qr + T * w
             if x < lo:
                 x, flag = lo, True

@@ -62,7 +62,7 @@ def is_rotation(R, tol=1e-6):
 @njit
 def planner_tick(q, dq, f_ua, f_la, ext, chain_const, frame_joint, chain_work, gains, gidx,
                  const, state, out, clamped, needs_init, acc_w, check_only, limited):
-    """One planner tick in place (module docstring): (code, sigma_min, acc_w).
+    """One planner tick in place (docs/design/planner_kernel.md): (code, sigma_min, acc_w).
 
     code 0: out (OUT_LAYOUT) and clamped (4,) hold the tick and state is advanced;
     HELD_BEFORE / HELD_AFTER: the planner holds.  ext (9,): x''_d, dx''_d, xdd'_d.

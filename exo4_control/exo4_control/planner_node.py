@@ -108,7 +108,7 @@ def _force(msg: WrenchStamped) -> Vec:
 
 
 class PlannerNode(Node):
-    """The planner node (see the module docstring)."""
+    """The planner node (docs/design/planner_node.md)."""
 
     # The core's parameter type (a test may extend it with a throwaway parameter).
     core_type: type[PlannerParams] = PlannerParams

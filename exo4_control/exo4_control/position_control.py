@@ -56,7 +56,7 @@ class LeadDesign:
 
 def design_lead(model: DriveModel, *, bandwidth: float, phase_margin_deg: float,
                 rolloff: float = 0.0) -> LeadDesign:
-    """The lead of eq. (18) for one drive by the rule in the module docstring
+    """The lead of eq. (18) for one drive by the rule in docs/design/position_control.md
     (rolloff rad/s, 0 = none)."""
     if not (math.isfinite(bandwidth) and bandwidth > 0):
         raise ParameterError(f"position_bandwidth: expected > 0 rad/s, got {bandwidth}")
@@ -96,7 +96,7 @@ class PositionController:
 
     load_inertia: kg m^2 per drive at the output, the link inertia each c(s) is designed
     for on top of the drive's (None: none, the design on g_f = g_T/s alone); rolloff:
-    rad/s, 0 = none (module docstring).
+    rad/s, 0 = none (docs/design/position_control.md).
     """
 
     def __init__(self, models: Sequence[DriveModel], *, bandwidth: float,

@@ -46,7 +46,7 @@ class RawJointSample:
 
 
 class HardwareBackend(ABC):
-    """See the module docstring for the contract."""
+    """See docs/design/backend.md for the contract."""
 
     name: str = "abstract"
     reads_supports: bool = False     # can pair each sample with the supports' volts

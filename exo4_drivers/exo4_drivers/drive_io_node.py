@@ -96,7 +96,7 @@ _RING = 2 * WATCHDOG_MAX   # recent sample stamps kept to match commands
 
 
 class DriveIo(Node):
-    """The drive_io node (see the module docstring)."""
+    """The drive_io node (docs/design/drive_io_node.md)."""
 
     def __init__(self, *, rig: RigConfig | None = None, backend: HardwareBackend | None = None,
                  controllers: Sequence[ChainableController] | None = None,

@@ -22,7 +22,7 @@ OK, NON_FINITE, RAILED, FROZEN, NOT_INTEGER = 0, 1, 2, 3, 4
 
 @njit
 def channel_update(v, last, same, armed, changed_k, k, analog_range, frozen_samples):
-    """(new k, code, channel) of one reading (module docstring; ChannelMonitor.update)."""
+    """(new k, code, channel) of one reading, as ChannelMonitor.update."""
     n = v.shape[0]
     for j in range(n):
         if not math.isfinite(v[j]):
@@ -56,7 +56,7 @@ def channel_update(v, last, same, armed, changed_k, k, analog_range, frozen_samp
 
 @njit
 def sample_all_clear(q, dq, tau_L, lo, hi, dq_trip, tau_trip):
-    """True when every sample check passes (module docstring)."""
+    """True when every sample check passes (docs/design/drivers.kernels.md)."""
     for j in range(q.shape[0]):
         if not (math.isfinite(q[j]) and math.isfinite(dq[j]) and math.isfinite(tau_L[j])):
             return False

@@ -75,7 +75,7 @@ class HostParams:
 
 
 class ChainHost:
-    """Runs a checked chain of `ChainableController`s once per sample (module docstring)."""
+    """Runs a checked chain of `ChainableController`s once per sample (docs/design/loop_host.md)."""
 
     def __init__(self, controllers: Sequence[ChainableController], params: HostParams, *,
                  provided: Sequence[str], log_error: Callable[[str], None],

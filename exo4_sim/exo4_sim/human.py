@@ -72,7 +72,7 @@ def _vec3(value: ArrayLike, name: str) -> Vec:
 
 @dataclass(frozen=True)
 class HumanArm:
-    """A 4-DOF human arm chain registered to the exoskeleton (see the module docstring).
+    """A 4-DOF human arm chain registered to the exoskeleton (docs/design/human.md).
 
     shoulder: (3,) m, S in base.  alpha: (2,) rad, the fixed twists after q_h1 and q_h2.
     elbow: (3,) m, E - S in the upper-arm frame.  c_ua: (3,) m, the upper-arm contact
@@ -202,7 +202,7 @@ def _joints(value: ArrayLike, name: str = "q_h") -> Vec:
 
 @dataclass(frozen=True)
 class HumanImpedance:
-    """A compliant human: Cartesian mass-spring-damper at each contact (module docstring).
+    """A compliant human: Cartesian mass-spring-damper at each contact (docs/design/human.md).
 
     Masses in kg, stiffnesses in N/m, dampings in N s/m, the same on the three axes.
     """

@@ -96,7 +96,7 @@ class Imperfections:
         return self.values.gear_coulomb if "gear_coulomb" in self and self.values else None
 
     def backlash(self) -> Vec | None:
-        """(4,) rad full play at the outputs, or None (module docstring)."""
+        """(4,) rad full play at the outputs, or None (docs/design/imperfections.md)."""
         if "backlash" not in self or self.values is None:
             return None
         return self.values.backlash

@@ -27,7 +27,7 @@ __all__ = [
 
 Vec = NDArray[np.float64]
 
-JITTER_CUTOFF_HZ = 2.0   # Hz. ASSUMPTION (see module docstring): 12x the 0.16 Hz trial
+JITTER_CUTOFF_HZ = 2.0   # Hz. ASSUMPTION (docs/design/metrics.md): 12x the 0.16 Hz trial
 JITTER_ORDER = 2         # Butterworth order; doubled in effect by the forward-backward pass
 I_R_LIMIT = 10.0         # V, |i_r| saturation [paper Sec. 7, rig.yaml drives v_c_max]
 SATURATION_TOL = 0.01    # V, ~2 LSB of a 12-bit +/-10 V analog set value [ESCON]. ASSUMPTION
@@ -123,7 +123,7 @@ def lowpass(x: ArrayLike, *, fs: float, cutoff: float = JITTER_CUTOFF_HZ,
 
 def jitter(x: ArrayLike, *, fs: float, cutoff: float = JITTER_CUTOFF_HZ,
            order: int = JITTER_ORDER) -> Vec:
-    """The jitter of a series: x minus its zero-phase low-pass (see the module docstring)."""
+    """The jitter of a series: x minus its zero-phase low-pass (docs/design/metrics.md)."""
     arr = _series(x, "x")
     return arr - lowpass(arr, fs=fs, cutoff=cutoff, order=order)
 

@@ -292,7 +292,7 @@ OUT_SIZE = 36           # out: delta (2, 3), f_e (2, 3), f (2, 3), tau_h, ddq, t
 @njit
 def plant_period(substeps, enabled, cmd, st, x_h, dp, G, sc, link, const, frame_joint,
                  work, sp, qlim, out):
-    """One control period in place (module docstring); the layouts are the constants
+    """One control period in place (docs/design/plant_kernel.md); the layouts are the constants
     above.  st (in/out): the state (its load row is computed here, out: the loads at
     the end); x_h (substeps + 1, 2, 3): the contacts at the period's start and at the end
     of each sub-step; out: the end sample."""

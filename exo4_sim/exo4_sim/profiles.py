@@ -29,7 +29,7 @@ _PERTURBATIONS = ("default", "nominal")
 
 @dataclass(frozen=True)
 class PlantProfile:
-    """One set of modelling assumptions (module docstring).
+    """One set of modelling assumptions (docs/design/profiles.md).
 
     The declarations' defaults are the paper profile's (rig.yaml sim_profiles.paper);
     `PlantProfile.rig()` is the rig as rig.yaml describes it (every switch at "no change").

@@ -95,7 +95,7 @@ def reaction(J6: Mat, R: Mat, x: Vec, x_h: Vec, f_e: Vec, *,
     J6: (6, 4) the support frame's Jacobian [J_v; J_w] in base axes (pinocchio's
     LOCAL_WORLD_ALIGNED), R: (3, 3) base <- support, x: (3,) m support origin,
     x_h: (3,) m the human contact, f_e: (3,) N the force on the human in the support
-    frame.  tau_h = J_v^T f + J_w^T ((x_h - x) x f), see the module docstring.
+    frame.  tau_h = J_v^T f + J_w^T ((x_h - x) x f), docs/design/supports.md.
     parallel: the caller knows f is parallel to x_h - x (the moment is zero).
     """
     f = R @ f_e

@@ -96,7 +96,7 @@ def reindex_bag(path: str | Path, *, typestore: Typestore | None = None) -> Path
 
 
 def _reindex_mcap(bag: Path, files: list[Path], ts: Typestore) -> Path:
-    """Rewrite a killed MCAP bag from its complete chunks (see the module docstring)."""
+    """Rewrite a killed MCAP bag from its complete chunks (docs/design/bagio.md)."""
     if len(files) != 1:
         raise BagError(f"{bag}: expected exactly one .mcap file, found "
                        f"{[f.name for f in files]}")

@@ -63,7 +63,7 @@ class FlushPolicy:
     """When the writer commits: every `period` s or every `max_messages` messages.
 
     This is also the SIGKILL loss bound: at most `max_messages` messages, or the messages
-    of `period` s, are lost by a kill (see the module docstring).
+    of `period` s, are lost by a kill (docs/design/bagio.md).
     """
 
     period: float = 0.25       # s. ASSUMPTION: 4 commits/s cost ~1 ms each at 10 kHz in

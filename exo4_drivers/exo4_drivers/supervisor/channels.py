@@ -43,7 +43,7 @@ class ChannelCheckParams:
 
 
 class ChannelMonitor:
-    """Non-finite, out-of-range and frozen analog channels (module docstring).
+    """Non-finite, out-of-range and frozen analog channels (docs/design/supervisor.channels.md).
 
     `update(v)` once per raw sample; the first failing channel as a Trip, or None.
     Order: non_finite_sensor, sensor_out_of_range, sensor_frozen.  A non-finite sample

@@ -74,7 +74,7 @@ def _circle_from_metadata(meta: Mapping[str, Any], bag: Path) -> metrics.Circle 
 
 
 def analyze_trial(trial: TrialData, options: AnalysisOptions | None = None) -> TrialResult:
-    """Table 2's numbers of one trial (see the module docstring); no reference needed."""
+    """Table 2's numbers of one trial (exo4_sim.metrics defines each); no reference needed."""
     opts = options if options is not None else AnalysisOptions()
     bag = trial.bag
     force = trial.force.window(opts.skip)

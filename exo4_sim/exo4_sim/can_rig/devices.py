@@ -315,7 +315,7 @@ class SimAnalog(_Device):
 
 
 class SimRig:
-    """The simulated CAN rig: devices on virtual buses around one `Plant` (module doc).
+    """The simulated CAN rig: devices on virtual buses around one `Plant` (module docstring).
 
     buses: bus name -> python-can channel of `interface`.  t_s: the control period (s).
     """

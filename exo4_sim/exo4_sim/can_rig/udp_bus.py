@@ -91,7 +91,7 @@ def unpack(data: bytes, *, channel: str) -> can.Message | None:
 
 
 class UdpBus(can.BusABC):
-    """One end of a two-process CAN bus over UDP on 127/8 (module docstring)."""
+    """One end of a two-process CAN bus over UDP on 127/8 (docs/design/can_rig.udp_bus.md)."""
 
     def __init__(self, channel: str, can_filters: Any = None, **kwargs: Any) -> None:
         host, local, peer = parse_channel(channel)
@@ -113,7 +113,7 @@ class UdpBus(can.BusABC):
         try:
             self._sock.sendto(data, self._peer)
         except ConnectionRefusedError:
-            pass               # nobody listening: the frame is lost (module docstring)
+            pass               # nobody listening: the frame is lost, as on a CAN bus
         except OSError as exc:
             raise can.CanOperationError(f"{INTERFACE} {self._channel}: send failed: {exc}"
                                         ) from None

@@ -62,7 +62,7 @@ def config_version() -> str:
 
 
 def run_key(spec: RunSpec) -> str:
-    """The content hash of one run (module docstring), 64 hex digits."""
+    """The content hash of one run (docs/design/cache.md), 64 hex digits."""
     text = json.dumps({"spec": spec.as_dict(), "config": config_version(),
                        "code": code_version()}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()

@@ -147,7 +147,7 @@ def ticks_for(duration: float, t_s: float) -> int:
 
 
 class ClosedLoop:
-    """Plant + drivers + current loop + planner, in the graph's order (module docstring).
+    """Plant + drivers + current loop + planner, in the graph's order (docs/design/closed_loop.md).
 
     plant: a fresh `Plant` (it is reset at the start of `run`); planner: a `PlannerLike`;
     current_loop: a `CurrentLoopLike`; drivers: a `DriverChain` built from the nominal rig.

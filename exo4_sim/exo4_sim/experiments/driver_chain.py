@@ -99,7 +99,7 @@ class JointSample:
 
 
 class DriverChain:
-    """exo4_drivers' cores in the order of the graph (see the module docstring)."""
+    """exo4_drivers' cores in the order of the graph (docs/design/driver_chain.md)."""
 
     def __init__(self, rig: RigConfig, settings: DriverSettings | None = None) -> None:
         self.rig = rig

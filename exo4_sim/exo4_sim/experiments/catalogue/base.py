@@ -66,7 +66,7 @@ QUICK = Sweeps(k_s_la=(312.0, 1245.0), m_vd=(0.5, 2.0), k_s_ua=(312.0, 1245.0),
 class Options:
     """What the command line sets for every experiment.
 
-    noise / supervise: "default" (the experiment's own, module docstring), "on", "off".
+    noise / supervise: "default" (the experiment's own, docs/design/catalogue.md), "on", "off".
     profile: "default" (the experiment's own: paper for Section 5, rig otherwise), "rig",
     "paper"; perturbation: "profile" (the profile's), "default", "nominal".
     mode: the current-loop mode of the experiments that do not sweep it (default: rig.yaml).

@@ -44,7 +44,7 @@ def _peak_deflection(delta: Vec) -> float:
 def summarise(spec: RunSpec, trial: Trial, rec: Recording) -> tuple[dict[str, Any],
                                                                    dict[str, Vec],
                                                                    dict[str, Vec]]:
-    """(summary, series, traces) of a recording (module docstring for the definitions)."""
+    """(summary, series, traces) of a recording (docs/design/runs.md for the definitions)."""
     rig = nominal_rig()
     f_la, f_ua = _norm(rec.f_la), _norm(rec.f_ua)
     f_la_meas = _norm(rec.f_e_la)
