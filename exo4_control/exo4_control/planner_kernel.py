@@ -1,15 +1,9 @@
 """The planner's tick as one compiled call (numba), with `Planner(kernel=False)` as its
 reference: eqs. (6), (8), (21)-(24) and the clamped integration of `planner`.
 
-`planner_tick` runs, for one tick and in place, what `Planner.step` does after its
-input conversion: the finiteness check, the chain kinematics (`exo4_description.chain`),
-the rotation check, eq. (22), the x_hat_h filter, eqs. (21), (23), (24), eqs. (6),
-(8), the resolution (`nullspace.resolve_into`, which the numpy path shares), the restart
-fade and the clamped semi-implicit Euler with the realizable reference.  The gain blend
-and the first reset stay in `Planner` (a check-only call comes first while they run).
-One call replaces about sixty numpy calls and Python lines; the test holding it equal
-to the reference is exo4_control/test/test_ctl_planner_kernel.py.  It allocates
-nothing, except the SVD's arrays in the damped band.
+`planner_tick` runs in place what `Planner.step` does after its input conversion; the
+gain blend and the first reset stay in `Planner`.  It allocates nothing except the SVD's
+arrays in the damped band (exo4_control/test/test_ctl_planner_kernel.py).
 """
 
 from __future__ import annotations
@@ -68,7 +62,7 @@ def is_rotation(R, tol=1e-6):
 @njit
 def planner_tick(q, dq, f_ua, f_la, ext, chain_const, frame_joint, chain_work, gains, gidx,
                  const, state, out, clamped, needs_init, acc_w, check_only, limited):
-    """One planner tick in place (module docstring): (code, sigma_min, acc_w).
+    """One planner tick in place (docs/design/planner_kernel.md): (code, sigma_min, acc_w).
 
     code 0: out (OUT_LAYOUT) and clamped (4,) hold the tick and state is advanced;
     HELD_BEFORE / HELD_AFTER: the planner holds.  ext (9,): x''_d, dx''_d, xdd'_d.
