@@ -1,13 +1,13 @@
 """The age of the planner reference a hosted current loop uses, and its stale rule.
 
 In drive_io's thread the current loop takes the newest joint_reference
-(docs/realtime_loop.md); a planner that dies or falls behind leaves it on an ever older
+(docs/design/realtime-loop.md); a planner that dies or falls behind leaves it on an ever older
 one.  The age is counted in control periods from the reference's stamp (the planner
 stamps its output with the joint state it was computed from; after a (re)start the held
 q counts as a reference of the restart's sample) to the sample's stamp, never on a wall
 clock.  More than `stale_ticks` ticks in a row on a reference more than `max_age`
 periods old is stale: the hosted current loop stops the drives with `reference_stale`
-(docs/safety.md, "The loop in one thread", with the measured tolerance).
+(docs/design/safety.md, "The loop in one thread", with the measured tolerance).
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Without numba, `COMPILED` is False and `njit` returns the function unchanged, so a kernel
 still runs (slowly) as plain Python; the cores then choose their numpy path instead.
-Which kernels exist and what they were measured to save: docs/realtime_loop.md.
+Which kernels exist and what they were measured to save: docs/design/realtime-loop.md.
 
 numba's disk cache checks only the source file of the cached function, so a kernel
 would keep the compiled code of a function it calls from another file after that file

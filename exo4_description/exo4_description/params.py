@@ -5,7 +5,7 @@ whether it may change at run time, a one-line description with the paper's symbo
 the rig.yaml path of its default.  Validation, `from_rig`, the packed layout, the value
 snapshot and the parameter table derive from it here; the ROS descriptors and `--help`
 derive from it in `exo4_description.ros.params` (`specs_of`).  How to add a parameter:
-docs/parameters.md.  No rclpy here: the cores use this module.
+docs/howto/parameters.md.  No rclpy here: the cores use this module.
 """
 
 from __future__ import annotations

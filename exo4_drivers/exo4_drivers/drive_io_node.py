@@ -4,7 +4,7 @@ On every raw joint sample it publishes joint_states (q rad, D-H, eq. 1; dq rad/s
 Nm) with the sample's stamp; on every current_command (i_r in V) it runs the supervisor
 and writes hw/drive_command with that stamp.  With `controllers` set it hosts that
 chain in its own thread (exo4_drivers.loop_host).  Stops latch until ~/enable.  Checks,
-stops, watchdog: docs/design/drive_io_node.md and docs/safety.md.
+stops, watchdog: docs/design/drive_io_node.md and docs/design/safety.md.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 Per checked sample, in one callback: backend read, sample checks, `ChainHost.tick` (each
 controller's update in order), the command checks and the write; then each controller
 publishes.  A chain whose inputs are not all provided is refused at configure.  Failure
-handling in the shared thread: docs/design/loop_host.md and docs/safety.md.
+handling in the shared thread: docs/design/loop_host.md and docs/design/safety.md.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ output shafts as the rigid-body inverse dynamics of the human's motion::
     tau_L,exact(t) = M(q_h) ddq_h + C(q_h, dq_h) dq_h + g(q_h)            (2), f_h = 0
 
 It is the physical bound of Fig. 10: no controller that follows the human can ask less
-of the joints over the step (docs/section5.md).
+of the joints over the step (docs/design/section5.md).
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 `gear_coulomb`, `backlash`, `sensor_drift`, `mount_compliance` (k = k_s k_m / (k_s + k_m)
 per axis) and `no_quantization`.  How each is modelled: docs/design/imperfections.md;
-the sources of the values: rig.yaml and docs/section5.md, "A rig that lags".
+the sources of the values: rig.yaml and docs/design/section5.md, "A rig that lags".
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 `rig` (Section 7's rig; the graph always runs it), `paper` (Section 5's Simulink
 assumptions) and `paper_rated` (the paper's with the 10 V limit).  `controller_rig` is
 what controller and plant both see, `plant_rig` the true rig's extra.  What each
-assumes: docs/design/profiles.md and docs/section5.md.
+assumes: docs/design/profiles.md and docs/design/section5.md.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """A node's parameters from their declarations: ROS descriptors, validation, snapshots.
 
 A node declares its parameters once, with `param(...)` on the fields of frozen
-dataclasses (exo4_description.params; docs/parameters.md); `specs_of` turns them into
+dataclasses (exo4_description.params; docs/howto/parameters.md); `specs_of` turns them into
 `ParamSpec`s (the declaration, its default from rig.yaml and its ROS type), which
 `ParameterSet` declares on the node with a `build` function that makes the node's
 frozen parameters object from the values:

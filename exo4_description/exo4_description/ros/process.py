@@ -6,7 +6,7 @@ a few lines of Python that set Linux's parent-death signal (prctl PR_SET_PDEATHS
 SIGTERM, which every node handles as a clean stop: drive_io switches its drives off),
 exit if the spawner is already gone, then exec the command (same pid).  The signal
 follows the *thread* that forked, so a spawn from any thread but the main one is done by
-one long-lived spawner thread (docs/bringup.md).
+one long-lived spawner thread (docs/howto/bringup.md).
 """
 
 from __future__ import annotations

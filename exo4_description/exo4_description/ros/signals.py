@@ -6,7 +6,7 @@ rclpy 7.1.6: a process spinning an EventsExecutor while a 1 kHz DiagnosticArray 
 arrived lost 10 of 10 SIGINTs (the KeyboardInterrupt raised while the executor converts a
 message is swallowed), and `exo4-bringup` ignored a Ctrl-C 3 times in 3 on a loaded
 machine.  A handler that only counts is not lost: the loop reads the count after each
-`spin_once` (docs/bringup.md).  `spin.run()` uses it too, so that a node's context is
+`spin_once` (docs/howto/bringup.md).  `spin.run()` uses it too, so that a node's context is
 still up while the node is destroyed (rclpy's handlers shut it down first, and
 drive_io's drives-off could not be published).
 """

@@ -3,7 +3,7 @@
     exo4-analyze BAG [BAG ...] [--reference BAG] [--out DIR] [--namespace NS]
                  [--skip S] [--jitter-cutoff HZ] [--saturation-tol V] [--no-plots]
 
-Writes table2.json, table2.txt and the figures into a NEW folder (docs/analysis.md).
+Writes table2.json, table2.txt and the figures into a NEW folder (docs/reference/analysis.md).
 """
 
 from __future__ import annotations

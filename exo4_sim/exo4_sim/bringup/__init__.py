@@ -1,6 +1,6 @@
 """exo4-bringup: the simulated exo4 graph as separate processes, and the main job (`demo`).
 
-A package by role (docs/bringup.md): `spec` (the graph as data), `graph` (`SimGraph`,
+A package by role (docs/howto/bringup.md): `spec` (the graph as data), `graph` (`SimGraph`,
 the node processes, exo4_description.ros.process, and their monitor), `trial`
 (`run_trial`), `cli` (`exo4-bringup`).
 """

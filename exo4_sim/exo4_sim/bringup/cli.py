@@ -5,7 +5,7 @@
     exo4-bringup demo [options]    the main job (`make demo`): the KUKA trial at rig.yaml's
                                    k_s_la and at 312 N/m, both bags, Table 2 summary
 
-What a run does, step by step: docs/bringup.md.
+What a run does, step by step: docs/howto/bringup.md.
 """
 
 from __future__ import annotations

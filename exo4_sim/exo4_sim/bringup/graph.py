@@ -427,7 +427,7 @@ class SimGraph:
 
         One child at a time, the next once the monitor has seen the last one leave the
         graph: a node deleting its DDS participant while another's endpoints go away can
-        deadlock in Fast DDS 2.14 (ros.stacks, docs/bringup.md).
+        deadlock in Fast DDS 2.14 (ros.stacks, docs/howto/bringup.md).
         """
         codes: dict[str, int | None] = {}
         first = [n for n in self._recorders() if n in self.children]

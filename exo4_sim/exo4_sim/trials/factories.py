@@ -44,7 +44,7 @@ def _start(model: ExoModel, q_start: ArrayLike | None) -> Vec:
 
 
 # Named start poses of the Section 5 step (the paper names none): the joint mid-range, and
-# the mid-range with q2 at 245 deg, where q1's inertia M11 is small (docs/section5.md,
+# the mid-range with q2 at 245 deg, where q1's inertia M11 is small (docs/design/section5.md,
 # "The assumptions that decide the claims").
 START_POSES = ("mid", "q2_245")
 

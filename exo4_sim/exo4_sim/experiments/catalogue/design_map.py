@@ -3,7 +3,7 @@
 Each cell is Table 2's KUKA trial at one k_s_la and m_vd (b_vd = 40 m_vd, K_hat_s_la =
 k_s_la), classed unstable, saturated, beyond travel or feasible; per m_vd the summary
 gives the lower and limiting k_s_la beside `min_joint_bandwidth`'s bound.  The cell
-classes: docs/design/catalogue.design_map.md; the reasoning: docs/design_map.md.
+classes: docs/design/catalogue.design_map.md; the reasoning: docs/design/design-map.md.
 """
 
 from __future__ import annotations
@@ -220,6 +220,6 @@ def map_report(results: Results, o: Options, grid: MapGrid, out: Path) -> Report
               "travel_m": travel, "statuses": list(STATUSES),
               "position_bandwidth": rig.current_loop.position_bandwidth,
               "limits": summary, "cells": cells,
-              "definitions": "docs/design_map.md; jitter = |f| minus its 2 Hz zero-phase "
+              "definitions": "docs/design/design-map.md; jitter = |f| minus its 2 Hz zero-phase "
                              "low-pass (exo4_sim.metrics.jitter), RMS over the trial",
               "runs": _runs_json(used)})
