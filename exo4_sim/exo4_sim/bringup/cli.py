@@ -102,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--design", choices=CurrentLoopDefaults.DESIGNS, default="arm",
                      help="current-loop design: arm = rig.yaml's defaults (c(s) for drive + "
                           "link), paper = its current_loop.paper_design (c(s) on the drive "
-                          "alone; unstable in the KUKA trial, README \"Status\")")
+                          "alone; unstable in the KUKA trial, docs/results/current-loop-status.md)")
     run.add_argument("--record", action="store_true",
                      help="record a bag with trial_recorder (into the run folder)")
     run.add_argument("--param", action="append", default=[], metavar="NODE:NAME=VALUE",
@@ -117,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--design", choices=CurrentLoopDefaults.DESIGNS, default="arm",
                       help="current-loop design (default arm: rig.yaml's defaults, stable "
                            "in this trial; paper: current_loop.paper_design, unstable here, "
-                           "README \"Status\")")
+                           "docs/results/current-loop-status.md)")
     return parser
 
 

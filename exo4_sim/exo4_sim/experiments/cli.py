@@ -191,7 +191,7 @@ def _parser() -> argparse.ArgumentParser:
                         "0..3 one joint")
     p.add_argument("--step-deg", type=float, default=Options.step_deg,
                    help="amplitude of the Sec. 5 step in deg (the paper's 20 by default; "
-                        "the stand-in drives saturate at 20, README \"Status\")")
+                        "the stand-in drives saturate at 20, docs/results/current-loop-status.md)")
     p.add_argument("--rise", type=float, default=Options.rise,
                    help="Hann-velocity rise of the Sec. 5 step in s (default 0.4: the text's "
                         "5 Hz; slower rises keep to it too)")
