@@ -1,7 +1,8 @@
 """exo4-analyze: Table 2 metrics and Fig. 15 / Fig. 16 style plots from trial bags.
 
 Roles: `reading` (bags to time series), `table2` (the numbers), `formatting` (text, JSON,
-output folders), `cli` (the command line).  Topics, time axis and outputs: docs/reference/analysis.md.
+output folders), `cli` (the command line).  Topics, time axis and outputs:
+docs/reference/analysis.md.
 """
 
 from ..analysis_plots import plot_fig15, plot_fig16
