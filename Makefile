@@ -14,15 +14,19 @@ PKGS   := exo4_description exo4_drivers exo4_control exo4_sim
 STAMP  := $(VENV)/.exo4-installed
 PKG_METADATA := $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
 # Type-check every package's Python package that exists (others may still be being written),
-# and the graph tests' harness (its injector runs as a node process).
-MYPY_TARGETS := $(wildcard $(foreach p,$(PKGS),$(p)/$(p))) test/fault_harness
+# the graph tests' harness (its injector runs as a node process) and the shared test code.
+MYPY_TARGETS := $(wildcard $(foreach p,$(PKGS),$(p)/$(p))) test/fault_harness test/testkit
 PYTEST_ARGS ?=
+# Both test targets end with the 20 slowest tests, so a test that grows slow shows.
+DURATIONS := --durations=20
 
 .PHONY: help venv lint test test-fast demo figures bench clean
 
 help:
-	@echo "make test       - create .venv if needed, run ruff, mypy and the whole test suite"
-	@echo "make test-fast  - the same without the tests marked slow (colcon build, ...)"
+	@echo "make test       - create .venv if needed, run ruff, mypy and the whole test suite;"
+	@echo "                  prints the 20 slowest tests"
+	@echo "make test-fast  - the same without the tests marked slow (over 30 s: graph runs,"
+	@echo "                  colcon build, the paper's sweeps); a few minutes, every package"
 	@echo "make demo       - main job: KUKA coupling trial over real topics, bags + Table 2 summary"
 	@echo "make figures    - reproduce the paper's simulation figures (exo4-experiment all)"
 	@echo "make bench      - benchmarks (see bench/README.md)"
@@ -51,10 +55,10 @@ lint: $(STAMP)
 	$(BIN)/mypy $(MYPY_TARGETS)
 
 test: lint
-	$(BIN)/python -m pytest $(PYTEST_ARGS)
+	$(BIN)/python -m pytest $(DURATIONS) $(PYTEST_ARGS)
 
 test-fast: lint
-	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -m "not slow" $(DURATIONS) $(PYTEST_ARGS)
 
 demo: $(STAMP)
 	$(BIN)/exo4-bringup demo

@@ -24,19 +24,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 from exo4_sim.bringup import NodeSpec, SimGraph, TrialOptions, package_share, sim_graph
 from exo4_sim.experiments.closed_loop import Recording
-from test_graph_lockstep import by_tick, in_process_run, read_bag
+from testkit.bags import bag_signals, read_bag
+from testkit.lockstep import DURATION, K_S_LA, SEED, compare, in_process_run
 
 from exo4_description import topics
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(300)]
 
-DURATION = 4.0         # s of plant time, as test_graph_lockstep
-K_S_LA = 1245.0        # N/m
-SEED = 0
 NS = "/exo4"
 # Tolerances: graph over CAN vs the topic backend's (in-process) run, per tick, the worst
 # component.  TOL over the whole trial (the start transient included: the amplifiers off
@@ -93,36 +90,17 @@ def test_kuka_trial_over_can_agrees_with_the_topic_backend(can_run: dict[str, An
     runner: Recording = in_process_run()
     msgs = can_run["messages"]
     n = runner.n
-    js = msgs[f"{NS}/{topics.JOINT_STATES}"]
-    ticks = set(by_tick(js, lambda m: m.position))
+    graph = bag_signals(msgs, NS, ("q", "dq", "tau_L", "f_e_la", "f_e_ua", "i_r_cmd", "i_r",
+                                   "x_hat_h_la"))
+    ticks = set(graph["q"])
     assert set(range(n)) <= ticks, f"ticks missing: {sorted(set(range(n)) - ticks)[:10]}"
     assert can_run["status"]["missing_cycles"] == "0", can_run["status"]
     assert not any("drives stopped" in log for log in can_run["logs"].values())
-    pairs = {
-        "q": (by_tick(js, lambda m: m.position), runner.q),
-        "dq": (by_tick(js, lambda m: m.velocity), runner.dq),
-        "tau_L": (by_tick(js, lambda m: m.effort), runner.tau_L),
-        "f_e_la": (by_tick(msgs[f"{NS}/{topics.LOWER_ARM_FORCE}"],
-                           lambda m: (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z)),
-                   runner.f_e_la),
-        "f_e_ua": (by_tick(msgs[f"{NS}/{topics.UPPER_ARM_FORCE}"],
-                           lambda m: (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z)),
-                   runner.f_e_ua),
-        "i_r_cmd": (by_tick(msgs[f"{NS}/{topics.CURRENT_COMMAND}"], lambda m: m.effort),
-                    runner.i_r_cmd),
-        "i_r": (by_tick(msgs[f"{NS}/{topics.DRIVE_COMMAND}"], lambda m: m.effort), runner.i_r),
-        "x_hat_h_la": (by_tick(msgs[f"{NS}/{topics.HUMAN_POSITION_ESTIMATE}"],
-                               lambda m: (m.point.x, m.point.y, m.point.z)),
-                       runner.x_hat_h_la),
-    }
-    worst, late, rms, where = {}, {}, {}, {}
-    for name, (graph, expected) in pairs.items():
-        ticks = sorted(k for k in graph if k < n)
-        diff = np.abs(np.array([graph[k] for k in ticks]) - expected[ticks]).max(axis=1)
-        worst[name] = float(diff.max())
-        late[name] = float(diff[np.array(ticks) >= SETTLE].max())
-        rms[name] = float(np.sqrt(np.mean(diff ** 2)))
-        where[name] = ticks[int(np.argmax(diff))]
+    diffs = compare(graph, runner, n, every_tick=False)
+    worst = {name: d.worst for name, d in diffs.items()}
+    late = {name: d.worst_from(SETTLE) for name, d in diffs.items()}
+    rms = {name: d.rms for name, d in diffs.items()}
+    where = {name: d.worst_tick for name, d in diffs.items()}
     print(f"CAN graph vs topic backend (in-process) over {n} ticks: max abs {worst}, "
           f"max abs from tick {SETTLE} {late}, rms {rms}, worst tick {where}")
     assert all(worst[k] <= TOL[k] for k in TOL), (worst, TOL)

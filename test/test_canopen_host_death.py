@@ -44,7 +44,7 @@ from exo4_drivers.trips import ENCODER_INVALID, SENSOR_OUT_OF_RANGE
 from exo4_sim.can_rig.compose import write_udp_config
 from exo4_sim.can_rig.devices import EMCY_RPDO_TIMEOUT
 from sensor_msgs.msg import JointState
-from test_drivers_topics import call, readers_matched
+from testkit.services import call, readers_matched
 
 from exo4_description import topics
 
@@ -130,7 +130,7 @@ def test_host_death_each_drive_switches_itself_off(case: str, tmp_path: Path) ->
             # A TPDO window missed before the enable (sensor_stale) refuses it until a good
             # sample has come: a few tries, a few periods apart.
             for _ in range(ENABLE_TRIES):
-                response = call(ros, probe, "drive_io/enable")
+                response = call(ros, probe, "drive_io/enable", up=UP)
                 if response.success:
                     break
                 ros.spin_some(10)

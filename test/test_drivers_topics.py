@@ -30,11 +30,10 @@ from exo4_drivers.encoders import counts_from_q_m
 from exo4_drivers.force_sensing import ForceCalibration, volts_from_force
 from exo4_drivers.torque_sensing import TorqueCalibration, volts_from_tau
 from geometry_msgs.msg import WrenchStamped
-from rclpy.node import Node
 from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
-from std_srvs.srv import Trigger
+from testkit.services import call, readers_matched
 
 from exo4_description import topics
 from exo4_description.config import load_rig
@@ -120,15 +119,6 @@ def started(ros: InProcessRos, proc: NodeProcess, check: object, what: str) -> N
         raise WaitTimeoutError(f"{exc}\n--- {proc.target} output ---\n{proc.output()}") from None
 
 
-def readers_matched(diag: MessageLog, node: str, topic: str) -> bool:
-    """`node`'s own reader of `topic` has matched a writer, as its /diagnostics report
-    (`publishers <topic>`): a writer can see its reader before the reader sees it, and
-    samples sent in between are lost."""
-    return any(kv.key == f"publishers {topic}" and int(kv.value) >= 1
-               for m in diag.messages for st in m.status if node in st.name
-               for kv in st.values)
-
-
 def drive_io_matched(ros: InProcessRos, drive: NodeProcess, raw: Publisher, cmd: Publisher,
                      js: MessageLog, dc: MessageLog, diag: MessageLog) -> None:
     """Wait until the probe's raw/command writers and drive_io's readers matched both ways
@@ -141,14 +131,6 @@ def drive_io_matched(ros: InProcessRos, drive: NodeProcess, raw: Publisher, cmd:
             and readers_matched(diag, "drive_io", topics.JOINT_RAW)
             and readers_matched(diag, "drive_io", topics.CURRENT_COMMAND),
             "drive_io and the probe matched both ways")
-
-
-def call(ros: InProcessRos, node: Node, service: str) -> Trigger.Response:
-    client = node.create_client(Trigger, service)
-    ros.wait_for(client.service_is_ready, UP, f"service {service}")
-    future = client.call_async(Trigger.Request())
-    ros.wait_for(future.done, 10.0, f"the answer of {service}")
-    return future.result()  # type: ignore[return-value]
 
 
 def assert_clean_exit(proc: NodeProcess, code: int, how: str) -> None:
@@ -241,7 +223,7 @@ def test_killed_command_source_trips_the_watchdog(ros: InProcessRos, tmp_path: P
         raw.publish(raw_joint(k + 5))
         ros.wait_for(lambda: len(dc) > 21, 5.0, "zero answer while latched")
         assert np.all(np.asarray(dc.last.effort) == 0.0)
-        response = call(ros, probe, "drive_io/enable")
+        response = call(ros, probe, "drive_io/enable", up=UP)
         assert response.success, response.message
         ros.wait_for(lambda: enable.last.data is True, 5.0, "hw/drive_enable True")
         assert_clean_exit(drive, drive.stop(first=signal.SIGTERM), "SIGTERM")

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -40,22 +39,18 @@ import pytest
 from exo4_description.graph import LOOPS
 from exo4_description.model import ExoModel
 from exo4_sim.bringup import SimGraph, TrialOptions, sim_graph
-from exo4_sim.experiments.closed_loop import ClosedLoop, Recording
-from exo4_sim.experiments.driver_chain import DriverChain
+from exo4_sim.experiments.closed_loop import Recording
 from exo4_sim.plant_node import make_trial
 from rosbags.rosbag2 import Reader
-from rosbags.typesys import Stores, get_typestore
+from testkit.bags import bag_signals, read_bag
+from testkit.lockstep import DURATION, K_S_LA, SEED, compare, in_process_run
+from testkit.rig import RIG
 
-from exo4_control import CurrentLoop, CurrentLoopParams, Planner, PlannerParams
+from exo4_control import Planner
 from exo4_description import topics
-from exo4_description.config import load_rig
-from exo4_sim import Plant, PlantPerturbation
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(240)]
 
-DURATION = 4.0        # s of plant time: the 0.5 s rest, the 1 s ramp and 2.5 s of circle
-K_S_LA = 1245.0       # N/m
-SEED = 0
 FORCE_BOUND = 5.0     # N; the in-process runner peaks at ~0.5 N (README "Status"), the stop is 160
 CIRCLE_TOL = 0.010    # m, distance of x_hat_h_la to the KUKA circle after the ramp
 GRAPH_TOL = 1e-9      # graph vs in-process runner, absolute (rad, rad/s, Nm, N, V)
@@ -72,41 +67,7 @@ I_R_CMD_TOL = 1e-6    # V
 LAYOUT_Q_TOL = 1e-3       # rad, max
 LAYOUT_F_TOL = 1.0        # N, max
 LAYOUT_I_RMS_TOL = 0.5    # V, RMS over the run, per joint
-RIG = load_rig()
 NS = "/exo4"
-TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-
-
-def read_bag(bag: Path) -> dict[str, list[tuple[int, Any]]]:
-    """topic -> [(header stamp ns or bag time, message)] for every topic of the bag."""
-    out: dict[str, list[tuple[int, Any]]] = {}
-    with Reader(bag) as reader:
-        for conn, t, raw in reader.messages():
-            msg = TYPESTORE.deserialize_cdr(raw, conn.msgtype)
-            header = getattr(msg, "header", None)
-            stamp = t if header is None else header.stamp.sec * 10**9 + header.stamp.nanosec
-            out.setdefault(conn.topic, []).append((stamp, msg))
-    return out
-
-
-def by_tick(msgs: list[tuple[int, Any]], field: Any) -> dict[int, np.ndarray]:
-    """tick index (stamp / t_s) -> the field's values."""
-    t_s_ns = int(round(RIG.t_s * 1e9))
-    return {stamp // t_s_ns: np.asarray(field(m), dtype=np.float64) for stamp, m in msgs}
-
-
-def in_process_run(loop: str = "separate") -> Recording:
-    """ClosedLoop with the same trial, seed, mismatch and parameters as the graph of
-    layout `loop` (chained: the planner's reference of the same tick)."""
-    model = ExoModel(RIG)
-    trial = make_trial("kuka", model=model, kuka_turns=2.0)
-    plant = Plant(RIG, trial=trial, k_s_la=[K_S_LA] * 3, k_s_ua=RIG.upper_arm.k_s,
-                  perturbation=PlantPerturbation.default(), seed=SEED, noise=True)
-    planner = Planner(ExoModel(RIG), PlannerParams.from_rig(RIG, k_hat_s_la=[K_S_LA] * 3),
-                      t_s=RIG.t_s, restart_time=RIG.planner.restart_time)
-    law = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
-    return ClosedLoop(plant, planner, law, DriverChain(RIG),
-                      same_tick_reference=loop == "chained").run(DURATION)
 
 
 _RUNS: dict[str, dict[str, Any]] = {}
@@ -147,7 +108,7 @@ def graph_run(request: pytest.FixtureRequest,
 
 @pytest.fixture(scope="module")
 def runner(graph_run: dict[str, Any]) -> Recording:
-    return in_process_run(graph_run["loop"])
+    return in_process_run(loop=graph_run["loop"])
 
 
 def test_closed_loop_kuka_force_bounded_and_estimate_follows_the_circle(
@@ -187,33 +148,13 @@ def test_graph_equals_the_in_process_runner(graph_run: dict[str, Any],
                                             runner: Recording) -> None:
     """Same trial, seed and parameters: the graph's signals equal ClosedLoop's, tick by
     tick, within GRAPH_TOL."""
-    msgs = graph_run["messages"]
     n = runner.n
-    pairs = {
-        "q": (by_tick(msgs[f"{NS}/{topics.JOINT_STATES}"], lambda m: m.position), runner.q),
-        "dq": (by_tick(msgs[f"{NS}/{topics.JOINT_STATES}"], lambda m: m.velocity), runner.dq),
-        "tau_L": (by_tick(msgs[f"{NS}/{topics.JOINT_STATES}"], lambda m: m.effort),
-                  runner.tau_L),
-        "f_e_la": (by_tick(msgs[f"{NS}/{topics.LOWER_ARM_FORCE}"],
-                           lambda m: (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z)),
-                   runner.f_e_la),
-        "f_e_ua": (by_tick(msgs[f"{NS}/{topics.UPPER_ARM_FORCE}"],
-                           lambda m: (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z)),
-                   runner.f_e_ua),
-        "i_r_cmd": (by_tick(msgs[f"{NS}/{topics.CURRENT_COMMAND}"], lambda m: m.effort),
-                    runner.i_r_cmd),
-        "i_r": (by_tick(msgs[f"{NS}/{topics.DRIVE_COMMAND}"], lambda m: m.effort), runner.i_r),
-        "q_r_next": (by_tick(msgs[f"{NS}/{topics.JOINT_REFERENCE}"],
-                             lambda m: m.points[0].positions), runner.q_r_next),
-        "x_hat_h_la": (by_tick(msgs[f"{NS}/{topics.HUMAN_POSITION_ESTIMATE}"],
-                               lambda m: (m.point.x, m.point.y, m.point.z)),
-                       runner.x_hat_h_la),
-    }
+    graph = bag_signals(graph_run["messages"], NS)
     # support_sensing withholds a force sample its sensor checks refuse (a saturated
     # channel); DriverChain has no such checks, so from that tick on the two are different
     # systems (the planner holds instead of using a force).  Compare up to there - the
     # whole run when no sample was withheld, which a healthy trial gives.
-    missing = [min(set(range(n)) - set(graph), default=n) for graph, _ in pairs.values()]
+    missing = [min(set(range(n)) - set(ticks), default=n) for ticks in graph.values()]
     n_cmp = min(missing)
     withheld = graph_run["sensing"]["invalid_samples"]
     assert n_cmp == n or withheld > 0, f"ticks missing from the bag from {n_cmp} on"
@@ -225,14 +166,11 @@ def test_graph_equals_the_in_process_runner(graph_run: dict[str, Any],
     if stopped.size and stopped[0] < n_cmp:
         k_stop = int(stopped[0])
         n_cmp = k_stop
-        graph_ir = pairs["i_r"][0]
+        graph_ir = graph["i_r"]
         zero_at = [k for k in (k_stop, k_stop + 1) if k in graph_ir and
                    not np.any(graph_ir[k])]
         assert zero_at, (k_stop, [graph_ir.get(k) for k in (k_stop, k_stop + 1)])
-    worst = {}
-    for name, (graph, expected) in pairs.items():
-        got = np.array([graph[k] for k in range(n_cmp)])
-        worst[name] = float(np.max(np.abs(got - expected[:n_cmp])))
+    worst = {name: d.worst for name, d in compare(graph, runner, n_cmp).items()}
     print(f"graph vs in-process runner over ticks 0..{n_cmp - 1} of {n} ({withheld} force "
           f"samples withheld by support_sensing; runner trips {runner.trips}), max abs "
           f"difference:", worst)
@@ -281,16 +219,14 @@ def test_the_two_layouts_differ_only_by_the_reference_age(
     reference of sample k-1, the chained one's that of k, which is the only difference
     (each equals its own in-process runner, test_graph_equals_the_in_process_runner)."""
     runs = {loop: _graph_run(loop, tmp_path_factory) for loop in LOOPS}
-    fields = {
-        (topics.JOINT_STATES, "q max"): (lambda m: m.position, LAYOUT_Q_TOL, False),
-        (topics.LOWER_ARM_FORCE, "f_h_la max"): (
-            lambda m: (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z), LAYOUT_F_TOL,
-            False),
-        (topics.DRIVE_COMMAND, "i_r rms"): (lambda m: m.effort, LAYOUT_I_RMS_TOL, True)}
+    fields = {("q", "q max"): (LAYOUT_Q_TOL, False),
+              ("f_e_la", "f_h_la max"): (LAYOUT_F_TOL, False),
+              ("i_r", "i_r rms"): (LAYOUT_I_RMS_TOL, True)}
+    signals = [bag_signals(runs[loop]["messages"], NS, ("q", "f_e_la", "i_r")) for loop in LOOPS]
     worst = {}
-    for (topic, name), (field, tol, rms) in fields.items():
-        a, b = (by_tick(runs[loop]["messages"][f"{NS}/{topic}"], field) for loop in LOOPS)
-        assert a.keys() == b.keys(), f"{topic}: the layouts recorded different ticks"
+    for (signal, name), (tol, rms) in fields.items():
+        a, b = (s[signal] for s in signals)
+        assert a.keys() == b.keys(), f"{signal}: the layouts recorded different ticks"
         d = np.array([a[k] - b[k] for k in sorted(a)])
         diff = float(np.max(np.sqrt(np.mean(d**2, axis=0)))) if rms else float(np.abs(d).max())
         worst[name] = (diff, tol)
@@ -320,41 +256,22 @@ def test_the_chained_graph_equals_the_runner_through_saturation(
         codes = graph.stop()
     assert all(code == 0 for code in codes.values()), codes
     msgs = read_bag(base / "bag")
-    model = ExoModel(RIG)
-    plant = Plant(RIG, trial=make_trial("step_all", model=model), k_s_la=[K_S_LA] * 3,
-                  k_s_ua=RIG.upper_arm.k_s, perturbation=PlantPerturbation.default(),
-                  seed=SEED, noise=True)
-    planner = Planner(ExoModel(RIG), PlannerParams.from_rig(RIG, k_hat_s_la=[K_S_LA] * 3),
-                      t_s=RIG.t_s, restart_time=RIG.planner.restart_time)
-    law = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG), t_s=RIG.t_s)
-    r = ClosedLoop(plant, planner, law, DriverChain(RIG),
-                   same_tick_reference=True).run(STEP_DURATION)
+    r = in_process_run("step_all", loop="chained", duration=STEP_DURATION)
     stopped = np.flatnonzero(~r.drive_enabled)
     n = int(stopped[0]) if stopped.size else r.n
     v_max = np.array([d.v_c_max for d in RIG.drives])
     saturated = int(np.sum(np.any(np.abs(r.i_r_cmd[:n]) >= v_max, axis=1)))
     assert saturated > 10, f"the step must saturate a joint ({saturated} ticks)"
-    pairs = {
-        "q": (by_tick(msgs[f"{NS}/{topics.JOINT_STATES}"], lambda m: m.position), r.q),
-        "i_r": (by_tick(msgs[f"{NS}/{topics.DRIVE_COMMAND}"], lambda m: m.effort), r.i_r),
-        "q_r": (by_tick(msgs[f"{NS}/{topics.JOINT_REFERENCE}"],
-                        lambda m: m.points[0].positions), r.q_r_next)}
-    worst = {name: float(np.max(np.abs(np.array([g[k] for k in range(n)]) - e[:n])))
-             for name, (g, e) in pairs.items()}
+    recorded = bag_signals(msgs, NS, ("q", "i_r", "q_r_next"))
+    worst = {name: d.worst for name, d in compare(recorded, r, n).items()}
     print(f"chained graph vs runner, 20 deg step, ticks 0..{n - 1} ({saturated} saturated, "
           f"runner trips {r.trips}):", worst)
     assert all(v <= GRAPH_TOL for v in worst.values()), worst
     # The feedback is what makes them equal: a runner whose planner ignores `limited`
     # (the reference winds up while q1 is saturated) is a different system.
-    blind = _IgnoresLimits(ExoModel(RIG), PlannerParams.from_rig(RIG, k_hat_s_la=[K_S_LA] * 3),
-                           t_s=RIG.t_s, restart_time=RIG.planner.restart_time)
-    plant = Plant(RIG, trial=make_trial("step_all", model=model), k_s_la=[K_S_LA] * 3,
-                  k_s_ua=RIG.upper_arm.k_s, perturbation=PlantPerturbation.default(),
-                  seed=SEED, noise=True)
-    r_blind = ClosedLoop(plant, blind, CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG),
-                                                   t_s=RIG.t_s), DriverChain(RIG),
-                         same_tick_reference=True).run(STEP_DURATION)
-    g_qr = np.array([pairs["q_r"][0][k] for k in range(n)])
+    r_blind = in_process_run("step_all", loop="chained", duration=STEP_DURATION,
+                             planner_type=_IgnoresLimits)
+    g_qr = np.array([recorded["q_r_next"][k] for k in range(n)])
     assert float(np.max(np.abs(g_qr - r_blind.q_r_next[:n]))) > 1e-6
 
 

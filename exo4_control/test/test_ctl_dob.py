@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from control_state_space import closed_loop
 from control_testplant import TruePlant
 from exo4_control.current_loop import CurrentLoop
 from exo4_control.dob import DisturbanceObserver, q_o
 from exo4_control.filterbank import FilterBank
 from exo4_control.params import CurrentLoopParams
 from exo4_control.transfer_function import TransferFunction
-from test_ctl_stability import closed_loop
 
 from exo4_description import load_rig
 

@@ -3,112 +3,27 @@ current_command -> supervised hw/drive_command, watchdog latch, services, parame
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
-from exo4_description.ros.qos import DIAGNOSTICS_QOS, LATCHED_QOS, LOOP_QOS, STOP_EVENT_QOS
+from drive_io_probe import NAMES, T0, TAU, DriveIoProbe, Q
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
-from exo4_description.ros.testing import InProcessRos, MessageLog
-from exo4_drivers.drive_io_node import DriveIo, parameter_specs
+from exo4_description.ros.testing import InProcessRos
+from exo4_drivers.drive_io_node import parameter_specs
 from exo4_drivers.encoders import counts_from_q_m
 from exo4_drivers.supervisor import DriveState
 from exo4_drivers.torque_sensing import TorqueCalibration, volts_from_tau
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
-from std_srvs.srv import Trigger
-
-from exo4_description import topics
-from exo4_description.config import load_rig
+from testkit.rig import RIG
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
-
-RIG = load_rig()
-NAMES = ["q1", "q2", "q3", "q4"]
-Q = np.radians([60.0, 300.0, 40.0, 80.0])          # D-H, inside Table C4
-TAU = np.array([1.5, -6.0, 3.0, 0.25])              # Nm
-T0 = 1_000_000_000                                  # ns, first stamp
-
-
-class Harness:
-    """A probe node playing the rig (hw/joint_raw) and the controller (current_command)."""
-
-    def __init__(self, ros: InProcessRos, overrides: list[Parameter] | None = None) -> None:
-        self.ros = ros
-        self.node = ros.add(DriveIo(context=ros.context, namespace=ros.namespace,
-                                    parameter_overrides=overrides or []))
-        p = self.probe = ros.node("probe")
-        self.raw = p.create_publisher(JointState, topics.JOINT_RAW, LOOP_QOS)
-        self.cmd = p.create_publisher(JointState, topics.CURRENT_COMMAND, LOOP_QOS)
-        self.estop = p.create_publisher(Bool, topics.EMERGENCY_STOP, LATCHED_QOS)
-        self.pstop = p.create_publisher(String, topics.PROTECTIVE_STOP, STOP_EVENT_QOS)
-        self.interlock = p.create_publisher(String, topics.ENABLE_INTERLOCK, STOP_EVENT_QOS)
-        self.js = MessageLog(p, JointState, topics.JOINT_STATES)
-        self.dc = MessageLog(p, JointState, topics.DRIVE_COMMAND)
-        self.enable_log = MessageLog(p, Bool, topics.DRIVE_ENABLE, qos=LATCHED_QOS)
-        self.diag = MessageLog(p, DiagnosticArray, topics.DIAGNOSTICS, qos=DIAGNOSTICS_QOS)
-        self.k = 0
-        ros.wait_for(lambda: all(x.get_subscription_count() > 0 for x in
-                                 (self.raw, self.cmd, self.estop, self.pstop,
-                                  self.interlock))
-                     and self.js.subscription.get_publisher_count() > 0
-                     and self.dc.subscription.get_publisher_count() > 0,
-                     10.0, "discovery between the probe and drive_io")
-
-    def sample(self, q: np.ndarray = Q, tau: np.ndarray = TAU, *, wait: bool = True) -> int:
-        """Publish raw sample k (stamp T0 + k ms); wait for its joint_states."""
-        cal = TorqueCalibration.from_rig(RIG)
-        m = JointState()
-        m.name = NAMES
-        set_stamp_ns(m.header.stamp, T0 + self.k * 1_000_000)
-        m.position = counts_from_q_m(q - RIG.q_0, RIG.joints.counts_per_rad).tolist()
-        m.effort = volts_from_tau(tau, cal).tolist()
-        n = len(self.js)
-        self.raw.publish(m)
-        self.k += 1
-        if wait:
-            self.ros.wait_for(lambda: len(self.js) > n, 5.0,
-                              f"joint_states for sample {self.k - 1}")
-        return T0 + (self.k - 1) * 1_000_000
-
-    def command(self, i_r: Any, stamp_ns: int, *, expect_answer: bool = True) -> None:
-        m = JointState()
-        set_stamp_ns(m.header.stamp, stamp_ns)
-        m.effort = [float(v) for v in i_r]
-        n = len(self.dc)
-        self.cmd.publish(m)
-        if expect_answer:
-            self.ros.wait_for(lambda: len(self.dc) > n, 5.0, "hw/drive_command")
-        else:
-            self.ros.spin_some(20)
-
-    def call(self, service: str) -> Trigger.Response:
-        client = self.probe.create_client(Trigger, f"drive_io/{service}")
-        self.ros.wait_for(client.service_is_ready, 10.0, f"service drive_io/{service}")
-        future = client.call_async(Trigger.Request())
-        self.ros.wait_for(future.done, 10.0, f"answer of drive_io/{service}")
-        return future.result()  # type: ignore[return-value]
-
-    def settle(self) -> None:
-        """The samples after an enable that drive_io answers with zero on its own."""
-        for _ in range(self.node.params.enable_settle_periods):
-            n = len(self.dc)
-            stamp = self.sample()
-            self.ros.wait_for(lambda n=n: len(self.dc) > n, 5.0, "a settling zero answer")
-            assert to_nanoseconds(self.dc.last.header.stamp) == stamp
-            assert np.all(np.asarray(self.dc.last.effort) == 0)
-
-    def lockstep(self, n: int, i_r: Any = (1.0, 2.0, 3.0, 4.0)) -> None:
-        for _ in range(n):
-            self.command(i_r, self.sample())
 
 
 def test_joint_states_from_raw_samples() -> None:
     """q (eq. 1), tau_L and the raw stamp are published at once for each raw sample."""
     with InProcessRos() as ros:
-        h = Harness(ros)
+        h = DriveIoProbe(ros)
         stamp = h.sample()
         js = h.js.last
         assert list(js.name) == NAMES
@@ -121,7 +36,7 @@ def test_joint_states_from_raw_samples() -> None:
 def test_velocity_from_consecutive_samples() -> None:
     """A ramp in q gives a positive dq estimate of about the ramp's slope after a while."""
     with InProcessRos() as ros:
-        h = Harness(ros, [Parameter("velocity_cutoff", value=2000.0)])
+        h = DriveIoProbe(ros, [Parameter("velocity_cutoff", value=2000.0)])
         w = np.array([0.5, -0.5, 0.2, 1.0])
         for k in range(30):
             h.command(np.zeros(4), h.sample(Q + w * k * RIG.t_s))
@@ -131,7 +46,7 @@ def test_velocity_from_consecutive_samples() -> None:
 def test_command_is_supervised_and_answers_its_stamp() -> None:
     """hw/drive_command carries the command's stamp and i_r saturated at +/-10 V."""
     with InProcessRos() as ros:
-        h = Harness(ros)
+        h = DriveIoProbe(ros)
         stamp = h.sample()
         h.command([12.0, -3.0, -15.0, 0.5], stamp)
         dc = h.dc.last
@@ -148,7 +63,7 @@ def test_watchdog_zeroes_latches_and_enable_re_arms() -> None:
     ~/enable re-arms (its answer names the sample it was taken at), then commands pass
     again."""
     with InProcessRos() as ros:
-        h = Harness(ros, [Parameter("watchdog_periods", value=3)])
+        h = DriveIoProbe(ros, [Parameter("watchdog_periods", value=3)])
         h.lockstep(5)
         n_dc = len(h.dc)
         for _ in range(3):
@@ -180,7 +95,7 @@ def test_watchdog_zeroes_latches_and_enable_re_arms() -> None:
 def test_emergency_stop_topic_blocks_enable_until_released() -> None:
     """emergency_stop True stops the drives; ~/enable is refused with a reason until False."""
     with InProcessRos() as ros:
-        h = Harness(ros)
+        h = DriveIoProbe(ros)
         h.lockstep(2)
         h.estop.publish(Bool(data=True))
         ros.wait_for(lambda: h.node.supervisor.state is DriveState.TRIPPED, 5.0, "e-stop trip")
@@ -194,7 +109,7 @@ def test_emergency_stop_topic_blocks_enable_until_released() -> None:
 def test_emergency_stop_service_and_protective_stop() -> None:
     """~/emergency_stop latches; a protective_stop names its trip and value."""
     with InProcessRos() as ros:
-        h = Harness(ros, [Parameter("protective_hold_periods", value=0)])
+        h = DriveIoProbe(ros, [Parameter("protective_hold_periods", value=0)])
         h.lockstep(2)
         assert h.call("emergency_stop").success
         assert h.node.supervisor.trip.name == "emergency_stop"  # type: ignore[union-attr]
@@ -212,7 +127,7 @@ def test_enable_interlock_holds_the_enable_back_without_a_stop() -> None:
     """enable_interlock leaves running drives running; after a stop it refuses ~/enable
     for protective_hold_periods samples, naming it and the operator's action."""
     with InProcessRos() as ros:
-        h = Harness(ros, [Parameter("protective_hold_periods", value=5)])
+        h = DriveIoProbe(ros, [Parameter("protective_hold_periods", value=5)])
         h.lockstep(2)
         h.interlock.publish(String(data="lower_arm_support_moving: 0.2 m/s"))
         ros.wait_for(lambda: h.node.supervisor.interlock != "", 5.0, "the interlock")
@@ -231,7 +146,7 @@ def test_enable_interlock_holds_the_enable_back_without_a_stop() -> None:
 def test_non_finite_command_and_joint_range_trip() -> None:
     """A NaN command writes zero and trips; a q outside Table C4 trips joint_range."""
     with InProcessRos() as ros:
-        h = Harness(ros)
+        h = DriveIoProbe(ros)
         h.lockstep(2)
         h.command([0.0, float("nan"), 0.0, 0.0], h.sample())
         assert np.all(np.asarray(h.dc.last.effort) == 0)
@@ -249,7 +164,7 @@ def test_non_finite_command_and_joint_range_trip() -> None:
 def test_disabled_at_start_answers_each_sample_with_zero() -> None:
     """auto_enable false: drive_enable False, every raw sample answered with zero at once."""
     with InProcessRos() as ros:
-        h = Harness(ros, [Parameter("auto_enable", value=False)])
+        h = DriveIoProbe(ros, [Parameter("auto_enable", value=False)])
         for _ in range(3):
             stamp = h.sample()
             ros.wait_for(lambda s=stamp: len(h.dc) > 0
@@ -263,7 +178,7 @@ def test_disabled_at_start_answers_each_sample_with_zero() -> None:
 def test_bad_parameters_are_refused_with_a_reason() -> None:
     """Out of range, cross-field and read-only changes are refused; the old value is kept."""
     with InProcessRos() as ros:
-        h = Harness(ros)
+        h = DriveIoProbe(ros)
         node = h.node
         cases = [
             (Parameter("watchdog_periods", value=0), "out of range"),
@@ -286,7 +201,7 @@ def test_bad_parameters_are_refused_with_a_reason() -> None:
 def test_diagnostics_report_state_with_the_namespace_as_hardware_id() -> None:
     """/diagnostics carries drive_io's state, saturation duty and counters."""
     with InProcessRos() as ros:
-        h = Harness(ros, [Parameter("diagnostics_period", value=0.1)])
+        h = DriveIoProbe(ros, [Parameter("diagnostics_period", value=0.1)])
         h.command([11.0, 0.0, 0.0, 0.0], h.sample())
         ros.wait_for(lambda: any(s.name == "drive_io: health" and
                                  dict((kv.key, kv.value) for kv in s.values).get("state")
@@ -312,7 +227,7 @@ def test_parameter_table_defaults_come_from_rig() -> None:
 
 
 # --- issue 6: raw-signal checks and soft walls in the node -------------------------------
-def publish_raw(h: Harness, counts: np.ndarray, volts: np.ndarray, *, k: int | None = None
+def publish_raw(h: DriveIoProbe, counts: np.ndarray, volts: np.ndarray, *, k: int | None = None
                 ) -> int:
     """Publish one raw sample with given counts and volts (stamp T0 + k ms)."""
     m = JointState()
@@ -337,7 +252,7 @@ def test_nan_torque_volts_are_never_published_and_stop_the_drives() -> None:
     trip naming the channel, the sample answered with zero, enable refused until a good
     sample."""
     with InProcessRos() as ros:
-        h = Harness(ros)
+        h = DriveIoProbe(ros)
         h.lockstep(3)
         n_js, n_dc = len(h.js), len(h.dc)
         counts, volts = raw_of()
@@ -361,7 +276,7 @@ def test_frozen_torque_channel_trips_after_frozen_samples() -> None:
     it until the N-th repeat, whose sample is not published and trips sensor_frozen."""
     with InProcessRos() as ros:
         n = 5
-        h = Harness(ros, [Parameter("frozen_samples", value=n)])
+        h = DriveIoProbe(ros, [Parameter("frozen_samples", value=n)])
         rng = np.random.default_rng(7)
         counts, volts0 = raw_of()
         for i in range(10):
@@ -392,7 +307,7 @@ def test_frozen_torque_channel_trips_after_frozen_samples() -> None:
 def test_a_stamp_that_does_not_advance_trips_sensor_stale() -> None:
     """A raw sample repeating the previous stamp is not published and trips sensor_stale."""
     with InProcessRos() as ros:
-        h = Harness(ros)
+        h = DriveIoProbe(ros)
         h.lockstep(3)
         n_js = len(h.js)
         counts, volts = raw_of()
@@ -407,7 +322,7 @@ def test_soft_wall_limits_the_command_near_a_range_end() -> None:
     """q3 at half the soft-wall width before q_max: a positive i_r on q3 is halved on
     hw/drive_command, a negative one passes."""
     with InProcessRos() as ros:
-        h = Harness(ros)
+        h = DriveIoProbe(ros)
         q = Q.copy()
         q[2] = RIG.joints.q_max[2] - 0.5 * RIG.joints.soft_wall
         h.command([1.0, 1.0, 4.0, 1.0], h.sample(q))
@@ -421,7 +336,7 @@ def test_after_an_enable_the_first_samples_are_answered_with_zero() -> None:
     once and a command answering one of them is ignored (it may have been computed
     before the controller saw the enable edge and re-initialised); the next passes."""
     with InProcessRos() as ros:
-        h = Harness(ros, [Parameter("enable_settle_periods", value=3)])
+        h = DriveIoProbe(ros, [Parameter("enable_settle_periods", value=3)])
         h.lockstep(2)
         assert h.call("emergency_stop").success
         assert h.call("enable").success

@@ -277,33 +277,10 @@ def test_activate_clears_the_overrun_run_and_restarts_the_chain() -> None:
 
 # --- drive_io hosting a law (in-process node test) ----------------------------------------
 def _drive_io_with(law: FakeLaw, ros: Any) -> Any:
-    import sys
-    from pathlib import Path
-    sys.path.insert(0, str(Path(__file__).parent))
-    import test_drive_io_node as t
-    from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS
-    from exo4_description.ros.testing import MessageLog
-    from exo4_drivers.drive_io_node import DriveIo
+    from drive_io_probe import DriveIoProbe
     from rclpy.parameter import Parameter
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Bool
 
-    from exo4_description import topics
-    h = t.Harness.__new__(t.Harness)
-    h.ros = ros
-    h.node = ros.add(DriveIo(context=ros.context, namespace=ros.namespace, controllers=[law],
-                             parameter_overrides=[Parameter("overrun_periods", value=1000)]))
-    p = h.probe = ros.node("probe")
-    h.raw = p.create_publisher(JointState, topics.JOINT_RAW, LOOP_QOS)
-    h.js = MessageLog(p, JointState, topics.JOINT_STATES)
-    h.dc = MessageLog(p, JointState, topics.DRIVE_COMMAND)
-    h.enable_log = MessageLog(p, Bool, topics.DRIVE_ENABLE, qos=LATCHED_QOS)
-    h.k = 0
-    ros.wait_for(lambda: h.raw.get_subscription_count() > 0
-                 and h.dc.subscription.get_publisher_count() > 0
-                 and h.js.subscription.get_publisher_count() > 0,
-                 10.0, "discovery between the probe and drive_io")
-    return h
+    return DriveIoProbe(ros, [Parameter("overrun_periods", value=1000)], controllers=[law])
 
 
 @pytest.mark.ros

@@ -12,31 +12,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bag_messages import JS, PS, TS, joint_state, point
 from rosbags.rosbag2 import Reader
 
 from exo4_drivers import bagio
-
-TS = bagio.jazzy_typestore()
-JS = "sensor_msgs/msg/JointState"
-PS = "geometry_msgs/msg/PointStamped"
-
-
-def _joint_state(k: int) -> bytes:
-    """A serialized JointState whose positions encode k (so the read-back can be checked)."""
-    T, H = TS.types["builtin_interfaces/msg/Time"], TS.types["std_msgs/msg/Header"]
-    msg = TS.types[JS](header=H(stamp=T(sec=k // 1000, nanosec=(k % 1000) * 1_000_000),
-                                frame_id=""),
-                       name=["q1", "q2", "q3", "q4"], position=np.arange(4.0) + k,
-                       velocity=np.zeros(4), effort=np.zeros(4))
-    return bytes(TS.serialize_cdr(msg, JS))
-
-
-def _point(k: int) -> bytes:
-    T, H = TS.types["builtin_interfaces/msg/Time"], TS.types["std_msgs/msg/Header"]
-    P = TS.types["geometry_msgs/msg/Point"]
-    msg = TS.types[PS](header=H(stamp=T(sec=0, nanosec=k), frame_id="base"),
-                       point=P(x=float(k), y=0.0, z=-float(k)))
-    return bytes(TS.serialize_cdr(msg, PS))
 
 
 def _read(bag: Path) -> tuple[dict[str, list], dict[str, str]]:
@@ -61,9 +40,9 @@ def test_round_trip_counts_types_contents_and_custom_data(tmp_path, storage):
         hpar = bag.add_topic("/exo4/trial/parameters", bagio.STRING_TYPE)
         bag.write_json(hm, 1, {"stiffness": 312.0, "seed": 7})
         for k in range(300):
-            bag.write(hj, 1_000 + k, _joint_state(k))
+            bag.write(hj, 1_000 + k, joint_state(k))
         for k in range(120):
-            bag.write(hp, 2_000 + k, _point(k))
+            bag.write(hp, 2_000 + k, point(k))
         bag.write_json(hpar, 5_000, {"when": "start", "nodes": {"/exo4/planner": {"a": 1}}})
         bag.write_json(hpar, 6_000, {"when": "stop", "nodes": {"/exo4/planner": {"a": 2}}})
         assert bag.counts() == {"/exo4/joint_states": 300, "/exo4/human_position_estimate": 120,
@@ -115,7 +94,7 @@ def test_commits_every_max_messages_and_every_period(tmp_path):
     policy = bagio.FlushPolicy(period=0.5, max_messages=100)
     with bagio.TrialBagWriter(tmp_path / "b", flush=policy) as bag:
         h = bag.add_topic("/exo4/joint_states", JS)
-        data = _joint_state(1)
+        data = joint_state(1)
         for k in range(99):
             bag.write(h, k, data)
         assert bag.committed_counts()["/exo4/joint_states"] == 0 and bag.pending == 99
@@ -152,10 +131,9 @@ def test_rejects_bad_topics_and_policies(tmp_path):
 
 
 _KILLED_WRITER = textwrap.dedent("""
-    import sys, threading
-    sys.path[:0] = {paths!r}
+    import threading
+    from bag_messages import joint_state
     from exo4_drivers import bagio
-    from test_recorder_bagio import _joint_state
     bag = bagio.TrialBagWriter({bag!r}, flush=bagio.FlushPolicy(period=60.0,
                                max_messages=10**9), storage={storage!r})
     bag.open()
@@ -165,11 +143,11 @@ _KILLED_WRITER = textwrap.dedent("""
     # sqlite3: large enough to spill pages into the -wal file; mcap: below a chunk (1 MiB).
     pad = b"x" * 4000 if {storage!r} == "sqlite3" else b""
     for k in range({committed}):
-        bag.write(h, 1000 + k, _joint_state(k))
+        bag.write(h, 1000 + k, joint_state(k))
     bag.flush()
     # Not flushed before the kill.
     for k in range({lost}):
-        bag.write(h, 10**9 + k, _joint_state(k) + pad)
+        bag.write(h, 10**9 + k, joint_state(k) + pad)
     print("ready", flush=True)
     threading.Event().wait(60)  # the test kills this process here
 """)
@@ -181,11 +159,11 @@ def test_sigkill_keeps_every_committed_message_and_reindex_recovers_it(tmp_path,
     the flushed messages and the trial metadata; a second reindex is refused."""
     bag_path = tmp_path / "killed"
     suffix = {"mcap": "mcap", "sqlite3": "db3"}[storage]
-    script = _KILLED_WRITER.format(
-        paths=[str(Path(__file__).parent)] + sys.path, bag=str(bag_path),
-        committed=1500, lost=2000, storage=storage)
+    script = _KILLED_WRITER.format(bag=str(bag_path), committed=1500, lost=2000,
+                                   storage=storage)
+    # `python -c` puts its working directory first on sys.path: bag_messages is beside us.
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
-                            text=True)
+                            text=True, cwd=Path(__file__).parent)
     try:
         line = proc.stdout.readline() if proc.stdout else ""
         assert line.strip() == "ready", f"writer child did not get ready (said {line!r})"

@@ -19,6 +19,7 @@ stays under the rating; the law asks for 38-56 Nm.  At 5 deg (OPT5) every claim 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -30,7 +31,7 @@ from exo4_description.config import load_rig
 
 # Generous: the module's ~35 quick runs take ~2 min on 2 idle cores, far longer when the
 # machine is shared; the timeout only ends a hung run.
-pytestmark = pytest.mark.timeout(3600)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(3600)]
 
 OPT = Options(quick=True)                 # 20 deg, the paper's step
 OPT5 = Options(quick=True, step_deg=5.0)
@@ -60,55 +61,65 @@ def _describe(runs: Mapping[str, RunResult], key: str) -> str:
                      for name, r in runs.items())
 
 
-def fig7_claim(results: Mapping[RunSpec, RunResult], opt: Options) -> None:
-    """Fig. 7: |f_h_la| falls as k_s_la falls and as m_vd falls (peak over the trial)."""
-    lo_k, hi_k = min(QUICK.k_s_la), max(QUICK.k_s_la)
-    lo_m, hi_m = min(QUICK.m_vd), max(QUICK.m_vd)
-    runs = {f"k{k:g}/m{m:g}": results[_step(opt, k_s_la=k, m_vd=m)]
-            for k in (lo_k, hi_k) for m in (lo_m, hi_m)}
-    text = _describe(runs, "f_la")
-    print(f"Fig. 7, {opt.step_deg:g} deg step: {text}")
+@dataclass(frozen=True)
+class GridClaim:
+    """A figure's claim on the peak support force over a grid of two swept parameters."""
+    force: str                                   # "f_la" or "f_ua": the summary's *_peak
+    grid: tuple[tuple[str, tuple[float, ...]], tuple[str, tuple[float, ...]]]
+    rises: Mapping[str, bool]    # parameter -> the peak rises (True) or falls (False)
+                                 # from its lowest to its highest value, at every value of
+                                 # the other parameter
+    flatter: tuple[str, str] | None = None       # (a, b): the spread of the peak (max/min)
+                                                 # along a at any b is below that along b
+
+
+def _ends(values: tuple[float, ...]) -> tuple[float, ...]:
+    return (min(values), max(values))
+
+
+# Fig. 7: |f_h_la| falls as k_s_la falls and as m_vd falls.
+# Fig. 8: for a given k_f, |f_h_ua| hardly depends on m_vd and k_s_ua has the much stronger
+#   effect: at every m_vd the softer k_s_ua gives the lower peak, and the spread over m_vd
+#   at a fixed k_s_ua is smaller than that over k_s_ua at a fixed m_vd.
+# Fig. 9: |f_h_ua| falls as k_f rises, and is lower for the lower k_s_ua.
+CLAIMS = {
+    "fig7": GridClaim("f_la", (("k_s_la", _ends(QUICK.k_s_la)), ("m_vd", _ends(QUICK.m_vd))),
+                      rises={"k_s_la": True, "m_vd": True}),
+    "fig8": GridClaim("f_ua", (("k_s_ua", QUICK.k_s_ua), ("m_vd", QUICK.m_vd)),
+                      rises={"k_s_ua": True}, flatter=("m_vd", "k_s_ua")),
+    "fig9": GridClaim("f_ua", (("k_s_ua", _ends(QUICK.k_s_ua_fig9)), ("k_f", _ends(QUICK.k_f))),
+                      rises={"k_s_ua": True, "k_f": False}),
+}
+
+
+def grid_claim(figure: str, results: Mapping[RunSpec, RunResult], opt: Options) -> None:
+    """CLAIMS[figure] on the settled runs of its grid (peak over the trial)."""
+    claim = CLAIMS[figure]
+    (a, a_values), (b, b_values) = claim.grid
+    runs = {(va, vb): results[_step(opt, **{a: va, b: vb})]
+            for va in a_values for vb in b_values}
+    text = _describe({f"{a} {va:g}/{b} {vb:g}": r for (va, vb), r in runs.items()}, claim.force)
+    print(f"Fig. {figure[3:]}, {opt.step_deg:g} deg step: {text}")
     assert all(_valid(r) for r in runs.values()), text
-    peak = {name: r.summary["f_la_peak"] for name, r in runs.items()}
-    for m in (lo_m, hi_m):
-        assert peak[f"k{lo_k:g}/m{m:g}"] < peak[f"k{hi_k:g}/m{m:g}"], text
-    for k in (lo_k, hi_k):
-        assert peak[f"k{k:g}/m{lo_m:g}"] < peak[f"k{k:g}/m{hi_m:g}"], text
+    peak = {key: r.summary[claim.force + "_peak"] for key, r in runs.items()}
 
+    def at(name: str, value: float, other: float) -> float:
+        return peak[(value, other)] if name == a else peak[(other, value)]
 
-def fig8_claim(results: Mapping[RunSpec, RunResult], opt: Options) -> None:
-    """Fig. 8: for a given k_f, |f_h_ua| hardly depends on m_vd, and k_s_ua has the much
-    stronger effect: at every m_vd the softer k_s_ua gives the lower peak, and the spread
-    (max/min) over m_vd at a fixed k_s_ua is smaller than that over k_s_ua at a fixed m_vd."""
-    ks, ms = QUICK.k_s_ua, QUICK.m_vd
-    runs = {f"k{k:g}/m{m:g}": results[_step(opt, k_s_ua=k, m_vd=m)] for k in ks for m in ms}
-    text = _describe(runs, "f_ua")
-    print(f"Fig. 8, {opt.step_deg:g} deg step: {text}")
-    assert all(_valid(r) for r in runs.values()), text
-    peak = {name: r.summary["f_ua_peak"] for name, r in runs.items()}
-    over_m = max(max(peak[f"k{k:g}/m{m:g}"] for m in ms) / min(peak[f"k{k:g}/m{m:g}"]
-                                                             for m in ms) for k in ks)
-    over_k = min(max(peak[f"k{k:g}/m{m:g}"] for k in ks) / min(peak[f"k{k:g}/m{m:g}"]
-                                                             for k in ks) for m in ms)
-    for m in ms:
-        assert peak[f"k{min(ks):g}/m{m:g}"] < peak[f"k{max(ks):g}/m{m:g}"], text
-    assert over_m < over_k, f"spread over m_vd {over_m:.2f}, over k_s_ua {over_k:.2f}; {text}"
-
-
-def fig9_claim(results: Mapping[RunSpec, RunResult], opt: Options) -> None:
-    """Fig. 9: |f_h_ua| falls as k_f rises, and is lower for the lower k_s_ua."""
-    lo_k, hi_k = min(QUICK.k_s_ua_fig9), max(QUICK.k_s_ua_fig9)
-    lo_f, hi_f = min(QUICK.k_f), max(QUICK.k_f)
-    runs = {f"k{k:g}/kf{kf:g}": results[_step(opt, k_s_ua=k, k_f=kf)]
-            for k in (lo_k, hi_k) for kf in (lo_f, hi_f)}
-    text = _describe(runs, "f_ua")
-    print(f"Fig. 9, {opt.step_deg:g} deg step: {text}")
-    assert all(_valid(r) for r in runs.values()), text
-    peak = {name: r.summary["f_ua_peak"] for name, r in runs.items()}
-    for k in (lo_k, hi_k):
-        assert peak[f"k{k:g}/kf{hi_f:g}"] < peak[f"k{k:g}/kf{lo_f:g}"], text
-    for kf in (lo_f, hi_f):
-        assert peak[f"k{lo_k:g}/kf{kf:g}"] < peak[f"k{hi_k:g}/kf{kf:g}"], text
+    for name, rises in claim.rises.items():
+        values, others = (a_values, b_values) if name == a else (b_values, a_values)
+        for other in others:
+            lo, hi = at(name, min(values), other), at(name, max(values), other)
+            assert (lo < hi) if rises else (hi < lo), text
+    if claim.flatter is not None:
+        flat, steep = claim.flatter
+        flat_values, steep_values = (a_values, b_values) if flat == a else (b_values, a_values)
+        over_flat = max(max(at(flat, v, w) for v in flat_values) /
+                        min(at(flat, v, w) for v in flat_values) for w in steep_values)
+        over_steep = min(max(at(steep, w, v) for w in steep_values) /
+                         min(at(steep, w, v) for w in steep_values) for v in flat_values)
+        assert over_flat < over_steep, (f"spread over {flat} {over_flat:.2f}, over {steep} "
+                                        f"{over_steep:.2f}; {text}")
 
 
 def fig10_claim(results: Mapping[RunSpec, RunResult], opt: Options) -> None:
@@ -146,20 +157,20 @@ _PHYSICAL = ("physics, not the controller: following the 20 deg step of all four
              "motion) against its rated 18 Nm, so a command at or above 10 V cannot be avoided")
 
 
-def test_fig7_at_20_deg(results) -> None:
-    """Measured: peak |f_la| 6.31/9.24 N at 312 N/m and 11.9/24.2 N at 1245 N/m, m_vd
-    0.5/2, every run settled."""  # type: ignore[no-untyped-def]
-    fig7_claim(results, OPT)
-
-
-def test_fig8_at_20_deg(results) -> None:
-    """Measured: peak |f_ua| 8.39/9.17 N at 312 N/m, 24.9/27.9 N at 1245 N/m, m_vd 0.5/2."""  # type: ignore[no-untyped-def]
-    fig8_claim(results, OPT)
-
-
-def test_fig9_at_20_deg(results) -> None:
-    """Measured: peak |f_ua| 9.45 -> 7.55 N at 312 N/m, 37.4 -> 18.5 N at 1245 N/m, k_f 0 -> 2."""  # type: ignore[no-untyped-def]
-    fig9_claim(results, OPT)
+# Measured (peaks over the trial, every run settled):
+#   fig7 20 deg: |f_la| 6.31/9.24 N at 312 N/m and 11.9/24.2 N at 1245 N/m, m_vd 0.5/2
+#   fig8 20 deg: |f_ua| 8.39/9.17 N at 312 N/m, 24.9/27.9 N at 1245 N/m, m_vd 0.5/2
+#   fig9 20 deg: |f_ua| 9.45 -> 7.55 N at 312 N/m, 37.4 -> 18.5 N at 1245 N/m, k_f 0 -> 2
+#   fig7 5 deg:  |f_la| 1.71/2.05 N at m_vd 0.5 and 2.29/6.56 N at 2, 312/1245 N/m
+#   fig8 5 deg:  |f_ua| 2.49/2.72 N at 312 N/m, 7.11/7.89 N at 1245 N/m, m_vd 0.5/2
+#   fig9 5 deg:  |f_ua| 2.90 -> 2.20 N at 312 N/m, 11.6 -> 5.1 N at 1245 N/m, k_f 0 -> 2
+@pytest.mark.parametrize("opt", [pytest.param(OPT, id="20deg"), pytest.param(OPT5, id="5deg")])
+@pytest.mark.parametrize("figure", sorted(CLAIMS))
+def test_the_peak_support_force_orders_as_the_figure_says(
+        results: Mapping[RunSpec, RunResult], figure: str, opt: Options) -> None:
+    """Figs. 7-9 at the paper's 20 deg step and at 5 deg: the peak support force over the
+    figure's grid of settled runs orders as CLAIMS says."""
+    grid_claim(figure, results, opt)
 
 
 @pytest.mark.xfail(strict=True, reason=_PHYSICAL + "; measured: q1 peaks at 38.3 / 55.6 Nm "
@@ -175,21 +186,6 @@ def test_fig10_at_20_deg(results) -> None:  # type: ignore[no-untyped-def]
                    "order as claimed either")
 def test_fig11_at_20_deg(results) -> None:  # type: ignore[no-untyped-def]
     fig11_claim(results, OPT)
-
-
-def test_fig7_at_5_deg(results) -> None:  # type: ignore[no-untyped-def]
-    """Measured: peak |f_la| 1.71/2.05 N at m_vd 0.5 and 2.29/6.56 N at 2, 312/1245 N/m."""
-    fig7_claim(results, OPT5)
-
-
-def test_fig8_at_5_deg(results) -> None:  # type: ignore[no-untyped-def]
-    """Measured: peak |f_ua| 2.49/2.72 N at 312 N/m, 7.11/7.89 N at 1245 N/m, m_vd 0.5/2."""
-    fig8_claim(results, OPT5)
-
-
-def test_fig9_at_5_deg(results) -> None:  # type: ignore[no-untyped-def]
-    """Measured: peak |f_ua| 2.90 -> 2.20 N at 312 N/m, 11.6 -> 5.1 N at 1245 N/m, k_f 0 -> 2."""
-    fig9_claim(results, OPT5)
 
 
 def test_fig10_at_5_deg(results) -> None:  # type: ignore[no-untyped-def]
