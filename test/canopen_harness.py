@@ -21,10 +21,8 @@ from exo4_drivers.canopen.config import CanopenConfig
 from exo4_sim.can_rig.compose import sim_rig_for, virtual_config
 from exo4_sim.plant import Plant
 from exo4_sim.plant_node import make_trial
+from testkit.rig import RIG
 
-from exo4_description.config import load_rig
-
-RIG = load_rig()
 NAMES = tuple(RIG.joints.name)
 WAIT = 20.0     # s, only ends a hung test
 

@@ -31,14 +31,13 @@ from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
+from testkit.rig import RIG
 from trajectory_msgs.msg import JointTrajectory
 
 from exo4_description import ExoModel, topics
-from exo4_description.config import load_rig
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(180)]
 
-RIG = load_rig()
 CHAIN = ["support_sensing", "planner", "current_loop"]
 Q0 = np.radians([60.0, 300.0, 40.0, 80.0])
 TAU = np.array([1.5, -6.0, 3.0, 0.25])

@@ -33,14 +33,13 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
+from testkit.rig import RIG
 from testkit.services import call, readers_matched
 
 from exo4_description import topics
-from exo4_description.config import load_rig
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
 
-RIG = load_rig()
 NAMES = ["q1", "q2", "q3", "q4"]
 Q = np.radians([60.0, 300.0, 40.0, 80.0])
 TAU = np.array([1.0, -5.0, 2.0, 0.5])

@@ -28,6 +28,7 @@ from exo4_sim.experiments.driver_chain import DriverChain
 from exo4_sim.plant_node import make_trial
 from exo4_sim.supports import SupportSpring
 from numpy.typing import NDArray
+from testkit.rig import RIG
 
 from exo4_control import (
     CurrentLoop,
@@ -36,10 +37,8 @@ from exo4_control import (
     PlannerParams,
     support_deflection,
 )
-from exo4_description.config import load_rig
 from exo4_sim import Plant, PlantPerturbation
 
-RIG = load_rig()
 PRE, STOP, POST = 150, 200, 5      # ticks before, during and after the stop
 DI_R_MAX = 1.0                     # V, as test_faults_graph: no step above 10 % of 10 V
 M_VD = 0.5                         # kg, as test_faults_graph: rig.yaml's m_vd

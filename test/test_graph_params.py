@@ -30,10 +30,10 @@ from exo4_sim.experiments.driver_chain import DriverChain
 from exo4_sim.plant_node import make_trial
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
+from testkit.rig import RIG
 
 from exo4_control import CurrentLoop, CurrentLoopParams, Planner, PlannerParams
 from exo4_description import topics
-from exo4_description.config import load_rig
 from exo4_sim import Plant, PlantPerturbation
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(240)]
@@ -43,7 +43,6 @@ CHANGE_AFTER = 0.02   # s plant time before the test changes m_vd (then sends ba
 M_VD_NEW = 2.0        # kg
 BLEND = 0.5           # s, control.yaml blend_time
 GRAPH_TOL = 1e-9
-RIG = load_rig()
 NS = "/exo4"
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 

@@ -40,13 +40,12 @@ from fault_harness.graph import (
     run_graph,
     trial_options,
 )
+from testkit.rig import RIG
 
 from exo4_description import topics
-from exo4_description.config import load_rig
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.timeout(1200)]
 
-RIG = load_rig()
 MAX_AGE = int(RIG.tree["current_loop"]["reference_max_age"])
 STALE_TICKS = int(RIG.tree["current_loop"]["reference_stale_ticks"])
 BOUND = MAX_AGE + STALE_TICKS + 1     # samples from the last reference to the trip

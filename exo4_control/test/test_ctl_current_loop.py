@@ -12,10 +12,8 @@ from exo4_control.errors import ControlError
 from exo4_control.filterbank import FilterBank
 from exo4_control.params import CurrentLoopParams
 from scipy import signal
+from testkit.rig import RIG
 
-from exo4_description import load_rig
-
-RIG = load_rig()
 T_S = RIG.t_s
 ETA = np.array([d.eta for d in RIG.drives])
 HK = np.array([d.h_c / d.k_t for d in RIG.drives])

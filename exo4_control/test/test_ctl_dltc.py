@@ -6,10 +6,8 @@ import numpy as np
 import pytest
 from exo4_control.current_loop import CurrentLoop
 from exo4_control.params import CurrentLoopParams
+from testkit.rig import RIG
 
-from exo4_description import load_rig
-
-RIG = load_rig()
 LOOP = CurrentLoop(RIG.drives, CurrentLoopParams.from_rig(RIG, design="paper"), t_s=RIG.t_s)
 OMEGA_C = LOOP.params.omega_c
 

@@ -11,10 +11,8 @@ from exo4_control.dob import DisturbanceObserver, q_o
 from exo4_control.filterbank import FilterBank
 from exo4_control.params import CurrentLoopParams
 from exo4_control.transfer_function import TransferFunction
+from testkit.rig import RIG
 
-from exo4_description import load_rig
-
-RIG = load_rig()
 T_S = RIG.t_s
 
 

@@ -6,10 +6,8 @@ import numpy as np
 import pytest
 from exo4_control.drive_model import DriveModel
 from exo4_control.transfer_function import TransferFunction
+from testkit.rig import RIG
 
-from exo4_description import load_rig
-
-RIG = load_rig()
 W = np.logspace(-2, 5, 200)  # rad/s
 
 # Table C2 computed by hand from the data sheets (rig-data.md), not from rig.yaml:

@@ -17,11 +17,10 @@ import numpy as np
 import pytest
 from exo4_control.errors import ParameterError
 from exo4_description.model import ExoModel
+from testkit.rig import RIG
 
 from exo4_control import Planner, PlannerParams, min_joint_bandwidth
-from exo4_description.config import load_rig
 
-RIG = load_rig()
 ZETA = 0.7
 KICK = 1e-3            # rad on q2
 

@@ -11,10 +11,10 @@ import pytest
 from exo4_control.current_loop import CurrentLoop
 from exo4_control.kernels import COMPILED
 from exo4_control.params import CurrentLoopParams
+from testkit.rig import RIG
 
-from exo4_description import ExoModel, load_rig
+from exo4_description import ExoModel
 
-RIG = load_rig()
 MODEL = ExoModel(RIG)
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba not installed")
 

@@ -12,10 +12,10 @@ from exo4_control.params import PlannerParams
 from exo4_control.planner import Planner
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from testkit.rig import RIG
 
-from exo4_description import ExoModel, load_rig
+from exo4_description import ExoModel
 
-RIG = load_rig()
 MODEL = ExoModel(RIG)
 T_S = RIG.t_s
 

@@ -12,10 +12,10 @@ from exo4_control.params import PlannerParams
 from exo4_control.planner import Planner, PlannerOutput
 from exo4_control.planner_kernel import OUT_SIZE, planner_tick
 from exo4_description.compiled import COMPILED, njit
+from testkit.rig import RIG
 
-from exo4_description import ExoModel, load_rig
+from exo4_description import ExoModel
 
-RIG = load_rig()
 MODEL = ExoModel(RIG)
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba not installed")
 FIELDS = [f.name for f in dataclasses.fields(PlannerOutput)]

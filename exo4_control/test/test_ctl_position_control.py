@@ -12,10 +12,8 @@ from exo4_control.position_control import design_lead
 from exo4_control.transfer_function import TransferFunction
 from exo4_description.model import ExoModel
 from scipy import optimize, signal
+from testkit.rig import RIG
 
-from exo4_description import load_rig
-
-RIG = load_rig()
 PAPER = dict(RIG.current_loop.design("paper"))   # rig.yaml current_loop.paper_design
 LOAD = tuple(RIG.current_loop.position_load_inertia)   # the link rig.yaml designs c(s) for
 ROLLOFF = RIG.current_loop.position_rolloff

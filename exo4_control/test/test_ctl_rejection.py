@@ -34,10 +34,8 @@ import pytest
 from control_testplant import TruePlant
 from exo4_control.current_loop import CurrentLoop
 from exo4_control.params import CurrentLoopParams
+from testkit.rig import RIG
 
-from exo4_description import load_rig
-
-RIG = load_rig()
 T_S = RIG.t_s
 AMP = 2.0                                   # Nm at the output shaft
 FREQS = (0.1, 0.2, 0.4, 0.8, 1.6)           # Hz

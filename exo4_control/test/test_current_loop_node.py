@@ -25,14 +25,13 @@ from exo4_description.ros.testing import InProcessRos, MessageLog
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
+from testkit.rig import RIG
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from exo4_description import topics
-from exo4_description.config import load_rig
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 
-RIG = load_rig()
 MS = 1_000_000
 MODEL = ExoModel(RIG)
 Q0 = MODEL.mid_range()

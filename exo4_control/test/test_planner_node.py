@@ -28,14 +28,13 @@ from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
+from testkit.rig import RIG
 from trajectory_msgs.msg import JointTrajectory
 
 from exo4_description import topics
-from exo4_description.config import load_rig
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 
-RIG = load_rig()
 MODEL = ExoModel(RIG)
 MS = 1_000_000
 CONTROL_YAML = Path(__file__).resolve().parents[1] / "config" / "control.yaml"

@@ -21,9 +21,7 @@ from exo4_description.params import (
     values_of,
 )
 
-from exo4_description.config import load_rig
-
-RIG = load_rig()
+from exo4_description.config import RigConfig
 
 
 @dataclass(frozen=True)
@@ -44,16 +42,16 @@ def test_declarations_are_named_after_their_fields_in_order() -> None:
     assert [d.name for d in declarations(Gains)] == ["k", "cut", "mode", "loads"]
 
 
-def test_from_rig_reads_the_parsed_rig_and_converts() -> None:
+def test_from_rig_reads_the_parsed_rig_and_converts(rig: RigConfig) -> None:
     """Defaults come from the (possibly perturbed) RigConfig; arrays are read-only."""
-    g = from_rig(Gains, RIG)
-    np.testing.assert_array_equal(g.k, RIG.lower_arm.k_s)
-    assert not g.k.flags.writeable and g.cut == RIG.planner.human_acc_cutoff
-    soft = dataclasses.replace(RIG, lower_arm=dataclasses.replace(RIG.lower_arm,
+    g = from_rig(Gains, rig)
+    np.testing.assert_array_equal(g.k, rig.lower_arm.k_s)
+    assert not g.k.flags.writeable and g.cut == rig.planner.human_acc_cutoff
+    soft = dataclasses.replace(rig, lower_arm=dataclasses.replace(rig.lower_arm,
                                                                    k_s=np.full(3, 300.0)))
     np.testing.assert_array_equal(from_rig(Gains, soft).k, [300.0] * 3)
-    assert rig_value(RIG, "control.t_s") == RIG.t_s
-    assert rig_value(RIG, "drives.v_c_max") == [d.v_c_max for d in RIG.drives]
+    assert rig_value(rig, "control.t_s") == rig.t_s
+    assert rig_value(rig, "drives.v_c_max") == [d.v_c_max for d in rig.drives]
 
 
 @pytest.mark.parametrize(("field", "value", "message"), [
@@ -61,15 +59,15 @@ def test_from_rig_reads_the_parsed_rig_and_converts() -> None:
     ("k", [1.0, 2e5, 3.0], "outside the allowed range"), ("cut", float("nan"), "finite"),
     ("mode", "c", "one of"), ("loads", (1.0, -1.0), ">= 0"), ("cut", "fast", "number"),
 ])
-def test_bad_values_are_refused_with_the_name_and_the_rule(field: str, value: object,
-                                                          message: str) -> None:
+def test_bad_values_are_refused_with_the_name_and_the_rule(rig: RigConfig, field: str,
+                                                          value: object, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
-        from_rig(Gains, RIG, **{field: value})
+        from_rig(Gains, rig, **{field: value})
 
 
-def test_unknown_overrides_are_refused() -> None:
+def test_unknown_overrides_are_refused(rig: RigConfig) -> None:
     with pytest.raises(ConfigError, match="unknown"):
-        from_rig(Gains, RIG, kk=1.0)
+        from_rig(Gains, rig, kk=1.0)
 
 
 def test_a_declaration_needs_exactly_one_default_source() -> None:

@@ -15,10 +15,8 @@ from exo4_drivers.encoders import (
 from exo4_drivers.errors import DriversConfigError, SampleError
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from testkit.rig import RIG
 
-from exo4_description.config import load_rig
-
-RIG = load_rig()
 CPR = RIG.joints.counts_per_rad
 T_S = RIG.t_s
 

@@ -14,10 +14,8 @@ from exo4_drivers.supervisor import (
     SupervisorParams,
 )
 from exo4_drivers.torque_sensing import TorqueCalibration, tau_from_volts
+from testkit.rig import RIG
 
-from exo4_description.config import load_rig
-
-RIG = load_rig()
 T_S = RIG.t_s
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba not installed")
 

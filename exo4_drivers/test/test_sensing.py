@@ -16,10 +16,8 @@ from exo4_drivers.force_sensing import (
 from exo4_drivers.torque_sensing import TorqueCalibration, tau_from_volts, volts_from_tau
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from testkit.rig import RIG
 
-from exo4_description.config import load_rig
-
-RIG = load_rig()
 finite = st.floats(-200.0, 200.0, allow_nan=False)
 
 

@@ -16,10 +16,8 @@ from exo4_drivers.trips import (
     NON_FINITE_SENSOR,
     WATCHDOG,
 )
+from testkit.rig import RIG
 
-from exo4_description.config import load_rig
-
-RIG = load_rig()
 Q_MID = 0.5 * (RIG.joints.q_min + RIG.joints.q_max)
 Z = np.zeros(4)
 

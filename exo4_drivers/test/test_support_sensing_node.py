@@ -15,13 +15,12 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from testkit.rig import RIG
 
 from exo4_description import topics
-from exo4_description.config import load_rig
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 
-RIG = load_rig()
 CAL_UA = ForceCalibration.from_support(RIG.upper_arm)
 CAL_LA = ForceCalibration.from_support(RIG.lower_arm)
 

@@ -9,10 +9,8 @@ import numpy as np
 import pytest
 from exo4_sim.drives import DriveBank
 from exo4_sim.errors import SimError
+from testkit.rig import RIG
 
-from exo4_description.config import load_rig
-
-RIG = load_rig()
 H = RIG.t_s / 4
 
 

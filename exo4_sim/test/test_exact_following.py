@@ -7,10 +7,10 @@ import pytest
 from exo4_sim.errors import SimError
 from exo4_sim.exact_following import exact_following_torque
 from exo4_sim.trials import kuka_trial, start_pose, step_trial
+from testkit.rig import RIG
 
-from exo4_description import ExoModel, load_rig
+from exo4_description import ExoModel
 
-RIG = load_rig()
 MODEL = ExoModel(RIG)
 
 

@@ -31,11 +31,10 @@ from exo4_sim.experiments import (
 )
 from exo4_sim.experiments.driver_chain import DriverSettings
 from exo4_sim.trials import task_circle_trial
+from testkit.rig import RIG
 
-from exo4_description.config import load_rig
 from exo4_sim import Plant, PlantPerturbation, idle_trial, step_trial
 
-RIG = load_rig()
 MODEL = ExoModel(RIG)
 
 

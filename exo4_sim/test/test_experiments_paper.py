@@ -20,23 +20,26 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 import pytest
 from exo4_sim.experiments import EXPERIMENTS, Options, RunResult, RunSpec, run_specs
 from exo4_sim.experiments.catalogue import IMPEDANCE_TOLERANCE, QUICK
 from exo4_sim.experiments.catalogue.base import _step
-
-from exo4_description.config import load_rig
+from testkit.rig import RIG
 
 # Generous: the module's ~35 quick runs take ~2 min on 2 idle cores, far longer when the
 # machine is shared; the timeout only ends a hung run.
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(3600)]
+pytestmark = pytest.mark.timeout(3600)
+# The tests on `results`: its ~35 runs take minutes (the two step runs below, seconds).
+SWEEP = pytest.mark.slow
 
 OPT = Options(quick=True)                 # 20 deg, the paper's step
 OPT5 = Options(quick=True, step_deg=5.0)
 _NAMES = ("fig7", "fig8", "fig9", "fig11")   # fig10's runs are fig7's
-RATED = load_rig().joints.tau_rated
+RATED = RIG.joints.tau_rated
 
 
 @pytest.fixture(scope="module")
@@ -164,6 +167,7 @@ _PHYSICAL = ("physics, not the controller: following the 20 deg step of all four
 #   fig7 5 deg:  |f_la| 1.71/2.05 N at m_vd 0.5 and 2.29/6.56 N at 2, 312/1245 N/m
 #   fig8 5 deg:  |f_ua| 2.49/2.72 N at 312 N/m, 7.11/7.89 N at 1245 N/m, m_vd 0.5/2
 #   fig9 5 deg:  |f_ua| 2.90 -> 2.20 N at 312 N/m, 11.6 -> 5.1 N at 1245 N/m, k_f 0 -> 2
+@SWEEP
 @pytest.mark.parametrize("opt", [pytest.param(OPT, id="20deg"), pytest.param(OPT5, id="5deg")])
 @pytest.mark.parametrize("figure", sorted(CLAIMS))
 def test_the_peak_support_force_orders_as_the_figure_says(
@@ -173,6 +177,7 @@ def test_the_peak_support_force_orders_as_the_figure_says(
     grid_claim(figure, results, opt)
 
 
+@SWEEP
 @pytest.mark.xfail(strict=True, reason=_PHYSICAL + "; measured: q1 peaks at 38.3 / 55.6 Nm "
                    "(312 / 1245 N/m), q2-q4 at 29.4, 24.8, 4.1 Nm, under 40, 40, 18; 6 % of "
                    "the ticks at or above 10 V")
@@ -180,6 +185,7 @@ def test_fig10_at_20_deg(results) -> None:  # type: ignore[no-untyped-def]
     fig10_claim(results, OPT)
 
 
+@SWEEP
 @pytest.mark.xfail(strict=True, reason=_PHYSICAL + "; the paper's condition 'without "
                    "saturating' fails on every mode (6 % of the ticks at or above 10 V); the "
                    "peaks, 6.31 / 6.30 / 6.24 N at 312 N/m for DOB-DLTC / SLTC / none, do not "
@@ -188,11 +194,13 @@ def test_fig11_at_20_deg(results) -> None:  # type: ignore[no-untyped-def]
     fig11_claim(results, OPT)
 
 
+@SWEEP
 def test_fig10_at_5_deg(results) -> None:  # type: ignore[no-untyped-def]
     """Measured: 7.0-7.1, 23.9, 13.5-13.6, 2.3-2.4 Nm against 18, 40, 40, 18 Nm."""
     fig10_claim(results, OPT5)
 
 
+@SWEEP
 def test_fig11_at_5_deg(results) -> None:  # type: ignore[no-untyped-def]
     """Measured: none 1.78/5.43 N; the SLTC and the DOB-DLTC within 1 % of each other
     (1.71/2.06 against 1.71/2.05 N; at 312 N/m the DOB-DLTC is lower in the third
@@ -203,6 +211,7 @@ def test_fig11_at_5_deg(results) -> None:  # type: ignore[no-untyped-def]
     fig11_claim(results, OPT5)
 
 
+@SWEEP
 def test_apparent_impedance_stays_below_support_stiffness(results) -> None:  # type: ignore[no-untyped-def]
     """Sec. 8, eq. (29) (rig profile): |z_app| <= k_s_la (5 % tolerance) at every
     measured frequency."""
@@ -236,3 +245,32 @@ def test_a_saturating_20_deg_step_settles(profile: str) -> None:
     print(f"{profile}: {text}")
     assert s["sat_fraction"] > 0, "the step should saturate during the rise: " + text
     assert s["settled"] and s["sat_fraction_tail"] == 0, text
+
+
+def _fake_results(figure: str, opt: Options, weight: Mapping[str, float]) -> dict[Any, Any]:
+    """The runs of CLAIMS[figure]'s grid, settled, with the peak prod(value ** weight)."""
+    claim = CLAIMS[figure]
+    (a, a_values), (b, b_values) = claim.grid
+    return {_step(opt, **{a: va, b: vb}): SimpleNamespace(summary={
+        "settled": True, "hit_stop_la": False, "hit_stop_ua": False, "sat_fraction": 0.0,
+        claim.force + "_peak": (1.0 + va) ** weight[a] * (1.0 + vb) ** weight[b]})
+        for va in a_values for vb in b_values}
+
+
+@pytest.mark.parametrize("figure", sorted(CLAIMS))
+def test_each_grid_claim_holds_on_its_order_and_fails_on_any_other(figure: str) -> None:
+    """grid_claim accepts peaks ordered as CLAIMS says and refuses each reversal, and a
+    'flatter' parameter that is the steeper one (the table's assertions can fail)."""
+    claim = CLAIMS[figure]
+    (a, _), (b, _) = claim.grid
+    good = {name: (1.0 if claim.rises[name] else -1.0) if name in claim.rises else 0.01
+            for name in (a, b)}
+    grid_claim(figure, _fake_results(figure, OPT, good), OPT)
+    for name in claim.rises:
+        with pytest.raises(AssertionError):
+            grid_claim(figure, _fake_results(figure, OPT, {**good, name: -good[name]}), OPT)
+    if claim.flatter is not None:
+        flat, steep = claim.flatter
+        swapped = {flat: 1.0, steep: 0.01 * good[steep]}
+        with pytest.raises(AssertionError, match="spread"):
+            grid_claim(figure, _fake_results(figure, OPT, swapped), OPT)

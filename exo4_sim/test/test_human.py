@@ -7,10 +7,8 @@ import pytest
 from exo4_description.model import ExoModel
 from exo4_sim.errors import SimError
 from exo4_sim.human import MAN_75KG, HumanArm, HumanImpedance
+from testkit.rig import RIG
 
-from exo4_description.config import load_rig
-
-RIG = load_rig()
 MODEL = ExoModel(RIG)
 Q0 = MODEL.mid_range()
 

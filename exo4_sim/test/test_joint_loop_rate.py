@@ -31,10 +31,8 @@ import numpy as np
 import pytest
 from exo4_sim.experiments import RunSpec, run_specs
 from exo4_sim.experiments.runs import build_loop
+from testkit.rig import RIG
 
-from exo4_description.config import load_rig
-
-RIG = load_rig()
 BASE = dict(kind="kuka", mode="dob_dltc", m_vd=1.0, k_s_la=620.0, supervise=False)
 
 

@@ -34,11 +34,10 @@ import pytest
 from exo4_sim.experiments import RunSpec
 from exo4_sim.experiments.reference import ReferenceOutput
 from exo4_sim.experiments.runs import build_loop, fit_fundamental
+from testkit.rig import RIG
 
-from exo4_description.config import load_rig
 from exo4_sim import Plant, PlantPerturbation
 
-RIG = load_rig()
 JOINT = 1                # q2
 AMPLITUDE = 0.005        # rad
 OMEGA = 10.0             # rad/s

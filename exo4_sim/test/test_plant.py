@@ -13,10 +13,8 @@ from exo4_sim.human import HumanImpedance
 from exo4_sim.perturbation import PlantPerturbation
 from exo4_sim.plant import Plant, PlantTruth, RawSensors
 from exo4_sim.trials import idle_trial, kuka_trial, step_trial
+from testkit.rig import RIG
 
-from exo4_description.config import load_rig
-
-RIG = load_rig()
 MODEL = ExoModel(RIG)
 Q0 = MODEL.mid_range()
 NOMINAL = PlantPerturbation.nominal()

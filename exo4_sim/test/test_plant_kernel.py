@@ -25,12 +25,10 @@ from exo4_sim.perturbation import PlantPerturbation
 from exo4_sim.plant import Plant, PlantTruth
 from exo4_sim.plant_kernel import COMPILED, forward_dynamics
 from exo4_sim.trials import idle_trial, kuka_trial, step_trial
-
-from exo4_description.config import load_rig
+from testkit.rig import RIG
 
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba is not installed")
 
-RIG = load_rig()
 MODEL = ExoModel(RIG)
 # Closed loop, relative: RMS |f_la| and its jitter, peak deflection, x_hat error.
 RMS_RTOL = 0.02

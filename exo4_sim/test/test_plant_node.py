@@ -26,15 +26,14 @@ from geometry_msgs.msg import PointStamped
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
+from testkit.rig import RIG
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from exo4_description import topics
-from exo4_description.config import load_rig
 from exo4_sim import Plant, PlantPerturbation
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
 
-RIG = load_rig()
 SIM_YAML = Path(__file__).resolve().parents[1] / "config" / "sim.yaml"
 MS = 1_000_000
 

@@ -10,11 +10,11 @@ import pytest
 from exo4_sim.errors import SimError
 from exo4_sim.imperfections import IMPERFECTIONS, Imperfections
 from exo4_sim.profiles import LINEAR_RANGE, PROFILES, linear_range, profile, rated_scaling
+from testkit.rig import RIG
 
-from exo4_description import ExoModel, load_rig
+from exo4_description import ExoModel
 from exo4_sim import Plant, PlantPerturbation, kuka_trial
 
-RIG = load_rig()
 MODEL = ExoModel(RIG)
 TRIAL = kuka_trial(model=MODEL, t_start=5.0)     # the contact still for 5 s
 

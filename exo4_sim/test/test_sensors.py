@@ -9,10 +9,7 @@ import numpy as np
 import pytest
 from exo4_sim.perturbation import PlantPerturbation
 from exo4_sim.sensors import ANALOG_RANGE, SensorModel
-
-from exo4_description.config import load_rig
-
-RIG = load_rig()
+from testkit.rig import RIG
 
 
 def test_encoder_counts_quantise_with_the_table_c4_resolution():

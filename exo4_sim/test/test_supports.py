@@ -8,10 +8,8 @@ from exo4_description.model import ExoModel
 from exo4_sim.errors import SimError
 from exo4_sim.rigid_body import ArmDynamics
 from exo4_sim.supports import SupportSpring, cross, reaction
+from testkit.rig import RIG
 
-from exo4_description.config import load_rig
-
-RIG = load_rig()
 MODEL = ExoModel(RIG)
 BODY = ArmDynamics(RIG, np.zeros(4))
 

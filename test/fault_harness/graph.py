@@ -27,9 +27,9 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
+from testkit.rig import RIG
 
 from exo4_description import topics
-from exo4_description.config import load_rig
 
 from . import injector
 
@@ -38,7 +38,6 @@ __all__ = ["NS", "T_S_NS", "RIG", "RUN_TIMEOUT", "FROZEN_TIMEOUT", "HOLD_TIMEOUT
            "Phase", "Probe", "FaultRig", "fault_graph", "GraphRun", "trial_options",
            "run_graph"]
 
-RIG = load_rig()
 NS = "/exo4"
 T_S_NS = int(round(RIG.t_s * 1e9))
 # drive_io's taken ~/enable answer ends with this (a cleared trip it names may hold one too).
