@@ -31,6 +31,10 @@ from exo4_sim.plant_node import make_trial
 
 RPDO_IDS = {0x200 + n for n in (1, 2, 3, 4)}
 
+# Each test boots the simulated bus (2-5 s each on a shared machine, 18 of them): the
+# canopen backend stays in make test-fast through test_canopen_drive_io.
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture
 def h():

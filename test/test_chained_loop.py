@@ -286,6 +286,7 @@ def test_a_chain_that_does_not_fit_is_refused_and_nothing_is_powered(
         assert not any(m.data for m in enable.messages)
 
 
+@pytest.mark.slow
 def test_the_chains_tick_leaves_nothing_on_the_heap() -> None:
     """After warm-up, the three chained controllers' ticks and publications keep no
     memory per tick in exo4's files: what two windows of 2000 and 6000 ticks leave

@@ -173,6 +173,7 @@ def test_lockstep_joint_states_and_drive_command(ros: InProcessRos, tmp_path: Pa
 # matched drive_io's, and the test waits until drive_io's own readers (hw/joint_raw,
 # current_command) report a matched writer on /diagnostics - a writer can see its reader
 # before the reader sees it, and best-effort samples sent in between are lost.
+@pytest.mark.slow
 def test_killed_command_source_trips_the_watchdog(ros: InProcessRos, tmp_path: Path) -> None:
     """With the echo controller SIGKILLed, raw samples keep coming: after watchdog_periods
     (3, from the command line over drivers.yaml) the command is zero, drive_enable goes
@@ -228,6 +229,7 @@ def test_killed_command_source_trips_the_watchdog(ros: InProcessRos, tmp_path: P
         assert_clean_exit(drive, drive.stop(first=signal.SIGTERM), "SIGTERM")
 
 
+@pytest.mark.slow
 def test_lockstep_stall_trips_the_wall_clock_backstop(ros: InProcessRos, tmp_path: Path) -> None:
     """In lockstep a dead controller also stops the samples: the sample left waiting is
     answered with zero after command_timeout (wall clock) and the drives are disabled."""
@@ -260,6 +262,7 @@ def test_lockstep_stall_trips_the_wall_clock_backstop(ros: InProcessRos, tmp_pat
         assert_clean_exit(drive, drive.stop(), "SIGINT")
 
 
+@pytest.mark.slow
 def test_support_forces_and_protective_stop_reach_drive_io(ros: InProcessRos,
                                                           tmp_path: Path) -> None:
     """support_sensing turns volts into forces per support; |f_la| over 160 N sends a named
@@ -326,6 +329,7 @@ def test_support_forces_and_protective_stop_reach_drive_io(ros: InProcessRos,
         assert_clean_exit(drive, drive.stop(first=signal.SIGTERM), "SIGTERM")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("executable", ["drive_io", "support_sensing"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_clean_exit_on_signals(ros: InProcessRos, tmp_path: Path, executable: str,
@@ -349,6 +353,7 @@ def test_clean_exit_on_signals(ros: InProcessRos, tmp_path: Path, executable: st
         assert_clean_exit(proc, code, signal.Signals(sig).name)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("executable", ["drive_io", "support_sensing"])
 def test_help_exits_zero_without_ros(executable: str, tmp_path: Path) -> None:
     """`<executable> --help` prints the description and every parameter and exits 0."""

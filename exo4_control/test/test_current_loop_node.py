@@ -22,6 +22,7 @@ from exo4_description.model import ExoModel
 from exo4_description.ros.qos import LATCHED_QOS, LOOP_QOS
 from exo4_description.ros.stamps import set_stamp_ns, to_nanoseconds
 from exo4_description.ros.testing import InProcessRos, MessageLog
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -205,7 +206,8 @@ def test_parameters_change_at_run_time_and_bad_values_are_refused() -> None:
         assert np.all(np.isfinite(loop.cmd.last.effort))
 
 
-def test_hosted_a_planner_that_stops_trips_reference_stale_counted_in_samples() -> None:
+def test_hosted_a_planner_that_stops_trips_reference_stale_counted_in_samples(
+        ros: InProcessRos, probe: Node) -> None:
     """Hosted (drive_io's call), reference_stale_ticks 5, reference_max_age 3 (rig.yaml):
     ticks 0-9 use the planner's reference of the tick before (age 1); the planner stops
     after its reference stamped 9, so ticks 10-17 still answer (ages 1-8, five of them
@@ -214,50 +216,48 @@ def test_hosted_a_planner_that_stops_trips_reference_stale_counted_in_samples() 
     sample (30): tick 39 raises again."""
     max_age = RIG.tree["current_loop"]["reference_max_age"]
     assert max_age == 3, "the tick numbers below are for rig.yaml's reference_max_age"
-    with InProcessRos() as ros:
-        node: CurrentLoopNode = ros.add(CurrentLoopNode(  # type: ignore[assignment]
-            hosted=True, context=ros.context, namespace=ros.namespace,
-            parameter_overrides=[Parameter("reference_stale_ticks", value=5)]))
-        ref = ros.node("probe").create_publisher(JointTrajectory, topics.JOINT_REFERENCE,
-                                                 LOOP_QOS)
-        ros.wait_for(lambda: ref.get_subscription_count() > 0, 10.0,
-                     "discovery of the hosted current_loop's joint_reference")
+    node: CurrentLoopNode = ros.add(CurrentLoopNode(  # type: ignore[assignment]
+        hosted=True, context=ros.context, namespace=ros.namespace,
+        parameter_overrides=[Parameter("reference_stale_ticks", value=5)]))
+    ref = probe.create_publisher(JointTrajectory, topics.JOINT_REFERENCE, LOOP_QOS)
+    ros.wait_for(lambda: ref.get_subscription_count() > 0, 10.0,
+                 "discovery of the hosted current_loop's joint_reference")
 
-        def reference(k: int) -> None:
-            m = JointTrajectory()
-            set_stamp_ns(m.header.stamp, k * MS)
-            m.joint_names = list(RIG.joints.name)
-            m.points = [JointTrajectoryPoint(positions=REFS[k % 8].tolist())]
-            ref.publish(m)
-            ros.wait_for(lambda: node._latest_ref_ns == k * MS, 5.0,   # noqa: SLF001
-                         f"the reference stamped {k}")
+    def reference(k: int) -> None:
+        m = JointTrajectory()
+        set_stamp_ns(m.header.stamp, k * MS)
+        m.joint_names = list(RIG.joints.name)
+        m.points = [JointTrajectoryPoint(positions=REFS[k % 8].tolist())]
+        ref.publish(m)
+        ros.wait_for(lambda: node._latest_ref_ns == k * MS, 5.0,   # noqa: SLF001
+                     f"the reference stamped {k}")
 
-        out = np.full(4, np.nan)
+    out = np.full(4, np.nan)
 
-        def tick(k: int) -> np.ndarray:
-            out.fill(np.nan)
-            node.hosted_update(k * MS, *STATES[k % 8], out)
-            return out
+    def tick(k: int) -> np.ndarray:
+        out.fill(np.nan)
+        node.hosted_update(k * MS, *STATES[k % 8], out)
+        return out
 
-        for k in range(10):
-            if k > 0:
-                reference(k - 1)
-            assert np.all(np.isfinite(tick(k)))
-        reference(9)
-        for k in range(10, 18):
-            assert np.all(np.isfinite(tick(k))), f"tick {k}"
-        with pytest.raises(ControllerStop) as stop:
-            tick(18)
-        assert (stop.value.trip, stop.value.value, stop.value.unit) == (
-            REFERENCE_STALE, 9.0, "periods")
-        assert "planner" in stop.value.detail
-        assert node.ref_age[1] == 10, "ticks 1-10 used a reference one period old"
-        node.request_reset()
-        for k in range(30, 39):
-            assert np.all(np.isfinite(tick(k))), f"tick {k} after the restart"
-        with pytest.raises(ControllerStop, match="none since the") as stop:
-            tick(39)
-        assert stop.value.value == 9.0
+    for k in range(10):
+        if k > 0:
+            reference(k - 1)
+        assert np.all(np.isfinite(tick(k)))
+    reference(9)
+    for k in range(10, 18):
+        assert np.all(np.isfinite(tick(k))), f"tick {k}"
+    with pytest.raises(ControllerStop) as stop:
+        tick(18)
+    assert (stop.value.trip, stop.value.value, stop.value.unit) == (
+        REFERENCE_STALE, 9.0, "periods")
+    assert "planner" in stop.value.detail
+    assert node.ref_age[1] == 10, "ticks 1-10 used a reference one period old"
+    node.request_reset()
+    for k in range(30, 39):
+        assert np.all(np.isfinite(tick(k))), f"tick {k} after the restart"
+    with pytest.raises(ControllerStop, match="none since the") as stop:
+        tick(39)
+    assert stop.value.value == 9.0
 
 
 def test_sync_auto_follows_use_sim_time() -> None:

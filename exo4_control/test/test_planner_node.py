@@ -140,6 +140,7 @@ def test_lockstep_answers_when_the_state_and_both_forces_of_a_stamp_are_in() -> 
         check(h.ref.messages[k], h.est.messages[k], expected[k], k)
 
 
+@pytest.mark.slow
 def test_lockstep_holds_when_support_sensing_withholds_the_forces() -> None:
     """After support_sensing's sensor-fault message a joint state without forces is
     answered at once holding the last reference (dq_r = 0); once forces come again ticks

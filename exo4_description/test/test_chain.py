@@ -30,6 +30,7 @@ def _assert_same(q: np.ndarray, dq: np.ndarray) -> None:
                                    atol=1e-12, err_msg=f"{name} at q={q}, dq={dq}")
 
 
+@pytest.mark.slow
 def test_equals_pinocchio_at_random_poses() -> None:
     """Every field of SupportKinematics equals pinocchio's to 1e-12 at 2000 random (q, dq),
     inside the joint ranges and well beyond them."""

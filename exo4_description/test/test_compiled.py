@@ -29,6 +29,7 @@ def _tree(folder: Path) -> None:
                                                  deco="numba.njit(cache=True)"))
 
 
+@pytest.mark.slow
 def test_a_changed_callee_in_another_file_recompiles_the_kernel(tmp_path: Path) -> None:
     """g (cached) calls f from another file; after f changes, a new process runs the new
     f through exo4's njit, while plain numba.njit(cache=True) keeps the stale one (the

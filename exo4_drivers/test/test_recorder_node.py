@@ -12,6 +12,7 @@ from exo4_description.ros.qos import LOOP_QOS
 from exo4_description.ros.testing import InProcessRos
 from exo4_drivers.recorder_node import TrialRecorder, trial_metadata
 from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import JointState
@@ -130,20 +131,19 @@ def test_metadata_parameters_must_agree_with_the_json():
     assert meta == {"stiffness": 620.0, "seed": 5, "software_version": "abc"}
 
 
-def test_a_topic_of_unknown_type_is_recorded_once_it_appears(tmp_path):
+def test_a_topic_of_unknown_type_is_recorded_once_it_appears(
+        ros: InProcessRos, probe: Node, tmp_path):
     """A topic outside the contract is subscribed when the graph shows its type."""
-    with InProcessRos() as ros:
-        rec = _recorder(ros, tmp_path / "bag", topics=["extra/value", "joint_states"],
-                        discovery_period=0.05)
-        probe = ros.node("probe")
-        pub = probe.create_publisher(Float64, "extra/value", LOOP_QOS)
-        ros.wait_for(lambda: "extra/value" in rec.counts(), 10.0,
-                     "the recorder to discover extra/value")
-        ros.wait_for(lambda: pub.get_subscription_count() > 0, 10.0, "its subscription")
-        for k in range(20):
-            pub.publish(Float64(data=float(k)))
-        ros.wait_for(lambda: rec.counts()["extra/value"] == 20, 10.0, "20 Float64 samples")
-        path = rec.finish(ros.executor)
+    rec = _recorder(ros, tmp_path / "bag", topics=["extra/value", "joint_states"],
+                    discovery_period=0.05)
+    pub = probe.create_publisher(Float64, "extra/value", LOOP_QOS)
+    ros.wait_for(lambda: "extra/value" in rec.counts(), 10.0,
+                 "the recorder to discover extra/value")
+    ros.wait_for(lambda: pub.get_subscription_count() > 0, 10.0, "its subscription")
+    for k in range(20):
+        pub.publish(Float64(data=float(k)))
+    ros.wait_for(lambda: rec.counts()["extra/value"] == 20, 10.0, "20 Float64 samples")
+    path = rec.finish(ros.executor)
     msgs, counts, _ = _read(path)
     assert counts["/exo4/extra/value"] == 20
     np.testing.assert_allclose([m.data for m in msgs["/exo4/extra/value"]], np.arange(20.0))

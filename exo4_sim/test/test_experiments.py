@@ -223,6 +223,7 @@ def test_same_seed_bit_identical_and_seed_matters() -> None:
     assert a.series["f_la_meas"].tobytes() != c.series["f_la_meas"].tobytes()
 
 
+@pytest.mark.slow
 def test_sweep_is_the_same_with_two_jobs() -> None:
     """run_specs gives the same numbers in a 2-process pool as in this process, and runs a
     duplicated spec once."""

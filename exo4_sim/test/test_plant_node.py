@@ -23,6 +23,7 @@ from exo4_description.ros.testing import InProcessRos, MessageLog
 from exo4_sim.errors import SimError
 from exo4_sim.plant_node import TRIAL_DONE, TRIALS, PlantNode, make_trial, parameter_specs
 from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -105,29 +106,28 @@ def twin(seed: int = 3, **kwargs: Any) -> Plant:
     return plant
 
 
-def test_start_waits_for_the_graph_and_names_what_is_missing() -> None:
+def test_start_waits_for_the_graph_and_names_what_is_missing(
+        ros: InProcessRos, probe: Node) -> None:
     """~/start is refused, listing the missing endpoints, until every one is there."""
-    with InProcessRos() as ros:
-        node: PlantNode = ros.add(PlantNode(  # type: ignore[assignment]
-            context=ros.context, namespace=ros.namespace,
-            parameter_overrides=[Parameter("autostart", value=False)]))
-        ok, reason = node.start()
-        assert not ok
-        for part in ("subscriber of hw/joint_raw", "subscriber of hw/support_raw",
-                     "publisher of hw/drive_command", "publisher of joint_reference",
-                     "publisher of current_command",
-                     "hw/drive_enable message"):
-            assert part in reason, reason
-        probe = ros.node("probe")
-        MessageLog(probe, JointState, topics.JOINT_RAW)
-        MessageLog(probe, JointState, topics.SUPPORT_RAW)
-        probe.create_publisher(JointState, topics.DRIVE_COMMAND, LOOP_QOS)
-        ros.wait_for(lambda: "publisher of hw/drive_command" not in node.start()[1], 10.0,
-                     "the plant to see the probe's drive_command publisher")
-        ok, reason = node.start()
-        assert not ok and "publisher of joint_reference" in reason
-        assert "subscriber of hw/joint_raw" not in reason
-        assert node.samples_published == 0
+    node: PlantNode = ros.add(PlantNode(  # type: ignore[assignment]
+        context=ros.context, namespace=ros.namespace,
+        parameter_overrides=[Parameter("autostart", value=False)]))
+    ok, reason = node.start()
+    assert not ok
+    for part in ("subscriber of hw/joint_raw", "subscriber of hw/support_raw",
+                 "publisher of hw/drive_command", "publisher of joint_reference",
+                 "publisher of current_command",
+                 "hw/drive_enable message"):
+        assert part in reason, reason
+    MessageLog(probe, JointState, topics.JOINT_RAW)
+    MessageLog(probe, JointState, topics.SUPPORT_RAW)
+    probe.create_publisher(JointState, topics.DRIVE_COMMAND, LOOP_QOS)
+    ros.wait_for(lambda: "publisher of hw/drive_command" not in node.start()[1], 10.0,
+                 "the plant to see the probe's drive_command publisher")
+    ok, reason = node.start()
+    assert not ok and "publisher of joint_reference" in reason
+    assert "subscriber of hw/joint_raw" not in reason
+    assert node.samples_published == 0
 
 
 def test_lockstep_waits_for_every_barrier_and_matches_the_numpy_plant() -> None:

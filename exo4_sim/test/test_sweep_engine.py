@@ -114,6 +114,7 @@ def test_dask_local_cluster_gives_the_local_results(local_results):
         _same(got[spec], local_results[spec])
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_a_clear_error_and_writes_nothing(tmp_path):
     with pytest.raises(SchedulerError, match="cannot reach the Dask scheduler"):
         connect("tcp://127.0.0.1:9", timeout=2.0)
