@@ -1,10 +1,13 @@
-"""Print the load-torque rejection table of test_ctl_rejection (dB re no compensation)."""
+"""Print the load-torque rejection table of test_ctl_rejection (dB re no compensation).
+
+Run from this directory: python control_rejection_table.py [omega_oc/omega_n ...]
+"""
 
 from __future__ import annotations
 
 import sys
 
-from test_ctl_rejection import FREQS, JOINTS, db, simulate
+from control_rejection import FREQS, JOINTS, db, simulate
 
 
 def main(ratios: tuple[float | None, ...] = (None, 1.0, 5.0)) -> None:
