@@ -25,6 +25,7 @@ def rig() -> RigConfig:
 
 @pytest.fixture(scope="session")
 def model(rig: RigConfig) -> ExoModel:
+    """Shared by the whole session: a test that changes it (gravity, ...) builds its own."""
     return ExoModel(rig)
 
 

@@ -17,7 +17,6 @@ from testkit.rig import RIG
 
 from exo4_description import ExoModel
 
-MODEL = ExoModel(RIG)
 LA = RIG.lower_arm
 
 
@@ -44,12 +43,12 @@ def test_deflection_inverts_the_springs_with_their_stops(delta: list[float], k: 
     np.testing.assert_allclose(got, d, rtol=0, atol=1e-12)
 
 
-def test_without_a_stop_it_is_eq_22_as_printed() -> None:
+def test_without_a_stop_it_is_eq_22_as_printed(model: ExoModel) -> None:
     """k_stop = 0 (the paper's pure springs) gives K_hat^-1 f exactly, also past the
     travel; with rig.yaml's stop the estimate at 34 N is 17 mm closer to the support."""
     k = np.asarray(LA.k_s)
     f = np.array([34.0, -5.0, 0.5])
-    R = MODEL.kinematics(MODEL.mid_range()).R_la
+    R = model.kinematics(model.mid_range()).R_la
     x = np.array([0.1, 0.2, 0.3])
     printed = x - R @ (f / k)
     np.testing.assert_array_equal(
@@ -60,17 +59,17 @@ def test_without_a_stop_it_is_eq_22_as_printed() -> None:
     assert 0.0165 < shift < 0.0175
 
 
-def test_the_planner_takes_the_stop_from_rig_yaml() -> None:
+def test_the_planner_takes_the_stop_from_rig_yaml(model: ExoModel) -> None:
     """PlannerParams' travel_la and k_stop_la default to rig.yaml's lower-arm support, and
     the planner's x_hat_h_la is the contact when the support sits in its stop."""
     p = PlannerParams.from_rig(RIG)
     assert (p.travel_la, p.k_stop_la) == (LA.travel, LA.k_stop)
-    q = MODEL.mid_range()
-    kin = MODEL.kinematics(q)
+    q = model.mid_range()
+    kin = model.kinematics(q)
     delta = np.array([0.012, -0.004, 0.0105])               # two axes in the stop
     x_h = kin.x_la - kin.R_la @ delta
     f_e = _force(delta, np.asarray(p.k_hat_s_la), LA.travel, LA.k_stop)
-    planner = Planner(MODEL, p, t_s=RIG.t_s)
+    planner = Planner(model, p, t_s=RIG.t_s)
     planner.reset(q, np.zeros(4))
     out = planner.step(q, np.zeros(4), np.zeros(3), f_e)
     np.testing.assert_allclose(out.x_hat_h_la, x_h, atol=1e-12)

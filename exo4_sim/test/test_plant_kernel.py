@@ -29,7 +29,6 @@ from testkit.rig import RIG
 
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba is not installed")
 
-MODEL = ExoModel(RIG)
 # Closed loop, relative: RMS |f_la| and its jitter, peak deflection, x_hat error.
 RMS_RTOL = 0.02
 JITTER_RTOL = 0.03
@@ -42,14 +41,14 @@ def _pair(trial, **kw):
             Plant(RIG, trial=trial, compiled=True, **kw))
 
 
-def test_forward_dynamics_matches_pinocchio_aba():
+def test_forward_dynamics_matches_pinocchio_aba(model: ExoModel):
     """ddq of the kernel's CRBA + Newton-Euler solve equals pinocchio's ABA with armature
     (random poses, rates, torques), to 1e-10 of the largest entry."""
-    plant = Plant(RIG, trial=kuka_trial(model=MODEL))
+    plant = Plant(RIG, trial=kuka_trial(model=model))
     dp, G, sc, link, const, frame_joint, work, sp, qlim = plant._kernel
     rng = np.random.default_rng(3)
     for _ in range(50):
-        q = MODEL.mid_range() + rng.uniform(-1.0, 1.0, 4)
+        q = model.mid_range() + rng.uniform(-1.0, 1.0, 4)
         dq = rng.normal(0.0, 2.0, 4)
         tau = rng.normal(0.0, 10.0, 4)
         arm = plant.J_refl + rng.uniform(0.0, 0.05, 4)
@@ -64,20 +63,20 @@ def test_forward_dynamics_matches_pinocchio_aba():
 
 @pytest.mark.parametrize("case", ["step_trial_saturating", "idle_into_stops",
                                   "kuka_noise_disable"])
-def test_open_loop_periods_match_the_reference_path(case):
+def test_open_loop_periods_match_the_reference_path(model: ExoModel, case):
     """The same commands give the same truth and raw signals on both paths, period by
     period (2000 periods), through saturation, the hard stops and a drive disable."""
     full = np.array([10.0, -10.0, 10.0, -10.0])     # V, drives every joint to an end
     if case == "step_trial_saturating":
-        trial = step_trial(2, model=MODEL)
+        trial = step_trial(2, model=model)
         a, b = _pair(trial, perturbation=PlantPerturbation.default(), k_s_la=3000.0)
         commands = np.random.default_rng(1).uniform(-14.0, 14.0, (2000, 4))
         commands[np.arange(2000) % 400 >= 200] = full
     elif case == "idle_into_stops":
-        a, b = _pair(idle_trial(model=MODEL))
+        a, b = _pair(idle_trial(model=model))
         commands = np.tile(1.4 * full, (2000, 1))
     else:
-        trial = kuka_trial(model=MODEL)
+        trial = kuka_trial(model=model)
         a, b = _pair(trial, noise=True, seed=4)
         a.reset(hold=True)
         b.reset(hold=True)
@@ -110,9 +109,9 @@ def test_open_loop_periods_match_the_reference_path(case):
     assert isinstance(rb.truth, PlantTruth)
 
 
-def test_the_reference_path_runs_where_the_kernel_does_not_apply():
+def test_the_reference_path_runs_where_the_kernel_does_not_apply(model: ExoModel):
     """A compliant human or the backlash imperfection use the reference path."""
-    trial = step_trial(2, model=MODEL)
+    trial = step_trial(2, model=model)
     assert not Plant(RIG, trial=trial, human=HumanImpedance()).compiled
     backlash = Imperfections.from_rig_yaml(("backlash",))
     assert not Plant(RIG, trial=trial, imperfections=backlash).compiled

@@ -10,7 +10,6 @@ from exo4_sim.rigid_body import ArmDynamics
 from exo4_sim.supports import SupportSpring, cross, reaction
 from testkit.rig import RIG
 
-MODEL = ExoModel(RIG)
 BODY = ArmDynamics(RIG, np.zeros(4))
 
 
@@ -37,9 +36,9 @@ def test_force_is_k_s_delta_inside_the_travel_and_much_stiffer_beyond():
         assert slope > 50 * spring.k_s[axis]
 
 
-def test_sign_force_on_the_human_points_from_the_human_to_the_support():
+def test_sign_force_on_the_human_points_from_the_human_to_the_support(model: ExoModel):
     """Eq. (20): the support displaced along +axis from the human pushes the human that way."""
-    q = MODEL.mid_range()
+    q = model.mid_range()
     fr = BODY.supports(q)
     spring = SupportSpring.from_params(RIG.lower_arm)
     for axis in range(3):
@@ -69,12 +68,12 @@ def _spring_energy(q: np.ndarray, x_h: np.ndarray, spring: SupportSpring, which:
 
 @pytest.mark.parametrize("which", ["ua", "la"])
 @pytest.mark.parametrize("offset_mm", [[3.0, -2.0, 5.0], [12.0, -4.0, 1.0], [-8.0, 15.0, -11.0]])
-def test_joint_torque_is_the_virtual_work_of_the_springs(which, offset_mm):
+def test_joint_torque_is_the_virtual_work_of_the_springs(model: ExoModel, which, offset_mm):
     """tau_h = dU/dq by central finite differences, anisotropic springs, in and beyond travel."""
     rng = np.random.default_rng(7)
     spring = SupportSpring(k_s=np.array([400.0, 1245.0, 800.0]), travel=0.01, k_stop=1e5)
     for _ in range(3):
-        q = MODEL.q_min + rng.uniform(0.2, 0.8, 4) * (MODEL.q_max - MODEL.q_min)
+        q = model.q_min + rng.uniform(0.2, 0.8, 4) * (model.q_max - model.q_min)
         fr = BODY.supports(q)
         x, R, J = (fr.x_la, fr.R_la, fr.J_la) if which == "la" else (fr.x_ua, fr.R_ua, fr.J_ua)
         x_h = x - R @ (np.array(offset_mm) * 1e-3)   # deflection delta = offset in the frame
@@ -87,14 +86,14 @@ def test_joint_torque_is_the_virtual_work_of_the_springs(which, offset_mm):
         np.testing.assert_allclose(tau, fd, rtol=1e-5, atol=1e-7 * max(1.0, np.abs(fd).max()))
 
 
-def test_isotropic_springs_inside_the_travel_give_eq_a3_exactly():
+def test_isotropic_springs_inside_the_travel_give_eq_a3_exactly(model: ExoModel):
     """Equal k_s on all axes, |delta| <= travel: tau_h = Je_v^T f^e_h, eq. (A.3).
 
     With unequal stiffness the moment term the paper neglects appears, and stays within
     |r| |f| |J_w| (r = the 10 mm-scale deflection).
     """
-    q = MODEL.mid_range() + np.radians([5.0, -3.0, 8.0, 4.0])
-    kin = MODEL.kinematics(q)
+    q = model.mid_range() + np.radians([5.0, -3.0, 8.0, 4.0])
+    kin = model.kinematics(q)
     fr = BODY.supports(q)
     x_h = fr.x_la - fr.R_la @ np.array([0.004, -0.006, 0.007])
     iso = SupportSpring.from_params(RIG.lower_arm)
