@@ -25,8 +25,8 @@ DURATIONS := --durations=20
 help:
 	@echo "make test       - create .venv if needed, run ruff, mypy and the whole test suite;"
 	@echo "                  prints the 20 slowest tests"
-	@echo "make test-fast  - the same without the tests marked slow (over 30 s: graph runs,"
-	@echo "                  colcon build, the paper's sweeps); a few minutes, every package"
+	@echo "make test-fast  - the same without the tests marked slow (graph runs, colcon build,"
+	@echo "                  the paper's sweeps, ...): under 2 minutes, every package"
 	@echo "make demo       - main job: KUKA coupling trial over real topics, bags + Table 2 summary"
 	@echo "make figures    - reproduce the paper's simulation figures (exo4-experiment all)"
 	@echo "make bench      - benchmarks (see bench/README.md)"

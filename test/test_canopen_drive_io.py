@@ -61,7 +61,7 @@ class Rig:
         self.sim.close()
 
 
-@pytest.mark.parametrize("fault", ["emcy", "missing_tpdo"])
+@pytest.mark.parametrize("fault", ["emcy", pytest.param("missing_tpdo", marks=pytest.mark.slow)])
 def test_bus_fault_becomes_drive_io_trip(fault: str) -> None:
     """EMCY -> can_emcy, every simulated drive off at most 2 SYNCs after drive_io's trip
     sample; a TPDO that does not come -> sensor_stale (the repeated stamp), off 2 SYNCs

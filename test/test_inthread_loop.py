@@ -169,6 +169,7 @@ def test_a_planner_that_stops_trips_reference_stale_in_drive_io_counted_in_sampl
     assert cl_node.ref_age[1] == last_ref + 1
 
 
+@pytest.mark.slow
 def test_drive_io_executable_hosts_the_current_loop(
         ros: InProcessRos, probe: Node, tmp_path: Path) -> None:
     """The drive_io process with controllers:=[current_loop] answers raw samples with

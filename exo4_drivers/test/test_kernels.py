@@ -173,7 +173,7 @@ def _command_run(sup: Supervisor, seed: int, out: np.ndarray | None) -> list[obj
     return got
 
 
-@pytest.mark.parametrize("soft_wall", [None, 0.0])
+@pytest.mark.parametrize("soft_wall", [None, pytest.param(0.0, marks=pytest.mark.slow)])
 def test_supervisor_commands_compiled_equal_numpy(soft_wall: float | None) -> None:
     """Random commands (non-finite, saturated, zero, stale ages) on samples in the soft
     walls and just outside the range (recovery enables): the same written i_r to the

@@ -388,6 +388,7 @@ def test_the_planner_learns_which_commands_were_limited() -> None:
         np.testing.assert_array_equal(seen, [1.0, -1.0, 0.0, 0.0])
 
 
+@pytest.mark.slow
 def test_fig10_reports_the_exact_following_bound_and_the_clamped_runs(tmp_path) -> None:  # type: ignore[no-untyped-def]
     """Fig. 10 under the paper profile runs each k_s_la also clamped at the rated torques
     (paper_rated) and reports, beside the law's peaks, the exact-following demand (the same

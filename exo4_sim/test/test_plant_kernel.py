@@ -61,7 +61,9 @@ def test_forward_dynamics_matches_pinocchio_aba(model: ExoModel):
         np.testing.assert_allclose(ddq, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
 
 
-@pytest.mark.parametrize("case", ["step_trial_saturating", "idle_into_stops",
+# One case of each in make test-fast, the others slow (a few s each).
+@pytest.mark.parametrize("case", [pytest.param("step_trial_saturating", marks=pytest.mark.slow),
+                                  pytest.param("idle_into_stops", marks=pytest.mark.slow),
                                   "kuka_noise_disable"])
 def test_open_loop_periods_match_the_reference_path(model: ExoModel, case):
     """The same commands give the same truth and raw signals on both paths, period by
@@ -119,7 +121,8 @@ def test_the_reference_path_runs_where_the_kernel_does_not_apply(model: ExoModel
     assert not Plant(RIG, trial=trial, compiled=False).compiled
 
 
-@pytest.mark.parametrize("k_s_la,m_vd", [(1245.0, 0.5), (312.0, 1.0)])
+@pytest.mark.parametrize("k_s_la,m_vd", [(1245.0, 0.5),
+                                         pytest.param(312.0, 1.0, marks=pytest.mark.slow)])
 def test_closed_loop_kuka_summary_matches_the_reference_path(k_s_la, m_vd):
     """A KUKA trial (noise, supervisor) reports the same numbers on both plant paths,
     within the module docstring's tolerances."""
