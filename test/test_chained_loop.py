@@ -31,14 +31,13 @@ from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
+from testkit.rig import RIG
 from trajectory_msgs.msg import JointTrajectory
 
 from exo4_description import ExoModel, topics
-from exo4_description.config import load_rig
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(180)]
 
-RIG = load_rig()
 CHAIN = ["support_sensing", "planner", "current_loop"]
 Q0 = np.radians([60.0, 300.0, 40.0, 80.0])
 TAU = np.array([1.5, -6.0, 3.0, 0.25])
@@ -287,6 +286,7 @@ def test_a_chain_that_does_not_fit_is_refused_and_nothing_is_powered(
         assert not any(m.data for m in enable.messages)
 
 
+@pytest.mark.slow
 def test_the_chains_tick_leaves_nothing_on_the_heap() -> None:
     """After warm-up, the three chained controllers' ticks and publications keep no
     memory per tick in exo4's files: what two windows of 2000 and 6000 ticks leave

@@ -30,18 +30,16 @@ from exo4_drivers.encoders import counts_from_q_m
 from exo4_drivers.force_sensing import ForceCalibration, volts_from_force
 from exo4_drivers.torque_sensing import TorqueCalibration, volts_from_tau
 from geometry_msgs.msg import WrenchStamped
-from rclpy.node import Node
 from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
-from std_srvs.srv import Trigger
+from testkit.rig import RIG
+from testkit.services import call, readers_matched
 
 from exo4_description import topics
-from exo4_description.config import load_rig
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
 
-RIG = load_rig()
 NAMES = ["q1", "q2", "q3", "q4"]
 Q = np.radians([60.0, 300.0, 40.0, 80.0])
 TAU = np.array([1.0, -5.0, 2.0, 0.5])
@@ -120,15 +118,6 @@ def started(ros: InProcessRos, proc: NodeProcess, check: object, what: str) -> N
         raise WaitTimeoutError(f"{exc}\n--- {proc.target} output ---\n{proc.output()}") from None
 
 
-def readers_matched(diag: MessageLog, node: str, topic: str) -> bool:
-    """`node`'s own reader of `topic` has matched a writer, as its /diagnostics report
-    (`publishers <topic>`): a writer can see its reader before the reader sees it, and
-    samples sent in between are lost."""
-    return any(kv.key == f"publishers {topic}" and int(kv.value) >= 1
-               for m in diag.messages for st in m.status if node in st.name
-               for kv in st.values)
-
-
 def drive_io_matched(ros: InProcessRos, drive: NodeProcess, raw: Publisher, cmd: Publisher,
                      js: MessageLog, dc: MessageLog, diag: MessageLog) -> None:
     """Wait until the probe's raw/command writers and drive_io's readers matched both ways
@@ -141,14 +130,6 @@ def drive_io_matched(ros: InProcessRos, drive: NodeProcess, raw: Publisher, cmd:
             and readers_matched(diag, "drive_io", topics.JOINT_RAW)
             and readers_matched(diag, "drive_io", topics.CURRENT_COMMAND),
             "drive_io and the probe matched both ways")
-
-
-def call(ros: InProcessRos, node: Node, service: str) -> Trigger.Response:
-    client = node.create_client(Trigger, service)
-    ros.wait_for(client.service_is_ready, UP, f"service {service}")
-    future = client.call_async(Trigger.Request())
-    ros.wait_for(future.done, 10.0, f"the answer of {service}")
-    return future.result()  # type: ignore[return-value]
 
 
 def assert_clean_exit(proc: NodeProcess, code: int, how: str) -> None:
@@ -192,6 +173,7 @@ def test_lockstep_joint_states_and_drive_command(ros: InProcessRos, tmp_path: Pa
 # matched drive_io's, and the test waits until drive_io's own readers (hw/joint_raw,
 # current_command) report a matched writer on /diagnostics - a writer can see its reader
 # before the reader sees it, and best-effort samples sent in between are lost.
+@pytest.mark.slow
 def test_killed_command_source_trips_the_watchdog(ros: InProcessRos, tmp_path: Path) -> None:
     """With the echo controller SIGKILLed, raw samples keep coming: after watchdog_periods
     (3, from the command line over drivers.yaml) the command is zero, drive_enable goes
@@ -241,12 +223,13 @@ def test_killed_command_source_trips_the_watchdog(ros: InProcessRos, tmp_path: P
         raw.publish(raw_joint(k + 5))
         ros.wait_for(lambda: len(dc) > 21, 5.0, "zero answer while latched")
         assert np.all(np.asarray(dc.last.effort) == 0.0)
-        response = call(ros, probe, "drive_io/enable")
+        response = call(ros, probe, "drive_io/enable", up=UP)
         assert response.success, response.message
         ros.wait_for(lambda: enable.last.data is True, 5.0, "hw/drive_enable True")
         assert_clean_exit(drive, drive.stop(first=signal.SIGTERM), "SIGTERM")
 
 
+@pytest.mark.slow
 def test_lockstep_stall_trips_the_wall_clock_backstop(ros: InProcessRos, tmp_path: Path) -> None:
     """In lockstep a dead controller also stops the samples: the sample left waiting is
     answered with zero after command_timeout (wall clock) and the drives are disabled."""
@@ -279,6 +262,7 @@ def test_lockstep_stall_trips_the_wall_clock_backstop(ros: InProcessRos, tmp_pat
         assert_clean_exit(drive, drive.stop(), "SIGINT")
 
 
+@pytest.mark.slow
 def test_support_forces_and_protective_stop_reach_drive_io(ros: InProcessRos,
                                                           tmp_path: Path) -> None:
     """support_sensing turns volts into forces per support; |f_la| over 160 N sends a named
@@ -345,6 +329,7 @@ def test_support_forces_and_protective_stop_reach_drive_io(ros: InProcessRos,
         assert_clean_exit(drive, drive.stop(first=signal.SIGTERM), "SIGTERM")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("executable", ["drive_io", "support_sensing"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_clean_exit_on_signals(ros: InProcessRos, tmp_path: Path, executable: str,
@@ -368,6 +353,7 @@ def test_clean_exit_on_signals(ros: InProcessRos, tmp_path: Path, executable: st
         assert_clean_exit(proc, code, signal.Signals(sig).name)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_a_stop_signal_switches_the_drives_off_first(ros: InProcessRos, tmp_path: Path,
                                                      sig: int) -> None:
@@ -387,6 +373,7 @@ def test_a_stop_signal_switches_the_drives_off_first(ros: InProcessRos, tmp_path
     assert "drive_io: drives disabled (the node is stopping)" in drive.output()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("executable", ["drive_io", "support_sensing"])
 def test_help_exits_zero_without_ros(executable: str, tmp_path: Path) -> None:
     """`<executable> --help` prints the description and every parameter and exits 0."""

@@ -28,14 +28,13 @@ from geometry_msgs.msg import PointStamped, WrenchStamped
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
+from testkit.rig import RIG
 from trajectory_msgs.msg import JointTrajectory
 
 from exo4_description import topics
-from exo4_description.config import load_rig
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(60)]
 
-RIG = load_rig()
 MODEL = ExoModel(RIG)
 MS = 1_000_000
 CONTROL_YAML = Path(__file__).resolve().parents[1] / "config" / "control.yaml"
@@ -141,6 +140,7 @@ def test_lockstep_answers_when_the_state_and_both_forces_of_a_stamp_are_in() -> 
         check(h.ref.messages[k], h.est.messages[k], expected[k], k)
 
 
+@pytest.mark.slow
 def test_lockstep_holds_when_support_sensing_withholds_the_forces() -> None:
     """After support_sensing's sensor-fault message a joint state without forces is
     answered at once holding the last reference (dq_r = 0); once forces come again ticks

@@ -15,10 +15,8 @@ from exo4_drivers.supervisor import (
     SupervisorParams,
 )
 from exo4_drivers.torque_sensing import TorqueCalibration, tau_from_volts
+from testkit.rig import RIG
 
-from exo4_description.config import load_rig
-
-RIG = load_rig()
 T_S = RIG.t_s
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba not installed")
 
@@ -176,7 +174,7 @@ def _command_run(sup: Supervisor, seed: int, out: np.ndarray | None) -> list[obj
     return got
 
 
-@pytest.mark.parametrize("soft_wall", [None, 0.0])
+@pytest.mark.parametrize("soft_wall", [None, pytest.param(0.0, marks=pytest.mark.slow)])
 def test_supervisor_commands_compiled_equal_numpy(soft_wall: float | None) -> None:
     """Random commands (non-finite, saturated, zero, stale ages) on samples in the soft
     walls and just outside the range (recovery enables): the same written i_r to the

@@ -31,11 +31,10 @@ from exo4_sim.experiments import (
 )
 from exo4_sim.experiments.driver_chain import DriverSettings
 from exo4_sim.trials import task_circle_trial
+from testkit.rig import RIG
 
-from exo4_description.config import load_rig
 from exo4_sim import Plant, PlantPerturbation, idle_trial, step_trial
 
-RIG = load_rig()
 MODEL = ExoModel(RIG)
 
 
@@ -224,6 +223,7 @@ def test_same_seed_bit_identical_and_seed_matters() -> None:
     assert a.series["f_la_meas"].tobytes() != c.series["f_la_meas"].tobytes()
 
 
+@pytest.mark.slow
 def test_sweep_is_the_same_with_two_jobs() -> None:
     """run_specs gives the same numbers in a 2-process pool as in this process, and runs a
     duplicated spec once."""
@@ -388,6 +388,7 @@ def test_the_planner_learns_which_commands_were_limited() -> None:
         np.testing.assert_array_equal(seen, [1.0, -1.0, 0.0, 0.0])
 
 
+@pytest.mark.slow
 def test_fig10_reports_the_exact_following_bound_and_the_clamped_runs(tmp_path) -> None:  # type: ignore[no-untyped-def]
     """Fig. 10 under the paper profile runs each k_s_la also clamped at the rated torques
     (paper_rated) and reports, beside the law's peaks, the exact-following demand (the same

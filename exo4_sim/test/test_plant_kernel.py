@@ -25,13 +25,10 @@ from exo4_sim.perturbation import PlantPerturbation
 from exo4_sim.plant import Plant, PlantTruth
 from exo4_sim.plant_kernel import COMPILED, forward_dynamics
 from exo4_sim.trials import idle_trial, kuka_trial, step_trial
-
-from exo4_description.config import load_rig
+from testkit.rig import RIG
 
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba is not installed")
 
-RIG = load_rig()
-MODEL = ExoModel(RIG)
 # Closed loop, relative: RMS |f_la| and its jitter, peak deflection, x_hat error.
 RMS_RTOL = 0.02
 JITTER_RTOL = 0.03
@@ -44,14 +41,14 @@ def _pair(trial, **kw):
             Plant(RIG, trial=trial, compiled=True, **kw))
 
 
-def test_forward_dynamics_matches_pinocchio_aba():
+def test_forward_dynamics_matches_pinocchio_aba(model: ExoModel):
     """ddq of the kernel's CRBA + Newton-Euler solve equals pinocchio's ABA with armature
     (random poses, rates, torques), to 1e-10 of the largest entry."""
-    plant = Plant(RIG, trial=kuka_trial(model=MODEL))
+    plant = Plant(RIG, trial=kuka_trial(model=model))
     dp, G, sc, link, const, frame_joint, work, sp, qlim = plant._kernel
     rng = np.random.default_rng(3)
     for _ in range(50):
-        q = MODEL.mid_range() + rng.uniform(-1.0, 1.0, 4)
+        q = model.mid_range() + rng.uniform(-1.0, 1.0, 4)
         dq = rng.normal(0.0, 2.0, 4)
         tau = rng.normal(0.0, 10.0, 4)
         arm = plant.J_refl + rng.uniform(0.0, 0.05, 4)
@@ -64,22 +61,24 @@ def test_forward_dynamics_matches_pinocchio_aba():
         np.testing.assert_allclose(ddq, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
 
 
-@pytest.mark.parametrize("case", ["step_trial_saturating", "idle_into_stops",
+# One case of each in make test-fast, the others slow (a few s each).
+@pytest.mark.parametrize("case", [pytest.param("step_trial_saturating", marks=pytest.mark.slow),
+                                  pytest.param("idle_into_stops", marks=pytest.mark.slow),
                                   "kuka_noise_disable"])
-def test_open_loop_periods_match_the_reference_path(case):
+def test_open_loop_periods_match_the_reference_path(model: ExoModel, case):
     """The same commands give the same truth and raw signals on both paths, period by
     period (2000 periods), through saturation, the hard stops and a drive disable."""
     full = np.array([10.0, -10.0, 10.0, -10.0])     # V, drives every joint to an end
     if case == "step_trial_saturating":
-        trial = step_trial(2, model=MODEL)
+        trial = step_trial(2, model=model)
         a, b = _pair(trial, perturbation=PlantPerturbation.default(), k_s_la=3000.0)
         commands = np.random.default_rng(1).uniform(-14.0, 14.0, (2000, 4))
         commands[np.arange(2000) % 400 >= 200] = full
     elif case == "idle_into_stops":
-        a, b = _pair(idle_trial(model=MODEL))
+        a, b = _pair(idle_trial(model=model))
         commands = np.tile(1.4 * full, (2000, 1))
     else:
-        trial = kuka_trial(model=MODEL)
+        trial = kuka_trial(model=model)
         a, b = _pair(trial, noise=True, seed=4)
         a.reset(hold=True)
         b.reset(hold=True)
@@ -112,9 +111,9 @@ def test_open_loop_periods_match_the_reference_path(case):
     assert isinstance(rb.truth, PlantTruth)
 
 
-def test_the_reference_path_runs_where_the_kernel_does_not_apply():
+def test_the_reference_path_runs_where_the_kernel_does_not_apply(model: ExoModel):
     """A compliant human or the backlash imperfection use the reference path."""
-    trial = step_trial(2, model=MODEL)
+    trial = step_trial(2, model=model)
     assert not Plant(RIG, trial=trial, human=HumanImpedance()).compiled
     backlash = Imperfections.from_rig_yaml(("backlash",))
     assert not Plant(RIG, trial=trial, imperfections=backlash).compiled
@@ -122,7 +121,8 @@ def test_the_reference_path_runs_where_the_kernel_does_not_apply():
     assert not Plant(RIG, trial=trial, compiled=False).compiled
 
 
-@pytest.mark.parametrize("k_s_la,m_vd", [(1245.0, 0.5), (312.0, 1.0)])
+@pytest.mark.parametrize("k_s_la,m_vd", [(1245.0, 0.5),
+                                         pytest.param(312.0, 1.0, marks=pytest.mark.slow)])
 def test_closed_loop_kuka_summary_matches_the_reference_path(k_s_la, m_vd):
     """A KUKA trial (noise, supervisor) reports the same numbers on both plant paths,
     within the module docstring's tolerances."""
