@@ -10,6 +10,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -77,18 +78,6 @@ def test_the_core_takes_the_default_from_rig_yaml_validates_and_blends(rig_path:
     assert declaration(WithThrowaway, "throwaway_gain").rig == "planner.throwaway_gain"
 
 
-def test_help_lists_it(rig_path: Path, monkeypatch: pytest.MonkeyPatch,
-                       capsys: pytest.CaptureFixture[str]) -> None:
-    """`planner --help` shows the new parameter, its default from rig.yaml, range, unit."""
-    rig = load_rig(rig_path)
-    monkeypatch.setattr(planner_node, "load_rig", lambda: rig)
-    monkeypatch.setattr(PlannerNode, "core_type", WithThrowaway)
-    assert planner_node.main(["--help"]) == 0
-    out = capsys.readouterr().out
-    assert "throwaway_gain (double, default 2.5, range [0.0, 10.0])" in out
-    assert "throwaway gain g_t of no equation [1/s]" in out
-
-
 def test_the_node_declares_refuses_blends_and_the_recorder_snapshots_it(
         rig_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Descriptor (range, run-time), refusal with a reason, the new value in the core's
@@ -123,16 +112,28 @@ def test_the_node_declares_refuses_blends_and_the_recorder_snapshots_it(
         snap.destroy()
 
 
-def test_plant_help_lists_it(rig_path: Path, monkeypatch: pytest.MonkeyPatch,
-                             capsys: pytest.CaptureFixture[str]) -> None:
-    """`plant --help` shows the plant's new parameter with its rig.yaml default and range."""
+_HELP_CASES: dict[str, tuple[Any, ...]] = {
+    "planner": (planner_node, PlannerNode, "core_type", WithThrowaway,
+                ("throwaway_gain (double, default 2.5, range [0.0, 10.0])",
+                 "throwaway gain g_t of no equation [1/s]")),
+    "plant": (plant_node, PlantNode, "params_type", PlantWithThrowaway,
+              ("throwaway_rate (double, default 7.5, range [0.0, 20.0])",
+               "throwaway rate r_t of no equation [1/s]")),
+}
+
+
+@pytest.mark.parametrize("node", sorted(_HELP_CASES))
+def test_help_lists_it(node: str, rig_path: Path, monkeypatch: pytest.MonkeyPatch,
+                       capsys: pytest.CaptureFixture[str]) -> None:
+    """`<node> --help` shows the new parameter, its default from rig.yaml, range, unit."""
+    module, node_class, attribute, extended, lines = _HELP_CASES[node]
     rig = load_rig(rig_path)
-    monkeypatch.setattr(plant_node, "load_rig", lambda: rig)
-    monkeypatch.setattr(PlantNode, "params_type", PlantWithThrowaway)
-    assert plant_node.main(["--help"]) == 0
+    monkeypatch.setattr(module, "load_rig", lambda: rig)
+    monkeypatch.setattr(node_class, attribute, extended)
+    assert module.main(["--help"]) == 0
     out = capsys.readouterr().out
-    assert "throwaway_rate (double, default 7.5, range [0.0, 20.0])" in out
-    assert "throwaway rate r_t of no equation [1/s]" in out
+    for line in lines:
+        assert line in out
 
 
 def test_the_plant_declares_it_and_a_recorded_bag_holds_it(
