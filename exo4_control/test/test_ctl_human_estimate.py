@@ -59,6 +59,7 @@ def test_without_a_stop_it_is_eq_22_as_printed(model: ExoModel) -> None:
     assert 0.0165 < shift < 0.0175
 
 
+@pytest.mark.slow
 def test_the_planner_takes_the_stop_from_rig_yaml(model: ExoModel) -> None:
     """PlannerParams' travel_la and k_stop_la default to rig.yaml's lower-arm support, and
     the planner's x_hat_h_la is the contact when the support sits in its stop."""

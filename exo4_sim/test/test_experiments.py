@@ -85,6 +85,7 @@ def _plant(**kw: object) -> Plant:
     return Plant(RIG, trial=trial, **kw)  # type: ignore[arg-type]
 
 
+@pytest.mark.slow
 def test_tick_order_matches_the_graph() -> None:
     """Tick k: the current loop gets the joint state at t_k and the planner's q_r of tick
     k-1 (the first measured q at k = 0); both are reset from the first measured state
