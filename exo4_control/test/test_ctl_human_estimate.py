@@ -8,6 +8,7 @@ inversion; test/test_faults_cores.py checks the planner against the plant's own 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from exo4_control.human_estimate import human_position_estimate, support_deflection
 from exo4_control.params import PlannerParams
 from exo4_control.planner import Planner
