@@ -245,7 +245,7 @@ def _phases_a(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) ->
 
 BAD_PARAMETERS: dict[str, list[tuple[str, Any, str]]] = {
     # node: [(parameter, bad value, words of the refusal)]
-    "planner": [("m_vd", [-1.0, 0.5, 0.5], "outside the allowed range"),
+    "planner": [("m_vd", [-1.0, 0.5, 0.5], "must be > 0"),
                 ("m_vd", [float("nan"), 0.5, 0.5], "finite"),
                 ("m_vd", "heavy", "type"),
                 ("m_vd", [0.5, 0.5], "exactly 3"),
@@ -259,7 +259,7 @@ BAD_PARAMETERS: dict[str, list[tuple[str, Any, str]]] = {
                  ("soft_wall", -0.1, "out of range")],
     "support_sensing": [("lower_arm.force_limit", -5.0, "out of range"),
                         ("limit_samples", 500, "within 0.1 s")],
-    "plant": [("k_s_la", [-1.0, 1245.0, 1245.0], "outside the allowed range"),
+    "plant": [("k_s_la", [-1.0, 1245.0, 1245.0], "must be > 0"),
               ("k_s_la", [1245.0, float("inf"), 1245.0], "finite")],
 }
 
