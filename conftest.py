@@ -9,6 +9,7 @@ Shared code that is not a fixture lives in test/testkit.
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 from exo4_description.model import ExoModel
@@ -40,3 +41,11 @@ def ros() -> Iterator[InProcessRos]:
 def probe(ros: InProcessRos) -> Node:
     """A plain node named "probe" in the test's namespace, spun by `ros`."""
     return ros.node("probe")
+
+
+@pytest.fixture(scope="session")
+def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The four packages colcon-built once for the session (testkit.colcon); the install
+    base."""
+    from testkit.colcon import colcon_build
+    return colcon_build(tmp_path_factory.mktemp("colcon"))

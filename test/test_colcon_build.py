@@ -14,37 +14,18 @@ PYTHONPATH / COLCON_* from the caller would leak into the build, so they are rem
 
 from __future__ import annotations
 
-import ast
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from testkit.colcon import PACKAGES, REPO, clean_env, console_scripts
 
-REPO = Path(__file__).resolve().parents[1]
-PACKAGES = sorted(p.parent.name for p in REPO.glob("*/package.xml"))
 WELL_KNOWN = {"exo4_drivers": {"drive_io", "support_sensing"},
               "exo4_control": {"planner", "current_loop"},
               "exo4_sim": {"plant"},
               "exo4_description": {"generate_urdf"}}
-SKIP = shutil.ignore_patterns("*.egg-info", "__pycache__", "build", "install", "log",
-                              ".pytest_cache", ".mypy_cache", ".ruff_cache", "*.pyc")
-
-
-def console_scripts(setup_py: Path) -> list[str]:
-    """The console_scripts names of a setup.py, read from its setup(...) call (not run)."""
-    tree = ast.parse(setup_py.read_text(encoding="utf-8"))
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "setup":
-            for kw in node.keywords:
-                if kw.arg == "entry_points":
-                    entry_points = ast.literal_eval(kw.value)
-                    return [spec.split("=", 1)[0].strip()
-                            for spec in entry_points.get("console_scripts", [])]
-            return []
-    raise AssertionError(f"{setup_py}: no setup(...) call found")
 
 
 def test_console_scripts_parser_reads_setup_py(tmp_path: Path) -> None:
@@ -56,35 +37,6 @@ def test_console_scripts_parser_reads_setup_py(tmp_path: Path) -> None:
         "'a_node = x.a:main', 'b-tool=x.b:main']})\n", encoding="utf-8")
     assert console_scripts(setup_py) == ["a_node", "b-tool"]
     assert PACKAGES == ["exo4_control", "exo4_description", "exo4_drivers", "exo4_sim"]
-
-
-def clean_env(tmp_path: Path) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items()
-           if not k.startswith(("COLCON", "AMENT", "ROS_PACKAGE_PATH"))
-           and k not in ("PYTHONPATH", "CMAKE_PREFIX_PATH")}
-    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
-    env["COLCON_HOME"] = str(tmp_path / "colcon_home")   # no user defaults.yaml
-    return env
-
-
-@pytest.fixture(scope="module")
-def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Build once for the module; returns the install base."""
-    tmp = tmp_path_factory.mktemp("colcon")
-    src = tmp / "src"
-    for pkg in PACKAGES:
-        shutil.copytree(REPO / pkg, src / pkg, ignore=SKIP)
-    colcon = Path(sys.executable).parent / "colcon"
-    assert colcon.exists(), f"{colcon} missing: colcon-common-extensions is in requirements.txt"
-    cmd = [str(colcon), "--log-base", str(tmp / "log"), "build",
-           "--base-paths", str(src), "--build-base", str(tmp / "build"),
-           "--install-base", str(tmp / "install"), "--event-handlers", "console_cohesion+"]
-    proc = subprocess.run(cmd, cwd=tmp, env=clean_env(tmp), capture_output=True, text=True,
-                          timeout=240, stdin=subprocess.DEVNULL)
-    assert proc.returncode == 0, (f"colcon build failed ({proc.returncode}):\n"
-                                  f"{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
-    assert f"{len(PACKAGES)} packages finished" in proc.stdout, proc.stdout[-2000:]
-    return tmp / "install"
 
 
 @pytest.mark.slow

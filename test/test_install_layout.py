@@ -17,11 +17,7 @@
 
 from __future__ import annotations
 
-import ast
-import os
 import py_compile
-import shutil
-import subprocess
 import sys
 from pathlib import Path
 
@@ -42,14 +38,11 @@ from exo4_sim.bringup import (
     sim_graph,
 )
 from exo4_sim.plant_node import parameter_specs as plant_specs
+from testkit.colcon import PACKAGES, REPO, console_scripts, sourced
 
 from exo4_description import graph
 
-REPO = Path(__file__).resolve().parents[1]
-PACKAGES = sorted(p.parent.name for p in REPO.glob("*/package.xml"))
 LAUNCH = REPO / "exo4_sim" / "launch" / "sim.launch.py"
-SKIP = shutil.ignore_patterns("*.egg-info", "__pycache__", "build", "install", "log",
-                              ".pytest_cache", ".mypy_cache", ".ruff_cache", "*.pyc")
 NODE_PARAMS = {
     "plant": {s.name for s in plant_specs()},
     "drive_io": {s.name for s in drive_io_specs()},
@@ -62,48 +55,10 @@ NODE_PARAMS = {
 ROS_DECLARED = {"use_sim_time"}        # rclpy declares it on every node
 
 
-def console_scripts(setup_py: Path) -> set[str]:
-    """The console_scripts names of a setup.py, read from its setup(...) call."""
-    tree = ast.parse(setup_py.read_text(encoding="utf-8"))
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "setup":
-            for kw in node.keywords:
-                if kw.arg == "entry_points":
-                    eps = ast.literal_eval(kw.value)
-                    return {spec.split("=", 1)[0].strip()
-                            for spec in eps.get("console_scripts", [])}
-    raise AssertionError(f"{setup_py}: no setup(...) call")
-
-
-def clean_env(tmp: Path) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items()
-           if not k.startswith(("COLCON", "AMENT", "ROS_PACKAGE_PATH"))
-           and k not in ("PYTHONPATH", "CMAKE_PREFIX_PATH")}
-    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
-    env["COLCON_HOME"] = str(tmp / "colcon_home")
-    return env
-
-
-@pytest.fixture(scope="module")
-def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    tmp = tmp_path_factory.mktemp("install_layout")
-    src = tmp / "src"
-    for pkg in PACKAGES:
-        shutil.copytree(REPO / pkg, src / pkg, ignore=SKIP)
-    colcon = Path(sys.executable).parent / "colcon"
-    cmd = [str(colcon), "--log-base", str(tmp / "log"), "build", "--base-paths", str(src),
-           "--build-base", str(tmp / "build"), "--install-base", str(tmp / "install")]
-    proc = subprocess.run(cmd, cwd=tmp, env=clean_env(tmp), capture_output=True, text=True,
-                          timeout=240, stdin=subprocess.DEVNULL)
-    assert proc.returncode == 0, (f"colcon build failed:\n{proc.stdout[-3000:]}\n"
-                                  f"{proc.stderr[-3000:]}")
-    return tmp / "install"
-
-
-def sourced(install: Path, command: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(["bash", "-c", f"source {install}/setup.bash && {command}"],
-                          env=clean_env(install.parent), capture_output=True, text=True,
-                          timeout=120, stdin=subprocess.DEVNULL)
+@pytest.fixture
+def install(colcon_install: Path) -> Path:
+    """The session's colcon install (conftest.py)."""
+    return colcon_install
 
 
 @pytest.mark.slow
