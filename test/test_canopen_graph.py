@@ -28,7 +28,7 @@ import pytest
 from exo4_sim.bringup import NodeSpec, SimGraph, TrialOptions, package_share, sim_graph
 from exo4_sim.experiments.closed_loop import Recording
 from testkit.bags import bag_signals, read_bag
-from testkit.lockstep import DURATION, K_S_LA, SEED, compare, in_process_run
+from testkit.lockstep import DURATION, K_S_LA, SEED, compare, in_process_run, start_trial
 
 from exo4_description import topics
 
@@ -73,9 +73,7 @@ def can_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     opts = TrialOptions(label="kuka_can", trial="kuka", duration=DURATION, k_s_la=K_S_LA,
                         seed=SEED, noise=True, record=True, bag=bag)
     with SimGraph(can_graph(opts), run_dir=base / "logs", namespace=NS) as graph:
-        graph.wait_connected(90.0)
-        graph.start_plant(20.0)
-        graph.wait_outputs(30.0)
+        start_trial(graph)
         graph.wait_done(timeout=250.0)
         status = dict(graph.plant_status())
         codes = graph.stop()

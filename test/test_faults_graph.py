@@ -304,7 +304,7 @@ def graph_b(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
 
 
 def _phases_b(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) -> None:
-    probe, graph = rig.probe, rig.graph
+    probe = rig.probe
     # 2: killed planner; the loop (sync free_running) holds the last reference.  The
     # plant drops joint_reference from its barrier (it still waits for the drive command
     # and the current loop's answer, as before, so a slow machine changes nothing).
@@ -314,11 +314,7 @@ def _phases_b(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) ->
         rig.ensure_running()
     rig.wait(lambda: probe.k_now() >= 120, WAIT, "sample 120")
     extra["k_kill_planner"] = probe.k_now()
-    extra["planner_code"] = rig.kill("planner")
-    barrier = [t for t in graph.get_parameters("plant", ["barrier_topics"])["barrier_topics"]
-               if t != topics.JOINT_REFERENCE]
-    (ok, reason), = graph.set_parameters("plant", {"barrier_topics": barrier})
-    assert ok, reason
+    extra["planner_code"] = rig.kill_planner()
     # 7: SIGKILL the second recorder while data flows.
     rig.wait(lambda: probe.k_now() >= 300, WAIT, "sample 300")
     extra["k_at_sigkill"] = probe.k_now()

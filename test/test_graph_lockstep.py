@@ -43,7 +43,7 @@ from exo4_sim.experiments.closed_loop import Recording
 from exo4_sim.plant_node import make_trial
 from rosbags.rosbag2 import Reader
 from testkit.bags import bag_signals, read_bag
-from testkit.lockstep import DURATION, K_S_LA, SEED, compare, in_process_run
+from testkit.lockstep import DURATION, K_S_LA, SEED, compare, in_process_run, start_trial
 from testkit.rig import RIG
 
 from exo4_control import Planner
@@ -83,9 +83,7 @@ def _graph_run(loop: str, tmp_path_factory: pytest.TempPathFactory) -> dict[str,
                         k_s_la=K_S_LA, seed=SEED, noise=True, record=True,
                         bag=bag, loop=loop)
     with SimGraph(sim_graph(opts), run_dir=base / "logs", namespace=NS) as graph:
-        graph.wait_connected(90.0)
-        graph.start_plant(20.0)
-        graph.wait_outputs(30.0)
+        start_trial(graph)
         graph.wait_done(timeout=200.0)
         status = dict(graph.plant_status())
         name = "support_sensing: lower_arm"
@@ -250,9 +248,7 @@ def test_the_chained_graph_equals_the_runner_through_saturation(
                         k_s_la=K_S_LA, seed=SEED, noise=True, record=True, bag=base / "bag",
                         loop="chained")
     with SimGraph(sim_graph(opts), run_dir=base / "logs", namespace=NS) as graph:
-        graph.wait_connected(90.0)
-        graph.start_plant(20.0)
-        graph.wait_outputs(30.0)
+        start_trial(graph)
         graph.wait_done(timeout=200.0)
         codes = graph.stop()
     assert all(code == 0 for code in codes.values()), codes

@@ -30,6 +30,7 @@ from exo4_sim.experiments.driver_chain import DriverChain
 from exo4_sim.plant_node import make_trial
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
+from testkit.lockstep import start_trial
 from testkit.rig import RIG
 
 from exo4_control import CurrentLoop, CurrentLoopParams, Planner, PlannerParams
@@ -104,9 +105,7 @@ def changed_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
                         extra={"plant": {"lockstep_timeout": 5.0}})
     refused: dict[str, tuple[bool, str]] = {}
     with SimGraph(sim_graph(opts), run_dir=base / "logs", namespace=NS) as graph:
-        graph.wait_connected(90.0)
-        graph.start_plant(20.0)
-        graph.wait_outputs(30.0)
+        start_trial(graph)
         graph.wait(lambda: float(graph.plant_status().get("sim_time", 0)) >= CHANGE_AFTER,
                    120.0, f"the plant to reach t = {CHANGE_AFTER} s")
         [accepted] = graph.set_parameters("planner", {"m_vd": [M_VD_NEW] * 3})

@@ -87,14 +87,8 @@ def test_the_node_declares_refuses_blends_and_the_recorder_snapshots_it(
     with InProcessRos() as ros:
         node = ros.add(PlannerNode(rig=rig, context=ros.context, namespace=ros.namespace))
         assert isinstance(node, PlannerNode)
-        desc = node.describe_parameter("throwaway_gain")
-        assert not desc.read_only and "[1/s]" in desc.description
-        rng = desc.floating_point_range[0]
-        assert (rng.from_value, rng.to_value) == (0.0, 10.0)
-        assert node.get_parameter("throwaway_gain").value == 2.5
+        _declared_and_refused(node, "throwaway_gain", (0.0, 10.0), 2.5, -3.0)
 
-        refused = node.set_parameters([Parameter("throwaway_gain", value=-3.0)])[0]
-        assert not refused.successful and "throwaway_gain" in refused.reason
         core = node.params.core
         assert isinstance(core, WithThrowaway) and core.throwaway_gain == 2.5
         ok = node.set_parameters([Parameter("throwaway_gain", value=3.0)])[0]
@@ -110,6 +104,19 @@ def test_the_node_declares_refuses_blends_and_the_recorder_snapshots_it(
         taken = snap.result()["nodes"][node.get_fully_qualified_name()]
         assert taken["throwaway_gain"] == 3.0
         snap.destroy()
+
+
+def _declared_and_refused(node: Any, name: str, bounds: tuple[float, float], default: float,
+                          bad: float) -> None:
+    """The node declares `name` run-time, with its unit, range and rig.yaml default, and
+    refuses `bad` with a reason that names it."""
+    desc = node.describe_parameter(name)
+    assert not desc.read_only and "[1/s]" in desc.description
+    rng = desc.floating_point_range[0]
+    assert (rng.from_value, rng.to_value) == bounds
+    assert node.get_parameter(name).value == default
+    refused = node.set_parameters([Parameter(name, value=bad)])[0]
+    assert not refused.successful and name in refused.reason
 
 
 _HELP_CASES: dict[str, tuple[Any, ...]] = {
@@ -147,13 +154,7 @@ def test_the_plant_declares_it_and_a_recorded_bag_holds_it(
         node = ros.add(PlantNode(rig=rig, context=ros.context, namespace=ros.namespace,
                                  parameter_overrides=[Parameter("autostart", value=False)]))
         assert isinstance(node, PlantNode)
-        desc = node.describe_parameter("throwaway_rate")
-        assert not desc.read_only and "[1/s]" in desc.description
-        rng = desc.floating_point_range[0]
-        assert (rng.from_value, rng.to_value) == (0.0, 20.0)
-        assert node.get_parameter("throwaway_rate").value == 7.5
-        refused = node.set_parameters([Parameter("throwaway_rate", value=-1.0)])[0]
-        assert not refused.successful and "throwaway_rate" in refused.reason
+        _declared_and_refused(node, "throwaway_rate", (0.0, 20.0), 7.5, -1.0)
         ok = node.set_parameters([Parameter("throwaway_rate", value=4.0)])[0]
         assert ok.successful, ok.reason
         p = node.params

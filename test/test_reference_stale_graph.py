@@ -89,16 +89,12 @@ def graph(tmp_path_factory: pytest.TempPathFactory) -> GraphRun:
 
 
 def _phases(rig: FaultRig, phases: dict[str, Phase], extra: dict[str, Any]) -> None:
-    probe, graph = rig.probe, rig.graph
+    probe = rig.probe
     rig.wait(lambda: probe.k_now() >= 100, WAIT, "sample 100")
     extra["trip_before_kill"] = "" if rig.enabled() else rig.trip()[0]
     previous = rig.trip()[1]
     extra["k_kill"] = probe.k_now()
-    extra["planner_code"] = rig.kill("planner")
-    barrier = [t for t in graph.get_parameters("plant", ["barrier_topics"])["barrier_topics"]
-               if t != topics.JOINT_REFERENCE]
-    (ok, reason), = graph.set_parameters("plant", {"barrier_topics": barrier})
-    assert ok, reason
+    extra["planner_code"] = rig.kill_planner()
     p = Phase("reference_stale", (REFERENCE_STALE,))
     p.trip, p.trip_stamp_ns = rig.wait_trip(previous, timeout=WAIT)
     phases[p.name] = p

@@ -255,6 +255,16 @@ class FaultRig:
         child.send_signal(sig)
         return child.wait(10.0)
 
+    def kill_planner(self) -> int | None:
+        """SIGKILL the planner and take joint_reference off the plant's barrier, so the
+        plant goes on stepping without it (the current loop holds its last reference)."""
+        code = self.kill("planner")
+        barrier = [t for t in self.graph.get_parameters("plant", ["barrier_topics"])[
+            "barrier_topics"] if t != topics.JOINT_REFERENCE]
+        (ok, reason), = self.graph.set_parameters("plant", {"barrier_topics": barrier})
+        assert ok, reason
+        return code
+
     # -- the injector --
     def _command(self, cmd: dict[str, Any], what: str) -> None:
         """Send a command; wait until the injector confirmed it (each fault of it)."""

@@ -21,7 +21,8 @@ from exo4_control import CurrentLoop, CurrentLoopParams, Planner, PlannerParams
 from exo4_sim import Plant, PlantPerturbation
 from testkit.rig import RIG
 
-__all__ = ["DURATION", "K_S_LA", "SEED", "Difference", "compare", "in_process_run"]
+__all__ = ["DURATION", "K_S_LA", "SEED", "Difference", "compare", "in_process_run",
+           "start_trial"]
 
 # The graph tests' KUKA trial: the 0.5 s rest, the 1 s ramp and 2.5 s of circle.
 DURATION = 4.0        # s of plant time
@@ -80,3 +81,11 @@ def compare(graph: Mapping[str, Mapping[int, np.ndarray]], runner: Recording, n:
         out[name] = Difference(np.asarray(ticks, dtype=np.int64),
                                np.abs(got - expected).max(axis=1))
     return out
+
+
+def start_trial(graph: Any) -> None:
+    """Wait for a SimGraph's nodes to connect, start its plant and wait for the first
+    outputs (generous timeouts: they only end a hung test)."""
+    graph.wait_connected(90.0)
+    graph.start_plant(20.0)
+    graph.wait_outputs(30.0)
