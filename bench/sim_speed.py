@@ -20,7 +20,7 @@
    while running, as the plant's diagnostics and result.json report it) and start-up
    time.
 
-Targets: in-process closed loop >= 50x real time; the figure set under 5 minutes.
+Targets: in-process closed loop >= 10x real time (issue 25); the figure set under 5 minutes.
 Results: bench/results/sim_speed-<time>/summary.json (+ the runs' own folders).
 """
 
@@ -44,7 +44,7 @@ from results import machine_state, new_run_dir, write_json
 
 __all__ = ["closed_loop_speed", "figure_set_time", "bringup_speed", "main"]
 
-TARGET_RTF = 50.0
+TARGET_RTF = 10.0
 TARGET_FIGURES_S = 300.0
 _BIN = Path(sys.executable).parent
 

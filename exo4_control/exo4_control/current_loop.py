@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from exo4_description.validate import all_finite
 from numpy.typing import ArrayLike, NDArray
 
 from exo4_description import DriveParams
@@ -336,7 +337,7 @@ class CurrentLoop:
         np.minimum(i, self._v_max, out=out)
         np.maximum(out, self._neg_v_max, out=out)
         np.not_equal(out, i, out=self._saturated)
-        if not np.isfinite(out).all():
+        if not all_finite(out):
             # Cannot happen with finite inputs and stable filters; never emit NaN anyway.
             bad = ~np.isfinite(out)
             out[bad] = 0.0

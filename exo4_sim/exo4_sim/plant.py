@@ -25,10 +25,18 @@ from .errors import SimError
 from .human import HumanImpedance
 from .imperfections import Imperfections
 from .perturbation import PlantPerturbation
-from .plant_kernel import COMPILED, DRIVE_ROWS, OUT_SIZE, STATE_ROWS, plant_period
+from .plant_kernel import (
+    COMPILED,
+    DRIVE_ROWS,
+    OUT_SIZE,
+    SIGNAL_ROWS,
+    STATE_ROWS,
+    plant_period,
+    sensor_signals,
+)
 from .plant_values import PlantEnergy, PlantState, PlantTruth, RawSensors
 from .rigid_body import ArmDynamics, SupportFrames
-from .sensors import SensorModel
+from .sensors import ANALOG_RANGE, SensorModel
 from .supports import SupportSpring, reaction
 from .trials import Trial
 
@@ -41,6 +49,7 @@ CONTACT_BLOCK = 256    # periods of contact positions the compiled path computes
 _NAN3 = np.full(3, np.nan)
 _ZERO3 = np.zeros(3)
 _ZERO4 = np.zeros(N_JOINTS)
+_ZERO10 = np.zeros(N_JOINTS + 6)
 for _a in (_NAN3, _ZERO3, _ZERO4):
     _a.setflags(write=False)
 
@@ -154,6 +163,9 @@ class Plant:
             self._xh_block = np.zeros((0, 2, 3))
             self._xh_first = 0
             self._kernel = self._kernel_constants()
+            sm = self.sensors
+            self._signals = (np.array([getattr(sm, name) for name in SIGNAL_ROWS]),
+                             sm.force_gain, sm.force_offset, ANALOG_RANGE)
         self.reset()
 
     # -- state -----------------------------------------------------------------------
@@ -328,12 +340,24 @@ class Plant:
         """The sensors at the current state (draws noise when noise is on)."""
         return self._sample(draw_noise=True)
 
+    def _noise(self, t: float, draw: bool) -> tuple[Vec | None, Vec | None]:
+        """(4,) V torque and (6,) V force channel noise at t, or None where there is none."""
+        n_t: Vec | None = None
+        n_f: Vec | None = None
+        if self.noise and draw:
+            n = self._rng.standard_normal(self.sensors.n_noise) * self.sensors.noise_std
+            n_t, n_f = n[:N_JOINTS], n[N_JOINTS:]
+        if self._drift is not None:           # imperfections: sensor_drift
+            n_t = self._drift[0] * t + (0.0 if n_t is None else n_t)
+            n_f = self._drift[1] * t + (0.0 if n_f is None else n_f)
+        return n_t, n_f
+
     def _sample(self, *, draw_noise: bool) -> RawSensors:
+        if self._sampled is not None:            # the compiled period's own end sample
+            return self._sample_compiled(draw_noise)
         ev = self._ev
         q, dq = self._q, self._dq
-        if self._sampled is not None:            # the compiled period's own end sample
-            ddq, tau_L = self._sampled
-        elif self._play is None:
+        if self._play is None:
             tau_m = self.drives.motor_torque(self._i_a)
             tau_f, _ = self.drives.friction_torque(dq, tau_m)
             ddq = self.body.forward(q, dq, tau_m - tau_f - ev.load, self._J_refl)
@@ -347,14 +371,7 @@ class Plant:
             tau_L = np.where(free, 0.0, drive - self._J_refl * ddq)
         f_e = np.concatenate((ev.f_e_ua, ev.f_e_la))
         t = self._period * self.t_s
-        n_t: Vec | None = None
-        n_f: Vec | None = None
-        if self.noise and draw_noise:
-            n = self._rng.standard_normal(self.sensors.n_noise) * self.sensors.noise_std
-            n_t, n_f = n[:N_JOINTS], n[N_JOINTS:]
-        if self._drift is not None:           # imperfections: sensor_drift
-            n_t = self._drift[0] * t + (0.0 if n_t is None else n_t)
-            n_f = self._drift[1] * t + (0.0 if n_f is None else n_f)
+        n_t, n_f = self._noise(t, draw_noise)
         torque_v = self.sensors.torque_voltage(tau_L, n_t)
         support_v = self.sensors.force_voltage(f_e, n_f)
         q_enc = q if self._play is None else q + self._phi   # backlash: motor-side encoder
@@ -422,6 +439,9 @@ class Plant:
         ev.delta_la = out[3:6] if trial.attach_la else _NAN3
         ev.f_e_ua, ev.f_e_la, ev.f_ua, ev.f_la = out[6:9], out[9:12], out[12:15], out[15:18]
         ev.tau_h, ev.load = out[18:22], st[5].copy()
+        for arr in (st, cmd, ev.x_h_ua, ev.x_h_la):   # the truth's (views of them)
+            arr.setflags(write=False)
+        self._f_e = out[6:12]
         self._ev = ev
         self._sampled = (out[22:26], out[26:30])
         self._period += 1
@@ -430,6 +450,34 @@ class Plant:
             raise SimError(f"Plant: the state diverged (dq = {dq.tolist()} rad/s) at "
                            f"t = {self.t:.4f} s; the commands or options drove it unstable")
         return self.sample()
+
+    def _sample_compiled(self, draw_noise: bool) -> RawSensors:
+        """`_sample` after a compiled period: the signals in one `sensor_signals` call and
+        the values built unchecked from views of the period's read-only buffers, whose
+        shapes the kernel's layout fixes (the checks were a third of the plant's tick)."""
+        ev = self._ev
+        assert self._sampled is not None
+        ddq, tau_L = self._sampled
+        t = self._period * self.t_s
+        n_t, n_f = self._noise(t, draw_noise)
+        has_noise = n_t is not None or n_f is not None
+        noise = np.zeros(10) if has_noise else _ZERO10
+        if has_noise:
+            noise[:N_JOINTS] = 0.0 if n_t is None else n_t
+            noise[N_JOINTS:] = 0.0 if n_f is None else n_f
+        counts = np.empty(N_JOINTS, dtype=np.int64)
+        torque_v, support_v = np.empty(N_JOINTS), np.empty(6)
+        sensor_signals(self._q, tau_L, self._f_e, noise, has_noise, *self._signals, counts,
+                       torque_v, support_v)
+        for arr in (counts, torque_v, support_v):
+            arr.setflags(write=False)
+        truth = PlantTruth._of_kernel(
+            t=t, q=self._q, dq=self._dq, ddq=ddq, tau_L=tau_L, i_a=self._i_a, v_c=self._v_c,
+            i_r=self._i_r, tau_h=ev.tau_h, f_e_ua=ev.f_e_ua, f_e_la=ev.f_e_la, f_ua=ev.f_ua,
+            f_la=ev.f_la, x_ua=ev.x_ua, x_la=ev.x_la, x_h_ua=ev.x_h_ua, x_h_la=ev.x_h_la,
+            delta_ua=ev.delta_ua, delta_la=ev.delta_la, drive_enabled=self._drive_enabled)
+        return RawSensors._of_kernel(t=t, encoder_counts=counts, torque_v=torque_v,
+                                     support_v=support_v, truth=truth)
 
     # -- backlash (exo4_sim.imperfections) ------------------------------------------------
     def _backlash_substep(self, q: Vec, dq: Vec, tau_m: Vec, load: Vec, h: float) -> Vec:

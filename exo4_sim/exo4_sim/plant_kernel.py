@@ -16,8 +16,8 @@ import numpy as np
 from exo4_description.chain import chain_kinematics, chain_views
 from exo4_description.compiled import COMPILED, njit
 
-__all__ = ["COMPILED", "plant_period", "forward_dynamics", "DRIVE_ROWS", "SCALARS",
-           "LINK_COLS", "SUPPORT_COLS", "STATE_ROWS", "OUT_SIZE"]
+__all__ = ["COMPILED", "plant_period", "sensor_signals", "forward_dynamics", "DRIVE_ROWS",
+           "SCALARS", "LINK_COLS", "SUPPORT_COLS", "STATE_ROWS", "OUT_SIZE", "SIGNAL_ROWS"]
 
 
 @njit
@@ -287,6 +287,7 @@ LINK_COLS = 13          # link: (4, 13) = mass, com (3), inertia about the com (
 SUPPORT_COLS = 7        # sp: (2, 7) = attached, k_s (3), travel, k_stop, isotropic
 STATE_ROWS = 6          # st: (6, 4) = q, dq, i_a, v_c, sat, load (out)
 OUT_SIZE = 36           # out: delta (2, 3), f_e (2, 3), f (2, 3), tau_h, ddq, tau_L (4), x (2, 3)
+SIGNAL_ROWS = ("q_0", "counts_per_rad", "torque_gain", "torque_offset")   # sg: (4, 4)
 
 
 @njit
@@ -365,3 +366,32 @@ def plant_period(substeps, enabled, cmd, st, x_h, dp, G, sc, link, const, frame_
     for r in range(3):
         out[30 + r] = x[0, r]
         out[33 + r] = x[1, r]
+
+
+@njit
+def sensor_signals(q, tau_L, f_e, noise, has_noise, sg, force_gain, force_offset, limit,
+                   counts, torque_v, support_v):
+    """SensorModel's encoding of one sample into counts (4,), torque_v (4,), support_v (6,):
+    the same operations in the same order; noise (10,) is added only when has_noise."""
+    q_0, cpr, tg, to = sg[0], sg[1], sg[2], sg[3]
+    for j in range(4):
+        counts[j] = math.floor((q[j] - q_0[j]) * cpr[j])
+        v = tau_L[j] / tg[j] + to[j]
+        if has_noise:
+            v = v + noise[j]
+        torque_v[j] = _clip(v, limit)
+    for j in range(6):
+        v = f_e[j] / force_gain[j] + force_offset[j]
+        if has_noise:
+            v = v + noise[4 + j]
+        support_v[j] = _clip(v, limit)
+
+
+@njit
+def _clip(v, limit):
+    """np.minimum(np.maximum(v, -limit), limit) for one value (NaN stays NaN)."""
+    if v < -limit:
+        return -limit
+    if v > limit:
+        return limit
+    return v

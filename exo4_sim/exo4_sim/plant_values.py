@@ -69,6 +69,12 @@ class PlantTruth:
         for name in _TRUTH_SHAPES:
             getattr(self, name).setflags(write=False)
 
+    @classmethod
+    def _of_kernel(cls, **fields: Any) -> PlantTruth:
+        """Built by the compiled plant from read-only views whose shapes its kernel's
+        layout fixes: not re-checked (the checks were a third of its tick)."""
+        return _unchecked(cls, fields)
+
 
 @dataclass(frozen=True)
 class RawSensors:
@@ -88,6 +94,18 @@ class RawSensors:
                            f"{self.encoder_counts.dtype}")
         for arr in (self.encoder_counts, self.torque_v, self.support_v):
             arr.setflags(write=False)
+
+    @classmethod
+    def _of_kernel(cls, **fields: Any) -> RawSensors:
+        """As `PlantTruth._of_kernel`: read-only arrays of fixed shapes, not re-checked."""
+        return _unchecked(cls, fields)
+
+
+def _unchecked(cls: type[Any], fields: dict[str, Any]) -> Any:
+    """An instance of the frozen dataclass `cls` without __init__ and its checks."""
+    obj = object.__new__(cls)
+    obj.__dict__.update(fields)
+    return obj
 
 
 @dataclass(frozen=True)

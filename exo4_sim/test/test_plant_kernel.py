@@ -13,6 +13,8 @@ from the measured spread (docs/design/design-map.md, "The compiled plant").
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 from exo4_description.chain import chain_kinematics, chain_views
@@ -22,8 +24,9 @@ from exo4_sim.human import HumanImpedance
 from exo4_sim.imperfections import Imperfections
 from exo4_sim.metrics import jitter
 from exo4_sim.perturbation import PlantPerturbation
-from exo4_sim.plant import Plant, PlantTruth
-from exo4_sim.plant_kernel import COMPILED, forward_dynamics
+from exo4_sim.plant import Plant, PlantTruth, RawSensors
+from exo4_sim.plant_kernel import COMPILED, SIGNAL_ROWS, forward_dynamics, sensor_signals
+from exo4_sim.sensors import ANALOG_RANGE, SensorModel
 from exo4_sim.trials import idle_trial, kuka_trial, step_trial
 from testkit.rig import RIG
 
@@ -109,6 +112,62 @@ def test_open_loop_periods_match_the_reference_path(model: ExoModel, case):
     if case == "idle_into_stops":
         assert saturated and stopped
     assert isinstance(rb.truth, PlantTruth)
+
+
+def test_compiled_samples_are_the_sensor_model_s_and_pass_the_checks(model: ExoModel):
+    """The compiled sample encodes its own truth exactly as SensorModel does (noise and
+    the sensor_drift imperfection), and its unchecked values have the
+    shapes the checked constructors require, every array read-only."""
+    drift = Imperfections.from_rig_yaml(("sensor_drift",))
+    plant = Plant(RIG, trial=kuka_trial(model=model), noise=True, seed=3,
+                  imperfections=drift)
+    plant.reset(hold=True)
+    assert plant.compiled and plant._drift is not None
+    sm, rates = plant.sensors, plant._drift
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        gen = copy.deepcopy(plant._rng)        # the noise this sample will draw
+        raw = plant.step(plant.holding_command() + rng.normal(0.0, 0.5, 4))
+        tr = raw.truth
+        n = gen.standard_normal(sm.n_noise) * sm.noise_std
+        want_t = sm.torque_voltage(tr.tau_L, rates[0] * raw.t + n[:4])
+        want_f = sm.force_voltage(np.concatenate((tr.f_e_ua, tr.f_e_la)),
+                                  rates[1] * raw.t + n[4:])
+        assert raw.torque_v.tobytes() == want_t.tobytes()
+        assert raw.support_v.tobytes() == want_f.tobytes()
+        np.testing.assert_array_equal(raw.encoder_counts, sm.encoder_counts(tr.q))
+        RawSensors(t=raw.t, encoder_counts=raw.encoder_counts.copy(),
+                   torque_v=raw.torque_v.copy(), support_v=raw.support_v.copy(),
+                   truth=PlantTruth(**{name: getattr(tr, name) for name in vars(tr)}))
+        for value in (*vars(raw).values(), *vars(tr).values()):
+            if isinstance(value, np.ndarray):
+                assert not value.flags.writeable
+
+
+def test_sensor_signals_is_the_sensor_model_bit_for_bit():
+    """plant_kernel.sensor_signals against SensorModel: random and extreme inputs, NaN,
+    with and without noise, to the last bit."""
+    sm = SensorModel(RIG)
+    rng = np.random.default_rng(7)
+    sg = np.array([getattr(sm, name) for name in SIGNAL_ROWS])
+    clipped = 0
+    for k in range(200):
+        q = rng.uniform(-3.0, 3.0, 4)
+        tau_L = rng.normal(0.0, 10.0 ** rng.uniform(-1, 3), 4)
+        f_e = rng.normal(0.0, 10.0 ** rng.uniform(-1, 4), 6)
+        if k % 10 == 0:
+            tau_L[k % 4], f_e[k % 6] = np.nan, np.inf
+        noisy = k % 2 == 0
+        noise = rng.normal(0.0, 0.05, 10)
+        counts, tv, sv = np.empty(4, dtype=np.int64), np.empty(4), np.empty(6)
+        sensor_signals(q, tau_L, f_e, noise if noisy else np.zeros(10), noisy, sg,
+                       sm.force_gain, sm.force_offset, ANALOG_RANGE, counts, tv, sv)
+        np.testing.assert_array_equal(counts, sm.encoder_counts(q))
+        want_t = sm.torque_voltage(tau_L, noise[:4] if noisy else None)
+        want_f = sm.force_voltage(f_e, noise[4:] if noisy else None)
+        assert tv.tobytes() == want_t.tobytes() and sv.tobytes() == want_f.tobytes()
+        clipped += int(np.sum(np.abs(tv) == ANALOG_RANGE) + np.sum(np.abs(sv) == ANALOG_RANGE))
+    assert clipped > 50          # the analog clip is exercised, not just the linear range
 
 
 def test_the_reference_path_runs_where_the_kernel_does_not_apply(model: ExoModel):
