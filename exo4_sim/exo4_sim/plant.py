@@ -158,6 +158,7 @@ class Plant:
         self.compiled = bool(compiled and COMPILED and human is None and self._play is None)
         self._kernel: tuple[NDArray[Any], ...] | None = None
         self._sampled: tuple[Vec, Vec] | None = None
+        self._st = np.zeros((STATE_ROWS, N_JOINTS))   # the compiled path's last state
         if self.compiled:
             self._chain = SupportChain(self.body.exo)
             self._xh_block = np.zeros((0, 2, 3))
@@ -422,8 +423,11 @@ class Plant:
     def _step_compiled(self, cmd: Vec) -> RawSensors:
         S, trial = self.substeps, self.trial
         x_h = self._contact_block(self._sub)
-        st = np.concatenate((self._q, self._dq, self._i_a, self._v_c, self._sat,
-                             _ZERO4)).reshape(STATE_ROWS, N_JOINTS)
+        if self._sampled is not None:    # the state is still the last period's st
+            st = self._st.copy()
+        else:
+            st = np.concatenate((self._q, self._dq, self._i_a, self._v_c, self._sat,
+                                 _ZERO4)).reshape(STATE_ROWS, N_JOINTS)
         out = np.empty(OUT_SIZE)
         assert self._kernel is not None
         plant_period(S, self._drive_enabled, cmd, st, x_h, *self._kernel, out)
@@ -441,6 +445,7 @@ class Plant:
         ev.tau_h, ev.load = out[18:22], st[5].copy()
         for arr in (st, cmd, ev.x_h_ua, ev.x_h_la):   # the truth's (views of them)
             arr.setflags(write=False)
+        self._st = st
         self._f_e = out[6:12]
         self._ev = ev
         self._sampled = (out[22:26], out[26:30])
