@@ -12,6 +12,7 @@ wrapper only adds, around it:
 2. the GC policy after the imports (so gc.freeze covers numpy, pinocchio and rclpy);
 3. tracing of publish/receive instants and GC passes (`tracing.py`), saved on exit;
 4. a JSON report on exit: what was applied, CPU time, context switches, exit status;
+   with `--profile DIR` (or $EXO4_PROFILE_DIR), a cProfile of main() in DIR;
 5. with `--lifetime S`, a backstop: after S s the process interrupts itself (SIGINT,
    then SIGTERM 5 s later, then exits hard 5 s after that), so that a node outlives
    its benchmark by at most S s even if the orchestrator is killed.
@@ -59,6 +60,9 @@ def _parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     parser.add_argument("--trace-capacity", type=int, default=2_000_000,
                         help="events kept (default 2e6: 6 events/tick for 5 min at 1 kHz)")
     parser.add_argument("--report", default=None, help="write a JSON report here on exit")
+    parser.add_argument("--profile", default=os.environ.get("EXO4_PROFILE_DIR"),
+                        metavar="DIR", help="cProfile main() into DIR/<target>.prof "
+                        "(default: $EXO4_PROFILE_DIR, so a benchmark's children inherit it)")
     parser.add_argument("--lifetime", type=float, default=None, metavar="SECONDS",
                         help="stop this process after SECONDS (SIGINT, SIGTERM, exit)")
     return parser.parse_args(own), rest
@@ -121,12 +125,22 @@ def main(argv: list[str] | None = None) -> int:
     sys.argv = [args.target, *rest]
     t0, c0 = time.monotonic(), time.process_time()
     status: int | None = 0
+    profiler = None
+    if args.profile:
+        import cProfile
+        profiler = cProfile.Profile()
+        profiler.enable()
     try:
         status = entry()
     except SystemExit as exc:
         status = exc.code if isinstance(exc.code, int) else 1
     finally:
         wall, cpu = time.monotonic() - t0, time.process_time() - c0
+        if profiler is not None:
+            profiler.disable()
+            Path(args.profile).mkdir(parents=True, exist_ok=True)
+            name = Path(args.target).stem if args.target.endswith(".py") else args.target
+            profiler.dump_stats(str(Path(args.profile) / f"{name}.prof"))
         if tracer is not None:
             tracer.save(args.trace)
         if args.report:

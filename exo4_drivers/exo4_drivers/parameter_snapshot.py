@@ -47,12 +47,17 @@ class ParameterSnapshot:
 
     `poll()` (from a timer, or from the stop loop) calls each node's list_parameters and
     get_parameters services once they are discovered; `done` once every node answered or
-    the deadline passed.  The recorder's own parameters are read directly.  A request
-    without an answer after RETRY_S is sent again (both calls only read): a server that
-    answers before it has matched a new client's reply reader loses the answer
-    (service_is_ready only says the server reads requests).
+    the deadline passed.  The recorder's own parameters are read directly.
+
+    A server that answers before it has matched a new client's reply reader waits for
+    it, up to 100 ms, in its executor's thread with the GIL held (rmw_fastrtps), then
+    loses the answer; service_is_ready only says the server reads requests.  For
+    drive_io that is a stalled 1 kHz loop.  So the first request goes SETTLE_S after the
+    service is ready, and a request without an answer is sent again after RETRY_S,
+    doubling at each retry (both calls only read).
     """
 
+    SETTLE_S = 0.3
     RETRY_S = 0.25
 
     def __init__(self, node: Node, nodes: Sequence[str], *, when: str,
@@ -64,6 +69,8 @@ class ParameterSnapshot:
         self._clients: dict[str, tuple[Client, Client]] = {}
         self._pending: dict[str, Future] = {}
         self._sent: dict[str, float] = {}       # node -> when its pending request went out
+        self._wait: dict[str, float] = {}       # node -> s to wait for that answer
+        self._ready: dict[str, float] = {}      # node -> when its services were first ready
         self._state: dict[str, str] = {}        # node -> waiting | listing | getting | ok
         self._names: dict[str, list[str]] = {}
         self.nodes: dict[str, dict[str, Any]] = {}
@@ -95,17 +102,21 @@ class ParameterSnapshot:
         for full, (lister, getter) in self._clients.items():
             state = self._state[full]
             if state in ("listing", "getting") and not self._pending[full].done() and \
-                    now - self._sent[full] > self.RETRY_S:
+                    now - self._sent[full] > self._wait[full]:
                 client = lister if state == "listing" else getter
                 client.remove_pending_request(self._pending[full])
                 request = ListParameters.Request(depth=0) if state == "listing" else \
                     GetParameters.Request(names=self._names[full])
                 self._pending[full] = client.call_async(request)
                 self._sent[full] = now
+                self._wait[full] *= 2.0
                 continue
-            if state == "waiting" and lister.service_is_ready():
+            if state == "waiting" and full not in self._ready and lister.service_is_ready():
+                self._ready[full] = now
+            if state == "waiting" and now - self._ready.get(full, now) >= self.SETTLE_S:
                 self._pending[full] = lister.call_async(ListParameters.Request(depth=0))
                 self._sent[full] = now
+                self._wait[full] = self.RETRY_S
                 self._state[full] = "listing"
             elif state == "listing" and self._pending[full].done():
                 result = self._pending[full].result()
@@ -117,6 +128,7 @@ class ParameterSnapshot:
                 elif getter.service_is_ready():
                     self._pending[full] = getter.call_async(GetParameters.Request(names=names))
                     self._sent[full] = now
+                    self._wait[full] = self.RETRY_S
                     self._state[full] = "getting"
             elif state == "getting" and self._pending[full].done():
                 reply = self._pending[full].result()
