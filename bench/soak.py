@@ -1,7 +1,7 @@
 """Benchmark: the free-running soak of the rig's layout, with its limits measured beside it.
 
     .venv/bin/python bench/soak.py [--minutes 10] [--ref-seconds 60] [--graph rig]
-                                   [--fifo] [--quick]
+                                   [--fifo] [--quick] [--observer-every N]
 
 One run, in this order (each DDS graph on a fresh ROS domain, localhost only):
 
@@ -154,6 +154,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="20 s soak, 4 s references")
     p.add_argument("--graph", default="rig", choices=("rig", "rig_topics"),
                    help="the layout soaked (rig: the chained one)")
+    p.add_argument("--observer-every", type=int, default=1, metavar="N",
+                   help="drive_io's observer_every: the chained controllers publish every "
+                   "N-th sample (1, what the rig's bags need)")
     p.add_argument("--out", default=None, help="results folder (must not exist)")
     args = p.parse_args(argv)
     if args.quick:
@@ -182,7 +185,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  floor 1: {floors[0].get('stats', {}).get('round_trip')}", file=sys.stderr)
     bag = run_dir / "rig" / "bag"
     rig = run_block(rig_cfg, block_s=soak_s, out_dir=run_dir / "rig", tag="rig",
-                    user_params={"recorder": [("output", str(bag))]}, **common)
+                    user_params={"recorder": [("output", str(bag))],
+                                 "drive_io": [("observer_every", args.observer_every)]},
+                    **common)
     print(f"  rig: {rig.get('stats', {}).get('round_trip')}", file=sys.stderr)
     floors.append(run_block(floor_cfg, block_s=half, out_dir=run_dir / "floor-2",
                             tag="floor2", user_params={}, **common))
@@ -192,7 +197,8 @@ def main(argv: list[str] | None = None) -> int:
     result: dict[str, Any] = {
         "benchmark": "soak", "command": [sys.executable, *sys.argv],
         "settings": {"minutes": args.minutes, "ref_seconds": args.ref_seconds,
-                     "fifo": args.fifo, "graph": CONFIGS["rig"].description},
+                     "fifo": args.fifo, "graph": CONFIGS["rig"].description,
+                     "observer_every": args.observer_every},
         "machine_before": state_before, "machine_after": state_after,
         "bare": bare, "floor": floor, "floor_blocks": [_strip(b) for b in floors],
         "rig_block": _strip(rig)}

@@ -72,13 +72,14 @@ def _support(k: int, node: Any) -> JointState:
     return m
 
 
-def _chained_drive_io(ros: InProcessRos, **kwargs: Any) -> tuple[DriveIo, dict[str, Any]]:
+def _chained_drive_io(ros: InProcessRos, *, extra: tuple[Parameter, ...] = (),
+                      **kwargs: Any) -> tuple[DriveIo, dict[str, Any]]:
     dio = ros.add(DriveIo(context=ros.context, namespace=ros.namespace, **kwargs,
                           parameter_overrides=[
                               Parameter("controllers", value=CHAIN),
                               # A wall-clock limit: a loaded machine that preempts a
                               # tick for 4 ms would trip it; not what these test.
-                              Parameter("overrun_periods", value=1000)]))
+                              Parameter("overrun_periods", value=1000), *extra]))
     return dio, {n.get_name(): n for n in dio.hosted_nodes}
 
 
@@ -178,6 +179,26 @@ def test_each_sample_pair_is_answered_by_the_three_cores_in_one_tick() -> None:
             np.testing.assert_array_equal(probe.logs[topics.CURRENT_COMMAND].last.effort, i_r)
         assert dio.supervisor.enabled and dio.chain.ticks == 40
         assert np.any(np.asarray(probe.dc.last.effort) != 0.0)
+
+
+def test_observer_every_thins_the_controllers_topics_and_nothing_else() -> None:
+    """observer_every 3: the controllers' outputs go out for samples 0, 3, 6, ... with
+    those ticks' stamps; joint_states and hw/drive_command answer every sample."""
+    with InProcessRos() as ros:
+        dio, nodes = _chained_drive_io(ros, extra=(Parameter("observer_every", value=3),))
+        probe = Probe(ros, dio, nodes)
+        for k in range(10):
+            probe.sample(k)
+        every = probe.logs[topics.JOINT_STATES]
+        ros.wait_for(lambda: len(every) == 10, 30.0, "joint_states of the 10 samples")
+        thinned = {t: log for t, log in probe.logs.items() if t != topics.JOINT_STATES}
+        ros.wait_for(lambda: all(len(log) >= 4 for log in thinned.values()), 30.0,
+                     "the thinned observers")
+        ros.spin_some(20)             # anything extra would have come by now
+        want = [T0 + k * MS for k in (0, 3, 6, 9)]
+        for topic, log in thinned.items():
+            assert [to_nanoseconds(m.header.stamp) for m in log.messages] == want, topic
+        assert len(probe.dc) == 10 and dio.chain is not None and dio.chain.ticks == 10
 
 
 def test_a_support_sample_that_never_comes_is_held_then_trips_sensor_stale() -> None:

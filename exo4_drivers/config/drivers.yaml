@@ -24,6 +24,7 @@
     diagnostics_period: 0.5        # s
     controllers: []                # chained controllers in drive_io's thread (the rig: [support_sensing, planner, current_loop]); [] = separate nodes
     overrun_periods: 3             # held periods in a row (chain ticks > t_s) -> controller_overrun
+    observer_every: 1              # the chained controllers publish every n-th sample (1: all, as the KUKA bags need)
 
 /**/support_sensing:
   ros__parameters:

@@ -55,23 +55,32 @@ class HostSettings:
                                  "the previous command held (chain ticks longer than t_s, "
                                  "wall clock) trip controller_overrun")
 
+    observer_every: int = param(int, unit="samples", default=1, bounds=(1, 1000),
+                                description="the chained controllers publish their "
+                                "outputs (the support forces, joint_reference, "
+                                "human_position_estimate, current_command) on the first "
+                                "sample and every n-th after it; 1 = every sample, which "
+                                "the KUKA trial bags need; joint_states and "
+                                "hw/drive_command stay at every sample")
+
     def __post_init__(self) -> None:
         check_fields(self, DriversConfigError, "drive_io")
 
 
 @dataclass(frozen=True)
 class HostParams:
-    """controllers (names, in order; () = none), t_s (s), overrun_periods."""
+    """controllers (names, in order; () = none), t_s (s), overrun_periods, observer_every."""
 
     controllers: tuple[str, ...]
     t_s: float
     overrun_periods: int
+    observer_every: int
 
     @classmethod
     def from_values(cls, values: Mapping[str, ParamValue]) -> HostParams:
         s = from_values(HostSettings, values)
         return cls(controllers=s.controllers, t_s=number(values, "t_s"),
-                   overrun_periods=s.overrun_periods)
+                   overrun_periods=s.overrun_periods, observer_every=s.observer_every)
 
 
 class ChainHost:
@@ -114,6 +123,7 @@ class ChainHost:
         self._held_run = 0             # held periods in the current run of overruns
         self.tick_ns_max = 0
         self._done = 0                 # controllers that updated in the last tick
+        self._publish_calls = 0        # publish() calls, for observer_every
         self._last_fault = ""
         self._backstops = 0
         self.gc_pause_max = 0.0        # s, longest young-generation collection
@@ -218,7 +228,11 @@ class ChainHost:
             c.deactivate()
 
     def publish(self, stamp_ns: int) -> None:
-        """After the write: the outputs of the controllers that updated in this tick."""
+        """After the write: the outputs of the controllers that updated in this tick, on
+        every observer_every-th call."""
+        self._publish_calls += 1
+        if (self._publish_calls - 1) % self.params.observer_every:
+            return
         for c in self.controllers[:self._done]:
             c.publish(stamp_ns)
 

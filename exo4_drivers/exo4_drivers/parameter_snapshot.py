@@ -49,12 +49,9 @@ class ParameterSnapshot:
     get_parameters services once they are discovered; `done` once every node answered or
     the deadline passed.  The recorder's own parameters are read directly.
 
-    A server that answers before it has matched a new client's reply reader waits for
-    it, up to 100 ms, in its executor's thread with the GIL held (rmw_fastrtps), then
-    loses the answer; service_is_ready only says the server reads requests.  For
-    drive_io that is a stalled 1 kHz loop.  So the first request goes SETTLE_S after the
-    service is ready, and a request without an answer is sent again after RETRY_S,
-    doubling at each retry (both calls only read).
+    The first request goes SETTLE_S after the service is ready; one without an answer is
+    sent again after RETRY_S, doubling at each retry (both calls only read).  Why: an
+    early answer stalls drive_io's 1 kHz thread (docs/design/parameter_snapshot.md).
     """
 
     SETTLE_S = 0.3

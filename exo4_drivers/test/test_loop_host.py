@@ -96,7 +96,7 @@ def host(durations: list[int] | None = None, *, overrun_periods: int = 3,
     chain = list(chain) if chain is not None else [FakeLaw()]
     errors: list[str] = []
     clock = ScriptedClock(durations if durations is not None else [10_000] * 100)
-    h = ChainHost(chain, HostParams(tuple(c.name for c in chain), T_S, overrun_periods),
+    h = ChainHost(chain, HostParams(tuple(c.name for c in chain), T_S, overrun_periods, 1),
                   provided=HOST_STATE, log_error=errors.append, clock_ns=clock)
     return h, chain[-1], errors
 
@@ -129,7 +129,7 @@ def test_a_chain_runs_in_order_each_chained_to_the_one_before() -> None:
     order: list[str] = []
     chain = [FakeLaw("sense", SENSE, order=order), FakeLaw("plan", PLAN, order=order),
              FakeLaw("loop", LOOP, order=order)]
-    h = ChainHost(chain, HostParams(("sense", "plan", "loop"), T_S, 3),
+    h = ChainHost(chain, HostParams(("sense", "plan", "loop"), T_S, 3, 1),
                   provided=HOST_STATE + SUPPORT_STATE, log_error=print)
     assert h.chained == (False, True, True)
     assert [c.chained for c in chain] == [False, True, True]
@@ -158,7 +158,7 @@ def test_a_chain_whose_inputs_are_not_provided_is_refused_naming_the_value(
     refused at configure with one line naming it, before any controller is bound."""
     laws = [FakeLaw(n, i) for n, i in chain]
     with pytest.raises(ConfigError, match=missing) as err:
-        ChainHost(laws, HostParams(tuple(n for n, _ in chain), T_S, 3), provided=provided,
+        ChainHost(laws, HostParams(tuple(n for n, _ in chain), T_S, 3, 1), provided=provided,
                   log_error=print)
     assert "\n" not in str(err.value)
     assert all(law.chained is None for law in laws), "nothing was configured"
@@ -170,12 +170,12 @@ def test_feedback_comes_from_anywhere_in_the_chain_and_is_refused_when_absent() 
     plan = Interfaces(state=("q",), provides=("q_r",), feedback=("limited",))
     loop = Interfaces(state=HOST_STATE, reference=("q_r",), provides=("i_r", "limited"))
     h = ChainHost([FakeLaw("plan", plan), FakeLaw("loop", loop)],
-                  HostParams(("plan", "loop"), T_S, 3), provided=HOST_STATE, log_error=print)
+                  HostParams(("plan", "loop"), T_S, 3, 1), provided=HOST_STATE, log_error=print)
     assert h.chained == (False, True)
     assert np.array_equal(h.values["limited"], np.zeros(4)), "none limited before a write"
     with pytest.raises(ConfigError, match="plan reads 'limited' of the previous tick"):
         ChainHost([FakeLaw("plan", plan), FakeLaw("loop", LOOP)],
-                  HostParams(("plan", "loop"), T_S, 3), provided=HOST_STATE, log_error=print)
+                  HostParams(("plan", "loop"), T_S, 3, 1), provided=HOST_STATE, log_error=print)
 
 
 def test_a_written_command_that_differs_marks_the_joint_limited() -> None:
@@ -198,7 +198,7 @@ def test_a_partly_provided_reference_is_refused() -> None:
     plan = Interfaces(state=("q",), provides=("q_r",))
     with pytest.raises(ConfigError, match="'f_h_la'"):
         ChainHost([FakeLaw("plan", plan), FakeLaw("odd", odd)],
-                  HostParams(("plan", "odd"), T_S, 3), provided=HOST_STATE, log_error=print)
+                  HostParams(("plan", "odd"), T_S, 3, 1), provided=HOST_STATE, log_error=print)
 
 
 def test_an_exception_in_the_law_is_a_named_trip_in_the_same_tick() -> None:
@@ -378,7 +378,7 @@ def test_a_late_tick_holds_nothing_while_the_drives_are_off_or_in_lockstep() -> 
     lockstep plant waits for the answer), is no overrun; with the drives on it trips."""
     h, _law, _ = host([5 * PERIOD] * 3)
     assert h.tick(0, 1, driving=False)[1] is None and h.overruns == 0
-    h2 = ChainHost([FakeLaw()], HostParams(("fake",), T_S, 3), provided=HOST_STATE,
+    h2 = ChainHost([FakeLaw()], HostParams(("fake",), T_S, 3, 1), provided=HOST_STATE,
                    log_error=print, clock_ns=ScriptedClock([5 * PERIOD]), deadlines=False)
     assert h2.tick(0, 1)[1] is None and h2.overruns == 0
     trip = h.tick(1, 2)[1]

@@ -466,7 +466,7 @@ class Plant:
         t = self._period * self.t_s
         n_t, n_f = self._noise(t, draw_noise)
         has_noise = n_t is not None or n_f is not None
-        noise = np.zeros(10) if has_noise else _ZERO10
+        noise = np.zeros(N_JOINTS + 6) if has_noise else _ZERO10
         if has_noise:
             noise[:N_JOINTS] = 0.0 if n_t is None else n_t
             noise[N_JOINTS:] = 0.0 if n_f is None else n_f
