@@ -156,7 +156,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="the layout soaked (rig: the chained one)")
     p.add_argument("--observer-every", type=int, default=1, metavar="N",
                    help="drive_io's observer_every: the chained controllers publish every "
-                   "N-th sample (1, what the rig's bags need)")
+                   "N-th sample (1, what the rig's bags need; above 1 the bag's lost "
+                   "counts include the samples thinned out)")
     p.add_argument("--out", default=None, help="results folder (must not exist)")
     args = p.parse_args(argv)
     if args.quick:

@@ -49,9 +49,10 @@ class ParameterSnapshot:
     get_parameters services once they are discovered; `done` once every node answered or
     the deadline passed.  The recorder's own parameters are read directly.
 
-    The first request goes SETTLE_S after the service is ready; one without an answer is
-    sent again after RETRY_S, doubling at each retry (both calls only read).  Why: an
-    early answer stalls drive_io's 1 kHz thread (docs/design/parameter_snapshot.md).
+    The first request goes SETTLE_S (at most a quarter of the timeout) after the service
+    is ready; one without an answer is sent again after RETRY_S, doubling at each retry
+    (both calls only read).  Why: an early answer stalls drive_io's 1 kHz thread
+    (docs/design/parameter_snapshot.md).
     """
 
     SETTLE_S = 0.3
@@ -63,6 +64,7 @@ class ParameterSnapshot:
         self.when = when
         self.stamp_ns = node.get_clock().now().nanoseconds
         self._deadline = time.monotonic() + timeout
+        self._settle = min(self.SETTLE_S, timeout / 4)   # a short timeout still gets its try
         self._clients: dict[str, tuple[Client, Client]] = {}
         self._pending: dict[str, Future] = {}
         self._sent: dict[str, float] = {}       # node -> when its pending request went out
@@ -110,7 +112,7 @@ class ParameterSnapshot:
                 continue
             if state == "waiting" and full not in self._ready and lister.service_is_ready():
                 self._ready[full] = now
-            if state == "waiting" and now - self._ready.get(full, now) >= self.SETTLE_S:
+            if state == "waiting" and now - self._ready.get(full, now) >= self._settle:
                 self._pending[full] = lister.call_async(ListParameters.Request(depth=0))
                 self._sent[full] = now
                 self._wait[full] = self.RETRY_S
